@@ -1,0 +1,143 @@
+//! Run metrics (DESIGN.md §7), computed from the message stream: the same code runs on a
+//! live run and on a recording.
+
+use formlog_schemas::Message;
+use serde::{Deserialize, Serialize};
+
+/// Metrics of one robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotMetrics {
+    /// 1-based robot id.
+    pub id: u32,
+    /// Control updates (velocity commands) of this robot.
+    pub updates: u64,
+    /// RMS of the distance error (2) over every Δ sample, m.
+    pub d_rms_m: f64,
+}
+
+/// Metrics of the formation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationMetrics {
+    /// Update events (periodic / centralized: one per instant; decentralized: per robot).
+    pub updates: u64,
+    /// Sum of the robots' d_RMS (the paper's convention), m.
+    pub d_rms_m: f64,
+}
+
+/// The metrics of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMetrics {
+    /// Per robot, by id.
+    pub robots: Vec<RobotMetrics>,
+    /// The formation.
+    pub formation: FormationMetrics,
+    /// Requests + measurements + commands put on the wireless network.
+    pub wireless_messages: u64,
+    /// Of those, lost.
+    pub lost_messages: u64,
+    /// Updates that ran on the UKF prediction alone (no fresh measurement in time).
+    pub unmeasured_updates: u64,
+}
+
+/// Accumulates [`RunMetrics`] from messages.
+#[derive(Debug, Clone, Default)]
+pub struct MetricsAccumulator {
+    updates: Vec<u64>,
+    sq_err: Vec<f64>,
+    samples: Vec<u64>,
+    events: u64,
+    unmeasured: u64,
+    wireless: u64,
+    lost: u64,
+}
+
+impl MetricsAccumulator {
+    /// An empty accumulator.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn slot(&mut self, robot_id: u32) -> usize {
+        let i = robot_id.saturating_sub(1) as usize;
+        if self.updates.len() <= i {
+            self.updates.resize(i + 1, 0);
+            self.sq_err.resize(i + 1, 0.0);
+            self.samples.resize(i + 1, 0);
+        }
+        i
+    }
+
+    /// Counts one message.
+    pub fn add(&mut self, m: &Message) {
+        match m {
+            Message::VelocityCommand(c) => {
+                let i = self.slot(c.robot_id);
+                self.updates[i] += 1;
+            }
+            Message::TriggerDecision(d) => {
+                self.events += 1;
+                self.unmeasured += u64::from(!d.measured);
+            }
+            Message::TruePose(p) => {
+                let i = self.slot(p.robot_id);
+                self.sq_err[i] += p.distance_error * p.distance_error;
+                self.samples[i] += 1;
+            }
+            Message::NetworkEvent(e) => {
+                self.wireless += 1;
+                self.lost += u64::from(e.delivered_at_ns.is_none());
+            }
+            _ => {}
+        }
+    }
+
+    /// The metrics so far.
+    pub fn finish(&self) -> RunMetrics {
+        let robots: Vec<RobotMetrics> = (0..self.updates.len())
+            .map(|i| RobotMetrics {
+                id: i as u32 + 1,
+                updates: self.updates[i],
+                d_rms_m: if self.samples[i] == 0 { 0.0 } else { libm::sqrt(self.sq_err[i] / self.samples[i] as f64) },
+            })
+            .collect();
+        let d_rms_m = robots.iter().map(|r| r.d_rms_m).sum();
+        RunMetrics {
+            robots,
+            formation: FormationMetrics { updates: self.events, d_rms_m },
+            wireless_messages: self.wireless,
+            lost_messages: self.lost,
+            unmeasured_updates: self.unmeasured,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formlog_schemas::*;
+
+    fn truth(robot_id: u32, d: f64) -> Message {
+        Message::TruePose(TruePose {
+            robot_id,
+            stamp_ns: 0,
+            pose: Pose2D::default(),
+            v: 0.0,
+            omega: 0.0,
+            reference: ReferenceState::default(),
+            distance_error: d,
+        })
+    }
+
+    #[test]
+    fn rms_and_formation_sum_by_hand() {
+        let mut m = MetricsAccumulator::new();
+        // Robot 1: errors 3 and 4 → RMS √12.5; robot 2: 1 and 1 → 1.
+        for (r, d) in [(1, 3.0), (1, 4.0), (2, 1.0), (2, 1.0)] {
+            m.add(&truth(r, d));
+        }
+        let out = m.finish();
+        assert_eq!(out.robots[0].d_rms_m, 12.5f64.sqrt());
+        assert_eq!(out.robots[1].d_rms_m, 1.0);
+        assert_eq!(out.formation.d_rms_m, 12.5f64.sqrt() + 1.0);
+    }
+}

@@ -1,0 +1,121 @@
+//! Comparisons and the statistical study (Table 1 and Table 2 of the paper): independent
+//! runs in parallel over the cores (parallelism only across runs, DESIGN.md §3).
+
+use crate::config::Config;
+use crate::engine::{run, NullSink};
+use crate::metrics::RunMetrics;
+use crate::noise::{DrawKey, Noise, Stream};
+use crate::trigger::Strategy;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Runs every strategy once on the same config and seed (paired noise).
+pub fn compare(cfg: &Config, strategies: &[Strategy]) -> Vec<(Strategy, RunMetrics)> {
+    strategies
+        .par_iter()
+        .map(|&s| (s, run(cfg, s, &mut NullSink).expect("a null sink never fails").metrics))
+        .collect()
+}
+
+/// How many draws a run may take to find initial poses every camera sees.
+const MAX_POSE_DRAWS: u64 = 1000;
+
+/// The config of Monte Carlo run `index`: each robot's initial position drawn uniformly
+/// in the disc of `radius` metres around its configured F_n, and its heading uniformly in
+/// (−π, π]. A position no camera sees is drawn again. Draws are counter-based on
+/// (seed, run, robot), so run `index` is the same whatever the number of runs or threads.
+pub fn monte_carlo_config(cfg: &Config, index: u64, radius: f64) -> Config {
+    let noise = Noise::new(cfg.run.seed);
+    let mut out = cfg.clone();
+    for (i, robot) in out.robots.iter_mut().enumerate() {
+        let nominal = cfg.robots[i].initial;
+        for attempt in 0..MAX_POSE_DRAWS {
+            let key = DrawKey { stream: Stream::InitialPose, robot: i as u32 + 1, channel: 0, instant: index * MAX_POSE_DRAWS + attempt };
+            let [u_r, u_phi, u_theta] = noise.uniforms::<3>(key);
+            let r = radius * libm::sqrt(u_r);
+            let phi = 2.0 * std::f64::consts::PI * u_phi;
+            let x = nominal[0] + r * libm::cos(phi);
+            let y = nominal[1] + r * libm::sin(phi);
+            if cfg.cameras.iter().any(|c| c.sees(x, y)) {
+                robot.initial = [x, y, crate::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0))];
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// Runs `runs` Monte Carlo runs of every strategy, in parallel. `on_done` is called after
+/// each (run, strategy) pair, from any thread. Results are ordered by strategy, then run.
+pub fn monte_carlo(
+    cfg: &Config,
+    strategies: &[Strategy],
+    runs: u64,
+    radius: f64,
+    on_done: &(dyn Fn() + Sync),
+) -> Vec<(Strategy, Vec<RunMetrics>)> {
+    let jobs: Vec<(usize, u64)> = (0..strategies.len()).flat_map(|s| (0..runs).map(move |r| (s, r))).collect();
+    let results: Vec<RunMetrics> = jobs
+        .par_iter()
+        .map(|&(s, r)| {
+            let c = monte_carlo_config(cfg, r, radius);
+            let m = run(&c, strategies[s], &mut NullSink).expect("a null sink never fails").metrics;
+            on_done();
+            m
+        })
+        .collect();
+    let mut it = results.into_iter();
+    strategies.iter().map(|&s| (s, it.by_ref().take(runs as usize).collect())).collect()
+}
+
+/// Mean and sample standard deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// Mean.
+    pub avg: f64,
+    /// Sample standard deviation (n − 1); 0 for a single value.
+    pub std: f64,
+}
+
+impl Stats {
+    /// Statistics of a list of values.
+    pub fn of(values: &[f64]) -> Stats {
+        let n = values.len() as f64;
+        if values.is_empty() {
+            return Stats { avg: 0.0, std: 0.0 };
+        }
+        let avg = values.iter().sum::<f64>() / n;
+        let var = if values.len() < 2 { 0.0 } else { values.iter().map(|v| (v - avg) * (v - avg)).sum::<f64>() / (n - 1.0) };
+        Stats { avg, std: libm::sqrt(var) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config;
+
+    #[test]
+    fn stats_by_hand() {
+        let s = Stats::of(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]);
+        assert_eq!(s.avg, 5.0);
+        assert!((s.std - (32.0f64 / 7.0).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn monte_carlo_poses_are_within_radius_and_seen() {
+        let c = config::load("paper-lab", &[]).unwrap();
+        for k in 0..200 {
+            let m = monte_carlo_config(&c, k, 2.0);
+            for (a, b) in m.robots.iter().zip(&c.robots) {
+                let d = libm::hypot(a.initial[0] - b.initial[0], a.initial[1] - b.initial[1]);
+                assert!(d <= 2.0 + 1e-12);
+                assert!(c.cameras.iter().any(|cam| cam.sees(a.initial[0], a.initial[1])));
+                assert!(a.initial[2] > -std::f64::consts::PI && a.initial[2] <= std::f64::consts::PI);
+            }
+            assert!(m.validate().is_ok());
+        }
+        assert_eq!(monte_carlo_config(&c, 5, 2.0), monte_carlo_config(&c, 5, 2.0));
+        assert_ne!(monte_carlo_config(&c, 5, 2.0), monte_carlo_config(&c, 6, 2.0));
+    }
+}

@@ -1,0 +1,210 @@
+//! Trajectory generation: the virtual leader on a piecewise-constant-curvature path
+//! (Assumption 1) and the road-following formation references with spatial coordination.
+
+use crate::angle::{sin_cos, wrap};
+use crate::config::{PathConfig, RobotConfig};
+use crate::time::secs;
+use formlog_schemas::{Pose2D, ReferenceState};
+
+/// A rigid planar transform, used to repeat a lap of the path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Se2 {
+    x: f64,
+    y: f64,
+    theta: f64,
+}
+
+impl Se2 {
+    const IDENTITY: Se2 = Se2 { x: 0.0, y: 0.0, theta: 0.0 };
+
+    fn apply(&self, p: Pose2D) -> Pose2D {
+        let (s, c) = sin_cos(self.theta);
+        Pose2D {
+            x: self.x + c * p.x - s * p.y,
+            y: self.y + s * p.x + c * p.y,
+            theta: wrap(self.theta + p.theta),
+        }
+    }
+    fn compose(&self, other: &Se2) -> Se2 {
+        let p = self.apply(Pose2D { x: other.x, y: other.y, theta: other.theta });
+        Se2 { x: p.x, y: p.y, theta: p.theta }
+    }
+    fn inverse(&self) -> Se2 {
+        let (s, c) = sin_cos(self.theta);
+        Se2 { x: -(c * self.x + s * self.y), y: s * self.x - c * self.y, theta: wrap(-self.theta) }
+    }
+    fn from_to(a: Pose2D, b: Pose2D) -> Se2 {
+        // The transform T with T·a = b.
+        let rot = Se2 { x: 0.0, y: 0.0, theta: b.theta - a.theta };
+        let ra = rot.apply(a);
+        Se2 { x: b.x - ra.x, y: b.y - ra.y, theta: wrap(b.theta - a.theta) }
+    }
+}
+
+/// Pose after driving `u` metres along an arc of curvature `k` from `p`.
+fn along_arc(p: Pose2D, k: f64, u: f64) -> Pose2D {
+    let (s0, c0) = sin_cos(p.theta);
+    if k == 0.0 {
+        return Pose2D { x: p.x + u * c0, y: p.y + u * s0, theta: p.theta };
+    }
+    let th = p.theta + k * u;
+    let (s1, c1) = sin_cos(th);
+    Pose2D { x: p.x + (s1 - s0) / k, y: p.y - (c1 - c0) / k, theta: wrap(th) }
+}
+
+#[derive(Debug, Clone)]
+struct Segment {
+    start_s: f64,
+    length: f64,
+    curvature: f64,
+    start: Pose2D,
+}
+
+/// The virtual leader's path: arcs driven at constant speed, repeated lap after lap.
+/// Arc length before t = 0 is on the previous lap, so robots behind the leader start on it.
+#[derive(Debug, Clone)]
+pub struct LeaderPath {
+    speed: f64,
+    segments: Vec<Segment>,
+    lap_length: f64,
+    /// Transform from the start of one lap to the start of the next (identity for a closed circuit).
+    lap: Se2,
+}
+
+impl LeaderPath {
+    /// Builds the path of a validated config.
+    pub fn new(cfg: &PathConfig) -> Self {
+        let mut pose = Pose2D { x: cfg.start[0], y: cfg.start[1], theta: wrap(cfg.start[2]) };
+        let start = pose;
+        let mut s = 0.0;
+        let mut segments = Vec::with_capacity(cfg.segments.len());
+        for seg in &cfg.segments {
+            segments.push(Segment { start_s: s, length: seg.length, curvature: seg.curvature, start: pose });
+            pose = along_arc(pose, seg.curvature, seg.length);
+            s += seg.length;
+        }
+        LeaderPath { speed: cfg.speed, segments, lap_length: s, lap: Se2::from_to(start, pose) }
+    }
+
+    /// Leader speed v_L, m/s.
+    pub fn speed(&self) -> f64 {
+        self.speed
+    }
+
+    /// Pose and curvature at arc length `s` (any sign) along the repeated path.
+    pub fn at_arc_length(&self, s: f64) -> (Pose2D, f64) {
+        let lap = libm::floor(s / self.lap_length);
+        let local = (s - lap * self.lap_length).clamp(0.0, self.lap_length);
+        let idx = self.segments.partition_point(|seg| seg.start_s <= local).saturating_sub(1);
+        let seg = &self.segments[idx];
+        let p = along_arc(seg.start, seg.curvature, (local - seg.start_s).min(seg.length));
+        let mut t = Se2::IDENTITY;
+        let step = if lap >= 0.0 { self.lap } else { self.lap.inverse() };
+        for _ in 0..(lap.abs() as i64) {
+            t = t.compose(&step);
+        }
+        (t.apply(p), seg.curvature)
+    }
+}
+
+/// The references of every robot in the road-following formation (§4).
+#[derive(Debug, Clone)]
+pub struct Formation {
+    path: LeaderPath,
+    slots: Vec<(f64, f64)>,
+}
+
+impl Formation {
+    /// Builds the formation of a validated config.
+    pub fn new(path: &PathConfig, robots: &[RobotConfig]) -> Self {
+        Formation { path: LeaderPath::new(path), slots: robots.iter().map(|r| (r.behind, r.lateral)).collect() }
+    }
+
+    /// Number of robots.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// True when there are no robots.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// Reference of robot `index` (0-based) at `t_ns`: the leader's path point `behind`
+    /// metres back, shifted `lateral` metres to the left, with v_r = v_L − ω_L·lateral and
+    /// ω_r = ω_L (piecewise constant, Assumption 1).
+    pub fn reference(&self, index: usize, t_ns: u64) -> ReferenceState {
+        let (behind, lateral) = self.slots[index];
+        let v_l = self.path.speed();
+        let (p, k) = self.path.at_arc_length(v_l * secs(t_ns) - behind);
+        let (s, c) = sin_cos(p.theta);
+        let omega = v_l * k;
+        ReferenceState { x: p.x - lateral * s, y: p.y + lateral * c, theta: p.theta, v: v_l - omega * lateral, omega }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config;
+
+    fn formation() -> Formation {
+        let c = config::load("paper-lab", &[]).unwrap();
+        Formation::new(&c.path, &c.robots)
+    }
+
+    #[test]
+    fn initial_references_are_the_papers() {
+        let f = formation();
+        let want = [(-2.1, -0.6), (-1.1, -0.2), (-1.1, -1.0)];
+        for (i, (x, y)) in want.iter().enumerate() {
+            let r = f.reference(i, 0);
+            assert!((r.x - x).abs() < 1e-12 && (r.y - y).abs() < 1e-12, "R{}: {r:?}", i + 1);
+            assert!(r.theta.abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_circuit_is_closed_and_laps_repeat() {
+        let c = config::load("paper-lab", &[]).unwrap();
+        let path = LeaderPath::new(&c.path);
+        let (p0, _) = path.at_arc_length(0.0);
+        let (p1, _) = path.at_arc_length(path.lap_length);
+        let (p2, _) = path.at_arc_length(2.0 * path.lap_length + 0.5);
+        let (p3, _) = path.at_arc_length(0.5);
+        assert!((p0.x - p1.x).abs() < 1e-9 && (p0.y - p1.y).abs() < 1e-9);
+        assert!((p2.x - p3.x).abs() < 1e-9 && (p2.y - p3.y).abs() < 1e-9);
+        // Before the start: the last straight, 0.5 m behind.
+        let (pb, k) = path.at_arc_length(-0.5);
+        assert!((pb.x + 1.6).abs() < 1e-9 && (pb.y + 0.6).abs() < 1e-9 && k == 0.0);
+    }
+
+    #[test]
+    fn lateral_tracks_have_the_curvature_adjusted_speed() {
+        let f = formation();
+        // 10 s in: the leader (0.2 m/s) is 2 m along, on the left loop (κ = 1).
+        let t = 10_000_000_000;
+        let r2 = f.reference(1, t);
+        let r3 = f.reference(2, t);
+        assert!((r2.omega - 0.2).abs() < 1e-15 && (r3.omega - 0.2).abs() < 1e-15);
+        assert!((r2.v - 0.12).abs() < 1e-15, "inner track: 0.2 − 0.2·0.4");
+        assert!((r3.v - 0.28).abs() < 1e-15, "outer track: 0.2 + 0.2·0.4");
+        // At 9 s R1, 1 m behind, is 0.8 m along the first straight: heading 0, κ = 0 → ω = 0.
+        let r1 = f.reference(0, 9_000_000_000);
+        assert!((r1.x + 0.3).abs() < 1e-12 && (r1.y + 0.6).abs() < 1e-12 && r1.omega == 0.0);
+    }
+
+    #[test]
+    fn reference_velocity_matches_its_motion() {
+        // The reference pose moves with (v_r, ω_r): a finite difference agrees.
+        let f = formation();
+        for i in 0..3 {
+            for t in [3_000_000_000u64, 12_000_000_000, 40_000_000_000] {
+                let a = f.reference(i, t);
+                let b = f.reference(i, t + 1_000_000);
+                let speed = libm::hypot(b.x - a.x, b.y - a.y) / 1e-3;
+                assert!((speed - a.v).abs() < 1e-6, "robot {i} t {t}: {speed} vs {}", a.v);
+            }
+        }
+    }
+}

@@ -1,0 +1,342 @@
+//! formlog's log contract (DESIGN.md §4): the message types every recording carries.
+//!
+//! Each type derives `JsonSchema`; the generated schemas are checked in under
+//! `schemas/json/` and a test fails when the files and the types drift. All units are
+//! SI (metres, radians, seconds); time fields are integer nanoseconds and end in `_ns`.
+#![warn(missing_docs)]
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Version of the log contract. Bump it on any change to a message type, a topic name or
+/// the run metadata; readers refuse recordings with a newer version.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A planar pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct Pose2D {
+    /// X position in the arena frame, metres.
+    pub x: f64,
+    /// Y position in the arena frame, metres.
+    pub y: f64,
+    /// Heading, radians, wrapped to (−π, π].
+    pub theta: f64,
+}
+
+/// A robot's reference: the pose it should be at and the feed-forward velocities.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct ReferenceState {
+    /// Reference X position X_r, metres.
+    pub x: f64,
+    /// Reference Y position Y_r, metres.
+    pub y: f64,
+    /// Reference heading Θ_r, radians.
+    pub theta: f64,
+    /// Reference linear velocity v_r, m/s.
+    pub v: f64,
+    /// Reference angular velocity ω_r, rad/s.
+    pub omega: f64,
+}
+
+/// `formlog.CameraMeasurement` on `/camera_{c}/measurement`: a pose measured by a camera,
+/// logged when it reached the Centre.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CameraMeasurement {
+    /// Camera that took the image (1-based).
+    pub camera_id: u32,
+    /// Robot measured (1-based, R1..R3 as in the paper).
+    pub robot_id: u32,
+    /// The request this measurement answers.
+    pub request_id: u64,
+    /// When the image was acquired, ns.
+    pub acquired_at_ns: u64,
+    /// Measured pose (metres, radians).
+    pub pose: Pose2D,
+}
+
+/// `formlog.MeasurementRequest` on `/centre/measurement_request`: the Centre asks the
+/// camera network to acquire the listed robots at a given instant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct MeasurementRequest {
+    /// Unique, increasing id of the request.
+    pub request_id: u64,
+    /// Robots to measure (1-based ids, ascending).
+    pub robot_ids: Vec<u32>,
+    /// When the cameras must acquire the image, ns: t_s = t_k − τ_s − 2τ_t − τ_c − τ_r.
+    pub acquire_at_ns: u64,
+    /// The control update instant t_k this measurement is for, ns.
+    pub for_update_at_ns: u64,
+}
+
+/// Phase of a UKF state record.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum UkfPhase {
+    /// A prediction, used for a control decision.
+    Predict,
+    /// A correction with a camera measurement, at its acquisition time.
+    Correct,
+}
+
+/// `formlog.UkfState` on `/robot_{n}/ukf`: a UKF estimate of one robot's pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct UkfState {
+    /// Robot (1-based).
+    pub robot_id: u32,
+    /// The instant the estimate is for, ns.
+    pub stamp_ns: u64,
+    /// "predict" (used for a decision) or "correct" (after a measurement).
+    pub phase: UkfPhase,
+    /// Estimated pose (metres, radians).
+    pub mean: Pose2D,
+    /// Covariance of (x, y, θ), row-major, m² / m·rad / rad².
+    pub covariance: [f64; 9],
+    /// True when the covariance lost positive definiteness and the fallback was used.
+    pub fallback: bool,
+}
+
+/// Why a control update happened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TriggerReason {
+    /// The first update of the run.
+    Initial,
+    /// The predicted Lyapunov function satisfied (26)/(27): V̇ ≥ 0 and V ≥ threshold.
+    Lyapunov,
+    /// No Lyapunov event within t_max: the update was forced at t_k + t_max.
+    TMax,
+    /// Periodic control: every Δ.
+    Periodic,
+}
+
+/// `formlog.TriggerDecision` on `/centre/trigger`: one control update and the predicted
+/// next one, with what it was computed from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TriggerDecision {
+    /// "periodic", "centralized" or "decentralized".
+    pub strategy: String,
+    /// Robots updated by this decision (1-based, ascending).
+    pub robot_ids: Vec<u32>,
+    /// The update instant t_k, ns.
+    pub t_ns: u64,
+    /// The predicted next update instant t_{k+1}, ns.
+    pub next_t_ns: u64,
+    /// Why this update happened ("initial", "lyapunov", "t_max", "periodic").
+    pub reason: TriggerReason,
+    /// Why the *next* update is scheduled when it is.
+    pub next_reason: TriggerReason,
+    /// Lyapunov threshold of the trigger: V0 (centralized) or V0/N (decentralized); dimensionless.
+    pub threshold: f64,
+    /// Lyapunov function at t_k on the estimate: V (10) or V_n (9); dimensionless.
+    pub lyapunov: f64,
+    /// Predicted Lyapunov function at t_{k+1}; dimensionless.
+    pub predicted_next_lyapunov: f64,
+    /// True when a fresh measurement of every robot of this update arrived in time
+    /// (otherwise the update ran on the UKF prediction alone, Remark 5).
+    pub measured: bool,
+}
+
+/// `formlog.VelocityCommand` on `/robot_{n}/cmd_vel`: a velocity command sent to a robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct VelocityCommand {
+    /// Robot (1-based).
+    pub robot_id: u32,
+    /// Linear velocity v (5), m/s.
+    pub v: f64,
+    /// Angular velocity ω (6), rad/s.
+    pub omega: f64,
+    /// The update instant t_k at which the robot should have reached the command, ns.
+    pub effective_at_ns: u64,
+    /// When the robot applies it, t_r = t_k − τ_r, ns.
+    pub apply_at_ns: u64,
+    /// The estimate the control law was evaluated on (metres, radians).
+    pub state: Pose2D,
+    /// The reference the control law was evaluated on.
+    pub reference: ReferenceState,
+}
+
+/// `formlog.Reference` on `/robot_{n}/reference`: a robot's reference at a control update.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Reference {
+    /// Robot (1-based).
+    pub robot_id: u32,
+    /// The instant of the reference, ns.
+    pub stamp_ns: u64,
+    /// The reference pose and velocities.
+    pub reference: ReferenceState,
+}
+
+/// `formlog.TruePose` on `/robot_{n}/truth` (simulation only): the simulated robot's
+/// true pose and velocities, every Δ.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TruePose {
+    /// Robot (1-based).
+    pub robot_id: u32,
+    /// Sample instant, ns.
+    pub stamp_ns: u64,
+    /// True pose (metres, radians).
+    pub pose: Pose2D,
+    /// Actual linear velocity, m/s.
+    pub v: f64,
+    /// Actual angular velocity, rad/s.
+    pub omega: f64,
+    /// The robot's reference at the same instant.
+    pub reference: ReferenceState,
+    /// Distance error d (2) between the true pose and the reference, metres.
+    pub distance_error: f64,
+}
+
+/// Kind of a wireless message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum NetworkMessageKind {
+    /// Centre → cameras: a measurement request.
+    Request,
+    /// Camera → Centre: a measurement.
+    Measurement,
+    /// Centre → robot: a velocity command.
+    Command,
+}
+
+/// `formlog.NetworkEvent` on `/network/events` (simulation only): one wireless message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct NetworkEvent {
+    /// What the message carried.
+    pub kind: NetworkMessageKind,
+    /// Unique id of the message in this run.
+    pub message_id: u64,
+    /// Robot concerned (for a request: the first robot of the request).
+    pub robot_id: u32,
+    /// When it was sent, ns.
+    pub sent_at_ns: u64,
+    /// When it was delivered, ns; null when it was lost.
+    pub delivered_at_ns: Option<u64>,
+}
+
+/// Every message type of the contract with its schema name, for schema generation.
+pub fn all_schemas() -> Vec<(&'static str, schemars::schema::RootSchema)> {
+    vec![
+        ("formlog.CameraMeasurement", schemars::schema_for!(CameraMeasurement)),
+        ("formlog.MeasurementRequest", schemars::schema_for!(MeasurementRequest)),
+        ("formlog.UkfState", schemars::schema_for!(UkfState)),
+        ("formlog.TriggerDecision", schemars::schema_for!(TriggerDecision)),
+        ("formlog.VelocityCommand", schemars::schema_for!(VelocityCommand)),
+        ("formlog.Reference", schemars::schema_for!(Reference)),
+        ("formlog.TruePose", schemars::schema_for!(TruePose)),
+        ("formlog.NetworkEvent", schemars::schema_for!(NetworkEvent)),
+    ]
+}
+
+/// Topic of the multi-robot messages (DESIGN.md §4).
+pub mod topics {
+    /// Measurement requests from the Centre.
+    pub const MEASUREMENT_REQUEST: &str = "/centre/measurement_request";
+    /// Trigger decisions of the Centre.
+    pub const TRIGGER: &str = "/centre/trigger";
+    /// Wireless channel events (simulation).
+    pub const NETWORK: &str = "/network/events";
+
+    /// `/camera_{c}/measurement`.
+    pub fn camera_measurement(camera_id: u32) -> String {
+        format!("/camera_{camera_id}/measurement")
+    }
+    /// `/robot_{n}/ukf`.
+    pub fn ukf(robot_id: u32) -> String {
+        format!("/robot_{robot_id}/ukf")
+    }
+    /// `/robot_{n}/cmd_vel`.
+    pub fn cmd_vel(robot_id: u32) -> String {
+        format!("/robot_{robot_id}/cmd_vel")
+    }
+    /// `/robot_{n}/reference`.
+    pub fn reference(robot_id: u32) -> String {
+        format!("/robot_{robot_id}/reference")
+    }
+    /// `/robot_{n}/truth`.
+    pub fn truth(robot_id: u32) -> String {
+        format!("/robot_{robot_id}/truth")
+    }
+}
+
+/// Any message of the log contract: what the engine hands to a recorder.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Message {
+    /// See [`CameraMeasurement`].
+    CameraMeasurement(CameraMeasurement),
+    /// See [`MeasurementRequest`].
+    MeasurementRequest(MeasurementRequest),
+    /// See [`UkfState`].
+    UkfState(UkfState),
+    /// See [`TriggerDecision`].
+    TriggerDecision(TriggerDecision),
+    /// See [`VelocityCommand`].
+    VelocityCommand(VelocityCommand),
+    /// See [`Reference`].
+    Reference(Reference),
+    /// See [`TruePose`].
+    TruePose(TruePose),
+    /// See [`NetworkEvent`].
+    NetworkEvent(NetworkEvent),
+}
+
+impl Message {
+    /// The topic this message is published on.
+    pub fn topic(&self) -> String {
+        match self {
+            Message::CameraMeasurement(m) => topics::camera_measurement(m.camera_id),
+            Message::MeasurementRequest(_) => topics::MEASUREMENT_REQUEST.to_string(),
+            Message::UkfState(m) => topics::ukf(m.robot_id),
+            Message::TriggerDecision(_) => topics::TRIGGER.to_string(),
+            Message::VelocityCommand(m) => topics::cmd_vel(m.robot_id),
+            Message::Reference(m) => topics::reference(m.robot_id),
+            Message::TruePose(m) => topics::truth(m.robot_id),
+            Message::NetworkEvent(_) => topics::NETWORK.to_string(),
+        }
+    }
+
+    /// The schema name of this message (`formlog.*`).
+    pub fn schema_name(&self) -> &'static str {
+        match self {
+            Message::CameraMeasurement(_) => "formlog.CameraMeasurement",
+            Message::MeasurementRequest(_) => "formlog.MeasurementRequest",
+            Message::UkfState(_) => "formlog.UkfState",
+            Message::TriggerDecision(_) => "formlog.TriggerDecision",
+            Message::VelocityCommand(_) => "formlog.VelocityCommand",
+            Message::Reference(_) => "formlog.Reference",
+            Message::TruePose(_) => "formlog.TruePose",
+            Message::NetworkEvent(_) => "formlog.NetworkEvent",
+        }
+    }
+
+    /// The message as JSON bytes (the `json` message encoding).
+    pub fn to_json(&self) -> Vec<u8> {
+        let r = match self {
+            Message::CameraMeasurement(m) => serde_json::to_vec(m),
+            Message::MeasurementRequest(m) => serde_json::to_vec(m),
+            Message::UkfState(m) => serde_json::to_vec(m),
+            Message::TriggerDecision(m) => serde_json::to_vec(m),
+            Message::VelocityCommand(m) => serde_json::to_vec(m),
+            Message::Reference(m) => serde_json::to_vec(m),
+            Message::TruePose(m) => serde_json::to_vec(m),
+            Message::NetworkEvent(m) => serde_json::to_vec(m),
+        };
+        r.expect("message types serialize infallibly")
+    }
+
+    /// Parses a message of the given schema from JSON bytes.
+    pub fn from_json(schema_name: &str, bytes: &[u8]) -> Result<Message, serde_json::Error> {
+        Ok(match schema_name {
+            "formlog.CameraMeasurement" => Message::CameraMeasurement(serde_json::from_slice(bytes)?),
+            "formlog.MeasurementRequest" => Message::MeasurementRequest(serde_json::from_slice(bytes)?),
+            "formlog.UkfState" => Message::UkfState(serde_json::from_slice(bytes)?),
+            "formlog.TriggerDecision" => Message::TriggerDecision(serde_json::from_slice(bytes)?),
+            "formlog.VelocityCommand" => Message::VelocityCommand(serde_json::from_slice(bytes)?),
+            "formlog.Reference" => Message::Reference(serde_json::from_slice(bytes)?),
+            "formlog.TruePose" => Message::TruePose(serde_json::from_slice(bytes)?),
+            "formlog.NetworkEvent" => Message::NetworkEvent(serde_json::from_slice(bytes)?),
+            other => {
+                return Err(serde::de::Error::custom(format!("unknown schema {other}")));
+            }
+        })
+    }
+}
