@@ -1,1 +1,25 @@
-fn main(){}
+//! `formlog`: record, replay and compare self-triggered formation-control experiments.
+//!
+//! This file only maps an outcome to an exit code (DESIGN.md §6):
+//! 0 success / identical, 1 differences found, 2 usage or input error,
+//! 3 finished with data loss.
+
+mod cli;
+mod commands;
+mod exit;
+mod output;
+
+use clap::Parser;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args = cli::Cli::parse();
+    match commands::dispatch(args) {
+        Ok(code) => ExitCode::from(code as u8),
+        Err(err) => {
+            let code = exit::code_of(&err);
+            eprintln!("formlog: {}", exit::one_line(&err));
+            ExitCode::from(code as u8)
+        }
+    }
+}

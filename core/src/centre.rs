@@ -14,7 +14,7 @@ use formlog_schemas::{
     CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision, TriggerReason, UkfPhase,
     UkfState, VelocityCommand,
 };
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// An output of the Centre and the instant it leaves the Centre.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,12 +74,13 @@ pub struct Centre {
     nominal_initial: Vec<Pose2D>,
     ukfs: Vec<Ukf>,
     groups: Vec<Group>,
+    /// True once [`Centre::start`] ran.
     started: bool,
     next_request_id: u64,
     /// request_id → the update instant it is for.
     open_requests: BTreeMap<u64, u64>,
-    /// Per robot: the update instant of the last measurement that answered a request.
-    measured_for: Vec<Option<u64>>,
+    /// Per robot: the update instants whose requested measurement has arrived.
+    measured_for: Vec<BTreeSet<u64>>,
 }
 
 impl Centre {
@@ -118,7 +119,7 @@ impl Centre {
             started: false,
             next_request_id: 1,
             open_requests: BTreeMap::new(),
-            measured_for: vec![None; n],
+            measured_for: vec![BTreeSet::new(); n],
         }
     }
 
@@ -139,7 +140,7 @@ impl Centre {
             return Vec::new();
         };
         if let Some(&for_update) = self.open_requests.get(&m.request_id) {
-            self.measured_for[index] = Some(for_update);
+            self.measured_for[index].insert(for_update);
         }
         match self.ukfs[index].fold(m.acquired_at_ns, m.pose) {
             Folded::Corrected(e) => vec![Emitted {
@@ -157,19 +158,29 @@ impl Centre {
         }
     }
 
+    /// Input: the run starts at `now_ns` (before its first tick). Requests the first
+    /// measurements; the first update t_0 is the earliest instant they can serve.
+    pub fn start(&mut self, now_ns: u64) -> Vec<Emitted> {
+        let mut out = Vec::new();
+        if self.started {
+            return out;
+        }
+        self.started = true;
+        let first = now_ns + self.delays.tau_t + self.delays.acquisition_lead();
+        for g in &mut self.groups {
+            g.next_update = first;
+        }
+        for gi in 0..self.groups.len() {
+            self.request_known_updates(gi, now_ns, &mut out);
+        }
+        out
+    }
+
     /// Input: the clock reached the grid instant `now_ns`. Runs every update due now.
     pub fn on_tick(&mut self, now_ns: u64) -> Vec<Emitted> {
         let mut out = Vec::new();
         if !self.started {
-            self.started = true;
-            // First update: the earliest t_0 a measurement requested now can serve.
-            let first = now_ns + self.delays.tau_c + self.delays.tau_t + self.delays.acquisition_lead();
-            for g in &mut self.groups {
-                g.next_update = first;
-            }
-            for gi in 0..self.groups.len() {
-                self.request_known_updates(gi, now_ns + self.delays.tau_c, &mut out);
-            }
+            return out;
         }
         for gi in 0..self.groups.len() {
             let t_k = self.groups[gi].next_update;
@@ -229,7 +240,8 @@ impl Centre {
         let mut measured = true;
         for &i in &robots {
             let id = i as u32 + 1;
-            measured &= self.measured_for[i] == Some(t_k);
+            measured &= self.measured_for[i].contains(&t_k);
+            self.measured_for[i] = self.measured_for[i].split_off(&(t_k + 1));
             let reference = self.formation.reference(i, t_k);
             let (state, v, omega) = match self.ukfs[i].estimate_at(t_k) {
                 Some(e) => {

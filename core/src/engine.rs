@@ -53,6 +53,8 @@ pub struct RunOutcome {
 /// Engine events, in their tie-break order at equal times.
 #[derive(Debug, Clone, PartialEq)]
 enum Event {
+    /// The run starts: the Centre sends its first requests.
+    Start,
     /// A robot applies a command it received.
     Apply { robot: usize, v: f64, omega: f64 },
     /// A camera acquires a robot for a request.
@@ -74,14 +76,15 @@ enum Event {
 impl Event {
     fn priority(&self) -> u8 {
         match self {
-            Event::Apply { .. } => 0,
-            Event::Acquire { .. } => 1,
-            Event::CameraReady { .. } => 2,
-            Event::MeasurementArrives { .. } => 3,
-            Event::RequestArrives { .. } => 4,
-            Event::Emit { .. } => 5,
-            Event::Tick => 6,
-            Event::Truth => 7,
+            Event::Start => 0,
+            Event::Apply { .. } => 1,
+            Event::Acquire { .. } => 2,
+            Event::CameraReady { .. } => 3,
+            Event::MeasurementArrives { .. } => 4,
+            Event::RequestArrives { .. } => 5,
+            Event::Emit { .. } => 6,
+            Event::Tick => 7,
+            Event::Truth => 8,
         }
     }
 }
@@ -141,6 +144,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
         metrics.add(&m);
         sink.record(log, publish, &m)
     };
+    queue.push(0, Event::Start);
     queue.push(0, Event::Tick);
     queue.push(0, Event::Truth);
     let mut interrupted = false;
@@ -151,6 +155,11 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
         }
         reached = now;
         match event {
+            Event::Start => {
+                for Emitted { at_ns, message } in centre.start(now) {
+                    queue.push(at_ns, Event::Emit { message });
+                }
+            }
             Event::Tick => {
                 if sink.should_stop() {
                     interrupted = true;

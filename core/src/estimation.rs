@@ -168,26 +168,32 @@ impl Ukf {
         }
     }
 
-    /// Propagates an estimate to `t_ns` through the scheduled commands (one unscented
-    /// transform of the exact arc per constant-command piece).
+    /// Propagates an estimate to `t_ns` through the scheduled commands: the sigma points
+    /// ride the exact arcs of every constant-command piece, and the process noise of the
+    /// whole interval is added once.
     fn predict(&self, from: &Estimate, t_ns: u64) -> Estimate {
-        let mut est = *from;
-        while est.t_ns < t_ns {
-            let next_change = self.commands.iter().map(|c| c.0).find(|&c| c > est.t_ns).unwrap_or(u64::MAX);
-            let until = next_change.min(t_ns);
-            let (v, w) = self.command_at(est.t_ns);
-            let dt = secs_between(est.t_ns, until);
-            let mean = to_vec(est.mean);
-            let mut pts = sigma_points(&mean, &est.cov);
+        if t_ns <= from.t_ns {
+            return *from;
+        }
+        let mean = to_vec(from.mean);
+        let mut pts = sigma_points(&mean, &from.cov);
+        let mut t = from.t_ns;
+        let mut next = self.commands.partition_point(|c| c.0 <= t);
+        while t < t_ns {
+            let until = self.commands.get(next).map_or(t_ns, |c| c.0.min(t_ns));
+            let (v, w) = self.command_at(t);
+            let dt = secs_between(t, until);
             for p in &mut pts {
                 *p = to_vec(integrate_arc(to_pose(p), v, w, dt));
             }
-            let m = sigma_mean(&pts);
-            let cov = sigma_cov(&pts, &m) + self.q * dt;
-            let (cov, repaired) = repair_covariance(cov, self.r + self.q * dt);
-            est = Estimate { t_ns: until, mean: to_pose(&m), cov, fallback: est.fallback || repaired };
+            t = until;
+            next += 1;
         }
-        est
+        let dt = secs_between(from.t_ns, t_ns);
+        let m = sigma_mean(&pts);
+        let cov = sigma_cov(&pts, &m) + self.q * dt;
+        let (cov, repaired) = repair_covariance(cov, self.r + self.q * dt);
+        Estimate { t_ns, mean: to_pose(&m), cov, fallback: from.fallback || repaired }
     }
 
     fn correct(&self, prior: &Estimate, z: Pose2D) -> Estimate {

@@ -1,0 +1,73 @@
+//! The command-line surface (DESIGN.md §6): clap structs only.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// Record, replay and compare self-triggered formation-control experiments.
+#[derive(Debug, Parser)]
+#[command(name = "formlog", version, about, long_about = None)]
+pub struct Cli {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The verbs.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run strategies on one scenario and seed and print the paper's Table 1 (or, with
+    /// --runs, Table 2).
+    Compare(CompareArgs),
+    /// Work with scenarios.
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
+}
+
+/// Which scenario, seed and overrides.
+#[derive(Debug, Args, Clone)]
+pub struct ScenarioArgs {
+    /// A built-in scenario (paper-lab, paper-sim) or a scenario .toml file.
+    #[arg(long, default_value = formlog_core::config::DEFAULT_SCENARIO)]
+    pub scenario: String,
+    /// Seed of every random draw (overrides run.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override a scenario key, e.g. --set controller.v0=2e-4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+}
+
+/// `formlog compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Scenario, seed and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Strategies to run, comma-separated.
+    #[arg(long, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
+    pub strategies: Vec<String>,
+    /// Statistical study: this many runs with random initial poses (Table 2).
+    #[arg(long)]
+    pub runs: Option<u64>,
+    /// With --runs: initial positions are drawn within this many metres of F1..F3.
+    #[arg(long, default_value_t = 2.0)]
+    pub radius: f64,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `formlog scenario ...`.
+#[derive(Debug, Subcommand)]
+pub enum ScenarioCommand {
+    /// Print a built-in scenario as a complete, commented TOML file.
+    Show {
+        /// paper-lab or paper-sim.
+        name: String,
+    },
+    /// List the built-in scenarios.
+    List,
+}
+
+/// A path argument, for the verbs that take files.
+pub type FilePath = PathBuf;

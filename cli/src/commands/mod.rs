@@ -1,0 +1,42 @@
+//! One file per verb; [`dispatch`] runs the verb and returns its exit code.
+
+mod compare;
+mod scenario;
+
+use crate::cli::{Cli, Command, ScenarioArgs};
+use crate::exit::{Code, InputError};
+use formlog_core::trigger::Strategy;
+use formlog_core::Config;
+
+/// Runs the command.
+pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
+    match cli.command {
+        Command::Compare(a) => compare::run(a),
+        Command::Scenario(c) => scenario::run(c),
+    }
+}
+
+/// Loads the scenario with its overrides and seed.
+pub fn load_scenario(a: &ScenarioArgs) -> anyhow::Result<Config> {
+    let mut overrides = a.overrides.clone();
+    if let Some(seed) = a.seed {
+        overrides.push(format!("run.seed={seed}"));
+    }
+    Ok(formlog_core::config::load(&a.scenario, &overrides)?)
+}
+
+/// Parses strategy names, rejecting unknown ones and duplicates.
+pub fn parse_strategies(names: &[String]) -> anyhow::Result<Vec<Strategy>> {
+    let mut out = Vec::new();
+    for n in names {
+        let s: Strategy = n.trim().parse()?;
+        if out.contains(&s) {
+            return Err(InputError(format!("--strategies: `{n}` is listed twice")).into());
+        }
+        out.push(s);
+    }
+    if out.is_empty() {
+        return Err(InputError("--strategies: give at least one of periodic, centralized, decentralized".into()).into());
+    }
+    Ok(out)
+}
