@@ -17,7 +17,8 @@ pub fn wrap(a: f64) -> f64 {
 
 /// `sin` and `cos` of an angle.
 pub fn sin_cos(a: f64) -> (f64, f64) {
-    (libm::sin(a), libm::cos(a))
+    // One argument reduction for both.
+    libm::sincos(a)
 }
 
 #[cfg(test)]

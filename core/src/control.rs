@@ -37,6 +37,51 @@ pub fn integrate_arc(p: Pose2D, v: f64, omega: f64, dt: f64) -> Pose2D {
     }
 }
 
+/// A pose with the sine and cosine of its heading, for chaining arcs without
+/// recomputing them (the UKF's sigma points ride many short arcs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArcState {
+    /// X, metres.
+    pub x: f64,
+    /// Y, metres.
+    pub y: f64,
+    /// Heading, radians (not wrapped while chaining).
+    pub theta: f64,
+    /// sin θ.
+    pub sin: f64,
+    /// cos θ.
+    pub cos: f64,
+}
+
+impl ArcState {
+    /// From a pose.
+    pub fn new(x: f64, y: f64, theta: f64) -> Self {
+        let (sin, cos) = sin_cos(theta);
+        ArcState { x, y, theta, sin, cos }
+    }
+
+    /// The same exact arc as [`integrate_arc`], reusing the heading's sine and cosine.
+    /// `turn` is (sin, cos) of ω·dt, shared by every state that drives the same command.
+    pub fn step(&mut self, v: f64, omega: f64, dt: f64, turn: (f64, f64)) {
+        if (omega * dt).abs() < 1e-12 {
+            self.x += v * dt * self.cos;
+            self.y += v * dt * self.sin;
+            self.theta += omega * dt;
+            return;
+        }
+        // sin/cos(θ + ω·dt) by the angle-addition formulas.
+        let (sd, cd) = turn;
+        let s1 = self.sin * cd + self.cos * sd;
+        let c1 = self.cos * cd - self.sin * sd;
+        let r = v / omega;
+        self.x += r * (s1 - self.sin);
+        self.y -= r * (c1 - self.cos);
+        self.theta += omega * dt;
+        self.sin = s1;
+        self.cos = c1;
+    }
+}
+
 /// The error variables of (2)–(4): distance d, angle α to the target point, heading error e_Θ.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Errors {
@@ -183,6 +228,20 @@ mod tests {
         let twice = integrate_arc(integrate_arc(p0, 0.4, 0.7, 1.0), 0.4, 0.7, 2.0);
         assert!((once.x - twice.x).abs() < 1e-12 && (once.y - twice.y).abs() < 1e-12);
         assert!((wrap(once.theta - twice.theta)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn chained_arc_state_matches_integrate_arc() {
+        let p0 = pose(0.3, -0.2, 2.9);
+        let mut a = ArcState::new(p0.x, p0.y, p0.theta);
+        let mut p = p0;
+        for k in 0..40 {
+            let (v, w, dt) = (0.1 + 0.01 * k as f64, 0.5 - 0.03 * k as f64, 0.01);
+            a.step(v, w, dt, sin_cos(w * dt));
+            p = integrate_arc(p, v, w, dt);
+        }
+        assert!((a.x - p.x).abs() < 1e-12 && (a.y - p.y).abs() < 1e-12);
+        assert!(wrap(a.theta - p.theta).abs() < 1e-12);
     }
 
     #[test]

@@ -60,13 +60,13 @@ enum Event {
     /// A camera acquires a robot for a request.
     Acquire { robot: usize, request_id: u64 },
     /// A camera's measurement is ready to send.
-    CameraReady { measurement: CameraMeasurement },
+    CameraReady { measurement: Box<CameraMeasurement> },
     /// A measurement reaches the Centre.
-    MeasurementArrives { measurement: CameraMeasurement, sent_ns: u64 },
+    MeasurementArrives { measurement: Box<CameraMeasurement>, sent_ns: u64 },
     /// A request reaches the cameras.
-    RequestArrives { request: MeasurementRequest },
+    RequestArrives { request: Box<MeasurementRequest> },
     /// A Centre output leaves the Centre.
-    Emit { message: Message },
+    Emit { message: Box<Message> },
     /// The Centre's clock reaches a grid instant.
     Tick,
     /// The world's truth is sampled.
@@ -157,7 +157,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
         match event {
             Event::Start => {
                 for Emitted { at_ns, message } in centre.start(now) {
-                    queue.push(at_ns, Event::Emit { message });
+                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
                 }
             }
             Event::Tick => {
@@ -166,7 +166,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                     break;
                 }
                 for Emitted { at_ns, message } in centre.on_tick(now) {
-                    queue.push(at_ns, Event::Emit { message });
+                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
                 }
                 queue.push(now + delta, Event::Tick);
             }
@@ -189,6 +189,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 queue.push(now + delta, Event::Truth);
             }
             Event::Emit { message } => {
+                let message = *message;
                 let sent = match &message {
                     Message::MeasurementRequest(r) => Some((NetworkMessageKind::Request, r.robot_ids[0])),
                     Message::VelocityCommand(c) => Some((NetworkMessageKind::Command, c.robot_id)),
@@ -198,7 +199,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                     let tx = world.transmit(kind, robot_id, now);
                     if let Some(at) = tx.delivered_at_ns {
                         match &message {
-                            Message::MeasurementRequest(r) => queue.push(at, Event::RequestArrives { request: r.clone() }),
+                            Message::MeasurementRequest(r) => queue.push(at, Event::RequestArrives { request: Box::new(r.clone()) }),
                             Message::VelocityCommand(c) => {
                                 let apply = c.apply_at_ns.max(at);
                                 debug_assert!(c.apply_at_ns + tau_r == c.effective_at_ns);
@@ -224,7 +225,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 world.advance_to(now);
                 if let Some((camera_id, pose, ready)) = world.measure(robot) {
                     let measurement = CameraMeasurement { camera_id, robot_id: robot as u32 + 1, request_id, acquired_at_ns: now, pose };
-                    queue.push(ready, Event::CameraReady { measurement });
+                    queue.push(ready, Event::CameraReady { measurement: Box::new(measurement) });
                 }
             }
             Event::CameraReady { measurement } => {
@@ -242,7 +243,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 }
             }
             Event::MeasurementArrives { measurement, sent_ns } => {
-                out(now, sent_ns, Message::CameraMeasurement(measurement.clone()), &mut metrics, sink)?;
+                out(now, sent_ns, Message::CameraMeasurement((*measurement).clone()), &mut metrics, sink)?;
                 for Emitted { at_ns, message } in centre.on_measurement(now, &measurement) {
                     debug_assert_eq!(at_ns, now);
                     out(at_ns, at_ns, message, &mut metrics, sink)?;

@@ -7,7 +7,7 @@
 
 use crate::angle::{sin_cos, wrap};
 use crate::config::EstimatorConfig;
-use crate::control::integrate_arc;
+use crate::control::ArcState;
 use crate::time::secs_between;
 use formlog_schemas::Pose2D;
 use nalgebra::{Matrix3, Vector3};
@@ -159,15 +159,6 @@ impl Ukf {
         self.commands.insert(at, (effective_at_ns, v, omega));
     }
 
-    fn command_at(&self, t: u64) -> (f64, f64) {
-        let i = self.commands.partition_point(|c| c.0 <= t);
-        if i == 0 {
-            (0.0, 0.0)
-        } else {
-            (self.commands[i - 1].1, self.commands[i - 1].2)
-        }
-    }
-
     /// Propagates an estimate to `t_ns` through the scheduled commands: the sigma points
     /// ride the exact arcs of every constant-command piece, and the process noise of the
     /// whole interval is added once.
@@ -177,17 +168,23 @@ impl Ukf {
         }
         let mean = to_vec(from.mean);
         let mut pts = sigma_points(&mean, &from.cov);
+        let mut arcs = pts.map(|p| ArcState::new(p[0], p[1], p[2]));
         let mut t = from.t_ns;
+        // Commands [..next] are in effect at t.
         let mut next = self.commands.partition_point(|c| c.0 <= t);
         while t < t_ns {
             let until = self.commands.get(next).map_or(t_ns, |c| c.0.min(t_ns));
-            let (v, w) = self.command_at(t);
+            let (v, w) = if next == 0 { (0.0, 0.0) } else { (self.commands[next - 1].1, self.commands[next - 1].2) };
             let dt = secs_between(t, until);
-            for p in &mut pts {
-                *p = to_vec(integrate_arc(to_pose(p), v, w, dt));
+            let turn = sin_cos(w * dt);
+            for a in &mut arcs {
+                a.step(v, w, dt, turn);
             }
             t = until;
             next += 1;
+        }
+        for (p, a) in pts.iter_mut().zip(&arcs) {
+            *p = Vector3::new(a.x, a.y, wrap(a.theta));
         }
         let dt = secs_between(from.t_ns, t_ns);
         let m = sigma_mean(&pts);
@@ -288,6 +285,7 @@ pub fn row_major(m: &Matrix3<f64>) -> [f64; 9] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::integrate_arc;
     use std::f64::consts::PI;
 
     fn cfg() -> EstimatorConfig {

@@ -12,12 +12,8 @@ use rand_core::{RngCore, SeedableRng};
 pub enum Stream {
     /// Camera pose noise.
     CameraNoise = 1,
-    /// Camera acquisition + processing delay.
-    SensorDelay = 2,
-    /// Wireless delay of a message.
-    NetworkDelay = 3,
-    /// Wireless loss of a message.
-    NetworkLoss = 4,
+    /// Wireless delay and loss of a message.
+    Network = 3,
     /// Initial poses of a Monte Carlo run.
     InitialPose = 5,
 }
@@ -38,17 +34,18 @@ pub struct DrawKey {
 /// The seeded source of every random draw of a run.
 #[derive(Debug, Clone)]
 pub struct Noise {
-    seed: u64,
+    /// The seeded generator every draw starts from (cloned: seeding is the costly part).
+    base: ChaCha8Rng,
 }
 
 impl Noise {
     /// A source for one seed.
     pub fn new(seed: u64) -> Self {
-        Noise { seed }
+        Noise { base: ChaCha8Rng::seed_from_u64(seed) }
     }
 
     fn generator(&self, key: DrawKey) -> ChaCha8Rng {
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let mut rng = self.base.clone();
         // stream | robot | channel pick the ChaCha stream; the instant picks the block.
         let stream_id = ((key.stream as u64) << 56) | ((key.robot as u64 & 0xff_ffff) << 32) | key.channel as u64;
         rng.set_stream(stream_id);
@@ -69,11 +66,18 @@ impl Noise {
 
     /// Three standard normal draws (Box–Muller over libm) for one key.
     pub fn normals3(&self, key: DrawKey) -> [f64; 3] {
-        let [u1, u2, u3, u4] = self.uniforms::<4>(key);
+        let [a, b, c, _] = self.normals3_and_uniform(key);
+        [a, b, c]
+    }
+
+    /// Three standard normals and one more uniform in [0, 1) for one key.
+    pub fn normals3_and_uniform(&self, key: DrawKey) -> [f64; 4] {
+        let [u1, u2, u3, u4, u5] = self.uniforms::<5>(key);
         let r1 = libm::sqrt(-2.0 * libm::log(1.0 - u1));
         let r2 = libm::sqrt(-2.0 * libm::log(1.0 - u3));
         let tau = 2.0 * std::f64::consts::PI;
-        [r1 * libm::cos(tau * u2), r1 * libm::sin(tau * u2), r2 * libm::cos(tau * u4)]
+        let (s2, c2) = crate::angle::sin_cos(tau * u2);
+        [r1 * c2, r1 * s2, r2 * libm::cos(tau * u4), u5]
     }
 }
 
@@ -93,7 +97,7 @@ mod tests {
         assert_eq!(a, Noise::new(7).normals3(key(10)));
         assert_ne!(a, n.normals3(key(11)));
         assert_ne!(a, Noise::new(8).normals3(key(10)));
-        let other_stream = DrawKey { stream: Stream::SensorDelay, ..key(10) };
+        let other_stream = DrawKey { stream: Stream::Network, ..key(10) };
         assert_ne!(n.uniforms::<1>(key(10)), n.uniforms::<1>(other_stream));
     }
 

@@ -3,7 +3,7 @@
 //! channel (bounded delay, optional loss). Every random draw is counter-based ([`crate::noise`]).
 
 use crate::config::{CameraConfig, Config};
-use crate::control::integrate_arc;
+use crate::control::{integrate_arc, ArcState};
 use crate::noise::{DrawKey, Noise, Stream};
 use crate::time::secs;
 use formlog_schemas::{NetworkMessageKind, Pose2D};
@@ -98,6 +98,7 @@ impl SimWorld {
                 r.pose = integrate_arc(r.pose, r.v, r.omega, secs(t_ns - self.t_ns));
                 continue;
             }
+            let mut arc = ArcState::new(r.pose.x, r.pose.y, r.pose.theta);
             let mut t = self.t_ns;
             while t < t_ns {
                 let step = (t_ns - t).min(SERVO_STEP_NS);
@@ -107,11 +108,12 @@ impl SimWorld {
                 let mean_gain = tau / h * (1.0 - decay);
                 let v_mean = r.cmd.0 + (r.v - r.cmd.0) * mean_gain;
                 let w_mean = r.cmd.1 + (r.omega - r.cmd.1) * mean_gain;
-                r.pose = integrate_arc(r.pose, v_mean, w_mean, h);
+                arc.step(v_mean, w_mean, h, crate::angle::sin_cos(w_mean * h));
                 r.v = r.cmd.0 + (r.v - r.cmd.0) * decay;
                 r.omega = r.cmd.1 + (r.omega - r.cmd.1) * decay;
                 t += step;
             }
+            r.pose = Pose2D { x: arc.x, y: arc.y, theta: crate::angle::wrap(arc.theta) };
         }
         self.t_ns = t_ns;
     }
@@ -146,13 +148,12 @@ impl SimWorld {
         let camera = self.camera_for(truth.x, truth.y)?;
         let robot = index as u32 + 1;
         let key = DrawKey { stream: Stream::CameraNoise, robot, channel: camera, instant: self.t_ns };
-        let n = self.noise.normals3(key);
+        let [n0, n1, n2, u] = self.noise.normals3_and_uniform(key);
         let pose = Pose2D {
-            x: truth.x + self.noise_xy * n[0],
-            y: truth.y + self.noise_xy * n[1],
-            theta: crate::angle::wrap(truth.theta + self.noise_theta * n[2]),
+            x: truth.x + self.noise_xy * n0,
+            y: truth.y + self.noise_xy * n1,
+            theta: crate::angle::wrap(truth.theta + self.noise_theta * n2),
         };
-        let [u] = self.noise.uniforms::<1>(DrawKey { stream: Stream::SensorDelay, ..key });
         Some((camera, pose, self.t_ns + uniform_ns(self.sensor_delay, u)))
     }
 
@@ -165,9 +166,9 @@ impl SimWorld {
             NetworkMessageKind::Measurement => 2,
             NetworkMessageKind::Command => 3,
         };
-        let key = DrawKey { stream: Stream::NetworkDelay, robot: robot_id, channel, instant: sent_ns };
-        let [u] = self.noise.uniforms::<1>(key);
-        let lost = self.loss > 0.0 && self.noise.uniforms::<1>(DrawKey { stream: Stream::NetworkLoss, ..key })[0] < self.loss;
+        let key = DrawKey { stream: Stream::Network, robot: robot_id, channel, instant: sent_ns };
+        let [u, u_loss] = self.noise.uniforms::<2>(key);
+        let lost = u_loss < self.loss;
         Transmission {
             message_id,
             delivered_at_ns: (!lost).then(|| sent_ns + uniform_ns(self.network_delay, u)),
