@@ -18,9 +18,88 @@ pub enum Command {
     /// Run strategies on one scenario and seed and print the paper's Table 1 (or, with
     /// --runs, Table 2).
     Compare(CompareArgs),
+    /// Simulate a scenario and record every stream to MCAP.
+    Record(RecordArgs),
+    /// Summarize a recording: duration, topics, run metadata and metrics.
+    Info(InfoArgs),
+    /// Print a recording's messages as ndjson or csv.
+    Cat(CatArgs),
+    /// Salvage the complete messages of a truncated or corrupt recording.
+    Recover(RecoverArgs),
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+}
+
+/// `formlog record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// Scenario, seed and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Trigger strategy: periodic, centralized or decentralized.
+    #[arg(long, default_value = "centralized")]
+    pub strategy: String,
+    /// The recording to write (.mcap).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `formlog info`.
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Output format of `cat`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CatFormat {
+    /// One JSON object per line: topic, log_time_ns, message.
+    Ndjson,
+    /// Per topic: a header of flattened field names, then a row per message.
+    Csv,
+}
+
+/// `formlog cat`.
+#[derive(Debug, Args)]
+pub struct CatArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Only these topics (repeatable).
+    #[arg(long = "topic")]
+    pub topics: Vec<String>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = CatFormat::Ndjson)]
+    pub format: CatFormat,
+    /// Only messages at or after this many seconds from the recording's first message.
+    #[arg(long)]
+    pub start: Option<f64>,
+    /// Only messages before this many seconds from the recording's first message.
+    #[arg(long)]
+    pub end: Option<f64>,
+}
+
+/// `formlog recover`.
+#[derive(Debug, Args)]
+pub struct RecoverArgs {
+    /// The broken recording.
+    pub broken: PathBuf,
+    /// Where to write the salvaged recording.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Which scenario, seed and overrides.
@@ -44,7 +123,11 @@ pub struct CompareArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Strategies to run, comma-separated.
-    #[arg(long, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
+    #[arg(
+        long,
+        default_value = "periodic,centralized,decentralized",
+        value_delimiter = ','
+    )]
     pub strategies: Vec<String>,
     /// Statistical study: this many runs with random initial poses (Table 2).
     #[arg(long)]
@@ -68,6 +151,3 @@ pub enum ScenarioCommand {
     /// List the built-in scenarios.
     List,
 }
-
-/// A path argument, for the verbs that take files.
-pub type FilePath = PathBuf;

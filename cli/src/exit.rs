@@ -1,6 +1,7 @@
 //! Exit codes and how errors map to them.
 
 use formlog_core::config::ConfigError;
+use formlog_core::log::LogError;
 use formlog_core::trigger::UnknownStrategy;
 
 /// Documented exit codes.
@@ -13,8 +14,10 @@ pub enum Code {
     Different = 1,
     /// Usage or input error.
     Input = 2,
-    /// Finished with data loss (recover), or interrupted.
+    /// Finished with data loss (recover).
     Lossy = 3,
+    /// Stopped by Ctrl-C (the output is valid but ends early).
+    Interrupted = 130,
 }
 
 /// An input error raised by the CLI itself (a bad flag value, a file that cannot be used).
@@ -27,6 +30,13 @@ pub fn code_of(err: &anyhow::Error) -> Code {
     for cause in err.chain() {
         if cause.is::<ConfigError>() || cause.is::<UnknownStrategy>() || cause.is::<InputError>() {
             return Code::Input;
+        }
+        if let Some(e) = cause.downcast_ref::<LogError>() {
+            return if e.is_input_error() {
+                Code::Input
+            } else {
+                Code::Different
+            };
         }
     }
     Code::Different

@@ -2,11 +2,12 @@
 //!
 //! This file only maps an outcome to an exit code (DESIGN.md §6):
 //! 0 success / identical, 1 differences found, 2 usage or input error,
-//! 3 finished with data loss.
+//! 3 finished with data loss, 130 interrupted by Ctrl-C.
 
 mod cli;
 mod commands;
 mod exit;
+mod files;
 mod output;
 
 use clap::Parser;

@@ -9,10 +9,12 @@ use crate::config::Config;
 use crate::control::{control_law, Gains};
 use crate::estimation::{row_major, Folded, Ukf};
 use crate::trajectory::Formation;
-use crate::trigger::{lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy};
+use crate::trigger::{
+    lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy,
+};
 use formlog_schemas::{
-    CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision, TriggerReason, UkfPhase,
-    UkfState, VelocityCommand,
+    CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision,
+    TriggerReason, UkfPhase, UkfState, VelocityCommand,
 };
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -92,12 +94,21 @@ impl Centre {
         let groups = strategy
             .groups(n)
             .into_iter()
-            .map(|robots| Group { robots, threshold, next_update: 0, next_reason: TriggerReason::Initial, requested_until: None })
+            .map(|robots| Group {
+                robots,
+                threshold,
+                next_update: 0,
+                next_reason: TriggerReason::Initial,
+                requested_until: None,
+            })
             .collect();
         Centre {
             strategy,
             formation: Formation::new(&cfg.path, &cfg.robots),
-            gains: Gains { kv: cfg.controller.kv, kw: cfg.controller.kw },
+            gains: Gains {
+                kv: cfg.controller.kv,
+                kw: cfg.controller.kw,
+            },
             stc: StcParams {
                 kv: cfg.controller.kv,
                 threshold,
@@ -113,7 +124,15 @@ impl Centre {
             },
             delta,
             duration: cfg.duration_ns(),
-            nominal_initial: cfg.robots.iter().map(|r| Pose2D { x: r.initial[0], y: r.initial[1], theta: r.initial[2] }).collect(),
+            nominal_initial: cfg
+                .robots
+                .iter()
+                .map(|r| Pose2D {
+                    x: r.initial[0],
+                    y: r.initial[1],
+                    theta: r.initial[2],
+                })
+                .collect(),
             ukfs: (0..n).map(|_| Ukf::new(&cfg.estimator)).collect(),
             groups,
             started: false,
@@ -136,7 +155,10 @@ impl Centre {
     /// Input: a camera measurement arrived at `now_ns`. Folds it into the robot's UKF at
     /// its acquisition time.
     pub fn on_measurement(&mut self, now_ns: u64, m: &CameraMeasurement) -> Vec<Emitted> {
-        let Some(index) = (m.robot_id as usize).checked_sub(1).filter(|i| *i < self.ukfs.len()) else {
+        let Some(index) = (m.robot_id as usize)
+            .checked_sub(1)
+            .filter(|i| *i < self.ukfs.len())
+        else {
             return Vec::new();
         };
         if let Some(&for_update) = self.open_requests.get(&m.request_id) {
@@ -197,7 +219,9 @@ impl Centre {
         let next = self.groups[gi].next_update;
         match self.strategy {
             Strategy::Periodic => {
-                let depth = (self.delays.acquisition_lead() + self.delays.tau_t + self.delays.tau_c).div_ceil(self.delta);
+                let depth =
+                    (self.delays.acquisition_lead() + self.delays.tau_t + self.delays.tau_c)
+                        .div_ceil(self.delta);
                 (0..=depth).map(|j| next + j * self.delta).collect()
             }
             _ => vec![next],
@@ -224,7 +248,11 @@ impl Centre {
                 at_ns: send_at,
                 message: Message::MeasurementRequest(MeasurementRequest {
                     request_id,
-                    robot_ids: self.groups[gi].robots.iter().map(|i| *i as u32 + 1).collect(),
+                    robot_ids: self.groups[gi]
+                        .robots
+                        .iter()
+                        .map(|i| *i as u32 + 1)
+                        .collect(),
                     acquire_at_ns: u - lead,
                     for_update_at_ns: u,
                 }),
@@ -263,7 +291,14 @@ impl Centre {
                 None => (self.nominal_initial[i], 0.0, 0.0),
             };
             self.ukfs[i].schedule_command(t_k, v, omega);
-            out.push(Emitted { at_ns: at, message: Message::Reference(Reference { robot_id: id, stamp_ns: t_k, reference }) });
+            out.push(Emitted {
+                at_ns: at,
+                message: Message::Reference(Reference {
+                    robot_id: id,
+                    stamp_ns: t_k,
+                    reference,
+                }),
+            });
             out.push(Emitted {
                 at_ns: at,
                 message: Message::VelocityCommand(VelocityCommand {
@@ -276,11 +311,19 @@ impl Centre {
                     reference,
                 }),
             });
-            held.push(HeldRobot { index: i, pose: state, v, omega });
+            held.push(HeldRobot {
+                index: i,
+                pose: state,
+                v,
+                omega,
+            });
         }
         let group = &self.groups[gi];
         let lyapunov = lyapunov_now(&self.formation, &held, t_k, self.stc.kv);
-        let stc = StcParams { threshold: group.threshold, ..self.stc };
+        let stc = StcParams {
+            threshold: group.threshold,
+            ..self.stc
+        };
         let prediction = match self.strategy {
             Strategy::Periodic => Prediction {
                 next_t_ns: t_k + self.delta,

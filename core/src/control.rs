@@ -57,7 +57,13 @@ impl ArcState {
     /// From a pose.
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         let (sin, cos) = sin_cos(theta);
-        ArcState { x, y, theta, sin, cos }
+        ArcState {
+            x,
+            y,
+            theta,
+            sin,
+            cos,
+        }
     }
 
     /// The same exact arc as [`integrate_arc`], reusing the heading's sine and cosine.
@@ -207,7 +213,13 @@ mod tests {
         Pose2D { x, y, theta }
     }
     fn reference(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> ReferenceState {
-        ReferenceState { x, y, theta, v, omega }
+        ReferenceState {
+            x,
+            y,
+            theta,
+            v,
+            omega,
+        }
     }
 
     #[test]
@@ -247,7 +259,10 @@ mod tests {
     #[test]
     fn errors_by_hand() {
         // Robot at origin heading 90°, reference at (1, 1) heading 0: d = √2, α = 45° − 90°.
-        let e = errors(pose(0.0, 0.0, FRAC_PI_2), &reference(1.0, 1.0, 0.0, 0.2, 0.0));
+        let e = errors(
+            pose(0.0, 0.0, FRAC_PI_2),
+            &reference(1.0, 1.0, 0.0, 0.2, 0.0),
+        );
         assert!((e.d - 2f64.sqrt()).abs() < 1e-15);
         assert!((e.alpha + PI / 4.0).abs() < 1e-15);
         assert!((e.e_theta + FRAC_PI_2).abs() < 1e-15);

@@ -8,7 +8,9 @@ use crate::control::errors;
 use crate::metrics::{MetricsAccumulator, RunMetrics};
 use crate::trigger::Strategy;
 use crate::world::SimWorld;
-use formlog_schemas::{CameraMeasurement, MeasurementRequest, Message, NetworkEvent, NetworkMessageKind, TruePose};
+use formlog_schemas::{
+    CameraMeasurement, MeasurementRequest, Message, NetworkEvent, NetworkMessageKind, TruePose,
+};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -16,7 +18,12 @@ use std::collections::BinaryHeap;
 /// message (simulated time); `publish_time` the sender's stamp.
 pub trait Sink {
     /// Takes one message.
-    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError>;
+    fn record(
+        &mut self,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &Message,
+    ) -> Result<(), SinkError>;
     /// Simulated time reached `now_ns` (called once per Δ); for progress displays.
     fn progress(&mut self, _now_ns: u64) {}
     /// True to stop the run early (Ctrl-C); the run ends as if its duration were reached.
@@ -62,7 +69,10 @@ enum Event {
     /// A camera's measurement is ready to send.
     CameraReady { measurement: Box<CameraMeasurement> },
     /// A measurement reaches the Centre.
-    MeasurementArrives { measurement: Box<CameraMeasurement>, sent_ns: u64 },
+    MeasurementArrives {
+        measurement: Box<CameraMeasurement>,
+        sent_ns: u64,
+    },
     /// A request reaches the cameras.
     RequestArrives { request: Box<MeasurementRequest> },
     /// A Centre output leaves the Centre.
@@ -120,11 +130,17 @@ struct Queue {
 
 impl Queue {
     fn new() -> Self {
-        Queue { heap: BinaryHeap::new(), seq: 0 }
+        Queue {
+            heap: BinaryHeap::new(),
+            seq: 0,
+        }
     }
     fn push(&mut self, t: u64, event: Event) {
         self.seq += 1;
-        self.heap.push(Reverse(Queued { key: (t, event.priority(), self.seq), event }));
+        self.heap.push(Reverse(Queued {
+            key: (t, event.priority(), self.seq),
+            event,
+        }));
     }
     fn pop(&mut self) -> Option<(u64, Event)> {
         self.heap.pop().map(|Reverse(q)| (q.key.0, q.event))
@@ -140,7 +156,11 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
     let delta = cfg.delta_ns();
     let end = cfg.duration_ns();
     let tau_r = cfg.ns(cfg.delays.tau_r);
-    let out = |log: u64, publish: u64, m: Message, metrics: &mut MetricsAccumulator, sink: &mut dyn Sink| {
+    let out = |log: u64,
+               publish: u64,
+               m: Message,
+               metrics: &mut MetricsAccumulator,
+               sink: &mut dyn Sink| {
         metrics.add(&m);
         sink.record(log, publish, &m)
     };
@@ -157,7 +177,12 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
         match event {
             Event::Start => {
                 for Emitted { at_ns, message } in centre.start(now) {
-                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
+                    queue.push(
+                        at_ns,
+                        Event::Emit {
+                            message: Box::new(message),
+                        },
+                    );
                 }
             }
             Event::Tick => {
@@ -166,7 +191,12 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                     break;
                 }
                 for Emitted { at_ns, message } in centre.on_tick(now) {
-                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
+                    queue.push(
+                        at_ns,
+                        Event::Emit {
+                            message: Box::new(message),
+                        },
+                    );
                 }
                 queue.push(now + delta, Event::Tick);
             }
@@ -191,7 +221,9 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             Event::Emit { message } => {
                 let message = *message;
                 let sent = match &message {
-                    Message::MeasurementRequest(r) => Some((NetworkMessageKind::Request, r.robot_ids[0])),
+                    Message::MeasurementRequest(r) => {
+                        Some((NetworkMessageKind::Request, r.robot_ids[0]))
+                    }
                     Message::VelocityCommand(c) => Some((NetworkMessageKind::Command, c.robot_id)),
                     _ => None,
                 };
@@ -199,17 +231,35 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                     let tx = world.transmit(kind, robot_id, now);
                     if let Some(at) = tx.delivered_at_ns {
                         match &message {
-                            Message::MeasurementRequest(r) => queue.push(at, Event::RequestArrives { request: Box::new(r.clone()) }),
+                            Message::MeasurementRequest(r) => queue.push(
+                                at,
+                                Event::RequestArrives {
+                                    request: Box::new(r.clone()),
+                                },
+                            ),
                             Message::VelocityCommand(c) => {
                                 let apply = c.apply_at_ns.max(at);
                                 debug_assert!(c.apply_at_ns + tau_r == c.effective_at_ns);
-                                queue.push(apply, Event::Apply { robot: c.robot_id as usize - 1, v: c.v, omega: c.omega })
+                                queue.push(
+                                    apply,
+                                    Event::Apply {
+                                        robot: c.robot_id as usize - 1,
+                                        v: c.v,
+                                        omega: c.omega,
+                                    },
+                                )
                             }
                             _ => unreachable!("only requests and commands cross the network"),
                         }
                     }
                     out(now, now, message, &mut metrics, sink)?;
-                    let ev = NetworkEvent { kind, message_id: tx.message_id, robot_id, sent_at_ns: now, delivered_at_ns: tx.delivered_at_ns };
+                    let ev = NetworkEvent {
+                        kind,
+                        message_id: tx.message_id,
+                        robot_id,
+                        sent_at_ns: now,
+                        delivered_at_ns: tx.delivered_at_ns,
+                    };
                     out(now, now, Message::NetworkEvent(ev), &mut metrics, sink)?;
                 } else {
                     out(now, now, message, &mut metrics, sink)?;
@@ -218,14 +268,31 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             Event::RequestArrives { request } => {
                 let at = request.acquire_at_ns.max(now);
                 for &id in &request.robot_ids {
-                    queue.push(at, Event::Acquire { robot: id as usize - 1, request_id: request.request_id });
+                    queue.push(
+                        at,
+                        Event::Acquire {
+                            robot: id as usize - 1,
+                            request_id: request.request_id,
+                        },
+                    );
                 }
             }
             Event::Acquire { robot, request_id } => {
                 world.advance_to(now);
                 if let Some((camera_id, pose, ready)) = world.measure(robot) {
-                    let measurement = CameraMeasurement { camera_id, robot_id: robot as u32 + 1, request_id, acquired_at_ns: now, pose };
-                    queue.push(ready, Event::CameraReady { measurement: Box::new(measurement) });
+                    let measurement = CameraMeasurement {
+                        camera_id,
+                        robot_id: robot as u32 + 1,
+                        request_id,
+                        acquired_at_ns: now,
+                        pose,
+                    };
+                    queue.push(
+                        ready,
+                        Event::CameraReady {
+                            measurement: Box::new(measurement),
+                        },
+                    );
                 }
             }
             Event::CameraReady { measurement } => {
@@ -239,11 +306,26 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 };
                 out(now, now, Message::NetworkEvent(ev), &mut metrics, sink)?;
                 if let Some(at) = tx.delivered_at_ns {
-                    queue.push(at, Event::MeasurementArrives { measurement, sent_ns: now });
+                    queue.push(
+                        at,
+                        Event::MeasurementArrives {
+                            measurement,
+                            sent_ns: now,
+                        },
+                    );
                 }
             }
-            Event::MeasurementArrives { measurement, sent_ns } => {
-                out(now, sent_ns, Message::CameraMeasurement((*measurement).clone()), &mut metrics, sink)?;
+            Event::MeasurementArrives {
+                measurement,
+                sent_ns,
+            } => {
+                out(
+                    now,
+                    sent_ns,
+                    Message::CameraMeasurement((*measurement).clone()),
+                    &mut metrics,
+                    sink,
+                )?;
                 for Emitted { at_ns, message } in centre.on_measurement(now, &measurement) {
                     debug_assert_eq!(at_ns, now);
                     out(at_ns, at_ns, message, &mut metrics, sink)?;
@@ -255,5 +337,9 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             }
         }
     }
-    Ok(RunOutcome { metrics: metrics.finish(), end_ns: if interrupted { reached } else { end }, interrupted })
+    Ok(RunOutcome {
+        metrics: metrics.finish(),
+        end_ns: if interrupted { reached } else { end },
+        interrupted,
+    })
 }

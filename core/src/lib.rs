@@ -11,6 +11,7 @@ pub mod config;
 pub mod control;
 pub mod engine;
 pub mod estimation;
+pub mod log;
 pub mod metrics;
 pub mod noise;
 pub mod study;

@@ -97,13 +97,20 @@ impl MetricsAccumulator {
             .map(|i| RobotMetrics {
                 id: i as u32 + 1,
                 updates: self.updates[i],
-                d_rms_m: if self.samples[i] == 0 { 0.0 } else { libm::sqrt(self.sq_err[i] / self.samples[i] as f64) },
+                d_rms_m: if self.samples[i] == 0 {
+                    0.0
+                } else {
+                    libm::sqrt(self.sq_err[i] / self.samples[i] as f64)
+                },
             })
             .collect();
         let d_rms_m = robots.iter().map(|r| r.d_rms_m).sum();
         RunMetrics {
             robots,
-            formation: FormationMetrics { updates: self.events, d_rms_m },
+            formation: FormationMetrics {
+                updates: self.events,
+                d_rms_m,
+            },
             wireless_messages: self.wireless,
             lost_messages: self.lost,
             unmeasured_updates: self.unmeasured,

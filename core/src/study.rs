@@ -13,7 +13,14 @@ use serde::Serialize;
 pub fn compare(cfg: &Config, strategies: &[Strategy]) -> Vec<(Strategy, RunMetrics)> {
     strategies
         .par_iter()
-        .map(|&s| (s, run(cfg, s, &mut NullSink).expect("a null sink never fails").metrics))
+        .map(|&s| {
+            (
+                s,
+                run(cfg, s, &mut NullSink)
+                    .expect("a null sink never fails")
+                    .metrics,
+            )
+        })
         .collect()
 }
 
@@ -30,14 +37,23 @@ pub fn monte_carlo_config(cfg: &Config, index: u64, radius: f64) -> Config {
     for (i, robot) in out.robots.iter_mut().enumerate() {
         let nominal = cfg.robots[i].initial;
         for attempt in 0..MAX_POSE_DRAWS {
-            let key = DrawKey { stream: Stream::InitialPose, robot: i as u32 + 1, channel: 0, instant: index * MAX_POSE_DRAWS + attempt };
+            let key = DrawKey {
+                stream: Stream::InitialPose,
+                robot: i as u32 + 1,
+                channel: 0,
+                instant: index * MAX_POSE_DRAWS + attempt,
+            };
             let [u_r, u_phi, u_theta] = noise.uniforms::<3>(key);
             let r = radius * libm::sqrt(u_r);
             let phi = 2.0 * std::f64::consts::PI * u_phi;
             let x = nominal[0] + r * libm::cos(phi);
             let y = nominal[1] + r * libm::sin(phi);
             if cfg.cameras.iter().any(|c| c.sees(x, y)) {
-                robot.initial = [x, y, crate::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0))];
+                robot.initial = [
+                    x,
+                    y,
+                    crate::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0)),
+                ];
                 break;
             }
         }
@@ -54,18 +70,25 @@ pub fn monte_carlo(
     radius: f64,
     on_done: &(dyn Fn() + Sync),
 ) -> Vec<(Strategy, Vec<RunMetrics>)> {
-    let jobs: Vec<(usize, u64)> = (0..strategies.len()).flat_map(|s| (0..runs).map(move |r| (s, r))).collect();
+    let jobs: Vec<(usize, u64)> = (0..strategies.len())
+        .flat_map(|s| (0..runs).map(move |r| (s, r)))
+        .collect();
     let results: Vec<RunMetrics> = jobs
         .par_iter()
         .map(|&(s, r)| {
             let c = monte_carlo_config(cfg, r, radius);
-            let m = run(&c, strategies[s], &mut NullSink).expect("a null sink never fails").metrics;
+            let m = run(&c, strategies[s], &mut NullSink)
+                .expect("a null sink never fails")
+                .metrics;
             on_done();
             m
         })
         .collect();
     let mut it = results.into_iter();
-    strategies.iter().map(|&s| (s, it.by_ref().take(runs as usize).collect())).collect()
+    strategies
+        .iter()
+        .map(|&s| (s, it.by_ref().take(runs as usize).collect()))
+        .collect()
 }
 
 /// Mean and sample standard deviation.
@@ -85,8 +108,15 @@ impl Stats {
             return Stats { avg: 0.0, std: 0.0 };
         }
         let avg = values.iter().sum::<f64>() / n;
-        let var = if values.len() < 2 { 0.0 } else { values.iter().map(|v| (v - avg) * (v - avg)).sum::<f64>() / (n - 1.0) };
-        Stats { avg, std: libm::sqrt(var) }
+        let var = if values.len() < 2 {
+            0.0
+        } else {
+            values.iter().map(|v| (v - avg) * (v - avg)).sum::<f64>() / (n - 1.0)
+        };
+        Stats {
+            avg,
+            std: libm::sqrt(var),
+        }
     }
 }
 
@@ -110,12 +140,23 @@ mod tests {
             for (a, b) in m.robots.iter().zip(&c.robots) {
                 let d = libm::hypot(a.initial[0] - b.initial[0], a.initial[1] - b.initial[1]);
                 assert!(d <= 2.0 + 1e-12);
-                assert!(c.cameras.iter().any(|cam| cam.sees(a.initial[0], a.initial[1])));
-                assert!(a.initial[2] > -std::f64::consts::PI && a.initial[2] <= std::f64::consts::PI);
+                assert!(c
+                    .cameras
+                    .iter()
+                    .any(|cam| cam.sees(a.initial[0], a.initial[1])));
+                assert!(
+                    a.initial[2] > -std::f64::consts::PI && a.initial[2] <= std::f64::consts::PI
+                );
             }
             assert!(m.validate().is_ok());
         }
-        assert_eq!(monte_carlo_config(&c, 5, 2.0), monte_carlo_config(&c, 5, 2.0));
-        assert_ne!(monte_carlo_config(&c, 5, 2.0), monte_carlo_config(&c, 6, 2.0));
+        assert_eq!(
+            monte_carlo_config(&c, 5, 2.0),
+            monte_carlo_config(&c, 5, 2.0)
+        );
+        assert_ne!(
+            monte_carlo_config(&c, 5, 2.0),
+            monte_carlo_config(&c, 6, 2.0)
+        );
     }
 }

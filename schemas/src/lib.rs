@@ -213,14 +213,116 @@ pub struct NetworkEvent {
     pub delivered_at_ns: Option<u64>,
 }
 
+/// Foxglove's well-known `foxglove.PosesInFrame` (JSON encoding), published alongside our
+/// own topics so a recording opens in Foxglove's 3D panel.
+pub mod foxglove {
+    use schemars::JsonSchema;
+    use serde::{Deserialize, Serialize};
+
+    /// A timestamp as Foxglove expects it.
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+    pub struct Time {
+        /// Whole seconds.
+        pub sec: u32,
+        /// Nanoseconds within the second, 0..=999 999 999.
+        pub nsec: u32,
+    }
+
+    impl Time {
+        /// From integer nanoseconds.
+        pub fn from_ns(ns: u64) -> Self {
+            Time {
+                sec: (ns / 1_000_000_000) as u32,
+                nsec: (ns % 1_000_000_000) as u32,
+            }
+        }
+    }
+
+    /// A position, metres.
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+    pub struct Vector3 {
+        /// x, metres.
+        pub x: f64,
+        /// y, metres.
+        pub y: f64,
+        /// z, metres.
+        pub z: f64,
+    }
+
+    /// An orientation as a unit quaternion.
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+    pub struct Quaternion {
+        /// x.
+        pub x: f64,
+        /// y.
+        pub y: f64,
+        /// z.
+        pub z: f64,
+        /// w.
+        pub w: f64,
+    }
+
+    /// A pose in 3D.
+    #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+    pub struct Pose {
+        /// Position, metres.
+        pub position: Vector3,
+        /// Orientation.
+        pub orientation: Quaternion,
+    }
+
+    impl Pose {
+        /// A planar pose (x, y in metres; heading θ in radians) on the ground plane.
+        pub fn planar(x: f64, y: f64, theta: f64) -> Self {
+            let half = 0.5 * theta;
+            Pose {
+                position: Vector3 { x, y, z: 0.0 },
+                orientation: Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: libm::sin(half),
+                    w: libm::cos(half),
+                },
+            }
+        }
+    }
+
+    /// `foxglove.PosesInFrame`: an array of poses in one frame.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+    pub struct PosesInFrame {
+        /// Timestamp of the poses.
+        pub timestamp: Time,
+        /// Frame of reference (formlog: "arena").
+        pub frame_id: String,
+        /// The poses, one per robot in id order.
+        pub poses: Vec<Pose>,
+    }
+}
+
 /// Every message type of the contract with its schema name, for schema generation.
 pub fn all_schemas() -> Vec<(&'static str, schemars::schema::RootSchema)> {
     vec![
-        ("formlog.CameraMeasurement", schemars::schema_for!(CameraMeasurement)),
-        ("formlog.MeasurementRequest", schemars::schema_for!(MeasurementRequest)),
+        (
+            "foxglove.PosesInFrame",
+            schemars::schema_for!(foxglove::PosesInFrame),
+        ),
+        (
+            "formlog.CameraMeasurement",
+            schemars::schema_for!(CameraMeasurement),
+        ),
+        (
+            "formlog.MeasurementRequest",
+            schemars::schema_for!(MeasurementRequest),
+        ),
         ("formlog.UkfState", schemars::schema_for!(UkfState)),
-        ("formlog.TriggerDecision", schemars::schema_for!(TriggerDecision)),
-        ("formlog.VelocityCommand", schemars::schema_for!(VelocityCommand)),
+        (
+            "formlog.TriggerDecision",
+            schemars::schema_for!(TriggerDecision),
+        ),
+        (
+            "formlog.VelocityCommand",
+            schemars::schema_for!(VelocityCommand),
+        ),
         ("formlog.Reference", schemars::schema_for!(Reference)),
         ("formlog.TruePose", schemars::schema_for!(TruePose)),
         ("formlog.NetworkEvent", schemars::schema_for!(NetworkEvent)),
@@ -294,6 +396,35 @@ impl Message {
         }
     }
 
+    /// A cheap key that identifies the message's topic: (kind, robot or camera id).
+    pub fn topic_key(&self) -> (u8, u32) {
+        match self {
+            Message::CameraMeasurement(m) => (0, m.camera_id),
+            Message::MeasurementRequest(_) => (1, 0),
+            Message::UkfState(m) => (2, m.robot_id),
+            Message::TriggerDecision(_) => (3, 0),
+            Message::VelocityCommand(m) => (4, m.robot_id),
+            Message::Reference(m) => (5, m.robot_id),
+            Message::TruePose(m) => (6, m.robot_id),
+            Message::NetworkEvent(_) => (7, 0),
+        }
+    }
+
+    /// Appends the message as JSON to `out`.
+    pub fn write_json(&self, out: &mut Vec<u8>) {
+        let r = match self {
+            Message::CameraMeasurement(m) => serde_json::to_writer(&mut *out, m),
+            Message::MeasurementRequest(m) => serde_json::to_writer(&mut *out, m),
+            Message::UkfState(m) => serde_json::to_writer(&mut *out, m),
+            Message::TriggerDecision(m) => serde_json::to_writer(&mut *out, m),
+            Message::VelocityCommand(m) => serde_json::to_writer(&mut *out, m),
+            Message::Reference(m) => serde_json::to_writer(&mut *out, m),
+            Message::TruePose(m) => serde_json::to_writer(&mut *out, m),
+            Message::NetworkEvent(m) => serde_json::to_writer(&mut *out, m),
+        };
+        r.expect("message types serialize infallibly")
+    }
+
     /// The schema name of this message (`formlog.*`).
     pub fn schema_name(&self) -> &'static str {
         match self {
@@ -310,24 +441,20 @@ impl Message {
 
     /// The message as JSON bytes (the `json` message encoding).
     pub fn to_json(&self) -> Vec<u8> {
-        let r = match self {
-            Message::CameraMeasurement(m) => serde_json::to_vec(m),
-            Message::MeasurementRequest(m) => serde_json::to_vec(m),
-            Message::UkfState(m) => serde_json::to_vec(m),
-            Message::TriggerDecision(m) => serde_json::to_vec(m),
-            Message::VelocityCommand(m) => serde_json::to_vec(m),
-            Message::Reference(m) => serde_json::to_vec(m),
-            Message::TruePose(m) => serde_json::to_vec(m),
-            Message::NetworkEvent(m) => serde_json::to_vec(m),
-        };
-        r.expect("message types serialize infallibly")
+        let mut out = Vec::with_capacity(256);
+        self.write_json(&mut out);
+        out
     }
 
     /// Parses a message of the given schema from JSON bytes.
     pub fn from_json(schema_name: &str, bytes: &[u8]) -> Result<Message, serde_json::Error> {
         Ok(match schema_name {
-            "formlog.CameraMeasurement" => Message::CameraMeasurement(serde_json::from_slice(bytes)?),
-            "formlog.MeasurementRequest" => Message::MeasurementRequest(serde_json::from_slice(bytes)?),
+            "formlog.CameraMeasurement" => {
+                Message::CameraMeasurement(serde_json::from_slice(bytes)?)
+            }
+            "formlog.MeasurementRequest" => {
+                Message::MeasurementRequest(serde_json::from_slice(bytes)?)
+            }
             "formlog.UkfState" => Message::UkfState(serde_json::from_slice(bytes)?),
             "formlog.TriggerDecision" => Message::TriggerDecision(serde_json::from_slice(bytes)?),
             "formlog.VelocityCommand" => Message::VelocityCommand(serde_json::from_slice(bytes)?),

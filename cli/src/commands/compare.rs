@@ -19,7 +19,10 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         None => {
             let results = study::compare(&cfg, &strategies);
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&single_json(&cfg, &results))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&single_json(&cfg, &results))?
+                );
             } else {
                 print!("{}", single_table(&cfg, &results));
             }
@@ -29,14 +32,22 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 return Err(InputError("--runs: must be at least 1".into()).into());
             }
             if !(a.radius.is_finite() && a.radius >= 0.0) {
-                return Err(InputError(format!("--radius: must be a distance in metres ≥ 0, got {}", a.radius)).into());
+                return Err(InputError(format!(
+                    "--radius: must be a distance in metres ≥ 0, got {}",
+                    a.radius
+                ))
+                .into());
             }
             let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
             let results = study::monte_carlo(&cfg, &strategies, runs, a.radius, &|| bar.inc(1));
             bar.finish_and_clear();
-            let summary: Vec<(Strategy, Summary)> = results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
+            let summary: Vec<(Strategy, Summary)> =
+                results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&study_json(&cfg, runs, a.radius, &summary))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&study_json(&cfg, runs, a.radius, &summary))?
+                );
             } else {
                 print!("{}", study_table(&cfg, runs, a.radius, &summary));
             }
@@ -49,7 +60,10 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
 pub fn single_json(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> Value {
     let mut strategies = Map::new();
     for (s, m) in results {
-        strategies.insert(s.name().to_string(), serde_json::to_value(m).expect("metrics serialize"));
+        strategies.insert(
+            s.name().to_string(),
+            serde_json::to_value(m).expect("metrics serialize"),
+        );
     }
     json!({"scenario": cfg.name, "seed": cfg.run.seed, "duration_s": cfg.run.duration, "strategies": strategies})
 }
@@ -84,7 +98,12 @@ impl Table {
             }
             sub.push_str(&format!("{:>10} ", "Formation"));
         }
-        Table { robots, head, sub, rows: Vec::new() }
+        Table {
+            robots,
+            head,
+            sub,
+            rows: Vec::new(),
+        }
     }
     fn row(&mut self, label: &str, blocks: Vec<(Vec<String>, String)>) {
         let mut line = String::new();
@@ -107,7 +126,13 @@ impl Table {
 }
 
 fn header(cfg: &Config) -> String {
-    format!("scenario {} · seed {} · {} s · Δ = {} ms\n", cfg.name, cfg.run.seed, cfg.run.duration, cfg.run.delta * 1e3)
+    format!(
+        "scenario {} · seed {} · {} s · Δ = {} ms\n",
+        cfg.name,
+        cfg.run.seed,
+        cfg.run.duration,
+        cfg.run.delta * 1e3
+    )
 }
 
 /// The human-readable Table 1.
@@ -115,10 +140,32 @@ pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> String 
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let n = cfg.robots.len();
     let mut t = Table::new("", n, &strategies);
-    t.row("Updates", results.iter().map(|(_, m)| (m.robots.iter().map(|r| r.updates.to_string()).collect(), m.formation.updates.to_string())).collect());
+    t.row(
+        "Updates",
+        results
+            .iter()
+            .map(|(_, m)| {
+                (
+                    m.robots.iter().map(|r| r.updates.to_string()).collect(),
+                    m.formation.updates.to_string(),
+                )
+            })
+            .collect(),
+    );
     t.row(
         "d_RMS [m]",
-        results.iter().map(|(_, m)| (m.robots.iter().map(|r| format!("{:.3}", r.d_rms_m)).collect(), format!("{:.3}", m.formation.d_rms_m))).collect(),
+        results
+            .iter()
+            .map(|(_, m)| {
+                (
+                    m.robots
+                        .iter()
+                        .map(|r| format!("{:.3}", r.d_rms_m))
+                        .collect(),
+                    format!("{:.3}", m.formation.d_rms_m),
+                )
+            })
+            .collect(),
     );
     let mut out = header(cfg);
     out.push_str(&t.render());
@@ -155,12 +202,17 @@ impl Summary {
         let u: Vec<f64> = runs.iter().map(|m| m.formation.updates as f64).collect();
         let d: Vec<f64> = runs.iter().map(|m| m.formation.d_rms_m).collect();
         let w: Vec<f64> = runs.iter().map(|m| m.wireless_messages as f64).collect();
-        Summary { robots, formation: (Stats::of(&u), Stats::of(&d)), wireless: Stats::of(&w) }
+        Summary {
+            robots,
+            formation: (Stats::of(&u), Stats::of(&d)),
+            wireless: Stats::of(&w),
+        }
     }
 }
 
 fn stats_json(id: Option<usize>, (u, d): &(Stats, Stats)) -> Value {
-    let mut v = json!({"updates_avg": u.avg, "updates_std": u.std, "d_rms_avg": d.avg, "d_rms_std": d.std});
+    let mut v =
+        json!({"updates_avg": u.avg, "updates_std": u.std, "d_rms_avg": d.avg, "d_rms_std": d.std});
     if let Some(i) = id {
         v["id"] = json!(i + 1);
     }
@@ -171,7 +223,12 @@ fn stats_json(id: Option<usize>, (u, d): &(Stats, Stats)) -> Value {
 pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> Value {
     let mut strategies = Map::new();
     for (s, sum) in results {
-        let robots: Vec<Value> = sum.robots.iter().enumerate().map(|(i, st)| stats_json(Some(i), st)).collect();
+        let robots: Vec<Value> = sum
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, st)| stats_json(Some(i), st))
+            .collect();
         strategies.insert(
             s.name().to_string(),
             json!({"robots": robots, "formation": stats_json(None, &sum.formation),
@@ -182,7 +239,12 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 }
 
 /// The human-readable Table 2.
-pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> String {
+pub fn study_table(
+    cfg: &Config,
+    runs: u64,
+    radius: f64,
+    results: &[(Strategy, Summary)],
+) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let mut t = Table::new("", cfg.robots.len(), &strategies);
     type Pick = fn(&(Stats, Stats)) -> f64;
@@ -197,7 +259,15 @@ pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, S
             label,
             results
                 .iter()
-                .map(|(_, s)| (s.robots.iter().map(|r| format!("{:.p$}", pick(r), p = prec)).collect(), format!("{:.p$}", pick(&s.formation), p = prec)))
+                .map(|(_, s)| {
+                    (
+                        s.robots
+                            .iter()
+                            .map(|r| format!("{:.p$}", pick(r), p = prec))
+                            .collect(),
+                        format!("{:.p$}", pick(&s.formation), p = prec),
+                    )
+                })
                 .collect(),
         );
     }

@@ -1,6 +1,10 @@
 //! One file per verb; [`dispatch`] runs the verb and returns its exit code.
 
+mod cat;
 mod compare;
+mod info;
+mod record;
+mod recover;
 mod scenario;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
@@ -12,6 +16,10 @@ use formlog_core::Config;
 pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
     match cli.command {
         Command::Compare(a) => compare::run(a),
+        Command::Record(a) => record::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Cat(a) => cat::run(a),
+        Command::Recover(a) => recover::run(a),
         Command::Scenario(c) => scenario::run(c),
     }
 }
@@ -36,7 +44,10 @@ pub fn parse_strategies(names: &[String]) -> anyhow::Result<Vec<Strategy>> {
         out.push(s);
     }
     if out.is_empty() {
-        return Err(InputError("--strategies: give at least one of periodic, centralized, decentralized".into()).into());
+        return Err(InputError(
+            "--strategies: give at least one of periodic, centralized, decentralized".into(),
+        )
+        .into());
     }
     Ok(out)
 }

@@ -10,7 +10,11 @@ pub fn run(c: ScenarioCommand) -> anyhow::Result<Code> {
         ScenarioCommand::Show { name } => {
             let Some((_, text)) = BUILTIN_SCENARIOS.iter().find(|(n, _)| *n == name) else {
                 let names: Vec<&str> = BUILTIN_SCENARIOS.iter().map(|(n, _)| *n).collect();
-                return Err(InputError(format!("{name}: unknown scenario; built-in scenarios are {}", names.join(", "))).into());
+                return Err(InputError(format!(
+                    "{name}: unknown scenario; built-in scenarios are {}",
+                    names.join(", ")
+                ))
+                .into());
             };
             print!("{text}");
         }

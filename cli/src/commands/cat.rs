@@ -1,0 +1,206 @@
+//! `formlog cat`: a recording's messages as ndjson (one per line) or csv (per topic).
+
+use crate::cli::{CatArgs, CatFormat};
+use crate::exit::{Code, InputError};
+use formlog_core::log::reader::{read_summary, Item, RecordingReader};
+use serde_json::Value;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+/// Runs the verb.
+pub fn run(a: CatArgs) -> anyhow::Result<Code> {
+    for (flag, v) in [("--start", a.start), ("--end", a.end)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(InputError(format!("{flag}: must be seconds ≥ 0, got {v}")).into());
+            }
+        }
+    }
+    let window = Window::new(&a.file, a.start, a.end)?;
+    let stdout = std::io::stdout().lock();
+    let mut out = BufWriter::with_capacity(1 << 16, stdout);
+    let result = match a.format {
+        CatFormat::Ndjson => ndjson(&a.file, &a.topics, &window, &mut out),
+        CatFormat::Csv => csv_per_topic(&a.file, &a.topics, &window, &mut out),
+    };
+    match result.and_then(|_| out.flush().map_err(Into::into)) {
+        Err(e) if is_broken_pipe(&e) => Ok(Code::Ok), // `formlog cat ... | head`
+        Err(e) => Err(e),
+        Ok(()) => Ok(Code::Ok),
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// The log-time window, as offsets from the recording's first message.
+struct Window {
+    base: Option<u64>,
+    start: u64,
+    end: Option<u64>,
+}
+
+impl Window {
+    fn new(path: &Path, start: Option<f64>, end: Option<f64>) -> anyhow::Result<Window> {
+        // The first message's time: from the summary when present, else the first one read.
+        let base = match (start.is_some() || end.is_some(), read_summary(path)) {
+            (true, Ok(Some(s))) => s.stats.map(|st| st.message_start_time),
+            _ => None,
+        };
+        let ns = |s: f64| (s * 1e9).round() as u64;
+        Ok(Window {
+            base,
+            start: start.map_or(0, ns),
+            end: end.map(ns),
+        })
+    }
+
+    fn contains(&mut self, t: u64) -> bool {
+        let base = *self.base.get_or_insert(t);
+        let off = t.saturating_sub(base);
+        off >= self.start && self.end.is_none_or(|e| off < e)
+    }
+}
+
+fn ndjson(
+    path: &Path,
+    topics: &[String],
+    window: &Window,
+    out: &mut impl Write,
+) -> anyhow::Result<()> {
+    let mut window = Window {
+        base: window.base,
+        start: window.start,
+        end: window.end,
+    };
+    let mut reader = RecordingReader::open(path)?;
+    while let Some(item) = reader.next() {
+        let Item::Message {
+            channel,
+            header,
+            data,
+        } = item?
+        else {
+            continue;
+        };
+        if !window.contains(header.log_time)
+            || (!topics.is_empty() && !topics.contains(&channel.topic))
+        {
+            continue;
+        }
+        out.write_all(b"{\"topic\":")?;
+        serde_json::to_writer(&mut *out, &channel.topic)?;
+        write!(out, ",\"log_time_ns\":{},\"message\":", header.log_time)?;
+        if channel.message_encoding == "json" {
+            // The payload is JSON already: copied, not re-encoded.
+            out.write_all(data.trim_ascii())?;
+        } else {
+            write!(out, "null,\"encoding\":")?;
+            serde_json::to_writer(&mut *out, &channel.message_encoding)?;
+            write!(out, ",\"bytes\":{}", data.len())?;
+        }
+        out.write_all(b"}\n")?;
+    }
+    Ok(())
+}
+
+/// Flattens a JSON value into dotted field names (`state.x`, `covariance.0`).
+fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
+    let key = |k: &str| {
+        if prefix.is_empty() {
+            k.to_string()
+        } else {
+            format!("{prefix}.{k}")
+        }
+    };
+    match v {
+        Value::Object(m) => m.iter().for_each(|(k, v)| flatten(&key(k), v, out)),
+        Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .for_each(|(i, v)| flatten(&key(&i.to_string()), v, out)),
+        Value::Null => out.push((prefix.to_string(), String::new())),
+        Value::String(s) => out.push((prefix.to_string(), s.clone())),
+        other => out.push((prefix.to_string(), other.to_string())),
+    }
+}
+
+fn csv_per_topic(
+    path: &Path,
+    topics: &[String],
+    window: &Window,
+    out: &mut impl Write,
+) -> anyhow::Result<()> {
+    // Which topics: the requested ones, or every topic of the file in name order.
+    let mut wanted: Vec<String> = topics.to_vec();
+    if wanted.is_empty() {
+        let mut reader = RecordingReader::open(path)?;
+        let mut seen = std::collections::BTreeSet::new();
+        while let Some(item) = reader.next() {
+            if let Item::Message { channel, .. } = item? {
+                seen.insert(channel.topic.clone());
+            }
+        }
+        wanted = seen.into_iter().collect();
+    }
+    for (n, topic) in wanted.iter().enumerate() {
+        if wanted.len() > 1 {
+            if n > 0 {
+                writeln!(out)?;
+            }
+            writeln!(out, "# {topic}")?;
+        }
+        // One streaming pass per topic keeps memory flat.
+        let mut window = Window {
+            base: window.base,
+            start: window.start,
+            end: window.end,
+        };
+        let mut reader = RecordingReader::open(path)?;
+        let mut csv = csv::Writer::from_writer(&mut *out);
+        let mut header: Option<Vec<String>> = None;
+        while let Some(item) = reader.next() {
+            let Item::Message {
+                channel,
+                header: h,
+                data,
+            } = item?
+            else {
+                continue;
+            };
+            if &channel.topic != topic || !window.contains(h.log_time) {
+                continue;
+            }
+            let value: Value = serde_json::from_slice(data).map_err(|e| {
+                InputError(format!(
+                    "{}: message on {topic} is not JSON: {e}",
+                    path.display()
+                ))
+            })?;
+            let mut fields = vec![("log_time_ns".to_string(), h.log_time.to_string())];
+            flatten("", &value, &mut fields);
+            if header.is_none() {
+                let names: Vec<String> = fields.iter().map(|(k, _)| k.clone()).collect();
+                csv.write_record(&names)?;
+                header = Some(names);
+            }
+            let names = header.as_ref().expect("set above");
+            let row: Vec<&str> = names
+                .iter()
+                .map(|k| {
+                    fields
+                        .iter()
+                        .find(|(f, _)| f == k)
+                        .map_or("", |(_, v)| v.as_str())
+                })
+                .collect();
+            csv.write_record(&row)?;
+        }
+        csv.flush()?;
+    }
+    Ok(())
+}

@@ -1,0 +1,139 @@
+//! `formlog info`: a recording's duration, topics, run metadata and metrics.
+
+use crate::cli::InfoArgs;
+use crate::exit::Code;
+use formlog_core::log::inspect::{inspect, Inspection};
+use serde_json::json;
+
+/// Runs the verb.
+pub fn run(a: InfoArgs) -> anyhow::Result<Code> {
+    let i = inspect(&a.file)?;
+    if a.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&to_json(&a.file.display().to_string(), &i))?
+        );
+    } else {
+        print!("{}", to_text(&a.file.display().to_string(), &i));
+    }
+    Ok(Code::Ok)
+}
+
+fn secs(ns: Option<u64>) -> Option<f64> {
+    ns.map(|t| t as f64 / 1e9)
+}
+
+fn duration_s(i: &Inspection) -> f64 {
+    match (i.start_ns, i.end_ns) {
+        (Some(s), Some(e)) => (e - s) as f64 / 1e9,
+        _ => 0.0,
+    }
+}
+
+/// The JSON form: metrics keys as in `compare --json`.
+fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
+    let mut v = json!({
+        "file": file,
+        "size_bytes": i.size_bytes,
+        "from_summary": i.from_summary,
+        "formlog_recording": i.run.is_some(),
+        "start_s": secs(i.start_ns),
+        "end_s": secs(i.end_ns),
+        "duration_s": duration_s(i),
+        "message_count": i.message_count,
+        "chunk_count": i.chunk_count,
+        "topics": i.topics,
+    });
+    if let Some(run) = &i.run {
+        v["run"] = json!({
+            "format_version": run.format_version, "formlog_version": run.formlog_version, "world": run.world,
+            "strategy": run.strategy, "seed": run.seed, "scenario_name": run.scenario_name, "scenario": run.scenario,
+            "provenance": run.provenance,
+        });
+        v["complete"] = i.end.is_some().into();
+        v["interrupted"] = i.end.as_ref().is_some_and(|e| e.interrupted).into();
+    }
+    if let Some(m) = &i.metrics {
+        v["robots"] = serde_json::to_value(&m.robots).expect("metrics serialize");
+        v["formation"] = serde_json::to_value(&m.formation).expect("metrics serialize");
+        v["wireless_messages"] = m.wireless_messages.into();
+        v["lost_messages"] = m.lost_messages.into();
+        v["unmeasured_updates"] = m.unmeasured_updates.into();
+    }
+    v
+}
+
+fn to_text(file: &str, i: &Inspection) -> String {
+    let mut out = String::new();
+    out.push_str(&format!(
+        "file:      {file} ({:.2} MB)\n",
+        i.size_bytes as f64 / 1e6
+    ));
+    match &i.run {
+        Some(r) => {
+            out.push_str(&format!(
+                "recording: formlog {} (format {}), {} · strategy {} · scenario {} · seed {}\n",
+                r.formlog_version, r.format_version, r.world, r.strategy, r.scenario_name, r.seed
+            ));
+            if let Some(p) = &r.provenance {
+                out.push_str(&format!("derived:   from {} (sha256 {}), overrides {:?}\n", p.source_strategy, p.source_sha256, p.overrides));
+            }
+            match &i.end {
+                Some(e) if e.interrupted => out.push_str("state:     interrupted (valid, ends early)\n"),
+                Some(_) => out.push_str("state:     complete\n"),
+                None => out.push_str("state:     unfinished (no formlog.end: recovered or killed recording)\n"),
+            }
+        }
+        None => out.push_str("recording: not a formlog recording (no formlog.run metadata); generic MCAP summary only\n"),
+    }
+    out.push_str(&format!(
+        "time:      {:.3} s … {:.3} s ({:.3} s)\n",
+        secs(i.start_ns).unwrap_or(0.0),
+        secs(i.end_ns).unwrap_or(0.0),
+        duration_s(i)
+    ));
+    let chunks = i
+        .chunk_count
+        .map_or(String::new(), |c| format!(" in {c} chunks"));
+    let source = if i.from_summary {
+        "summary"
+    } else {
+        "scan (no summary section)"
+    };
+    out.push_str(&format!(
+        "messages:  {}{chunks} (read from the {source})\n",
+        i.message_count
+    ));
+    out.push_str("topics:\n");
+    let w = i.topics.iter().map(|t| t.topic.len()).max().unwrap_or(0);
+    for t in &i.topics {
+        out.push_str(&format!(
+            "  {:<w$}  {:>9}  {}\n",
+            t.topic, t.count, t.schema
+        ));
+    }
+    if let Some(m) = &i.metrics {
+        out.push_str("metrics:\n");
+        out.push_str(&format!(
+            "  {:<10}{:>10}{:>12}\n",
+            "", "updates", "d_RMS [m]"
+        ));
+        for r in &m.robots {
+            out.push_str(&format!(
+                "  {:<10}{:>10}{:>12.3}\n",
+                format!("R{}", r.id),
+                r.updates,
+                r.d_rms_m
+            ));
+        }
+        out.push_str(&format!(
+            "  {:<10}{:>10}{:>12.3}\n",
+            "Formation", m.formation.updates, m.formation.d_rms_m
+        ));
+        out.push_str(&format!(
+            "  wireless messages {} (lost {}), updates without a fresh measurement {}\n",
+            m.wireless_messages, m.lost_messages, m.unmeasured_updates
+        ));
+    }
+    out
+}

@@ -1,0 +1,100 @@
+//! `formlog record`: simulate a scenario and record every stream to MCAP.
+
+use super::load_scenario;
+use crate::cli::RecordArgs;
+use crate::exit::Code;
+use crate::files::PartialOutput;
+use crate::output::progress_bar;
+use formlog_core::engine::{self, Sink, SinkError};
+use formlog_core::log::writer::Recorder;
+use formlog_core::log::RunInfo;
+use formlog_core::schemas::Message;
+use formlog_core::Strategy;
+use indicatif::ProgressBar;
+use std::io::{Seek, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// The recorder seen by the engine, with a progress bar and Ctrl-C.
+struct Recording<'a, W: Write + Seek> {
+    recorder: Recorder<W>,
+    bar: &'a ProgressBar,
+    delta_ns: u64,
+    stop: &'a AtomicBool,
+    messages: u64,
+}
+
+impl<W: Write + Seek> Sink for Recording<'_, W> {
+    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
+        self.messages += 1;
+        self.recorder.record(log, publish, m)
+    }
+    fn progress(&mut self, now_ns: u64) {
+        if now_ns % (100 * self.delta_ns) == 0 {
+            self.bar.set_position(now_ns / self.delta_ns);
+        }
+    }
+    fn should_stop(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// Ctrl-C sets this flag; installed once per process.
+fn interrupt_flag() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    // If a handler cannot be installed, Ctrl-C simply kills the process; the chunks
+    // closed every second are still recoverable.
+    let _ = ctrlc::set_handler(move || f.store(true, Ordering::Relaxed));
+    flag
+}
+
+/// Runs the verb.
+pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
+    let cfg = load_scenario(&a.scenario)?;
+    let strategy: Strategy = a.strategy.parse()?;
+    let (output, file) = PartialOutput::create(&a.out, a.force)?;
+    let info = RunInfo::simulation(&cfg, strategy);
+    let recorder = Recorder::new(
+        output.partial_path(),
+        file,
+        &info,
+        &cfg.to_toml(),
+        cfg.robots.len(),
+    )?;
+    let stop = interrupt_flag();
+    let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
+    let started = Instant::now();
+    let mut sink = Recording {
+        recorder,
+        bar: &bar,
+        delta_ns: cfg.delta_ns(),
+        stop: &stop,
+        messages: 0,
+    };
+    let outcome = engine::run(&cfg, strategy, &mut sink)?;
+    bar.finish_and_clear();
+    let messages = sink.messages;
+    let file = sink.recorder.finish(outcome.end_ns, outcome.interrupted)?;
+    output.commit(file)?;
+    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    let wall = started.elapsed().as_secs_f64();
+    let simulated = outcome.end_ns as f64 / 1e9;
+    eprintln!(
+        "recorded {}: {strategy} on {} (seed {}), {simulated:.2} s simulated, {messages} messages, {:.1} MB in {wall:.2} s ({:.0}× real time)",
+        a.out.display(),
+        cfg.name,
+        cfg.run.seed,
+        size as f64 / 1e6,
+        simulated / wall.max(1e-9)
+    );
+    if outcome.interrupted {
+        eprintln!(
+            "formlog: interrupted at {simulated:.2} s; {} is complete and valid but ends early",
+            a.out.display()
+        );
+        return Ok(Code::Interrupted);
+    }
+    Ok(Code::Ok)
+}

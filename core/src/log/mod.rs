@@ -1,0 +1,268 @@
+//! Recordings (DESIGN.md §4): the MCAP writer, the streaming reader and recovery.
+//!
+//! A recording is MCAP with `json` messages, `jsonschema` schemas generated from the
+//! types in `formlog-schemas`, zstd chunks closed at least every second of log time, and
+//! a full summary. Run metadata lives in the Metadata record [`RUN_METADATA`]; the run's
+//! end state and metrics in [`END_METADATA`], so `info` answers from the summary alone.
+
+pub mod inspect;
+pub mod reader;
+pub mod recover;
+pub mod writer;
+
+use formlog_schemas::FORMAT_VERSION;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Name of the run metadata record.
+pub const RUN_METADATA: &str = "formlog.run";
+/// Name of the metadata record written when a recording is finished.
+pub const END_METADATA: &str = "formlog.end";
+/// Name of the scenario attachment.
+pub const SCENARIO_ATTACHMENT: &str = "scenario.toml";
+/// Foxglove topics: true, estimated and reference poses of every robot.
+pub const VIZ_TRUTH: &str = "/viz/truth";
+/// See [`VIZ_TRUTH`].
+pub const VIZ_ESTIMATE: &str = "/viz/estimate";
+/// See [`VIZ_TRUTH`].
+pub const VIZ_REFERENCE: &str = "/viz/reference";
+
+/// A recording cannot be read (or written). Displays as one line naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file cannot be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Zero bytes.
+    #[error("{path}: empty file; expected an MCAP recording")]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file does not start with the MCAP magic.
+    #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file ends early (for example a recorder that was killed).
+    #[error("{path}: truncated MCAP ({detail}); `formlog recover` salvages its complete messages")]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// What was cut.
+        detail: String,
+    },
+    /// A record fails its CRC or does not parse.
+    #[error("{path}: corrupt MCAP ({detail}); `formlog recover` salvages the intact chunks")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is corrupt.
+        detail: String,
+    },
+    /// A valid MCAP that formlog did not write (no `formlog.run` metadata).
+    #[error("{path}: not a formlog recording (no formlog.run metadata)")]
+    Foreign {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A recording from a newer formlog.
+    #[error("{path}: format_version {found} is newer than this build supports ({supported}); upgrade formlog")]
+    NewerFormat {
+        /// The file.
+        path: PathBuf,
+        /// The recording's version.
+        found: u32,
+        /// Ours.
+        supported: u32,
+    },
+    /// The run metadata is unusable.
+    #[error("{path}: bad formlog.run metadata: {detail}")]
+    BadMetadata {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
+    /// Writing the MCAP failed.
+    #[error("{path}: cannot write MCAP: {detail}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        detail: String,
+    },
+}
+
+impl LogError {
+    /// True when the problem is with the input file (exit code 2), not the machine.
+    pub fn is_input_error(&self) -> bool {
+        !matches!(self, LogError::Io { .. } | LogError::Write { .. })
+    }
+
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// Where a derived recording came from (counterfactual resimulation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// SHA-256 of the source recording, hex.
+    pub source_sha256: String,
+    /// The source recording's strategy.
+    pub source_strategy: String,
+    /// The `--set` overrides applied.
+    pub overrides: Vec<String>,
+}
+
+/// The run metadata (`formlog.run`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// Log contract version.
+    pub format_version: u32,
+    /// The formlog build that wrote it.
+    pub formlog_version: String,
+    /// "simulation" or "field".
+    pub world: String,
+    /// periodic, centralized or decentralized.
+    pub strategy: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// The scenario's name.
+    pub scenario_name: String,
+    /// The effective configuration, as JSON.
+    pub scenario: serde_json::Value,
+    /// For derived recordings: the source.
+    pub provenance: Option<Provenance>,
+}
+
+impl RunInfo {
+    /// The metadata of a simulated run of `cfg`.
+    pub fn simulation(cfg: &crate::Config, strategy: crate::Strategy) -> Self {
+        RunInfo {
+            format_version: FORMAT_VERSION,
+            formlog_version: env!("CARGO_PKG_VERSION").to_string(),
+            world: "simulation".into(),
+            strategy: strategy.name().into(),
+            seed: cfg.run.seed,
+            scenario_name: cfg.name.clone(),
+            scenario: serde_json::to_value(cfg).expect("config serializes"),
+            provenance: None,
+        }
+    }
+
+    /// As MCAP metadata (string map; nested values as JSON text).
+    pub fn to_metadata(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        m.insert("format_version".into(), self.format_version.to_string());
+        m.insert("formlog_version".into(), self.formlog_version.clone());
+        m.insert("world".into(), self.world.clone());
+        m.insert("strategy".into(), self.strategy.clone());
+        m.insert("seed".into(), self.seed.to_string());
+        m.insert("scenario_name".into(), self.scenario_name.clone());
+        m.insert("scenario".into(), self.scenario.to_string());
+        if let Some(p) = &self.provenance {
+            m.insert(
+                "provenance".into(),
+                serde_json::to_string(p).expect("provenance serializes"),
+            );
+        }
+        m
+    }
+
+    /// From MCAP metadata; refuses a newer format_version.
+    pub fn from_metadata(path: &Path, m: &BTreeMap<String, String>) -> Result<Self, LogError> {
+        let bad = |detail: String| LogError::BadMetadata {
+            path: path.to_path_buf(),
+            detail,
+        };
+        let get = |k: &str| m.get(k).ok_or_else(|| bad(format!("missing key `{k}`")));
+        let format_version: u32 = get("format_version")?
+            .parse()
+            .map_err(|_| bad("format_version is not a number".into()))?;
+        if format_version > FORMAT_VERSION {
+            return Err(LogError::NewerFormat {
+                path: path.to_path_buf(),
+                found: format_version,
+                supported: FORMAT_VERSION,
+            });
+        }
+        Ok(RunInfo {
+            format_version,
+            formlog_version: get("formlog_version")?.clone(),
+            world: get("world")?.clone(),
+            strategy: get("strategy")?.clone(),
+            seed: get("seed")?
+                .parse()
+                .map_err(|_| bad("seed is not a number".into()))?,
+            scenario_name: get("scenario_name")?.clone(),
+            scenario: serde_json::from_str(get("scenario")?)
+                .map_err(|e| bad(format!("scenario is not JSON: {e}")))?,
+            provenance: match m.get("provenance") {
+                Some(p) => {
+                    Some(serde_json::from_str(p).map_err(|e| bad(format!("provenance: {e}")))?)
+                }
+                None => None,
+            },
+        })
+    }
+
+    /// The recorded configuration, validated.
+    pub fn config(&self, path: &Path) -> Result<crate::Config, LogError> {
+        let cfg: crate::Config =
+            serde_json::from_value(self.scenario.clone()).map_err(|e| LogError::BadMetadata {
+                path: path.to_path_buf(),
+                detail: format!("scenario: {e}"),
+            })?;
+        cfg.validate().map_err(|detail| LogError::BadMetadata {
+            path: path.to_path_buf(),
+            detail,
+        })?;
+        Ok(cfg)
+    }
+}
+
+/// The end state of a recording (`formlog.end`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EndInfo {
+    /// Simulated time reached, ns.
+    pub end_ns: u64,
+    /// True when the run was stopped early (Ctrl-C).
+    pub interrupted: bool,
+    /// The run's metrics.
+    pub metrics: crate::metrics::RunMetrics,
+}
+
+impl EndInfo {
+    /// As MCAP metadata.
+    pub fn to_metadata(&self) -> BTreeMap<String, String> {
+        let mut m = BTreeMap::new();
+        m.insert("end_ns".into(), self.end_ns.to_string());
+        m.insert("interrupted".into(), self.interrupted.to_string());
+        m.insert(
+            "metrics".into(),
+            serde_json::to_string(&self.metrics).expect("metrics serialize"),
+        );
+        m
+    }
+
+    /// From MCAP metadata (`None` if unusable).
+    pub fn from_metadata(m: &BTreeMap<String, String>) -> Option<Self> {
+        Some(EndInfo {
+            end_ns: m.get("end_ns")?.parse().ok()?,
+            interrupted: m.get("interrupted")?.parse().ok()?,
+            metrics: serde_json::from_str(m.get("metrics")?).ok()?,
+        })
+    }
+}

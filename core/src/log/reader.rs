@@ -1,0 +1,327 @@
+//! Streaming MCAP reader: records one at a time from a file with a bounded buffer, never
+//! the whole file in memory; and the summary, read by seeking to the footer.
+
+use super::{EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA};
+use mcap::records::{MessageHeader, Metadata, Record};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader};
+use mcap::{McapError, Summary};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{Read, Seek};
+use std::path::{Path, PathBuf};
+
+/// A channel of a recording.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelInfo {
+    /// Channel id.
+    pub id: u16,
+    /// Topic.
+    pub topic: String,
+    /// Schema name ("" when the channel has none).
+    pub schema_name: String,
+    /// Message encoding.
+    pub message_encoding: String,
+}
+
+/// One item of a recording, in file order.
+#[derive(Debug)]
+pub enum Item<'a> {
+    /// A message and its channel.
+    Message {
+        /// Its channel.
+        channel: &'a ChannelInfo,
+        /// Its header (log and publish times, sequence).
+        header: MessageHeader,
+        /// Its payload.
+        data: &'a [u8],
+    },
+    /// A metadata record.
+    Metadata(Metadata),
+    /// An attachment (name and bytes).
+    Attachment {
+        /// Its name.
+        name: String,
+        /// Its content.
+        data: Vec<u8>,
+    },
+}
+
+/// Maps an MCAP error to a one-line [`LogError`] naming the file.
+pub fn classify(path: &Path, e: McapError) -> LogError {
+    let path = path.to_path_buf();
+    match e {
+        McapError::BadMagic => LogError::NotMcap { path },
+        McapError::UnexpectedEof => LogError::Truncated {
+            path,
+            detail: "it ends in the middle of a record".into(),
+        },
+        McapError::Io(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+            LogError::Truncated {
+                path,
+                detail: "it ends in the middle of a record".into(),
+            }
+        }
+        McapError::Io(io) => LogError::Io { path, source: io },
+        other => LogError::Corrupt {
+            path,
+            detail: other.to_string(),
+        },
+    }
+}
+
+/// Opens a file that must start with the MCAP magic.
+pub fn open_mcap(path: &Path) -> Result<File, LogError> {
+    let mut file = File::open(path).map_err(|e| LogError::io(path, e))?;
+    let len = file.metadata().map_err(|e| LogError::io(path, e))?.len();
+    if len == 0 {
+        return Err(LogError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    let mut magic = [0u8; 8];
+    let n = read_full(&mut file, &mut magic).map_err(|e| LogError::io(path, e))?;
+    if n < 8 || magic != *mcap::MAGIC {
+        return Err(LogError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    file.rewind().map_err(|e| LogError::io(path, e))?;
+    Ok(file)
+}
+
+fn read_full(f: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match f.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
+
+/// Reads a recording front to back.
+pub struct RecordingReader {
+    path: PathBuf,
+    file: File,
+    reader: LinearReader,
+    schemas: BTreeMap<u16, String>,
+    channels: BTreeMap<u16, ChannelInfo>,
+    message: Vec<u8>,
+}
+
+impl RecordingReader {
+    /// Opens a recording for a linear read; chunk CRCs are checked.
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        Self::with_options(path, LinearReaderOptions::default())
+    }
+
+    /// Opens with explicit reader options.
+    pub fn with_options(path: &Path, options: LinearReaderOptions) -> Result<Self, LogError> {
+        let file = open_mcap(path)?;
+        Ok(RecordingReader {
+            path: path.to_path_buf(),
+            file,
+            reader: LinearReader::new_with_options(options),
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            message: Vec::new(),
+        })
+    }
+
+    /// The channels seen so far.
+    pub fn channels(&self) -> &BTreeMap<u16, ChannelInfo> {
+        &self.channels
+    }
+
+    /// The next item, `None` at the end of the file.
+    #[allow(clippy::should_implement_trait)] // a lending iterator: items borrow the reader
+    pub fn next(&mut self) -> Option<Result<Item<'_>, LogError>> {
+        let header = loop {
+            let event = match self.reader.next_event()? {
+                Ok(e) => e,
+                Err(e) => return Some(Err(classify(&self.path, e))),
+            };
+            let (opcode, data) = match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buf = self.reader.insert(need);
+                    match self.file.read(buf) {
+                        Ok(n) => self.reader.notify_read(n),
+                        Err(e) => return Some(Err(LogError::io(&self.path, e))),
+                    }
+                    continue;
+                }
+                LinearReadEvent::Record { data, opcode } => (opcode, data),
+            };
+            let record = match mcap::parse_record(opcode, data) {
+                Ok(r) => r,
+                Err(e) => return Some(Err(classify(&self.path, e))),
+            };
+            match record {
+                Record::Schema { header, .. } => {
+                    self.schemas.insert(header.id, header.name);
+                }
+                Record::Channel(c) => {
+                    let schema_name = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                    let info = ChannelInfo {
+                        id: c.id,
+                        topic: c.topic,
+                        schema_name,
+                        message_encoding: c.message_encoding,
+                    };
+                    self.channels.insert(c.id, info);
+                }
+                Record::Message { header, data } => {
+                    // Copied out so the item can outlive the reader's buffer borrow.
+                    self.message.clear();
+                    self.message.extend_from_slice(&data);
+                    break header;
+                }
+                Record::Metadata(m) => return Some(Ok(Item::Metadata(m))),
+                Record::Attachment { header, data, .. } => {
+                    return Some(Ok(Item::Attachment {
+                        name: header.name,
+                        data: data.into_owned(),
+                    }))
+                }
+                _ => {}
+            }
+        };
+        match self.channels.get(&header.channel_id) {
+            Some(channel) => Some(Ok(Item::Message {
+                channel,
+                header,
+                data: &self.message,
+            })),
+            None => {
+                let detail = format!("message on unknown channel {}", header.channel_id);
+                Some(Err(LogError::Corrupt {
+                    path: self.path.clone(),
+                    detail,
+                }))
+            }
+        }
+    }
+}
+
+/// Reads the summary section by seeking to the footer; `None` when the file has none.
+pub fn read_summary(path: &Path) -> Result<Option<Summary>, LogError> {
+    let mut file = open_mcap(path)?;
+    let mut reader = SummaryReader::new();
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| classify(path, e))? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = file
+                    .read(reader.insert(need))
+                    .map_err(|e| LogError::io(path, e))?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = file.seek(to).map_err(|e| LogError::io(path, e))?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    Ok(reader.finish())
+}
+
+/// Reads the metadata records named in the summary's metadata index (small seeks).
+pub fn read_indexed_metadata(
+    path: &Path,
+    summary: &Summary,
+) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+    let mut file = open_mcap(path)?;
+    let mut out = BTreeMap::new();
+    for idx in &summary.metadata_indexes {
+        file.seek(std::io::SeekFrom::Start(idx.offset))
+            .map_err(|e| LogError::io(path, e))?;
+        let mut buf = vec![0u8; idx.length as usize];
+        let n = read_full(&mut file, &mut buf).map_err(|e| LogError::io(path, e))?;
+        if n < 9 || buf[0] != mcap::records::op::METADATA {
+            return Err(LogError::Corrupt {
+                path: path.to_path_buf(),
+                detail: "metadata index points at no metadata record".into(),
+            });
+        }
+        match mcap::parse_record(buf[0], &buf[9..n]).map_err(|e| classify(path, e))? {
+            Record::Metadata(m) => {
+                out.insert(m.name, m.metadata);
+            }
+            _ => {
+                return Err(LogError::Corrupt {
+                    path: path.to_path_buf(),
+                    detail: "metadata index is wrong".into(),
+                })
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// What a formlog recording says about itself.
+#[derive(Debug, Clone)]
+pub struct RecordingMeta {
+    /// `formlog.run`, `None` for a foreign MCAP.
+    pub run: Option<RunInfo>,
+    /// `formlog.end`, `None` when the recorder did not finish (killed) or for a foreign MCAP.
+    pub end: Option<EndInfo>,
+}
+
+impl RecordingMeta {
+    /// From the metadata records by name.
+    pub fn from_records(
+        path: &Path,
+        records: &BTreeMap<String, BTreeMap<String, String>>,
+    ) -> Result<Self, LogError> {
+        let run = records
+            .get(RUN_METADATA)
+            .map(|m| RunInfo::from_metadata(path, m))
+            .transpose()?;
+        let end = records.get(END_METADATA).and_then(EndInfo::from_metadata);
+        Ok(RecordingMeta { run, end })
+    }
+}
+
+/// The run metadata of a formlog recording: from the summary when there is one, otherwise
+/// from the start of the file. Errors for a foreign MCAP or a newer format_version.
+pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
+    if let Ok(Some(summary)) = read_summary(path) {
+        let records = read_indexed_metadata(path, &summary)?;
+        if let Some(run) = RecordingMeta::from_records(path, &records)?.run {
+            return Ok(run);
+        }
+        return Err(LogError::Foreign {
+            path: path.to_path_buf(),
+        });
+    }
+    // No summary: formlog writes the run metadata first, before any message.
+    let mut r = RecordingReader::open(path)?;
+    while let Some(item) = r.next() {
+        match item? {
+            Item::Metadata(m) if m.name == RUN_METADATA => {
+                return RunInfo::from_metadata(path, &m.metadata)
+            }
+            Item::Message { .. } => break,
+            _ => {}
+        }
+    }
+    Err(LogError::Foreign {
+        path: path.to_path_buf(),
+    })
+}
+
+/// Parses a formlog message from a recording.
+pub fn parse_message(
+    path: &Path,
+    channel: &ChannelInfo,
+    data: &[u8],
+) -> Result<formlog_schemas::Message, LogError> {
+    formlog_schemas::Message::from_json(&channel.schema_name, data).map_err(|e| LogError::Corrupt {
+        path: path.to_path_buf(),
+        detail: format!(
+            "message on {} does not match {}: {e}",
+            channel.topic, channel.schema_name
+        ),
+    })
+}

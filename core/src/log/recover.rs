@@ -1,0 +1,208 @@
+//! Recovery of a truncated or corrupt recording: every message of every intact chunk is
+//! copied to a new, valid, indexed MCAP; a corrupt chunk is skipped (its message index
+//! says how many messages it held) and reading goes on after it; a truncated tail ends
+//! the salvage.
+
+use super::reader::{classify, open_mcap};
+use super::writer::write_options;
+use super::LogError;
+use mcap::read::ChunkReader;
+use mcap::records::{MessageHeader, Record};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{Attachment, Writer};
+use std::collections::BTreeMap;
+use std::io::{Read, Seek, Write};
+use std::path::Path;
+
+/// What a recovery salvaged and lost.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RecoverReport {
+    /// Messages copied.
+    pub recovered_messages: u64,
+    /// Intact chunks.
+    pub chunks_ok: u64,
+    /// Chunks skipped because they failed their CRC or did not decompress.
+    pub chunks_corrupt: u64,
+    /// Messages known to be lost (counted from the message indexes of corrupt chunks).
+    pub lost_messages: u64,
+    /// Where the file was cut, if it was (byte offset of the first unreadable record).
+    pub truncated_at_byte: Option<u64>,
+    /// Log time of the last recovered message, ns.
+    pub last_log_time_ns: Option<u64>,
+    /// Metadata records copied.
+    pub metadata_records: u64,
+    /// Attachments copied.
+    pub attachments: u64,
+}
+
+impl RecoverReport {
+    /// True when nothing was lost.
+    pub fn lossless(&self) -> bool {
+        self.chunks_corrupt == 0 && self.truncated_at_byte.is_none()
+    }
+}
+
+struct Copier<W: Write + Seek> {
+    writer: Writer<W>,
+    /// Source schema id → (name, encoding, data).
+    schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
+    /// Source channel id → destination channel id, or the source channel not yet added.
+    channels: BTreeMap<u16, (String, u16, String)>,
+    added: BTreeMap<u16, u16>,
+    sequence: BTreeMap<u16, u32>,
+}
+
+impl<W: Write + Seek> Copier<W> {
+    fn take(
+        &mut self,
+        record: Record<'_>,
+        report: &mut RecoverReport,
+    ) -> Result<(), mcap::McapError> {
+        match record {
+            Record::Schema { header, data } => {
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding, data.into_owned()));
+            }
+            Record::Channel(c) => {
+                self.channels
+                    .insert(c.id, (c.topic, c.schema_id, c.message_encoding));
+            }
+            Record::Message { header, data } => {
+                let Some(dest) = self.channel(header.channel_id)? else {
+                    return Ok(());
+                };
+                let seq = self.sequence.entry(dest).or_insert(0);
+                *seq += 1;
+                let h = MessageHeader {
+                    channel_id: dest,
+                    sequence: *seq,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                };
+                self.writer.write_to_known_channel(&h, &data)?;
+                report.recovered_messages += 1;
+                report.last_log_time_ns = Some(
+                    report
+                        .last_log_time_ns
+                        .map_or(header.log_time, |t| t.max(header.log_time)),
+                );
+            }
+            Record::Metadata(m) => {
+                self.writer.write_metadata(&m)?;
+                report.metadata_records += 1;
+            }
+            Record::Attachment { header, data, .. } => {
+                self.writer.attach(&Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data,
+                })?;
+                report.attachments += 1;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn channel(&mut self, source: u16) -> Result<Option<u16>, mcap::McapError> {
+        if let Some(d) = self.added.get(&source) {
+            return Ok(Some(*d));
+        }
+        let Some((topic, schema_id, encoding)) = self.channels.get(&source).cloned() else {
+            return Ok(None);
+        };
+        let dest_schema = match self.schemas.get(&schema_id) {
+            Some((name, enc, data)) => self.writer.add_schema(name, enc, data)?,
+            None => 0,
+        };
+        let id = self
+            .writer
+            .add_channel(dest_schema, &topic, &encoding, &BTreeMap::new())?;
+        self.added.insert(source, id);
+        Ok(Some(id))
+    }
+}
+
+/// Salvages `input` into `out` (a fresh file). Fails only when `input` is not an MCAP at all.
+pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, W), LogError> {
+    let mut file = open_mcap(input)?;
+    let werr = |e: mcap::McapError| LogError::Write {
+        path: input.to_path_buf(),
+        detail: e.to_string(),
+    };
+    let mut copier = Copier {
+        writer: write_options().create(out).map_err(werr)?,
+        schemas: BTreeMap::new(),
+        channels: BTreeMap::new(),
+        added: BTreeMap::new(),
+        sequence: BTreeMap::new(),
+    };
+    let options = LinearReaderOptions::default()
+        .with_emit_chunks(true)
+        .with_validate_chunk_crcs(false)
+        .with_validate_data_section_crc(false)
+        .with_validate_summary_section_crc(false);
+    let mut reader = LinearReader::new_with_options(options);
+    let mut report = RecoverReport::default();
+    let mut consumed: u64 = 0;
+    let mut last_chunk_corrupt = false;
+    let mut in_summary = false;
+    while let Some(event) = reader.next_event() {
+        let event = match event {
+            Ok(e) => e,
+            Err(_) => {
+                report.truncated_at_byte = Some(consumed);
+                break;
+            }
+        };
+        match event {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = file
+                    .read(reader.insert(need))
+                    .map_err(|e| LogError::io(input, e))?;
+                reader.notify_read(n);
+            }
+            LinearReadEvent::Record { data, opcode } => {
+                consumed += 9 + data.len() as u64;
+                let record = match mcap::parse_record(opcode, data) {
+                    Ok(r) => r,
+                    Err(_) => {
+                        report.truncated_at_byte = Some(consumed);
+                        break;
+                    }
+                };
+                match record {
+                    Record::Chunk { header, data } => {
+                        let records: Result<Vec<Record<'_>>, _> = ChunkReader::new(header, &data)
+                            .and_then(|r| r.collect::<Result<Vec<_>, _>>());
+                        match records {
+                            Ok(records) => {
+                                last_chunk_corrupt = false;
+                                report.chunks_ok += 1;
+                                for r in records {
+                                    copier.take(r, &mut report).map_err(werr)?;
+                                }
+                            }
+                            Err(_) => {
+                                last_chunk_corrupt = true;
+                                report.chunks_corrupt += 1;
+                            }
+                        }
+                    }
+                    Record::MessageIndex(idx) if last_chunk_corrupt => {
+                        report.lost_messages += idx.records.len() as u64
+                    }
+                    Record::DataEnd(_) => in_summary = true,
+                    // The summary repeats schemas, channels and metadata indexes; nothing new.
+                    _ if in_summary => {}
+                    other => copier.take(other, &mut report).map_err(werr)?,
+                }
+            }
+        }
+    }
+    let _ = classify; // errors of the input are reported as truncation, never raised
+    copier.writer.finish().map_err(werr)?;
+    Ok((report, copier.writer.into_inner()))
+}

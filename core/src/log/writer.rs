@@ -1,0 +1,269 @@
+//! The MCAP recorder: a [`Sink`] that writes every message of a run.
+
+use super::{
+    EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE,
+    VIZ_REFERENCE, VIZ_TRUTH,
+};
+use crate::engine::{Sink, SinkError};
+use crate::metrics::MetricsAccumulator;
+use formlog_schemas::foxglove::{Pose, PosesInFrame, Time};
+use formlog_schemas::{Message, Pose2D};
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, WriteOptions, Writer};
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+use std::path::PathBuf;
+
+/// Log time between forced chunk closes: a killed recorder loses at most this much.
+pub const CHUNK_PERIOD_NS: u64 = 1_000_000_000;
+
+/// The MCAP options of every formlog recording.
+pub fn write_options() -> WriteOptions {
+    WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(1)
+        // Single-threaded compression: the bytes must not depend on the machine's cores.
+        .compression_threads(0)
+        .chunk_size(Some(4 * 1024 * 1024))
+        .profile("formlog")
+}
+
+/// Writes a run to MCAP. Create with [`Recorder::new`], feed it to the engine, then
+/// [`Recorder::finish`].
+pub struct Recorder<W: Write + Seek> {
+    path: PathBuf,
+    writer: Writer<W>,
+    schemas: BTreeMap<&'static str, u16>,
+    channels: BTreeMap<String, u16>,
+    sequences: BTreeMap<u16, u32>,
+    /// Channel ids of formlog messages by [`Message::topic_key`].
+    by_key: BTreeMap<(u8, u32), u16>,
+    buf: Vec<u8>,
+    metrics: MetricsAccumulator,
+    next_chunk_close_ns: u64,
+    robots: usize,
+    estimates: Vec<Option<Pose2D>>,
+    truth_batch: Vec<Pose>,
+    reference_batch: Vec<Pose>,
+}
+
+fn schema_json(name: &str) -> Vec<u8> {
+    let (_, schema) = formlog_schemas::all_schemas()
+        .into_iter()
+        .find(|(n, _)| *n == name)
+        .expect("known schema");
+    serde_json::to_vec(&schema).expect("schema serializes")
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording: header, run metadata, the scenario attachment.
+    pub fn new(
+        path: impl Into<PathBuf>,
+        out: W,
+        info: &RunInfo,
+        scenario_toml: &str,
+        robots: usize,
+    ) -> Result<Self, LogError> {
+        let path = path.into();
+        let werr = |e: mcap::McapError| LogError::Write {
+            path: path.clone(),
+            detail: e.to_string(),
+        };
+        let mut writer = write_options().create(out).map_err(werr)?;
+        writer
+            .write_metadata(&Metadata {
+                name: RUN_METADATA.into(),
+                metadata: info.to_metadata(),
+            })
+            .map_err(werr)?;
+        writer
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: SCENARIO_ATTACHMENT.into(),
+                media_type: "application/toml".into(),
+                data: Cow::Borrowed(scenario_toml.as_bytes()),
+            })
+            .map_err(werr)?;
+        Ok(Recorder {
+            path,
+            writer,
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+            sequences: BTreeMap::new(),
+            by_key: BTreeMap::new(),
+            buf: Vec::with_capacity(1024),
+            metrics: MetricsAccumulator::new(),
+            next_chunk_close_ns: CHUNK_PERIOD_NS,
+            robots,
+            estimates: vec![None; robots],
+            truth_batch: Vec::with_capacity(robots),
+            reference_batch: Vec::with_capacity(robots),
+        })
+    }
+
+    fn err(&self, e: mcap::McapError) -> SinkError {
+        SinkError(format!("{}: cannot write MCAP: {e}", self.path.display()))
+    }
+
+    /// The channel of a topic, created (with its schema) on first use.
+    fn channel(&mut self, topic: &str, schema: &'static str) -> Result<u16, SinkError> {
+        if let Some(id) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = match self.schemas.get(schema) {
+            Some(id) => *id,
+            None => {
+                let id = self
+                    .writer
+                    .add_schema(schema, "jsonschema", &schema_json(schema))
+                    .map_err(|e| self.err(e))?;
+                self.schemas.insert(schema, id);
+                id
+            }
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| self.err(e))?;
+        self.channels.insert(topic.to_string(), id);
+        self.sequences.insert(id, 0);
+        Ok(id)
+    }
+
+    /// Writes one JSON message on a topic (channel and schema created on first use).
+    pub fn write_raw(
+        &mut self,
+        topic: &str,
+        schema: &'static str,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), SinkError> {
+        let id = self.channel(topic, schema)?;
+        self.write_on(id, log_time_ns, publish_time_ns, data)
+    }
+
+    fn write_on(
+        &mut self,
+        channel_id: u16,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        data: &[u8],
+    ) -> Result<(), SinkError> {
+        if log_time_ns >= self.next_chunk_close_ns {
+            // Close the chunk: everything before this second is on disk if we die now.
+            self.writer.flush().map_err(|e| self.err(e))?;
+            self.next_chunk_close_ns = (log_time_ns / CHUNK_PERIOD_NS + 1) * CHUNK_PERIOD_NS;
+        }
+        let seq = self.sequences.get_mut(&channel_id).expect("channel added");
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id,
+            sequence: *seq,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| self.err(e))
+    }
+
+    fn write_viz(&mut self, topic: &str, t: u64, poses: Vec<Pose>) -> Result<(), SinkError> {
+        let m = PosesInFrame {
+            timestamp: Time::from_ns(t),
+            frame_id: "arena".into(),
+            poses,
+        };
+        let data = serde_json::to_vec(&m).expect("viz serializes");
+        self.write_raw(topic, "foxglove.PosesInFrame", t, t, &data)
+    }
+
+    /// Keeps the Foxglove view in step: every Δ, after the last robot's truth, the true,
+    /// estimated (latest) and reference poses of every robot.
+    fn update_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
+        match m {
+            Message::UkfState(u) => {
+                if let Some(e) = self.estimates.get_mut(u.robot_id as usize - 1) {
+                    *e = Some(u.mean);
+                }
+            }
+            Message::TruePose(p) => {
+                self.truth_batch
+                    .push(Pose::planar(p.pose.x, p.pose.y, p.pose.theta));
+                self.reference_batch.push(Pose::planar(
+                    p.reference.x,
+                    p.reference.y,
+                    p.reference.theta,
+                ));
+                if p.robot_id as usize == self.robots {
+                    let truth = std::mem::take(&mut self.truth_batch);
+                    let reference = std::mem::take(&mut self.reference_batch);
+                    self.write_viz(VIZ_TRUTH, log_time_ns, truth)?;
+                    self.write_viz(VIZ_REFERENCE, log_time_ns, reference)?;
+                    let est: Vec<Pose> = self
+                        .estimates
+                        .iter()
+                        .flatten()
+                        .map(|e| Pose::planar(e.x, e.y, e.theta))
+                        .collect();
+                    if !est.is_empty() {
+                        self.write_viz(VIZ_ESTIMATE, log_time_ns, est)?;
+                    }
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// Ends the recording: the end metadata (metrics) and the summary section.
+    pub fn finish(mut self, end_ns: u64, interrupted: bool) -> Result<W, LogError> {
+        let end = EndInfo {
+            end_ns,
+            interrupted,
+            metrics: self.metrics.finish(),
+        };
+        let path = self.path.clone();
+        let werr = |e: mcap::McapError| LogError::Write {
+            path: path.clone(),
+            detail: e.to_string(),
+        };
+        self.writer
+            .write_metadata(&Metadata {
+                name: END_METADATA.into(),
+                metadata: end.to_metadata(),
+            })
+            .map_err(werr)?;
+        self.writer.finish().map_err(werr)?;
+        Ok(self.writer.into_inner())
+    }
+}
+
+impl<W: Write + Seek> Sink for Recorder<W> {
+    fn record(
+        &mut self,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &Message,
+    ) -> Result<(), SinkError> {
+        self.metrics.add(message);
+        let key = message.topic_key();
+        let id = match self.by_key.get(&key) {
+            Some(id) => *id,
+            None => {
+                let id = self.channel(&message.topic(), message.schema_name())?;
+                self.by_key.insert(key, id);
+                id
+            }
+        };
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        message.write_json(&mut buf);
+        let written = self.write_on(id, log_time_ns, publish_time_ns, &buf);
+        self.buf = buf;
+        written?;
+        self.update_viz(log_time_ns, message)
+    }
+}

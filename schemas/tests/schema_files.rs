@@ -1,0 +1,64 @@
+//! The checked-in JSON Schemas (schemas/json/) must match the Rust message types.
+//! Regenerate them after a deliberate contract change with
+//! `FORMLOG_BLESS=1 cargo test -p formlog-schemas --test schema_files` (and bump FORMAT_VERSION).
+
+use std::path::PathBuf;
+
+#[test]
+fn checked_in_schemas_match_the_types() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("json");
+    let bless = std::env::var_os("FORMLOG_BLESS").is_some();
+    let mut drifted = Vec::new();
+    for (name, schema) in formlog_schemas::all_schemas() {
+        let path = dir.join(format!("{name}.json"));
+        let want = serde_json::to_string_pretty(&schema).unwrap() + "\n";
+        if bless {
+            std::fs::write(&path, &want).unwrap();
+            continue;
+        }
+        match std::fs::read_to_string(&path) {
+            Ok(have) if have == want => {}
+            _ => drifted.push(name),
+        }
+    }
+    assert!(
+        drifted.is_empty(),
+        "schemas drifted from the types: {drifted:?}; if the change is deliberate, bump FORMAT_VERSION and run FORMLOG_BLESS=1 cargo test -p formlog-schemas"
+    );
+    let files = std::fs::read_dir(&dir).unwrap().count();
+    assert_eq!(
+        files,
+        formlog_schemas::all_schemas().len(),
+        "a stale schema file is in {}",
+        dir.display()
+    );
+}
+
+#[test]
+fn every_field_description_states_what_it_is() {
+    // Every property of every formlog schema carries a description (units live there).
+    for (name, schema) in formlog_schemas::all_schemas() {
+        let v = serde_json::to_value(&schema).unwrap();
+        let mut missing = Vec::new();
+        check(&v, &v, name, &mut missing);
+        assert!(
+            missing.is_empty(),
+            "{name}: properties without a description: {missing:?}"
+        );
+    }
+}
+
+fn check(root: &serde_json::Value, v: &serde_json::Value, at: &str, missing: &mut Vec<String>) {
+    if let Some(props) = v.get("properties").and_then(|p| p.as_object()) {
+        for (k, p) in props {
+            if p.get("description").is_none() {
+                missing.push(format!("{at}.{k}"));
+            }
+        }
+    }
+    if let Some(defs) = v.get("definitions").and_then(|d| d.as_object()) {
+        for (k, d) in defs {
+            check(root, d, k, missing);
+        }
+    }
+}
