@@ -2,7 +2,7 @@
 
 use crate::cli::{CatArgs, CatFormat};
 use crate::exit::{Code, InputError};
-use formlog_core::log::reader::{read_summary, Item, RecordingReader};
+use formlog_core::log::reader::{formlog_run_info, read_summary, Item, RecordingReader};
 use serde_json::Value;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -16,6 +16,8 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
             }
         }
     }
+    // A recording of a newer formlog is refused rather than half understood.
+    formlog_run_info(&a.file)?;
     let window = Window::new(&a.file, a.start, a.end)?;
     let stdout = std::io::stdout().lock();
     let mut out = BufWriter::with_capacity(1 << 16, stdout);
@@ -31,9 +33,11 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
 }
 
 fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    let broken = |io: &std::io::Error| io.kind() == std::io::ErrorKind::BrokenPipe;
     e.chain().any(|c| {
-        c.downcast_ref::<std::io::Error>()
-            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+        c.downcast_ref::<std::io::Error>().is_some_and(broken)
+            || c.downcast_ref::<csv::Error>()
+                .is_some_and(|ce| matches!(ce.kind(), csv::ErrorKind::Io(io) if broken(io)))
     })
 }
 

@@ -104,7 +104,16 @@ pub enum LogError {
 impl LogError {
     /// True when the problem is with the input file (exit code 2), not the machine.
     pub fn is_input_error(&self) -> bool {
-        !matches!(self, LogError::Io { .. } | LogError::Write { .. })
+        match self {
+            LogError::Io { source, .. } => {
+                matches!(
+                    source.kind(),
+                    std::io::ErrorKind::NotFound | std::io::ErrorKind::PermissionDenied
+                )
+            }
+            LogError::Write { .. } => false,
+            _ => true,
+        }
     }
 
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {

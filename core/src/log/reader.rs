@@ -101,6 +101,18 @@ fn read_full(f: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
     Ok(n)
 }
 
+/// The largest record the readers accept: a corrupt length field fails cleanly instead of
+/// asking for an absurd allocation.
+pub const RECORD_LENGTH_LIMIT: usize = 1 << 30;
+
+/// The linear reader options of every formlog read: chunks are checked against their CRC
+/// before any record in them is parsed.
+pub fn reader_options() -> LinearReaderOptions {
+    LinearReaderOptions::default()
+        .with_record_length_limit(RECORD_LENGTH_LIMIT)
+        .with_prevalidate_chunk_crcs(true)
+}
+
 /// Reads a recording front to back.
 pub struct RecordingReader {
     path: PathBuf,
@@ -114,7 +126,7 @@ pub struct RecordingReader {
 impl RecordingReader {
     /// Opens a recording for a linear read; chunk CRCs are checked.
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        Self::with_options(path, LinearReaderOptions::default())
+        Self::with_options(path, reader_options())
     }
 
     /// Opens with explicit reader options.
@@ -210,7 +222,16 @@ pub fn read_summary(path: &Path) -> Result<Option<Summary>, LogError> {
     let mut file = open_mcap(path)?;
     let mut reader = SummaryReader::new();
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| classify(path, e))? {
+        let event = match event {
+            Ok(e) => e,
+            // The start is MCAP (checked above) but the end is not: a cut or unfinished
+            // file has no summary; the linear scan says what is wrong with it.
+            Err(McapError::BadMagic | McapError::BadFooter | McapError::UnexpectedEof) => {
+                return Ok(None)
+            }
+            Err(e) => return Err(classify(path, e)),
+        };
+        match event {
             SummaryReadEvent::ReadRequest(need) => {
                 let n = file
                     .read(reader.insert(need))
@@ -309,6 +330,16 @@ pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
     Err(LogError::Foreign {
         path: path.to_path_buf(),
     })
+}
+
+/// The run metadata when the file is a formlog recording, `None` for a foreign MCAP;
+/// an error for a recording of a newer format_version (or an unreadable file).
+pub fn formlog_run_info(path: &Path) -> Result<Option<RunInfo>, LogError> {
+    match read_run_info(path) {
+        Ok(run) => Ok(Some(run)),
+        Err(LogError::Foreign { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// Parses a formlog message from a recording.

@@ -6,9 +6,8 @@
 use super::reader::{classify, open_mcap};
 use super::writer::write_options;
 use super::LogError;
-use mcap::read::ChunkReader;
 use mcap::records::{MessageHeader, Record};
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 use mcap::{Attachment, Writer};
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, Write};
@@ -125,6 +124,35 @@ impl<W: Write + Seek> Copier<W> {
     }
 }
 
+/// The records of a chunk, or `None` when it does not decompress, fails its CRC or does
+/// not parse (nothing of it is trusted then).
+fn chunk_records(header: &mcap::records::ChunkHeader, data: &[u8]) -> Option<Vec<Record<'static>>> {
+    let size = usize::try_from(header.uncompressed_size)
+        .ok()
+        .filter(|s| *s <= super::reader::RECORD_LENGTH_LIMIT)?;
+    let plain = match header.compression.as_str() {
+        "zstd" => zstd::bulk::decompress(data, size).ok()?,
+        "" => data.to_vec(),
+        _ => return None,
+    };
+    if plain.len() != size
+        || (header.uncompressed_crc != 0 && crc32fast::hash(&plain) != header.uncompressed_crc)
+    {
+        return None;
+    }
+    let mut records = Vec::new();
+    let mut at = 0usize;
+    while at < plain.len() {
+        let opcode = *plain.get(at)?;
+        let len = u64::from_le_bytes(plain.get(at + 1..at + 9)?.try_into().ok()?);
+        let end = (at + 9).checked_add(usize::try_from(len).ok()?)?;
+        let body = plain.get(at + 9..end)?;
+        records.push(mcap::parse_record(opcode, body).ok()?.into_owned());
+        at = end;
+    }
+    Some(records)
+}
+
 /// Salvages `input` into `out` (a fresh file). Fails only when `input` is not an MCAP at all.
 pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, W), LogError> {
     let mut file = open_mcap(input)?;
@@ -139,7 +167,7 @@ pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, 
         added: BTreeMap::new(),
         sequence: BTreeMap::new(),
     };
-    let options = LinearReaderOptions::default()
+    let options = super::reader::reader_options()
         .with_emit_chunks(true)
         .with_validate_chunk_crcs(false)
         .with_validate_data_section_crc(false)
@@ -174,23 +202,19 @@ pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, 
                     }
                 };
                 match record {
-                    Record::Chunk { header, data } => {
-                        let records: Result<Vec<Record<'_>>, _> = ChunkReader::new(header, &data)
-                            .and_then(|r| r.collect::<Result<Vec<_>, _>>());
-                        match records {
-                            Ok(records) => {
-                                last_chunk_corrupt = false;
-                                report.chunks_ok += 1;
-                                for r in records {
-                                    copier.take(r, &mut report).map_err(werr)?;
-                                }
-                            }
-                            Err(_) => {
-                                last_chunk_corrupt = true;
-                                report.chunks_corrupt += 1;
+                    Record::Chunk { header, data } => match chunk_records(&header, &data) {
+                        Some(records) => {
+                            last_chunk_corrupt = false;
+                            report.chunks_ok += 1;
+                            for r in records {
+                                copier.take(r, &mut report).map_err(werr)?;
                             }
                         }
-                    }
+                        None => {
+                            last_chunk_corrupt = true;
+                            report.chunks_corrupt += 1;
+                        }
+                    },
                     Record::MessageIndex(idx) if last_chunk_corrupt => {
                         report.lost_messages += idx.records.len() as u64
                     }
