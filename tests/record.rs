@@ -31,7 +31,7 @@ fn record(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
 }
 
 fn json(o: &Output) -> Value {
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.status.success(), "{}", stderr(o));
     serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("not JSON ({e}): {}", stdout(o)))
 }
 

@@ -106,7 +106,8 @@ fn sigma_points(mean: &Vector3<f64>, cov: &Matrix3<f64>) -> [Vector3<f64>; 2 * N
 fn weights() -> (f64, f64, f64) {
     let n = N as f64;
     let w0m = LAMBDA / (n + LAMBDA);
-    let w0c = w0m + (1.0 - 1.0 * 1.0 + BETA);
+    // 1 − α² + β with α = 1.
+    let w0c = w0m + BETA;
     let wi = 1.0 / (2.0 * (n + LAMBDA));
     (w0m, w0c, wi)
 }

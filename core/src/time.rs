@@ -20,7 +20,7 @@ pub fn secs_between(a: u64, b: u64) -> f64 {
 /// Seconds (from a config file) to nanoseconds, rounded to the nearest nanosecond.
 /// `None` for negative or non-finite values.
 pub fn ns_from_secs(s: f64) -> Option<u64> {
-    if !s.is_finite() || s < 0.0 || s > 1.0e9 {
+    if !(0.0..=1.0e9).contains(&s) {
         return None;
     }
     Some(libm::round(s * 1e9) as u64)

@@ -40,7 +40,7 @@ fn every_field_description_states_what_it_is() {
     for (name, schema) in formlog_schemas::all_schemas() {
         let v = serde_json::to_value(&schema).unwrap();
         let mut missing = Vec::new();
-        check(&v, &v, name, &mut missing);
+        check(&v, name, &mut missing);
         assert!(
             missing.is_empty(),
             "{name}: properties without a description: {missing:?}"
@@ -48,7 +48,7 @@ fn every_field_description_states_what_it_is() {
     }
 }
 
-fn check(root: &serde_json::Value, v: &serde_json::Value, at: &str, missing: &mut Vec<String>) {
+fn check(v: &serde_json::Value, at: &str, missing: &mut Vec<String>) {
     if let Some(props) = v.get("properties").and_then(|p| p.as_object()) {
         for (k, p) in props {
             if p.get("description").is_none() {
@@ -58,7 +58,7 @@ fn check(root: &serde_json::Value, v: &serde_json::Value, at: &str, missing: &mu
     }
     if let Some(defs) = v.get("definitions").and_then(|d| d.as_object()) {
         for (k, d) in defs {
-            check(root, d, k, missing);
+            check(d, k, missing);
         }
     }
 }

@@ -92,7 +92,7 @@ impl Table {
         let mut sub = format!("{first_col:<20}");
         for s in strategies {
             head.push_str(&format!("│ {:<w$}", title(*s), w = block - 2));
-            sub.push_str("│");
+            sub.push('│');
             for r in 1..=robots {
                 sub.push_str(&format!("{:>w$}", format!("R{r}"), w = Table::COL));
             }

@@ -31,7 +31,7 @@ impl<W: Write + Seek> Sink for Recording<'_, W> {
         self.recorder.record(log, publish, m)
     }
     fn progress(&mut self, now_ns: u64) {
-        if now_ns % (100 * self.delta_ns) == 0 {
+        if now_ns.is_multiple_of(100 * self.delta_ns) {
             self.bar.set_position(now_ns / self.delta_ns);
         }
     }
