@@ -47,8 +47,7 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         .map(|e| {
             let p = e.unwrap().path();
             let name = p.file_stem().unwrap().to_str().unwrap().to_string();
-            let schema: Value =
-                serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+            let schema: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
             (name, jsonschema::validator_for(&schema).unwrap())
         })
         .collect();
@@ -67,12 +66,7 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
             .as_array()
             .unwrap()
             .iter()
-            .map(|t| {
-                (
-                    t["topic"].as_str().unwrap().to_string(),
-                    t["schema"].as_str().unwrap().to_string(),
-                )
-            })
+            .map(|t| (t["topic"].as_str().unwrap().to_string(), t["schema"].as_str().unwrap().to_string()))
             .collect();
         let count = |topic: &str| {
             info["topics"]
@@ -84,38 +78,16 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         };
         // Stream counts are the metrics: commands per robot, decisions, wireless messages.
         for r in info["robots"].as_array().unwrap() {
-            assert_eq!(
-                count(&format!("/robot_{}/cmd_vel", r["id"])),
-                r["updates"].as_u64().unwrap()
-            );
+            assert_eq!(count(&format!("/robot_{}/cmd_vel", r["id"])), r["updates"].as_u64().unwrap());
         }
-        assert_eq!(
-            count("/centre/trigger"),
-            info["formation"]["updates"].as_u64().unwrap()
-        );
-        assert_eq!(
-            count("/network/events"),
-            info["wireless_messages"].as_u64().unwrap()
-        );
+        assert_eq!(count("/centre/trigger"), info["formation"]["updates"].as_u64().unwrap());
+        assert_eq!(count("/network/events"), info["wireless_messages"].as_u64().unwrap());
         // 4 s at Δ = 10 ms: 400 truth samples per robot.
         assert_eq!(count("/robot_1/truth"), 400);
         // Metrics equal those of compare on the same scenario and seed.
-        let cmp = json(&run(&[
-            "compare",
-            "--strategies",
-            strategy,
-            "--set",
-            "run.duration=4",
-            "--json",
-        ]));
-        assert_eq!(
-            cmp["strategies"][strategy]["formation"], info["formation"],
-            "{strategy}"
-        );
-        assert_eq!(
-            cmp["strategies"][strategy]["robots"], info["robots"],
-            "{strategy}"
-        );
+        let cmp = json(&run(&["compare", "--strategies", strategy, "--set", "run.duration=4", "--json"]));
+        assert_eq!(cmp["strategies"][strategy]["formation"], info["formation"], "{strategy}");
+        assert_eq!(cmp["strategies"][strategy]["robots"], info["robots"], "{strategy}");
         // Every message validates against its schema.
         let cat = run(&["cat", f.to_str().unwrap()]);
         assert!(cat.status.success());
@@ -124,10 +96,8 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
             let v: Value = serde_json::from_str(line).unwrap();
             let topic = v["topic"].as_str().unwrap();
             let schema = &schema_of[topic];
-            let errors: Vec<String> = schemas[schema]
-                .iter_errors(&v["message"])
-                .map(|e| e.to_string())
-                .collect();
+            let errors: Vec<String> =
+                schemas[schema].iter_errors(&v["message"]).map(|e| e.to_string()).collect();
             assert!(errors.is_empty(), "{topic} ({schema}): {errors:?}\n{line}");
             lines += 1;
         }
@@ -141,19 +111,9 @@ fn re_recording_is_byte_identical_and_overwrite_needs_force() {
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=3"]);
     let b = record(dir.path(), "b.mcap", &["--set", "run.duration=3"]);
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
-    let o = run(&[
-        "record",
-        "--out",
-        a.to_str().unwrap(),
-        "--set",
-        "run.duration=1",
-    ]);
+    let o = run(&["record", "--out", a.to_str().unwrap(), "--set", "run.duration=1"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("already exists; pass --force"),
-        "{}",
-        stderr(&o)
-    );
+    assert!(stderr(&o).contains("already exists; pass --force"), "{}", stderr(&o));
     assert_eq!(
         std::fs::read(&a).unwrap(),
         std::fs::read(&b).unwrap(),
@@ -167,51 +127,18 @@ fn re_recording_is_byte_identical_and_overwrite_needs_force() {
 #[test]
 fn cat_filters_by_topic_and_time_and_writes_csv() {
     let dir = tempfile::tempdir().unwrap();
-    let f = record(
-        dir.path(),
-        "c.mcap",
-        &["--strategy", "periodic", "--set", "run.duration=3"],
-    );
-    let o = run(&[
-        "cat",
-        f.to_str().unwrap(),
-        "--topic",
-        "/robot_2/truth",
-        "--start",
-        "1",
-        "--end",
-        "2",
-    ]);
-    let lines: Vec<Value> = stdout(&o)
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let f = record(dir.path(), "c.mcap", &["--strategy", "periodic", "--set", "run.duration=3"]);
+    let o = run(&["cat", f.to_str().unwrap(), "--topic", "/robot_2/truth", "--start", "1", "--end", "2"]);
+    let lines: Vec<Value> = stdout(&o).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     // Truth every 10 ms in [1 s, 2 s): 100 samples, the first at exactly 1 s.
     assert_eq!(lines.len(), 100);
     assert_eq!(lines[0]["log_time_ns"], 1_000_000_000u64);
-    assert!(lines
-        .iter()
-        .all(|l| l["topic"] == "/robot_2/truth" && l["message"]["robot_id"] == 2));
-    let o = run(&[
-        "cat",
-        f.to_str().unwrap(),
-        "--topic",
-        "/robot_1/cmd_vel",
-        "--format",
-        "csv",
-    ]);
+    assert!(lines.iter().all(|l| l["topic"] == "/robot_2/truth" && l["message"]["robot_id"] == 2));
+    let o = run(&["cat", f.to_str().unwrap(), "--topic", "/robot_1/cmd_vel", "--format", "csv"]);
     let text = stdout(&o);
     let mut rows = text.lines();
     let header: Vec<&str> = rows.next().unwrap().split(',').collect();
-    for field in [
-        "log_time_ns",
-        "v",
-        "omega",
-        "state.x",
-        "state.theta",
-        "reference.v",
-        "effective_at_ns",
-    ] {
+    for field in ["log_time_ns", "v", "omega", "state.x", "state.theta", "reference.v", "effective_at_ns"] {
         assert!(header.contains(&field), "{field} missing from {header:?}");
     }
     // Periodic: the first update at 240 ms, then every 10 ms until 3 s → 276 commands.
@@ -232,24 +159,12 @@ fn messages_via_mcap_crate(bytes: &[u8]) -> Vec<(String, u64, Vec<u8>)> {
 #[test]
 fn truncated_files_are_recovered_to_their_complete_chunks() {
     let dir = tempfile::tempdir().unwrap();
-    let f = record(
-        dir.path(),
-        "t.mcap",
-        &["--strategy", "periodic", "--set", "run.duration=6"],
-    );
+    let f = record(dir.path(), "t.mcap", &["--strategy", "periodic", "--set", "run.duration=6"]);
     let bytes = std::fs::read(&f).unwrap();
     let all = messages_via_mcap_crate(&bytes);
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    assert!(
-        summary.chunk_indexes.len() >= 6,
-        "a chunk per second of log time"
-    );
-    for cut in [
-        bytes.len() / 5,
-        bytes.len() / 2,
-        bytes.len() * 9 / 10,
-        bytes.len() - 10,
-    ] {
+    assert!(summary.chunk_indexes.len() >= 6, "a chunk per second of log time");
+    for cut in [bytes.len() / 5, bytes.len() / 2, bytes.len() * 9 / 10, bytes.len() - 10] {
         // The complete messages: those of every chunk that ends before the cut.
         let mut expected = 0;
         for ci in &summary.chunk_indexes {
@@ -270,17 +185,10 @@ fn truncated_files_are_recovered_to_their_complete_chunks() {
         ]);
         assert_eq!(o.status.code(), Some(3), "lossy: {}", stderr(&o));
         let report: Value = serde_json::from_slice(&o.stdout).unwrap();
-        assert_eq!(
-            report["recovered_messages"], expected as u64,
-            "cut at {cut}"
-        );
+        assert_eq!(report["recovered_messages"], expected as u64, "cut at {cut}");
         let got = messages_via_mcap_crate(&std::fs::read(&fixed).unwrap());
         assert_eq!(got.len(), expected);
-        assert_eq!(
-            &got[..],
-            &all[..expected],
-            "recovered messages are the original prefix"
-        );
+        assert_eq!(&got[..], &all[..expected], "recovered messages are the original prefix");
         // The recovered file is a valid, indexed formlog recording.
         let info = json(&run(&["info", fixed.to_str().unwrap(), "--json"]));
         assert_eq!(info["from_summary"], true);
@@ -291,36 +199,21 @@ fn truncated_files_are_recovered_to_their_complete_chunks() {
     }
     // An intact file recovers losslessly.
     let fixed = dir.path().join("whole.mcap");
-    let o = run(&[
-        "recover",
-        f.to_str().unwrap(),
-        "--out",
-        fixed.to_str().unwrap(),
-    ]);
+    let o = run(&["recover", f.to_str().unwrap(), "--out", fixed.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
-    assert_eq!(
-        messages_via_mcap_crate(&std::fs::read(&fixed).unwrap()),
-        all
-    );
+    assert_eq!(messages_via_mcap_crate(&std::fs::read(&fixed).unwrap()), all);
 }
 
 #[test]
 fn a_corrupt_chunk_is_skipped_and_the_rest_recovered() {
     let dir = tempfile::tempdir().unwrap();
-    let f = record(
-        dir.path(),
-        "k.mcap",
-        &["--strategy", "periodic", "--set", "run.duration=5"],
-    );
+    let f = record(dir.path(), "k.mcap", &["--strategy", "periodic", "--set", "run.duration=5"]);
     let mut bytes = std::fs::read(&f).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
     let victim = &summary.chunk_indexes[2];
     let in_victim = summary.stream_chunk(&bytes, victim).unwrap().count();
-    let total: usize = summary
-        .chunk_indexes
-        .iter()
-        .map(|ci| summary.stream_chunk(&bytes, ci).unwrap().count())
-        .sum();
+    let total: usize =
+        summary.chunk_indexes.iter().map(|ci| summary.stream_chunk(&bytes, ci).unwrap().count()).sum();
     // Flip a byte in the middle of the chunk's compressed records.
     let at = (victim.chunk_start_offset + victim.chunk_length / 2) as usize;
     bytes[at] ^= 0xff;
@@ -333,13 +226,7 @@ fn a_corrupt_chunk_is_skipped_and_the_rest_recovered() {
     assert!(stderr(&o).contains("corrupt MCAP"), "{}", stderr(&o));
     assert_eq!(stderr(&o).lines().count(), 1);
     let fixed = dir.path().join("fixed.mcap");
-    let o = run(&[
-        "recover",
-        broken.to_str().unwrap(),
-        "--out",
-        fixed.to_str().unwrap(),
-        "--json",
-    ]);
+    let o = run(&["recover", broken.to_str().unwrap(), "--out", fixed.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(3));
     let report: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["chunks_corrupt"], 1);
@@ -348,20 +235,11 @@ fn a_corrupt_chunk_is_skipped_and_the_rest_recovered() {
 }
 
 fn write_mcap(path: &Path, metadata: Option<BTreeMap<String, String>>) {
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(
-        std::fs::File::create(path).unwrap(),
-    ))
-    .unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap())).unwrap();
     if let Some(m) = metadata {
-        w.write_metadata(&mcap::records::Metadata {
-            name: "formlog.run".into(),
-            metadata: m,
-        })
-        .unwrap();
+        w.write_metadata(&mcap::records::Metadata { name: "formlog.run".into(), metadata: m }).unwrap();
     }
-    let ch = w
-        .add_channel(0, "/chatter", "json", &BTreeMap::new())
-        .unwrap();
+    let ch = w.add_channel(0, "/chatter", "json", &BTreeMap::new()).unwrap();
     for i in 0..10u64 {
         let h = mcap::records::MessageHeader {
             channel_id: ch,
@@ -369,8 +247,7 @@ fn write_mcap(path: &Path, metadata: Option<BTreeMap<String, String>>) {
             log_time: i * 1_000_000,
             publish_time: 0,
         };
-        w.write_to_known_channel(&h, br#"{"data":"hello"}"#)
-            .unwrap();
+        w.write_to_known_channel(&h, br#"{"data":"hello"}"#).unwrap();
     }
     w.finish().unwrap();
 }
@@ -391,18 +268,12 @@ fn bad_inputs_get_one_line_and_exit_2() {
         ("text.mcap", "not an MCAP file"),
         ("empty.mcap", "empty file"),
         ("cut.mcap", "truncated MCAP"),
-        (
-            "newer.mcap",
-            "format_version 99 is newer than this build supports (1)",
-        ),
+        ("newer.mcap", "format_version 99 is newer than this build supports (1)"),
         ("missing.mcap", "No such file"),
     ];
     for (name, want) in cases {
         let path = p(name);
-        for args in [
-            vec!["info", path.to_str().unwrap()],
-            vec!["cat", path.to_str().unwrap()],
-        ] {
+        for args in [vec!["info", path.to_str().unwrap()], vec!["cat", path.to_str().unwrap()]] {
             let o = run(&args);
             assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
             let err = stderr(&o);
@@ -415,27 +286,14 @@ fn bad_inputs_get_one_line_and_exit_2() {
     }
     for name in ["text.mcap", "empty.mcap"] {
         let out = p(&format!("{name}.fixed"));
-        let o = run(&[
-            "recover",
-            p(name).to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let o = run(&["recover", p(name).to_str().unwrap(), "--out", out.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-        assert!(
-            !out.exists() && !p(&format!("{name}.fixed.partial")).exists(),
-            "no output left behind"
-        );
+        assert!(!out.exists() && !p(&format!("{name}.fixed.partial")).exists(), "no output left behind");
     }
     // A file with the magic and nothing recoverable: exit 1, no output left behind.
     std::fs::write(p("magic.mcap"), &bytes[..12]).unwrap();
     let out = p("magic.fixed");
-    let o = run(&[
-        "recover",
-        p("magic.mcap").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = run(&["recover", p("magic.mcap").to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(!out.exists() && !p("magic.fixed.partial").exists());
 }
@@ -447,11 +305,7 @@ fn a_foreign_mcap_gets_the_generic_summary() {
     write_mcap(&f, None);
     let o = run(&["info", f.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0));
-    assert!(
-        stdout(&o).contains("not a formlog recording"),
-        "{}",
-        stdout(&o)
-    );
+    assert!(stdout(&o).contains("not a formlog recording"), "{}", stdout(&o));
     assert!(stdout(&o).contains("/chatter"));
     let v = json(&run(&["info", f.to_str().unwrap(), "--json"]));
     assert_eq!(v["formlog_recording"], false);
@@ -461,11 +315,7 @@ fn a_foreign_mcap_gets_the_generic_summary() {
 
 #[cfg(unix)]
 fn signal(child: &std::process::Child, sig: &str) {
-    let ok = Command::new("kill")
-        .args([sig, &child.id().to_string()])
-        .status()
-        .unwrap()
-        .success();
+    let ok = Command::new("kill").args([sig, &child.id().to_string()]).status().unwrap().success();
     assert!(ok);
 }
 
@@ -502,18 +352,9 @@ fn a_killed_recorder_loses_at_most_the_last_second() {
     wait_for_file(&partial, 2_000_000);
     signal(&child, "-KILL");
     child.wait().unwrap();
-    assert!(
-        !out.exists(),
-        "an unfinished recording never takes the final name"
-    );
+    assert!(!out.exists(), "an unfinished recording never takes the final name");
     let fixed = dir.path().join("fixed.mcap");
-    let o = run(&[
-        "recover",
-        partial.to_str().unwrap(),
-        "--out",
-        fixed.to_str().unwrap(),
-        "--json",
-    ]);
+    let o = run(&["recover", partial.to_str().unwrap(), "--out", fixed.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     let report: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["chunks_corrupt"], 0);
@@ -523,13 +364,8 @@ fn a_killed_recorder_loses_at_most_the_last_second() {
     // Every second of log time up to the kill was closed in its own chunk: the chunks
     // cover consecutive seconds with nothing missing, so only the second being written
     // when the process died is lost.
-    let seconds: std::collections::BTreeSet<u64> =
-        got.iter().map(|m| m.1 / 1_000_000_000).collect();
-    assert_eq!(
-        seconds.len() as u64,
-        last / 1_000_000_000 + 1,
-        "no second is missing"
-    );
+    let seconds: std::collections::BTreeSet<u64> = got.iter().map(|m| m.1 / 1_000_000_000).collect();
+    assert_eq!(seconds.len() as u64, last / 1_000_000_000 + 1, "no second is missing");
     let original = dir.path().join("reference.mcap");
     // A run of a few seconds more than the recovered part (near its end a run skips the
     // updates it will not reach, so the reference must extend past the cut).
@@ -549,11 +385,7 @@ fn a_killed_recorder_loses_at_most_the_last_second() {
     assert_eq!(&got[..], &reference[..got.len()]);
     let cut = reference[got.len()..].iter().map(|m| m.1).min();
     if let Some(next) = cut {
-        assert_eq!(
-            next % 1_000_000_000,
-            0,
-            "the loss starts at a second boundary (a chunk start)"
-        );
+        assert_eq!(next % 1_000_000_000, 0, "the loss starts at a second boundary (a chunk start)");
         assert!(next > last && next - last <= 1_000_000_000);
     }
 }

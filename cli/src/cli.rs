@@ -123,11 +123,7 @@ pub struct CompareArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Strategies to run, comma-separated.
-    #[arg(
-        long,
-        default_value = "periodic,centralized,decentralized",
-        value_delimiter = ','
-    )]
+    #[arg(long, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
     pub strategies: Vec<String>,
     /// Statistical study: this many runs with random initial poses (Table 2).
     #[arg(long)]

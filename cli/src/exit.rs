@@ -32,11 +32,7 @@ pub fn code_of(err: &anyhow::Error) -> Code {
             return Code::Input;
         }
         if let Some(e) = cause.downcast_ref::<LogError>() {
-            return if e.is_input_error() {
-                Code::Input
-            } else {
-                Code::Different
-            };
+            return if e.is_input_error() { Code::Input } else { Code::Different };
         }
     }
     Code::Different

@@ -20,10 +20,7 @@ pub struct SyncingFile {
 
 impl SyncingFile {
     fn new(file: File) -> Self {
-        SyncingFile {
-            inner: BufWriter::with_capacity(1 << 20, file),
-            last_sync: Instant::now(),
-        }
+        SyncingFile { inner: BufWriter::with_capacity(1 << 20, file), last_sync: Instant::now() }
     }
 
     /// Flushes and syncs now.
@@ -78,11 +75,7 @@ impl PartialOutput {
         let file = File::create(&partial)
             .map_err(|e| InputError(format!("{}: cannot create: {e}", partial.display())))?;
         Ok((
-            PartialOutput {
-                target: target.to_path_buf(),
-                partial,
-                committed: false,
-            },
+            PartialOutput { target: target.to_path_buf(), partial, committed: false },
             SyncingFile::new(file),
         ))
     }

@@ -9,12 +9,10 @@ use crate::config::Config;
 use crate::control::{control_law, Gains};
 use crate::estimation::{row_major, Folded, Ukf};
 use crate::trajectory::Formation;
-use crate::trigger::{
-    lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy,
-};
+use crate::trigger::{lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy};
 use formlog_schemas::{
-    CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision,
-    TriggerReason, UkfPhase, UkfState, VelocityCommand,
+    CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision, TriggerReason,
+    UkfPhase, UkfState, VelocityCommand,
 };
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -105,10 +103,7 @@ impl Centre {
         Centre {
             strategy,
             formation: Formation::new(&cfg.path, &cfg.robots),
-            gains: Gains {
-                kv: cfg.controller.kv,
-                kw: cfg.controller.kw,
-            },
+            gains: Gains { kv: cfg.controller.kv, kw: cfg.controller.kw },
             stc: StcParams {
                 kv: cfg.controller.kv,
                 threshold,
@@ -127,11 +122,7 @@ impl Centre {
             nominal_initial: cfg
                 .robots
                 .iter()
-                .map(|r| Pose2D {
-                    x: r.initial[0],
-                    y: r.initial[1],
-                    theta: r.initial[2],
-                })
+                .map(|r| Pose2D { x: r.initial[0], y: r.initial[1], theta: r.initial[2] })
                 .collect(),
             ukfs: (0..n).map(|_| Ukf::new(&cfg.estimator)).collect(),
             groups,
@@ -155,10 +146,7 @@ impl Centre {
     /// Input: a camera measurement arrived at `now_ns`. Folds it into the robot's UKF at
     /// its acquisition time.
     pub fn on_measurement(&mut self, now_ns: u64, m: &CameraMeasurement) -> Vec<Emitted> {
-        let Some(index) = (m.robot_id as usize)
-            .checked_sub(1)
-            .filter(|i| *i < self.ukfs.len())
-        else {
+        let Some(index) = (m.robot_id as usize).checked_sub(1).filter(|i| *i < self.ukfs.len()) else {
             return Vec::new();
         };
         if let Some(&for_update) = self.open_requests.get(&m.request_id) {
@@ -219,9 +207,8 @@ impl Centre {
         let next = self.groups[gi].next_update;
         match self.strategy {
             Strategy::Periodic => {
-                let depth =
-                    (self.delays.acquisition_lead() + self.delays.tau_t + self.delays.tau_c)
-                        .div_ceil(self.delta);
+                let depth = (self.delays.acquisition_lead() + self.delays.tau_t + self.delays.tau_c)
+                    .div_ceil(self.delta);
                 (0..=depth).map(|j| next + j * self.delta).collect()
             }
             _ => vec![next],
@@ -248,11 +235,7 @@ impl Centre {
                 at_ns: send_at,
                 message: Message::MeasurementRequest(MeasurementRequest {
                     request_id,
-                    robot_ids: self.groups[gi]
-                        .robots
-                        .iter()
-                        .map(|i| *i as u32 + 1)
-                        .collect(),
+                    robot_ids: self.groups[gi].robots.iter().map(|i| *i as u32 + 1).collect(),
                     acquire_at_ns: u - lead,
                     for_update_at_ns: u,
                 }),
@@ -293,11 +276,7 @@ impl Centre {
             self.ukfs[i].schedule_command(t_k, v, omega);
             out.push(Emitted {
                 at_ns: at,
-                message: Message::Reference(Reference {
-                    robot_id: id,
-                    stamp_ns: t_k,
-                    reference,
-                }),
+                message: Message::Reference(Reference { robot_id: id, stamp_ns: t_k, reference }),
             });
             out.push(Emitted {
                 at_ns: at,
@@ -311,19 +290,11 @@ impl Centre {
                     reference,
                 }),
             });
-            held.push(HeldRobot {
-                index: i,
-                pose: state,
-                v,
-                omega,
-            });
+            held.push(HeldRobot { index: i, pose: state, v, omega });
         }
         let group = &self.groups[gi];
         let lyapunov = lyapunov_now(&self.formation, &held, t_k, self.stc.kv);
-        let stc = StcParams {
-            threshold: group.threshold,
-            ..self.stc
-        };
+        let stc = StcParams { threshold: group.threshold, ..self.stc };
         let prediction = match self.strategy {
             Strategy::Periodic => Prediction {
                 next_t_ns: t_k + self.delta,

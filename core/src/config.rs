@@ -28,10 +28,7 @@ pub struct ConfigError {
 
 impl ConfigError {
     fn new(source_name: &str, detail: impl Into<String>) -> Self {
-        ConfigError {
-            source_name: source_name.to_string(),
-            detail: detail.into(),
-        }
+        ConfigError { source_name: source_name.to_string(), detail: detail.into() }
     }
 }
 
@@ -203,18 +200,12 @@ pub fn scenario_text(name_or_file: &str) -> Result<(String, String), ConfigError
     if !looks_like_file {
         return Err(ConfigError::new(
             name_or_file,
-            format!(
-                "unknown scenario; built-in scenarios are {}, or give a .toml file",
-                builtin_names()
-            ),
+            format!("unknown scenario; built-in scenarios are {}, or give a .toml file", builtin_names()),
         ));
     }
     let path = Path::new(name_or_file);
     let text = std::fs::read_to_string(path).map_err(|e| {
-        ConfigError::new(
-            name_or_file,
-            format!("cannot read scenario file: {}", io_reason(&e)),
-        )
+        ConfigError::new(name_or_file, format!("cannot read scenario file: {}", io_reason(&e)))
     })?;
     Ok((name_or_file.to_string(), text))
 }
@@ -228,33 +219,20 @@ fn io_reason(e: &std::io::Error) -> String {
 }
 
 fn builtin_names() -> String {
-    BUILTIN_SCENARIOS
-        .iter()
-        .map(|(n, _)| *n)
-        .collect::<Vec<_>>()
-        .join(", ")
+    BUILTIN_SCENARIOS.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
 }
 
 /// Parses, overrides and validates a scenario given as TOML text.
-pub fn from_toml_str(
-    source: &str,
-    text: &str,
-    overrides: &[String],
-) -> Result<Config, ConfigError> {
+pub fn from_toml_str(source: &str, text: &str, overrides: &[String]) -> Result<Config, ConfigError> {
     let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-        ConfigError::new(
-            source,
-            format!("not a valid TOML scenario: {}", one_line(&e, text)),
-        )
+        ConfigError::new(source, format!("not a valid TOML scenario: {}", one_line(&e, text)))
     })?;
     for o in overrides {
         apply_override(&mut table, o)?;
     }
     let config: Config = Config::deserialize(toml::Value::Table(table))
         .map_err(|e| ConfigError::new(source, one_line_message(e.message())))?;
-    config
-        .validate()
-        .map_err(|detail| ConfigError::new(source, detail))?;
+    config.validate().map_err(|detail| ConfigError::new(source, detail))?;
     Ok(config)
 }
 
@@ -277,9 +255,9 @@ fn one_line(e: &toml::de::Error, text: &str) -> String {
 /// The value is TOML (`0.5`, `true`, `[1, 2, 3]`, `"text"`); a bare word is taken as a string.
 pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), ConfigError> {
     let src = format!("--set {assignment}");
-    let (key, raw) = assignment.split_once('=').ok_or_else(|| {
-        ConfigError::new(&src, "expected KEY=VALUE, for example controller.v0=1e-4")
-    })?;
+    let (key, raw) = assignment
+        .split_once('=')
+        .ok_or_else(|| ConfigError::new(&src, "expected KEY=VALUE, for example controller.v0=1e-4"))?;
     let key = key.trim();
     let value: toml::Value = match format!("v = {raw}").parse::<toml::Table>() {
         Ok(mut t) => t.remove("v").expect("parsed key"),
@@ -287,16 +265,10 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
     };
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(ConfigError::new(
-            &src,
-            "the key must be dotted names like controller.kv",
-        ));
+        return Err(ConfigError::new(&src, "the key must be dotted names like controller.kv"));
     }
     let mut node: &mut toml::Value = table.get_mut(parts[0]).ok_or_else(|| {
-        ConfigError::new(
-            &src,
-            format!("unknown section `{}`; sections are {}", parts[0], SECTIONS),
-        )
+        ConfigError::new(&src, format!("unknown section `{}`; sections are {}", parts[0], SECTIONS))
     })?;
     for (i, part) in parts.iter().enumerate().skip(1) {
         let path = parts[..i].join(".");
@@ -306,10 +278,7 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
                     let known: Vec<&str> = t.keys().map(String::as_str).collect();
                     return Err(ConfigError::new(
                         &src,
-                        format!(
-                            "unknown key `{part}` in `{path}`; keys are {}",
-                            known.join(", ")
-                        ),
+                        format!("unknown key `{part}` in `{path}`; keys are {}", known.join(", ")),
                     ));
                 }
                 t.get_mut(*part).expect("checked")
@@ -321,12 +290,7 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
                 })?;
                 &mut a[idx]
             }
-            _ => {
-                return Err(ConfigError::new(
-                    &src,
-                    format!("`{path}` is a value, not a section"),
-                ))
-            }
+            _ => return Err(ConfigError::new(&src, format!("`{path}` is a value, not a section"))),
         };
     }
     *node = value;
@@ -337,8 +301,7 @@ const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, wo
 
 /// A duration in seconds converted to ns and checked to be on the Δ grid.
 fn grid_ns(key: &str, secs: f64, delta_ns: u64) -> Result<u64, String> {
-    let ns = ns_from_secs(secs)
-        .ok_or_else(|| format!("{key}: must be a time in seconds ≥ 0, got {secs}"))?;
+    let ns = ns_from_secs(secs).ok_or_else(|| format!("{key}: must be a time in seconds ≥ 0, got {secs}"))?;
     if ns % delta_ns != 0 {
         return Err(format!(
             "{key}: {secs} s is off the Δ grid; allowed are multiples of run.delta = {} s",
@@ -368,9 +331,7 @@ impl Config {
     /// Checks every constraint a run relies on; the error names the key and what is allowed.
     pub fn validate(&self) -> Result<(), String> {
         positive("run.delta", self.run.delta)?;
-        let delta = ns_from_secs(self.run.delta)
-            .filter(|d| *d > 0)
-            .ok_or("run.delta: must be > 0")?;
+        let delta = ns_from_secs(self.run.delta).filter(|d| *d > 0).ok_or("run.delta: must be > 0")?;
         let duration = grid_ns("run.duration", self.run.duration, delta)?;
         if duration == 0 {
             return Err("run.duration: must be > 0".into());
@@ -404,18 +365,12 @@ impl Config {
         }
         positive("path.speed", self.path.speed)?;
         if self.path.segments.is_empty() {
-            return Err(
-                "path.segments: the path is empty; give at least one [[path.segments]]".into(),
-            );
+            return Err("path.segments: the path is empty; give at least one [[path.segments]]".into());
         }
         if self.robots.is_empty() {
             return Err("robots: no robots; give at least one [[robots]]".into());
         }
-        let max_lateral = self
-            .robots
-            .iter()
-            .map(|r| r.lateral.abs())
-            .fold(0.0, f64::max);
+        let max_lateral = self.robots.iter().map(|r| r.lateral.abs()).fold(0.0, f64::max);
         for (i, s) in self.path.segments.iter().enumerate() {
             positive(&format!("path.segments.{i}.length"), s.length)?;
             if !s.curvature.is_finite() || s.curvature.abs() * max_lateral >= 1.0 {
@@ -431,11 +386,7 @@ impl Config {
             if r.initial.iter().any(|v| !v.is_finite()) {
                 return Err(format!("robots.{i}.initial: must be finite [x, y, theta]"));
             }
-            if !self
-                .cameras
-                .iter()
-                .any(|cam| cam.sees(r.initial[0], r.initial[1]))
-            {
+            if !self.cameras.iter().any(|cam| cam.sees(r.initial[0], r.initial[1])) {
                 return Err(format!(
                     "robots.{i}.initial: ({}, {}) is outside every camera's view; robots must start where a camera sees them",
                     r.initial[0], r.initial[1]
@@ -447,9 +398,7 @@ impl Config {
         }
         for (i, cam) in self.cameras.iter().enumerate() {
             if !(cam.x_min < cam.x_max && cam.y_min < cam.y_max) {
-                return Err(format!(
-                    "cameras.{i}: the view must have x_min < x_max and y_min < y_max"
-                ));
+                return Err(format!("cameras.{i}: the view must have x_min < x_max and y_min < y_max"));
             }
         }
         let w = &self.world;
@@ -469,10 +418,7 @@ impl Config {
             ));
         }
         if !(w.loss >= 0.0 && w.loss < 1.0) {
-            return Err(format!(
-                "world.loss: must be a probability in [0, 1), got {}",
-                w.loss
-            ));
+            return Err(format!("world.loss: must be a probability in [0, 1), got {}", w.loss));
         }
         let e = &self.estimator;
         for (k, v) in [
@@ -541,11 +487,7 @@ mod tests {
     fn override_sets_a_key() {
         let c = load(
             "paper-sim",
-            &[
-                "controller.v0=2e-4".into(),
-                "run.duration=5".into(),
-                "robots.1.lateral=0.5".into(),
-            ],
+            &["controller.v0=2e-4".into(), "run.duration=5".into(), "robots.1.lateral=0.5".into()],
         )
         .unwrap();
         assert_eq!(c.controller.v0, 2e-4);
@@ -564,10 +506,7 @@ mod tests {
             (&["run.duration=1.005"], "run.duration"),
             (&["controller.kv=\"fast\""], "invalid type"),
             (&["controller.kvv=1"], "unknown key `kvv`"),
-            (
-                &["robots.0.initial=[50.0, 50.0, 0.0]"],
-                "outside every camera",
-            ),
+            (&["robots.0.initial=[50.0, 50.0, 0.0]"], "outside every camera"),
             (&["path.segments=[]"], "path is empty"),
             (&["nope.x=1"], "unknown section"),
         ];
@@ -583,17 +522,8 @@ mod tests {
         let text = lab().replace("[controller]", "[controller]\nturbo = true");
         assert!(err(&text, &[]).contains("unknown field `turbo`"));
         let msg = err("this is = = not toml", &[]);
-        assert!(
-            msg.starts_with("s.toml: not a valid TOML scenario: line 1"),
-            "{msg}"
-        );
-        assert!(load("nonexistent-scenario", &[])
-            .unwrap_err()
-            .to_string()
-            .contains("unknown scenario"));
-        assert!(load("/no/such/file.toml", &[])
-            .unwrap_err()
-            .to_string()
-            .contains("no such file"));
+        assert!(msg.starts_with("s.toml: not a valid TOML scenario: line 1"), "{msg}");
+        assert!(load("nonexistent-scenario", &[]).unwrap_err().to_string().contains("unknown scenario"));
+        assert!(load("/no/such/file.toml", &[]).unwrap_err().to_string().contains("no such file"));
     }
 }

@@ -22,19 +22,11 @@ pub fn integrate_arc(p: Pose2D, v: f64, omega: f64, dt: f64) -> Pose2D {
     let theta1 = p.theta + omega * dt;
     if (omega * dt).abs() < 1e-12 {
         // Straight line; the arc formula would divide by ~0.
-        return Pose2D {
-            x: p.x + v * dt * c0,
-            y: p.y + v * dt * s0,
-            theta: wrap(theta1),
-        };
+        return Pose2D { x: p.x + v * dt * c0, y: p.y + v * dt * s0, theta: wrap(theta1) };
     }
     let (s1, c1) = sin_cos(theta1);
     let r = v / omega;
-    Pose2D {
-        x: p.x + r * (s1 - s0),
-        y: p.y - r * (c1 - c0),
-        theta: wrap(theta1),
-    }
+    Pose2D { x: p.x + r * (s1 - s0), y: p.y - r * (c1 - c0), theta: wrap(theta1) }
 }
 
 /// A pose with the sine and cosine of its heading, for chaining arcs without
@@ -57,13 +49,7 @@ impl ArcState {
     /// From a pose.
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         let (sin, cos) = sin_cos(theta);
-        ArcState {
-            x,
-            y,
-            theta,
-            sin,
-            cos,
-        }
+        ArcState { x, y, theta, sin, cos }
     }
 
     /// The same exact arc as [`integrate_arc`], reusing the heading's sine and cosine.
@@ -168,13 +154,7 @@ pub fn control_law(p: Pose2D, r: &ReferenceState, g: Gains) -> LawOutput {
     let v = g.kv * e.d * ca + r.v * ce; // (5)
     let (theta_md, v_md, theta_md_dot) = heading_terms(p, r, g.kv, v);
     let omega = theta_md_dot + v_md * (g.kw * (g.kv * e.d * sa + r.v * se) + e.d * sa); // (6)
-    LawOutput {
-        v,
-        omega,
-        theta_md,
-        v_md,
-        theta_md_dot,
-    }
+    LawOutput { v, omega, theta_md, v_md, theta_md_dot }
 }
 
 /// The robot's Lyapunov function V_n (9) = ½d² + 1 − cos(Θ_md − Θ). Dimensionless (m² + 1).
@@ -213,13 +193,7 @@ mod tests {
         Pose2D { x, y, theta }
     }
     fn reference(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> ReferenceState {
-        ReferenceState {
-            x,
-            y,
-            theta,
-            v,
-            omega,
-        }
+        ReferenceState { x, y, theta, v, omega }
     }
 
     #[test]
@@ -259,10 +233,7 @@ mod tests {
     #[test]
     fn errors_by_hand() {
         // Robot at origin heading 90°, reference at (1, 1) heading 0: d = √2, α = 45° − 90°.
-        let e = errors(
-            pose(0.0, 0.0, FRAC_PI_2),
-            &reference(1.0, 1.0, 0.0, 0.2, 0.0),
-        );
+        let e = errors(pose(0.0, 0.0, FRAC_PI_2), &reference(1.0, 1.0, 0.0, 0.2, 0.0));
         assert!((e.d - 2f64.sqrt()).abs() < 1e-15);
         assert!((e.alpha + PI / 4.0).abs() < 1e-15);
         assert!((e.e_theta + FRAC_PI_2).abs() < 1e-15);

@@ -18,15 +18,11 @@ use std::collections::BinaryHeap;
 /// message (simulated time); `publish_time` the sender's stamp.
 pub trait Sink {
     /// Takes one message.
-    fn record(
-        &mut self,
-        log_time_ns: u64,
-        publish_time_ns: u64,
-        message: &Message,
-    ) -> Result<(), SinkError>;
+    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError>;
     /// Simulated time reached `now_ns` (called once per Δ); for progress displays.
     fn progress(&mut self, _now_ns: u64) {}
-    /// True to stop the run early (Ctrl-C); the run ends as if its duration were reached.
+    /// True to stop the run early (Ctrl-C); checked at every grid instant, the run then
+    /// ends before that instant as if its duration were reached.
     fn should_stop(&self) -> bool {
         false
     }
@@ -51,7 +47,7 @@ pub struct SinkError(pub String);
 pub struct RunOutcome {
     /// The metrics of the run.
     pub metrics: RunMetrics,
-    /// Simulated time reached, ns (the duration unless stopped).
+    /// The run covered [0, end_ns): the duration unless stopped, ns.
     pub end_ns: u64,
     /// True when the sink asked to stop early.
     pub interrupted: bool,
@@ -69,10 +65,7 @@ enum Event {
     /// A camera's measurement is ready to send.
     CameraReady { measurement: Box<CameraMeasurement> },
     /// A measurement reaches the Centre.
-    MeasurementArrives {
-        measurement: Box<CameraMeasurement>,
-        sent_ns: u64,
-    },
+    MeasurementArrives { measurement: Box<CameraMeasurement>, sent_ns: u64 },
     /// A request reaches the cameras.
     RequestArrives { request: Box<MeasurementRequest> },
     /// A Centre output leaves the Centre.
@@ -130,17 +123,11 @@ struct Queue {
 
 impl Queue {
     fn new() -> Self {
-        Queue {
-            heap: BinaryHeap::new(),
-            seq: 0,
-        }
+        Queue { heap: BinaryHeap::new(), seq: 0 }
     }
     fn push(&mut self, t: u64, event: Event) {
         self.seq += 1;
-        self.heap.push(Reverse(Queued {
-            key: (t, event.priority(), self.seq),
-            event,
-        }));
+        self.heap.push(Reverse(Queued { key: (t, event.priority(), self.seq), event }));
     }
     fn pop(&mut self) -> Option<(u64, Event)> {
         self.heap.pop().map(|Reverse(q)| (q.key.0, q.event))
@@ -156,11 +143,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
     let delta = cfg.delta_ns();
     let end = cfg.duration_ns();
     let tau_r = cfg.ns(cfg.delays.tau_r);
-    let out = |log: u64,
-               publish: u64,
-               m: Message,
-               metrics: &mut MetricsAccumulator,
-               sink: &mut dyn Sink| {
+    let out = |log: u64, publish: u64, m: Message, metrics: &mut MetricsAccumulator, sink: &mut dyn Sink| {
         metrics.add(&m);
         sink.record(log, publish, &m)
     };
@@ -168,35 +151,31 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
     queue.push(0, Event::Tick);
     queue.push(0, Event::Truth);
     let mut interrupted = false;
-    let mut reached = 0;
+    let mut end_ns = end;
+    let mut checked_stop_at = None;
     while let Some((now, event)) = queue.pop() {
         if now >= end {
             break;
         }
-        reached = now;
+        // A stop request ends the run at a grid instant, before any event of that instant:
+        // a run always covers [0, end_ns).
+        if now % delta == 0 && checked_stop_at != Some(now) {
+            checked_stop_at = Some(now);
+            if sink.should_stop() {
+                interrupted = true;
+                end_ns = now;
+                break;
+            }
+        }
         match event {
             Event::Start => {
                 for Emitted { at_ns, message } in centre.start(now) {
-                    queue.push(
-                        at_ns,
-                        Event::Emit {
-                            message: Box::new(message),
-                        },
-                    );
+                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
                 }
             }
             Event::Tick => {
-                if sink.should_stop() {
-                    interrupted = true;
-                    break;
-                }
                 for Emitted { at_ns, message } in centre.on_tick(now) {
-                    queue.push(
-                        at_ns,
-                        Event::Emit {
-                            message: Box::new(message),
-                        },
-                    );
+                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
                 }
                 queue.push(now + delta, Event::Tick);
             }
@@ -221,9 +200,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             Event::Emit { message } => {
                 let message = *message;
                 let sent = match &message {
-                    Message::MeasurementRequest(r) => {
-                        Some((NetworkMessageKind::Request, r.robot_ids[0]))
-                    }
+                    Message::MeasurementRequest(r) => Some((NetworkMessageKind::Request, r.robot_ids[0])),
                     Message::VelocityCommand(c) => Some((NetworkMessageKind::Command, c.robot_id)),
                     _ => None,
                 };
@@ -231,22 +208,15 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                     let tx = world.transmit(kind, robot_id, now);
                     if let Some(at) = tx.delivered_at_ns {
                         match &message {
-                            Message::MeasurementRequest(r) => queue.push(
-                                at,
-                                Event::RequestArrives {
-                                    request: Box::new(r.clone()),
-                                },
-                            ),
+                            Message::MeasurementRequest(r) => {
+                                queue.push(at, Event::RequestArrives { request: Box::new(r.clone()) })
+                            }
                             Message::VelocityCommand(c) => {
                                 let apply = c.apply_at_ns.max(at);
                                 debug_assert!(c.apply_at_ns + tau_r == c.effective_at_ns);
                                 queue.push(
                                     apply,
-                                    Event::Apply {
-                                        robot: c.robot_id as usize - 1,
-                                        v: c.v,
-                                        omega: c.omega,
-                                    },
+                                    Event::Apply { robot: c.robot_id as usize - 1, v: c.v, omega: c.omega },
                                 )
                             }
                             _ => unreachable!("only requests and commands cross the network"),
@@ -268,13 +238,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             Event::RequestArrives { request } => {
                 let at = request.acquire_at_ns.max(now);
                 for &id in &request.robot_ids {
-                    queue.push(
-                        at,
-                        Event::Acquire {
-                            robot: id as usize - 1,
-                            request_id: request.request_id,
-                        },
-                    );
+                    queue.push(at, Event::Acquire { robot: id as usize - 1, request_id: request.request_id });
                 }
             }
             Event::Acquire { robot, request_id } => {
@@ -287,12 +251,7 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                         acquired_at_ns: now,
                         pose,
                     };
-                    queue.push(
-                        ready,
-                        Event::CameraReady {
-                            measurement: Box::new(measurement),
-                        },
-                    );
+                    queue.push(ready, Event::CameraReady { measurement: Box::new(measurement) });
                 }
             }
             Event::CameraReady { measurement } => {
@@ -306,26 +265,11 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 };
                 out(now, now, Message::NetworkEvent(ev), &mut metrics, sink)?;
                 if let Some(at) = tx.delivered_at_ns {
-                    queue.push(
-                        at,
-                        Event::MeasurementArrives {
-                            measurement,
-                            sent_ns: now,
-                        },
-                    );
+                    queue.push(at, Event::MeasurementArrives { measurement, sent_ns: now });
                 }
             }
-            Event::MeasurementArrives {
-                measurement,
-                sent_ns,
-            } => {
-                out(
-                    now,
-                    sent_ns,
-                    Message::CameraMeasurement((*measurement).clone()),
-                    &mut metrics,
-                    sink,
-                )?;
+            Event::MeasurementArrives { measurement, sent_ns } => {
+                out(now, sent_ns, Message::CameraMeasurement((*measurement).clone()), &mut metrics, sink)?;
                 for Emitted { at_ns, message } in centre.on_measurement(now, &measurement) {
                     debug_assert_eq!(at_ns, now);
                     out(at_ns, at_ns, message, &mut metrics, sink)?;
@@ -337,9 +281,5 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             }
         }
     }
-    Ok(RunOutcome {
-        metrics: metrics.finish(),
-        end_ns: if interrupted { reached } else { end },
-        interrupted,
-    })
+    Ok(RunOutcome { metrics: metrics.finish(), end_ns, interrupted })
 }

@@ -59,11 +59,7 @@ fn to_vec(p: Pose2D) -> Vector3<f64> {
     Vector3::new(p.x, p.y, p.theta)
 }
 fn to_pose(v: &Vector3<f64>) -> Pose2D {
-    Pose2D {
-        x: v[0],
-        y: v[1],
-        theta: wrap(v[2]),
-    }
+    Pose2D { x: v[0], y: v[1], theta: wrap(v[2]) }
 }
 
 /// Repairs a covariance that lost positive definiteness: symmetrize, then add growing
@@ -91,10 +87,7 @@ fn sigma_points(mean: &Vector3<f64>, cov: &Matrix3<f64>) -> [Vector3<f64>; 2 * N
     if cov.iter().all(|v| *v == 0.0) {
         return pts;
     }
-    let l = (cov * (N as f64 + LAMBDA))
-        .cholesky()
-        .map(|c| c.l())
-        .unwrap_or_else(Matrix3::zeros);
+    let l = (cov * (N as f64 + LAMBDA)).cholesky().map(|c| c.l()).unwrap_or_else(Matrix3::zeros);
     for i in 0..N {
         let col = l.column(i).into_owned();
         pts[1 + i] = mean + col;
@@ -186,11 +179,8 @@ impl Ukf {
         let mut next = self.commands.partition_point(|c| c.0 <= t);
         while t < t_ns {
             let until = self.commands.get(next).map_or(t_ns, |c| c.0.min(t_ns));
-            let (v, w) = if next == 0 {
-                (0.0, 0.0)
-            } else {
-                (self.commands[next - 1].1, self.commands[next - 1].2)
-            };
+            let (v, w) =
+                if next == 0 { (0.0, 0.0) } else { (self.commands[next - 1].1, self.commands[next - 1].2) };
             let dt = secs_between(t, until);
             let turn = sin_cos(w * dt);
             for a in &mut arcs {
@@ -206,22 +196,12 @@ impl Ukf {
         let m = sigma_mean(&pts);
         let cov = sigma_cov(&pts, &m) + self.q * dt;
         let (cov, repaired) = repair_covariance(cov, self.r + self.q * dt);
-        Estimate {
-            t_ns,
-            mean: to_pose(&m),
-            cov,
-            fallback: from.fallback || repaired,
-        }
+        Estimate { t_ns, mean: to_pose(&m), cov, fallback: from.fallback || repaired }
     }
 
     fn correct(&self, prior: &Estimate, z: Pose2D) -> Estimate {
         if self.exact {
-            return Estimate {
-                t_ns: prior.t_ns,
-                mean: z,
-                cov: Matrix3::zeros(),
-                fallback: false,
-            };
+            return Estimate { t_ns: prior.t_ns, mean: z, cov: Matrix3::zeros(), fallback: false };
         }
         let mean = to_vec(prior.mean);
         let pts = sigma_points(&mean, &prior.cov);
@@ -238,42 +218,24 @@ impl Ukf {
             cxz += dx * dz.transpose() * w;
         }
         let Some(s_inv) = s.try_inverse() else {
-            return Estimate {
-                t_ns: prior.t_ns,
-                mean: z,
-                cov: self.r,
-                fallback: true,
-            };
+            return Estimate { t_ns: prior.t_ns, mean: z, cov: self.r, fallback: true };
         };
         let k = cxz * s_inv;
         let innovation = residual(&to_vec(z), &z_mean);
         let m = mean + k * innovation;
         let cov = prior.cov - k * s * k.transpose();
         let (cov, repaired) = repair_covariance(cov, self.r);
-        Estimate {
-            t_ns: prior.t_ns,
-            mean: to_pose(&m),
-            cov,
-            fallback: repaired,
-        }
+        Estimate { t_ns: prior.t_ns, mean: to_pose(&m), cov, fallback: repaired }
     }
 
     /// Folds in a measurement acquired at `acquired_ns`, in acquisition order even when it
     /// arrives late.
     pub fn fold(&mut self, acquired_ns: u64, z: Pose2D) -> Folded {
-        let z = Pose2D {
-            theta: wrap(z.theta),
-            ..z
-        };
+        let z = Pose2D { theta: wrap(z.theta), ..z };
         if self.history.is_empty() {
             // The first measurement initializes the filter with the measurement's covariance.
             let cov = if self.exact { Matrix3::zeros() } else { self.r };
-            let e = Estimate {
-                t_ns: acquired_ns,
-                mean: z,
-                cov,
-                fallback: false,
-            };
+            let e = Estimate { t_ns: acquired_ns, mean: z, cov, fallback: false };
             self.history.push_back((e, z));
             return Folded::Corrected(e);
         }
@@ -292,10 +254,7 @@ impl Ukf {
         }
         if let Some((oldest, _)) = self.history.front() {
             // Keep the command in effect at the oldest kept estimate and every later one.
-            let keep_from = self
-                .commands
-                .partition_point(|c| c.0 <= oldest.t_ns)
-                .saturating_sub(1);
+            let keep_from = self.commands.partition_point(|c| c.0 <= oldest.t_ns).saturating_sub(1);
             self.commands.drain(..keep_from);
         }
         Folded::Corrected(out)
@@ -336,12 +295,7 @@ mod tests {
     use std::f64::consts::PI;
 
     fn cfg() -> EstimatorConfig {
-        EstimatorConfig {
-            q_xy: 1e-4,
-            q_theta: 1e-3,
-            r_xy: 0.01,
-            r_theta: 0.02,
-        }
+        EstimatorConfig { q_xy: 1e-4, q_theta: 1e-3, r_xy: 0.01, r_theta: 0.02 }
     }
     fn pose(x: f64, y: f64, theta: f64) -> Pose2D {
         Pose2D { x, y, theta }
@@ -350,21 +304,14 @@ mod tests {
 
     #[test]
     fn exact_measurements_give_the_truth() {
-        let mut f = Ukf::new(&EstimatorConfig {
-            q_xy: 0.0,
-            q_theta: 0.0,
-            r_xy: 0.0,
-            r_theta: 0.0,
-        });
+        let mut f = Ukf::new(&EstimatorConfig { q_xy: 0.0, q_theta: 0.0, r_xy: 0.0, r_theta: 0.0 });
         f.schedule_command(0, 0.3, 0.2);
         f.fold(0, pose(0.0, 0.0, 0.0));
         let truth = integrate_arc(pose(0.0, 0.0, 0.0), 0.3, 0.2, 2.0);
         // Prediction with an exact model and zero noise is the truth; so is the correction.
         let e = f.estimate_at(2 * S).unwrap();
         assert!((e.mean.x - truth.x).abs() < 1e-12 && (e.mean.y - truth.y).abs() < 1e-12);
-        let Folded::Corrected(c) = f.fold(2 * S, truth) else {
-            panic!()
-        };
+        let Folded::Corrected(c) = f.fold(2 * S, truth) else { panic!() };
         assert_eq!(c.mean, truth);
         assert_eq!(f.estimate_at(2 * S).unwrap().mean, truth);
     }
@@ -381,34 +328,21 @@ mod tests {
         for k in 1..=12 {
             let t = k as u64 * S / 10;
             let truth = integrate_arc(start, 0.2, w, t as f64 * 1e-9);
-            let Folded::Corrected(e) = f.fold(t, truth) else {
-                panic!()
-            };
+            let Folded::Corrected(e) = f.fold(t, truth) else { panic!() };
             let err = wrap(e.mean.theta - truth.theta).abs();
-            assert!(
-                err < 1e-3,
-                "step {k}: estimate {} truth {}",
-                e.mean.theta,
-                truth.theta
-            );
+            assert!(err < 1e-3, "step {k}: estimate {} truth {}", e.mean.theta, truth.theta);
             assert!(e.mean.theta > -PI && e.mean.theta <= PI);
         }
         // The heading crossed the cut: the truth is now near −π + 0.3.
         let last = f.estimate_at(12 * S / 10).unwrap();
         assert!(last.mean.theta < -PI + 0.4, "{}", last.mean.theta);
-        assert!(
-            last.cov[(2, 2)] < 0.02 * 0.02,
-            "θ variance shrinks with measurements"
-        );
+        assert!(last.cov[(2, 2)] < 0.02 * 0.02, "θ variance shrinks with measurements");
     }
 
     #[test]
     fn late_measurement_is_folded_in_acquisition_order() {
-        let zs = [
-            (S, pose(0.21, 0.0, 0.01)),
-            (2 * S, pose(0.39, 0.01, 0.0)),
-            (3 * S, pose(0.61, -0.01, 0.02)),
-        ];
+        let zs =
+            [(S, pose(0.21, 0.0, 0.01)), (2 * S, pose(0.39, 0.01, 0.0)), (3 * S, pose(0.61, -0.01, 0.02))];
         let mut in_order = Ukf::new(&cfg());
         let mut late = Ukf::new(&cfg());
         for f in [&mut in_order, &mut late] {
@@ -421,9 +355,7 @@ mod tests {
         // The 2 s measurement arrives after the 3 s one.
         late.fold(zs[0].0, zs[0].1);
         late.fold(zs[2].0, zs[2].1);
-        let Folded::Corrected(mid) = late.fold(zs[1].0, zs[1].1) else {
-            panic!()
-        };
+        let Folded::Corrected(mid) = late.fold(zs[1].0, zs[1].1) else { panic!() };
         assert_eq!(mid.t_ns, 2 * S);
         let a = in_order.estimate_at(4 * S).unwrap();
         let b = late.estimate_at(4 * S).unwrap();
@@ -478,9 +410,6 @@ mod tests {
                 }
             }
         }
-        assert!(
-            err_est < 0.5 * err_meas,
-            "estimate {err_est} vs measurements {err_meas}"
-        );
+        assert!(err_est < 0.5 * err_meas, "estimate {err_est} vs measurements {err_meas}");
     }
 }

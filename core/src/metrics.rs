@@ -107,10 +107,7 @@ impl MetricsAccumulator {
         let d_rms_m = robots.iter().map(|r| r.d_rms_m).sum();
         RunMetrics {
             robots,
-            formation: FormationMetrics {
-                updates: self.events,
-                d_rms_m,
-            },
+            formation: FormationMetrics { updates: self.events, d_rms_m },
             wireless_messages: self.wireless,
             lost_messages: self.lost,
             unmeasured_updates: self.unmeasured,

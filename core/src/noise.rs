@@ -41,17 +41,14 @@ pub struct Noise {
 impl Noise {
     /// A source for one seed.
     pub fn new(seed: u64) -> Self {
-        Noise {
-            base: ChaCha8Rng::seed_from_u64(seed),
-        }
+        Noise { base: ChaCha8Rng::seed_from_u64(seed) }
     }
 
     fn generator(&self, key: DrawKey) -> ChaCha8Rng {
         let mut rng = self.base.clone();
         // stream | robot | channel pick the ChaCha stream; the instant picks the block.
-        let stream_id = ((key.stream as u64) << 56)
-            | ((key.robot as u64 & 0xff_ffff) << 32)
-            | key.channel as u64;
+        let stream_id =
+            ((key.stream as u64) << 56) | ((key.robot as u64 & 0xff_ffff) << 32) | key.channel as u64;
         rng.set_stream(stream_id);
         rng.set_word_pos(key.instant as u128 * 16);
         rng
@@ -90,12 +87,7 @@ mod tests {
     use super::*;
 
     fn key(instant: u64) -> DrawKey {
-        DrawKey {
-            stream: Stream::CameraNoise,
-            robot: 2,
-            channel: 1,
-            instant,
-        }
+        DrawKey { stream: Stream::CameraNoise, robot: 2, channel: 1, instant }
     }
 
     #[test]
@@ -106,10 +98,7 @@ mod tests {
         assert_eq!(a, Noise::new(7).normals3(key(10)));
         assert_ne!(a, n.normals3(key(11)));
         assert_ne!(a, Noise::new(8).normals3(key(10)));
-        let other_stream = DrawKey {
-            stream: Stream::Network,
-            ..key(10)
-        };
+        let other_stream = DrawKey { stream: Stream::Network, ..key(10) };
         assert_ne!(n.uniforms::<1>(key(10)), n.uniforms::<1>(other_stream));
     }
 

@@ -13,14 +13,7 @@ use serde::Serialize;
 pub fn compare(cfg: &Config, strategies: &[Strategy]) -> Vec<(Strategy, RunMetrics)> {
     strategies
         .par_iter()
-        .map(|&s| {
-            (
-                s,
-                run(cfg, s, &mut NullSink)
-                    .expect("a null sink never fails")
-                    .metrics,
-            )
-        })
+        .map(|&s| (s, run(cfg, s, &mut NullSink).expect("a null sink never fails").metrics))
         .collect()
 }
 
@@ -49,11 +42,7 @@ pub fn monte_carlo_config(cfg: &Config, index: u64, radius: f64) -> Config {
             let x = nominal[0] + r * libm::cos(phi);
             let y = nominal[1] + r * libm::sin(phi);
             if cfg.cameras.iter().any(|c| c.sees(x, y)) {
-                robot.initial = [
-                    x,
-                    y,
-                    crate::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0)),
-                ];
+                robot.initial = [x, y, crate::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0))];
                 break;
             }
         }
@@ -70,25 +59,19 @@ pub fn monte_carlo(
     radius: f64,
     on_done: &(dyn Fn() + Sync),
 ) -> Vec<(Strategy, Vec<RunMetrics>)> {
-    let jobs: Vec<(usize, u64)> = (0..strategies.len())
-        .flat_map(|s| (0..runs).map(move |r| (s, r)))
-        .collect();
+    let jobs: Vec<(usize, u64)> =
+        (0..strategies.len()).flat_map(|s| (0..runs).map(move |r| (s, r))).collect();
     let results: Vec<RunMetrics> = jobs
         .par_iter()
         .map(|&(s, r)| {
             let c = monte_carlo_config(cfg, r, radius);
-            let m = run(&c, strategies[s], &mut NullSink)
-                .expect("a null sink never fails")
-                .metrics;
+            let m = run(&c, strategies[s], &mut NullSink).expect("a null sink never fails").metrics;
             on_done();
             m
         })
         .collect();
     let mut it = results.into_iter();
-    strategies
-        .iter()
-        .map(|&s| (s, it.by_ref().take(runs as usize).collect()))
-        .collect()
+    strategies.iter().map(|&s| (s, it.by_ref().take(runs as usize).collect())).collect()
 }
 
 /// Mean and sample standard deviation.
@@ -113,10 +96,7 @@ impl Stats {
         } else {
             values.iter().map(|v| (v - avg) * (v - avg)).sum::<f64>() / (n - 1.0)
         };
-        Stats {
-            avg,
-            std: libm::sqrt(var),
-        }
+        Stats { avg, std: libm::sqrt(var) }
     }
 }
 
@@ -140,23 +120,12 @@ mod tests {
             for (a, b) in m.robots.iter().zip(&c.robots) {
                 let d = libm::hypot(a.initial[0] - b.initial[0], a.initial[1] - b.initial[1]);
                 assert!(d <= 2.0 + 1e-12);
-                assert!(c
-                    .cameras
-                    .iter()
-                    .any(|cam| cam.sees(a.initial[0], a.initial[1])));
-                assert!(
-                    a.initial[2] > -std::f64::consts::PI && a.initial[2] <= std::f64::consts::PI
-                );
+                assert!(c.cameras.iter().any(|cam| cam.sees(a.initial[0], a.initial[1])));
+                assert!(a.initial[2] > -std::f64::consts::PI && a.initial[2] <= std::f64::consts::PI);
             }
             assert!(m.validate().is_ok());
         }
-        assert_eq!(
-            monte_carlo_config(&c, 5, 2.0),
-            monte_carlo_config(&c, 5, 2.0)
-        );
-        assert_ne!(
-            monte_carlo_config(&c, 5, 2.0),
-            monte_carlo_config(&c, 6, 2.0)
-        );
+        assert_eq!(monte_carlo_config(&c, 5, 2.0), monte_carlo_config(&c, 5, 2.0));
+        assert_ne!(monte_carlo_config(&c, 5, 2.0), monte_carlo_config(&c, 6, 2.0));
     }
 }

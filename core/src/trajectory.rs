@@ -15,11 +15,7 @@ struct Se2 {
 }
 
 impl Se2 {
-    const IDENTITY: Se2 = Se2 {
-        x: 0.0,
-        y: 0.0,
-        theta: 0.0,
-    };
+    const IDENTITY: Se2 = Se2 { x: 0.0, y: 0.0, theta: 0.0 };
 
     fn apply(&self, p: Pose2D) -> Pose2D {
         let (s, c) = sin_cos(self.theta);
@@ -30,38 +26,18 @@ impl Se2 {
         }
     }
     fn compose(&self, other: &Se2) -> Se2 {
-        let p = self.apply(Pose2D {
-            x: other.x,
-            y: other.y,
-            theta: other.theta,
-        });
-        Se2 {
-            x: p.x,
-            y: p.y,
-            theta: p.theta,
-        }
+        let p = self.apply(Pose2D { x: other.x, y: other.y, theta: other.theta });
+        Se2 { x: p.x, y: p.y, theta: p.theta }
     }
     fn inverse(&self) -> Se2 {
         let (s, c) = sin_cos(self.theta);
-        Se2 {
-            x: -(c * self.x + s * self.y),
-            y: s * self.x - c * self.y,
-            theta: wrap(-self.theta),
-        }
+        Se2 { x: -(c * self.x + s * self.y), y: s * self.x - c * self.y, theta: wrap(-self.theta) }
     }
     fn from_to(a: Pose2D, b: Pose2D) -> Se2 {
         // The transform T with T·a = b.
-        let rot = Se2 {
-            x: 0.0,
-            y: 0.0,
-            theta: b.theta - a.theta,
-        };
+        let rot = Se2 { x: 0.0, y: 0.0, theta: b.theta - a.theta };
         let ra = rot.apply(a);
-        Se2 {
-            x: b.x - ra.x,
-            y: b.y - ra.y,
-            theta: wrap(b.theta - a.theta),
-        }
+        Se2 { x: b.x - ra.x, y: b.y - ra.y, theta: wrap(b.theta - a.theta) }
     }
 }
 
@@ -69,19 +45,11 @@ impl Se2 {
 fn along_arc(p: Pose2D, k: f64, u: f64) -> Pose2D {
     let (s0, c0) = sin_cos(p.theta);
     if k == 0.0 {
-        return Pose2D {
-            x: p.x + u * c0,
-            y: p.y + u * s0,
-            theta: p.theta,
-        };
+        return Pose2D { x: p.x + u * c0, y: p.y + u * s0, theta: p.theta };
     }
     let th = p.theta + k * u;
     let (s1, c1) = sin_cos(th);
-    Pose2D {
-        x: p.x + (s1 - s0) / k,
-        y: p.y - (c1 - c0) / k,
-        theta: wrap(th),
-    }
+    Pose2D { x: p.x + (s1 - s0) / k, y: p.y - (c1 - c0) / k, theta: wrap(th) }
 }
 
 #[derive(Debug, Clone)]
@@ -106,30 +74,16 @@ pub struct LeaderPath {
 impl LeaderPath {
     /// Builds the path of a validated config.
     pub fn new(cfg: &PathConfig) -> Self {
-        let mut pose = Pose2D {
-            x: cfg.start[0],
-            y: cfg.start[1],
-            theta: wrap(cfg.start[2]),
-        };
+        let mut pose = Pose2D { x: cfg.start[0], y: cfg.start[1], theta: wrap(cfg.start[2]) };
         let start = pose;
         let mut s = 0.0;
         let mut segments = Vec::with_capacity(cfg.segments.len());
         for seg in &cfg.segments {
-            segments.push(Segment {
-                start_s: s,
-                length: seg.length,
-                curvature: seg.curvature,
-                start: pose,
-            });
+            segments.push(Segment { start_s: s, length: seg.length, curvature: seg.curvature, start: pose });
             pose = along_arc(pose, seg.curvature, seg.length);
             s += seg.length;
         }
-        LeaderPath {
-            speed: cfg.speed,
-            segments,
-            lap_length: s,
-            lap: Se2::from_to(start, pose),
-        }
+        LeaderPath { speed: cfg.speed, segments, lap_length: s, lap: Se2::from_to(start, pose) }
     }
 
     /// Leader speed v_L, m/s.
@@ -141,22 +95,11 @@ impl LeaderPath {
     pub fn at_arc_length(&self, s: f64) -> (Pose2D, f64) {
         let lap = libm::floor(s / self.lap_length);
         let local = (s - lap * self.lap_length).clamp(0.0, self.lap_length);
-        let idx = self
-            .segments
-            .partition_point(|seg| seg.start_s <= local)
-            .saturating_sub(1);
+        let idx = self.segments.partition_point(|seg| seg.start_s <= local).saturating_sub(1);
         let seg = &self.segments[idx];
-        let p = along_arc(
-            seg.start,
-            seg.curvature,
-            (local - seg.start_s).min(seg.length),
-        );
+        let p = along_arc(seg.start, seg.curvature, (local - seg.start_s).min(seg.length));
         let mut t = Se2::IDENTITY;
-        let step = if lap >= 0.0 {
-            self.lap
-        } else {
-            self.lap.inverse()
-        };
+        let step = if lap >= 0.0 { self.lap } else { self.lap.inverse() };
         for _ in 0..(lap.abs() as i64) {
             t = t.compose(&step);
         }
@@ -225,11 +168,7 @@ mod tests {
         let want = [(-2.1, -0.6), (-1.1, -0.2), (-1.1, -1.0)];
         for (i, (x, y)) in want.iter().enumerate() {
             let r = f.reference(i, 0);
-            assert!(
-                (r.x - x).abs() < 1e-12 && (r.y - y).abs() < 1e-12,
-                "R{}: {r:?}",
-                i + 1
-            );
+            assert!((r.x - x).abs() < 1e-12 && (r.y - y).abs() < 1e-12, "R{}: {r:?}", i + 1);
             assert!(r.theta.abs() < 1e-12);
         }
     }
@@ -273,11 +212,7 @@ mod tests {
                 let a = f.reference(i, t);
                 let b = f.reference(i, t + 1_000_000);
                 let speed = libm::hypot(b.x - a.x, b.y - a.y) / 1e-3;
-                assert!(
-                    (speed - a.v).abs() < 1e-6,
-                    "robot {i} t {t}: {speed} vs {}",
-                    a.v
-                );
+                assert!((speed - a.v).abs() < 1e-6, "robot {i} t {t}: {speed} vs {}", a.v);
             }
         }
     }

@@ -21,11 +21,7 @@ pub enum Strategy {
 
 impl Strategy {
     /// All strategies, in the order of the paper's tables.
-    pub const ALL: [Strategy; 3] = [
-        Strategy::Periodic,
-        Strategy::Centralized,
-        Strategy::Decentralized,
-    ];
+    pub const ALL: [Strategy; 3] = [Strategy::Periodic, Strategy::Centralized, Strategy::Decentralized];
 
     /// The name used on the command line and in logs.
     pub fn name(self) -> &'static str {
@@ -67,10 +63,7 @@ pub struct UnknownStrategy(pub String);
 impl FromStr for Strategy {
     type Err = UnknownStrategy;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Strategy::ALL
-            .into_iter()
-            .find(|st| st.name() == s)
-            .ok_or_else(|| UnknownStrategy(s.to_string()))
+        Strategy::ALL.into_iter().find(|st| st.name() == s).ok_or_else(|| UnknownStrategy(s.to_string()))
     }
 }
 
@@ -115,13 +108,7 @@ pub struct Prediction {
 }
 
 /// Sum of V_n and of V̇_n over a group at `t_ns` with every robot holding its command.
-fn group_lyapunov(
-    formation: &Formation,
-    robots: &[HeldRobot],
-    t_k: u64,
-    t_ns: u64,
-    kv: f64,
-) -> (f64, f64) {
+fn group_lyapunov(formation: &Formation, robots: &[HeldRobot], t_k: u64, t_ns: u64, kv: f64) -> (f64, f64) {
     let dt = secs(t_ns - t_k);
     robots.iter().fold((0.0, 0.0), |(v, dv), r| {
         let p = integrate_arc(r.pose, r.v, r.omega, dt);
@@ -131,13 +118,7 @@ fn group_lyapunov(
 }
 
 /// The group's Lyapunov function at `t_ns` when every robot holds its command from `t_k`.
-pub fn lyapunov_held(
-    formation: &Formation,
-    robots: &[HeldRobot],
-    t_k: u64,
-    t_ns: u64,
-    kv: f64,
-) -> f64 {
+pub fn lyapunov_held(formation: &Formation, robots: &[HeldRobot], t_k: u64, t_ns: u64, kv: f64) -> f64 {
     group_lyapunov(formation, robots, t_k, t_ns, kv).0
 }
 
@@ -149,35 +130,18 @@ pub fn lyapunov_now(formation: &Formation, robots: &[HeldRobot], t_ns: u64, kv: 
 /// Self-triggered prediction (26)/(27): from the estimates at t_k, integrate the model
 /// with the new commands held (ZOH) and the known reference, and return the first grid
 /// instant where V̇ ≥ 0 and V ≥ threshold, clamped to [t_k + t_min, t_k + t_max].
-pub fn predict_next(
-    formation: &Formation,
-    robots: &[HeldRobot],
-    t_k: u64,
-    p: &StcParams,
-) -> Prediction {
+pub fn predict_next(formation: &Formation, robots: &[HeldRobot], t_k: u64, p: &StcParams) -> Prediction {
     let mut t = t_k;
     loop {
         t += p.delta_ns;
         let (v, dv) = group_lyapunov(formation, robots, t_k, t, p.kv);
         if t - t_k >= p.t_max_ns {
-            return Prediction {
-                next_t_ns: t_k + p.t_max_ns,
-                reason: TriggerReason::TMax,
-                lyapunov: v,
-            };
+            return Prediction { next_t_ns: t_k + p.t_max_ns, reason: TriggerReason::TMax, lyapunov: v };
         }
         if dv >= 0.0 && v >= p.threshold {
             let next = t.max(t_k + p.t_min_ns);
-            let lyapunov = if next == t {
-                v
-            } else {
-                lyapunov_held(formation, robots, t_k, next, p.kv)
-            };
-            return Prediction {
-                next_t_ns: next,
-                reason: TriggerReason::Lyapunov,
-                lyapunov,
-            };
+            let lyapunov = if next == t { v } else { lyapunov_held(formation, robots, t_k, next, p.kv) };
+            return Prediction { next_t_ns: next, reason: TriggerReason::Lyapunov, lyapunov };
         }
     }
 }
@@ -204,12 +168,7 @@ mod tests {
 
     fn held(f: &Formation, index: usize, pose: Pose2D, t: u64) -> HeldRobot {
         let u = control_law(pose, &f.reference(index, t), Gains { kv: 0.8, kw: 0.05 });
-        HeldRobot {
-            index,
-            pose,
-            v: u.v,
-            omega: u.omega,
-        }
+        HeldRobot { index, pose, v: u.v, omega: u.omega }
     }
 
     #[test]
@@ -218,10 +177,7 @@ mod tests {
             assert_eq!(s.name().parse::<Strategy>().unwrap(), s);
         }
         let e = "fast".parse::<Strategy>().unwrap_err().to_string();
-        assert_eq!(
-            e,
-            "unknown strategy `fast`; allowed are periodic, centralized, decentralized"
-        );
+        assert_eq!(e, "unknown strategy `fast`; allowed are periodic, centralized, decentralized");
     }
 
     #[test]
@@ -229,10 +185,7 @@ mod tests {
         assert_eq!(Strategy::Decentralized.threshold(3.0, 3), 1.0);
         assert_eq!(Strategy::Decentralized.threshold(1e-4, 2), 5e-5);
         assert_eq!(Strategy::Centralized.threshold(3.0, 3), 3.0);
-        assert_eq!(
-            Strategy::Decentralized.groups(3),
-            vec![vec![0], vec![1], vec![2]]
-        );
+        assert_eq!(Strategy::Decentralized.groups(3), vec![vec![0], vec![1], vec![2]]);
         assert_eq!(Strategy::Centralized.groups(3), vec![vec![0, 1, 2]]);
     }
 
@@ -241,22 +194,8 @@ mod tests {
         // A robot exactly on a straight reference with the feed-forward command: V stays 0.
         let (f, p) = setup();
         let r = f.reference(0, 0);
-        let pose = Pose2D {
-            x: r.x,
-            y: r.y,
-            theta: r.theta,
-        };
-        let pred = predict_next(
-            &f,
-            &[HeldRobot {
-                index: 0,
-                pose,
-                v: r.v,
-                omega: r.omega,
-            }],
-            0,
-            &p,
-        );
+        let pose = Pose2D { x: r.x, y: r.y, theta: r.theta };
+        let pred = predict_next(&f, &[HeldRobot { index: 0, pose, v: r.v, omega: r.omega }], 0, &p);
         assert_eq!(pred.next_t_ns, p.t_max_ns);
         assert_eq!(pred.reason, TriggerReason::TMax);
     }
@@ -268,22 +207,8 @@ mod tests {
         // t ≥ 0.0707 s → 80 ms on the 10 ms grid.
         let (f, p) = setup();
         let r = f.reference(0, 0);
-        let pose = Pose2D {
-            x: r.x,
-            y: r.y,
-            theta: r.theta,
-        };
-        let pred = predict_next(
-            &f,
-            &[HeldRobot {
-                index: 0,
-                pose,
-                v: 0.0,
-                omega: 0.0,
-            }],
-            0,
-            &p,
-        );
+        let pose = Pose2D { x: r.x, y: r.y, theta: r.theta };
+        let pred = predict_next(&f, &[HeldRobot { index: 0, pose, v: 0.0, omega: 0.0 }], 0, &p);
         assert_eq!(pred.next_t_ns, 80_000_000);
         assert_eq!(pred.reason, TriggerReason::Lyapunov);
     }

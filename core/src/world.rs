@@ -78,10 +78,7 @@ impl SimWorld {
             noise_xy: cfg.world.noise_xy,
             noise_theta: cfg.world.noise_theta,
             sensor_delay: (cfg.ns(cfg.world.sensor_delay_min), cfg.ns(cfg.delays.tau_s)),
-            network_delay: (
-                cfg.ns(cfg.world.network_delay_min),
-                cfg.ns(cfg.delays.tau_t),
-            ),
+            network_delay: (cfg.ns(cfg.world.network_delay_min), cfg.ns(cfg.delays.tau_t)),
             loss: cfg.world.loss,
             next_message_id: 1,
         }
@@ -120,11 +117,7 @@ impl SimWorld {
                 r.omega = r.cmd.1 + (r.omega - r.cmd.1) * decay;
                 t += step;
             }
-            r.pose = Pose2D {
-                x: arc.x,
-                y: arc.y,
-                theta: crate::angle::wrap(arc.theta),
-            };
+            r.pose = Pose2D { x: arc.x, y: arc.y, theta: crate::angle::wrap(arc.theta) };
         }
         self.t_ns = t_ns;
     }
@@ -158,12 +151,7 @@ impl SimWorld {
         let truth = self.robots[index].pose;
         let camera = self.camera_for(truth.x, truth.y)?;
         let robot = index as u32 + 1;
-        let key = DrawKey {
-            stream: Stream::CameraNoise,
-            robot,
-            channel: camera,
-            instant: self.t_ns,
-        };
+        let key = DrawKey { stream: Stream::CameraNoise, robot, channel: camera, instant: self.t_ns };
         let [n0, n1, n2, u] = self.noise.normals3_and_uniform(key);
         let pose = Pose2D {
             x: truth.x + self.noise_xy * n0,
@@ -174,12 +162,7 @@ impl SimWorld {
     }
 
     /// Puts a message on the wireless channel at `sent_ns`.
-    pub fn transmit(
-        &mut self,
-        kind: NetworkMessageKind,
-        robot_id: u32,
-        sent_ns: u64,
-    ) -> Transmission {
+    pub fn transmit(&mut self, kind: NetworkMessageKind, robot_id: u32, sent_ns: u64) -> Transmission {
         let message_id = self.next_message_id;
         self.next_message_id += 1;
         let channel = match kind {
@@ -187,12 +170,7 @@ impl SimWorld {
             NetworkMessageKind::Measurement => 2,
             NetworkMessageKind::Command => 3,
         };
-        let key = DrawKey {
-            stream: Stream::Network,
-            robot: robot_id,
-            channel,
-            instant: sent_ns,
-        };
+        let key = DrawKey { stream: Stream::Network, robot: robot_id, channel, instant: sent_ns };
         let [u, u_loss] = self.noise.uniforms::<2>(key);
         let lost = u_loss < self.loss;
         Transmission {
@@ -227,11 +205,7 @@ mod tests {
         let mut w = SimWorld::new(&c);
         w.apply_command(1, 0.2, 0.1);
         w.advance_to(3_000_000_000);
-        let start = Pose2D {
-            x: -1.84,
-            y: 0.34,
-            theta: 0.0,
-        };
+        let start = Pose2D { x: -1.84, y: 0.34, theta: 0.0 };
         assert_eq!(w.robots()[1].pose, integrate_arc(start, 0.2, 0.1, 3.0));
     }
 
@@ -240,16 +214,8 @@ mod tests {
         let c = config::load("paper-lab", &[]).unwrap();
         let w = SimWorld::new(&c);
         assert_eq!(w.camera_for(-3.0, -2.0), Some(1));
-        assert_eq!(
-            w.camera_for(-0.9, -2.0),
-            Some(2),
-            "overlap, nearer camera 2's centre"
-        );
-        assert_eq!(
-            w.camera_for(-1.3, -2.0),
-            Some(1),
-            "overlap, nearer camera 1's centre"
-        );
+        assert_eq!(w.camera_for(-0.9, -2.0), Some(2), "overlap, nearer camera 2's centre");
+        assert_eq!(w.camera_for(-1.3, -2.0), Some(1), "overlap, nearer camera 1's centre");
         assert_eq!(w.camera_for(1.0, 2.0), Some(4));
         assert_eq!(w.camera_for(10.0, 10.0), None);
     }
@@ -262,10 +228,7 @@ mod tests {
         let mut lost = 0;
         for k in 0..5000u64 {
             let t = k * 10_000_000;
-            match w
-                .transmit(NetworkMessageKind::Command, 1, t)
-                .delivered_at_ns
-            {
+            match w.transmit(NetworkMessageKind::Command, 1, t).delivered_at_ns {
                 Some(d) => assert!(d >= t + 2_000_000 && d <= t + 20_000_000),
                 None => lost += 1,
             }

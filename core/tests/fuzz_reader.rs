@@ -17,14 +17,7 @@ fn recording() -> &'static [u8] {
     BYTES.get_or_init(|| {
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
         let info = RunInfo::simulation(&cfg, Trigger::Centralized);
-        let mut rec = Recorder::new(
-            "fuzz.mcap",
-            Cursor::new(Vec::new()),
-            &info,
-            &cfg.to_toml(),
-            3,
-        )
-        .unwrap();
+        let mut rec = Recorder::new("fuzz.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
         let out = run(&cfg, Trigger::Centralized, &mut rec).unwrap();
         rec.finish(out.end_ns, false).unwrap().into_inner()
     })

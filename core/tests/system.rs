@@ -24,11 +24,7 @@ fn collect(cfg: &Config, s: Strategy) -> (formlog_core::RunOutcome, Vec<(u64, Me
 }
 
 fn lab(overrides: &[&str]) -> Config {
-    config::load(
-        "paper-lab",
-        &overrides.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
-    )
-    .unwrap()
+    config::load("paper-lab", &overrides.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap()
 }
 
 #[test]
@@ -49,17 +45,11 @@ fn same_seed_same_bytes_other_seed_other_noise() {
         let (_, b) = collect(&cfg, s);
         assert_eq!(a.len(), b.len());
         for (i, ((ta, ma), (tb, mb))) in a.iter().zip(&b).enumerate() {
-            assert!(
-                ta == tb && ma.to_json() == mb.to_json(),
-                "{s}: first mismatch at message {i}"
-            );
+            assert!(ta == tb && ma.to_json() == mb.to_json(), "{s}: first mismatch at message {i}");
         }
     }
     let (_, a) = collect(&cfg, Strategy::Centralized);
-    let (_, c) = collect(
-        &lab(&["run.duration=10", "run.seed=2"]),
-        Strategy::Centralized,
-    );
+    let (_, c) = collect(&lab(&["run.duration=10", "run.seed=2"]), Strategy::Centralized);
     assert_ne!(
         a.iter().map(|(_, m)| m.to_json()).collect::<Vec<_>>(),
         c.iter().map(|(_, m)| m.to_json()).collect::<Vec<_>>()
@@ -92,12 +82,9 @@ fn strategies_on_one_seed_see_the_same_noise() {
         let (truth, meas) = noise_of(s);
         meas.into_iter()
             .filter_map(|c| {
-                truth.get(&(c.robot_id, c.acquired_at_ns)).map(|t| {
-                    (
-                        (c.robot_id, c.camera_id, c.acquired_at_ns),
-                        (c.pose.x - t.x, c.pose.y - t.y),
-                    )
-                })
+                truth
+                    .get(&(c.robot_id, c.acquired_at_ns))
+                    .map(|t| ((c.robot_id, c.camera_id, c.acquired_at_ns), (c.pose.x - t.x, c.pose.y - t.y)))
             })
             .collect::<std::collections::BTreeMap<_, _>>()
     };
@@ -106,10 +93,7 @@ fn strategies_on_one_seed_see_the_same_noise() {
     let mut compared = 0;
     for (k, nb) in &b {
         if let Some(na) = a.get(k) {
-            assert!(
-                (na.0 - nb.0).abs() < 1e-12 && (na.1 - nb.1).abs() < 1e-12,
-                "{k:?}: {na:?} vs {nb:?}"
-            );
+            assert!((na.0 - nb.0).abs() < 1e-12 && (na.1 - nb.1).abs() < 1e-12, "{k:?}: {na:?} vs {nb:?}");
             compared += 1;
         }
     }
@@ -130,11 +114,7 @@ fn ideal_sensing_estimate_equals_truth_at_measurements() {
     for (_, m) in &msgs {
         if let Message::UkfState(u) = m {
             let t = truth[&(u.robot_id, u.stamp_ns)];
-            assert_eq!(
-                (u.mean.x, u.mean.y, u.mean.theta),
-                (t.x, t.y, t.theta),
-                "{u:?}"
-            );
+            assert_eq!((u.mean.x, u.mean.y, u.mean.theta), (t.x, t.y, t.theta), "{u:?}");
             checked += 1;
         }
     }
@@ -185,12 +165,7 @@ fn remark_5_updates_too_soon_for_a_measurement_run_on_the_prediction() {
             .collect();
         for w in decisions.windows(2) {
             let gap = w[1].t_ns - w[0].t_ns;
-            assert_eq!(
-                w[1].measured,
-                gap >= 120_000_000,
-                "R{robot}: gap {gap} ns at {}",
-                w[1].t_ns
-            );
+            assert_eq!(w[1].measured, gap >= 120_000_000, "R{robot}: gap {gap} ns at {}", w[1].t_ns);
             short += usize::from(gap < 120_000_000);
         }
     }
@@ -209,11 +184,7 @@ fn stc_intervals_are_on_the_grid_and_bounded() {
                     assert_eq!(d.next_t_ns % 10_000_000, 0);
                     assert!((10_000_000..=5_000_000_000).contains(&gap), "{gap}");
                     assert_eq!(d.next_reason == TriggerReason::TMax, gap == 5_000_000_000);
-                    let want = if s == Strategy::Decentralized {
-                        1e-4 / 3.0
-                    } else {
-                        1e-4
-                    };
+                    let want = if s == Strategy::Decentralized { 1e-4 / 3.0 } else { 1e-4 };
                     assert_eq!(d.threshold, want);
                 }
             }
@@ -233,10 +204,7 @@ fn the_papers_trend_holds() {
             let share = m.formation.updates as f64 / periodic.formation.updates as f64;
             assert!(share <= limit, "{name} {s}: {share}");
             let ratio = m.formation.d_rms_m / periodic.formation.d_rms_m;
-            assert!(
-                (0.5..2.0).contains(&ratio),
-                "{name} {s}: d_RMS ratio {ratio}"
-            );
+            assert!((0.5..2.0).contains(&ratio), "{name} {s}: d_RMS ratio {ratio}");
         }
     }
 }
@@ -247,10 +215,6 @@ fn packet_loss_is_survived_and_counted() {
     for s in Strategy::ALL {
         let (out, _) = collect(&cfg, s);
         assert!(out.metrics.lost_messages > 0, "{s}");
-        assert!(
-            out.metrics.formation.d_rms_m < 2.0,
-            "{s}: {}",
-            out.metrics.formation.d_rms_m
-        );
+        assert!(out.metrics.formation.d_rms_m < 2.0, "{s}: {}", out.metrics.formation.d_rms_m);
     }
 }

@@ -231,10 +231,7 @@ pub mod foxglove {
     impl Time {
         /// From integer nanoseconds.
         pub fn from_ns(ns: u64) -> Self {
-            Time {
-                sec: (ns / 1_000_000_000) as u32,
-                nsec: (ns % 1_000_000_000) as u32,
-            }
+            Time { sec: (ns / 1_000_000_000) as u32, nsec: (ns % 1_000_000_000) as u32 }
         }
     }
 
@@ -277,12 +274,7 @@ pub mod foxglove {
             let half = 0.5 * theta;
             Pose {
                 position: Vector3 { x, y, z: 0.0 },
-                orientation: Quaternion {
-                    x: 0.0,
-                    y: 0.0,
-                    z: libm::sin(half),
-                    w: libm::cos(half),
-                },
+                orientation: Quaternion { x: 0.0, y: 0.0, z: libm::sin(half), w: libm::cos(half) },
             }
         }
     }
@@ -302,27 +294,12 @@ pub mod foxglove {
 /// Every message type of the contract with its schema name, for schema generation.
 pub fn all_schemas() -> Vec<(&'static str, schemars::schema::RootSchema)> {
     vec![
-        (
-            "foxglove.PosesInFrame",
-            schemars::schema_for!(foxglove::PosesInFrame),
-        ),
-        (
-            "formlog.CameraMeasurement",
-            schemars::schema_for!(CameraMeasurement),
-        ),
-        (
-            "formlog.MeasurementRequest",
-            schemars::schema_for!(MeasurementRequest),
-        ),
+        ("foxglove.PosesInFrame", schemars::schema_for!(foxglove::PosesInFrame)),
+        ("formlog.CameraMeasurement", schemars::schema_for!(CameraMeasurement)),
+        ("formlog.MeasurementRequest", schemars::schema_for!(MeasurementRequest)),
         ("formlog.UkfState", schemars::schema_for!(UkfState)),
-        (
-            "formlog.TriggerDecision",
-            schemars::schema_for!(TriggerDecision),
-        ),
-        (
-            "formlog.VelocityCommand",
-            schemars::schema_for!(VelocityCommand),
-        ),
+        ("formlog.TriggerDecision", schemars::schema_for!(TriggerDecision)),
+        ("formlog.VelocityCommand", schemars::schema_for!(VelocityCommand)),
         ("formlog.Reference", schemars::schema_for!(Reference)),
         ("formlog.TruePose", schemars::schema_for!(TruePose)),
         ("formlog.NetworkEvent", schemars::schema_for!(NetworkEvent)),
@@ -449,12 +426,8 @@ impl Message {
     /// Parses a message of the given schema from JSON bytes.
     pub fn from_json(schema_name: &str, bytes: &[u8]) -> Result<Message, serde_json::Error> {
         Ok(match schema_name {
-            "formlog.CameraMeasurement" => {
-                Message::CameraMeasurement(serde_json::from_slice(bytes)?)
-            }
-            "formlog.MeasurementRequest" => {
-                Message::MeasurementRequest(serde_json::from_slice(bytes)?)
-            }
+            "formlog.CameraMeasurement" => Message::CameraMeasurement(serde_json::from_slice(bytes)?),
+            "formlog.MeasurementRequest" => Message::MeasurementRequest(serde_json::from_slice(bytes)?),
             "formlog.UkfState" => Message::UkfState(serde_json::from_slice(bytes)?),
             "formlog.TriggerDecision" => Message::TriggerDecision(serde_json::from_slice(bytes)?),
             "formlog.VelocityCommand" => Message::VelocityCommand(serde_json::from_slice(bytes)?),

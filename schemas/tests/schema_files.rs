@@ -26,12 +26,7 @@ fn checked_in_schemas_match_the_types() {
         "schemas drifted from the types: {drifted:?}; if the change is deliberate, bump FORMAT_VERSION and run FORMLOG_BLESS=1 cargo test -p formlog-schemas"
     );
     let files = std::fs::read_dir(&dir).unwrap().count();
-    assert_eq!(
-        files,
-        formlog_schemas::all_schemas().len(),
-        "a stale schema file is in {}",
-        dir.display()
-    );
+    assert_eq!(files, formlog_schemas::all_schemas().len(), "a stale schema file is in {}", dir.display());
 }
 
 #[test]
@@ -41,10 +36,7 @@ fn every_field_description_states_what_it_is() {
         let v = serde_json::to_value(&schema).unwrap();
         let mut missing = Vec::new();
         check(&v, name, &mut missing);
-        assert!(
-            missing.is_empty(),
-            "{name}: properties without a description: {missing:?}"
-        );
+        assert!(missing.is_empty(), "{name}: properties without a description: {missing:?}");
     }
 }
 

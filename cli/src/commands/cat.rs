@@ -56,11 +56,7 @@ impl Window {
             _ => None,
         };
         let ns = |s: f64| (s * 1e9).round() as u64;
-        Ok(Window {
-            base,
-            start: start.map_or(0, ns),
-            end: end.map(ns),
-        })
+        Ok(Window { base, start: start.map_or(0, ns), end: end.map(ns) })
     }
 
     fn contains(&mut self, t: u64) -> bool {
@@ -70,30 +66,14 @@ impl Window {
     }
 }
 
-fn ndjson(
-    path: &Path,
-    topics: &[String],
-    window: &Window,
-    out: &mut impl Write,
-) -> anyhow::Result<()> {
-    let mut window = Window {
-        base: window.base,
-        start: window.start,
-        end: window.end,
-    };
+fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write) -> anyhow::Result<()> {
+    let mut window = Window { base: window.base, start: window.start, end: window.end };
     let mut reader = RecordingReader::open(path)?;
     while let Some(item) = reader.next() {
-        let Item::Message {
-            channel,
-            header,
-            data,
-        } = item?
-        else {
+        let Item::Message { channel, header, data } = item? else {
             continue;
         };
-        if !window.contains(header.log_time)
-            || (!topics.is_empty() && !topics.contains(&channel.topic))
-        {
+        if !window.contains(header.log_time) || (!topics.is_empty() && !topics.contains(&channel.topic)) {
             continue;
         }
         out.write_all(b"{\"topic\":")?;
@@ -123,10 +103,7 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
     };
     match v {
         Value::Object(m) => m.iter().for_each(|(k, v)| flatten(&key(k), v, out)),
-        Value::Array(a) => a
-            .iter()
-            .enumerate()
-            .for_each(|(i, v)| flatten(&key(&i.to_string()), v, out)),
+        Value::Array(a) => a.iter().enumerate().for_each(|(i, v)| flatten(&key(&i.to_string()), v, out)),
         Value::Null => out.push((prefix.to_string(), String::new())),
         Value::String(s) => out.push((prefix.to_string(), s.clone())),
         other => out.push((prefix.to_string(), other.to_string())),
@@ -159,31 +136,19 @@ fn csv_per_topic(
             writeln!(out, "# {topic}")?;
         }
         // One streaming pass per topic keeps memory flat.
-        let mut window = Window {
-            base: window.base,
-            start: window.start,
-            end: window.end,
-        };
+        let mut window = Window { base: window.base, start: window.start, end: window.end };
         let mut reader = RecordingReader::open(path)?;
         let mut csv = csv::Writer::from_writer(&mut *out);
         let mut header: Option<Vec<String>> = None;
         while let Some(item) = reader.next() {
-            let Item::Message {
-                channel,
-                header: h,
-                data,
-            } = item?
-            else {
+            let Item::Message { channel, header: h, data } = item? else {
                 continue;
             };
             if &channel.topic != topic || !window.contains(h.log_time) {
                 continue;
             }
             let value: Value = serde_json::from_slice(data).map_err(|e| {
-                InputError(format!(
-                    "{}: message on {topic} is not JSON: {e}",
-                    path.display()
-                ))
+                InputError(format!("{}: message on {topic} is not JSON: {e}", path.display()))
             })?;
             let mut fields = vec![("log_time_ns".to_string(), h.log_time.to_string())];
             flatten("", &value, &mut fields);
@@ -195,12 +160,7 @@ fn csv_per_topic(
             let names = header.as_ref().expect("set above");
             let row: Vec<&str> = names
                 .iter()
-                .map(|k| {
-                    fields
-                        .iter()
-                        .find(|(f, _)| f == k)
-                        .map_or("", |(_, v)| v.as_str())
-                })
+                .map(|k| fields.iter().find(|(f, _)| f == k).map_or("", |(_, v)| v.as_str()))
                 .collect();
             csv.write_record(&row)?;
         }

@@ -19,10 +19,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         None => {
             let results = study::compare(&cfg, &strategies);
             if a.json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&single_json(&cfg, &results))?
-                );
+                println!("{}", serde_json::to_string_pretty(&single_json(&cfg, &results))?);
             } else {
                 print!("{}", single_table(&cfg, &results));
             }
@@ -44,10 +41,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             let summary: Vec<(Strategy, Summary)> =
                 results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
             if a.json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&study_json(&cfg, runs, a.radius, &summary))?
-                );
+                println!("{}", serde_json::to_string_pretty(&study_json(&cfg, runs, a.radius, &summary))?);
             } else {
                 print!("{}", study_table(&cfg, runs, a.radius, &summary));
             }
@@ -60,10 +54,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
 pub fn single_json(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> Value {
     let mut strategies = Map::new();
     for (s, m) in results {
-        strategies.insert(
-            s.name().to_string(),
-            serde_json::to_value(m).expect("metrics serialize"),
-        );
+        strategies.insert(s.name().to_string(), serde_json::to_value(m).expect("metrics serialize"));
     }
     json!({"scenario": cfg.name, "seed": cfg.run.seed, "duration_s": cfg.run.duration, "strategies": strategies})
 }
@@ -98,12 +89,7 @@ impl Table {
             }
             sub.push_str(&format!("{:>10} ", "Formation"));
         }
-        Table {
-            robots,
-            head,
-            sub,
-            rows: Vec::new(),
-        }
+        Table { robots, head, sub, rows: Vec::new() }
     }
     fn row(&mut self, label: &str, blocks: Vec<(Vec<String>, String)>) {
         let mut line = String::new();
@@ -145,10 +131,7 @@ pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> String 
         results
             .iter()
             .map(|(_, m)| {
-                (
-                    m.robots.iter().map(|r| r.updates.to_string()).collect(),
-                    m.formation.updates.to_string(),
-                )
+                (m.robots.iter().map(|r| r.updates.to_string()).collect(), m.formation.updates.to_string())
             })
             .collect(),
     );
@@ -158,10 +141,7 @@ pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> String 
             .iter()
             .map(|(_, m)| {
                 (
-                    m.robots
-                        .iter()
-                        .map(|r| format!("{:.3}", r.d_rms_m))
-                        .collect(),
+                    m.robots.iter().map(|r| format!("{:.3}", r.d_rms_m)).collect(),
                     format!("{:.3}", m.formation.d_rms_m),
                 )
             })
@@ -202,17 +182,12 @@ impl Summary {
         let u: Vec<f64> = runs.iter().map(|m| m.formation.updates as f64).collect();
         let d: Vec<f64> = runs.iter().map(|m| m.formation.d_rms_m).collect();
         let w: Vec<f64> = runs.iter().map(|m| m.wireless_messages as f64).collect();
-        Summary {
-            robots,
-            formation: (Stats::of(&u), Stats::of(&d)),
-            wireless: Stats::of(&w),
-        }
+        Summary { robots, formation: (Stats::of(&u), Stats::of(&d)), wireless: Stats::of(&w) }
     }
 }
 
 fn stats_json(id: Option<usize>, (u, d): &(Stats, Stats)) -> Value {
-    let mut v =
-        json!({"updates_avg": u.avg, "updates_std": u.std, "d_rms_avg": d.avg, "d_rms_std": d.std});
+    let mut v = json!({"updates_avg": u.avg, "updates_std": u.std, "d_rms_avg": d.avg, "d_rms_std": d.std});
     if let Some(i) = id {
         v["id"] = json!(i + 1);
     }
@@ -223,12 +198,8 @@ fn stats_json(id: Option<usize>, (u, d): &(Stats, Stats)) -> Value {
 pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> Value {
     let mut strategies = Map::new();
     for (s, sum) in results {
-        let robots: Vec<Value> = sum
-            .robots
-            .iter()
-            .enumerate()
-            .map(|(i, st)| stats_json(Some(i), st))
-            .collect();
+        let robots: Vec<Value> =
+            sum.robots.iter().enumerate().map(|(i, st)| stats_json(Some(i), st)).collect();
         strategies.insert(
             s.name().to_string(),
             json!({"robots": robots, "formation": stats_json(None, &sum.formation),
@@ -239,12 +210,7 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 }
 
 /// The human-readable Table 2.
-pub fn study_table(
-    cfg: &Config,
-    runs: u64,
-    radius: f64,
-    results: &[(Strategy, Summary)],
-) -> String {
+pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let mut t = Table::new("", cfg.robots.len(), &strategies);
     type Pick = fn(&(Stats, Stats)) -> f64;
@@ -261,10 +227,7 @@ pub fn study_table(
                 .iter()
                 .map(|(_, s)| {
                     (
-                        s.robots
-                            .iter()
-                            .map(|r| format!("{:.p$}", pick(r), p = prec))
-                            .collect(),
+                        s.robots.iter().map(|r| format!("{:.p$}", pick(r), p = prec)).collect(),
                         format!("{:.p$}", pick(&s.formation), p = prec),
                     )
                 })
@@ -272,7 +235,10 @@ pub fn study_table(
         );
     }
     let mut out = header(cfg);
-    out.push_str(&format!("{runs} runs, initial positions within {radius} m of F1..F{}, headings uniform in (−π, π]\n", cfg.robots.len()));
+    out.push_str(&format!(
+        "{runs} runs, initial positions within {radius} m of F1..F{}, headings uniform in (−π, π]\n",
+        cfg.robots.len()
+    ));
     out.push_str(&t.render());
     out
 }

@@ -9,10 +9,7 @@ use serde_json::json;
 pub fn run(a: InfoArgs) -> anyhow::Result<Code> {
     let i = inspect(&a.file)?;
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&to_json(&a.file.display().to_string(), &i))?
-        );
+        println!("{}", serde_json::to_string_pretty(&to_json(&a.file.display().to_string(), &i))?);
     } else {
         print!("{}", to_text(&a.file.display().to_string(), &i));
     }
@@ -65,10 +62,7 @@ fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
 
 fn to_text(file: &str, i: &Inspection) -> String {
     let mut out = String::new();
-    out.push_str(&format!(
-        "file:      {file} ({:.2} MB)\n",
-        i.size_bytes as f64 / 1e6
-    ));
+    out.push_str(&format!("file:      {file} ({:.2} MB)\n", i.size_bytes as f64 / 1e6));
     match &i.run {
         Some(r) => {
             out.push_str(&format!(
@@ -76,15 +70,22 @@ fn to_text(file: &str, i: &Inspection) -> String {
                 r.formlog_version, r.format_version, r.world, r.strategy, r.scenario_name, r.seed
             ));
             if let Some(p) = &r.provenance {
-                out.push_str(&format!("derived:   from {} (sha256 {}), overrides {:?}\n", p.source_strategy, p.source_sha256, p.overrides));
+                out.push_str(&format!(
+                    "derived:   from {} (sha256 {}), overrides {:?}\n",
+                    p.source_strategy, p.source_sha256, p.overrides
+                ));
             }
             match &i.end {
                 Some(e) if e.interrupted => out.push_str("state:     interrupted (valid, ends early)\n"),
                 Some(_) => out.push_str("state:     complete\n"),
-                None => out.push_str("state:     unfinished (no formlog.end: recovered or killed recording)\n"),
+                None => {
+                    out.push_str("state:     unfinished (no formlog.end: recovered or killed recording)\n")
+                }
             }
         }
-        None => out.push_str("recording: not a formlog recording (no formlog.run metadata); generic MCAP summary only\n"),
+        None => out.push_str(
+            "recording: not a formlog recording (no formlog.run metadata); generic MCAP summary only\n",
+        ),
     }
     out.push_str(&format!(
         "time:      {:.3} s … {:.3} s ({:.3} s)\n",
@@ -92,39 +93,19 @@ fn to_text(file: &str, i: &Inspection) -> String {
         secs(i.end_ns).unwrap_or(0.0),
         duration_s(i)
     ));
-    let chunks = i
-        .chunk_count
-        .map_or(String::new(), |c| format!(" in {c} chunks"));
-    let source = if i.from_summary {
-        "summary"
-    } else {
-        "scan (no summary section)"
-    };
-    out.push_str(&format!(
-        "messages:  {}{chunks} (read from the {source})\n",
-        i.message_count
-    ));
+    let chunks = i.chunk_count.map_or(String::new(), |c| format!(" in {c} chunks"));
+    let source = if i.from_summary { "summary" } else { "scan (no summary section)" };
+    out.push_str(&format!("messages:  {}{chunks} (read from the {source})\n", i.message_count));
     out.push_str("topics:\n");
     let w = i.topics.iter().map(|t| t.topic.len()).max().unwrap_or(0);
     for t in &i.topics {
-        out.push_str(&format!(
-            "  {:<w$}  {:>9}  {}\n",
-            t.topic, t.count, t.schema
-        ));
+        out.push_str(&format!("  {:<w$}  {:>9}  {}\n", t.topic, t.count, t.schema));
     }
     if let Some(m) = &i.metrics {
         out.push_str("metrics:\n");
-        out.push_str(&format!(
-            "  {:<10}{:>10}{:>12}\n",
-            "", "updates", "d_RMS [m]"
-        ));
+        out.push_str(&format!("  {:<10}{:>10}{:>12}\n", "", "updates", "d_RMS [m]"));
         for r in &m.robots {
-            out.push_str(&format!(
-                "  {:<10}{:>10}{:>12.3}\n",
-                format!("R{}", r.id),
-                r.updates,
-                r.d_rms_m
-            ));
+            out.push_str(&format!("  {:<10}{:>10}{:>12.3}\n", format!("R{}", r.id), r.updates, r.d_rms_m));
         }
         out.push_str(&format!(
             "  {:<10}{:>10}{:>12.3}\n",

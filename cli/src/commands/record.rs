@@ -56,23 +56,11 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let strategy: Strategy = a.strategy.parse()?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let info = RunInfo::simulation(&cfg, strategy);
-    let recorder = Recorder::new(
-        output.partial_path(),
-        file,
-        &info,
-        &cfg.to_toml(),
-        cfg.robots.len(),
-    )?;
+    let recorder = Recorder::new(output.partial_path(), file, &info, &cfg.to_toml(), cfg.robots.len())?;
     let stop = interrupt_flag();
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
     let started = Instant::now();
-    let mut sink = Recording {
-        recorder,
-        bar: &bar,
-        delta_ns: cfg.delta_ns(),
-        stop: &stop,
-        messages: 0,
-    };
+    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns(), stop: &stop, messages: 0 };
     let outcome = engine::run(&cfg, strategy, &mut sink)?;
     bar.finish_and_clear();
     let messages = sink.messages;

@@ -12,10 +12,7 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
     if report.recovered_messages == 0 {
         drop(file);
         drop(output); // removes the partial file: nothing worth keeping
-        eprintln!(
-            "formlog: {}: no complete message could be recovered",
-            a.broken.display()
-        );
+        eprintln!("formlog: {}: no complete message could be recovered", a.broken.display());
         return Ok(Code::Different);
     }
     output.commit(file)?;
@@ -25,9 +22,7 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         v["out"] = a.out.display().to_string().into();
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        let last = report
-            .last_log_time_ns
-            .map_or("-".into(), |t| format!("{:.3} s", t as f64 / 1e9));
+        let last = report.last_log_time_ns.map_or("-".into(), |t| format!("{:.3} s", t as f64 / 1e9));
         println!(
             "recovered {} messages ({} chunks) into {}; last message at {last}",
             report.recovered_messages,
@@ -47,9 +42,5 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
             println!("nothing lost");
         }
     }
-    Ok(if report.lossless() {
-        Code::Ok
-    } else {
-        Code::Lossy
-    })
+    Ok(if report.lossless() { Code::Ok } else { Code::Lossy })
 }

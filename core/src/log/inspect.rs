@@ -50,18 +50,13 @@ pub struct Inspection {
 fn counts_for_metrics(schema: &str) -> bool {
     matches!(
         schema,
-        "formlog.VelocityCommand"
-            | "formlog.TriggerDecision"
-            | "formlog.TruePose"
-            | "formlog.NetworkEvent"
+        "formlog.VelocityCommand" | "formlog.TriggerDecision" | "formlog.TruePose" | "formlog.NetworkEvent"
     )
 }
 
 /// Inspects a recording.
 pub fn inspect(path: &Path) -> Result<Inspection, LogError> {
-    let size_bytes = std::fs::metadata(path)
-        .map_err(|e| LogError::io(path, e))?
-        .len();
+    let size_bytes = std::fs::metadata(path).map_err(|e| LogError::io(path, e))?.len();
     if let Some(summary) = read_summary(path)? {
         let records = read_indexed_metadata(path, &summary)?;
         let meta = RecordingMeta::from_records(path, &records)?;
@@ -71,11 +66,7 @@ pub fn inspect(path: &Path) -> Result<Inspection, LogError> {
             .iter()
             .map(|(id, c)| TopicInfo {
                 topic: c.topic.clone(),
-                schema: c
-                    .schema
-                    .as_ref()
-                    .map(|s| s.name.clone())
-                    .unwrap_or_default(),
+                schema: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
                 count: stats.channel_message_counts.get(id).copied().unwrap_or(0),
             })
             .collect();
@@ -107,9 +98,7 @@ pub fn inspect(path: &Path) -> Result<Inspection, LogError> {
 
 /// Inspects by reading every record.
 pub fn scan(path: &Path) -> Result<Inspection, LogError> {
-    let size_bytes = std::fs::metadata(path)
-        .map_err(|e| LogError::io(path, e))?
-        .len();
+    let size_bytes = std::fs::metadata(path).map_err(|e| LogError::io(path, e))?.len();
     let mut reader = RecordingReader::open(path)?;
     let mut counts: BTreeMap<(String, String), u64> = BTreeMap::new();
     let mut metrics = MetricsAccumulator::new();
@@ -117,17 +106,11 @@ pub fn scan(path: &Path) -> Result<Inspection, LogError> {
     let (mut start, mut end, mut total) = (None::<u64>, None::<u64>, 0u64);
     while let Some(item) = reader.next() {
         match item? {
-            Item::Message {
-                channel,
-                header,
-                data,
-            } => {
+            Item::Message { channel, header, data } => {
                 total += 1;
                 start = Some(start.map_or(header.log_time, |s| s.min(header.log_time)));
                 end = Some(end.map_or(header.log_time, |e| e.max(header.log_time)));
-                *counts
-                    .entry((channel.topic.clone(), channel.schema_name.clone()))
-                    .or_insert(0) += 1;
+                *counts.entry((channel.topic.clone(), channel.schema_name.clone())).or_insert(0) += 1;
                 if counts_for_metrics(&channel.schema_name) {
                     metrics.add(&parse_message(path, channel, data)?);
                 }
@@ -139,14 +122,8 @@ pub fn scan(path: &Path) -> Result<Inspection, LogError> {
         }
     }
     let meta = RecordingMeta::from_records(path, &records)?;
-    let topics = counts
-        .into_iter()
-        .map(|((topic, schema), count)| TopicInfo {
-            topic,
-            schema,
-            count,
-        })
-        .collect();
+    let topics =
+        counts.into_iter().map(|((topic, schema), count)| TopicInfo { topic, schema, count }).collect();
     let is_formlog = meta.run.is_some();
     Ok(Inspection {
         size_bytes,

@@ -74,7 +74,9 @@ pub enum LogError {
         path: PathBuf,
     },
     /// A recording from a newer formlog.
-    #[error("{path}: format_version {found} is newer than this build supports ({supported}); upgrade formlog")]
+    #[error(
+        "{path}: format_version {found} is newer than this build supports ({supported}); upgrade formlog"
+    )]
     NewerFormat {
         /// The file.
         path: PathBuf,
@@ -106,10 +108,7 @@ impl LogError {
     pub fn is_input_error(&self) -> bool {
         match self {
             LogError::Io { source, .. } => {
-                matches!(
-                    source.kind(),
-                    std::io::ErrorKind::NotFound | std::io::ErrorKind::PermissionDenied
-                )
+                matches!(source.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::PermissionDenied)
             }
             LogError::Write { .. } => false,
             _ => true,
@@ -117,10 +116,7 @@ impl LogError {
     }
 
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
-        LogError::Io {
-            path: path.to_path_buf(),
-            source,
-        }
+        LogError::Io { path: path.to_path_buf(), source }
     }
 }
 
@@ -182,24 +178,17 @@ impl RunInfo {
         m.insert("scenario_name".into(), self.scenario_name.clone());
         m.insert("scenario".into(), self.scenario.to_string());
         if let Some(p) = &self.provenance {
-            m.insert(
-                "provenance".into(),
-                serde_json::to_string(p).expect("provenance serializes"),
-            );
+            m.insert("provenance".into(), serde_json::to_string(p).expect("provenance serializes"));
         }
         m
     }
 
     /// From MCAP metadata; refuses a newer format_version.
     pub fn from_metadata(path: &Path, m: &BTreeMap<String, String>) -> Result<Self, LogError> {
-        let bad = |detail: String| LogError::BadMetadata {
-            path: path.to_path_buf(),
-            detail,
-        };
+        let bad = |detail: String| LogError::BadMetadata { path: path.to_path_buf(), detail };
         let get = |k: &str| m.get(k).ok_or_else(|| bad(format!("missing key `{k}`")));
-        let format_version: u32 = get("format_version")?
-            .parse()
-            .map_err(|_| bad("format_version is not a number".into()))?;
+        let format_version: u32 =
+            get("format_version")?.parse().map_err(|_| bad("format_version is not a number".into()))?;
         if format_version > FORMAT_VERSION {
             return Err(LogError::NewerFormat {
                 path: path.to_path_buf(),
@@ -212,16 +201,12 @@ impl RunInfo {
             formlog_version: get("formlog_version")?.clone(),
             world: get("world")?.clone(),
             strategy: get("strategy")?.clone(),
-            seed: get("seed")?
-                .parse()
-                .map_err(|_| bad("seed is not a number".into()))?,
+            seed: get("seed")?.parse().map_err(|_| bad("seed is not a number".into()))?,
             scenario_name: get("scenario_name")?.clone(),
             scenario: serde_json::from_str(get("scenario")?)
                 .map_err(|e| bad(format!("scenario is not JSON: {e}")))?,
             provenance: match m.get("provenance") {
-                Some(p) => {
-                    Some(serde_json::from_str(p).map_err(|e| bad(format!("provenance: {e}")))?)
-                }
+                Some(p) => Some(serde_json::from_str(p).map_err(|e| bad(format!("provenance: {e}")))?),
                 None => None,
             },
         })
@@ -229,15 +214,10 @@ impl RunInfo {
 
     /// The recorded configuration, validated.
     pub fn config(&self, path: &Path) -> Result<crate::Config, LogError> {
-        let cfg: crate::Config =
-            serde_json::from_value(self.scenario.clone()).map_err(|e| LogError::BadMetadata {
-                path: path.to_path_buf(),
-                detail: format!("scenario: {e}"),
-            })?;
-        cfg.validate().map_err(|detail| LogError::BadMetadata {
-            path: path.to_path_buf(),
-            detail,
+        let cfg: crate::Config = serde_json::from_value(self.scenario.clone()).map_err(|e| {
+            LogError::BadMetadata { path: path.to_path_buf(), detail: format!("scenario: {e}") }
         })?;
+        cfg.validate().map_err(|detail| LogError::BadMetadata { path: path.to_path_buf(), detail })?;
         Ok(cfg)
     }
 }
@@ -259,10 +239,7 @@ impl EndInfo {
         let mut m = BTreeMap::new();
         m.insert("end_ns".into(), self.end_ns.to_string());
         m.insert("interrupted".into(), self.interrupted.to_string());
-        m.insert(
-            "metrics".into(),
-            serde_json::to_string(&self.metrics).expect("metrics serialize"),
-        );
+        m.insert("metrics".into(), serde_json::to_string(&self.metrics).expect("metrics serialize"));
         m
     }
 

@@ -52,21 +52,14 @@ pub fn classify(path: &Path, e: McapError) -> LogError {
     let path = path.to_path_buf();
     match e {
         McapError::BadMagic => LogError::NotMcap { path },
-        McapError::UnexpectedEof => LogError::Truncated {
-            path,
-            detail: "it ends in the middle of a record".into(),
-        },
+        McapError::UnexpectedEof => {
+            LogError::Truncated { path, detail: "it ends in the middle of a record".into() }
+        }
         McapError::Io(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
-            LogError::Truncated {
-                path,
-                detail: "it ends in the middle of a record".into(),
-            }
+            LogError::Truncated { path, detail: "it ends in the middle of a record".into() }
         }
         McapError::Io(io) => LogError::Io { path, source: io },
-        other => LogError::Corrupt {
-            path,
-            detail: other.to_string(),
-        },
+        other => LogError::Corrupt { path, detail: other.to_string() },
     }
 }
 
@@ -75,16 +68,12 @@ pub fn open_mcap(path: &Path) -> Result<File, LogError> {
     let mut file = File::open(path).map_err(|e| LogError::io(path, e))?;
     let len = file.metadata().map_err(|e| LogError::io(path, e))?.len();
     if len == 0 {
-        return Err(LogError::Empty {
-            path: path.to_path_buf(),
-        });
+        return Err(LogError::Empty { path: path.to_path_buf() });
     }
     let mut magic = [0u8; 8];
     let n = read_full(&mut file, &mut magic).map_err(|e| LogError::io(path, e))?;
     if n < 8 || magic != *mcap::MAGIC {
-        return Err(LogError::NotMcap {
-            path: path.to_path_buf(),
-        });
+        return Err(LogError::NotMcap { path: path.to_path_buf() });
     }
     file.rewind().map_err(|e| LogError::io(path, e))?;
     Ok(file)
@@ -192,26 +181,16 @@ impl RecordingReader {
                 }
                 Record::Metadata(m) => return Some(Ok(Item::Metadata(m))),
                 Record::Attachment { header, data, .. } => {
-                    return Some(Ok(Item::Attachment {
-                        name: header.name,
-                        data: data.into_owned(),
-                    }))
+                    return Some(Ok(Item::Attachment { name: header.name, data: data.into_owned() }))
                 }
                 _ => {}
             }
         };
         match self.channels.get(&header.channel_id) {
-            Some(channel) => Some(Ok(Item::Message {
-                channel,
-                header,
-                data: &self.message,
-            })),
+            Some(channel) => Some(Ok(Item::Message { channel, header, data: &self.message })),
             None => {
                 let detail = format!("message on unknown channel {}", header.channel_id);
-                Some(Err(LogError::Corrupt {
-                    path: self.path.clone(),
-                    detail,
-                }))
+                Some(Err(LogError::Corrupt { path: self.path.clone(), detail }))
             }
         }
     }
@@ -226,16 +205,12 @@ pub fn read_summary(path: &Path) -> Result<Option<Summary>, LogError> {
             Ok(e) => e,
             // The start is MCAP (checked above) but the end is not: a cut or unfinished
             // file has no summary; the linear scan says what is wrong with it.
-            Err(McapError::BadMagic | McapError::BadFooter | McapError::UnexpectedEof) => {
-                return Ok(None)
-            }
+            Err(McapError::BadMagic | McapError::BadFooter | McapError::UnexpectedEof) => return Ok(None),
             Err(e) => return Err(classify(path, e)),
         };
         match event {
             SummaryReadEvent::ReadRequest(need) => {
-                let n = file
-                    .read(reader.insert(need))
-                    .map_err(|e| LogError::io(path, e))?;
+                let n = file.read(reader.insert(need)).map_err(|e| LogError::io(path, e))?;
                 reader.notify_read(n);
             }
             SummaryReadEvent::SeekRequest(to) => {
@@ -255,8 +230,7 @@ pub fn read_indexed_metadata(
     let mut file = open_mcap(path)?;
     let mut out = BTreeMap::new();
     for idx in &summary.metadata_indexes {
-        file.seek(std::io::SeekFrom::Start(idx.offset))
-            .map_err(|e| LogError::io(path, e))?;
+        file.seek(std::io::SeekFrom::Start(idx.offset)).map_err(|e| LogError::io(path, e))?;
         let mut buf = vec![0u8; idx.length as usize];
         let n = read_full(&mut file, &mut buf).map_err(|e| LogError::io(path, e))?;
         if n < 9 || buf[0] != mcap::records::op::METADATA {
@@ -295,10 +269,7 @@ impl RecordingMeta {
         path: &Path,
         records: &BTreeMap<String, BTreeMap<String, String>>,
     ) -> Result<Self, LogError> {
-        let run = records
-            .get(RUN_METADATA)
-            .map(|m| RunInfo::from_metadata(path, m))
-            .transpose()?;
+        let run = records.get(RUN_METADATA).map(|m| RunInfo::from_metadata(path, m)).transpose()?;
         let end = records.get(END_METADATA).and_then(EndInfo::from_metadata);
         Ok(RecordingMeta { run, end })
     }
@@ -312,24 +283,18 @@ pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
         if let Some(run) = RecordingMeta::from_records(path, &records)?.run {
             return Ok(run);
         }
-        return Err(LogError::Foreign {
-            path: path.to_path_buf(),
-        });
+        return Err(LogError::Foreign { path: path.to_path_buf() });
     }
     // No summary: formlog writes the run metadata first, before any message.
     let mut r = RecordingReader::open(path)?;
     while let Some(item) = r.next() {
         match item? {
-            Item::Metadata(m) if m.name == RUN_METADATA => {
-                return RunInfo::from_metadata(path, &m.metadata)
-            }
+            Item::Metadata(m) if m.name == RUN_METADATA => return RunInfo::from_metadata(path, &m.metadata),
             Item::Message { .. } => break,
             _ => {}
         }
     }
-    Err(LogError::Foreign {
-        path: path.to_path_buf(),
-    })
+    Err(LogError::Foreign { path: path.to_path_buf() })
 }
 
 /// The run metadata when the file is a formlog recording, `None` for a foreign MCAP;
@@ -350,9 +315,6 @@ pub fn parse_message(
 ) -> Result<formlog_schemas::Message, LogError> {
     formlog_schemas::Message::from_json(&channel.schema_name, data).map_err(|e| LogError::Corrupt {
         path: path.to_path_buf(),
-        detail: format!(
-            "message on {} does not match {}: {e}",
-            channel.topic, channel.schema_name
-        ),
+        detail: format!("message on {} does not match {}: {e}", channel.topic, channel.schema_name),
     })
 }

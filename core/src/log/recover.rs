@@ -52,19 +52,13 @@ struct Copier<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> Copier<W> {
-    fn take(
-        &mut self,
-        record: Record<'_>,
-        report: &mut RecoverReport,
-    ) -> Result<(), mcap::McapError> {
+    fn take(&mut self, record: Record<'_>, report: &mut RecoverReport) -> Result<(), mcap::McapError> {
         match record {
             Record::Schema { header, data } => {
-                self.schemas
-                    .insert(header.id, (header.name, header.encoding, data.into_owned()));
+                self.schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
             }
             Record::Channel(c) => {
-                self.channels
-                    .insert(c.id, (c.topic, c.schema_id, c.message_encoding));
+                self.channels.insert(c.id, (c.topic, c.schema_id, c.message_encoding));
             }
             Record::Message { header, data } => {
                 let Some(dest) = self.channel(header.channel_id)? else {
@@ -80,11 +74,8 @@ impl<W: Write + Seek> Copier<W> {
                 };
                 self.writer.write_to_known_channel(&h, &data)?;
                 report.recovered_messages += 1;
-                report.last_log_time_ns = Some(
-                    report
-                        .last_log_time_ns
-                        .map_or(header.log_time, |t| t.max(header.log_time)),
-                );
+                report.last_log_time_ns =
+                    Some(report.last_log_time_ns.map_or(header.log_time, |t| t.max(header.log_time)));
             }
             Record::Metadata(m) => {
                 self.writer.write_metadata(&m)?;
@@ -116,9 +107,7 @@ impl<W: Write + Seek> Copier<W> {
             Some((name, enc, data)) => self.writer.add_schema(name, enc, data)?,
             None => 0,
         };
-        let id = self
-            .writer
-            .add_channel(dest_schema, &topic, &encoding, &BTreeMap::new())?;
+        let id = self.writer.add_channel(dest_schema, &topic, &encoding, &BTreeMap::new())?;
         self.added.insert(source, id);
         Ok(Some(id))
     }
@@ -156,10 +145,7 @@ fn chunk_records(header: &mcap::records::ChunkHeader, data: &[u8]) -> Option<Vec
 /// Salvages `input` into `out` (a fresh file). Fails only when `input` is not an MCAP at all.
 pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, W), LogError> {
     let mut file = open_mcap(input)?;
-    let werr = |e: mcap::McapError| LogError::Write {
-        path: input.to_path_buf(),
-        detail: e.to_string(),
-    };
+    let werr = |e: mcap::McapError| LogError::Write { path: input.to_path_buf(), detail: e.to_string() };
     let mut copier = Copier {
         writer: write_options().create(out).map_err(werr)?,
         schemas: BTreeMap::new(),
@@ -187,9 +173,7 @@ pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, 
         };
         match event {
             LinearReadEvent::ReadRequest(need) => {
-                let n = file
-                    .read(reader.insert(need))
-                    .map_err(|e| LogError::io(input, e))?;
+                let n = file.read(reader.insert(need)).map_err(|e| LogError::io(input, e))?;
                 reader.notify_read(n);
             }
             LinearReadEvent::Record { data, opcode } => {

@@ -1,8 +1,8 @@
 //! The MCAP recorder: a [`Sink`] that writes every message of a run.
 
 use super::{
-    EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE,
-    VIZ_REFERENCE, VIZ_TRUTH,
+    EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
+    VIZ_TRUTH,
 };
 use crate::engine::{Sink, SinkError};
 use crate::metrics::MetricsAccumulator;
@@ -49,10 +49,8 @@ pub struct Recorder<W: Write + Seek> {
 }
 
 fn schema_json(name: &str) -> Vec<u8> {
-    let (_, schema) = formlog_schemas::all_schemas()
-        .into_iter()
-        .find(|(n, _)| *n == name)
-        .expect("known schema");
+    let (_, schema) =
+        formlog_schemas::all_schemas().into_iter().find(|(n, _)| *n == name).expect("known schema");
     serde_json::to_vec(&schema).expect("schema serializes")
 }
 
@@ -66,16 +64,10 @@ impl<W: Write + Seek> Recorder<W> {
         robots: usize,
     ) -> Result<Self, LogError> {
         let path = path.into();
-        let werr = |e: mcap::McapError| LogError::Write {
-            path: path.clone(),
-            detail: e.to_string(),
-        };
+        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), detail: e.to_string() };
         let mut writer = write_options().create(out).map_err(werr)?;
         writer
-            .write_metadata(&Metadata {
-                name: RUN_METADATA.into(),
-                metadata: info.to_metadata(),
-            })
+            .write_metadata(&Metadata { name: RUN_METADATA.into(), metadata: info.to_metadata() })
             .map_err(werr)?;
         writer
             .attach(&Attachment {
@@ -123,10 +115,8 @@ impl<W: Write + Seek> Recorder<W> {
                 id
             }
         };
-        let id = self
-            .writer
-            .add_channel(schema_id, topic, "json", &BTreeMap::new())
-            .map_err(|e| self.err(e))?;
+        let id =
+            self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.err(e))?;
         self.channels.insert(topic.to_string(), id);
         self.sequences.insert(id, 0);
         Ok(id)
@@ -165,17 +155,11 @@ impl<W: Write + Seek> Recorder<W> {
             log_time: log_time_ns,
             publish_time: publish_time_ns,
         };
-        self.writer
-            .write_to_known_channel(&header, data)
-            .map_err(|e| self.err(e))
+        self.writer.write_to_known_channel(&header, data).map_err(|e| self.err(e))
     }
 
     fn write_viz(&mut self, topic: &str, t: u64, poses: Vec<Pose>) -> Result<(), SinkError> {
-        let m = PosesInFrame {
-            timestamp: Time::from_ns(t),
-            frame_id: "arena".into(),
-            poses,
-        };
+        let m = PosesInFrame { timestamp: Time::from_ns(t), frame_id: "arena".into(), poses };
         let data = serde_json::to_vec(&m).expect("viz serializes");
         self.write_raw(topic, "foxglove.PosesInFrame", t, t, &data)
     }
@@ -190,24 +174,15 @@ impl<W: Write + Seek> Recorder<W> {
                 }
             }
             Message::TruePose(p) => {
-                self.truth_batch
-                    .push(Pose::planar(p.pose.x, p.pose.y, p.pose.theta));
-                self.reference_batch.push(Pose::planar(
-                    p.reference.x,
-                    p.reference.y,
-                    p.reference.theta,
-                ));
+                self.truth_batch.push(Pose::planar(p.pose.x, p.pose.y, p.pose.theta));
+                self.reference_batch.push(Pose::planar(p.reference.x, p.reference.y, p.reference.theta));
                 if p.robot_id as usize == self.robots {
                     let truth = std::mem::take(&mut self.truth_batch);
                     let reference = std::mem::take(&mut self.reference_batch);
                     self.write_viz(VIZ_TRUTH, log_time_ns, truth)?;
                     self.write_viz(VIZ_REFERENCE, log_time_ns, reference)?;
-                    let est: Vec<Pose> = self
-                        .estimates
-                        .iter()
-                        .flatten()
-                        .map(|e| Pose::planar(e.x, e.y, e.theta))
-                        .collect();
+                    let est: Vec<Pose> =
+                        self.estimates.iter().flatten().map(|e| Pose::planar(e.x, e.y, e.theta)).collect();
                     if !est.is_empty() {
                         self.write_viz(VIZ_ESTIMATE, log_time_ns, est)?;
                     }
@@ -220,21 +195,11 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Ends the recording: the end metadata (metrics) and the summary section.
     pub fn finish(mut self, end_ns: u64, interrupted: bool) -> Result<W, LogError> {
-        let end = EndInfo {
-            end_ns,
-            interrupted,
-            metrics: self.metrics.finish(),
-        };
+        let end = EndInfo { end_ns, interrupted, metrics: self.metrics.finish() };
         let path = self.path.clone();
-        let werr = |e: mcap::McapError| LogError::Write {
-            path: path.clone(),
-            detail: e.to_string(),
-        };
+        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), detail: e.to_string() };
         self.writer
-            .write_metadata(&Metadata {
-                name: END_METADATA.into(),
-                metadata: end.to_metadata(),
-            })
+            .write_metadata(&Metadata { name: END_METADATA.into(), metadata: end.to_metadata() })
             .map_err(werr)?;
         self.writer.finish().map_err(werr)?;
         Ok(self.writer.into_inner())
@@ -242,12 +207,7 @@ impl<W: Write + Seek> Recorder<W> {
 }
 
 impl<W: Write + Seek> Sink for Recorder<W> {
-    fn record(
-        &mut self,
-        log_time_ns: u64,
-        publish_time_ns: u64,
-        message: &Message,
-    ) -> Result<(), SinkError> {
+    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError> {
         self.metrics.add(message);
         let key = message.topic_key();
         let id = match self.by_key.get(&key) {
