@@ -26,6 +26,8 @@ pub enum Command {
     Cat(CatArgs),
     /// Salvage the complete messages of a truncated or corrupt recording.
     Recover(RecoverArgs),
+    /// Re-execute a recording (verify it), or resimulate it with another strategy.
+    Replay(ReplayArgs),
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -84,6 +86,28 @@ pub struct CatArgs {
     /// Only messages before this many seconds from the recording's first message.
     #[arg(long)]
     pub end: Option<f64>,
+}
+
+/// `formlog replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Resimulate with this strategy (a counterfactual) instead of re-executing.
+    #[arg(long)]
+    pub strategy: Option<String>,
+    /// Resimulate with this scenario key overridden (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Write the replayed (re-execution) or new (resimulation) recording here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Overwrite an existing --out file.
+    #[arg(long)]
+    pub force: bool,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `formlog recover`.

@@ -31,6 +31,13 @@ pub fn code_of(err: &anyhow::Error) -> Code {
         if cause.is::<ConfigError>() || cause.is::<UnknownStrategy>() || cause.is::<InputError>() {
             return Code::Input;
         }
+        if let Some(e) = cause.downcast_ref::<formlog_core::replay::ResimulationError>() {
+            return match e {
+                formlog_core::replay::ResimulationError::Sink(_) => Code::Different,
+                formlog_core::replay::ResimulationError::Log(l) if !l.is_input_error() => Code::Different,
+                _ => Code::Input,
+            };
+        }
         if let Some(e) = cause.downcast_ref::<LogError>() {
             return if e.is_input_error() { Code::Input } else { Code::Different };
         }

@@ -432,6 +432,11 @@ impl Config {
         Ok(())
     }
 
+    /// Deserializes a TOML table (no validation; see [`Config::validate`]).
+    pub fn deserialize_table(table: toml::Table) -> Result<Config, String> {
+        Config::deserialize(toml::Value::Table(table)).map_err(|e| one_line_message(e.message()))
+    }
+
     /// The grid Δ, ns.
     pub fn delta_ns(&self) -> u64 {
         self.ns(self.run.delta)

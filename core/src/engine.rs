@@ -21,6 +21,11 @@ pub trait Sink {
     fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError>;
     /// Simulated time reached `now_ns` (called once per Δ); for progress displays.
     fn progress(&mut self, _now_ns: u64) {}
+    /// False when the sink only wants the Centre's messages (replay without output skips
+    /// decoding the world's).
+    fn wants_world(&self) -> bool {
+        true
+    }
     /// True to stop the run early (Ctrl-C); checked at every grid instant, the run then
     /// ends before that instant as if its duration were reached.
     fn should_stop(&self) -> bool {
@@ -34,6 +39,9 @@ pub struct NullSink;
 impl Sink for NullSink {
     fn record(&mut self, _: u64, _: u64, _: &Message) -> Result<(), SinkError> {
         Ok(())
+    }
+    fn wants_world(&self) -> bool {
+        false
     }
 }
 

@@ -5,6 +5,7 @@ mod compare;
 mod info;
 mod record;
 mod recover;
+mod replay;
 mod scenario;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
@@ -20,6 +21,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Info(a) => info::run(a),
         Command::Cat(a) => cat::run(a),
         Command::Recover(a) => recover::run(a),
+        Command::Replay(a) => replay::run(a),
         Command::Scenario(c) => scenario::run(c),
     }
 }

@@ -1,0 +1,140 @@
+//! `formlog replay`: re-execution (verify a recording against a fresh Centre) or
+//! resimulation (a counterfactual with another strategy or overrides).
+
+use crate::cli::ReplayArgs;
+use crate::exit::{Code, InputError};
+use crate::files::PartialOutput;
+use formlog_core::engine::NullSink;
+use formlog_core::log::writer::Recorder;
+use formlog_core::log::{Provenance, RunInfo};
+use formlog_core::replay::{self, ReplayReport};
+use formlog_core::Strategy;
+use serde_json::json;
+use sha2::{Digest, Sha256};
+use std::path::Path;
+
+/// SHA-256 of a file, hex, read in blocks.
+pub fn sha256_file(path: &Path) -> anyhow::Result<String> {
+    let mut f = std::fs::File::open(path)?;
+    let mut h = Sha256::new();
+    std::io::copy(&mut f, &mut h)?;
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Runs the verb.
+pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
+    if a.strategy.is_some() || !a.overrides.is_empty() {
+        return resimulate(a);
+    }
+    let src = replay::source(&a.file)?;
+    let report = match &a.out {
+        None => replay::reexecute(&a.file, &mut NullSink)?,
+        Some(out) => {
+            let (output, file) = PartialOutput::create(out, a.force)?;
+            let mut info = src.run.clone();
+            info.provenance = Some(Provenance {
+                source_sha256: sha256_file(&a.file)?,
+                source_strategy: src.run.strategy.clone(),
+                overrides: Vec::new(),
+            });
+            let mut rec = Recorder::new(
+                output.partial_path(),
+                file,
+                &info,
+                &src.config.to_toml(),
+                src.config.robots.len(),
+            )?;
+            let report = replay::reexecute(&a.file, &mut rec)?;
+            let end = formlog_core::log::inspect::inspect(&a.file)?
+                .end
+                .map_or(src.config.duration_ns(), |e| e.end_ns);
+            output.commit(rec.finish(end, false)?)?;
+            report
+        }
+    };
+    if a.json {
+        let mut v = serde_json::to_value(&report)?;
+        v["kind"] = "re-execution".into();
+        v["identical"] = report.identical().into();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        print!("{}", text(&a.file, &report));
+    }
+    Ok(if report.identical() { Code::Ok } else { Code::Different })
+}
+
+fn text(file: &Path, r: &ReplayReport) -> String {
+    let total: u64 = r.compared.values().sum();
+    let mut out = format!(
+        "re-execution of {}: {} camera measurements fed to a fresh Centre, {total} outputs compared\n",
+        file.display(),
+        r.inputs
+    );
+    let w = r.compared.keys().map(|k| k.len()).max().unwrap_or(0);
+    for (topic, n) in &r.compared {
+        let bad = r.diverged.get(topic).copied().unwrap_or(0);
+        let state = if bad == 0 { "identical".to_string() } else { format!("{bad} diverged") };
+        out.push_str(&format!("  {topic:<w$}  {n:>8}  {state}\n"));
+    }
+    match &r.first_divergence {
+        None => out.push_str("identical: the recording is reproduced exactly\n"),
+        Some(d) => out.push_str(&format!(
+            "first divergence: {} at {:.3} s ({} ns), field `{}`: logged {} vs replayed {}\n",
+            d.topic,
+            d.log_time_ns as f64 / 1e9,
+            d.log_time_ns,
+            if d.field.is_empty() { "<whole message>" } else { &d.field },
+            d.logged,
+            d.replayed
+        )),
+    }
+    out
+}
+
+fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
+    let Some(out) = &a.out else {
+        return Err(InputError("resimulation writes a new recording: give --out NEW.mcap".into()).into());
+    };
+    let src = replay::source(&a.file)?;
+    let strategy: Strategy = match &a.strategy {
+        Some(s) => s.parse()?,
+        None => src.strategy,
+    };
+    let cfg = replay::counterfactual_config(&a.file, &src, &a.overrides)?;
+    let mut info = RunInfo::simulation(&cfg, strategy);
+    info.provenance = Some(Provenance {
+        source_sha256: sha256_file(&a.file)?,
+        source_strategy: src.run.strategy.clone(),
+        overrides: a.overrides.clone(),
+    });
+    let (output, file) = PartialOutput::create(out, a.force)?;
+    let mut rec = Recorder::new(output.partial_path(), file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    let outcome = replay::resimulate(&cfg, strategy, &mut rec)?;
+    output.commit(rec.finish(outcome.end_ns, false)?)?;
+    let m = &outcome.metrics;
+    if a.json {
+        let v = json!({
+            "kind": "resimulation", "source": a.file.display().to_string(), "source_strategy": src.run.strategy,
+            "strategy": strategy.name(), "overrides": a.overrides, "seed": cfg.run.seed, "out": out.display().to_string(),
+            "robots": m.robots, "formation": m.formation, "wireless_messages": m.wireless_messages,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "resimulation (counterfactual): {} → {strategy} on the recorded world (seed {}){}; wrote {}",
+            src.run.strategy,
+            cfg.run.seed,
+            if a.overrides.is_empty() {
+                String::new()
+            } else {
+                format!(", overrides {}", a.overrides.join(" "))
+            },
+            out.display()
+        );
+        println!(
+            "formation: {} updates, d_RMS {:.3} m, {} wireless messages",
+            m.formation.updates, m.formation.d_rms_m, m.wireless_messages
+        );
+    }
+    Ok(Code::Ok)
+}
