@@ -28,6 +28,8 @@ pub enum Command {
     Recover(RecoverArgs),
     /// Re-execute a recording (verify it), or resimulate it with another strategy.
     Replay(ReplayArgs),
+    /// Draw a recording's figures (trajectories, velocities, Lyapunov) as SVG.
+    Plot(PlotArgs),
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -110,6 +112,16 @@ pub struct ReplayArgs {
     pub json: bool,
 }
 
+/// `formlog plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Directory to write the SVG figures into (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// `formlog recover`.
 #[derive(Debug, Args)]
 pub struct RecoverArgs {
@@ -143,6 +155,8 @@ pub struct ScenarioArgs {
 /// `formlog compare`.
 #[derive(Debug, Args)]
 pub struct CompareArgs {
+    /// A recording (.mcap): resimulate its world with each strategy (A/B from a recording).
+    pub recording: Option<PathBuf>,
     /// Scenario, seed and overrides.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
@@ -158,6 +172,9 @@ pub struct CompareArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also write SVG figures overlaying the strategies into this directory.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
 }
 
 /// `formlog scenario ...`.

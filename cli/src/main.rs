@@ -9,6 +9,7 @@ mod commands;
 mod exit;
 mod files;
 mod output;
+mod plot;
 
 use clap::Parser;
 use std::process::ExitCode;

@@ -15,6 +15,7 @@ pub mod jsondiff;
 pub mod log;
 pub mod metrics;
 pub mod noise;
+pub mod plotdata;
 pub mod replay;
 pub mod study;
 pub mod time;

@@ -5,6 +5,7 @@ use crate::config::Config;
 use crate::engine::{run, NullSink};
 use crate::metrics::RunMetrics;
 use crate::noise::{DrawKey, Noise, Stream};
+use crate::plotdata::PlotData;
 use crate::trigger::Strategy;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -15,6 +16,21 @@ pub fn compare(cfg: &Config, strategies: &[Strategy]) -> Vec<(Strategy, RunMetri
         .par_iter()
         .map(|&s| (s, run(cfg, s, &mut NullSink).expect("a null sink never fails").metrics))
         .collect()
+}
+
+/// Like [`compare`], also gathering each run's figure series.
+pub fn compare_with_plot_data(
+    cfg: &Config,
+    strategies: &[Strategy],
+) -> (Vec<(Strategy, RunMetrics)>, Vec<PlotData>) {
+    strategies
+        .par_iter()
+        .map(|&s| {
+            let mut data = PlotData::new(s.name(), cfg.controller.kv, cfg.robots.len());
+            let m = run(cfg, s, &mut data).expect("gathering plot data never fails").metrics;
+            ((s, m), data)
+        })
+        .unzip()
 }
 
 /// How many draws a run may take to find initial poses every camera sees.

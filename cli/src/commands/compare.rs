@@ -13,15 +13,48 @@ use serde_json::{json, Map, Value};
 
 /// Runs the verb.
 pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
-    let cfg = load_scenario(&a.scenario)?;
+    let (cfg, recorded) = match &a.recording {
+        Some(file) => {
+            // A/B from a recording: its world (config and seed), so the noise is paired.
+            let src = formlog_core::replay::source(file)?;
+            let mut overrides = a.scenario.overrides.clone();
+            if let Some(seed) = a.scenario.seed {
+                overrides.push(format!("run.seed={seed}"));
+            }
+            let cfg = formlog_core::replay::counterfactual_config(file, &src, &overrides)?;
+            (cfg, Some((file.display().to_string(), src.strategy)))
+        }
+        None => (load_scenario(&a.scenario)?, None),
+    };
     let strategies = parse_strategies(&a.strategies)?;
+    if a.plot.is_some() && a.runs.is_some() {
+        return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
+    }
     match a.runs {
         None => {
-            let results = study::compare(&cfg, &strategies);
+            let results = match &a.plot {
+                None => study::compare(&cfg, &strategies),
+                Some(dir) => {
+                    let (results, data) = study::compare_with_plot_data(&cfg, &strategies);
+                    crate::plot::write_comparison(dir, &cfg, &data)?;
+                    results
+                }
+            };
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&single_json(&cfg, &results))?);
+                let mut v = single_json(&cfg, &results);
+                if let Some((file, s)) = &recorded {
+                    v["recording"] = file.clone().into();
+                    v["recorded_strategy"] = s.name().into();
+                }
+                println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
-                print!("{}", single_table(&cfg, &results));
+                if let Some((file, s)) = &recorded {
+                    println!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world");
+                }
+                print!("{}", single_table(&cfg, &results, recorded.as_ref().map(|r| r.1)));
+            }
+            if let Some(dir) = &a.plot {
+                eprintln!("figures written to {}", dir.display());
             }
         }
         Some(runs) => {
@@ -59,11 +92,16 @@ pub fn single_json(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> Value {
     json!({"scenario": cfg.name, "seed": cfg.run.seed, "duration_s": cfg.run.duration, "strategies": strategies})
 }
 
-fn title(s: Strategy) -> &'static str {
-    match s {
+fn title(s: Strategy, marked: bool) -> String {
+    let t = match s {
         Strategy::Periodic => "Periodic [Δ]",
         Strategy::Centralized => "STC Centralized (26)",
         Strategy::Decentralized => "STC Decentralized (27)",
+    };
+    if marked {
+        format!("{t} *")
+    } else {
+        t.to_string()
     }
 }
 
@@ -77,12 +115,12 @@ struct Table {
 
 impl Table {
     const COL: usize = 8;
-    fn new(first_col: &str, robots: usize, strategies: &[Strategy]) -> Self {
+    fn new(first_col: &str, robots: usize, strategies: &[Strategy], marked: Option<Strategy>) -> Self {
         let block = (robots + 1) * Table::COL + 10;
         let mut head = format!("{:<20}", "");
         let mut sub = format!("{first_col:<20}");
         for s in strategies {
-            head.push_str(&format!("│ {:<w$}", title(*s), w = block - 2));
+            head.push_str(&format!("│ {:<w$}", title(*s, marked == Some(*s)), w = block - 2));
             sub.push('│');
             for r in 1..=robots {
                 sub.push_str(&format!("{:>w$}", format!("R{r}"), w = Table::COL));
@@ -122,10 +160,10 @@ fn header(cfg: &Config) -> String {
 }
 
 /// The human-readable Table 1.
-pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> String {
+pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)], marked: Option<Strategy>) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let n = cfg.robots.len();
-    let mut t = Table::new("", n, &strategies);
+    let mut t = Table::new("", n, &strategies, marked);
     t.row(
         "Updates",
         results
@@ -212,7 +250,7 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 /// The human-readable Table 2.
 pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
-    let mut t = Table::new("", cfg.robots.len(), &strategies);
+    let mut t = Table::new("", cfg.robots.len(), &strategies, None);
     type Pick = fn(&(Stats, Stats)) -> f64;
     let rows: [(&str, Pick, usize); 4] = [
         ("AVG Updates", |s| s.0.avg, 2),

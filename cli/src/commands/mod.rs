@@ -3,6 +3,7 @@
 mod cat;
 mod compare;
 mod info;
+mod plot;
 mod record;
 mod recover;
 mod replay;
@@ -22,6 +23,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Cat(a) => cat::run(a),
         Command::Recover(a) => recover::run(a),
         Command::Replay(a) => replay::run(a),
+        Command::Plot(a) => plot::run(a),
         Command::Scenario(c) => scenario::run(c),
     }
 }

@@ -1,0 +1,27 @@
+//! `formlog plot`: a recording's figures as SVG.
+
+use crate::cli::PlotArgs;
+use crate::exit::Code;
+use formlog_core::log::reader::{parse_message, Item, RecordingReader};
+use formlog_core::plotdata::PlotData;
+
+/// Runs the verb.
+pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
+    let src = formlog_core::replay::source(&a.file)?;
+    let mut data = PlotData::new(&src.run.strategy, src.config.controller.kv, src.config.robots.len());
+    let mut reader = RecordingReader::open(&a.file)?;
+    while let Some(item) = reader.next() {
+        if let Item::Message { channel, data: bytes, .. } = item? {
+            if matches!(
+                channel.schema_name.as_str(),
+                "formlog.TruePose" | "formlog.VelocityCommand" | "formlog.TriggerDecision"
+            ) {
+                data.add(&parse_message(&a.file, channel, bytes)?);
+            }
+        }
+    }
+    for path in crate::plot::write_run(&a.out, &data)? {
+        println!("{}", path.display());
+    }
+    Ok(Code::Ok)
+}
