@@ -121,6 +121,11 @@ impl Reexecution {
         }
     }
 
+    /// True when a replayed output on `topic` is due at or before `t`.
+    fn has_pending(&self, topic: &str, t: u64) -> bool {
+        self.pending.get(topic).and_then(|m| m.first_key_value()).is_some_and(|(k, _)| k.0 <= t)
+    }
+
     fn take(&mut self, topic: &str) -> Option<(u64, Message)> {
         let entry = self.pending.get_mut(topic)?.pop_first()?;
         Some((entry.0 .0, entry.1))
@@ -192,10 +197,16 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, LogEr
                 // Corrections happen on a measurement's arrival; everything else on a decision.
                 let correction = s == "formlog.UkfState"
                     && matches!(parse_message(path, channel, data)?, Message::UkfState(u) if u.phase == UkfPhase::Correct);
-                if !correction {
-                    rx.ticks_until(log, true);
-                }
                 let topic = channel.topic.clone();
+                if !correction {
+                    // Ticks before this instant have run in the recording. The tick at this
+                    // very instant runs after its measurements arrived: only when the output
+                    // cannot have come from anything earlier (τ_c = 0).
+                    rx.ticks_until(log, false);
+                    if !rx.has_pending(&topic, log) {
+                        rx.ticks_until(log, true);
+                    }
+                }
                 *report.compared.entry(topic.clone()).or_insert(0) += 1;
                 match rx.take(&topic) {
                     None => {
@@ -221,19 +232,19 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, LogEr
                                 replayed: at.into(),
                             });
                         } else if bytes != data {
-                            // Serialization is deterministic: equal bytes are equal messages.
+                            // Equal bytes are equal messages (serialization is deterministic);
+                            // otherwise the decoded values decide (a re-encoded log may order keys differently).
                             let lv: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
                             let rv: Value = serde_json::from_slice(&bytes).expect("messages are JSON");
-                            let d = first_difference(&lv, &rv, Tolerance::EXACT, &[]).unwrap_or(
-                                crate::jsondiff::FieldDifference { path: String::new(), a: lv, b: rv },
-                            );
-                            report.diverge(Divergence {
-                                topic,
-                                log_time_ns: log,
-                                field: d.path,
-                                logged: d.a,
-                                replayed: d.b,
-                            });
+                            if let Some(d) = first_difference(&lv, &rv, Tolerance::EXACT, &[]) {
+                                report.diverge(Divergence {
+                                    topic,
+                                    log_time_ns: log,
+                                    field: d.path,
+                                    logged: d.a,
+                                    replayed: d.b,
+                                });
+                            }
                         }
                         sink.record(at, at, &replayed).map_err(sink_err)?;
                     }

@@ -1,0 +1,108 @@
+//! Helpers shared by the end-to-end tests: run the binary, record, rewrite a recording.
+#![allow(dead_code)] // each test file uses a part
+
+use serde_json::Value;
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The formlog binary under test.
+pub fn formlog() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_formlog"))
+}
+
+/// Runs formlog with arguments.
+pub fn run(args: &[&str]) -> Output {
+    formlog().args(args).output().expect("formlog runs")
+}
+
+/// stdout as text.
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// stdout parsed as JSON (the command must have succeeded or returned 1).
+pub fn json(o: &Output) -> Value {
+    serde_json::from_slice(&o.stdout)
+        .unwrap_or_else(|e| panic!("not JSON ({e}): {} {}", stdout(o), stderr(o)))
+}
+
+/// Records `args` into `dir/name` and returns the path.
+pub fn record(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
+    let out = dir.join(name);
+    let mut all = vec!["record", "--out", out.to_str().unwrap(), "--force"];
+    all.extend_from_slice(args);
+    let o = run(&all);
+    assert!(o.status.success(), "record {args:?}: {}", stderr(&o));
+    out
+}
+
+/// Messages of a recording as (topic, log_time, raw JSON), read with the mcap crate.
+pub fn messages(path: &Path) -> Vec<(String, u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            (m.channel.topic.clone(), m.log_time, m.data.into_owned())
+        })
+        .collect()
+}
+
+/// Copies a recording record by record with the mcap crate, letting `edit` change any
+/// message (topic, log time, JSON) and `edit_meta` any metadata record.
+pub fn rewrite(
+    src: &Path,
+    dst: &Path,
+    mut edit: impl FnMut(&str, u64, &mut Value),
+    mut edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>),
+) {
+    let bytes = std::fs::read(src).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
+    let mut schemas = BTreeMap::new();
+    let mut channels: BTreeMap<u16, (u16, String)> = BTreeMap::new();
+    let mut schema_data: BTreeMap<u16, (String, String, Vec<u8>)> = BTreeMap::new();
+    for rec in mcap::read::ChunkFlattener::new(&bytes).unwrap() {
+        match rec.unwrap() {
+            mcap::records::Record::Schema { header, data } => {
+                schema_data.insert(header.id, (header.name, header.encoding, data.into_owned()));
+            }
+            mcap::records::Record::Channel(c) => {
+                if channels.contains_key(&c.id) {
+                    continue;
+                }
+                let sid = match schemas.get(&c.schema_id) {
+                    Some(s) => *s,
+                    None => {
+                        let (n, e, d) = &schema_data[&c.schema_id];
+                        let s = w.add_schema(n, e, d).unwrap();
+                        schemas.insert(c.schema_id, s);
+                        s
+                    }
+                };
+                let id = w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata).unwrap();
+                channels.insert(c.id, (id, c.topic));
+            }
+            mcap::records::Record::Message { header, data } => {
+                let (id, topic) = &channels[&header.channel_id];
+                let mut v: Value = serde_json::from_slice(&data).unwrap();
+                edit(topic, header.log_time, &mut v);
+                let h = mcap::records::MessageHeader { channel_id: *id, ..header };
+                w.write_to_known_channel(&h, &serde_json::to_vec(&v).unwrap()).unwrap();
+            }
+            mcap::records::Record::Metadata(mut m) => {
+                edit_meta(&m.name.clone(), &mut m.metadata);
+                w.write_metadata(&m).unwrap();
+            }
+            mcap::records::Record::DataEnd(_) => break,
+            _ => {}
+        }
+    }
+    w.finish().unwrap();
+}
