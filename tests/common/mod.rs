@@ -2,7 +2,6 @@
 #![allow(dead_code)] // each test file uses a part
 
 use serde_json::Value;
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
