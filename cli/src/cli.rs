@@ -30,6 +30,8 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Draw a recording's figures (trajectories, velocities, Lyapunov) as SVG.
     Plot(PlotArgs),
+    /// Compare two recordings message by message.
+    Diff(DiffArgs),
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -107,6 +109,30 @@ pub struct ReplayArgs {
     /// Overwrite an existing --out file.
     #[arg(long)]
     pub force: bool,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `formlog diff`.
+#[derive(Debug, Args)]
+pub struct DiffArgs {
+    /// The first recording (A).
+    pub a: PathBuf,
+    /// The second recording (B).
+    pub b: PathBuf,
+    /// Only these topics (repeatable).
+    #[arg(long = "topic")]
+    pub topics: Vec<String>,
+    /// Numbers within this absolute difference are equal.
+    #[arg(long, default_value_t = 0.0)]
+    pub abs_tol: f64,
+    /// Numbers within this fraction of the larger magnitude are equal.
+    #[arg(long, default_value_t = 0.0)]
+    pub rel_tol: f64,
+    /// Skip this field path, e.g. covariance or state.x; log_time_ns skips log times (repeatable).
+    #[arg(long = "ignore", value_name = "FIELD")]
+    pub ignore: Vec<String>,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

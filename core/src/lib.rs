@@ -9,6 +9,7 @@ pub mod angle;
 pub mod centre;
 pub mod config;
 pub mod control;
+pub mod diff;
 pub mod engine;
 pub mod estimation;
 pub mod jsondiff;

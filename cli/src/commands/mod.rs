@@ -2,6 +2,7 @@
 
 mod cat;
 mod compare;
+mod diff;
 mod info;
 mod plot;
 mod record;
@@ -24,6 +25,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Recover(a) => recover::run(a),
         Command::Replay(a) => replay::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Diff(a) => diff::run(a),
         Command::Scenario(c) => scenario::run(c),
     }
 }

@@ -1,0 +1,325 @@
+//! Diff of two recordings: messages aligned per topic in order, every field and the log
+//! time compared (with optional tolerances), metrics side by side, metadata apart.
+//! Both files are streamed; memory is bounded by how far their topics drift apart in time.
+
+use crate::jsondiff::{first_difference, numeric_pairs, Tolerance};
+use crate::log::inspect::inspect;
+use crate::log::reader::{read_run_info, Item, RecordingReader};
+use crate::log::{LogError, RunInfo};
+use crate::metrics::RunMetrics;
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+
+/// What to compare.
+#[derive(Debug, Clone, Default)]
+pub struct DiffOptions {
+    /// Only these topics (all when empty).
+    pub topics: Vec<String>,
+    /// Number tolerance.
+    pub tolerance: Tolerance,
+    /// Field paths to skip (`state.x`, `covariance`; `log_time_ns` skips the log time).
+    pub ignore: Vec<String>,
+}
+
+/// The largest differences of one numeric field.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct FieldStats {
+    /// max |a − b|.
+    pub max_abs: f64,
+    /// max |a − b| / max(|a|, |b|).
+    pub max_rel: f64,
+}
+
+/// One topic of the diff.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct TopicDiff {
+    /// Messages in A.
+    pub count_a: u64,
+    /// Messages in B.
+    pub count_b: u64,
+    /// Aligned pairs that differ, plus messages only one file has.
+    pub differing: u64,
+    /// Per numeric field (that differs somewhere), the largest differences.
+    pub fields: BTreeMap<String, FieldStats>,
+}
+
+/// The first difference found, in log order.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FirstDivergence {
+    /// Topic.
+    pub topic: String,
+    /// 0-based index of the message within its topic.
+    pub index: u64,
+    /// Log time (of A's message, or B's when A has none), ns.
+    pub log_time_ns: u64,
+    /// Dotted field path ("log_time_ns" for the time, "" when one file lacks the message).
+    pub field: String,
+    /// A's value.
+    pub a: Value,
+    /// B's value.
+    pub b: Value,
+}
+
+/// A metadata key whose value differs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MetadataDifference {
+    /// The key of `formlog.run`.
+    pub key: String,
+    /// A's value.
+    pub a: Value,
+    /// B's value.
+    pub b: Value,
+}
+
+/// Metrics of both runs with B − A.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MetricsComparison {
+    /// Per robot: {id, a: {updates, d_rms_m}, b: {...}, delta: {...}}.
+    pub robots: Vec<Value>,
+    /// The formation, same shape.
+    pub formation: Value,
+    /// Wireless messages: {a, b, delta}.
+    pub wireless_messages: Value,
+}
+
+/// The outcome of a diff.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct DiffReport {
+    /// Per topic.
+    pub topics: BTreeMap<String, TopicDiff>,
+    /// The first difference.
+    pub first_divergence: Option<FirstDivergence>,
+    /// Metrics side by side (both formlog recordings).
+    pub metrics: Option<MetricsComparison>,
+    /// `formlog.run` keys that differ (they do not change the verdict).
+    pub metadata_differences: Vec<MetadataDifference>,
+}
+
+impl DiffReport {
+    /// True when no message differs.
+    pub fn equivalent(&self) -> bool {
+        self.first_divergence.is_none()
+    }
+}
+
+struct Pending {
+    log_time: u64,
+    json: bool,
+    raw: Vec<u8>,
+}
+
+impl Pending {
+    /// The decoded message (null for a payload that is not JSON); decoded only when needed.
+    fn value(&self) -> Value {
+        if self.json {
+            serde_json::from_slice(&self.raw).unwrap_or(Value::Null)
+        } else {
+            Value::Null
+        }
+    }
+}
+
+struct Side {
+    reader: RecordingReader,
+    done: bool,
+    last_time: u64,
+}
+
+impl Side {
+    /// Reads the next message: (topic, log time, JSON encoded, raw bytes).
+    fn next(&mut self, topics: &[String]) -> Result<Option<(String, u64, bool, Vec<u8>)>, LogError> {
+        while let Some(item) = self.reader.next() {
+            if let Item::Message { channel, header, data } = item? {
+                if !topics.is_empty() && !topics.contains(&channel.topic) {
+                    continue;
+                }
+                self.last_time = header.log_time;
+                let json = channel.message_encoding == "json";
+                return Ok(Some((channel.topic.clone(), header.log_time, json, data.to_vec())));
+            }
+        }
+        self.done = true;
+        Ok(None)
+    }
+}
+
+#[derive(Default)]
+struct Queues {
+    a: BTreeMap<String, VecDeque<Pending>>,
+    b: BTreeMap<String, VecDeque<Pending>>,
+    index: BTreeMap<String, u64>,
+}
+
+/// Compares two recordings.
+pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogError> {
+    let mut report = DiffReport::default();
+    let run_a = optional_run(a)?;
+    let run_b = optional_run(b)?;
+    if let (Some(ra), Some(rb)) = (&run_a, &run_b) {
+        report.metadata_differences = metadata_differences(ra, rb);
+        let (ia, ib) = (inspect(a)?, inspect(b)?);
+        if let (Some(ma), Some(mb)) = (ia.metrics, ib.metrics) {
+            report.metrics = Some(compare_metrics(&ma, &mb));
+        }
+    }
+    let mut sa = Side { reader: RecordingReader::open(a)?, done: false, last_time: 0 };
+    let mut sb = Side { reader: RecordingReader::open(b)?, done: false, last_time: 0 };
+    let mut q = Queues::default();
+    let check_time = !opts.ignore.iter().any(|i| i == "log_time_ns");
+    while !(sa.done && sb.done) {
+        // Advance the side that is behind in log time, so both stay close.
+        let from_a = !sa.done && (sb.done || sa.last_time <= sb.last_time);
+        let next = if from_a { sa.next(&opts.topics)? } else { sb.next(&opts.topics)? };
+        let Some((topic, t, json, raw)) = next else { continue };
+        let entry = report.topics.entry(topic.clone()).or_default();
+        let (mine, theirs) = if from_a {
+            entry.count_a += 1;
+            (&mut q.a, &mut q.b)
+        } else {
+            entry.count_b += 1;
+            (&mut q.b, &mut q.a)
+        };
+        match theirs.get_mut(&topic).and_then(|d| d.pop_front()) {
+            Some(other) => {
+                let (pa, pb) = if from_a {
+                    (Pending { log_time: t, json, raw }, other)
+                } else {
+                    (other, Pending { log_time: t, json, raw })
+                };
+                let index = q.index.entry(topic.clone()).or_insert(0);
+                compare_pair(&mut report, &topic, *index, &pa, &pb, opts, check_time);
+                *index += 1;
+            }
+            None => mine.entry(topic).or_default().push_back(Pending { log_time: t, json, raw }),
+        }
+    }
+    // Messages only one file has.
+    for (queues, in_a) in [(&q.a, true), (&q.b, false)] {
+        for (topic, left) in queues {
+            for (k, p) in left.iter().enumerate() {
+                let index = q.index.get(topic).copied().unwrap_or(0) + k as u64;
+                report.topics.get_mut(topic).expect("counted").differing += 1;
+                let (va, vb) = if in_a { (p.value(), Value::Null) } else { (Value::Null, p.value()) };
+                note_first(
+                    &mut report,
+                    FirstDivergence {
+                        topic: topic.clone(),
+                        index,
+                        log_time_ns: p.log_time,
+                        field: String::new(),
+                        a: va,
+                        b: vb,
+                    },
+                );
+            }
+        }
+    }
+    Ok(report)
+}
+
+fn optional_run(path: &Path) -> Result<Option<RunInfo>, LogError> {
+    match read_run_info(path) {
+        Ok(r) => Ok(Some(r)),
+        Err(LogError::Foreign { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+fn note_first(report: &mut DiffReport, d: FirstDivergence) {
+    let earlier = report.first_divergence.as_ref().is_none_or(|f| d.log_time_ns < f.log_time_ns);
+    if earlier {
+        report.first_divergence = Some(d);
+    }
+}
+
+fn compare_pair(
+    report: &mut DiffReport,
+    topic: &str,
+    index: u64,
+    a: &Pending,
+    b: &Pending,
+    opts: &DiffOptions,
+    check_time: bool,
+) {
+    let entry = report.topics.get_mut(topic).expect("counted");
+    let mut difference = None;
+    if check_time && a.log_time != b.log_time {
+        difference = Some(("log_time_ns".to_string(), Value::from(a.log_time), Value::from(b.log_time)));
+    }
+    if a.raw != b.raw {
+        let (va, vb) = (a.value(), b.value());
+        numeric_pairs(&va, &vb, &opts.ignore, &mut |path, x, y| {
+            let abs = (x - y).abs();
+            if abs > 0.0 {
+                let s = entry.fields.entry(path.to_string()).or_default();
+                s.max_abs = s.max_abs.max(abs);
+                s.max_rel = s.max_rel.max(abs / x.abs().max(y.abs()));
+            }
+        });
+        if difference.is_none() {
+            let d = if va.is_null() && vb.is_null() {
+                Some(("".to_string(), Value::Null, Value::Null)) // non-JSON payloads that differ
+            } else {
+                first_difference(&va, &vb, opts.tolerance, &opts.ignore).map(|d| (d.path, d.a, d.b))
+            };
+            difference = d;
+        }
+    }
+    if let Some((field, va, vb)) = difference {
+        entry.differing += 1;
+        note_first(
+            report,
+            FirstDivergence { topic: topic.to_string(), index, log_time_ns: a.log_time, field, a: va, b: vb },
+        );
+    }
+}
+
+fn metadata_differences(a: &RunInfo, b: &RunInfo) -> Vec<MetadataDifference> {
+    let (ma, mb) = (a.to_metadata(), b.to_metadata());
+    let mut keys: Vec<&String> = ma.keys().chain(mb.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter()
+        .filter(|k| ma.get(*k) != mb.get(*k))
+        .map(|k| {
+            let parse = |v: Option<&String>| {
+                v.map_or(Value::Null, |s| {
+                    serde_json::from_str(s).unwrap_or_else(|_| Value::String(s.clone()))
+                })
+            };
+            MetadataDifference { key: k.clone(), a: parse(ma.get(k)), b: parse(mb.get(k)) }
+        })
+        .collect()
+}
+
+fn side(updates_a: u64, updates_b: u64, d_a: f64, d_b: f64) -> Value {
+    serde_json::json!({
+        "a": {"updates": updates_a, "d_rms_m": d_a},
+        "b": {"updates": updates_b, "d_rms_m": d_b},
+        "delta": {"updates": updates_b as i64 - updates_a as i64, "d_rms_m": d_b - d_a},
+    })
+}
+
+/// Metrics of A and B with B − A.
+pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
+    let robots = a
+        .robots
+        .iter()
+        .zip(&b.robots)
+        .map(|(ra, rb)| {
+            let mut v = side(ra.updates, rb.updates, ra.d_rms_m, rb.d_rms_m);
+            v["id"] = ra.id.into();
+            v
+        })
+        .collect();
+    MetricsComparison {
+        robots,
+        formation: side(a.formation.updates, b.formation.updates, a.formation.d_rms_m, b.formation.d_rms_m),
+        wireless_messages: serde_json::json!({
+            "a": a.wireless_messages, "b": b.wireless_messages,
+            "delta": b.wireless_messages as i64 - a.wireless_messages as i64,
+        }),
+    }
+}
