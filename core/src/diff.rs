@@ -128,8 +128,8 @@ struct Side {
 }
 
 impl Side {
-    /// Reads the next message: (topic, log time, JSON encoded, raw bytes).
-    fn next(&mut self, topics: &[String]) -> Result<Option<(String, u64, bool, Vec<u8>)>, LogError> {
+    /// Reads the next message and its topic.
+    fn next(&mut self, topics: &[String]) -> Result<Option<(String, Pending)>, LogError> {
         while let Some(item) = self.reader.next() {
             if let Item::Message { channel, header, data } = item? {
                 if !topics.is_empty() && !topics.contains(&channel.topic) {
@@ -137,7 +137,10 @@ impl Side {
                 }
                 self.last_time = header.log_time;
                 let json = channel.message_encoding == "json";
-                return Ok(Some((channel.topic.clone(), header.log_time, json, data.to_vec())));
+                return Ok(Some((
+                    channel.topic.clone(),
+                    Pending { log_time: header.log_time, json, raw: data.to_vec() },
+                )));
             }
         }
         self.done = true;
@@ -172,7 +175,7 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
         // Advance the side that is behind in log time, so both stay close.
         let from_a = !sa.done && (sb.done || sa.last_time <= sb.last_time);
         let next = if from_a { sa.next(&opts.topics)? } else { sb.next(&opts.topics)? };
-        let Some((topic, t, json, raw)) = next else { continue };
+        let Some((topic, pending)) = next else { continue };
         let entry = report.topics.entry(topic.clone()).or_default();
         let (mine, theirs) = if from_a {
             entry.count_a += 1;
@@ -192,7 +195,7 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
                 compare_pair(&mut report, &topic, *index, &pa, &pb, opts, check_time);
                 *index += 1;
             }
-            None => mine.entry(topic).or_default().push_back(Pending { log_time: t, json, raw }),
+            None => mine.entry(topic).or_default().push_back(pending),
         }
     }
     // Messages only one file has.
