@@ -186,11 +186,7 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
         };
         match theirs.get_mut(&topic).and_then(|d| d.pop_front()) {
             Some(other) => {
-                let (pa, pb) = if from_a {
-                    (Pending { log_time: t, json, raw }, other)
-                } else {
-                    (other, Pending { log_time: t, json, raw })
-                };
+                let (pa, pb) = if from_a { (pending, other) } else { (other, pending) };
                 let index = q.index.entry(topic.clone()).or_insert(0);
                 compare_pair(&mut report, &topic, *index, &pa, &pb, opts, check_time);
                 *index += 1;
