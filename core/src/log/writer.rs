@@ -18,6 +18,10 @@ use std::path::PathBuf;
 /// Log time between forced chunk closes: a killed recorder loses at most this much.
 pub const CHUNK_PERIOD_NS: u64 = 1_000_000_000;
 
+/// Period of the Foxglove pose topics, ns: 10 Hz is plenty for the 3D panel (the
+/// formlog topics keep every sample).
+pub const VIZ_PERIOD_NS: u64 = 100_000_000;
+
 /// The MCAP options of every formlog recording.
 pub fn write_options() -> WriteOptions {
     WriteOptions::new()
@@ -164,8 +168,8 @@ impl<W: Write + Seek> Recorder<W> {
         self.write_raw(topic, "foxglove.PosesInFrame", t, t, &data)
     }
 
-    /// Keeps the Foxglove view in step: every Δ, after the last robot's truth, the true,
-    /// estimated (latest) and reference poses of every robot.
+    /// Keeps the Foxglove view in step: every [`VIZ_PERIOD_NS`], after the last robot's
+    /// truth, the true, estimated (latest) and reference poses of every robot.
     fn update_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
         match m {
             Message::UkfState(u) => {
@@ -174,9 +178,12 @@ impl<W: Write + Seek> Recorder<W> {
                 }
             }
             Message::TruePose(p) => {
+                if !p.stamp_ns.is_multiple_of(VIZ_PERIOD_NS) {
+                    return Ok(());
+                }
                 self.truth_batch.push(Pose::planar(p.pose.x, p.pose.y, p.pose.theta));
                 self.reference_batch.push(Pose::planar(p.reference.x, p.reference.y, p.reference.theta));
-                if p.robot_id as usize == self.robots {
+                if p.robot_id as usize == self.robots && p.stamp_ns.is_multiple_of(VIZ_PERIOD_NS) {
                     let truth = std::mem::take(&mut self.truth_batch);
                     let reference = std::mem::take(&mut self.reference_batch);
                     self.write_viz(VIZ_TRUTH, log_time_ns, truth)?;
