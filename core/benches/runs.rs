@@ -51,17 +51,12 @@ fn single_runs(c: &mut Criterion) {
     for name in ["paper-lab", "paper-sim"] {
         let cfg = scenario(name);
         for strategy in Strategy::ALL {
-            group.bench_with_input(
-                BenchmarkId::new(name, strategy.name()),
-                &strategy,
-                |b, &s| {
-                    b.iter(|| {
-                        let out = run(black_box(&cfg), s, &mut NullSink)
-                            .expect("a null sink never fails");
-                        black_box(out.metrics)
-                    })
-                },
-            );
+            group.bench_with_input(BenchmarkId::new(name, strategy.name()), &strategy, |b, &s| {
+                b.iter(|| {
+                    let out = run(black_box(&cfg), s, &mut NullSink).expect("a null sink never fails");
+                    black_box(out.metrics)
+                })
+            });
         }
     }
     group.finish();
@@ -77,15 +72,7 @@ fn study(c: &mut Criterion) {
     group.measurement_time(Duration::from_secs(60));
     group.warm_up_time(Duration::from_secs(1));
     group.bench_function("paper-lab/100x3", |b| {
-        b.iter(|| {
-            black_box(monte_carlo(
-                black_box(&cfg),
-                &Strategy::ALL,
-                100,
-                2.0,
-                &|| {},
-            ))
-        })
+        b.iter(|| black_box(monte_carlo(black_box(&cfg), &Strategy::ALL, 100, 2.0, &|| {})))
     });
     group.finish();
 }

@@ -230,8 +230,7 @@ pub fn from_toml_str(source: &str, text: &str, overrides: &[String]) -> Result<C
     for o in overrides {
         apply_override(&mut table, o)?;
     }
-    let config: Config = Config::deserialize(toml::Value::Table(table))
-        .map_err(|e| ConfigError::new(source, one_line_message(e.message())))?;
+    let config = Config::deserialize_table(table).map_err(|detail| ConfigError::new(source, detail))?;
     config.validate().map_err(|detail| ConfigError::new(source, detail))?;
     Ok(config)
 }
@@ -432,9 +431,18 @@ impl Config {
         Ok(())
     }
 
-    /// Deserializes a TOML table (no validation; see [`Config::validate`]).
+    /// Deserializes a TOML table (no validation; see [`Config::validate`]). The error names
+    /// the key: `controller.kv: invalid type: string "fast", expected f64`.
     pub fn deserialize_table(table: toml::Table) -> Result<Config, String> {
-        Config::deserialize(toml::Value::Table(table)).map_err(|e| one_line_message(e.message()))
+        serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let path = e.path().to_string();
+            let msg = one_line_message(e.inner().message());
+            if path.is_empty() || path == "." {
+                msg
+            } else {
+                format!("{path}: {msg}")
+            }
+        })
     }
 
     /// The grid Δ, ns.
