@@ -76,8 +76,8 @@ enum Event {
     MeasurementArrives { measurement: Box<CameraMeasurement>, sent_ns: u64 },
     /// A request reaches the cameras.
     RequestArrives { request: Box<MeasurementRequest> },
-    /// A Centre output leaves the Centre.
-    Emit { message: Box<Message> },
+    /// Centre outputs leave the Centre (one decision's, in order).
+    Emit { messages: Vec<Message> },
     /// The Centre's clock reaches a grid instant.
     Tick,
     /// The world's truth is sampled.
@@ -137,6 +137,22 @@ impl Queue {
         self.seq += 1;
         self.heap.push(Reverse(Queued { key: (t, event.priority(), self.seq), event }));
     }
+    /// Queues Centre outputs, one event per emission instant (they keep their order).
+    fn push_outputs(&mut self, outputs: Vec<Emitted>) {
+        let mut batch: Vec<Message> = Vec::new();
+        let mut at = None;
+        for Emitted { at_ns, message } in outputs {
+            if at.is_some_and(|t| t != at_ns) {
+                self.push(at.expect("set"), Event::Emit { messages: std::mem::take(&mut batch) });
+            }
+            at = Some(at_ns);
+            batch.push(message);
+        }
+        if let Some(t) = at {
+            self.push(t, Event::Emit { messages: batch });
+        }
+    }
+
     fn pop(&mut self) -> Option<(u64, Event)> {
         self.heap.pop().map(|Reverse(q)| (q.key.0, q.event))
     }
@@ -176,15 +192,9 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             }
         }
         match event {
-            Event::Start => {
-                for Emitted { at_ns, message } in centre.start(now) {
-                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
-                }
-            }
+            Event::Start => queue.push_outputs(centre.start(now)),
             Event::Tick => {
-                for Emitted { at_ns, message } in centre.on_tick(now) {
-                    queue.push(at_ns, Event::Emit { message: Box::new(message) });
-                }
+                queue.push_outputs(centre.on_tick(now));
                 queue.push(now + delta, Event::Tick);
             }
             Event::Truth => {
@@ -205,42 +215,47 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 sink.progress(now);
                 queue.push(now + delta, Event::Truth);
             }
-            Event::Emit { message } => {
-                let message = *message;
-                let sent = match &message {
-                    Message::MeasurementRequest(r) => Some((NetworkMessageKind::Request, r.robot_ids[0])),
-                    Message::VelocityCommand(c) => Some((NetworkMessageKind::Command, c.robot_id)),
-                    _ => None,
-                };
-                if let Some((kind, robot_id)) = sent {
-                    let tx = world.transmit(kind, robot_id, now);
-                    if let Some(at) = tx.delivered_at_ns {
-                        match &message {
-                            Message::MeasurementRequest(r) => {
-                                queue.push(at, Event::RequestArrives { request: Box::new(r.clone()) })
-                            }
-                            Message::VelocityCommand(c) => {
-                                let apply = c.apply_at_ns.max(at);
-                                debug_assert!(c.apply_at_ns + tau_r == c.effective_at_ns);
-                                queue.push(
-                                    apply,
-                                    Event::Apply { robot: c.robot_id as usize - 1, v: c.v, omega: c.omega },
-                                )
-                            }
-                            _ => unreachable!("only requests and commands cross the network"),
-                        }
-                    }
-                    out(now, now, message, &mut metrics, sink)?;
-                    let ev = NetworkEvent {
-                        kind,
-                        message_id: tx.message_id,
-                        robot_id,
-                        sent_at_ns: now,
-                        delivered_at_ns: tx.delivered_at_ns,
+            Event::Emit { messages } => {
+                for message in messages {
+                    let sent = match &message {
+                        Message::MeasurementRequest(r) => Some((NetworkMessageKind::Request, r.robot_ids[0])),
+                        Message::VelocityCommand(c) => Some((NetworkMessageKind::Command, c.robot_id)),
+                        _ => None,
                     };
-                    out(now, now, Message::NetworkEvent(ev), &mut metrics, sink)?;
-                } else {
-                    out(now, now, message, &mut metrics, sink)?;
+                    if let Some((kind, robot_id)) = sent {
+                        let tx = world.transmit(kind, robot_id, now);
+                        if let Some(at) = tx.delivered_at_ns {
+                            match &message {
+                                Message::MeasurementRequest(r) => {
+                                    queue.push(at, Event::RequestArrives { request: Box::new(r.clone()) })
+                                }
+                                Message::VelocityCommand(c) => {
+                                    let apply = c.apply_at_ns.max(at);
+                                    debug_assert!(c.apply_at_ns + tau_r == c.effective_at_ns);
+                                    queue.push(
+                                        apply,
+                                        Event::Apply {
+                                            robot: c.robot_id as usize - 1,
+                                            v: c.v,
+                                            omega: c.omega,
+                                        },
+                                    )
+                                }
+                                _ => unreachable!("only requests and commands cross the network"),
+                            }
+                        }
+                        out(now, now, message, &mut metrics, sink)?;
+                        let ev = NetworkEvent {
+                            kind,
+                            message_id: tx.message_id,
+                            robot_id,
+                            sent_at_ns: now,
+                            delivered_at_ns: tx.delivered_at_ns,
+                        };
+                        out(now, now, Message::NetworkEvent(ev), &mut metrics, sink)?;
+                    } else {
+                        out(now, now, message, &mut metrics, sink)?;
+                    }
                 }
             }
             Event::RequestArrives { request } => {

@@ -8,9 +8,10 @@
 use crate::angle::{sin_cos, wrap};
 use crate::config::EstimatorConfig;
 use crate::control::ArcState;
-use crate::time::secs_between;
+use crate::time::{secs, secs_between};
 use formlog_schemas::Pose2D;
 use nalgebra::{Matrix3, Vector3};
+use std::cell::Cell;
 use std::collections::VecDeque;
 
 /// How many past corrections are kept to fold in a late measurement.
@@ -43,6 +44,30 @@ pub enum Folded {
     Stale,
 }
 
+/// A command the robot follows from `at` on, with the rotation of its last-used piece
+/// (the same pieces are predicted again at every decision; the cache spares the trig).
+#[derive(Debug, Clone)]
+struct Scheduled {
+    at: u64,
+    v: f64,
+    omega: f64,
+    /// (piece length ns, (sin, cos) of ω·dt).
+    turn: Cell<Option<(u64, (f64, f64))>>,
+}
+
+impl Scheduled {
+    fn turn(&self, dt_ns: u64) -> (f64, f64) {
+        match self.turn.get() {
+            Some((d, t)) if d == dt_ns => t,
+            _ => {
+                let t = sin_cos(self.omega * secs(dt_ns));
+                self.turn.set(Some((dt_ns, t)));
+                t
+            }
+        }
+    }
+}
+
 /// One robot's filter.
 #[derive(Debug, Clone)]
 pub struct Ukf {
@@ -51,8 +76,8 @@ pub struct Ukf {
     exact: bool,
     /// Corrected estimates in acquisition order, each with the measurement that made it.
     history: VecDeque<(Estimate, Pose2D)>,
-    /// Scheduled commands (effective_at_ns, v, ω), in time order.
-    commands: Vec<(u64, f64, f64)>,
+    /// Scheduled commands, in time order.
+    commands: Vec<Scheduled>,
 }
 
 fn to_vec(p: Pose2D) -> Vector3<f64> {
@@ -160,8 +185,8 @@ impl Ukf {
 
     /// Registers a command the robot will follow from `effective_at_ns` on.
     pub fn schedule_command(&mut self, effective_at_ns: u64, v: f64, omega: f64) {
-        let at = self.commands.partition_point(|c| c.0 <= effective_at_ns);
-        self.commands.insert(at, (effective_at_ns, v, omega));
+        let at = self.commands.partition_point(|c| c.at <= effective_at_ns);
+        self.commands.insert(at, Scheduled { at: effective_at_ns, v, omega, turn: Cell::new(None) });
     }
 
     /// Propagates an estimate to `t_ns` through the scheduled commands: the sigma points
@@ -176,15 +201,16 @@ impl Ukf {
         let mut arcs = pts.map(|p| ArcState::new(p[0], p[1], p[2]));
         let mut t = from.t_ns;
         // Commands [..next] are in effect at t.
-        let mut next = self.commands.partition_point(|c| c.0 <= t);
+        let mut next = self.commands.partition_point(|c| c.at <= t);
         while t < t_ns {
-            let until = self.commands.get(next).map_or(t_ns, |c| c.0.min(t_ns));
-            let (v, w) =
-                if next == 0 { (0.0, 0.0) } else { (self.commands[next - 1].1, self.commands[next - 1].2) };
-            let dt = secs_between(t, until);
-            let turn = sin_cos(w * dt);
-            for a in &mut arcs {
-                a.step(v, w, dt, turn);
+            let until = self.commands.get(next).map_or(t_ns, |c| c.at.min(t_ns));
+            // Before the first command the robot is at rest.
+            if let Some(c) = next.checked_sub(1).map(|i| &self.commands[i]) {
+                let dt = secs(until - t);
+                let turn = c.turn(until - t);
+                for a in &mut arcs {
+                    a.step(c.v, c.omega, dt, turn);
+                }
             }
             t = until;
             next += 1;
@@ -254,7 +280,7 @@ impl Ukf {
         }
         if let Some((oldest, _)) = self.history.front() {
             // Keep the command in effect at the oldest kept estimate and every later one.
-            let keep_from = self.commands.partition_point(|c| c.0 <= oldest.t_ns).saturating_sub(1);
+            let keep_from = self.commands.partition_point(|c| c.at <= oldest.t_ns).saturating_sub(1);
             self.commands.drain(..keep_from);
         }
         Folded::Corrected(out)
