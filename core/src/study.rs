@@ -77,8 +77,10 @@ pub fn monte_carlo(
 ) -> Vec<(Strategy, Vec<RunMetrics>)> {
     let jobs: Vec<(usize, u64)> =
         (0..strategies.len()).flat_map(|s| (0..runs).map(move |r| (s, r))).collect();
+    // One task per run, so an idle thread steals single runs (periodic ones are ~8× longer).
     let results: Vec<RunMetrics> = jobs
         .par_iter()
+        .with_max_len(1)
         .map(|&(s, r)| {
             let c = monte_carlo_config(cfg, r, radius);
             let m = run(&c, strategies[s], &mut NullSink).expect("a null sink never fails").metrics;
