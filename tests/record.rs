@@ -1,39 +1,12 @@
 //! End-to-end tests of recording and inspecting (issue: "Record every stream to MCAP"):
 //! the real binary, at the process boundary.
 
+mod common;
+use common::*;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn formlog() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_formlog"))
-}
-
-fn run(args: &[&str]) -> Output {
-    formlog().args(args).output().expect("formlog runs")
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn record(dir: &Path, name: &str, args: &[&str]) -> PathBuf {
-    let out = dir.join(name);
-    let mut all = vec!["record", "--out", out.to_str().unwrap(), "--force"];
-    all.extend_from_slice(args);
-    let o = run(&all);
-    assert!(o.status.success(), "record {args:?}: {}", stderr(&o));
-    out
-}
-
-fn json(o: &Output) -> Value {
-    assert!(o.status.success(), "{}", stderr(o));
-    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("not JSON ({e}): {}", stdout(o)))
-}
+use std::process::Command;
 
 fn schema_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../schemas/json")
@@ -319,6 +292,24 @@ fn signal(child: &std::process::Child, sig: &str) {
     assert!(ok);
 }
 
+/// A one-hour periodic recording in the background (to be stopped by a signal).
+#[cfg(unix)]
+fn start_long_recording(out: &Path, stderr: std::process::Stdio) -> std::process::Child {
+    formlog()
+        .args([
+            "record",
+            "--strategy",
+            "periodic",
+            "--set",
+            "run.duration=3600",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stderr(stderr)
+        .spawn()
+        .unwrap()
+}
+
 #[cfg(unix)]
 fn wait_for_file(path: &Path, min_len: u64) {
     for _ in 0..400 {
@@ -336,21 +327,10 @@ fn a_killed_recorder_loses_at_most_the_last_second() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("long.mcap");
     let partial = dir.path().join("long.mcap.partial");
-    let mut child = formlog()
-        .args([
-            "record",
-            "--strategy",
-            "periodic",
-            "--set",
-            "run.duration=3600",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = start_long_recording(&out, std::process::Stdio::null());
     wait_for_file(&partial, 2_000_000);
     signal(&child, "-KILL");
+    let mut child = child;
     child.wait().unwrap();
     assert!(!out.exists(), "an unfinished recording never takes the final name");
     let fixed = dir.path().join("fixed.mcap");
@@ -396,19 +376,7 @@ fn ctrl_c_finishes_a_valid_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("int.mcap");
     let partial = dir.path().join("int.mcap.partial");
-    let child = formlog()
-        .args([
-            "record",
-            "--strategy",
-            "periodic",
-            "--set",
-            "run.duration=3600",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = start_long_recording(&out, std::process::Stdio::piped());
     wait_for_file(&partial, 1_000_000);
     signal(&child, "-INT");
     let o = child.wait_with_output().unwrap();

@@ -4,6 +4,7 @@
 
 use formlog_core::plotdata::{PlotData, RobotSeries};
 use formlog_core::Config;
+use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -122,17 +123,28 @@ fn trajectories(path: &Path, data: &[PlotData]) -> anyhow::Result<()> {
                 .draw_series(marks.iter().map(|&k| Cross::new(r.ref_xy[k], 5, c.stroke_width(2))))
                 .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// The legend box every figure uses.
+fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 11))
+        .draw()
+        .map_err(err)
 }
 
 /// Sample indices at 0, 13, 26, … s.
@@ -215,13 +227,7 @@ fn velocities(path: &Path, data: &[PlotData]) -> anyhow::Result<()> {
                 .map_err(err)?
                 .label("reference")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], REFERENCE.stroke_width(2)));
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 11))
-                .draw()
-                .map_err(err)?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
     }
     root.present().map_err(err)?;
@@ -269,13 +275,7 @@ fn lyapunov(path: &Path, data: &[PlotData]) -> anyhow::Result<()> {
             .map_err(err)?
             .label("V formation (10)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], REFERENCE.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 11))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
 
         let gap_max = d.events.iter().map(|e| e.1).fold(0.01, f64::max);
         let mut chart = ChartBuilder::on(&areas[row * 2 + 1])
@@ -298,13 +298,7 @@ fn lyapunov(path: &Path, data: &[PlotData]) -> anyhow::Result<()> {
                 .label(label)
                 .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 11))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     }
     root.present().map_err(err)?;
     Ok(())
