@@ -288,7 +288,9 @@ fn a_foreign_mcap_gets_the_generic_summary() {
 
 #[cfg(unix)]
 fn signal(child: &std::process::Child, sig: &str) {
-    let ok = Command::new("kill").args([sig, &child.id().to_string()]).status().unwrap().success();
+    // The shell's own `kill`, so no procps is needed on a fresh machine.
+    let ok =
+        Command::new("sh").arg("-c").arg(format!("kill {sig} {}", child.id())).status().unwrap().success();
     assert!(ok);
 }
 

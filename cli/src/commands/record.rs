@@ -22,12 +22,10 @@ struct Recording<'a, W: Write + Seek> {
     bar: &'a ProgressBar,
     delta_ns: u64,
     stop: &'a AtomicBool,
-    messages: u64,
 }
 
 impl<W: Write + Seek> Sink for Recording<'_, W> {
     fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
-        self.messages += 1;
         self.recorder.record(log, publish, m)
     }
     fn progress(&mut self, now_ns: u64) {
@@ -60,10 +58,10 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let stop = interrupt_flag();
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
     let started = Instant::now();
-    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns(), stop: &stop, messages: 0 };
+    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns(), stop: &stop };
     let outcome = engine::run(&cfg, strategy, &mut sink)?;
     bar.finish_and_clear();
-    let messages = sink.messages;
+    let messages = sink.recorder.messages_written();
     let file = sink.recorder.finish(outcome.end_ns, outcome.interrupted)?;
     output.commit(file)?;
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);

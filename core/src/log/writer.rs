@@ -44,6 +44,7 @@ pub struct Recorder<W: Write + Seek> {
     /// Channel ids of formlog messages by [`Message::topic_key`].
     by_key: BTreeMap<(u8, u32), u16>,
     buf: Vec<u8>,
+    written: u64,
     metrics: MetricsAccumulator,
     next_chunk_close_ns: u64,
     robots: usize,
@@ -90,6 +91,7 @@ impl<W: Write + Seek> Recorder<W> {
             sequences: BTreeMap::new(),
             by_key: BTreeMap::new(),
             buf: Vec::with_capacity(1024),
+            written: 0,
             metrics: MetricsAccumulator::new(),
             next_chunk_close_ns: CHUNK_PERIOD_NS,
             robots,
@@ -151,6 +153,7 @@ impl<W: Write + Seek> Recorder<W> {
             self.writer.flush().map_err(|e| self.err(e))?;
             self.next_chunk_close_ns = (log_time_ns / CHUNK_PERIOD_NS + 1) * CHUNK_PERIOD_NS;
         }
+        self.written += 1;
         let seq = self.sequences.get_mut(&channel_id).expect("channel added");
         *seq += 1;
         let header = MessageHeader {
@@ -198,6 +201,11 @@ impl<W: Write + Seek> Recorder<W> {
             _ => {}
         }
         Ok(())
+    }
+
+    /// Messages written so far, on every topic.
+    pub fn messages_written(&self) -> u64 {
+        self.written
     }
 
     /// Ends the recording: the end metadata (metrics) and the summary section.
