@@ -85,10 +85,10 @@ pub struct CatArgs {
     #[arg(long, value_enum, default_value_t = CatFormat::Ndjson)]
     pub format: CatFormat,
     /// Only messages at or after this many seconds from the recording's first message.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub start: Option<f64>,
     /// Only messages before this many seconds from the recording's first message.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub end: Option<f64>,
 }
 
@@ -125,10 +125,10 @@ pub struct DiffArgs {
     #[arg(long = "topic")]
     pub topics: Vec<String>,
     /// Numbers within this absolute difference are equal.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub abs_tol: f64,
     /// Numbers within this fraction of the larger magnitude are equal.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub rel_tol: f64,
     /// Skip this field path, e.g. covariance or state.x; log_time_ns skips log times (repeatable).
     #[arg(long = "ignore", value_name = "FIELD")]
@@ -167,9 +167,9 @@ pub struct RecoverArgs {
 /// Which scenario, seed and overrides.
 #[derive(Debug, Args, Clone)]
 pub struct ScenarioArgs {
-    /// A built-in scenario (paper-lab, paper-sim) or a scenario .toml file.
-    #[arg(long, default_value = formlog_core::config::DEFAULT_SCENARIO)]
-    pub scenario: String,
+    /// A built-in scenario (paper-lab, paper-sim) or a scenario .toml file [default: paper-lab].
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// Seed of every random draw (overrides run.seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -193,7 +193,7 @@ pub struct CompareArgs {
     #[arg(long)]
     pub runs: Option<u64>,
     /// With --runs: initial positions are drawn within this many metres of F1..F3.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
     pub radius: f64,
     /// Print JSON instead of a table.
     #[arg(long)]

@@ -62,6 +62,13 @@ pub struct PartialOutput {
 impl PartialOutput {
     /// Refuses an existing `target` unless `force`; opens `target.partial`.
     pub fn create(target: &Path, force: bool) -> anyhow::Result<(Self, SyncingFile)> {
+        if target.is_dir() {
+            return Err(InputError(format!(
+                "{}: is a directory; give a file name for the output",
+                target.display()
+            ))
+            .into());
+        }
         if target.exists() && !force {
             return Err(InputError(format!(
                 "{}: already exists; pass --force to overwrite it",
@@ -72,8 +79,25 @@ impl PartialOutput {
         let mut partial = target.as_os_str().to_owned();
         partial.push(".partial");
         let partial = PathBuf::from(partial);
-        let file = File::create(&partial)
-            .map_err(|e| InputError(format!("{}: cannot create: {e}", partial.display())))?;
+        // An existing NAME.partial may be a killed recording worth recovering: never
+        // truncate it without --force.
+        let mut options = std::fs::OpenOptions::new();
+        options.write(true);
+        if force {
+            options.create(true).truncate(true);
+        } else {
+            options.create_new(true);
+        }
+        let file = options.open(&partial).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                InputError(format!(
+                    "{}: already exists (an unfinished recording? `formlog recover` salvages it); pass --force to overwrite it",
+                    partial.display()
+                ))
+            } else {
+                InputError(format!("{}: cannot create: {e}", partial.display()))
+            }
+        })?;
         Ok((
             PartialOutput { target: target.to_path_buf(), partial, committed: false },
             SyncingFile::new(file),

@@ -298,6 +298,22 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
 
 const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, world, estimator";
 
+/// The dotted path of the first null in a JSON value.
+fn first_null(v: &serde_json::Value, at: &str) -> Option<String> {
+    let join = |k: &str| if at.is_empty() { k.to_string() } else { format!("{at}.{k}") };
+    match v {
+        serde_json::Value::Null => Some(at.to_string()),
+        serde_json::Value::Object(m) => m.iter().find_map(|(k, v)| first_null(v, &join(k))),
+        serde_json::Value::Array(a) => {
+            a.iter().enumerate().find_map(|(i, v)| first_null(v, &join(&i.to_string())))
+        }
+        _ => None,
+    }
+}
+
+/// The longest distance a robot may follow behind the leader, m.
+const MAX_BEHIND_M: f64 = 1000.0;
+
 /// A duration in seconds converted to ns and checked to be on the Δ grid.
 fn grid_ns(key: &str, secs: f64, delta_ns: u64) -> Result<u64, String> {
     let ns = ns_from_secs(secs).ok_or_else(|| format!("{key}: must be a time in seconds ≥ 0, got {secs}"))?;
@@ -329,6 +345,10 @@ fn non_negative(key: &str, v: f64) -> Result<(), String> {
 impl Config {
     /// Checks every constraint a run relies on; the error names the key and what is allowed.
     pub fn validate(&self) -> Result<(), String> {
+        // Every number must be finite (JSON has no NaN: they serialize as null).
+        if let Some(path) = first_null(&serde_json::to_value(self).expect("config serializes"), "") {
+            return Err(format!("{path}: must be a finite number"));
+        }
         positive("run.delta", self.run.delta)?;
         let delta = ns_from_secs(self.run.delta).filter(|d| *d > 0).ok_or("run.delta: must be > 0")?;
         let duration = grid_ns("run.duration", self.run.duration, delta)?;
@@ -382,6 +402,9 @@ impl Config {
         }
         for (i, r) in self.robots.iter().enumerate() {
             non_negative(&format!("robots.{i}.behind"), r.behind)?;
+            if r.behind > MAX_BEHIND_M {
+                return Err(format!("robots.{i}.behind: at most {MAX_BEHIND_M} m, got {}", r.behind));
+            }
             if r.initial.iter().any(|v| !v.is_finite()) {
                 return Err(format!("robots.{i}.initial: must be finite [x, y, theta]"));
             }
@@ -521,6 +544,9 @@ mod tests {
             (&["controller.kvv=1"], "unknown key `kvv`"),
             (&["robots.0.initial=[50.0, 50.0, 0.0]"], "outside every camera"),
             (&["path.segments=[]"], "path is empty"),
+            (&["robots.0.lateral=nan"], "robots.0.lateral: must be a finite number"),
+            (&["path.start=[0.0, inf, 0.0]"], "path.start.1: must be a finite number"),
+            (&["robots.0.behind=1e300"], "robots.0.behind: at most 1000 m"),
             (&["nope.x=1"], "unknown section"),
         ];
         for (set, want) in cases {

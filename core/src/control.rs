@@ -295,7 +295,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 2000, rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 2000, rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_f0e1), ..ProptestConfig::default() })]
         /// Under continuous control, V̇_n = −K_v d² − K_ω v_md² sin²(Θ_md − Θ) ≤ 0 (DESIGN.md §2).
         #[test]
         fn lyapunov_decreases_under_continuous_control(

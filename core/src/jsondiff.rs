@@ -87,6 +87,10 @@ fn walk(a: &Value, b: &Value, path: &str, tol: Tolerance, ignore: &[String]) -> 
         }
         (Value::Number(x), Value::Number(y)) => match (x.as_f64(), y.as_f64()) {
             _ if x == y => None,
+            // Integers (ns timestamps, ids) compare exactly: beyond 2^53 an f64 would blur them.
+            _ if (x.is_u64() || x.is_i64()) && (y.is_u64() || y.is_i64()) && tol == Tolerance::EXACT => {
+                differ()
+            }
             (Some(p), Some(q)) if tol.equal(p, q) => None,
             _ => differ(),
         },
@@ -144,6 +148,13 @@ mod tests {
         let c = json!({"pose": 1, "poses": 2});
         let e = json!({"pose": 3, "poses": 4});
         assert_eq!(first_difference(&c, &e, Tolerance::EXACT, &["pose".into()]).unwrap().path, "poses");
+    }
+
+    #[test]
+    fn large_integers_compare_exactly() {
+        let a = json!({"t_ns": 1_765_000_000_000_000_001u64});
+        let b = json!({"t_ns": 1_765_000_000_000_000_100u64});
+        assert_eq!(first_difference(&a, &b, Tolerance::EXACT, &[]).unwrap().path, "t_ns");
     }
 
     #[test]

@@ -57,7 +57,10 @@ impl PlotData {
     pub fn add(&mut self, m: &Message) {
         match m {
             Message::TruePose(p) => {
-                let Some(r) = self.robots.get_mut(p.robot_id as usize - 1) else { return };
+                let Some(r) = (p.robot_id as usize).checked_sub(1).and_then(|i| self.robots.get_mut(i))
+                else {
+                    return;
+                };
                 r.t.push(secs(p.stamp_ns));
                 r.xy.push((p.pose.x, p.pose.y));
                 r.ref_xy.push((p.reference.x, p.reference.y));
@@ -66,14 +69,17 @@ impl PlotData {
                 r.lyapunov.push(lyapunov(p.pose, &p.reference, self.kv));
             }
             Message::VelocityCommand(c) => {
-                let Some(r) = self.robots.get_mut(c.robot_id as usize - 1) else { return };
+                let Some(r) = (c.robot_id as usize).checked_sub(1).and_then(|i| self.robots.get_mut(i))
+                else {
+                    return;
+                };
                 r.cmd_t.push(secs(c.effective_at_ns));
                 r.cmd_v.push(c.v);
                 r.cmd_omega.push(c.omega);
             }
             Message::TriggerDecision(d) => {
                 let robot = if d.robot_ids.len() == 1 && self.robots.len() > 1 { d.robot_ids[0] } else { 0 };
-                self.events.push((secs(d.t_ns), secs(d.next_t_ns - d.t_ns), robot));
+                self.events.push((secs(d.t_ns), secs(d.next_t_ns.saturating_sub(d.t_ns)), robot));
             }
             _ => {}
         }

@@ -33,6 +33,27 @@ impl Se2 {
         let (s, c) = sin_cos(self.theta);
         Se2 { x: -(c * self.x + s * self.y), y: s * self.x - c * self.y, theta: wrap(-self.theta) }
     }
+    /// The transform applied `k` times (negative: the inverse), in closed form: the
+    /// rotation is kφ and the translation Σ_{i<k} R(iφ)·t = t·(1 − e^{ikφ}) / (1 − e^{iφ}).
+    fn power(&self, k: i64) -> Se2 {
+        if k == 0 {
+            return Se2::IDENTITY;
+        }
+        let step = if k > 0 { *self } else { self.inverse() };
+        let n = k.unsigned_abs() as f64;
+        if step.theta.abs() < 1e-12 {
+            return Se2 { x: n * step.x, y: n * step.y, theta: wrap(n * step.theta) };
+        }
+        let (s1, c1) = sin_cos(step.theta);
+        let (sn, cn) = sin_cos(n * step.theta);
+        // (1 − e^{inφ}) / (1 − e^{iφ}) as a complex number (re, im).
+        let (ar, ai) = (1.0 - cn, -sn);
+        let (br, bi) = (1.0 - c1, -s1);
+        let d = br * br + bi * bi;
+        let (qr, qi) = ((ar * br + ai * bi) / d, (ai * br - ar * bi) / d);
+        Se2 { x: step.x * qr - step.y * qi, y: step.x * qi + step.y * qr, theta: wrap(n * step.theta) }
+    }
+
     fn from_to(a: Pose2D, b: Pose2D) -> Se2 {
         // The transform T with T·a = b.
         let rot = Se2 { x: 0.0, y: 0.0, theta: b.theta - a.theta };
@@ -98,12 +119,7 @@ impl LeaderPath {
         let idx = self.segments.partition_point(|seg| seg.start_s <= local).saturating_sub(1);
         let seg = &self.segments[idx];
         let p = along_arc(seg.start, seg.curvature, (local - seg.start_s).min(seg.length));
-        let mut t = Se2::IDENTITY;
-        let step = if lap >= 0.0 { self.lap } else { self.lap.inverse() };
-        for _ in 0..(lap.abs() as i64) {
-            t = t.compose(&step);
-        }
-        (t.apply(p), seg.curvature)
+        (self.lap.power(lap as i64).apply(p), seg.curvature)
     }
 }
 
@@ -186,6 +202,23 @@ mod tests {
         // Before the start: the last straight, 0.5 m behind.
         let (pb, k) = path.at_arc_length(-0.5);
         assert!((pb.x + 1.6).abs() < 1e-9 && (pb.y + 0.6).abs() < 1e-9 && k == 0.0);
+    }
+
+    #[test]
+    fn lap_power_equals_repeated_composition() {
+        let t = Se2 { x: 0.3, y: -0.2, theta: 0.7 };
+        for k in [-5i64, -1, 0, 1, 2, 7] {
+            let mut want = Se2::IDENTITY;
+            let step = if k >= 0 { t } else { t.inverse() };
+            for _ in 0..k.unsigned_abs() {
+                want = want.compose(&step);
+            }
+            let got = t.power(k);
+            assert!((got.x - want.x).abs() < 1e-12 && (got.y - want.y).abs() < 1e-12, "k = {k}");
+            assert!(wrap(got.theta - want.theta).abs() < 1e-12);
+        }
+        let pure = Se2 { x: 1.0, y: 2.0, theta: 0.0 };
+        assert_eq!(pure.power(3), Se2 { x: 3.0, y: 6.0, theta: 0.0 });
     }
 
     #[test]

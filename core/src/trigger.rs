@@ -214,7 +214,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 200, rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 200, rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_f0e1), ..ProptestConfig::default() })]
         #[test]
         fn next_instant_is_on_the_grid_and_within_bounds(
             dx in -2.0..2.0f64, dy in -2.0..2.0f64, th in -3.1..3.1f64, k in 0u64..6000, robots in 1usize..4,

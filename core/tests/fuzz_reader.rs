@@ -63,6 +63,7 @@ proptest! {
     #![proptest_config(ProptestConfig {
         cases: 300,
         rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0xf022_1e55),
         failure_persistence: None,
         ..ProptestConfig::default()
     })]

@@ -16,9 +16,28 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
             }
         }
     }
+    if let (Some(start), Some(end)) = (a.start, a.end) {
+        if start >= end {
+            return Err(InputError(format!("--start {start} must be before --end {end}")).into());
+        }
+    }
     // A recording of a newer formlog is refused rather than half understood.
     formlog_run_info(&a.file)?;
-    let window = Window::new(&a.file, a.start, a.end)?;
+    let summary = read_summary(&a.file)?;
+    if let Some(s) = &summary {
+        // A topic the file does not have is a typo, not an empty answer.
+        let mut known: Vec<&str> = s.channels.values().map(|c| c.topic.as_str()).collect();
+        known.sort_unstable();
+        if let Some(t) = a.topics.iter().find(|t| !known.contains(&t.as_str())) {
+            return Err(InputError(format!(
+                "--topic {t}: not in {}; its topics are {}",
+                a.file.display(),
+                known.join(", ")
+            ))
+            .into());
+        }
+    }
+    let window = Window::new(&a.file, summary.as_ref(), a.start, a.end)?;
     let stdout = std::io::stdout().lock();
     let mut out = BufWriter::with_capacity(1 << 16, stdout);
     let result = match a.format {
@@ -49,11 +68,17 @@ struct Window {
 }
 
 impl Window {
-    fn new(path: &Path, start: Option<f64>, end: Option<f64>) -> anyhow::Result<Window> {
-        // The first message's time: from the summary when present, else the first one read.
-        let base = match (start.is_some() || end.is_some(), read_summary(path)) {
-            (true, Ok(Some(s))) => s.stats.map(|st| st.message_start_time),
-            _ => None,
+    fn new(
+        path: &Path,
+        summary: Option<&mcap::Summary>,
+        start: Option<f64>,
+        end: Option<f64>,
+    ) -> anyhow::Result<Window> {
+        // The file's first message time: from the summary when present, else read it.
+        let base = match (start.is_some() || end.is_some(), summary.and_then(|s| s.stats.as_ref())) {
+            (false, _) => None,
+            (true, Some(st)) => Some(st.message_start_time),
+            (true, None) => first_message_time(path)?,
         };
         let ns = |s: f64| (s * 1e9).round() as u64;
         Ok(Window { base, start: start.map_or(0, ns), end: end.map(ns) })
@@ -64,6 +89,16 @@ impl Window {
         let off = t.saturating_sub(base);
         off >= self.start && self.end.is_none_or(|e| off < e)
     }
+}
+
+fn first_message_time(path: &Path) -> anyhow::Result<Option<u64>> {
+    let mut reader = RecordingReader::open(path)?;
+    while let Some(item) = reader.next() {
+        if let Item::Message { header, .. } = item? {
+            return Ok(Some(header.log_time));
+        }
+    }
+    Ok(None)
 }
 
 fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write) -> anyhow::Result<()> {

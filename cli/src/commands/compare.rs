@@ -16,12 +16,15 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     let (cfg, recorded) = match &a.recording {
         Some(file) => {
             // A/B from a recording: its world (config and seed), so the noise is paired.
-            let src = formlog_core::replay::source(file)?;
-            let mut overrides = a.scenario.overrides.clone();
-            if let Some(seed) = a.scenario.seed {
-                overrides.push(format!("run.seed={seed}"));
+            if a.scenario.scenario.is_some() || a.scenario.seed.is_some() {
+                return Err(InputError(format!(
+                    "{}: a recording brings its own scenario and seed; drop --scenario/--seed (--set still applies)",
+                    file.display()
+                ))
+                .into());
             }
-            let cfg = formlog_core::replay::counterfactual_config(file, &src, &overrides)?;
+            let src = formlog_core::replay::source(file)?;
+            let cfg = formlog_core::replay::counterfactual_config(file, &src, &a.scenario.overrides)?;
             (cfg, Some((file.display().to_string(), src.strategy)))
         }
         None => (load_scenario(&a.scenario)?, None),
@@ -49,7 +52,12 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
                 if let Some((file, s)) = &recorded {
-                    println!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world");
+                    let with = if a.scenario.overrides.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" with {}", a.scenario.overrides.join(" "))
+                    };
+                    println!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world{with}");
                 }
                 print!("{}", single_table(&cfg, &results, recorded.as_ref().map(|r| r.1)));
             }
@@ -241,10 +249,12 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
         strategies.insert(
             s.name().to_string(),
             json!({"robots": robots, "formation": stats_json(None, &sum.formation),
+                   "wireless_messages": sum.wireless.avg,
                    "wireless_messages_avg": sum.wireless.avg, "wireless_messages_std": sum.wireless.std}),
         );
     }
-    json!({"scenario": cfg.name, "seed": cfg.run.seed, "runs": runs, "radius_m": radius, "strategies": strategies})
+    json!({"scenario": cfg.name, "seed": cfg.run.seed, "duration_s": cfg.run.duration, "runs": runs, "radius_m": radius,
+           "strategies": strategies})
 }
 
 /// The human-readable Table 2.

@@ -36,7 +36,8 @@ pub fn load_scenario(a: &ScenarioArgs) -> anyhow::Result<Config> {
     if let Some(seed) = a.seed {
         overrides.push(format!("run.seed={seed}"));
     }
-    Ok(formlog_core::config::load(&a.scenario, &overrides)?)
+    let name = a.scenario.as_deref().unwrap_or(formlog_core::config::DEFAULT_SCENARIO);
+    Ok(formlog_core::config::load(name, &overrides)?)
 }
 
 /// Parses strategy names, rejecting unknown ones and duplicates.

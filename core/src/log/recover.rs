@@ -77,6 +77,8 @@ impl<W: Write + Seek> Copier<W> {
                 report.last_log_time_ns =
                     Some(report.last_log_time_ns.map_or(header.log_time, |t| t.max(header.log_time)));
             }
+            // The end state of a run only holds for a lossless copy.
+            Record::Metadata(m) if m.name == super::END_METADATA && !report.lossless() => {}
             Record::Metadata(m) => {
                 self.writer.write_metadata(&m)?;
                 report.metadata_records += 1;
@@ -153,6 +155,17 @@ pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, 
         added: BTreeMap::new(),
         sequence: BTreeMap::new(),
     };
+    // Channels and schemas from the summary when there is one: a corrupt chunk may be the
+    // only place a channel was announced in the data section.
+    if let Ok(Some(summary)) = super::reader::read_summary(input) {
+        for (id, schema) in &summary.schemas {
+            copier.schemas.insert(*id, (schema.name.clone(), schema.encoding.clone(), schema.data.to_vec()));
+        }
+        for (id, ch) in &summary.channels {
+            let schema_id = ch.schema.as_ref().map_or(0, |s| s.id);
+            copier.channels.insert(*id, (ch.topic.clone(), schema_id, ch.message_encoding.clone()));
+        }
+    }
     let options = super::reader::reader_options()
         .with_emit_chunks(true)
         .with_validate_chunk_crcs(false)

@@ -176,7 +176,8 @@ impl<W: Write + Seek> Recorder<W> {
     fn update_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
         match m {
             Message::UkfState(u) => {
-                if let Some(e) = self.estimates.get_mut(u.robot_id as usize - 1) {
+                if let Some(e) = (u.robot_id as usize).checked_sub(1).and_then(|i| self.estimates.get_mut(i))
+                {
                     *e = Some(u.mean);
                 }
             }
@@ -193,7 +194,8 @@ impl<W: Write + Seek> Recorder<W> {
                     self.write_viz(VIZ_REFERENCE, log_time_ns, reference)?;
                     let est: Vec<Pose> =
                         self.estimates.iter().flatten().map(|e| Pose::planar(e.x, e.y, e.theta)).collect();
-                    if !est.is_empty() {
+                    // One pose per robot in id order: only once every robot has an estimate.
+                    if est.len() == self.robots {
                         self.write_viz(VIZ_ESTIMATE, log_time_ns, est)?;
                     }
                 }
