@@ -25,6 +25,7 @@ impl Se2 {
             theta: wrap(self.theta + p.theta),
         }
     }
+    #[cfg(test)]
     fn compose(&self, other: &Se2) -> Se2 {
         let p = self.apply(Pose2D { x: other.x, y: other.y, theta: other.theta });
         Se2 { x: p.x, y: p.y, theta: p.theta }
