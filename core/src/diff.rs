@@ -148,11 +148,31 @@ impl Side {
     }
 }
 
+/// Most messages one side may hold unmatched on a topic before that topic is set aside
+/// and compared later in a pass of its own (two filtered readers in lockstep): memory stays
+/// bounded however far two recordings drift apart.
+const MAX_PENDING: usize = 10_000;
+
+#[cfg(not(test))]
+fn max_pending() -> usize {
+    MAX_PENDING
+}
+
+// Tests set their own cap to exercise the set-aside pass on small files.
+#[cfg(test)]
+thread_local!(static TEST_CAP: std::cell::Cell<usize> = const { std::cell::Cell::new(MAX_PENDING) });
+#[cfg(test)]
+fn max_pending() -> usize {
+    TEST_CAP.with(|c| c.get())
+}
+
 #[derive(Default)]
-struct Queues {
+struct Alignment {
     a: BTreeMap<String, VecDeque<Pending>>,
     b: BTreeMap<String, VecDeque<Pending>>,
     index: BTreeMap<String, u64>,
+    /// The first difference of each topic.
+    firsts: BTreeMap<String, FirstDivergence>,
 }
 
 /// Compares two recordings.
@@ -167,55 +187,90 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
             report.metrics = Some(compare_metrics(&ma, &mb));
         }
     }
+    let mut state = Alignment::default();
+    let deferred = align(a, b, opts, &opts.topics, Some(max_pending()), &mut report, &mut state)?;
+    for topic in deferred {
+        align(a, b, opts, std::slice::from_ref(&topic), None, &mut report, &mut state)?;
+    }
+    report.first_divergence =
+        state.firsts.into_values().min_by(|x, y| (x.log_time_ns, &x.topic).cmp(&(y.log_time_ns, &y.topic)));
+    Ok(report)
+}
+
+/// One pass over both files, restricted to `topics` (all when empty). Returns the topics
+/// set aside because one side ran more than `cap` messages ahead on them.
+fn align(
+    a: &Path,
+    b: &Path,
+    opts: &DiffOptions,
+    topics: &[String],
+    cap: Option<usize>,
+    report: &mut DiffReport,
+    state: &mut Alignment,
+) -> Result<Vec<String>, LogError> {
     let mut sa = Side { reader: RecordingReader::open(a)?, done: false, last_time: 0 };
     let mut sb = Side { reader: RecordingReader::open(b)?, done: false, last_time: 0 };
-    let mut q = Queues::default();
     let check_time = !opts.ignore.iter().any(|i| i == "log_time_ns");
+    let mut deferred: Vec<String> = Vec::new();
     while !(sa.done && sb.done) {
         // Advance the side that is behind in log time, so both stay close.
         let from_a = !sa.done && (sb.done || sa.last_time <= sb.last_time);
-        let next = if from_a { sa.next(&opts.topics)? } else { sb.next(&opts.topics)? };
+        let next = if from_a { sa.next(topics)? } else { sb.next(topics)? };
         let Some((topic, pending)) = next else { continue };
+        if deferred.contains(&topic) {
+            continue;
+        }
         let entry = report.topics.entry(topic.clone()).or_default();
         let (mine, theirs) = if from_a {
             entry.count_a += 1;
-            (&mut q.a, &mut q.b)
+            (&mut state.a, &mut state.b)
         } else {
             entry.count_b += 1;
-            (&mut q.b, &mut q.a)
+            (&mut state.b, &mut state.a)
         };
         match theirs.get_mut(&topic).and_then(|d| d.pop_front()) {
             Some(other) => {
                 let (pa, pb) = if from_a { (pending, other) } else { (other, pending) };
-                let index = q.index.entry(topic.clone()).or_insert(0);
-                compare_pair(&mut report, &topic, *index, &pa, &pb, opts, check_time);
+                let index = state.index.entry(topic.clone()).or_insert(0);
+                let i = *index;
                 *index += 1;
+                compare_pair(report, &mut state.firsts, &topic, i, &pa, &pb, opts, check_time);
             }
-            None => mine.entry(topic).or_default().push_back(pending),
+            None => {
+                let queue = mine.entry(topic.clone()).or_default();
+                queue.push_back(pending);
+                if cap.is_some_and(|c| queue.len() > c) {
+                    // Start this topic over in a pass of its own.
+                    state.a.remove(&topic);
+                    state.b.remove(&topic);
+                    state.index.remove(&topic);
+                    state.firsts.remove(&topic);
+                    report.topics.remove(&topic);
+                    deferred.push(topic);
+                }
+            }
         }
     }
     // Messages only one file has.
-    for (queues, in_a) in [(&q.a, true), (&q.b, false)] {
+    for (queues, in_a) in [(std::mem::take(&mut state.a), true), (std::mem::take(&mut state.b), false)] {
         for (topic, left) in queues {
             for (k, p) in left.iter().enumerate() {
-                let index = q.index.get(topic).copied().unwrap_or(0) + k as u64;
-                report.topics.get_mut(topic).expect("counted").differing += 1;
+                let index = state.index.get(&topic).copied().unwrap_or(0) + k as u64;
+                report.topics.get_mut(&topic).expect("counted").differing += 1;
                 let (va, vb) = if in_a { (p.value(), Value::Null) } else { (Value::Null, p.value()) };
-                note_first(
-                    &mut report,
-                    FirstDivergence {
-                        topic: topic.clone(),
-                        index,
-                        log_time_ns: p.log_time,
-                        field: String::new(),
-                        a: va,
-                        b: vb,
-                    },
-                );
+                let d = FirstDivergence {
+                    topic: topic.clone(),
+                    index,
+                    log_time_ns: p.log_time,
+                    field: String::new(),
+                    a: va,
+                    b: vb,
+                };
+                state.firsts.entry(topic.clone()).or_insert(d);
             }
         }
     }
-    Ok(report)
+    Ok(deferred)
 }
 
 fn optional_run(path: &Path) -> Result<Option<RunInfo>, LogError> {
@@ -226,15 +281,10 @@ fn optional_run(path: &Path) -> Result<Option<RunInfo>, LogError> {
     }
 }
 
-fn note_first(report: &mut DiffReport, d: FirstDivergence) {
-    let earlier = report.first_divergence.as_ref().is_none_or(|f| d.log_time_ns < f.log_time_ns);
-    if earlier {
-        report.first_divergence = Some(d);
-    }
-}
-
+#[allow(clippy::too_many_arguments)] // one aligned pair and where its findings go
 fn compare_pair(
     report: &mut DiffReport,
+    firsts: &mut BTreeMap<String, FirstDivergence>,
     topic: &str,
     index: u64,
     a: &Pending,
@@ -268,10 +318,9 @@ fn compare_pair(
     }
     if let Some((field, va, vb)) = difference {
         entry.differing += 1;
-        note_first(
-            report,
-            FirstDivergence { topic: topic.to_string(), index, log_time_ns: a.log_time, field, a: va, b: vb },
-        );
+        let d =
+            FirstDivergence { topic: topic.to_string(), index, log_time_ns: a.log_time, field, a: va, b: vb };
+        firsts.entry(topic.to_string()).or_insert(d);
     }
 }
 
@@ -320,5 +369,38 @@ pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
             "a": a.wireless_messages, "b": b.wireless_messages,
             "delta": b.wireless_messages as i64 - a.wireless_messages as i64,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::writer::Recorder;
+    use crate::{config, engine, Strategy};
+
+    fn record(dir: &Path, name: &str, s: Strategy) -> std::path::PathBuf {
+        let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
+        let path = dir.join(name);
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let info = crate::log::RunInfo::simulation(&cfg, s);
+        let mut rec = Recorder::new(&path, file, &info, &cfg.to_toml(), 3).unwrap();
+        let out = engine::run(&cfg, s, &mut rec).unwrap();
+        rec.finish(out.end_ns, false).unwrap();
+        path
+    }
+
+    #[test]
+    fn topics_set_aside_give_the_same_report() {
+        // Periodic against centralized: /centre/trigger runs hundreds of messages ahead in A.
+        let dir = tempfile::tempdir().unwrap();
+        let a = record(dir.path(), "a.mcap", Strategy::Periodic);
+        let b = record(dir.path(), "b.mcap", Strategy::Centralized);
+        let opts = DiffOptions::default();
+        let whole = diff(&a, &b, &opts).unwrap();
+        TEST_CAP.with(|c| c.set(5));
+        let capped = diff(&a, &b, &opts).unwrap();
+        TEST_CAP.with(|c| c.set(MAX_PENDING));
+        assert_eq!(whole, capped);
+        assert!(whole.topics["/centre/trigger"].count_a > 200 && !whole.equivalent());
     }
 }
