@@ -151,7 +151,7 @@ impl Side {
 /// Most messages one side may hold unmatched on a topic before that topic is set aside
 /// and compared later in a pass of its own (two filtered readers in lockstep): memory stays
 /// bounded however far two recordings drift apart.
-const MAX_PENDING: usize = 10_000;
+const MAX_PENDING: usize = 2_000;
 
 #[cfg(not(test))]
 fn max_pending() -> usize {
@@ -188,13 +188,65 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
         }
     }
     let mut state = Alignment::default();
-    let deferred = align(a, b, opts, &opts.topics, Some(max_pending()), &mut report, &mut state)?;
+    let deferred = align(a, b, opts, &opts.topics, max_pending(), &mut report, &mut state)?;
     for topic in deferred {
-        align(a, b, opts, std::slice::from_ref(&topic), None, &mut report, &mut state)?;
+        align_by_index(a, b, opts, &topic, &mut report, &mut state)?;
     }
     report.first_divergence =
         state.firsts.into_values().min_by(|x, y| (x.log_time_ns, &x.topic).cmp(&(y.log_time_ns, &y.topic)));
     Ok(report)
+}
+
+/// One topic in a pass of its own: the n-th message of A against the n-th of B, read in
+/// lockstep, so nothing is held whatever the two files' rates.
+fn align_by_index(
+    a: &Path,
+    b: &Path,
+    opts: &DiffOptions,
+    topic: &str,
+    report: &mut DiffReport,
+    state: &mut Alignment,
+) -> Result<(), LogError> {
+    let only = [topic.to_string()];
+    let mut sa = Side { reader: RecordingReader::open(a)?, done: false, last_time: 0 };
+    let mut sb = Side { reader: RecordingReader::open(b)?, done: false, last_time: 0 };
+    let check_time = !opts.ignore.iter().any(|i| i == "log_time_ns");
+    let mut index = 0;
+    loop {
+        let na = if sa.done { None } else { sa.next(&only)? };
+        let nb = if sb.done { None } else { sb.next(&only)? };
+        let entry = report.topics.entry(topic.to_string()).or_default();
+        let unmatched = match (na, nb) {
+            (None, None) => return Ok(()),
+            (Some((_, pa)), Some((_, pb))) => {
+                entry.count_a += 1;
+                entry.count_b += 1;
+                compare_pair(report, &mut state.firsts, topic, index, &pa, &pb, opts, check_time);
+                None
+            }
+            (Some((_, pa)), None) => {
+                entry.count_a += 1;
+                Some((pa.log_time, pa.value(), Value::Null))
+            }
+            (None, Some((_, pb))) => {
+                entry.count_b += 1;
+                Some((pb.log_time, Value::Null, pb.value()))
+            }
+        };
+        if let Some((log_time_ns, va, vb)) = unmatched {
+            report.topics.get_mut(topic).expect("counted").differing += 1;
+            let d = FirstDivergence {
+                topic: topic.to_string(),
+                index,
+                log_time_ns,
+                field: String::new(),
+                a: va,
+                b: vb,
+            };
+            state.firsts.entry(topic.to_string()).or_insert(d);
+        }
+        index += 1;
+    }
 }
 
 /// One pass over both files, restricted to `topics` (all when empty). Returns the topics
@@ -204,7 +256,7 @@ fn align(
     b: &Path,
     opts: &DiffOptions,
     topics: &[String],
-    cap: Option<usize>,
+    cap: usize,
     report: &mut DiffReport,
     state: &mut Alignment,
 ) -> Result<Vec<String>, LogError> {
@@ -236,10 +288,27 @@ fn align(
                 *index += 1;
                 compare_pair(report, &mut state.firsts, &topic, i, &pa, &pb, opts, check_time);
             }
+            None if (if from_a { sb.done } else { sa.done }) => {
+                // The other file has ended: this message can never be matched.
+                let index = state.index.get(&topic).copied().unwrap_or(0)
+                    + mine.get(&topic).map_or(0, |q| q.len() as u64);
+                let (va, vb) =
+                    if from_a { (pending.value(), Value::Null) } else { (Value::Null, pending.value()) };
+                entry.differing += 1;
+                let d = FirstDivergence {
+                    topic: topic.clone(),
+                    index,
+                    log_time_ns: pending.log_time,
+                    field: String::new(),
+                    a: va,
+                    b: vb,
+                };
+                state.firsts.entry(topic).or_insert(d);
+            }
             None => {
                 let queue = mine.entry(topic.clone()).or_default();
                 queue.push_back(pending);
-                if cap.is_some_and(|c| queue.len() > c) {
+                if queue.len() > cap {
                     // Start this topic over in a pass of its own.
                     state.a.remove(&topic);
                     state.b.remove(&topic);
