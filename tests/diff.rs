@@ -68,7 +68,7 @@ fn with_moved_measurement(src: &std::path::Path, dst: &std::path::Path, dx: f64)
                 }
             }
         },
-        |_, _| {},
+        |_, _| true,
     );
     at
 }

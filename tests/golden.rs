@@ -101,3 +101,17 @@ fn golden_logs_are_reproduced_exactly() {
     }
     assert!(failures.is_empty(), "golden logs:\n{}", failures.join("\n"));
 }
+
+#[test]
+fn the_loss_golden_log_loses_every_kind_of_message() {
+    let golden = golden_dir().join("lab-loss.mcap");
+    let o = run(&["cat", golden.to_str().unwrap(), "--topic", "/network/events"]);
+    let mut lost = std::collections::BTreeSet::new();
+    for line in stdout(&o).lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        if v["message"]["delivered_at_ns"].is_null() {
+            lost.insert(v["message"]["kind"].as_str().unwrap().to_string());
+        }
+    }
+    assert_eq!(lost.into_iter().collect::<Vec<_>>(), vec!["command", "measurement", "request"]);
+}

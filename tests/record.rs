@@ -192,8 +192,10 @@ fn a_corrupt_chunk_is_skipped_and_the_rest_recovered() {
     bytes[at] ^= 0xff;
     let broken = dir.path().join("broken.mcap");
     std::fs::write(&broken, &bytes).unwrap();
+    // info answers from the summary section alone (fast on any size) and so does not see
+    // a corrupt chunk; reading the messages does:
     let o = run(&["info", broken.to_str().unwrap()]);
-    let _ = o; // info reads the summary; the corruption shows when reading messages:
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let o = run(&["cat", broken.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("corrupt MCAP"), "{}", stderr(&o));

@@ -60,7 +60,7 @@ fn a_changed_measurement_is_named_with_its_time() {
                 }
             }
         },
-        |_, _| {},
+        |_, _| true,
     );
     let at = changed_at.expect("the recording has 5 measurements of R2");
     let o = run(&["replay", g.to_str().unwrap(), "--json"]);
@@ -153,33 +153,34 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
             if name == "formlog.run" {
                 m.insert("format_version".into(), "7".into());
             }
+            true
         },
     );
-    let foreign = dir.path().join("foreign.mcap");
+    let emptied = dir.path().join("emptied.mcap");
     rewrite(
         &f,
-        &foreign,
+        &emptied,
         |_, _, _| {},
         |name, m| {
             if name == "formlog.run" {
                 m.clear();
             }
+            true
         },
     );
+    // An MCAP with no formlog metadata at all: a foreign recording.
+    let foreign = dir.path().join("foreign.mcap");
+    rewrite(&f, &foreign, |_, _, _| {}, |_, _| false);
     for (file, want) in [
         (&newer, "format_version 7 is newer than this build supports (1)"),
-        (&foreign, "bad formlog.run metadata"),
+        (&emptied, "bad formlog.run metadata: missing key `format_version`"),
+        (&foreign, "not a formlog recording (no formlog.run metadata)"),
     ] {
         let o = run(&["replay", file.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains(want), "{}", stderr(&o));
         assert_eq!(stderr(&o).lines().count(), 1);
     }
-    // An MCAP with no formlog metadata at all.
-    let plain = dir.path().join("plain.mcap");
-    rewrite(&f, &plain, |_, _, _| {}, |_, m| m.clear());
-    let o = run(&["replay", plain.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2));
     let field = dir.path().join("field.mcap");
     rewrite(
         &f,
@@ -189,6 +190,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
             if name == "formlog.run" {
                 m.insert("world".into(), "field".into());
             }
+            true
         },
     );
     let out = dir.path().join("x.mcap");

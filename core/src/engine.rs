@@ -218,12 +218,16 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
             Event::Emit { messages } => {
                 for message in messages {
                     let sent = match &message {
-                        Message::MeasurementRequest(r) => Some((NetworkMessageKind::Request, r.robot_ids[0])),
-                        Message::VelocityCommand(c) => Some((NetworkMessageKind::Command, c.robot_id)),
+                        Message::MeasurementRequest(r) => {
+                            Some((NetworkMessageKind::Request, r.robot_ids[0], r.for_update_at_ns))
+                        }
+                        Message::VelocityCommand(c) => {
+                            Some((NetworkMessageKind::Command, c.robot_id, c.effective_at_ns))
+                        }
                         _ => None,
                     };
-                    if let Some((kind, robot_id)) = sent {
-                        let tx = world.transmit(kind, robot_id, now);
+                    if let Some((kind, robot_id, about_ns)) = sent {
+                        let tx = world.transmit(kind, robot_id, now, about_ns);
                         if let Some(at) = tx.delivered_at_ns {
                             match &message {
                                 Message::MeasurementRequest(r) => {
@@ -278,7 +282,12 @@ pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunO
                 }
             }
             Event::CameraReady { measurement } => {
-                let tx = world.transmit(NetworkMessageKind::Measurement, measurement.robot_id, now);
+                let tx = world.transmit(
+                    NetworkMessageKind::Measurement,
+                    measurement.robot_id,
+                    now,
+                    measurement.acquired_at_ns,
+                );
                 let ev = NetworkEvent {
                     kind: NetworkMessageKind::Measurement,
                     message_id: tx.message_id,

@@ -161,8 +161,17 @@ impl SimWorld {
         Some((camera, pose, self.t_ns + uniform_ns(self.sensor_delay, u)))
     }
 
-    /// Puts a message on the wireless channel at `sent_ns`.
-    pub fn transmit(&mut self, kind: NetworkMessageKind, robot_id: u32, sent_ns: u64) -> Transmission {
+    /// Puts a message on the wireless channel at `sent_ns`. Its delay and loss are drawn for
+    /// (kind, robot, `about_ns`): the update instant a request or command is for, or the
+    /// acquisition instant of a measurement, so every message has its own draw and the
+    /// same message in two strategies' runs has the same one.
+    pub fn transmit(
+        &mut self,
+        kind: NetworkMessageKind,
+        robot_id: u32,
+        sent_ns: u64,
+        about_ns: u64,
+    ) -> Transmission {
         let message_id = self.next_message_id;
         self.next_message_id += 1;
         let channel = match kind {
@@ -170,7 +179,7 @@ impl SimWorld {
             NetworkMessageKind::Measurement => 2,
             NetworkMessageKind::Command => 3,
         };
-        let key = DrawKey { stream: Stream::Network, robot: robot_id, channel, instant: sent_ns };
+        let key = DrawKey { stream: Stream::Network, robot: robot_id, channel, instant: about_ns };
         let [u, u_loss] = self.noise.uniforms::<2>(key);
         let lost = u_loss < self.loss;
         Transmission {
@@ -228,7 +237,7 @@ mod tests {
         let mut lost = 0;
         for k in 0..5000u64 {
             let t = k * 10_000_000;
-            match w.transmit(NetworkMessageKind::Command, 1, t).delivered_at_ns {
+            match w.transmit(NetworkMessageKind::Command, 1, t, t).delivered_at_ns {
                 Some(d) => assert!(d >= t + 2_000_000 && d <= t + 20_000_000),
                 None => lost += 1,
             }

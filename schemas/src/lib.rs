@@ -210,6 +210,7 @@ pub struct NetworkEvent {
     /// When it was sent, ns.
     pub sent_at_ns: u64,
     /// When it was delivered, ns; null when it was lost.
+    #[schemars(required)]
     pub delivered_at_ns: Option<u64>,
 }
 

@@ -55,12 +55,13 @@ pub fn messages(path: &Path) -> Vec<(String, u64, Vec<u8>)> {
 }
 
 /// Copies a recording record by record with the mcap crate, letting `edit` change any
-/// message (topic, log time, JSON) and `edit_meta` any metadata record.
+/// message (topic, log time, JSON) and `edit_meta` any metadata record (returning false
+/// drops the record).
 pub fn rewrite(
     src: &Path,
     dst: &Path,
     mut edit: impl FnMut(&str, u64, &mut Value),
-    mut edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>),
+    mut edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>) -> bool,
 ) {
     let bytes = std::fs::read(src).unwrap();
     let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
@@ -95,8 +96,7 @@ pub fn rewrite(
                 let h = mcap::records::MessageHeader { channel_id: *id, ..header };
                 w.write_to_known_channel(&h, &serde_json::to_vec(&v).unwrap()).unwrap();
             }
-            mcap::records::Record::Metadata(mut m) => {
-                edit_meta(&m.name.clone(), &mut m.metadata);
+            mcap::records::Record::Metadata(mut m) if edit_meta(&m.name.clone(), &mut m.metadata) => {
                 w.write_metadata(&m).unwrap();
             }
             mcap::records::Record::DataEnd(_) => break,
