@@ -96,8 +96,13 @@ pub fn rewrite(
                 let h = mcap::records::MessageHeader { channel_id: *id, ..header };
                 w.write_to_known_channel(&h, &serde_json::to_vec(&v).unwrap()).unwrap();
             }
-            mcap::records::Record::Metadata(mut m) if edit_meta(&m.name.clone(), &mut m.metadata) => {
-                w.write_metadata(&m).unwrap();
+            mcap::records::Record::Metadata(m) => {
+                let mut m = m;
+                let name = m.name.clone();
+                let keep = edit_meta(&name, &mut m.metadata);
+                if keep {
+                    w.write_metadata(&m).unwrap();
+                }
             }
             mcap::records::Record::DataEnd(_) => break,
             _ => {}
