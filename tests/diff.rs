@@ -125,4 +125,8 @@ fn a_missing_file_is_an_input_error() {
     assert!(stderr(&o).contains("nope.mcap") && stderr(&o).lines().count() == 1, "{}", stderr(&o));
     let o = run(&["diff", a.to_str().unwrap(), a.to_str().unwrap(), "--abs-tol", "-1"]);
     assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).trim(), "formlog: --abs-tol: must be a number ≥ 0, got -1");
+    let o = run(&["diff", dir.path().to_str().unwrap(), a.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("is a directory; expected an MCAP recording"), "{}", stderr(&o));
 }

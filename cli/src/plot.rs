@@ -63,8 +63,15 @@ pub fn write_comparison(dir: &Path, _cfg: &Config, data: &[PlotData]) -> anyhow:
 }
 
 fn write_all(dir: &Path, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
+    if dir.exists() && !dir.is_dir() {
+        let msg = format!(
+            "{}: exists and is not a directory; --out takes a directory for the figures",
+            dir.display()
+        );
+        return Err(crate::exit::InputError(msg).into());
+    }
     std::fs::create_dir_all(dir)
-        .map_err(|e| anyhow::anyhow!("{}: cannot create directory: {e}", dir.display()))?;
+        .map_err(|e| crate::exit::InputError(format!("{}: cannot create directory: {e}", dir.display())))?;
     let figures = [
         ("trajectories.svg", trajectories as fn(&Path, &[PlotData]) -> anyhow::Result<()>),
         ("velocities.svg", velocities),

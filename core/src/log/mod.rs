@@ -45,6 +45,12 @@ pub enum LogError {
         /// The file.
         path: PathBuf,
     },
+    /// A directory where a recording was expected.
+    #[error("{path}: is a directory; expected an MCAP recording")]
+    IsDirectory {
+        /// The path.
+        path: PathBuf,
+    },
     /// The file does not start with the MCAP magic.
     #[error("{path}: not an MCAP file (no MCAP magic at the start)")]
     NotMcap {

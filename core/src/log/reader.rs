@@ -66,7 +66,7 @@ pub fn classify(path: &Path, e: McapError) -> LogError {
 /// Opens a file that must start with the MCAP magic.
 pub fn open_mcap(path: &Path) -> Result<File, LogError> {
     if path.is_dir() {
-        return Err(LogError::NotMcap { path: path.to_path_buf() });
+        return Err(LogError::IsDirectory { path: path.to_path_buf() });
     }
     let mut file = File::open(path).map_err(|e| LogError::io(path, e))?;
     let len = file.metadata().map_err(|e| LogError::io(path, e))?.len();
