@@ -62,20 +62,40 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         assert_eq!(cmp["strategies"][strategy]["formation"], info["formation"], "{strategy}");
         assert_eq!(cmp["strategies"][strategy]["robots"], info["robots"], "{strategy}");
         // Every message validates against its schema.
-        let cat = run(&["cat", f.to_str().unwrap()]);
-        assert!(cat.status.success());
-        let mut lines = 0;
-        for line in stdout(&cat).lines() {
-            let v: Value = serde_json::from_str(line).unwrap();
-            let topic = v["topic"].as_str().unwrap();
-            let schema = &schema_of[topic];
-            let errors: Vec<String> =
-                schemas[schema].iter_errors(&v["message"]).map(|e| e.to_string()).collect();
-            assert!(errors.is_empty(), "{topic} ({schema}): {errors:?}\n{line}");
-            lines += 1;
-        }
+        let lines = validate_every_message(&f, &schemas, &schema_of);
         assert_eq!(lines, info["message_count"].as_u64().unwrap());
     }
+    // Lost messages too (delivered_at_ns: null): the loss golden log has every kind.
+    let golden = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures/golden/lab-loss.mcap");
+    let info = json(&run(&["info", golden.to_str().unwrap(), "--json"]));
+    assert!(info["lost_messages"].as_u64().unwrap() > 0);
+    let schema_of: BTreeMap<String, String> = info["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| (t["topic"].as_str().unwrap().to_string(), t["schema"].as_str().unwrap().to_string()))
+        .collect();
+    validate_every_message(&golden, &schemas, &schema_of);
+}
+
+/// Validates every message of a recording against its checked-in schema; returns the count.
+fn validate_every_message(
+    f: &Path,
+    schemas: &BTreeMap<String, jsonschema::Validator>,
+    schema_of: &BTreeMap<String, String>,
+) -> u64 {
+    let cat = run(&["cat", f.to_str().unwrap()]);
+    assert!(cat.status.success());
+    let mut lines = 0;
+    for line in stdout(&cat).lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        let topic = v["topic"].as_str().unwrap();
+        let schema = &schema_of[topic];
+        let errors: Vec<String> = schemas[schema].iter_errors(&v["message"]).map(|e| e.to_string()).collect();
+        assert!(errors.is_empty(), "{topic} ({schema}): {errors:?}\n{line}");
+        lines += 1;
+    }
+    lines
 }
 
 #[test]

@@ -91,7 +91,7 @@ impl PartialOutput {
         let file = options.open(&partial).map_err(|e| {
             if e.kind() == std::io::ErrorKind::AlreadyExists {
                 InputError(format!(
-                    "{}: already exists (an unfinished recording? `formlog recover` salvages it); pass --force to overwrite it",
+                    "{}: already exists (an unfinished recording? `formlog recover` salvages it to another name); pass --force to overwrite it",
                     partial.display()
                 ))
             } else {

@@ -243,7 +243,7 @@ fn align_by_index(
                 a: va,
                 b: vb,
             };
-            state.firsts.entry(topic.to_string()).or_insert(d);
+            note_first(&mut state.firsts, d);
         }
         index += 1;
     }
@@ -303,7 +303,7 @@ fn align(
                     a: va,
                     b: vb,
                 };
-                state.firsts.entry(topic).or_insert(d);
+                note_first(&mut state.firsts, d);
             }
             None => {
                 let queue = mine.entry(topic.clone()).or_default();
@@ -335,7 +335,7 @@ fn align(
                     a: va,
                     b: vb,
                 };
-                state.firsts.entry(topic.clone()).or_insert(d);
+                note_first(&mut state.firsts, d);
             }
         }
     }
@@ -347,6 +347,16 @@ fn optional_run(path: &Path) -> Result<Option<RunInfo>, LogError> {
         Ok(r) => Ok(Some(r)),
         Err(LogError::Foreign { .. }) => Ok(None),
         Err(e) => Err(e),
+    }
+}
+
+/// Keeps, per topic, the difference at the lowest message index.
+fn note_first(firsts: &mut BTreeMap<String, FirstDivergence>, d: FirstDivergence) {
+    match firsts.get(&d.topic) {
+        Some(f) if f.index <= d.index => {}
+        _ => {
+            firsts.insert(d.topic.clone(), d);
+        }
     }
 }
 
@@ -389,7 +399,7 @@ fn compare_pair(
         entry.differing += 1;
         let d =
             FirstDivergence { topic: topic.to_string(), index, log_time_ns: a.log_time, field, a: va, b: vb };
-        firsts.entry(topic.to_string()).or_insert(d);
+        note_first(firsts, d);
     }
 }
 

@@ -210,7 +210,7 @@ pub struct NetworkEvent {
     /// When it was sent, ns.
     pub sent_at_ns: u64,
     /// When it was delivered, ns; null when it was lost.
-    #[schemars(required)]
+    #[schemars(required, schema_with = "nullable_ns")]
     pub delivered_at_ns: Option<u64>,
 }
 
@@ -290,6 +290,12 @@ pub mod foxglove {
         /// The poses, one per robot in id order.
         pub poses: Vec<Pose>,
     }
+}
+
+/// An instant in ns that may be null (the field itself is required).
+fn nullable_ns(_: &mut schemars::gen::SchemaGenerator) -> schemars::schema::Schema {
+    serde_json::from_value(serde_json::json!({"type": ["integer", "null"], "format": "uint64", "minimum": 0}))
+        .expect("a valid schema")
 }
 
 /// Every message type of the contract with its schema name, for schema generation.

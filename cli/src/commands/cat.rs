@@ -22,7 +22,7 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
         }
     }
     // A recording of a newer formlog is refused rather than half understood.
-    formlog_run_info(&a.file)?;
+    let run = formlog_run_info(&a.file)?;
     let summary = read_summary(&a.file)?;
     if let Some(s) = &summary {
         // A topic the file does not have is a typo, not an empty answer.
@@ -37,7 +37,10 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
             .into());
         }
     }
-    let window = Window::new(&a.file, summary.as_ref(), a.start, a.end)?;
+    // A simulated run's log time is run time (0 at its start), whatever survived of it.
+    let simulated = run.as_ref().is_some_and(|r| r.world == "simulation");
+    let window =
+        Window::new(&a.file, if simulated { Some(0) } else { None }, summary.as_ref(), a.start, a.end)?;
     let stdout = std::io::stdout().lock();
     let mut out = BufWriter::with_capacity(1 << 16, stdout);
     let result = match a.format {
@@ -70,15 +73,18 @@ struct Window {
 impl Window {
     fn new(
         path: &Path,
+        run_start: Option<u64>,
         summary: Option<&mcap::Summary>,
         start: Option<f64>,
         end: Option<f64>,
     ) -> anyhow::Result<Window> {
         // The file's first message time: from the summary when present, else read it.
-        let base = match (start.is_some() || end.is_some(), summary.and_then(|s| s.stats.as_ref())) {
-            (false, _) => None,
-            (true, Some(st)) => Some(st.message_start_time),
-            (true, None) => first_message_time(path)?,
+        let base = match (start.is_some() || end.is_some(), run_start, summary.and_then(|s| s.stats.as_ref()))
+        {
+            (false, _, _) => None,
+            (true, Some(t), _) => Some(t),
+            (true, None, Some(st)) => Some(st.message_start_time),
+            (true, None, None) => first_message_time(path)?,
         };
         let ns = |s: f64| (s * 1e9).round() as u64;
         Ok(Window { base, start: start.map_or(0, ns), end: end.map(ns) })

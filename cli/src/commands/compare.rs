@@ -16,9 +16,10 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     let (cfg, recorded) = match &a.recording {
         Some(file) => {
             // A/B from a recording: its world (config and seed), so the noise is paired.
-            if a.scenario.scenario.is_some() || a.scenario.seed.is_some() {
+            let reseeded = a.scenario.overrides.iter().any(|o| o.trim_start().starts_with("run.seed"));
+            if a.scenario.scenario.is_some() || a.scenario.seed.is_some() || reseeded {
                 return Err(InputError(format!(
-                    "{}: a recording brings its own scenario and seed; drop --scenario/--seed (--set still applies)",
+                    "{}: a recording brings its own scenario and seed; drop --scenario, --seed and --set run.seed (other --set keys still apply)",
                     file.display()
                 ))
                 .into());
@@ -82,8 +83,18 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             let summary: Vec<(Strategy, Summary)> =
                 results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
             if a.json {
-                println!("{}", serde_json::to_string_pretty(&study_json(&cfg, runs, a.radius, &summary))?);
+                let mut v = study_json(&cfg, runs, a.radius, &summary);
+                if let Some((file, s)) = &recorded {
+                    v["recording"] = file.clone().into();
+                    v["recorded_strategy"] = s.name().into();
+                }
+                println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
+                if let Some((file, s)) = &recorded {
+                    println!(
+                        "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"
+                    );
+                }
                 print!("{}", study_table(&cfg, runs, a.radius, &summary));
             }
         }

@@ -1,12 +1,27 @@
 //! `formlog recover`: salvage the complete messages of a broken recording.
 
 use crate::cli::RecoverArgs;
-use crate::exit::Code;
+use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
 use formlog_core::log::recover::recover;
 
 /// Runs the verb: exit 0 lossless, 3 lossy, 1 nothing recovered.
 pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
+    // Writing NAME.partial for --out NAME would truncate the very file being salvaged.
+    let mut partial = a.out.as_os_str().to_owned();
+    partial.push(".partial");
+    let same = |p: &std::path::Path| match (std::fs::canonicalize(p), std::fs::canonicalize(&a.broken)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    };
+    if same(&a.out) || same(std::path::Path::new(&partial)) {
+        return Err(InputError(format!(
+            "--out {}: would overwrite the input {}; write the salvage to another name",
+            a.out.display(),
+            a.broken.display()
+        ))
+        .into());
+    }
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let (report, file) = recover(&a.broken, file)?;
     if report.recovered_messages == 0 {
@@ -32,7 +47,14 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         if report.chunks_corrupt > 0 {
             println!(
                 "lost: {} corrupt chunks holding {} messages (skipped)",
-                report.chunks_corrupt, report.lost_messages
+                report.chunks_corrupt,
+                report.lost_messages - report.orphaned_messages
+            );
+        }
+        if report.orphaned_messages > 0 {
+            println!(
+                "lost: {} intact messages whose channel was announced only in a corrupt chunk",
+                report.orphaned_messages
             );
         }
         if let Some(at) = report.truncated_at_byte {

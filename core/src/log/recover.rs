@@ -22,8 +22,12 @@ pub struct RecoverReport {
     pub chunks_ok: u64,
     /// Chunks skipped because they failed their CRC or did not decompress.
     pub chunks_corrupt: u64,
-    /// Messages known to be lost (counted from the message indexes of corrupt chunks).
+    /// Messages known to be lost: those of corrupt chunks (from their message indexes) and
+    /// the orphaned ones.
     pub lost_messages: u64,
+    /// Intact messages dropped because their channel was announced only in a lost chunk
+    /// (and the file has no summary to learn it from).
+    pub orphaned_messages: u64,
     /// Where the file was cut, if it was (byte offset of the first unreadable record).
     pub truncated_at_byte: Option<u64>,
     /// Log time of the last recovered message, ns.
@@ -62,6 +66,9 @@ impl<W: Write + Seek> Copier<W> {
             }
             Record::Message { header, data } => {
                 let Some(dest) = self.channel(header.channel_id)? else {
+                    // Its channel was announced only in a chunk that is lost.
+                    report.orphaned_messages += 1;
+                    report.lost_messages += 1;
                     return Ok(());
                 };
                 let seq = self.sequence.entry(dest).or_insert(0);
@@ -173,7 +180,8 @@ pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, 
         .with_validate_summary_section_crc(false);
     let mut reader = LinearReader::new_with_options(options);
     let mut report = RecoverReport::default();
-    let mut consumed: u64 = 0;
+    // Byte offset of the next record: after the 8-byte magic.
+    let mut consumed: u64 = mcap::MAGIC.len() as u64;
     let mut last_chunk_corrupt = false;
     let mut in_summary = false;
     while let Some(event) = reader.next_event() {
