@@ -46,10 +46,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             };
             if a.json {
                 let mut v = single_json(&cfg, &results);
-                if let Some((file, s)) = &recorded {
-                    v["recording"] = file.clone().into();
-                    v["recorded_strategy"] = s.name().into();
-                }
+                mark_recording(&mut v, &recorded);
                 println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
                 if let Some((file, s)) = &recorded {
@@ -84,10 +81,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
             if a.json {
                 let mut v = study_json(&cfg, runs, a.radius, &summary);
-                if let Some((file, s)) = &recorded {
-                    v["recording"] = file.clone().into();
-                    v["recorded_strategy"] = s.name().into();
-                }
+                mark_recording(&mut v, &recorded);
                 println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
                 if let Some((file, s)) = &recorded {
@@ -100,6 +94,14 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         }
     }
     Ok(Code::Ok)
+}
+
+/// Names the recording an A/B comparison was resimulated from, and its own strategy.
+fn mark_recording(v: &mut Value, recorded: &Option<(String, Strategy)>) {
+    if let Some((file, s)) = recorded {
+        v["recording"] = file.clone().into();
+        v["recorded_strategy"] = s.name().into();
+    }
 }
 
 /// The JSON of one run per strategy (the contract of `compare --json`).
