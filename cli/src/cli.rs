@@ -5,7 +5,15 @@ use std::path::PathBuf;
 
 /// Record, replay and compare self-triggered formation-control experiments.
 #[derive(Debug, Parser)]
-#[command(name = "formlog", version, about, long_about = None)]
+#[command(
+    name = "formlog",
+    version,
+    about,
+    long_about = None,
+    after_help = "Exit codes: 0 success / identical, 1 differences found (replay, diff; recover: nothing \
+                  salvaged), 2 usage or input error, 3 finished with data loss (recover), 130 interrupted.\n\
+                  Start with `formlog compare`; docs/ARCHITECTURE.md explains the rest."
+)]
 pub struct Cli {
     /// The command to run.
     #[command(subcommand)]
