@@ -41,6 +41,23 @@ fn record_then_replay_is_identical_for_every_strategy_and_with_packet_loss() {
 }
 
 #[test]
+fn the_replayed_recording_equals_its_source() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "s.mcap", &["--strategy", "decentralized", "--set", "run.duration=5"]);
+    let out = dir.path().join("replayed.mcap");
+    let o = run(&["replay", f.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(messages(&out), messages(&f));
+    let (a, b) = (
+        json(&run(&["info", f.to_str().unwrap(), "--json"])),
+        json(&run(&["info", out.to_str().unwrap(), "--json"])),
+    );
+    assert_eq!(a["formation"], b["formation"]);
+    assert_eq!(b["complete"], true);
+    assert_eq!(b["run"]["provenance"]["source_strategy"], "decentralized");
+}
+
+#[test]
 fn a_changed_measurement_is_named_with_its_time() {
     let dir = tempfile::tempdir().unwrap();
     let f = record(dir.path(), "c.mcap", &["--strategy", "centralized", "--set", "run.duration=6"]);

@@ -3,7 +3,6 @@
 //! inter-event times (Fig. 6). One run, or several strategies overlaid.
 
 use formlog_core::plotdata::{PlotData, RobotSeries};
-use formlog_core::Config;
 use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -58,7 +57,7 @@ pub fn write_run(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// Writes the figures of several strategies (one panel or overlay each) into `dir`.
-pub fn write_comparison(dir: &Path, _cfg: &Config, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
+pub fn write_comparison(dir: &Path, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
     write_all(dir, data)
 }
 

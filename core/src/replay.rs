@@ -44,6 +44,9 @@ pub struct ReplayReport {
     pub inputs: u64,
     /// The first divergence, in log order.
     pub first_divergence: Option<Divergence>,
+    /// The end of the span the recording covers, ns (its `formlog.end`, else just past its
+    /// last message).
+    pub covered_until_ns: u64,
 }
 
 impl ReplayReport {
@@ -133,17 +136,7 @@ impl Reexecution {
 }
 
 fn to_value(m: &Message) -> Value {
-    serde_json::to_value(MessageJson(m)).expect("messages are JSON")
-}
-
-/// Serializes a message as its JSON payload.
-struct MessageJson<'a>(&'a Message);
-
-impl Serialize for MessageJson<'_> {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let v: Value = serde_json::from_slice(&self.0.to_json()).map_err(serde::ser::Error::custom)?;
-        v.serialize(s)
-    }
+    serde_json::from_slice(&m.to_json()).expect("messages are JSON")
 }
 
 /// Re-executes a recording: its inputs into a fresh Centre, every output compared.
@@ -260,6 +253,7 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, LogEr
     }
     // Outputs the replay made within the recorded span that the log does not have.
     let covered = end.map_or(last_log + 1, |e| e.end_ns);
+    report.covered_until_ns = covered;
     rx.end_ns = rx.end_ns.min(covered);
     rx.ticks_until(covered, false);
     let leftovers: Vec<(String, u64, Message)> = std::mem::take(&mut rx.pending)

@@ -63,7 +63,8 @@ fn is_broken_pipe(e: &anyhow::Error) -> bool {
     })
 }
 
-/// The log-time window, as offsets from the recording's first message.
+/// The log-time window, as offsets from the recording's start.
+#[derive(Clone, Copy)]
 struct Window {
     base: Option<u64>,
     start: u64,
@@ -108,7 +109,7 @@ fn first_message_time(path: &Path) -> anyhow::Result<Option<u64>> {
 }
 
 fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write) -> anyhow::Result<()> {
-    let mut window = Window { base: window.base, start: window.start, end: window.end };
+    let mut window = *window;
     let mut reader = RecordingReader::open(path)?;
     while let Some(item) = reader.next() {
         let Item::Message { channel, header, data } = item? else {
@@ -177,7 +178,7 @@ fn csv_per_topic(
             writeln!(out, "# {topic}")?;
         }
         // One streaming pass per topic keeps memory flat.
-        let mut window = Window { base: window.base, start: window.start, end: window.end };
+        let mut window = *window;
         let mut reader = RecordingReader::open(path)?;
         let mut csv = csv::Writer::from_writer(&mut *out);
         let mut header: Option<Vec<String>> = None;

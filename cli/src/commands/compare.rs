@@ -40,7 +40,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 None => study::compare(&cfg, &strategies),
                 Some(dir) => {
                     let (results, data) = study::compare_with_plot_data(&cfg, &strategies);
-                    crate::plot::write_comparison(dir, &cfg, &data)?;
+                    crate::plot::write_comparison(dir, &data)?;
                     results
                 }
             };

@@ -45,10 +45,8 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
                 src.config.robots.len(),
             )?;
             let report = replay::reexecute(&a.file, &mut rec)?;
-            let end = formlog_core::log::inspect::inspect(&a.file)?
-                .end
-                .map_or(src.config.duration_ns(), |e| e.end_ns);
-            output.commit(rec.finish(end, false)?)?;
+            // The replayed file covers the span the source does (read once, by the replay).
+            output.commit(rec.finish(report.covered_until_ns, false)?)?;
             report
         }
     };
