@@ -201,17 +201,17 @@ impl Centre {
         out
     }
 
-    /// The update instants of a group known now: the next one, and for periodic control
-    /// every later one up to the depth of the measurement pipeline.
-    fn known_updates(&self, gi: usize) -> Vec<u64> {
+    /// The latest update instant of a group known now: the next one, or for periodic control
+    /// (whose instants are all known) the end of the measurement pipeline.
+    fn known_horizon(&self, gi: usize) -> u64 {
         let next = self.groups[gi].next_update;
         match self.strategy {
             Strategy::Periodic => {
                 let depth = (self.delays.acquisition_lead() + self.delays.tau_t + self.delays.tau_c)
                     .div_ceil(self.delta);
-                (0..=depth).map(|j| next + j * self.delta).collect()
+                next + depth * self.delta
             }
-            _ => vec![next],
+            _ => next,
         }
     }
 
@@ -219,9 +219,13 @@ impl Centre {
     /// instant the request can still reach (Remark 5: otherwise that update runs on the
     /// UKF prediction alone).
     fn request_known_updates(&mut self, gi: usize, send_at: u64, out: &mut Vec<Emitted>) {
-        for u in self.known_updates(gi) {
-            if u >= self.duration || self.groups[gi].requested_until.is_some_and(|r| u <= r) {
-                continue;
+        // Known instants are on the grid from the next update to the horizon; only the ones
+        // after the last considered are new.
+        let next = self.groups[gi].next_update;
+        let first = self.groups[gi].requested_until.map_or(next, |r| next.max(r + self.delta));
+        for u in (first..=self.known_horizon(gi)).step_by(self.delta as usize) {
+            if u >= self.duration {
+                break;
             }
             self.groups[gi].requested_until = Some(u);
             let lead = self.delays.acquisition_lead();
