@@ -2,7 +2,6 @@
 
 mod common;
 use common::*;
-use serde_json::Value;
 
 #[test]
 fn record_then_replay_is_identical_for_every_strategy_and_with_packet_loss() {
@@ -252,5 +251,4 @@ fn plots_are_drawn_for_every_strategy() {
     for s in ["periodic command", "centralized command", "decentralized command"] {
         assert!(svg.contains(s), "{s}");
     }
-    let _ = Value::Null;
 }
