@@ -1,8 +1,8 @@
 //! Exit codes and how errors map to them.
 
 use formlog_core::config::ConfigError;
-use formlog_core::log::LogError;
-use formlog_core::trigger::UnknownStrategy;
+use formlog_core::controller::trigger::UnknownStrategy;
+use formlog_core::recording::LogError;
 
 /// Documented exit codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -31,10 +31,12 @@ pub fn code_of(err: &anyhow::Error) -> Code {
         if cause.is::<ConfigError>() || cause.is::<UnknownStrategy>() || cause.is::<InputError>() {
             return Code::Input;
         }
-        if let Some(e) = cause.downcast_ref::<formlog_core::replay::ResimulationError>() {
+        if let Some(e) = cause.downcast_ref::<formlog_core::recording::replay::ResimulationError>() {
             return match e {
-                formlog_core::replay::ResimulationError::Sink(_) => Code::Different,
-                formlog_core::replay::ResimulationError::Log(l) if !l.is_input_error() => Code::Different,
+                formlog_core::recording::replay::ResimulationError::Sink(_) => Code::Different,
+                formlog_core::recording::replay::ResimulationError::Log(l) if !l.is_input_error() => {
+                    Code::Different
+                }
                 _ => Code::Input,
             };
         }

@@ -2,7 +2,7 @@
 //! (Fig. 4), velocity commands against references (Fig. 5), Lyapunov functions and
 //! inter-event times (Fig. 6). One run, or several strategies overlaid.
 
-use formlog_core::plotdata::{PlotData, RobotSeries};
+use formlog_core::analysis::plotdata::{PlotData, RobotSeries};
 use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};

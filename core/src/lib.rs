@@ -1,30 +1,25 @@
-//! formlog-core: the system of the paper as a deterministic library.
+//! formlog-core: the system of the paper as a deterministic library, in four layers:
 //!
-//! The pipeline, in the order data flows (DESIGN.md §1):
-//! [`config`] → [`trajectory`] → [`estimation`] → [`control`] → [`trigger`] → [`centre`]
-//! → [`world`] ⇄ [`engine`] → [`metrics`]. [`study`] runs many independent runs in parallel.
+//! - [`controller`]: the remote centre and what it computes (trajectory, UKF, control law,
+//!   triggers); pure, no I/O, builds without the recording and simulation crates;
+//! - [`sim`]: the simulated world, the discrete-event engine and the multi-run studies;
+//! - [`recording`]: MCAP writing, reading, recovery and replay;
+//! - [`analysis`]: metrics, diffs and figure series computed from messages.
+//!
+//! [`config`] (the scenario) is shared by all of them.
 #![warn(missing_docs)]
 
-pub mod angle;
-pub mod centre;
+#[cfg(feature = "tools")]
+pub mod analysis;
 pub mod config;
-pub mod control;
-pub mod diff;
-pub mod engine;
-pub mod estimation;
-pub mod jsondiff;
-pub mod log;
-pub mod metrics;
-pub mod noise;
-pub mod plotdata;
-pub mod replay;
-pub mod study;
-pub mod time;
-pub mod trajectory;
-pub mod trigger;
-pub mod world;
+pub mod controller;
+#[cfg(feature = "tools")]
+pub mod recording;
+#[cfg(feature = "tools")]
+pub mod sim;
 
 pub use config::{Config, ConfigError};
-pub use engine::{run, RunOutcome};
+pub use controller::trigger::Strategy;
 pub use formlog_schemas as schemas;
-pub use trigger::Strategy;
+#[cfg(feature = "tools")]
+pub use sim::engine::{run, RunOutcome};

@@ -3,10 +3,10 @@
 //! whatever `recover` writes must itself read back cleanly.
 
 use formlog_core::config;
-use formlog_core::engine::run;
-use formlog_core::log::reader::RecordingReader;
-use formlog_core::log::writer::Recorder;
-use formlog_core::log::{inspect, recover, RunInfo};
+use formlog_core::recording::reader::RecordingReader;
+use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::{inspect, recover, RunInfo};
+use formlog_core::sim::engine::run;
 use formlog_core::Strategy as Trigger;
 use proptest::prelude::*;
 use std::io::Cursor;
@@ -23,7 +23,7 @@ fn recording() -> &'static [u8] {
     })
 }
 
-fn read_all(path: &std::path::Path) -> Result<u64, formlog_core::log::LogError> {
+fn read_all(path: &std::path::Path) -> Result<u64, formlog_core::recording::LogError> {
     let mut r = RecordingReader::open(path)?;
     let mut n = 0;
     while let Some(item) = r.next() {

@@ -2,8 +2,8 @@
 //! pairing of noise, delay compensation and the paper's trend (Table 1).
 
 use formlog_core::config::{self, Config};
-use formlog_core::engine::{run, Sink, SinkError};
 use formlog_core::schemas::{Message, TriggerReason};
+use formlog_core::sim::engine::{run, Sink, SinkError};
 use formlog_core::Strategy;
 
 /// Keeps every message with its log time.
@@ -198,7 +198,7 @@ fn the_papers_trend_holds() {
     // d_RMS of the same magnitude (within a factor of two).
     for (name, limit) in [("paper-sim", 0.03), ("paper-lab", 0.10)] {
         let cfg = config::load(name, &[]).unwrap();
-        let results = formlog_core::study::compare(&cfg, &Strategy::ALL);
+        let results = formlog_core::sim::study::compare(&cfg, &Strategy::ALL);
         let periodic = &results[0].1;
         for (s, m) in &results[1..] {
             let share = m.formation.updates as f64 / periodic.formation.updates as f64;

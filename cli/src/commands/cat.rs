@@ -2,7 +2,7 @@
 
 use crate::cli::{CatArgs, CatFormat};
 use crate::exit::{Code, InputError};
-use formlog_core::log::reader::{formlog_run_info, read_summary, Item, RecordingReader};
+use formlog_core::recording::reader::{formlog_run_info, read_summary, Item, RecordingReader};
 use serde_json::Value;
 use std::io::{BufWriter, Write};
 use std::path::Path;

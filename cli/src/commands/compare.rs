@@ -5,9 +5,9 @@ use super::{load_scenario, parse_strategies};
 use crate::cli::CompareArgs;
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
-use formlog_core::metrics::RunMetrics;
-use formlog_core::study::{self, Stats};
-use formlog_core::trigger::Strategy;
+use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::controller::trigger::Strategy;
+use formlog_core::sim::study::{self, Stats};
 use formlog_core::Config;
 use serde_json::{json, Map, Value};
 
@@ -24,8 +24,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 ))
                 .into());
             }
-            let src = formlog_core::replay::source(file)?;
-            let cfg = formlog_core::replay::counterfactual_config(file, &src, &a.scenario.overrides)?;
+            let src = formlog_core::recording::replay::source(file)?;
+            let cfg =
+                formlog_core::recording::replay::counterfactual_config(file, &src, &a.scenario.overrides)?;
             (cfg, Some((file.display().to_string(), src.strategy)))
         }
         None => (load_scenario(&a.scenario)?, None),

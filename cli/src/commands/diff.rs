@@ -3,8 +3,8 @@
 
 use crate::cli::DiffArgs;
 use crate::exit::{Code, InputError};
-use formlog_core::diff::{diff, DiffOptions, DiffReport};
-use formlog_core::jsondiff::Tolerance;
+use formlog_core::analysis::diff::{diff, DiffOptions, DiffReport};
+use formlog_core::analysis::jsondiff::Tolerance;
 
 /// Runs the verb.
 pub fn run(a: DiffArgs) -> anyhow::Result<Code> {

@@ -2,7 +2,7 @@
 
 use crate::cli::InfoArgs;
 use crate::exit::Code;
-use formlog_core::log::inspect::{inspect, Inspection};
+use formlog_core::recording::inspect::{inspect, Inspection};
 use serde_json::json;
 
 /// Runs the verb.

@@ -12,7 +12,7 @@ mod scenario;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 use crate::exit::{Code, InputError};
-use formlog_core::trigger::Strategy;
+use formlog_core::controller::trigger::Strategy;
 use formlog_core::Config;
 
 /// Runs the command.

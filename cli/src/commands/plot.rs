@@ -2,12 +2,12 @@
 
 use crate::cli::PlotArgs;
 use crate::exit::Code;
-use formlog_core::log::reader::{parse_message, Item, RecordingReader};
-use formlog_core::plotdata::PlotData;
+use formlog_core::analysis::plotdata::PlotData;
+use formlog_core::recording::reader::{parse_message, Item, RecordingReader};
 
 /// Runs the verb.
 pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
-    let src = formlog_core::replay::source(&a.file)?;
+    let src = formlog_core::recording::replay::source(&a.file)?;
     let mut data = PlotData::new(&src.run.strategy, src.config.controller.kv, src.config.robots.len());
     let mut reader = RecordingReader::open(&a.file)?;
     while let Some(item) = reader.next() {

@@ -3,7 +3,7 @@
 use crate::cli::RecoverArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
-use formlog_core::log::recover::recover;
+use formlog_core::recording::recover::recover;
 
 /// Runs the verb: exit 0 lossless, 3 lossy, 1 nothing recovered.
 pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {

@@ -4,10 +4,10 @@
 use crate::cli::ReplayArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
-use formlog_core::engine::NullSink;
-use formlog_core::log::writer::Recorder;
-use formlog_core::log::{Provenance, RunInfo};
-use formlog_core::replay::{self, ReplayReport};
+use formlog_core::recording::replay::{self, ReplayReport};
+use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::{Provenance, RunInfo};
+use formlog_core::sim::engine::NullSink;
 use formlog_core::Strategy;
 use serde_json::json;
 use sha2::{Digest, Sha256};

@@ -1,9 +1,9 @@
 //! The series the figures are drawn from (the paper's Fig. 4–6), gathered from the
 //! message stream of a run or a recording.
 
-use crate::control::lyapunov;
-use crate::engine::{Sink, SinkError};
-use crate::time::secs;
+use crate::controller::control::lyapunov;
+use crate::controller::time::secs;
+use crate::sim::engine::{Sink, SinkError};
 use formlog_schemas::Message;
 
 /// One robot's series.

@@ -1,9 +1,9 @@
 //! Trigger policies: periodic, centralized STC (26) and decentralized STC (27), and the
 //! self-triggered prediction of the next update instant.
 
-use crate::control::{integrate_arc, lyapunov_and_rate};
-use crate::time::secs;
-use crate::trajectory::Formation;
+use crate::controller::control::{integrate_arc, lyapunov_and_rate};
+use crate::controller::time::secs;
+use crate::controller::trajectory::Formation;
 use formlog_schemas::{Pose2D, TriggerReason};
 use std::fmt;
 use std::str::FromStr;
@@ -150,7 +150,7 @@ pub fn predict_next(formation: &Formation, robots: &[HeldRobot], t_k: u64, p: &S
 mod tests {
     use super::*;
     use crate::config;
-    use crate::control::{control_law, Gains};
+    use crate::controller::control::{control_law, Gains};
     use proptest::prelude::{prop_assert, prop_assert_eq, proptest, ProptestConfig};
 
     fn setup() -> (Formation, StcParams) {

@@ -1,9 +1,9 @@
 //! Trajectory generation: the virtual leader on a piecewise-constant-curvature path
 //! (Assumption 1) and the road-following formation references with spatial coordination.
 
-use crate::angle::{sin_cos, wrap};
 use crate::config::{PathConfig, RobotConfig};
-use crate::time::secs;
+use crate::controller::angle::{sin_cos, wrap};
+use crate::controller::time::secs;
 use formlog_schemas::{Pose2D, ReferenceState};
 
 /// A rigid planar transform, used to repeat a lap of the path.

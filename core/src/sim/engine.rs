@@ -2,12 +2,12 @@
 //! a fixed order (time, then kind, then sequence) on integer nanoseconds, and hands every
 //! message to a [`Sink`] (a recorder, a progress display) and to the metrics.
 
-use crate::centre::{Centre, Emitted};
+use crate::analysis::metrics::{MetricsAccumulator, RunMetrics};
 use crate::config::Config;
-use crate::control::errors;
-use crate::metrics::{MetricsAccumulator, RunMetrics};
-use crate::trigger::Strategy;
-use crate::world::SimWorld;
+use crate::controller::centre::{Centre, Emitted};
+use crate::controller::control::errors;
+use crate::controller::trigger::Strategy;
+use crate::sim::world::SimWorld;
 use formlog_schemas::{
     CameraMeasurement, MeasurementRequest, Message, NetworkEvent, NetworkMessageKind, TruePose,
 };

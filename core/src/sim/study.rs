@@ -1,12 +1,12 @@
 //! Comparisons and the statistical study (Table 1 and Table 2 of the paper): independent
 //! runs in parallel over the cores (parallelism only across runs, DESIGN.md §3).
 
+use crate::analysis::metrics::RunMetrics;
+use crate::analysis::plotdata::PlotData;
 use crate::config::Config;
-use crate::engine::{run, NullSink};
-use crate::metrics::RunMetrics;
-use crate::noise::{DrawKey, Noise, Stream};
-use crate::plotdata::PlotData;
-use crate::trigger::Strategy;
+use crate::controller::trigger::Strategy;
+use crate::sim::engine::{run, NullSink};
+use crate::sim::noise::{DrawKey, Noise, Stream};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -58,7 +58,8 @@ pub fn monte_carlo_config(cfg: &Config, index: u64, radius: f64) -> Config {
             let x = nominal[0] + r * libm::cos(phi);
             let y = nominal[1] + r * libm::sin(phi);
             if cfg.cameras.iter().any(|c| c.sees(x, y)) {
-                robot.initial = [x, y, crate::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0))];
+                robot.initial =
+                    [x, y, crate::controller::angle::wrap(std::f64::consts::PI * (2.0 * u_theta - 1.0))];
                 break;
             }
         }

@@ -1,11 +1,11 @@
 //! The simulated world: robots (unicycle (1) behind a first-order velocity servo), the
 //! camera network (fields of view, noise, acquisition + processing delay) and the wireless
-//! channel (bounded delay, optional loss). Every random draw is counter-based ([`crate::noise`]).
+//! channel (bounded delay, optional loss). Every random draw is counter-based ([`crate::sim::noise`]).
 
 use crate::config::{CameraConfig, Config};
-use crate::control::{integrate_arc, ArcState};
-use crate::noise::{DrawKey, Noise, Stream};
-use crate::time::secs;
+use crate::controller::control::{integrate_arc, ArcState};
+use crate::controller::time::secs;
+use crate::sim::noise::{DrawKey, Noise, Stream};
 use formlog_schemas::{NetworkMessageKind, Pose2D};
 
 /// The longest constant-velocity piece when a servo is simulated, ns.
@@ -64,7 +64,7 @@ impl SimWorld {
                     pose: Pose2D {
                         x: r.initial[0],
                         y: r.initial[1],
-                        theta: crate::angle::wrap(r.initial[2]),
+                        theta: crate::controller::angle::wrap(r.initial[2]),
                     },
                     v: 0.0,
                     omega: 0.0,
@@ -112,12 +112,12 @@ impl SimWorld {
                 let mean_gain = tau / h * (1.0 - decay);
                 let v_mean = r.cmd.0 + (r.v - r.cmd.0) * mean_gain;
                 let w_mean = r.cmd.1 + (r.omega - r.cmd.1) * mean_gain;
-                arc.step(v_mean, w_mean, h, crate::angle::sin_cos(w_mean * h));
+                arc.step(v_mean, w_mean, h, crate::controller::angle::sin_cos(w_mean * h));
                 r.v = r.cmd.0 + (r.v - r.cmd.0) * decay;
                 r.omega = r.cmd.1 + (r.omega - r.cmd.1) * decay;
                 t += step;
             }
-            r.pose = Pose2D { x: arc.x, y: arc.y, theta: crate::angle::wrap(arc.theta) };
+            r.pose = Pose2D { x: arc.x, y: arc.y, theta: crate::controller::angle::wrap(arc.theta) };
         }
         self.t_ns = t_ns;
     }
@@ -156,7 +156,7 @@ impl SimWorld {
         let pose = Pose2D {
             x: truth.x + self.noise_xy * n0,
             y: truth.y + self.noise_xy * n1,
-            theta: crate::angle::wrap(truth.theta + self.noise_theta * n2),
+            theta: crate::controller::angle::wrap(truth.theta + self.noise_theta * n2),
         };
         Some((camera, pose, self.t_ns + uniform_ns(self.sensor_delay, u)))
     }

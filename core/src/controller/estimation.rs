@@ -5,10 +5,10 @@
 //! measurement that arrives out of order by re-running the corrections after it.
 //! θ is averaged on the circle and its residuals are wrapped.
 
-use crate::angle::{sin_cos, wrap};
 use crate::config::EstimatorConfig;
-use crate::control::ArcState;
-use crate::time::{secs, secs_between};
+use crate::controller::angle::{sin_cos, wrap};
+use crate::controller::control::ArcState;
+use crate::controller::time::{secs, secs_between};
 use formlog_schemas::Pose2D;
 use nalgebra::{Matrix3, Vector3};
 use std::cell::Cell;
@@ -317,7 +317,7 @@ pub fn row_major(m: &Matrix3<f64>) -> [f64; 9] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::integrate_arc;
+    use crate::controller::control::integrate_arc;
     use std::f64::consts::PI;
 
     fn cfg() -> EstimatorConfig {
@@ -415,15 +415,15 @@ mod tests {
     #[test]
     fn filter_reduces_noise() {
         // Straight motion with noisy measurements: the estimate is closer than the measurements.
-        let noise = crate::noise::Noise::new(5);
+        let noise = crate::sim::noise::Noise::new(5);
         let mut f = Ukf::new(&cfg());
         f.schedule_command(0, 0.2, 0.0);
         let (mut err_est, mut err_meas) = (0.0, 0.0);
         for k in 0..200u64 {
             let t = k * S / 10;
             let truth = pose(0.2 * t as f64 * 1e-9, 0.0, 0.0);
-            let n = noise.normals3(crate::noise::DrawKey {
-                stream: crate::noise::Stream::CameraNoise,
+            let n = noise.normals3(crate::sim::noise::DrawKey {
+                stream: crate::sim::noise::Stream::CameraNoise,
                 robot: 1,
                 channel: 1,
                 instant: t,

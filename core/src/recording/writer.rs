@@ -4,8 +4,8 @@ use super::{
     EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
     VIZ_TRUTH,
 };
-use crate::engine::{Sink, SinkError};
-use crate::metrics::MetricsAccumulator;
+use crate::analysis::metrics::MetricsAccumulator;
+use crate::sim::engine::{Sink, SinkError};
 use formlog_schemas::foxglove::{Pose, PosesInFrame, Time};
 use formlog_schemas::{Message, Pose2D};
 use mcap::records::{MessageHeader, Metadata};

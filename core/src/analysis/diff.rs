@@ -2,11 +2,11 @@
 //! time compared (with optional tolerances), metrics side by side, metadata apart.
 //! Both files are streamed; memory is bounded by how far their topics drift apart in time.
 
-use crate::jsondiff::{first_difference, numeric_pairs, Tolerance};
-use crate::log::inspect::inspect;
-use crate::log::reader::{read_run_info, Item, RecordingReader};
-use crate::log::{LogError, RunInfo};
-use crate::metrics::RunMetrics;
+use crate::analysis::jsondiff::{first_difference, numeric_pairs, Tolerance};
+use crate::analysis::metrics::RunMetrics;
+use crate::recording::inspect::inspect;
+use crate::recording::reader::{read_run_info, Item, RecordingReader};
+use crate::recording::{LogError, RunInfo};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, VecDeque};
@@ -454,14 +454,14 @@ pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::log::writer::Recorder;
-    use crate::{config, engine, Strategy};
+    use crate::recording::writer::Recorder;
+    use crate::{config, sim::engine, Strategy};
 
     fn record(dir: &Path, name: &str, s: Strategy) -> std::path::PathBuf {
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
         let path = dir.join(name);
         let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-        let info = crate::log::RunInfo::simulation(&cfg, s);
+        let info = crate::recording::RunInfo::simulation(&cfg, s);
         let mut rec = Recorder::new(&path, file, &info, &cfg.to_toml(), 3).unwrap();
         let out = engine::run(&cfg, s, &mut rec).unwrap();
         rec.finish(out.end_ns, false).unwrap();

@@ -1,7 +1,7 @@
 //! The control system of one robot: kinematics (1), errors (2)–(4), the Lyapunov-based
 //! control law (5)–(8) and the Lyapunov functions (9)–(10).
 
-use crate::angle::{sin_cos, wrap};
+use crate::controller::angle::{sin_cos, wrap};
 use formlog_schemas::{Pose2D, ReferenceState};
 
 /// Below this |v_md| (m/s) the desired heading Θ_md is undefined; its rate is taken as 0.

@@ -77,7 +77,7 @@ impl Noise {
         let r1 = libm::sqrt(-2.0 * libm::log(1.0 - u1));
         let r2 = libm::sqrt(-2.0 * libm::log(1.0 - u3));
         let tau = 2.0 * std::f64::consts::PI;
-        let (s2, c2) = crate::angle::sin_cos(tau * u2);
+        let (s2, c2) = crate::controller::angle::sin_cos(tau * u2);
         [r1 * c2, r1 * s2, r2 * libm::cos(tau * u4), u5]
     }
 }

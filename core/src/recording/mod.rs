@@ -8,6 +8,7 @@
 pub mod inspect;
 pub mod reader;
 pub mod recover;
+pub mod replay;
 pub mod writer;
 
 use formlog_schemas::FORMAT_VERSION;
@@ -236,7 +237,7 @@ pub struct EndInfo {
     /// True when the run was stopped early (Ctrl-C).
     pub interrupted: bool,
     /// The run's metrics.
-    pub metrics: crate::metrics::RunMetrics,
+    pub metrics: crate::analysis::metrics::RunMetrics,
 }
 
 impl EndInfo {

@@ -5,13 +5,13 @@
 //!
 //! Both stream the recording: memory stays flat whatever its length.
 
-use crate::centre::{Centre, Emitted};
+use crate::analysis::jsondiff::{first_difference, Tolerance};
 use crate::config::{apply_override, Config, ConfigError};
-use crate::engine::{self, RunOutcome, Sink, SinkError};
-use crate::jsondiff::{first_difference, Tolerance};
-use crate::log::reader::{parse_message, read_run_info, Item, RecordingReader};
-use crate::log::{EndInfo, LogError, RunInfo, END_METADATA};
-use crate::trigger::Strategy;
+use crate::controller::centre::{Centre, Emitted};
+use crate::controller::trigger::Strategy;
+use crate::recording::reader::{parse_message, read_run_info, Item, RecordingReader};
+use crate::recording::{EndInfo, LogError, RunInfo, END_METADATA};
+use crate::sim::engine::{self, RunOutcome, Sink, SinkError};
 use formlog_schemas::{Message, UkfPhase};
 use serde::Serialize;
 use serde_json::Value;
@@ -91,7 +91,7 @@ pub struct Source {
 pub fn source(path: &Path) -> Result<Source, LogError> {
     let run = read_run_info(path)?;
     let config = run.config(path)?;
-    let strategy = run.strategy.parse().map_err(|e: crate::trigger::UnknownStrategy| {
+    let strategy = run.strategy.parse().map_err(|e: crate::controller::trigger::UnknownStrategy| {
         LogError::BadMetadata { path: path.to_path_buf(), detail: e.to_string() }
     })?;
     Ok(Source { run, config, strategy })

@@ -6,10 +6,12 @@
 //! It reads no clock, file or socket; simulation, replay and a live driver run this code.
 
 use crate::config::Config;
-use crate::control::{control_law, Gains};
-use crate::estimation::{row_major, Folded, Ukf};
-use crate::trajectory::Formation;
-use crate::trigger::{lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy};
+use crate::controller::control::{control_law, Gains};
+use crate::controller::estimation::{row_major, Folded, Ukf};
+use crate::controller::trajectory::Formation;
+use crate::controller::trigger::{
+    lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy,
+};
 use formlog_schemas::{
     CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision, TriggerReason,
     UkfPhase, UkfState, VelocityCommand,
