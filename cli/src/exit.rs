@@ -1,8 +1,5 @@
-//! Exit codes and how errors map to them.
-
-use formlog_core::config::ConfigError;
-use formlog_core::controller::trigger::UnknownStrategy;
-use formlog_core::recording::LogError;
+//! Exit codes (DESIGN.md §6). Every failure is [`Code::Error`], whatever its cause
+//! (usage, input, I/O); 1 is only ever "differences found", which is not an error.
 
 /// Documented exit codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -10,10 +7,10 @@ use formlog_core::recording::LogError;
 pub enum Code {
     /// Success; for diff and replay: identical.
     Ok = 0,
-    /// Differences found (diff, replay); also an unexpected failure.
+    /// Differences found (diff, replay), and nothing else.
     Different = 1,
-    /// Usage or input error.
-    Input = 2,
+    /// Any error: usage, input, I/O (one line on stderr names the input).
+    Error = 2,
     /// Finished with data loss (recover).
     Lossy = 3,
     /// Stopped by Ctrl-C (the output is valid but ends early).
@@ -24,28 +21,6 @@ pub enum Code {
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 pub struct InputError(pub String);
-
-/// The exit code for an error: input errors anywhere in the chain give 2.
-pub fn code_of(err: &anyhow::Error) -> Code {
-    for cause in err.chain() {
-        if cause.is::<ConfigError>() || cause.is::<UnknownStrategy>() || cause.is::<InputError>() {
-            return Code::Input;
-        }
-        if let Some(e) = cause.downcast_ref::<formlog_core::recording::replay::ResimulationError>() {
-            return match e {
-                formlog_core::recording::replay::ResimulationError::Sink(_) => Code::Different,
-                formlog_core::recording::replay::ResimulationError::Log(l) if !l.is_input_error() => {
-                    Code::Different
-                }
-                _ => Code::Input,
-            };
-        }
-        if let Some(e) = cause.downcast_ref::<LogError>() {
-            return if e.is_input_error() { Code::Input } else { Code::Different };
-        }
-    }
-    Code::Different
-}
 
 /// The error and its causes on one line.
 pub fn one_line(err: &anyhow::Error) -> String {

@@ -104,11 +104,6 @@ impl PartialOutput {
         ))
     }
 
-    /// The temporary path.
-    pub fn partial_path(&self) -> &Path {
-        &self.partial
-    }
-
     /// Syncs the file and renames it to its final name.
     pub fn commit(mut self, mut file: SyncingFile) -> anyhow::Result<()> {
         file.sync()?;

@@ -1,7 +1,7 @@
 //! `formlog`: record, replay and compare self-triggered formation-control experiments.
 //!
 //! This file only maps an outcome to an exit code (DESIGN.md §6):
-//! 0 success / identical, 1 differences found, 2 usage or input error,
+//! 0 success / identical, 1 differences found (nothing else), 2 any error,
 //! 3 finished with data loss, 130 interrupted by Ctrl-C.
 
 mod cli;
@@ -19,9 +19,8 @@ fn main() -> ExitCode {
     match commands::dispatch(args) {
         Ok(code) => ExitCode::from(code as u8),
         Err(err) => {
-            let code = exit::code_of(&err);
             eprintln!("formlog: {}", exit::one_line(&err));
-            ExitCode::from(code as u8)
+            ExitCode::from(exit::Code::Error as u8)
         }
     }
 }

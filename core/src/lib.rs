@@ -14,12 +14,18 @@ pub mod analysis;
 pub mod config;
 pub mod controller;
 #[cfg(feature = "tools")]
+pub mod driver;
+#[cfg(feature = "tools")]
 pub mod recording;
 #[cfg(feature = "tools")]
 pub mod sim;
+#[cfg(feature = "tools")]
+pub mod sink;
 
 pub use config::{Config, ConfigError};
 pub use controller::trigger::Strategy;
+#[cfg(feature = "tools")]
+pub use driver::RunOutcome;
 pub use formlog_schemas as schemas;
 #[cfg(feature = "tools")]
-pub use sim::engine::{run, RunOutcome};
+pub use sim::run;

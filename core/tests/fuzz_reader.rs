@@ -6,10 +6,11 @@ use formlog_core::config;
 use formlog_core::recording::reader::RecordingReader;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{inspect, recover, RunInfo};
-use formlog_core::sim::engine::run;
+use formlog_core::run;
 use formlog_core::Strategy as Trigger;
 use proptest::prelude::*;
 use std::io::Cursor;
+use std::path::Path;
 use std::sync::OnceLock;
 
 fn recording() -> &'static [u8] {
@@ -19,7 +20,7 @@ fn recording() -> &'static [u8] {
         let info = RunInfo::simulation(&cfg, Trigger::Centralized);
         let mut rec = Recorder::new("fuzz.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
         let out = run(&cfg, Trigger::Centralized, &mut rec).unwrap();
-        rec.finish(out.end_ns, false).unwrap().into_inner()
+        rec.finish_run(&out).unwrap().into_inner()
     })
 }
 
@@ -74,7 +75,7 @@ proptest! {
         std::fs::write(&path, apply(&m)).unwrap();
         let _ = inspect::inspect(&path);
         let _ = read_all(&path);
-        if let Ok((report, out)) = recover::recover(&path, Cursor::new(Vec::new())) {
+        if let Ok((report, out)) = recover::recover(&path, Cursor::new(Vec::new()), Path::new("out.mcap")) {
             let fixed = dir.path().join("fixed.mcap");
             std::fs::write(&fixed, out.into_inner()).unwrap();
             let n = read_all(&fixed);
@@ -92,7 +93,7 @@ fn the_unmutated_recording_reads_cleanly() {
     let i = inspect::inspect(&path).unwrap();
     assert!(i.from_summary && i.run.is_some() && i.end.is_some());
     assert!(read_all(&path).unwrap() >= i.message_count);
-    let (report, _) = recover::recover(&path, Cursor::new(Vec::new())).unwrap();
+    let (report, _) = recover::recover(&path, Cursor::new(Vec::new()), Path::new("out.mcap")).unwrap();
     assert!(report.lossless());
     assert_eq!(report.recovered_messages, i.message_count);
 }

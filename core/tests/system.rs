@@ -2,8 +2,9 @@
 //! pairing of noise, delay compensation and the paper's trend (Table 1).
 
 use formlog_core::config::{self, Config};
-use formlog_core::schemas::{Message, TriggerReason};
-use formlog_core::sim::engine::{run, Sink, SinkError};
+use formlog_core::run;
+use formlog_core::schemas::{Message, RobotId, TriggerReason};
+use formlog_core::sink::{Sink, SinkError};
 use formlog_core::Strategy;
 
 /// Keeps every message with its log time.
@@ -155,7 +156,7 @@ fn remark_5_updates_too_soon_for_a_measurement_run_on_the_prediction() {
     let cfg = lab(&[]);
     let (_, msgs) = collect(&cfg, Strategy::Decentralized);
     let mut short = 0;
-    for robot in 1..=3 {
+    for robot in (0..3).map(RobotId::from_index) {
         let decisions: Vec<_> = msgs
             .iter()
             .filter_map(|(_, m)| match m {

@@ -10,7 +10,75 @@ use serde::{Deserialize, Serialize};
 
 /// Version of the log contract. Bump it on any change to a message type, a topic name or
 /// the run metadata; readers refuse recordings with a newer version.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
+
+/// A robot's id: 1-based, R1..R3 as in the paper, written as a plain integer. The one
+/// conversion to and from a 0-based index lives here, so no code adds or subtracts 1;
+/// 0 is refused when a message is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(try_from = "u32", into = "u32")]
+pub struct RobotId(u32);
+
+impl RobotId {
+    /// The id of the robot at 0-based position `index` in the scenario's list.
+    pub fn from_index(index: usize) -> Self {
+        RobotId(u32::try_from(index).expect("robot index fits u32") + 1)
+    }
+    /// The robot's 0-based position in the scenario's list.
+    pub fn index(self) -> usize {
+        (self.0 - 1) as usize
+    }
+    /// The id as written in messages and topic names.
+    pub fn get(self) -> u32 {
+        self.0
+    }
+}
+
+/// A robot id of 0 in a message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ZeroRobotId;
+
+impl std::fmt::Display for ZeroRobotId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("robot ids start at 1")
+    }
+}
+
+impl TryFrom<u32> for RobotId {
+    type Error = ZeroRobotId;
+    fn try_from(id: u32) -> Result<Self, ZeroRobotId> {
+        if id == 0 {
+            Err(ZeroRobotId)
+        } else {
+            Ok(RobotId(id))
+        }
+    }
+}
+
+impl From<RobotId> for u32 {
+    fn from(id: RobotId) -> u32 {
+        id.0
+    }
+}
+
+impl std::fmt::Display for RobotId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)
+    }
+}
+
+// The schema of a plain u32, so the log contract's schemas read as before.
+impl JsonSchema for RobotId {
+    fn schema_name() -> String {
+        u32::schema_name()
+    }
+    fn is_referenceable() -> bool {
+        false
+    }
+    fn json_schema(gen: &mut schemars::gen::SchemaGenerator) -> schemars::schema::Schema {
+        u32::json_schema(gen)
+    }
+}
 
 /// A planar pose.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
@@ -45,7 +113,7 @@ pub struct CameraMeasurement {
     /// Camera that took the image (1-based).
     pub camera_id: u32,
     /// Robot measured (1-based, R1..R3 as in the paper).
-    pub robot_id: u32,
+    pub robot_id: RobotId,
     /// The request this measurement answers.
     pub request_id: u64,
     /// When the image was acquired, ns.
@@ -61,7 +129,7 @@ pub struct MeasurementRequest {
     /// Unique, increasing id of the request.
     pub request_id: u64,
     /// Robots to measure (1-based ids, ascending).
-    pub robot_ids: Vec<u32>,
+    pub robot_ids: Vec<RobotId>,
     /// When the cameras must acquire the image, ns: t_s = t_k − τ_s − 2τ_t − τ_c − τ_r.
     pub acquire_at_ns: u64,
     /// The control update instant t_k this measurement is for, ns.
@@ -82,7 +150,7 @@ pub enum UkfPhase {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct UkfState {
     /// Robot (1-based).
-    pub robot_id: u32,
+    pub robot_id: RobotId,
     /// The instant the estimate is for, ns.
     pub stamp_ns: u64,
     /// "predict" (used for a decision) or "correct" (after a measurement).
@@ -116,7 +184,7 @@ pub struct TriggerDecision {
     /// "periodic", "centralized" or "decentralized".
     pub strategy: String,
     /// Robots updated by this decision (1-based, ascending).
-    pub robot_ids: Vec<u32>,
+    pub robot_ids: Vec<RobotId>,
     /// The update instant t_k, ns.
     pub t_ns: u64,
     /// The predicted next update instant t_{k+1}, ns.
@@ -140,7 +208,7 @@ pub struct TriggerDecision {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VelocityCommand {
     /// Robot (1-based).
-    pub robot_id: u32,
+    pub robot_id: RobotId,
     /// Linear velocity v (5), m/s.
     pub v: f64,
     /// Angular velocity ω (6), rad/s.
@@ -159,7 +227,7 @@ pub struct VelocityCommand {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Reference {
     /// Robot (1-based).
-    pub robot_id: u32,
+    pub robot_id: RobotId,
     /// The instant of the reference, ns.
     pub stamp_ns: u64,
     /// The reference pose and velocities.
@@ -171,7 +239,7 @@ pub struct Reference {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TruePose {
     /// Robot (1-based).
-    pub robot_id: u32,
+    pub robot_id: RobotId,
     /// Sample instant, ns.
     pub stamp_ns: u64,
     /// True pose (metres, radians).
@@ -206,12 +274,55 @@ pub struct NetworkEvent {
     /// Unique id of the message in this run.
     pub message_id: u64,
     /// Robot concerned (for a request: the first robot of the request).
-    pub robot_id: u32,
+    pub robot_id: RobotId,
     /// When it was sent, ns.
     pub sent_at_ns: u64,
     /// When it was delivered, ns; null when it was lost.
     #[schemars(required, schema_with = "nullable_ns")]
     pub delivered_at_ns: Option<u64>,
+}
+
+/// What kind of input the Centre was handed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum InputKind {
+    /// The run starts: the Centre requests its first measurements.
+    Start,
+    /// The clock reached (or passed) the instant of a due decision.
+    Tick,
+    /// A camera measurement reached the Centre.
+    Measurement,
+}
+
+/// `formlog.CentreInput` on `/centre/input`: one input of the Centre, recorded before the
+/// Centre processed it. The sequence of these records is the whole of what the Centre saw:
+/// re-execution feeds exactly them, in this order, to a fresh Centre.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CentreInput {
+    /// Position in the order the Centre processed its inputs, from 1 without gaps.
+    pub seq: u64,
+    /// Centre-clock time the input was handed over, ns from the run's origin.
+    pub at_ns: u64,
+    /// Start, tick or measurement.
+    pub kind: InputKind,
+    /// For a tick: how long after the earliest due decision it was handed over, ns (0 when
+    /// on time; a live driver that woke up late records its lateness here). Null otherwise.
+    #[schemars(required, schema_with = "nullable_ns")]
+    pub late_ns: Option<u64>,
+    /// For a measurement: a copy of the `formlog.CameraMeasurement` logged just before this
+    /// record. Null otherwise.
+    pub measurement: Option<CameraMeasurement>,
+}
+
+/// `formlog.RejectedInput` on `/centre/rejected`: an input the Centre refused, with why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RejectedInput {
+    /// When it was handed over, ns.
+    pub at_ns: u64,
+    /// What kind of input it was.
+    pub kind: InputKind,
+    /// Why it was refused, in words ("measurement of robot 7; the run has robots 1–3").
+    pub reason: String,
 }
 
 /// Foxglove's well-known `foxglove.PosesInFrame` (JSON encoding), published alongside our
@@ -310,6 +421,8 @@ pub fn all_schemas() -> Vec<(&'static str, schemars::schema::RootSchema)> {
         ("formlog.Reference", schemars::schema_for!(Reference)),
         ("formlog.TruePose", schemars::schema_for!(TruePose)),
         ("formlog.NetworkEvent", schemars::schema_for!(NetworkEvent)),
+        ("formlog.CentreInput", schemars::schema_for!(CentreInput)),
+        ("formlog.RejectedInput", schemars::schema_for!(RejectedInput)),
     ]
 }
 
@@ -326,20 +439,27 @@ pub mod topics {
     pub fn camera_measurement(camera_id: u32) -> String {
         format!("/camera_{camera_id}/measurement")
     }
+    use super::RobotId;
+
+    /// Inputs of the Centre, in the order it processed them.
+    pub const CENTRE_INPUT: &str = "/centre/input";
+    /// Inputs the Centre refused.
+    pub const CENTRE_REJECTED: &str = "/centre/rejected";
+
     /// `/robot_{n}/ukf`.
-    pub fn ukf(robot_id: u32) -> String {
+    pub fn ukf(robot_id: RobotId) -> String {
         format!("/robot_{robot_id}/ukf")
     }
     /// `/robot_{n}/cmd_vel`.
-    pub fn cmd_vel(robot_id: u32) -> String {
+    pub fn cmd_vel(robot_id: RobotId) -> String {
         format!("/robot_{robot_id}/cmd_vel")
     }
     /// `/robot_{n}/reference`.
-    pub fn reference(robot_id: u32) -> String {
+    pub fn reference(robot_id: RobotId) -> String {
         format!("/robot_{robot_id}/reference")
     }
     /// `/robot_{n}/truth`.
-    pub fn truth(robot_id: u32) -> String {
+    pub fn truth(robot_id: RobotId) -> String {
         format!("/robot_{robot_id}/truth")
     }
 }
@@ -363,6 +483,10 @@ pub enum Message {
     TruePose(TruePose),
     /// See [`NetworkEvent`].
     NetworkEvent(NetworkEvent),
+    /// See [`CentreInput`].
+    CentreInput(CentreInput),
+    /// See [`RejectedInput`].
+    RejectedInput(RejectedInput),
 }
 
 impl Message {
@@ -377,6 +501,8 @@ impl Message {
             Message::Reference(m) => topics::reference(m.robot_id),
             Message::TruePose(m) => topics::truth(m.robot_id),
             Message::NetworkEvent(_) => topics::NETWORK.to_string(),
+            Message::CentreInput(_) => topics::CENTRE_INPUT.to_string(),
+            Message::RejectedInput(_) => topics::CENTRE_REJECTED.to_string(),
         }
     }
 
@@ -385,12 +511,14 @@ impl Message {
         match self {
             Message::CameraMeasurement(m) => (0, m.camera_id),
             Message::MeasurementRequest(_) => (1, 0),
-            Message::UkfState(m) => (2, m.robot_id),
+            Message::UkfState(m) => (2, m.robot_id.get()),
             Message::TriggerDecision(_) => (3, 0),
-            Message::VelocityCommand(m) => (4, m.robot_id),
-            Message::Reference(m) => (5, m.robot_id),
-            Message::TruePose(m) => (6, m.robot_id),
+            Message::VelocityCommand(m) => (4, m.robot_id.get()),
+            Message::Reference(m) => (5, m.robot_id.get()),
+            Message::TruePose(m) => (6, m.robot_id.get()),
             Message::NetworkEvent(_) => (7, 0),
+            Message::CentreInput(_) => (8, 0),
+            Message::RejectedInput(_) => (9, 0),
         }
     }
 
@@ -405,6 +533,8 @@ impl Message {
             Message::Reference(m) => serde_json::to_writer(&mut *out, m),
             Message::TruePose(m) => serde_json::to_writer(&mut *out, m),
             Message::NetworkEvent(m) => serde_json::to_writer(&mut *out, m),
+            Message::CentreInput(m) => serde_json::to_writer(&mut *out, m),
+            Message::RejectedInput(m) => serde_json::to_writer(&mut *out, m),
         };
         r.expect("message types serialize infallibly")
     }
@@ -420,6 +550,8 @@ impl Message {
             Message::Reference(_) => "formlog.Reference",
             Message::TruePose(_) => "formlog.TruePose",
             Message::NetworkEvent(_) => "formlog.NetworkEvent",
+            Message::CentreInput(_) => "formlog.CentreInput",
+            Message::RejectedInput(_) => "formlog.RejectedInput",
         }
     }
 
@@ -441,6 +573,8 @@ impl Message {
             "formlog.Reference" => Message::Reference(serde_json::from_slice(bytes)?),
             "formlog.TruePose" => Message::TruePose(serde_json::from_slice(bytes)?),
             "formlog.NetworkEvent" => Message::NetworkEvent(serde_json::from_slice(bytes)?),
+            "formlog.CentreInput" => Message::CentreInput(serde_json::from_slice(bytes)?),
+            "formlog.RejectedInput" => Message::RejectedInput(serde_json::from_slice(bytes)?),
             other => {
                 return Err(serde::de::Error::custom(format!("unknown schema {other}")));
             }

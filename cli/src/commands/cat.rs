@@ -3,6 +3,7 @@
 use crate::cli::{CatArgs, CatFormat};
 use crate::exit::{Code, InputError};
 use formlog_core::recording::reader::{formlog_run_info, read_summary, Item, RecordingReader};
+use formlog_core::recording::WorldKind;
 use serde_json::Value;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -38,7 +39,7 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
         }
     }
     // A simulated run's log time is run time (0 at its start), whatever survived of it.
-    let simulated = run.as_ref().is_some_and(|r| r.world == "simulation");
+    let simulated = run.as_ref().is_some_and(|r| r.world == WorldKind::Simulation);
     let window =
         Window::new(&a.file, if simulated { Some(0) } else { None }, summary.as_ref(), a.start, a.end)?;
     let stdout = std::io::stdout().lock();

@@ -67,7 +67,12 @@ fn to_text(file: &str, i: &Inspection) -> String {
         Some(r) => {
             out.push_str(&format!(
                 "recording: formlog {} (format {}), {} · strategy {} · scenario {} · seed {}\n",
-                r.formlog_version, r.format_version, r.world, r.strategy, r.scenario_name, r.seed
+                r.formlog_version,
+                r.format_version,
+                r.world.name(),
+                r.strategy,
+                r.scenario_name,
+                r.seed
             ));
             if let Some(p) = &r.provenance {
                 out.push_str(&format!(

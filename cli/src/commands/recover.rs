@@ -23,7 +23,7 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         .into());
     }
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
-    let (report, file) = recover(&a.broken, file)?;
+    let (report, file) = recover(&a.broken, file, &a.out)?;
     if report.recovered_messages == 0 {
         drop(file);
         drop(output); // removes the partial file: nothing worth keeping

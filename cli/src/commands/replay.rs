@@ -7,7 +7,7 @@ use crate::files::PartialOutput;
 use formlog_core::recording::replay::{self, ReplayReport};
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{Provenance, RunInfo};
-use formlog_core::sim::engine::NullSink;
+use formlog_core::sink::NullSink;
 use formlog_core::Strategy;
 use serde_json::json;
 use sha2::{Digest, Sha256};
@@ -37,16 +37,10 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
                 source_strategy: src.run.strategy.clone(),
                 overrides: Vec::new(),
             });
-            let mut rec = Recorder::new(
-                output.partial_path(),
-                file,
-                &info,
-                &src.config.to_toml(),
-                src.config.robots.len(),
-            )?;
+            let mut rec = Recorder::new(out, file, &info, &src.config.to_toml(), src.config.robots.len())?;
             let report = replay::reexecute(&a.file, &mut rec)?;
             // The replayed file covers the span the source does (read once, by the replay).
-            output.commit(rec.finish(report.covered_until_ns, false)?)?;
+            output.commit(rec.finish(report.covered_until_ns, false, report.metrics.clone())?)?;
             report
         }
     };
@@ -63,10 +57,12 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
 
 fn text(file: &Path, r: &ReplayReport) -> String {
     let total: u64 = r.compared.values().sum();
+    let inputs: u64 = r.inputs.values().sum();
+    let kinds: Vec<String> = r.inputs.iter().map(|(k, n)| format!("{n} {k}")).collect();
     let mut out = format!(
-        "re-execution of {}: {} camera measurements fed to a fresh Centre, {total} outputs compared\n",
+        "re-execution of {}: {inputs} recorded inputs ({}) fed to a fresh Centre, {total} outputs compared\n",
         file.display(),
-        r.inputs
+        kinds.join(", ")
     );
     let w = r.compared.keys().map(|k| k.len()).max().unwrap_or(0);
     for (topic, n) in &r.compared {
@@ -106,9 +102,9 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         overrides: a.overrides.clone(),
     });
     let (output, file) = PartialOutput::create(out, a.force)?;
-    let mut rec = Recorder::new(output.partial_path(), file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    let mut rec = Recorder::new(out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
     let outcome = replay::resimulate(&cfg, strategy, &mut rec)?;
-    output.commit(rec.finish(outcome.end_ns, false)?)?;
+    output.commit(rec.finish_run(&outcome)?)?;
     let m = &outcome.metrics;
     if a.json {
         let v = json!({

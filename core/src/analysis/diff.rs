@@ -455,7 +455,7 @@ pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
 mod tests {
     use super::*;
     use crate::recording::writer::Recorder;
-    use crate::{config, sim::engine, Strategy};
+    use crate::{config, Strategy};
 
     fn record(dir: &Path, name: &str, s: Strategy) -> std::path::PathBuf {
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
@@ -463,8 +463,8 @@ mod tests {
         let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
         let info = crate::recording::RunInfo::simulation(&cfg, s);
         let mut rec = Recorder::new(&path, file, &info, &cfg.to_toml(), 3).unwrap();
-        let out = engine::run(&cfg, s, &mut rec).unwrap();
-        rec.finish(out.end_ns, false).unwrap();
+        let out = crate::sim::run(&cfg, s, &mut rec).unwrap();
+        rec.finish_run(&out).unwrap();
         path
     }
 

@@ -1,7 +1,7 @@
 //! Run metrics (DESIGN.md §7), computed from the message stream: the same code runs on a
 //! live run and on a recording.
 
-use formlog_schemas::Message;
+use formlog_schemas::{Message, RobotId};
 use serde::{Deserialize, Serialize};
 
 /// Metrics of one robot.
@@ -16,7 +16,7 @@ pub struct RobotMetrics {
 }
 
 /// Metrics of the formation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FormationMetrics {
     /// Update events (periodic / centralized: one per instant; decentralized: per robot).
     pub updates: u64,
@@ -25,7 +25,7 @@ pub struct FormationMetrics {
 }
 
 /// The metrics of one run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunMetrics {
     /// Per robot, by id.
     pub robots: Vec<RobotMetrics>,
@@ -57,8 +57,8 @@ impl MetricsAccumulator {
         Self::default()
     }
 
-    fn slot(&mut self, robot_id: u32) -> usize {
-        let i = robot_id.saturating_sub(1) as usize;
+    fn slot(&mut self, robot_id: RobotId) -> usize {
+        let i = robot_id.index();
         if self.updates.len() <= i {
             self.updates.resize(i + 1, 0);
             self.sq_err.resize(i + 1, 0.0);
@@ -95,7 +95,7 @@ impl MetricsAccumulator {
     pub fn finish(&self) -> RunMetrics {
         let robots: Vec<RobotMetrics> = (0..self.updates.len())
             .map(|i| RobotMetrics {
-                id: i as u32 + 1,
+                id: RobotId::from_index(i).get(),
                 updates: self.updates[i],
                 d_rms_m: if self.samples[i] == 0 {
                     0.0
@@ -122,7 +122,7 @@ mod tests {
 
     fn truth(robot_id: u32, d: f64) -> Message {
         Message::TruePose(TruePose {
-            robot_id,
+            robot_id: RobotId::try_from(robot_id).unwrap(),
             stamp_ns: 0,
             pose: Pose2D::default(),
             v: 0.0,

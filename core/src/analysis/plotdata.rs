@@ -3,7 +3,7 @@
 
 use crate::controller::control::lyapunov;
 use crate::controller::time::secs;
-use crate::sim::engine::{Sink, SinkError};
+use crate::sink::{Sink, SinkError};
 use formlog_schemas::Message;
 
 /// One robot's series.
@@ -57,8 +57,7 @@ impl PlotData {
     pub fn add(&mut self, m: &Message) {
         match m {
             Message::TruePose(p) => {
-                let Some(r) = (p.robot_id as usize).checked_sub(1).and_then(|i| self.robots.get_mut(i))
-                else {
+                let Some(r) = self.robots.get_mut(p.robot_id.index()) else {
                     return;
                 };
                 r.t.push(secs(p.stamp_ns));
@@ -69,8 +68,7 @@ impl PlotData {
                 r.lyapunov.push(lyapunov(p.pose, &p.reference, self.kv));
             }
             Message::VelocityCommand(c) => {
-                let Some(r) = (c.robot_id as usize).checked_sub(1).and_then(|i| self.robots.get_mut(i))
-                else {
+                let Some(r) = self.robots.get_mut(c.robot_id.index()) else {
                     return;
                 };
                 r.cmd_t.push(secs(c.effective_at_ns));
@@ -78,7 +76,8 @@ impl PlotData {
                 r.cmd_omega.push(c.omega);
             }
             Message::TriggerDecision(d) => {
-                let robot = if d.robot_ids.len() == 1 && self.robots.len() > 1 { d.robot_ids[0] } else { 0 };
+                let robot =
+                    if d.robot_ids.len() == 1 && self.robots.len() > 1 { d.robot_ids[0].get() } else { 0 };
                 self.events.push((secs(d.t_ns), secs(d.next_t_ns.saturating_sub(d.t_ns)), robot));
             }
             _ => {}

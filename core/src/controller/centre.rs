@@ -13,18 +13,67 @@ use crate::controller::trigger::{
     lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy,
 };
 use formlog_schemas::{
-    CameraMeasurement, MeasurementRequest, Message, Pose2D, Reference, TriggerDecision, TriggerReason,
-    UkfPhase, UkfState, VelocityCommand,
+    CameraMeasurement, CentreInput, InputKind, MeasurementRequest, Message, Pose2D, Reference, RejectedInput,
+    RobotId, TriggerDecision, TriggerReason, UkfPhase, UkfState, VelocityCommand,
 };
 use std::collections::{BTreeMap, BTreeSet};
+
+/// What the Centre produces, typed by where it goes: a driver routes requests to the
+/// cameras and commands to the robots, and records everything.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// To the camera network: acquire these robots at an instant.
+    Request(MeasurementRequest),
+    /// To one robot: a velocity command.
+    Command(VelocityCommand),
+    /// Recorded only: what the Centre computed and why.
+    Telemetry(Telemetry),
+}
+
+/// Outputs that stay in the Centre's record (they cross no network).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Telemetry {
+    /// A UKF prediction (for a decision) or correction (on a measurement).
+    Ukf(UkfState),
+    /// A robot's reference at a decision.
+    Reference(Reference),
+    /// A trigger decision: this update and the predicted next one.
+    Decision(TriggerDecision),
+    /// An input the Centre refused.
+    Rejected(RejectedInput),
+}
+
+impl Output {
+    /// The output as a message of the log contract.
+    pub fn into_message(self) -> Message {
+        match self {
+            Output::Request(r) => Message::MeasurementRequest(r),
+            Output::Command(c) => Message::VelocityCommand(c),
+            Output::Telemetry(Telemetry::Ukf(u)) => Message::UkfState(u),
+            Output::Telemetry(Telemetry::Reference(r)) => Message::Reference(r),
+            Output::Telemetry(Telemetry::Decision(d)) => Message::TriggerDecision(d),
+            Output::Telemetry(Telemetry::Rejected(r)) => Message::RejectedInput(r),
+        }
+    }
+}
 
 /// An output of the Centre and the instant it leaves the Centre.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Emitted {
     /// Emission time, ns (the input's time plus τ_c for decisions).
     pub at_ns: u64,
-    /// The message.
-    pub message: Message,
+    /// What leaves.
+    pub output: Output,
+}
+
+impl Emitted {
+    fn telemetry(at_ns: u64, t: Telemetry) -> Self {
+        Emitted { at_ns, output: Output::Telemetry(t) }
+    }
+}
+
+fn rejected(at_ns: u64, kind: InputKind, reason: String) -> Vec<Emitted> {
+    vec![Emitted::telemetry(at_ns, Telemetry::Rejected(RejectedInput { at_ns, kind, reason }))]
 }
 
 /// The delays the Centre compensates (§5.1), ns.
@@ -76,8 +125,8 @@ pub struct Centre {
     nominal_initial: Vec<Pose2D>,
     ukfs: Vec<Ukf>,
     groups: Vec<Group>,
-    /// True once [`Centre::start`] ran.
-    started: bool,
+    /// The end of the run on the Centre's clock (start + duration) once started.
+    end: Option<u64>,
     next_request_id: u64,
     /// request_id → the update instant it is for.
     open_requests: BTreeMap<u64, u64>,
@@ -128,36 +177,42 @@ impl Centre {
                 .collect(),
             ukfs: (0..n).map(|_| Ukf::new(&cfg.estimator)).collect(),
             groups,
-            started: false,
+            end: None,
             next_request_id: 1,
             open_requests: BTreeMap::new(),
             measured_for: vec![BTreeSet::new(); n],
         }
     }
 
-    /// The strategy this Centre runs.
-    pub fn strategy(&self) -> Strategy {
-        self.strategy
-    }
-
-    /// The formation references (shared with the world for truth records).
-    pub fn formation(&self) -> &Formation {
-        &self.formation
+    /// Processes one recorded input: what every driver and re-execution call.
+    pub fn handle(&mut self, input: &CentreInput) -> Vec<Emitted> {
+        match (input.kind, &input.measurement) {
+            (InputKind::Start, _) => self.start(input.at_ns),
+            (InputKind::Tick, _) => self.on_tick(input.at_ns),
+            (InputKind::Measurement, Some(m)) => self.on_measurement(input.at_ns, m),
+            (InputKind::Measurement, None) => {
+                rejected(input.at_ns, input.kind, "a measurement input that carries no measurement".into())
+            }
+        }
     }
 
     /// Input: a camera measurement arrived at `now_ns`. Folds it into the robot's UKF at
-    /// its acquisition time.
+    /// its acquisition time. A measurement of a robot the run does not have is refused
+    /// (a [`Telemetry::Rejected`] output), never dropped silently.
     pub fn on_measurement(&mut self, now_ns: u64, m: &CameraMeasurement) -> Vec<Emitted> {
-        let Some(index) = (m.robot_id as usize).checked_sub(1).filter(|i| *i < self.ukfs.len()) else {
-            return Vec::new();
-        };
+        let index = m.robot_id.index();
+        if index >= self.ukfs.len() {
+            let reason =
+                format!("measurement of robot {}; the run has robots 1–{}", m.robot_id, self.ukfs.len());
+            return rejected(now_ns, InputKind::Measurement, reason);
+        }
         if let Some(&for_update) = self.open_requests.get(&m.request_id) {
             self.measured_for[index].insert(for_update);
         }
         match self.ukfs[index].fold(m.acquired_at_ns, m.pose) {
-            Folded::Corrected(e) => vec![Emitted {
-                at_ns: now_ns,
-                message: Message::UkfState(UkfState {
+            Folded::Corrected(e) => vec![Emitted::telemetry(
+                now_ns,
+                Telemetry::Ukf(UkfState {
                     robot_id: m.robot_id,
                     stamp_ns: e.t_ns,
                     phase: UkfPhase::Correct,
@@ -165,19 +220,20 @@ impl Centre {
                     covariance: row_major(&e.cov),
                     fallback: e.fallback,
                 }),
-            }],
+            )],
             Folded::Stale => Vec::new(),
         }
     }
 
-    /// Input: the run starts at `now_ns` (before its first tick). Requests the first
-    /// measurements; the first update t_0 is the earliest instant they can serve.
+    /// Input: the run starts at `now_ns` (any instant: the Centre keeps its schedule
+    /// relative to it, and the run ends `duration` later). Requests the first measurements;
+    /// the first update t_0 is the earliest instant they can serve. A second start is refused.
     pub fn start(&mut self, now_ns: u64) -> Vec<Emitted> {
-        let mut out = Vec::new();
-        if self.started {
-            return out;
+        if self.end.is_some() {
+            return rejected(now_ns, InputKind::Start, "start: the run has already started".into());
         }
-        self.started = true;
+        self.end = Some(now_ns + self.duration);
+        let mut out = Vec::new();
         let first = now_ns + self.delays.tau_t + self.delays.acquisition_lead();
         for g in &mut self.groups {
             g.next_update = first;
@@ -188,19 +244,45 @@ impl Centre {
         out
     }
 
-    /// Input: the clock reached the grid instant `now_ns`. Runs every update due now.
+    /// Input: the clock reached `now_ns`. Runs every decision due at or before it, earliest
+    /// first (groups due together in group order): a late tick catches up, none is skipped.
+    /// Each decision keeps its own instant t_k; it only leaves later.
     pub fn on_tick(&mut self, now_ns: u64) -> Vec<Emitted> {
-        let mut out = Vec::new();
-        if !self.started {
-            return out;
+        if self.end.is_none() {
+            return rejected(now_ns, InputKind::Tick, "tick before start".into());
         }
-        for gi in 0..self.groups.len() {
-            let t_k = self.groups[gi].next_update;
-            if t_k < self.duration && t_k - self.delays.decision_lead() == now_ns {
-                self.decide(gi, now_ns, &mut out);
-            }
+        let mut out = Vec::new();
+        while let Some(gi) = self.due_group(now_ns) {
+            self.decide(gi, now_ns, &mut out);
         }
         out
+    }
+
+    /// When the next tick is due on the Centre's clock: the earliest decision instant
+    /// (t_k − τ_t − τ_c − τ_r) of any group; `None` before start and once the run's
+    /// decisions are all made.
+    pub fn next_tick_ns(&self) -> Option<u64> {
+        let end = self.end?;
+        let lead = self.delays.decision_lead();
+        self.groups.iter().filter(|g| g.next_update < end).map(|g| g.next_update - lead).min()
+    }
+
+    /// How late a tick at `now_ns` is against the earliest due decision (0 when on time or
+    /// when nothing is due).
+    pub fn lateness_ns(&self, now_ns: u64) -> u64 {
+        self.next_tick_ns().map_or(0, |due| now_ns.saturating_sub(due))
+    }
+
+    /// The group whose decision is due earliest at or before `now_ns` (ties: lowest group).
+    fn due_group(&self, now_ns: u64) -> Option<usize> {
+        let end = self.end?;
+        let lead = self.delays.decision_lead();
+        (0..self.groups.len())
+            .filter(|&gi| {
+                let t_k = self.groups[gi].next_update;
+                t_k < end && t_k - lead <= now_ns
+            })
+            .min_by_key(|&gi| (self.groups[gi].next_update, gi))
     }
 
     /// The latest update instant of a group known now: the next one, or for periodic control
@@ -225,8 +307,9 @@ impl Centre {
         // after the last considered are new.
         let next = self.groups[gi].next_update;
         let first = self.groups[gi].requested_until.map_or(next, |r| next.max(r + self.delta));
+        let end = self.end.expect("requests are made once started");
         for u in (first..=self.known_horizon(gi)).step_by(self.delta as usize) {
-            if u >= self.duration {
+            if u >= end {
                 break;
             }
             self.groups[gi].requested_until = Some(u);
@@ -239,9 +322,9 @@ impl Centre {
             self.open_requests.insert(request_id, u);
             out.push(Emitted {
                 at_ns: send_at,
-                message: Message::MeasurementRequest(MeasurementRequest {
+                output: Output::Request(MeasurementRequest {
                     request_id,
-                    robot_ids: self.groups[gi].robots.iter().map(|i| *i as u32 + 1).collect(),
+                    robot_ids: self.groups[gi].robots.iter().map(|&i| RobotId::from_index(i)).collect(),
                     acquire_at_ns: u - lead,
                     for_update_at_ns: u,
                 }),
@@ -256,15 +339,15 @@ impl Centre {
         let mut held = Vec::with_capacity(robots.len());
         let mut measured = true;
         for &i in &robots {
-            let id = i as u32 + 1;
+            let id = RobotId::from_index(i);
             measured &= self.measured_for[i].contains(&t_k);
             self.measured_for[i] = self.measured_for[i].split_off(&(t_k + 1));
             let reference = self.formation.reference(i, t_k);
             let (state, v, omega) = match self.ukfs[i].estimate_at(t_k) {
                 Some(e) => {
-                    out.push(Emitted {
-                        at_ns: at,
-                        message: Message::UkfState(UkfState {
+                    out.push(Emitted::telemetry(
+                        at,
+                        Telemetry::Ukf(UkfState {
                             robot_id: id,
                             stamp_ns: t_k,
                             phase: UkfPhase::Predict,
@@ -272,7 +355,7 @@ impl Centre {
                             covariance: row_major(&e.cov),
                             fallback: e.fallback,
                         }),
-                    });
+                    ));
                     let u = control_law(e.mean, &reference, self.gains);
                     (e.mean, u.v, u.omega)
                 }
@@ -280,13 +363,13 @@ impl Centre {
                 None => (self.nominal_initial[i], 0.0, 0.0),
             };
             self.ukfs[i].schedule_command(t_k, v, omega);
+            out.push(Emitted::telemetry(
+                at,
+                Telemetry::Reference(Reference { robot_id: id, stamp_ns: t_k, reference }),
+            ));
             out.push(Emitted {
                 at_ns: at,
-                message: Message::Reference(Reference { robot_id: id, stamp_ns: t_k, reference }),
-            });
-            out.push(Emitted {
-                at_ns: at,
-                message: Message::VelocityCommand(VelocityCommand {
+                output: Output::Command(VelocityCommand {
                     robot_id: id,
                     v,
                     omega,
@@ -309,11 +392,11 @@ impl Centre {
             },
             _ => predict_next(&self.formation, &held, t_k, &stc),
         };
-        out.push(Emitted {
-            at_ns: at,
-            message: Message::TriggerDecision(TriggerDecision {
+        out.push(Emitted::telemetry(
+            at,
+            Telemetry::Decision(TriggerDecision {
                 strategy: self.strategy.name().to_string(),
-                robot_ids: robots.iter().map(|i| *i as u32 + 1).collect(),
+                robot_ids: robots.iter().map(|&i| RobotId::from_index(i)).collect(),
                 t_ns: t_k,
                 next_t_ns: prediction.next_t_ns,
                 reason: group.next_reason,
@@ -323,7 +406,7 @@ impl Centre {
                 predicted_next_lyapunov: prediction.lyapunov,
                 measured,
             }),
-        });
+        ));
         let group = &mut self.groups[gi];
         group.next_update = prediction.next_t_ns;
         group.next_reason = prediction.reason;

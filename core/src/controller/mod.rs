@@ -8,6 +8,7 @@ pub mod angle;
 pub mod centre;
 pub mod control;
 pub mod estimation;
+pub mod input;
 pub mod time;
 pub mod trajectory;
 pub mod trigger;

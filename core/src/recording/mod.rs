@@ -80,6 +80,20 @@ pub enum LogError {
         /// The file.
         path: PathBuf,
     },
+    /// A recording from an older formlog, whose log contract this build does not read.
+    #[error(
+        "{path}: written by an older formlog (format_version {found}; this build reads {supported}); formlog {reader} reads it"
+    )]
+    OlderFormat {
+        /// The file.
+        path: PathBuf,
+        /// The recording's version.
+        found: u32,
+        /// Ours.
+        supported: u32,
+        /// The formlog release line that reads it.
+        reader: &'static str,
+    },
     /// A recording from a newer formlog.
     #[error(
         "{path}: format_version {found} is newer than this build supports ({supported}); upgrade formlog"
@@ -101,27 +115,16 @@ pub enum LogError {
         detail: String,
     },
     /// Writing the MCAP failed.
-    #[error("{path}: cannot write MCAP: {detail}")]
+    #[error("{path}: cannot write: {source}")]
     Write {
-        /// The file.
+        /// The file being written.
         path: PathBuf,
         /// Why.
-        detail: String,
+        source: mcap::McapError,
     },
 }
 
 impl LogError {
-    /// True when the problem is with the input file (exit code 2), not the machine.
-    pub fn is_input_error(&self) -> bool {
-        match self {
-            LogError::Io { source, .. } => {
-                matches!(source.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::PermissionDenied)
-            }
-            LogError::Write { .. } => false,
-            _ => true,
-        }
-    }
-
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         LogError::Io { path: path.to_path_buf(), source }
     }
@@ -138,6 +141,37 @@ pub struct Provenance {
     pub overrides: Vec<String>,
 }
 
+/// What produced a recording's world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorldKind {
+    /// formlog's simulated world: its configuration and seed rebuild it exactly.
+    Simulation,
+    /// Real (or emulated) devices on a network: only re-execution is possible.
+    Field,
+}
+
+impl WorldKind {
+    /// The name written in `formlog.run`.
+    pub fn name(self) -> &'static str {
+        match self {
+            WorldKind::Simulation => "simulation",
+            WorldKind::Field => "field",
+        }
+    }
+}
+
+impl std::str::FromStr for WorldKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "simulation" => Ok(WorldKind::Simulation),
+            "field" => Ok(WorldKind::Field),
+            other => Err(format!("unknown world `{other}`; allowed are simulation, field")),
+        }
+    }
+}
+
 /// The run metadata (`formlog.run`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunInfo {
@@ -145,8 +179,10 @@ pub struct RunInfo {
     pub format_version: u32,
     /// The formlog build that wrote it.
     pub formlog_version: String,
-    /// "simulation" or "field".
-    pub world: String,
+    /// What produced the world.
+    pub world: WorldKind,
+    /// The run's origin t = 0 as Unix-epoch ns (0 for simulation, whose clock is its own).
+    pub origin_unix_ns: u64,
     /// periodic, centralized or decentralized.
     pub strategy: String,
     /// The run's seed.
@@ -165,7 +201,8 @@ impl RunInfo {
         RunInfo {
             format_version: FORMAT_VERSION,
             formlog_version: env!("CARGO_PKG_VERSION").to_string(),
-            world: "simulation".into(),
+            world: WorldKind::Simulation,
+            origin_unix_ns: 0,
             strategy: strategy.name().into(),
             seed: cfg.run.seed,
             scenario_name: cfg.name.clone(),
@@ -179,7 +216,8 @@ impl RunInfo {
         let mut m = BTreeMap::new();
         m.insert("format_version".into(), self.format_version.to_string());
         m.insert("formlog_version".into(), self.formlog_version.clone());
-        m.insert("world".into(), self.world.clone());
+        m.insert("world".into(), self.world.name().into());
+        m.insert("origin_unix_ns".into(), self.origin_unix_ns.to_string());
         m.insert("strategy".into(), self.strategy.clone());
         m.insert("seed".into(), self.seed.to_string());
         m.insert("scenario_name".into(), self.scenario_name.clone());
@@ -196,6 +234,14 @@ impl RunInfo {
         let get = |k: &str| m.get(k).ok_or_else(|| bad(format!("missing key `{k}`")));
         let format_version: u32 =
             get("format_version")?.parse().map_err(|_| bad("format_version is not a number".into()))?;
+        if format_version < FORMAT_VERSION {
+            return Err(LogError::OlderFormat {
+                path: path.to_path_buf(),
+                found: format_version,
+                supported: FORMAT_VERSION,
+                reader: "0.1",
+            });
+        }
         if format_version > FORMAT_VERSION {
             return Err(LogError::NewerFormat {
                 path: path.to_path_buf(),
@@ -206,7 +252,10 @@ impl RunInfo {
         Ok(RunInfo {
             format_version,
             formlog_version: get("formlog_version")?.clone(),
-            world: get("world")?.clone(),
+            world: get("world")?.parse().map_err(bad)?,
+            origin_unix_ns: get("origin_unix_ns")?
+                .parse()
+                .map_err(|_| bad("origin_unix_ns is not a number".into()))?,
             strategy: get("strategy")?.clone(),
             seed: get("seed")?.parse().map_err(|_| bad("seed is not a number".into()))?,
             scenario_name: get("scenario_name")?.clone(),

@@ -152,9 +152,14 @@ fn chunk_records(header: &mcap::records::ChunkHeader, data: &[u8]) -> Option<Vec
 }
 
 /// Salvages `input` into `out` (a fresh file). Fails only when `input` is not an MCAP at all.
-pub fn recover<W: Write + Seek>(input: &Path, out: W) -> Result<(RecoverReport, W), LogError> {
+/// `out_path` names `out` in errors.
+pub fn recover<W: Write + Seek>(
+    input: &Path,
+    out: W,
+    out_path: &Path,
+) -> Result<(RecoverReport, W), LogError> {
     let mut file = open_mcap(input)?;
-    let werr = |e: mcap::McapError| LogError::Write { path: input.to_path_buf(), detail: e.to_string() };
+    let werr = |e: mcap::McapError| LogError::Write { path: out_path.to_path_buf(), source: e };
     let mut copier = Copier {
         writer: write_options().create(out).map_err(werr)?,
         schemas: BTreeMap::new(),

@@ -3,19 +3,25 @@
 //! resimulation rebuilds the world from the recording and closes the loop again with
 //! another strategy or overrides (a counterfactual).
 //!
-//! Both stream the recording: memory stays flat whatever its length.
+//! Re-execution knows nothing of how the inputs were produced: no engine rule, no tick
+//! grid, no guess from the outputs' timing. The recording's `/centre/input` records are
+//! the whole of what the Centre saw, in the order it saw them (DESIGN.md §1), so the same
+//! code verifies a simulated run and a field capture. Both stream the recording: memory
+//! stays flat whatever its length.
 
 use crate::analysis::jsondiff::{first_difference, Tolerance};
+use crate::analysis::metrics::RunMetrics;
 use crate::config::{apply_override, Config, ConfigError};
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
-use crate::recording::reader::{parse_message, read_run_info, Item, RecordingReader};
-use crate::recording::{EndInfo, LogError, RunInfo, END_METADATA};
-use crate::sim::engine::{self, RunOutcome, Sink, SinkError};
-use formlog_schemas::{Message, UkfPhase};
+use crate::driver::RunOutcome;
+use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item, RecordingReader};
+use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
+use crate::sink::{Metered, Sink, SinkError};
+use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message};
 use serde::Serialize;
 use serde_json::Value;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 
 /// The first output that differs between a recording and its replay.
@@ -40,13 +46,16 @@ pub struct ReplayReport {
     pub compared: BTreeMap<String, u64>,
     /// Of those, the ones that differ (or are missing on one side), per topic.
     pub diverged: BTreeMap<String, u64>,
-    /// Camera measurements fed to the Centre.
-    pub inputs: u64,
+    /// Inputs fed to the Centre, per kind ("start", "tick", "measurement").
+    pub inputs: BTreeMap<String, u64>,
     /// The first divergence, in log order.
     pub first_divergence: Option<Divergence>,
     /// The end of the span the recording covers, ns (its `formlog.end`, else just past its
     /// last message).
     pub covered_until_ns: u64,
+    /// The metrics of the replayed stream (what `formlog.end` of a replayed copy holds).
+    #[serde(skip)]
+    pub metrics: RunMetrics,
 }
 
 impl ReplayReport {
@@ -63,18 +72,25 @@ impl ReplayReport {
     }
 }
 
-/// Tie-break of outputs at equal emission times, as in the engine: corrections made on a
-/// measurement's arrival come before outputs of a decision.
-const ARRIVAL: u8 = 0;
-const DECISION: u8 = 1;
+/// Why a re-execution could not run (differences are not errors: they are the report).
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The recording cannot be read or used.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The replayed copy could not be written.
+    #[error(transparent)]
+    Sink(#[from] SinkError),
+}
 
 /// The schemas of the messages the Centre emits.
-const CENTRE_OUTPUTS: [&str; 5] = [
+const CENTRE_OUTPUTS: [&str; 6] = [
     "formlog.MeasurementRequest",
     "formlog.UkfState",
     "formlog.TriggerDecision",
     "formlog.VelocityCommand",
     "formlog.Reference",
+    "formlog.RejectedInput",
 ];
 
 /// The recording's world and strategy, ready to rebuild a Centre or a world.
@@ -97,72 +113,149 @@ pub fn source(path: &Path) -> Result<Source, LogError> {
     Ok(Source { run, config, strategy })
 }
 
-struct Reexecution {
-    centre: Centre,
-    delta: u64,
-    next_tick: u64,
-    end_ns: u64,
-    seq: u64,
-    /// Replayed outputs not yet matched, per topic, by (emission time, tie-break, order).
-    pending: BTreeMap<String, BTreeMap<(u64, u8, u64), Message>>,
+/// A logged camera measurement waiting for the input record that carries its copy.
+struct LoggedMeasurement {
+    topic: String,
+    log_time_ns: u64,
+    measurement: CameraMeasurement,
 }
 
-impl Reexecution {
-    fn keep(&mut self, outputs: Vec<Emitted>, order: u8) {
-        for Emitted { at_ns, message } in outputs {
-            self.seq += 1;
-            self.pending.entry(message.topic()).or_default().insert((at_ns, order, self.seq), message);
-        }
-    }
-
-    /// Runs the Centre's clock through every grid tick before (or up to) `t`.
-    fn ticks_until(&mut self, t: u64, inclusive: bool) {
-        while self.next_tick < self.end_ns && (self.next_tick < t || (inclusive && self.next_tick == t)) {
-            let out = self.centre.on_tick(self.next_tick);
-            self.keep(out, DECISION);
-            self.next_tick += self.delta;
-        }
-    }
-
-    /// True when a replayed output on `topic` is due at or before `t`.
-    fn has_pending(&self, topic: &str, t: u64) -> bool {
-        self.pending.get(topic).and_then(|m| m.first_key_value()).is_some_and(|(k, _)| k.0 <= t)
-    }
-
-    fn take(&mut self, topic: &str) -> Option<(u64, Message)> {
-        let entry = self.pending.get_mut(topic)?.pop_first()?;
-        Some((entry.0 .0, entry.1))
-    }
+/// The state of one re-execution: a fresh Centre, its outputs not yet matched with the
+/// log's, and the logged measurements not yet matched with their input records.
+struct Reexecution {
+    centre: Centre,
+    /// Replayed outputs not yet matched, per topic, in the order the Centre made them:
+    /// (emission time, message, its JSON).
+    pending: BTreeMap<String, VecDeque<(u64, Message, Vec<u8>)>>,
+    measurements: VecDeque<LoggedMeasurement>,
+    report: ReplayReport,
 }
 
 fn to_value(m: &Message) -> Value {
     serde_json::from_slice(&m.to_json()).expect("messages are JSON")
 }
 
-/// Re-executes a recording: its inputs into a fresh Centre, every output compared.
-/// `sink` receives the replayed recording (logged world messages, replayed Centre outputs).
-pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, LogError> {
-    let src = source(path)?;
-    if src.run.world != "simulation" && src.run.world != "field" {
-        return Err(LogError::BadMetadata {
-            path: path.to_path_buf(),
-            detail: format!("unknown world `{}`", src.run.world),
-        });
+impl Reexecution {
+    fn keep(&mut self, outputs: Vec<Emitted>) {
+        for Emitted { at_ns, output } in outputs {
+            let message = output.into_message();
+            let bytes = message.to_json();
+            self.pending.entry(message.topic()).or_default().push_back((at_ns, message, bytes));
+        }
     }
+
+    fn diverge(&mut self, topic: &str, log_time_ns: u64, field: String, logged: Value, replayed: Value) {
+        self.report.diverge(Divergence { topic: topic.to_string(), log_time_ns, field, logged, replayed });
+    }
+
+    /// Feeds one input record; a measurement's copy must agree with the logged message.
+    fn feed(&mut self, input: &CentreInput, log_time_ns: u64) {
+        *self.report.inputs.entry(kind_name(input.kind).to_string()).or_insert(0) += 1;
+        if input.at_ns != log_time_ns {
+            let (a, b) = (log_time_ns.into(), input.at_ns.into());
+            self.diverge(formlog_schemas::topics::CENTRE_INPUT, log_time_ns, "at_ns".into(), a, b);
+        }
+        if let Some(copy) = &input.measurement {
+            self.check_copy(copy, log_time_ns);
+        }
+        let outputs = self.centre.handle(input);
+        self.keep(outputs);
+    }
+
+    fn check_copy(&mut self, copy: &CameraMeasurement, input_time_ns: u64) {
+        let fed = to_value(&Message::CameraMeasurement(copy.clone()));
+        let Some(logged) = self.measurements.pop_front() else {
+            let topic = formlog_schemas::topics::CENTRE_INPUT;
+            self.diverge(topic, input_time_ns, "measurement".into(), Value::Null, fed);
+            return;
+        };
+        if logged.measurement == *copy && logged.log_time_ns == input_time_ns {
+            return;
+        }
+        let lv = to_value(&Message::CameraMeasurement(logged.measurement));
+        let (field, a, b) = match first_difference(&lv, &fed, Tolerance::EXACT, &[]) {
+            Some(d) => (d.path, d.a, d.b),
+            None => ("log_time_ns".into(), logged.log_time_ns.into(), input_time_ns.into()),
+        };
+        self.diverge(&logged.topic, logged.log_time_ns, field, a, b);
+    }
+
+    /// Compares one logged output with the replayed one emitted at the same instant on
+    /// the same topic. The log holds outputs in the order they left the Centre, which a
+    /// driver decides (a correction may leave between a decision and its outputs), so
+    /// outputs are matched by emission time, and by content among equal times.
+    fn compare(&mut self, channel: &ChannelInfo, log: u64, data: &[u8]) -> Option<(u64, Message)> {
+        let topic = channel.topic.as_str();
+        *self.report.compared.entry(topic.to_string()).or_insert(0) += 1;
+        let queue = self.pending.entry(topic.to_string()).or_default();
+        let index = queue
+            .iter()
+            .position(|(at, _, bytes)| *at == log && bytes == data)
+            .or_else(|| queue.iter().position(|(at, _, _)| *at == log))
+            .unwrap_or(0);
+        let Some((at, replayed, bytes)) = queue.remove(index) else {
+            let logged: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
+            self.diverge(topic, log, String::new(), logged, Value::Null);
+            return None;
+        };
+        if at != log {
+            self.diverge(topic, log, "log_time_ns".into(), log.into(), at.into());
+        } else if bytes != data {
+            // Equal bytes are equal messages (serialization is deterministic); otherwise the
+            // decoded values decide (a re-encoded log may order keys differently).
+            let lv: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
+            let rv: Value = serde_json::from_slice(&bytes).expect("messages are JSON");
+            if let Some(d) = first_difference(&lv, &rv, Tolerance::EXACT, &[]) {
+                self.diverge(topic, log, d.path, d.a, d.b);
+            }
+        }
+        Some((at, replayed))
+    }
+
+    /// What is left once the log is read: replayed outputs within the covered span that
+    /// the log does not have, and logged measurements no input carried.
+    fn finish(mut self, covered: u64) -> ReplayReport {
+        for m in std::mem::take(&mut self.measurements) {
+            let logged = to_value(&Message::CameraMeasurement(m.measurement));
+            self.diverge(&m.topic, m.log_time_ns, String::new(), logged, Value::Null);
+        }
+        let mut leftovers: Vec<(String, u64, Message)> = std::mem::take(&mut self.pending)
+            .into_iter()
+            .flat_map(|(topic, msgs)| msgs.into_iter().map(move |(at, m, _)| (topic.clone(), at, m)))
+            .filter(|(_, at, _)| *at < covered)
+            .collect();
+        leftovers.sort_by_key(|(_, at, _)| *at);
+        for (topic, at, m) in leftovers {
+            *self.report.compared.entry(topic.clone()).or_insert(0) += 1;
+            self.diverge(&topic, at, String::new(), Value::Null, to_value(&m));
+        }
+        self.report.covered_until_ns = covered;
+        self.report
+    }
+}
+
+fn kind_name(kind: InputKind) -> &'static str {
+    match kind {
+        InputKind::Start => "start",
+        InputKind::Tick => "tick",
+        InputKind::Measurement => "measurement",
+    }
+}
+
+/// Re-executes a recording: its recorded inputs, in order, into a fresh Centre; every
+/// output compared with the logged one. `sink` receives the replayed recording (logged
+/// world messages and inputs, replayed Centre outputs).
+pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
+    let src = source(path)?;
+    let mut sink = Metered::new(sink);
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),
-        delta: src.config.delta_ns(),
-        next_tick: 0,
-        end_ns: src.config.duration_ns(),
-        seq: 0,
         pending: BTreeMap::new(),
+        measurements: VecDeque::new(),
+        report: ReplayReport::default(),
     };
-    let start = rx.centre.start(0);
-    rx.keep(start, DECISION);
-    let mut report = ReplayReport::default();
     let mut last_log = 0;
     let mut end: Option<EndInfo> = None;
-    let sink_err = |e: SinkError| LogError::Write { path: path.to_path_buf(), detail: e.0 };
     let mut reader = RecordingReader::open(path)?;
     while let Some(item) = reader.next() {
         let (channel, header, data) = match item? {
@@ -173,106 +266,42 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, LogEr
             }
             _ => continue,
         };
-        let schema = channel.schema_name.as_str();
         let log = header.log_time;
         last_log = last_log.max(log);
-        match schema {
+        match channel.schema_name.as_str() {
+            "formlog.CentreInput" => {
+                let message = parse_message(path, channel, data)?;
+                if let Message::CentreInput(input) = &message {
+                    rx.feed(input, log);
+                }
+                sink.record(log, header.publish_time, &message)?;
+            }
             "formlog.CameraMeasurement" => {
-                let logged = parse_message(path, channel, data)?;
-                let Message::CameraMeasurement(m) = &logged else { unreachable!("parsed by schema") };
-                rx.ticks_until(log, false);
-                let out = rx.centre.on_measurement(log, m);
-                rx.keep(out, ARRIVAL);
-                report.inputs += 1;
-                sink.record(log, header.publish_time, &logged).map_err(sink_err)?;
-            }
-            s if CENTRE_OUTPUTS.contains(&s) => {
-                // Corrections happen on a measurement's arrival; everything else on a decision.
-                let correction = s == "formlog.UkfState"
-                    && matches!(parse_message(path, channel, data)?, Message::UkfState(u) if u.phase == UkfPhase::Correct);
-                let topic = channel.topic.clone();
-                if !correction {
-                    // Ticks before this instant have run in the recording. The tick at this
-                    // very instant runs after its measurements arrived: only when the output
-                    // cannot have come from anything earlier (τ_c = 0).
-                    rx.ticks_until(log, false);
-                    if !rx.has_pending(&topic, log) {
-                        rx.ticks_until(log, true);
-                    }
+                let message = parse_message(path, channel, data)?;
+                if let Message::CameraMeasurement(m) = &message {
+                    let topic = channel.topic.clone();
+                    rx.measurements.push_back(LoggedMeasurement {
+                        topic,
+                        log_time_ns: log,
+                        measurement: m.clone(),
+                    });
                 }
-                *report.compared.entry(topic.clone()).or_insert(0) += 1;
-                match rx.take(&topic) {
-                    None => {
-                        let logged: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
-                        report.diverge(Divergence {
-                            topic,
-                            log_time_ns: log,
-                            field: String::new(),
-                            logged,
-                            replayed: Value::Null,
-                        });
-                        sink.record(log, header.publish_time, &parse_message(path, channel, data)?)
-                            .map_err(sink_err)?;
-                    }
-                    Some((at, replayed)) => {
-                        let bytes = replayed.to_json();
-                        if at != log {
-                            report.diverge(Divergence {
-                                topic,
-                                log_time_ns: log,
-                                field: "log_time_ns".into(),
-                                logged: log.into(),
-                                replayed: at.into(),
-                            });
-                        } else if bytes != data {
-                            // Equal bytes are equal messages (serialization is deterministic);
-                            // otherwise the decoded values decide (a re-encoded log may order keys differently).
-                            let lv: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
-                            let rv: Value = serde_json::from_slice(&bytes).expect("messages are JSON");
-                            if let Some(d) = first_difference(&lv, &rv, Tolerance::EXACT, &[]) {
-                                report.diverge(Divergence {
-                                    topic,
-                                    log_time_ns: log,
-                                    field: d.path,
-                                    logged: d.a,
-                                    replayed: d.b,
-                                });
-                            }
-                        }
-                        sink.record(at, at, &replayed).map_err(sink_err)?;
-                    }
-                }
+                sink.record(log, header.publish_time, &message)?;
             }
+            s if CENTRE_OUTPUTS.contains(&s) => match rx.compare(channel, log, data) {
+                Some((at, replayed)) => sink.record(at, at, &replayed)?,
+                None => sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?,
+            },
             // World messages pass through to the replayed recording; viz is derived again.
             "formlog.TruePose" | "formlog.NetworkEvent" if sink.wants_world() => {
-                sink.record(log, header.publish_time, &parse_message(path, channel, data)?)
-                    .map_err(sink_err)?;
+                sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
             }
             _ => {}
         }
     }
-    // Outputs the replay made within the recorded span that the log does not have.
     let covered = end.map_or(last_log + 1, |e| e.end_ns);
-    report.covered_until_ns = covered;
-    rx.end_ns = rx.end_ns.min(covered);
-    rx.ticks_until(covered, false);
-    let leftovers: Vec<(String, u64, Message)> = std::mem::take(&mut rx.pending)
-        .into_iter()
-        .flat_map(|(topic, msgs)| msgs.into_iter().map(move |(k, m)| (topic.clone(), k.0, m)))
-        .filter(|(_, at, _)| *at < covered)
-        .collect();
-    let mut leftovers = leftovers;
-    leftovers.sort_by_key(|(_, at, _)| *at);
-    for (topic, at, m) in leftovers {
-        *report.compared.entry(topic.clone()).or_insert(0) += 1;
-        report.diverge(Divergence {
-            topic,
-            log_time_ns: at,
-            field: String::new(),
-            logged: Value::Null,
-            replayed: to_value(&m),
-        });
-    }
+    let mut report = rx.finish(covered);
+    report.metrics = sink.metrics();
     Ok(report)
 }
 
@@ -299,7 +328,7 @@ pub fn counterfactual_config(
     src: &Source,
     overrides: &[String],
 ) -> Result<Config, ResimulationError> {
-    if src.run.world != "simulation" {
+    if src.run.world != WorldKind::Simulation {
         return Err(ResimulationError::Field(path.display().to_string()));
     }
     let mut table: toml::Table = toml::Table::try_from(&src.config).expect("config is TOML");
@@ -319,5 +348,5 @@ pub fn resimulate(
     strategy: Strategy,
     sink: &mut dyn Sink,
 ) -> Result<RunOutcome, ResimulationError> {
-    Ok(engine::run(cfg, strategy, sink)?)
+    Ok(crate::sim::run(cfg, strategy, sink)?)
 }

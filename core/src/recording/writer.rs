@@ -4,8 +4,8 @@ use super::{
     EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
     VIZ_TRUTH,
 };
-use crate::analysis::metrics::MetricsAccumulator;
-use crate::sim::engine::{Sink, SinkError};
+use crate::analysis::metrics::RunMetrics;
+use crate::sink::{Sink, SinkError};
 use formlog_schemas::foxglove::{Pose, PosesInFrame, Time};
 use formlog_schemas::{Message, Pose2D};
 use mcap::records::{MessageHeader, Metadata};
@@ -45,7 +45,6 @@ pub struct Recorder<W: Write + Seek> {
     by_key: BTreeMap<(u8, u32), u16>,
     buf: Vec<u8>,
     written: u64,
-    metrics: MetricsAccumulator,
     next_chunk_close_ns: u64,
     robots: usize,
     estimates: Vec<Option<Pose2D>>,
@@ -69,7 +68,7 @@ impl<W: Write + Seek> Recorder<W> {
         robots: usize,
     ) -> Result<Self, LogError> {
         let path = path.into();
-        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), detail: e.to_string() };
+        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), source: e };
         let mut writer = write_options().create(out).map_err(werr)?;
         writer
             .write_metadata(&Metadata { name: RUN_METADATA.into(), metadata: info.to_metadata() })
@@ -92,7 +91,6 @@ impl<W: Write + Seek> Recorder<W> {
             by_key: BTreeMap::new(),
             buf: Vec::with_capacity(1024),
             written: 0,
-            metrics: MetricsAccumulator::new(),
             next_chunk_close_ns: CHUNK_PERIOD_NS,
             robots,
             estimates: vec![None; robots],
@@ -102,7 +100,7 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     fn err(&self, e: mcap::McapError) -> SinkError {
-        SinkError(format!("{}: cannot write MCAP: {e}", self.path.display()))
+        SinkError { path: self.path.clone(), source: Box::new(e) }
     }
 
     /// The channel of a topic, created (with its schema) on first use.
@@ -176,8 +174,7 @@ impl<W: Write + Seek> Recorder<W> {
     fn update_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
         match m {
             Message::UkfState(u) => {
-                if let Some(e) = (u.robot_id as usize).checked_sub(1).and_then(|i| self.estimates.get_mut(i))
-                {
+                if let Some(e) = self.estimates.get_mut(u.robot_id.index()) {
                     *e = Some(u.mean);
                 }
             }
@@ -187,7 +184,7 @@ impl<W: Write + Seek> Recorder<W> {
                 }
                 self.truth_batch.push(Pose::planar(p.pose.x, p.pose.y, p.pose.theta));
                 self.reference_batch.push(Pose::planar(p.reference.x, p.reference.y, p.reference.theta));
-                if p.robot_id as usize == self.robots && p.stamp_ns.is_multiple_of(VIZ_PERIOD_NS) {
+                if p.robot_id.index() + 1 == self.robots && p.stamp_ns.is_multiple_of(VIZ_PERIOD_NS) {
                     let truth = std::mem::take(&mut self.truth_batch);
                     let reference = std::mem::take(&mut self.reference_batch);
                     self.write_viz(VIZ_TRUTH, log_time_ns, truth)?;
@@ -210,11 +207,17 @@ impl<W: Write + Seek> Recorder<W> {
         self.written
     }
 
-    /// Ends the recording: the end metadata (metrics) and the summary section.
-    pub fn finish(mut self, end_ns: u64, interrupted: bool) -> Result<W, LogError> {
-        let end = EndInfo { end_ns, interrupted, metrics: self.metrics.finish() };
+    /// Ends the recording of a run with the run's own end and metrics.
+    pub fn finish_run(self, outcome: &crate::driver::RunOutcome) -> Result<W, LogError> {
+        self.finish(outcome.end_ns, outcome.interrupted, outcome.metrics.clone())
+    }
+
+    /// Ends the recording: the end metadata (the run's metrics, counted by whoever drove
+    /// it) and the summary section.
+    pub fn finish(mut self, end_ns: u64, interrupted: bool, metrics: RunMetrics) -> Result<W, LogError> {
+        let end = EndInfo { end_ns, interrupted, metrics };
         let path = self.path.clone();
-        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), detail: e.to_string() };
+        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), source: e };
         self.writer
             .write_metadata(&Metadata { name: END_METADATA.into(), metadata: end.to_metadata() })
             .map_err(werr)?;
@@ -225,7 +228,6 @@ impl<W: Write + Seek> Recorder<W> {
 
 impl<W: Write + Seek> Sink for Recorder<W> {
     fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError> {
-        self.metrics.add(message);
         let key = message.topic_key();
         let id = match self.by_key.get(&key) {
             Some(id) => *id,

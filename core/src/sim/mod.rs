@@ -1,7 +1,21 @@
-//! The simulated world and what runs it: counter-based noise, robots, cameras and the
-//! wireless channel, the discrete-event engine, and the studies of many runs.
+//! The simulated world and what runs it: counter-based noise, the devices (robots,
+//! cameras, wireless channel), the event queue that moves them, and the studies of many
+//! runs.
 
-pub mod engine;
+pub mod devices;
 pub mod noise;
 pub mod study;
 pub mod world;
+
+use crate::config::Config;
+use crate::controller::centre::Centre;
+use crate::controller::trigger::Strategy;
+use crate::driver::{drive, RunOutcome};
+use crate::sink::{Sink, SinkError};
+
+/// Runs one simulated experiment of `cfg` with `strategy` from t = 0, every message to `sink`.
+pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunOutcome, SinkError> {
+    let mut centre = Centre::new(cfg, strategy);
+    let mut world = world::SimWorld::new(cfg);
+    drive(&mut centre, &mut world, 0, cfg.duration_ns(), sink)
+}

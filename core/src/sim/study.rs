@@ -5,8 +5,9 @@ use crate::analysis::metrics::RunMetrics;
 use crate::analysis::plotdata::PlotData;
 use crate::config::Config;
 use crate::controller::trigger::Strategy;
-use crate::sim::engine::{run, NullSink};
 use crate::sim::noise::{DrawKey, Noise, Stream};
+use crate::sim::run;
+use crate::sink::NullSink;
 use rayon::prelude::*;
 use serde::Serialize;
 

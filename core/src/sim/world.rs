@@ -1,247 +1,297 @@
-//! The simulated world: robots (unicycle (1) behind a first-order velocity servo), the
-//! camera network (fields of view, noise, acquisition + processing delay) and the wireless
-//! channel (bounded delay, optional loss). Every random draw is counter-based ([`crate::sim::noise`]).
+//! The simulated world as a [`World`]: the devices ([`Devices`]) moved by a discrete-event
+//! queue on integer nanoseconds, in a fixed order (time, then kind, then insertion). It
+//! records what the world produces — true poses every Δ, the wireless channel's events,
+//! camera measurements as they reach the Centre, and Centre outputs as they leave.
 
-use crate::config::{CameraConfig, Config};
-use crate::controller::control::{integrate_arc, ArcState};
-use crate::controller::time::secs;
-use crate::sim::noise::{DrawKey, Noise, Stream};
-use formlog_schemas::{NetworkMessageKind, Pose2D};
+use super::devices::Devices;
+use crate::config::Config;
+use crate::controller::centre::{Emitted, Output};
+use crate::controller::control::errors;
+use crate::controller::trajectory::Formation;
+use crate::driver::{Horizon, Step, World};
+use crate::sink::{Sink, SinkError};
+use formlog_schemas::{CameraMeasurement, Message, NetworkEvent, NetworkMessageKind, RobotId, TruePose};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 
-/// The longest constant-velocity piece when a servo is simulated, ns.
-const SERVO_STEP_NS: u64 = 1_000_000;
-
-/// One simulated robot.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SimRobot {
-    /// True pose.
-    pub pose: Pose2D,
-    /// Actual linear velocity, m/s.
-    pub v: f64,
-    /// Actual angular velocity, rad/s.
-    pub omega: f64,
-    /// The command the servo tracks.
-    pub cmd: (f64, f64),
+/// World events, in their tie-break order at equal times (the Centre's tick comes between
+/// [`Event::Emit`] and [`Event::Truth`]: measurements arriving at a tick's instant are
+/// handed over first, the truth is sampled after the decision).
+#[derive(Debug, Clone, PartialEq)]
+enum Event {
+    /// A robot applies a command it received.
+    Apply { robot: RobotId, v: f64, omega: f64 },
+    /// A camera acquires a robot for a request.
+    Acquire { robot: RobotId, request_id: u64 },
+    /// A camera's measurement is ready to send.
+    CameraReady { measurement: Box<CameraMeasurement> },
+    /// A measurement reaches the Centre.
+    MeasurementArrives { measurement: Box<CameraMeasurement>, sent_ns: u64 },
+    /// A request reaches the cameras.
+    RequestArrives { request_id: u64, robots: Vec<RobotId>, acquire_at_ns: u64 },
+    /// Centre outputs leave the Centre (one decision's, in order).
+    Emit { outputs: Vec<Output> },
+    /// The world's truth is sampled.
+    Truth,
 }
 
-/// The outcome of putting one message on the channel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Transmission {
-    /// Unique id of the message.
-    pub message_id: u64,
-    /// Delivery instant, ns; `None` when lost.
-    pub delivered_at_ns: Option<u64>,
+/// Where the Centre's tick falls in the order of events at one instant.
+const TICK_PRIORITY: u8 = 7;
+
+impl Event {
+    fn priority(&self) -> u8 {
+        match self {
+            Event::Apply { .. } => 1,
+            Event::Acquire { .. } => 2,
+            Event::CameraReady { .. } => 3,
+            Event::MeasurementArrives { .. } => 4,
+            Event::RequestArrives { .. } => 5,
+            Event::Emit { .. } => 6,
+            Event::Truth => 8,
+        }
+    }
+}
+
+/// A queued event; ordered by (time, kind, sequence) only.
+struct Queued {
+    key: (u64, u8, u64),
+    event: Event,
+}
+
+impl PartialEq for Queued {
+    fn eq(&self, other: &Self) -> bool {
+        self.key == other.key
+    }
+}
+impl Eq for Queued {}
+impl PartialOrd for Queued {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Queued {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.key.cmp(&other.key)
+    }
 }
 
 /// The simulated world of one run.
-#[derive(Debug, Clone)]
 pub struct SimWorld {
-    robots: Vec<SimRobot>,
-    t_ns: u64,
-    servo_tau: f64,
-    cameras: Vec<CameraConfig>,
-    noise: Noise,
-    noise_xy: f64,
-    noise_theta: f64,
-    sensor_delay: (u64, u64),
-    network_delay: (u64, u64),
-    loss: f64,
-    next_message_id: u64,
-}
-
-fn uniform_ns(range: (u64, u64), u: f64) -> u64 {
-    range.0 + libm::floor(u * (range.1 - range.0 + 1) as f64).min((range.1 - range.0) as f64) as u64
+    devices: Devices,
+    formation: Formation,
+    heap: BinaryHeap<Reverse<Queued>>,
+    seq: u64,
+    now: u64,
+    delta: u64,
+    /// The last grid instant a stop request was checked at.
+    checked_stop_at: Option<u64>,
 }
 
 impl SimWorld {
-    /// The world of a validated config: robots at their initial poses, at rest.
+    /// The world of a validated config at t = 0: robots at rest at their initial poses.
     pub fn new(cfg: &Config) -> Self {
-        SimWorld {
-            robots: cfg
-                .robots
-                .iter()
-                .map(|r| SimRobot {
-                    pose: Pose2D {
-                        x: r.initial[0],
-                        y: r.initial[1],
-                        theta: crate::controller::angle::wrap(r.initial[2]),
-                    },
-                    v: 0.0,
-                    omega: 0.0,
-                    cmd: (0.0, 0.0),
-                })
-                .collect(),
-            t_ns: 0,
-            servo_tau: cfg.world.servo_tau,
-            cameras: cfg.cameras.clone(),
-            noise: Noise::new(cfg.run.seed),
-            noise_xy: cfg.world.noise_xy,
-            noise_theta: cfg.world.noise_theta,
-            sensor_delay: (cfg.ns(cfg.world.sensor_delay_min), cfg.ns(cfg.delays.tau_s)),
-            network_delay: (cfg.ns(cfg.world.network_delay_min), cfg.ns(cfg.delays.tau_t)),
-            loss: cfg.world.loss,
-            next_message_id: 1,
-        }
-    }
-
-    /// The robots now.
-    pub fn robots(&self) -> &[SimRobot] {
-        &self.robots
-    }
-
-    /// Advances every robot to `t_ns` (never backwards).
-    pub fn advance_to(&mut self, t_ns: u64) {
-        if t_ns <= self.t_ns {
-            return;
-        }
-        let tau = self.servo_tau;
-        for r in &mut self.robots {
-            if tau == 0.0 {
-                r.v = r.cmd.0;
-                r.omega = r.cmd.1;
-                r.pose = integrate_arc(r.pose, r.v, r.omega, secs(t_ns - self.t_ns));
-                continue;
-            }
-            let mut arc = ArcState::new(r.pose.x, r.pose.y, r.pose.theta);
-            let mut t = self.t_ns;
-            while t < t_ns {
-                let step = (t_ns - t).min(SERVO_STEP_NS);
-                let h = secs(step);
-                // Exact first-order response over the piece; the pose follows the mean velocity.
-                let decay = libm::exp(-h / tau);
-                let mean_gain = tau / h * (1.0 - decay);
-                let v_mean = r.cmd.0 + (r.v - r.cmd.0) * mean_gain;
-                let w_mean = r.cmd.1 + (r.omega - r.cmd.1) * mean_gain;
-                arc.step(v_mean, w_mean, h, crate::controller::angle::sin_cos(w_mean * h));
-                r.v = r.cmd.0 + (r.v - r.cmd.0) * decay;
-                r.omega = r.cmd.1 + (r.omega - r.cmd.1) * decay;
-                t += step;
-            }
-            r.pose = Pose2D { x: arc.x, y: arc.y, theta: crate::controller::angle::wrap(arc.theta) };
-        }
-        self.t_ns = t_ns;
-    }
-
-    /// The robot (0-based) starts tracking a new command now.
-    pub fn apply_command(&mut self, index: usize, v: f64, omega: f64) {
-        self.robots[index].cmd = (v, omega);
-    }
-
-    /// The camera (1-based id) that answers for a robot at this position: among those that
-    /// see it, the one whose view centre is nearest (ties: lowest id). `None` if unseen.
-    pub fn camera_for(&self, x: f64, y: f64) -> Option<u32> {
-        let mut best: Option<(f64, u32)> = None;
-        for (i, c) in self.cameras.iter().enumerate() {
-            if !c.sees(x, y) {
-                continue;
-            }
-            let dx = x - 0.5 * (c.x_min + c.x_max);
-            let dy = y - 0.5 * (c.y_min + c.y_max);
-            let d2 = dx * dx + dy * dy;
-            if best.is_none_or(|(b, _)| d2 < b) {
-                best = Some((d2, i as u32 + 1));
-            }
-        }
-        best.map(|(_, id)| id)
-    }
-
-    /// A camera measures robot `index` now: (camera id, noisy pose, ready instant), or
-    /// `None` when no camera sees it.
-    pub fn measure(&self, index: usize) -> Option<(u32, Pose2D, u64)> {
-        let truth = self.robots[index].pose;
-        let camera = self.camera_for(truth.x, truth.y)?;
-        let robot = index as u32 + 1;
-        let key = DrawKey { stream: Stream::CameraNoise, robot, channel: camera, instant: self.t_ns };
-        let [n0, n1, n2, u] = self.noise.normals3_and_uniform(key);
-        let pose = Pose2D {
-            x: truth.x + self.noise_xy * n0,
-            y: truth.y + self.noise_xy * n1,
-            theta: crate::controller::angle::wrap(truth.theta + self.noise_theta * n2),
+        let mut world = SimWorld {
+            devices: Devices::new(cfg),
+            formation: Formation::new(&cfg.path, &cfg.robots),
+            heap: BinaryHeap::new(),
+            seq: 0,
+            now: 0,
+            delta: cfg.delta_ns(),
+            checked_stop_at: None,
         };
-        Some((camera, pose, self.t_ns + uniform_ns(self.sensor_delay, u)))
+        world.push(0, Event::Truth);
+        world
     }
 
-    /// Puts a message on the wireless channel at `sent_ns`. Its delay and loss are drawn for
-    /// (kind, robot, `about_ns`): the update instant a request or command is for, or the
-    /// acquisition instant of a measurement, so every message has its own draw and the
-    /// same message in two strategies' runs has the same one.
-    pub fn transmit(
-        &mut self,
-        kind: NetworkMessageKind,
-        robot_id: u32,
-        sent_ns: u64,
-        about_ns: u64,
-    ) -> Transmission {
-        let message_id = self.next_message_id;
-        self.next_message_id += 1;
-        let channel = match kind {
-            NetworkMessageKind::Request => 1,
-            NetworkMessageKind::Measurement => 2,
-            NetworkMessageKind::Command => 3,
-        };
-        let key = DrawKey { stream: Stream::Network, robot: robot_id, channel, instant: about_ns };
-        let [u, u_loss] = self.noise.uniforms::<2>(key);
-        let lost = u_loss < self.loss;
-        Transmission {
-            message_id,
-            delivered_at_ns: (!lost).then(|| sent_ns + uniform_ns(self.network_delay, u)),
+    fn push(&mut self, t: u64, event: Event) {
+        self.seq += 1;
+        let key = (t, event.priority(), self.seq);
+        self.heap.push(Reverse(Queued { key, event }));
+    }
+
+    /// True when the next event comes before the horizon.
+    fn before(&self, horizon: Horizon) -> bool {
+        let Some(Reverse(next)) = self.heap.peek() else { return false };
+        match horizon {
+            Horizon::Tick(t) => next.key.0 < t || (next.key.0 == t && next.key.1 < TICK_PRIORITY),
+            Horizon::End(t) => next.key.0 < t,
+        }
+    }
+
+    /// A stop request ends the run at a grid instant, before anything of that instant.
+    fn stop_requested(&mut self, t: u64, sink: &dyn Sink) -> bool {
+        if !t.is_multiple_of(self.delta) || self.checked_stop_at == Some(t) {
+            return false;
+        }
+        self.checked_stop_at = Some(t);
+        sink.should_stop()
+    }
+
+    /// Puts outputs leaving now on the wire and in the record.
+    fn emit(&mut self, outputs: Vec<Output>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        let now = self.now;
+        for output in outputs {
+            let network = match &output {
+                Output::Request(r) => Some((NetworkMessageKind::Request, r.robot_ids[0], r.for_update_at_ns)),
+                Output::Command(c) => Some((NetworkMessageKind::Command, c.robot_id, c.effective_at_ns)),
+                Output::Telemetry(_) => None,
+            };
+            let Some((kind, robot_id, about_ns)) = network else {
+                sink.record(now, now, &output.into_message())?;
+                continue;
+            };
+            let tx = self.devices.transmit(kind, robot_id, now, about_ns);
+            if let Some(at) = tx.delivered_at_ns {
+                match &output {
+                    Output::Request(r) => self.push(
+                        at,
+                        Event::RequestArrives {
+                            request_id: r.request_id,
+                            robots: r.robot_ids.clone(),
+                            acquire_at_ns: r.acquire_at_ns,
+                        },
+                    ),
+                    Output::Command(c) => {
+                        let event = Event::Apply { robot: c.robot_id, v: c.v, omega: c.omega };
+                        self.push(c.apply_at_ns.max(at), event)
+                    }
+                    Output::Telemetry(_) => {}
+                }
+            }
+            sink.record(now, now, &output.into_message())?;
+            let event = NetworkEvent {
+                kind,
+                message_id: tx.message_id,
+                robot_id,
+                sent_at_ns: now,
+                delivered_at_ns: tx.delivered_at_ns,
+            };
+            sink.record(now, now, &Message::NetworkEvent(event))?;
+        }
+        Ok(())
+    }
+
+    fn record_truth(&mut self, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        let now = self.now;
+        self.devices.advance_to(now);
+        for (i, r) in self.devices.robots().iter().enumerate() {
+            let reference = self.formation.reference(i, now);
+            let m = Message::TruePose(TruePose {
+                robot_id: RobotId::from_index(i),
+                stamp_ns: now,
+                pose: r.pose,
+                v: r.v,
+                omega: r.omega,
+                reference,
+                distance_error: errors(r.pose, &reference).d,
+            });
+            sink.record(now, now, &m)?;
+        }
+        sink.progress(now);
+        self.push(now + self.delta, Event::Truth);
+        Ok(())
+    }
+
+    /// Runs one event; a measurement reaching the Centre is returned to be handed over.
+    fn process(&mut self, event: Event, sink: &mut dyn Sink) -> Result<Option<CameraMeasurement>, SinkError> {
+        let now = self.now;
+        match event {
+            Event::Truth => self.record_truth(sink)?,
+            Event::Emit { outputs } => self.emit(outputs, sink)?,
+            Event::RequestArrives { request_id, robots, acquire_at_ns } => {
+                for robot in robots {
+                    self.push(acquire_at_ns.max(now), Event::Acquire { robot, request_id });
+                }
+            }
+            Event::Acquire { robot, request_id } => {
+                self.devices.advance_to(now);
+                if let Some((camera_id, pose, ready)) = self.devices.measure(robot.index()) {
+                    let m = CameraMeasurement {
+                        camera_id,
+                        robot_id: robot,
+                        request_id,
+                        acquired_at_ns: now,
+                        pose,
+                    };
+                    self.push(ready, Event::CameraReady { measurement: Box::new(m) });
+                }
+            }
+            Event::CameraReady { measurement } => {
+                let kind = NetworkMessageKind::Measurement;
+                let tx = self.devices.transmit(kind, measurement.robot_id, now, measurement.acquired_at_ns);
+                let event = NetworkEvent {
+                    kind,
+                    message_id: tx.message_id,
+                    robot_id: measurement.robot_id,
+                    sent_at_ns: now,
+                    delivered_at_ns: tx.delivered_at_ns,
+                };
+                sink.record(now, now, &Message::NetworkEvent(event))?;
+                if let Some(at) = tx.delivered_at_ns {
+                    self.push(at, Event::MeasurementArrives { measurement, sent_ns: now });
+                }
+            }
+            Event::MeasurementArrives { measurement, sent_ns } => {
+                sink.record(now, sent_ns, &Message::CameraMeasurement((*measurement).clone()))?;
+                return Ok(Some(*measurement));
+            }
+            Event::Apply { robot, v, omega } => {
+                self.devices.advance_to(now);
+                self.devices.apply_command(robot.index(), v, omega);
+            }
+        }
+        Ok(None)
+    }
+}
+
+impl World for SimWorld {
+    fn advance(&mut self, horizon: Horizon, sink: &mut dyn Sink) -> Result<Step, SinkError> {
+        while self.before(horizon) {
+            let t = self.heap.peek().expect("checked").0.key.0;
+            if self.stop_requested(t, sink) {
+                return Ok(Step::Stopped { at_ns: t });
+            }
+            let Reverse(Queued { key, event }) = self.heap.pop().expect("checked");
+            self.now = key.0;
+            if let Some(measurement) = self.process(event, sink)? {
+                return Ok(Step::Arrival { at_ns: self.now, measurement });
+            }
+        }
+        let at_ns = horizon.at_ns();
+        if self.stop_requested(at_ns, sink) {
+            return Ok(Step::Stopped { at_ns });
+        }
+        self.now = self.now.max(at_ns);
+        Ok(Step::Reached { at_ns })
+    }
+
+    fn send(&mut self, outputs: Vec<Emitted>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        // One batch per emission instant, in order: a batch leaves whole before anything it
+        // causes. Outputs leaving now (a correction on a measurement's arrival, a decision
+        // when τ_c = 0) go out at once.
+        let mut batch: Vec<Output> = Vec::new();
+        let mut batch_at = None;
+        for Emitted { at_ns, output } in outputs {
+            if let Some(t) = batch_at.filter(|t| *t != at_ns) {
+                self.leave(t, std::mem::take(&mut batch), sink)?;
+            }
+            batch_at = Some(at_ns);
+            batch.push(output);
+        }
+        match batch_at {
+            Some(t) => self.leave(t, batch, sink),
+            None => Ok(()),
         }
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config;
-
-    #[test]
-    fn servo_reaches_63_percent_after_one_time_constant() {
-        let mut c = config::load("paper-lab", &[]).unwrap();
-        c.world.servo_tau = 0.1;
-        let mut w = SimWorld::new(&c);
-        w.apply_command(0, 0.5, 0.0);
-        w.advance_to(100_000_000);
-        let v = w.robots()[0].v;
-        assert!((v - 0.5 * (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{v}");
-        // Distance: ∫ 0.5(1 − e^{−t/τ}) dt over [0, τ] = 0.5·τ·e^{−1}.
-        let dx = w.robots()[0].pose.x - c.robots[0].initial[0];
-        assert!((dx - 0.5 * 0.1 * (-1.0f64).exp()).abs() < 1e-9, "{dx}");
-    }
-
-    #[test]
-    fn kinematic_robot_drives_the_commanded_arc() {
-        let c = config::load("paper-sim", &[]).unwrap();
-        let mut w = SimWorld::new(&c);
-        w.apply_command(1, 0.2, 0.1);
-        w.advance_to(3_000_000_000);
-        let start = Pose2D { x: -1.84, y: 0.34, theta: 0.0 };
-        assert_eq!(w.robots()[1].pose, integrate_arc(start, 0.2, 0.1, 3.0));
-    }
-
-    #[test]
-    fn handover_picks_the_nearest_view_centre() {
-        let c = config::load("paper-lab", &[]).unwrap();
-        let w = SimWorld::new(&c);
-        assert_eq!(w.camera_for(-3.0, -2.0), Some(1));
-        assert_eq!(w.camera_for(-0.9, -2.0), Some(2), "overlap, nearer camera 2's centre");
-        assert_eq!(w.camera_for(-1.3, -2.0), Some(1), "overlap, nearer camera 1's centre");
-        assert_eq!(w.camera_for(1.0, 2.0), Some(4));
-        assert_eq!(w.camera_for(10.0, 10.0), None);
-    }
-
-    #[test]
-    fn delays_stay_within_bounds_and_loss_rate_matches() {
-        let mut c = config::load("paper-lab", &["world.loss=0.2".into()]).unwrap();
-        c.run.seed = 9;
-        let mut w = SimWorld::new(&c);
-        let mut lost = 0;
-        for k in 0..5000u64 {
-            let t = k * 10_000_000;
-            match w.transmit(NetworkMessageKind::Command, 1, t, t).delivered_at_ns {
-                Some(d) => assert!(d >= t + 2_000_000 && d <= t + 20_000_000),
-                None => lost += 1,
-            }
+impl SimWorld {
+    fn leave(&mut self, at_ns: u64, outputs: Vec<Output>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        if at_ns <= self.now {
+            self.emit(outputs, sink)
+        } else {
+            self.push(at_ns, Event::Emit { outputs });
+            Ok(())
         }
-        assert!((lost as f64 / 5000.0 - 0.2).abs() < 0.02, "{lost}");
     }
 }

@@ -1,0 +1,247 @@
+//! The simulated devices: robots (unicycle (1) behind a first-order velocity servo), the
+//! camera network (fields of view, noise, acquisition + processing delay) and the wireless
+//! channel (bounded delay, optional loss). Every random draw is counter-based ([`crate::sim::noise`]).
+
+use crate::config::{CameraConfig, Config};
+use crate::controller::control::{integrate_arc, ArcState};
+use crate::controller::time::secs;
+use crate::sim::noise::{DrawKey, Noise, Stream};
+use formlog_schemas::{NetworkMessageKind, Pose2D, RobotId};
+
+/// The longest constant-velocity piece when a servo is simulated, ns.
+const SERVO_STEP_NS: u64 = 1_000_000;
+
+/// One simulated robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimRobot {
+    /// True pose.
+    pub pose: Pose2D,
+    /// Actual linear velocity, m/s.
+    pub v: f64,
+    /// Actual angular velocity, rad/s.
+    pub omega: f64,
+    /// The command the servo tracks.
+    pub cmd: (f64, f64),
+}
+
+/// The outcome of putting one message on the channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Transmission {
+    /// Unique id of the message.
+    pub message_id: u64,
+    /// Delivery instant, ns; `None` when lost.
+    pub delivered_at_ns: Option<u64>,
+}
+
+/// The simulated robots, cameras and wireless channel of one run (the physics; [`super::world::SimWorld`] schedules it).
+#[derive(Debug, Clone)]
+pub struct Devices {
+    robots: Vec<SimRobot>,
+    t_ns: u64,
+    servo_tau: f64,
+    cameras: Vec<CameraConfig>,
+    noise: Noise,
+    noise_xy: f64,
+    noise_theta: f64,
+    sensor_delay: (u64, u64),
+    network_delay: (u64, u64),
+    loss: f64,
+    next_message_id: u64,
+}
+
+fn uniform_ns(range: (u64, u64), u: f64) -> u64 {
+    range.0 + libm::floor(u * (range.1 - range.0 + 1) as f64).min((range.1 - range.0) as f64) as u64
+}
+
+impl Devices {
+    /// The world of a validated config: robots at their initial poses, at rest.
+    pub fn new(cfg: &Config) -> Self {
+        Devices {
+            robots: cfg
+                .robots
+                .iter()
+                .map(|r| SimRobot {
+                    pose: Pose2D {
+                        x: r.initial[0],
+                        y: r.initial[1],
+                        theta: crate::controller::angle::wrap(r.initial[2]),
+                    },
+                    v: 0.0,
+                    omega: 0.0,
+                    cmd: (0.0, 0.0),
+                })
+                .collect(),
+            t_ns: 0,
+            servo_tau: cfg.world.servo_tau,
+            cameras: cfg.cameras.clone(),
+            noise: Noise::new(cfg.run.seed),
+            noise_xy: cfg.world.noise_xy,
+            noise_theta: cfg.world.noise_theta,
+            sensor_delay: (cfg.ns(cfg.world.sensor_delay_min), cfg.ns(cfg.delays.tau_s)),
+            network_delay: (cfg.ns(cfg.world.network_delay_min), cfg.ns(cfg.delays.tau_t)),
+            loss: cfg.world.loss,
+            next_message_id: 1,
+        }
+    }
+
+    /// The robots now.
+    pub fn robots(&self) -> &[SimRobot] {
+        &self.robots
+    }
+
+    /// Advances every robot to `t_ns` (never backwards).
+    pub fn advance_to(&mut self, t_ns: u64) {
+        if t_ns <= self.t_ns {
+            return;
+        }
+        let tau = self.servo_tau;
+        for r in &mut self.robots {
+            if tau == 0.0 {
+                r.v = r.cmd.0;
+                r.omega = r.cmd.1;
+                r.pose = integrate_arc(r.pose, r.v, r.omega, secs(t_ns - self.t_ns));
+                continue;
+            }
+            let mut arc = ArcState::new(r.pose.x, r.pose.y, r.pose.theta);
+            let mut t = self.t_ns;
+            while t < t_ns {
+                let step = (t_ns - t).min(SERVO_STEP_NS);
+                let h = secs(step);
+                // Exact first-order response over the piece; the pose follows the mean velocity.
+                let decay = libm::exp(-h / tau);
+                let mean_gain = tau / h * (1.0 - decay);
+                let v_mean = r.cmd.0 + (r.v - r.cmd.0) * mean_gain;
+                let w_mean = r.cmd.1 + (r.omega - r.cmd.1) * mean_gain;
+                arc.step(v_mean, w_mean, h, crate::controller::angle::sin_cos(w_mean * h));
+                r.v = r.cmd.0 + (r.v - r.cmd.0) * decay;
+                r.omega = r.cmd.1 + (r.omega - r.cmd.1) * decay;
+                t += step;
+            }
+            r.pose = Pose2D { x: arc.x, y: arc.y, theta: crate::controller::angle::wrap(arc.theta) };
+        }
+        self.t_ns = t_ns;
+    }
+
+    /// The robot (0-based) starts tracking a new command now.
+    pub fn apply_command(&mut self, index: usize, v: f64, omega: f64) {
+        self.robots[index].cmd = (v, omega);
+    }
+
+    /// The camera (1-based id) that answers for a robot at this position: among those that
+    /// see it, the one whose view centre is nearest (ties: lowest id). `None` if unseen.
+    pub fn camera_for(&self, x: f64, y: f64) -> Option<u32> {
+        let mut best: Option<(f64, u32)> = None;
+        for (i, c) in self.cameras.iter().enumerate() {
+            if !c.sees(x, y) {
+                continue;
+            }
+            let dx = x - 0.5 * (c.x_min + c.x_max);
+            let dy = y - 0.5 * (c.y_min + c.y_max);
+            let d2 = dx * dx + dy * dy;
+            if best.is_none_or(|(b, _)| d2 < b) {
+                best = Some((d2, i as u32 + 1));
+            }
+        }
+        best.map(|(_, id)| id)
+    }
+
+    /// A camera measures robot `index` now: (camera id, noisy pose, ready instant), or
+    /// `None` when no camera sees it.
+    pub fn measure(&self, index: usize) -> Option<(u32, Pose2D, u64)> {
+        let truth = self.robots[index].pose;
+        let camera = self.camera_for(truth.x, truth.y)?;
+        let robot = RobotId::from_index(index).get();
+        let key = DrawKey { stream: Stream::CameraNoise, robot, channel: camera, instant: self.t_ns };
+        let [n0, n1, n2, u] = self.noise.normals3_and_uniform(key);
+        let pose = Pose2D {
+            x: truth.x + self.noise_xy * n0,
+            y: truth.y + self.noise_xy * n1,
+            theta: crate::controller::angle::wrap(truth.theta + self.noise_theta * n2),
+        };
+        Some((camera, pose, self.t_ns + uniform_ns(self.sensor_delay, u)))
+    }
+
+    /// Puts a message on the wireless channel at `sent_ns`. Its delay and loss are drawn for
+    /// (kind, robot, `about_ns`): the update instant a request or command is for, or the
+    /// acquisition instant of a measurement, so every message has its own draw and the
+    /// same message in two strategies' runs has the same one.
+    pub fn transmit(
+        &mut self,
+        kind: NetworkMessageKind,
+        robot_id: RobotId,
+        sent_ns: u64,
+        about_ns: u64,
+    ) -> Transmission {
+        let message_id = self.next_message_id;
+        self.next_message_id += 1;
+        let channel = match kind {
+            NetworkMessageKind::Request => 1,
+            NetworkMessageKind::Measurement => 2,
+            NetworkMessageKind::Command => 3,
+        };
+        let key = DrawKey { stream: Stream::Network, robot: robot_id.get(), channel, instant: about_ns };
+        let [u, u_loss] = self.noise.uniforms::<2>(key);
+        let lost = u_loss < self.loss;
+        Transmission {
+            message_id,
+            delivered_at_ns: (!lost).then(|| sent_ns + uniform_ns(self.network_delay, u)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config;
+
+    #[test]
+    fn servo_reaches_63_percent_after_one_time_constant() {
+        let mut c = config::load("paper-lab", &[]).unwrap();
+        c.world.servo_tau = 0.1;
+        let mut w = Devices::new(&c);
+        w.apply_command(0, 0.5, 0.0);
+        w.advance_to(100_000_000);
+        let v = w.robots()[0].v;
+        assert!((v - 0.5 * (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{v}");
+        // Distance: ∫ 0.5(1 − e^{−t/τ}) dt over [0, τ] = 0.5·τ·e^{−1}.
+        let dx = w.robots()[0].pose.x - c.robots[0].initial[0];
+        assert!((dx - 0.5 * 0.1 * (-1.0f64).exp()).abs() < 1e-9, "{dx}");
+    }
+
+    #[test]
+    fn kinematic_robot_drives_the_commanded_arc() {
+        let c = config::load("paper-sim", &[]).unwrap();
+        let mut w = Devices::new(&c);
+        w.apply_command(1, 0.2, 0.1);
+        w.advance_to(3_000_000_000);
+        let start = Pose2D { x: -1.84, y: 0.34, theta: 0.0 };
+        assert_eq!(w.robots()[1].pose, integrate_arc(start, 0.2, 0.1, 3.0));
+    }
+
+    #[test]
+    fn handover_picks_the_nearest_view_centre() {
+        let c = config::load("paper-lab", &[]).unwrap();
+        let w = Devices::new(&c);
+        assert_eq!(w.camera_for(-3.0, -2.0), Some(1));
+        assert_eq!(w.camera_for(-0.9, -2.0), Some(2), "overlap, nearer camera 2's centre");
+        assert_eq!(w.camera_for(-1.3, -2.0), Some(1), "overlap, nearer camera 1's centre");
+        assert_eq!(w.camera_for(1.0, 2.0), Some(4));
+        assert_eq!(w.camera_for(10.0, 10.0), None);
+    }
+
+    #[test]
+    fn delays_stay_within_bounds_and_loss_rate_matches() {
+        let mut c = config::load("paper-lab", &["world.loss=0.2".into()]).unwrap();
+        c.run.seed = 9;
+        let mut w = Devices::new(&c);
+        let mut lost = 0;
+        for k in 0..5000u64 {
+            let t = k * 10_000_000;
+            match w.transmit(NetworkMessageKind::Command, RobotId::from_index(0), t, t).delivered_at_ns {
+                Some(d) => assert!(d >= t + 2_000_000 && d <= t + 20_000_000),
+                None => lost += 1,
+            }
+        }
+        assert!((lost as f64 / 5000.0 - 0.2).abs() < 0.02, "{lost}");
+    }
+}
