@@ -108,7 +108,14 @@ fn compare_json_has_the_documented_keys() {
         let st = &v["strategies"][s];
         assert_eq!(
             obj_keys(st),
-            ["formation", "lost_messages", "robots", "unmeasured_updates", "wireless_messages"],
+            [
+                "formation",
+                "lost_messages",
+                "rejected_inputs",
+                "robots",
+                "unmeasured_updates",
+                "wireless_messages"
+            ],
             "{s}"
         );
         let robots = st["robots"].as_array().expect("robots is a list");

@@ -33,7 +33,7 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         assert!(!dir.path().join(format!("{strategy}.mcap.partial")).exists());
         let info = json(&run(&["info", f.to_str().unwrap(), "--json"]));
         assert_eq!(info["run"]["strategy"], strategy);
-        assert_eq!(info["run"]["format_version"], 1);
+        assert_eq!(info["run"]["format_version"], 2);
         assert_eq!(info["from_summary"], true);
         let schema_of: BTreeMap<String, String> = info["topics"]
             .as_array()
@@ -263,7 +263,7 @@ fn bad_inputs_get_one_line_and_exit_2() {
         ("text.mcap", "not an MCAP file"),
         ("empty.mcap", "empty file"),
         ("cut.mcap", "truncated MCAP"),
-        ("newer.mcap", "format_version 99 is newer than this build supports (1)"),
+        ("newer.mcap", "format_version 99 is newer than this build supports (2)"),
         ("missing.mcap", "No such file"),
     ];
     for (name, want) in cases {

@@ -23,15 +23,22 @@ fn record_then_replay_is_identical_for_every_strategy_and_with_packet_loss() {
         assert_eq!(v["identical"], true);
         let compared: u64 = v["compared"].as_object().unwrap().values().map(|n| n.as_u64().unwrap()).sum();
         // Every logged Centre output was compared: commands, decisions, requests, UKF, references.
-        let logged = messages(&f)
+        let all = messages(&f);
+        let logged = all
             .iter()
             .filter(|(t, _, _)| {
                 t.starts_with("/robot_")
                     && (t.ends_with("/cmd_vel") || t.ends_with("/ukf") || t.ends_with("/reference"))
-                    || t.starts_with("/centre/")
+                    || (t.starts_with("/centre/") && t != "/centre/input")
             })
             .count() as u64;
         assert_eq!(compared, logged, "{name} {extra:?}");
+        // Every recorded input was fed: one start, the ticks, every measurement that arrived.
+        let inputs: u64 = v["inputs"].as_object().unwrap().values().map(|n| n.as_u64().unwrap()).sum();
+        let recorded = all.iter().filter(|(t, _, _)| t == "/centre/input").count() as u64;
+        let measurements = all.iter().filter(|(t, _, _)| t.ends_with("/measurement")).count() as u64;
+        assert_eq!((inputs, v["inputs"]["start"].as_u64()), (recorded, Some(1)), "{name} {extra:?}");
+        assert_eq!(v["inputs"]["measurement"].as_u64(), Some(measurements), "{name} {extra:?}");
         if extra.contains(&"world.loss=0.05") {
             let info = json(&run(&["info", f.to_str().unwrap(), "--json"]));
             assert!(info["lost_messages"].as_u64().unwrap() > 0, "the loss scenario loses messages");
@@ -82,15 +89,16 @@ fn a_changed_measurement_is_named_with_its_time() {
     let o = run(&["replay", g.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
     let v = json(&o);
+    // The altered message itself is the first divergence: it no longer agrees with the copy
+    // its input record carries (what the Centre was handed), 5 cm apart.
     let d = &v["first_divergence"];
     assert_eq!(d["log_time_ns"], at, "{d}");
-    assert_eq!(d["topic"], "/robot_2/ukf");
-    assert!(
-        d["field"].as_str().unwrap().starts_with("mean.")
-            || d["field"].as_str().unwrap().starts_with("covariance"),
-        "{d}"
-    );
-    assert!(v["diverged"]["/robot_2/ukf"].as_u64().unwrap() >= 1);
+    assert!(d["topic"].as_str().unwrap().ends_with("/measurement"), "{d}");
+    assert_eq!(d["field"], "pose.x", "{d}");
+    let moved = d["logged"].as_f64().unwrap() - d["replayed"].as_f64().unwrap();
+    assert!((moved - 0.05).abs() < 1e-12, "{d}");
+    // The Centre re-executes on what it was handed, so its outputs still agree.
+    assert_eq!(v["diverged"].as_object().unwrap().len(), 1, "{}", v["diverged"]);
     // The text form names the topic and the time too.
     let o = run(&["replay", g.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
@@ -188,7 +196,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
     let foreign = dir.path().join("foreign.mcap");
     rewrite(&f, &foreign, |_, _, _| {}, |_, _| false);
     for (file, want) in [
-        (&newer, "format_version 7 is newer than this build supports (1)"),
+        (&newer, "format_version 7 is newer than this build supports (2)"),
         (&emptied, "bad formlog.run metadata: missing key `format_version`"),
         (&foreign, "not a formlog recording (no formlog.run metadata)"),
     ] {

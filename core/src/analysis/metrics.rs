@@ -37,6 +37,10 @@ pub struct RunMetrics {
     pub lost_messages: u64,
     /// Updates that ran on the UKF prediction alone (no fresh measurement in time).
     pub unmeasured_updates: u64,
+    /// Inputs the Centre refused (for example a measurement of a robot the run does not
+    /// have); each is on `/centre/rejected` with its reason.
+    #[serde(default)]
+    pub rejected_inputs: u64,
 }
 
 /// Accumulates [`RunMetrics`] from messages.
@@ -49,6 +53,7 @@ pub struct MetricsAccumulator {
     unmeasured: u64,
     wireless: u64,
     lost: u64,
+    rejected: u64,
 }
 
 impl MetricsAccumulator {
@@ -87,6 +92,7 @@ impl MetricsAccumulator {
                 self.wireless += 1;
                 self.lost += u64::from(e.delivered_at_ns.is_none());
             }
+            Message::RejectedInput(_) => self.rejected += 1,
             _ => {}
         }
     }
@@ -111,6 +117,7 @@ impl MetricsAccumulator {
             wireless_messages: self.wireless,
             lost_messages: self.lost,
             unmeasured_updates: self.unmeasured,
+            rejected_inputs: self.rejected,
         }
     }
 }

@@ -228,20 +228,14 @@ impl RunInfo {
         m
     }
 
-    /// From MCAP metadata; refuses a newer format_version.
+    /// From MCAP metadata; refuses a newer format_version. An older one is read as far as
+    /// its metadata goes (for `info` and `diff`); [`RunInfo::require_current`] refuses it
+    /// where the log contract itself matters.
     pub fn from_metadata(path: &Path, m: &BTreeMap<String, String>) -> Result<Self, LogError> {
         let bad = |detail: String| LogError::BadMetadata { path: path.to_path_buf(), detail };
         let get = |k: &str| m.get(k).ok_or_else(|| bad(format!("missing key `{k}`")));
         let format_version: u32 =
             get("format_version")?.parse().map_err(|_| bad("format_version is not a number".into()))?;
-        if format_version < FORMAT_VERSION {
-            return Err(LogError::OlderFormat {
-                path: path.to_path_buf(),
-                found: format_version,
-                supported: FORMAT_VERSION,
-                reader: "0.1",
-            });
-        }
         if format_version > FORMAT_VERSION {
             return Err(LogError::NewerFormat {
                 path: path.to_path_buf(),
@@ -253,9 +247,13 @@ impl RunInfo {
             format_version,
             formlog_version: get("formlog_version")?.clone(),
             world: get("world")?.parse().map_err(bad)?,
-            origin_unix_ns: get("origin_unix_ns")?
-                .parse()
-                .map_err(|_| bad("origin_unix_ns is not a number".into()))?,
+            // Format 1 had no origin: its runs were all simulated, from 0.
+            origin_unix_ns: match m.get("origin_unix_ns") {
+                None if format_version < 2 => 0,
+                _ => get("origin_unix_ns")?
+                    .parse()
+                    .map_err(|_| bad("origin_unix_ns is not a number".into()))?,
+            },
             strategy: get("strategy")?.clone(),
             seed: get("seed")?.parse().map_err(|_| bad("seed is not a number".into()))?,
             scenario_name: get("scenario_name")?.clone(),
@@ -265,6 +263,19 @@ impl RunInfo {
                 Some(p) => Some(serde_json::from_str(p).map_err(|e| bad(format!("provenance: {e}")))?),
                 None => None,
             },
+        })
+    }
+
+    /// Refuses a recording of an older log contract, naming the release that reads it.
+    pub fn require_current(&self, path: &Path) -> Result<(), LogError> {
+        if self.format_version >= FORMAT_VERSION {
+            return Ok(());
+        }
+        Err(LogError::OlderFormat {
+            path: path.to_path_buf(),
+            found: self.format_version,
+            supported: FORMAT_VERSION,
+            reader: "0.1",
         })
     }
 

@@ -106,6 +106,7 @@ pub struct Source {
 /// Reads the run metadata and configuration of a formlog recording.
 pub fn source(path: &Path) -> Result<Source, LogError> {
     let run = read_run_info(path)?;
+    run.require_current(path)?;
     let config = run.config(path)?;
     let strategy = run.strategy.parse().map_err(|e: crate::controller::trigger::UnknownStrategy| {
         LogError::BadMetadata { path: path.to_path_buf(), detail: e.to_string() }
