@@ -169,17 +169,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
     let dir = tempfile::tempdir().unwrap();
     let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
     let newer = dir.path().join("newer.mcap");
-    rewrite(
-        &f,
-        &newer,
-        |_, _, _| {},
-        |name, m| {
-            if name == "formlog.run" {
-                m.insert("format_version".into(), "7".into());
-            }
-            true
-        },
-    );
+    with_run_key(&f, &newer, "format_version", "7");
     let emptied = dir.path().join("emptied.mcap");
     rewrite(
         &f,
@@ -206,17 +196,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
         assert_eq!(stderr(&o).lines().count(), 1);
     }
     let field = dir.path().join("field.mcap");
-    rewrite(
-        &f,
-        &field,
-        |_, _, _| {},
-        |name, m| {
-            if name == "formlog.run" {
-                m.insert("world".into(), "field".into());
-            }
-            true
-        },
-    );
+    with_run_key(&f, &field, "world", "field");
     let out = dir.path().join("x.mcap");
     let o =
         run(&["replay", field.to_str().unwrap(), "--strategy", "periodic", "--out", out.to_str().unwrap()]);
@@ -259,4 +239,382 @@ fn plots_are_drawn_for_every_strategy() {
     for s in ["periodic command", "centralized command", "decentralized command"] {
         assert!(svg.contains(s), "{s}");
     }
+}
+
+/// The messages of a recording on `topic`, decoded, with their log times.
+fn on_topic(all: &[(String, u64, Vec<u8>)], topic: &str) -> Vec<(u64, serde_json::Value)> {
+    all.iter()
+        .filter(|(t, _, _)| t == topic)
+        .map(|(_, log, data)| (*log, serde_json::from_slice(data).unwrap()))
+        .collect()
+}
+
+/// The /centre/input records of kind "measurement", decoded, with their log times.
+fn measurement_inputs(all: &[(String, u64, Vec<u8>)]) -> Vec<(u64, serde_json::Value)> {
+    on_topic(all, "/centre/input").into_iter().filter(|(_, v)| v["kind"] == "measurement").collect()
+}
+
+/// The identity of a camera measurement: request, robot, acquisition instant.
+fn measurement_key(m: &serde_json::Value) -> (u64, u64, u64) {
+    (
+        m["request_id"].as_u64().unwrap(),
+        m["robot_id"].as_u64().unwrap(),
+        m["acquired_at_ns"].as_u64().unwrap(),
+    )
+}
+
+/// The run metadata of a recording, read by copying it (rewrite hands every metadata record over).
+fn run_metadata(f: &std::path::Path) -> std::collections::BTreeMap<String, String> {
+    let scratch = f.with_extension("meta-scratch.mcap");
+    let mut found = None;
+    rewrite(
+        f,
+        &scratch,
+        |_, _, _| {},
+        |name, m| {
+            if name == "formlog.run" {
+                found = Some(m.clone());
+            }
+            true
+        },
+    );
+    std::fs::remove_file(&scratch).unwrap();
+    found.expect("a formlog.run record")
+}
+
+#[test]
+fn replay_is_identical_with_20_percent_loss_and_delays_near_their_maxima() {
+    let scenario = run(&["scenario", "show", "paper-lab"]);
+    assert!(scenario.status.success(), "{}", stderr(&scenario));
+    let table: toml::Table = stdout(&scenario).parse().unwrap();
+    let tau_s = table["delays"]["tau_s"].as_float().unwrap();
+    let tau_t = table["delays"]["tau_t"].as_float().unwrap();
+    // 1 ms under each maximum (the minima must not exceed the maxima).
+    let (sensor_min, network_min) = (tau_s - 1e-3, tau_t - 1e-3);
+    assert!(0.0 < sensor_min && sensor_min <= tau_s && 0.0 < network_min && network_min <= tau_t);
+    let sets = [
+        "world.loss=0.2".to_string(),
+        format!("world.sensor_delay_min={sensor_min}"),
+        format!("world.network_delay_min={network_min}"),
+        "run.duration=10".to_string(),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for strategy in ["periodic", "centralized", "decentralized"] {
+        let mut args = vec!["--scenario", "paper-lab", "--strategy", strategy];
+        for s in &sets {
+            args.extend(["--set", s.as_str()]);
+        }
+        let f = record(dir.path(), &format!("{strategy}.mcap"), &args);
+        let info = json(&run(&["info", f.to_str().unwrap(), "--json"]));
+        assert_eq!(info["run"]["scenario"]["world"]["loss"], 0.2, "{strategy}");
+        assert_eq!(info["run"]["scenario"]["world"]["sensor_delay_min"], sensor_min, "{strategy}");
+        assert_eq!(info["run"]["scenario"]["world"]["network_delay_min"], network_min, "{strategy}");
+        let lost = info["lost_messages"].as_u64().unwrap();
+        assert!(lost > 0, "{strategy}: 20 % loss loses messages");
+        let all = messages(&f);
+        // The loss is what the network log shows: undelivered events; every delivered one took
+        // between the minimum and the maximum network delay.
+        let events = on_topic(&all, "/network/events");
+        let undelivered = events.iter().filter(|(_, e)| e["delivered_at_ns"].is_null()).count() as u64;
+        assert_eq!(undelivered, lost, "{strategy}");
+        assert_eq!(info["wireless_messages"].as_u64(), Some(events.len() as u64), "{strategy}");
+        let (net_lo, net_hi) = ((network_min * 1e9).round() as u64, (tau_t * 1e9).round() as u64);
+        for (_, e) in events.iter().filter(|(_, e)| !e["delivered_at_ns"].is_null()) {
+            let d = e["delivered_at_ns"].as_u64().unwrap() - e["sent_at_ns"].as_u64().unwrap();
+            assert!((net_lo..=net_hi).contains(&d), "{strategy}: network delay {d} ns: {e}");
+        }
+        // Every measurement that reached the Centre was acquired, detected and sent within
+        // the sensor and network delay bounds.
+        let inputs = measurement_inputs(&all);
+        assert!(!inputs.is_empty(), "{strategy}: some measurements arrive");
+        let (lo, hi) =
+            (((sensor_min + network_min) * 1e9).round() as u64, ((tau_s + tau_t) * 1e9).round() as u64);
+        for (log, v) in &inputs {
+            let age = log - v["measurement"]["acquired_at_ns"].as_u64().unwrap();
+            assert!((lo..=hi).contains(&age), "{strategy}: measurement {age} ns old: {v}");
+        }
+        let o = run(&["replay", f.to_str().unwrap(), "--json"]);
+        assert_eq!(o.status.code(), Some(0), "{strategy}: {}", stdout(&o));
+        let v = json(&o);
+        assert_eq!(v["identical"], true, "{strategy}");
+        assert!(v["first_divergence"].is_null(), "{strategy}");
+        assert!(v["diverged"].as_object().unwrap().is_empty(), "{strategy}");
+        assert_eq!(v["inputs"]["measurement"].as_u64(), Some(inputs.len() as u64), "{strategy}");
+        assert_eq!(v["covered_until_ns"].as_u64(), Some(10_000_000_000), "{strategy}");
+    }
+}
+
+#[test]
+fn a_measurement_altered_with_its_input_copy_diverges_in_the_ukf() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "c.mcap", &["--strategy", "centralized", "--set", "run.duration=6"]);
+    let all = messages(&f);
+    // The 5th measurement of robot 2, and the input record carrying its copy.
+    let (at, m) = all
+        .iter()
+        .filter(|(t, _, _)| t.starts_with("/camera_") && t.ends_with("/measurement"))
+        .map(|(_, log, d)| (*log, serde_json::from_slice::<serde_json::Value>(d).unwrap()))
+        .filter(|(_, v)| v["robot_id"] == 2)
+        .nth(4)
+        .expect("the recording has 5 measurements of R2");
+    let key = measurement_key(&m);
+    let carried: Vec<_> = measurement_inputs(&all)
+        .into_iter()
+        .filter(|(_, v)| measurement_key(&v["measurement"]) == key)
+        .collect();
+    assert_eq!(carried.len(), 1, "one input carries {m}");
+    assert_eq!(carried[0].0, at, "the input is logged with its measurement");
+    // The logged correction of R2 for that measurement.
+    let correction = on_topic(&all, "/robot_2/ukf")
+        .into_iter()
+        .find(|(log, v)| *log == at && v["phase"] == "correct" && v["stamp_ns"] == m["acquired_at_ns"])
+        .expect("the measurement is corrected in R2's UKF at its arrival");
+    let g = dir.path().join("altered.mcap");
+    let (mut in_camera, mut in_input) = (0, 0);
+    rewrite(
+        &f,
+        &g,
+        |topic, log, v| {
+            let target = if topic == "/centre/input" {
+                &mut v["measurement"]
+            } else if topic.starts_with("/camera_") && topic.ends_with("/measurement") {
+                &mut *v
+            } else {
+                return;
+            };
+            if log == at && target.is_object() && measurement_key(target) == key {
+                target["pose"]["x"] = (target["pose"]["x"].as_f64().unwrap() + 0.05).into();
+                if topic == "/centre/input" {
+                    in_input += 1;
+                } else {
+                    in_camera += 1;
+                }
+            }
+        },
+        |_, _| true,
+    );
+    assert_eq!((in_camera, in_input), (1, 1));
+    let replayed = dir.path().join("replayed.mcap");
+    let o = run(&["replay", g.to_str().unwrap(), "--json", "--out", replayed.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    let v = json(&o);
+    let d = &v["first_divergence"];
+    // The message and its copy agree, so the first difference is what the Centre made of
+    // the altered pose: R2's correction at that instant (its first differing field, as logged).
+    assert_eq!(d["topic"], "/robot_2/ukf", "{d}");
+    assert_eq!(d["log_time_ns"], at, "{d}");
+    let field = d["field"].as_str().unwrap();
+    let path = field.strip_prefix("mean.").unwrap_or_else(|| panic!("a mean component differs: {d}"));
+    assert_eq!(d["logged"], correction.1["mean"][path], "{d}");
+    assert_ne!(d["logged"], d["replayed"], "{d}");
+    // The replayed correction (written by --out) moved x toward the new pose by the UKF
+    // gain: more than nothing, less than the whole 5 cm; its covariance does not depend
+    // on the measured value.
+    let replayed_correction = on_topic(&messages(&replayed), "/robot_2/ukf")
+        .into_iter()
+        .find(|(log, v)| *log == at && v["phase"] == "correct" && v["stamp_ns"] == m["acquired_at_ns"])
+        .expect("the replayed copy has the correction");
+    assert_eq!(replayed_correction.1["mean"][path], d["replayed"]);
+    let moved =
+        replayed_correction.1["mean"]["x"].as_f64().unwrap() - correction.1["mean"]["x"].as_f64().unwrap();
+    assert!(moved > 0.0 && moved < 0.05, "x moved {moved}");
+    assert_eq!(replayed_correction.1["covariance"], correction.1["covariance"]);
+    // No measurement or input record is reported: only Centre outputs diverged.
+    let diverged = v["diverged"].as_object().unwrap();
+    assert!(diverged.contains_key("/robot_2/ukf"), "{diverged:?}");
+    assert!(diverged.keys().all(|t| !t.ends_with("/measurement") && t != "/centre/input"), "{diverged:?}");
+    assert_eq!(v["inputs"]["measurement"].as_u64(), Some(measurement_inputs(&all).len() as u64));
+}
+
+#[test]
+fn a_dropped_input_record_is_a_divergence() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "c.mcap", &["--strategy", "centralized", "--set", "run.duration=6"]);
+    let all = messages(&f);
+    let inputs = measurement_inputs(&all);
+    assert!(inputs.len() > 6, "{}", inputs.len());
+    // Drop the 4th measurement input record; its camera message stays.
+    let (at, dropped) = inputs[3].clone();
+    let m = &dropped["measurement"];
+    let robot = m["robot_id"].as_u64().unwrap();
+    let camera_topic = format!("/camera_{}/measurement", m["camera_id"]);
+    assert!(
+        on_topic(&all, &camera_topic).iter().any(|(log, c)| *log == at && c == m),
+        "{camera_topic} logs the measurement at {at}"
+    );
+    let ukf_topic = format!("/robot_{robot}/ukf");
+    let correction = on_topic(&all, &ukf_topic)
+        .into_iter()
+        .find(|(log, v)| *log == at && v["phase"] == "correct")
+        .expect("the dropped measurement was corrected when it arrived");
+    let g = dir.path().join("dropped.mcap");
+    let mut removed = 0;
+    rewrite_keeping(
+        &f,
+        &g,
+        |topic, log, v| {
+            let gone = topic == "/centre/input" && log == at && v["measurement"] == *m;
+            removed += gone as u32;
+            !gone
+        },
+        |_, _| true,
+    );
+    assert_eq!(removed, 1);
+    let o = run(&["replay", g.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    let v = json(&o);
+    assert_eq!(v["inputs"]["measurement"].as_u64(), Some(inputs.len() as u64 - 1));
+    // Re-execution reads in log order: the logged camera message waits for the copy of the
+    // next input, but the Centre, never handed the measurement, made no correction, and the
+    // logged one (same instant, right after the message) is the first to miss its replay.
+    let d = &v["first_divergence"];
+    assert_eq!(d["topic"], ukf_topic, "{d}");
+    assert_eq!(d["log_time_ns"], at, "{d}");
+    assert_eq!(d["field"], "", "{d}");
+    assert_eq!(d["logged"], correction.1, "{d}");
+    assert!(d["replayed"].is_null(), "{d}");
+    // The measurement no input carried is reported too, on its camera topic; the other
+    // measurements, each carried by its own input, are not.
+    let camera_diverged: u64 = v["diverged"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .filter(|(t, _)| t.ends_with("/measurement"))
+        .map(|(_, n)| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(v["diverged"][&camera_topic].as_u64().map(|n| n >= 1), Some(true), "{}", v["diverged"]);
+    assert_eq!(
+        camera_diverged,
+        1,
+        "one input record of {} was dropped, so one measurement went uncarried; every later one \
+         is carried by its own input (the copy of the measurement logged just before it): {}",
+        inputs.len(),
+        v["diverged"]
+    );
+}
+
+#[test]
+fn a_format_1_recording_is_refused_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
+    let old = dir.path().join("old.mcap");
+    with_run_key(&f, &old, "format_version", "1");
+    assert_eq!(run_metadata(&old)["format_version"], "1");
+    let o = run(&["replay", old.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stdout(&o).is_empty(), "{}", stdout(&o));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    for want in [old.to_str().unwrap(), "older formlog", "format_version 1", "formlog 0.1"] {
+        assert!(err.contains(want), "`{want}` not in {err}");
+    }
+    // --json and --out are refused the same way, and write nothing.
+    let out = dir.path().join("x.mcap");
+    let o = run(&["replay", old.to_str().unwrap(), "--json", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+    assert!(stderr(&o).contains("older formlog"), "{}", stderr(&o));
+    assert!(!out.exists() && !dir.path().join("x.mcap.partial").exists());
+    // info reads it as far as its metadata goes.
+    let o = run(&["info", old.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).contains("(format 1)"), "{}", stdout(&o));
+    let o = run(&["info", old.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let info = json(&o);
+    assert_eq!(info["run"]["format_version"], 1);
+    assert_eq!(info["complete"], true);
+}
+
+#[test]
+fn replay_out_failure_names_the_output_and_exits_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
+    let missing_dir = dir.path().join("no-such-dir").join("x.mcap");
+    // /dev/full is a file, so nothing can be created under it (the .partial included).
+    let under_a_file = std::path::PathBuf::from("/dev/full/x.mcap");
+    let a_directory = dir.path().to_path_buf();
+    for (out, why) in [
+        (&missing_dir, "No such file or directory"),
+        (&under_a_file, "Not a directory"),
+        (&a_directory, "is a directory"),
+    ] {
+        for extra in [&[][..], &["--json"][..], &["--force"][..]] {
+            let mut args = vec!["replay", f.to_str().unwrap(), "--out", out.to_str().unwrap()];
+            args.extend_from_slice(extra);
+            let o = run(&args);
+            assert_eq!(o.status.code(), Some(2), "{out:?} {extra:?}: {}", stderr(&o));
+            assert!(stdout(&o).is_empty(), "{out:?} {extra:?}: {}", stdout(&o));
+            let err = stderr(&o);
+            assert_eq!(err.lines().count(), 1, "{err}");
+            assert!(err.contains(out.to_str().unwrap()), "{out:?} not named: {err}");
+            assert!(err.contains(why), "{out:?} {extra:?}: {err}");
+        }
+    }
+    assert!(!missing_dir.parent().unwrap().exists());
+    // The source is untouched and still replays.
+    assert_eq!(run(&["replay", f.to_str().unwrap()]).status.code(), Some(0));
+}
+
+#[test]
+fn a_field_recording_reexecutes() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "s.mcap", &["--strategy", "decentralized", "--set", "run.duration=5"]);
+    let field = dir.path().join("field.mcap");
+    let origin = "1765000000000000000";
+    rewrite(
+        &f,
+        &field,
+        |_, _, _| {},
+        |name, m| {
+            if name == "formlog.run" {
+                m.insert("world".into(), "field".into());
+                m.insert("origin_unix_ns".into(), origin.into());
+            }
+            true
+        },
+    );
+    let info = json(&run(&["info", field.to_str().unwrap(), "--json"]));
+    assert_eq!(info["run"]["world"], "field");
+    let o = run(&["replay", field.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{} {}", stdout(&o), stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["kind"], "re-execution");
+    assert_eq!(v["identical"], true);
+    // Exactly what the simulated original re-executes to.
+    let sim = json(&run(&["replay", f.to_str().unwrap(), "--json"]));
+    for k in ["compared", "inputs", "diverged", "covered_until_ns"] {
+        assert_eq!(v[k], sim[k], "{k}");
+    }
+    let recorded = messages(&f).iter().filter(|(t, _, _)| t == "/centre/input").count() as u64;
+    let fed: u64 = v["inputs"].as_object().unwrap().values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(fed, recorded);
+    // The replayed copy is the same field recording: same messages, world and origin.
+    let out = dir.path().join("replayed.mcap");
+    let o = run(&["replay", field.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // (rewrite re-encoded the JSON of field.mcap; the replay writes it as formlog does.)
+    let (replayed, original) = (messages(&out), messages(&f));
+    assert_eq!(replayed.len(), original.len());
+    assert!(replayed == original, "the replayed field recording differs from the source's messages");
+    let meta = run_metadata(&out);
+    assert_eq!(meta["world"], "field");
+    assert_eq!(meta["origin_unix_ns"], origin);
+    let o = run(&["replay", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+}
+
+/// A copy of `src` whose `formlog.run` metadata has `key` set to `value`.
+fn with_run_key(src: &std::path::Path, dst: &std::path::Path, key: &str, value: &str) {
+    rewrite(
+        src,
+        dst,
+        |_, _, _| {},
+        |name, m| {
+            if name == "formlog.run" {
+                m.insert(key.into(), value.into());
+            }
+            true
+        },
+    );
 }

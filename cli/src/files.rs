@@ -106,9 +106,11 @@ impl PartialOutput {
 
     /// Syncs the file and renames it to its final name.
     pub fn commit(mut self, mut file: SyncingFile) -> anyhow::Result<()> {
-        file.sync()?;
+        let named =
+            |e: std::io::Error| anyhow::anyhow!("{}: cannot finish writing: {e}", self.target.display());
+        file.sync().map_err(named)?;
         drop(file);
-        std::fs::rename(&self.partial, &self.target)?;
+        std::fs::rename(&self.partial, &self.target).map_err(named)?;
         self.committed = true;
         Ok(())
     }

@@ -61,6 +61,24 @@ pub fn rewrite(
     src: &Path,
     dst: &Path,
     mut edit: impl FnMut(&str, u64, &mut Value),
+    edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>) -> bool,
+) {
+    rewrite_keeping(
+        src,
+        dst,
+        |topic, log, v| {
+            edit(topic, log, v);
+            true
+        },
+        edit_meta,
+    );
+}
+
+/// As [`rewrite`], but `edit` also decides whether the message is kept (false drops it).
+pub fn rewrite_keeping(
+    src: &Path,
+    dst: &Path,
+    mut edit: impl FnMut(&str, u64, &mut Value) -> bool,
     mut edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>) -> bool,
 ) {
     let bytes = std::fs::read(src).unwrap();
@@ -92,7 +110,9 @@ pub fn rewrite(
             mcap::records::Record::Message { header, data } => {
                 let (id, topic) = &channels[&header.channel_id];
                 let mut v: Value = serde_json::from_slice(&data).unwrap();
-                edit(topic, header.log_time, &mut v);
+                if !edit(topic, header.log_time, &mut v) {
+                    continue;
+                }
                 let h = mcap::records::MessageHeader { channel_id: *id, ..header };
                 w.write_to_known_channel(&h, &serde_json::to_vec(&v).unwrap()).unwrap();
             }

@@ -178,11 +178,6 @@ impl Ukf {
         }
     }
 
-    /// True once a measurement has been folded in.
-    pub fn is_initialized(&self) -> bool {
-        !self.history.is_empty()
-    }
-
     /// Registers a command the robot will follow from `effective_at_ns` on.
     pub fn schedule_command(&mut self, effective_at_ns: u64, v: f64, omega: f64) {
         let at = self.commands.partition_point(|c| c.at <= effective_at_ns);

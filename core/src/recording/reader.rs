@@ -134,11 +134,6 @@ impl RecordingReader {
         })
     }
 
-    /// The channels seen so far.
-    pub fn channels(&self) -> &BTreeMap<u16, ChannelInfo> {
-        &self.channels
-    }
-
     /// The next item, `None` at the end of the file.
     #[allow(clippy::should_implement_trait)] // a lending iterator: items borrow the reader
     pub fn next(&mut self) -> Option<Result<Item<'_>, LogError>> {

@@ -3,7 +3,7 @@
 //! says how many messages it held) and reading goes on after it; a truncated tail ends
 //! the salvage.
 
-use super::reader::{classify, open_mcap};
+use super::reader::open_mcap;
 use super::writer::write_options;
 use super::LogError;
 use mcap::records::{MessageHeader, Record};
@@ -236,7 +236,6 @@ pub fn recover<W: Write + Seek>(
             }
         }
     }
-    let _ = classify; // errors of the input are reported as truncation, never raised
     copier.writer.finish().map_err(werr)?;
     Ok((report, copier.writer.into_inner()))
 }

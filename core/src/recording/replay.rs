@@ -128,7 +128,9 @@ struct Reexecution {
     /// Replayed outputs not yet matched, per topic, in the order the Centre made them:
     /// (emission time, message, its JSON).
     pending: BTreeMap<String, VecDeque<(u64, Message, Vec<u8>)>>,
-    measurements: VecDeque<LoggedMeasurement>,
+    /// The logged camera measurement whose input record should come next: the recorder
+    /// writes each record just after its message, so at most one waits.
+    measurement: Option<LoggedMeasurement>,
     report: ReplayReport,
 }
 
@@ -165,7 +167,7 @@ impl Reexecution {
 
     fn check_copy(&mut self, copy: &CameraMeasurement, input_time_ns: u64) {
         let fed = to_value(&Message::CameraMeasurement(copy.clone()));
-        let Some(logged) = self.measurements.pop_front() else {
+        let Some(logged) = self.measurement.take() else {
             let topic = formlog_schemas::topics::CENTRE_INPUT;
             self.diverge(topic, input_time_ns, "measurement".into(), Value::Null, fed);
             return;
@@ -179,6 +181,21 @@ impl Reexecution {
             None => ("log_time_ns".into(), logged.log_time_ns.into(), input_time_ns.into()),
         };
         self.diverge(&logged.topic, logged.log_time_ns, field, a, b);
+    }
+
+    /// A logged measurement arrived: the one before it, if still waiting, was never
+    /// handed to the Centre.
+    fn logged_measurement(&mut self, m: LoggedMeasurement) {
+        self.uncarried();
+        self.measurement = Some(m);
+    }
+
+    /// Reports the waiting logged measurement as one no input record carried.
+    fn uncarried(&mut self) {
+        if let Some(m) = self.measurement.take() {
+            let logged = to_value(&Message::CameraMeasurement(m.measurement));
+            self.diverge(&m.topic, m.log_time_ns, String::new(), logged, Value::Null);
+        }
     }
 
     /// Compares one logged output with the replayed one emitted at the same instant on
@@ -216,10 +233,7 @@ impl Reexecution {
     /// What is left once the log is read: replayed outputs within the covered span that
     /// the log does not have, and logged measurements no input carried.
     fn finish(mut self, covered: u64) -> ReplayReport {
-        for m in std::mem::take(&mut self.measurements) {
-            let logged = to_value(&Message::CameraMeasurement(m.measurement));
-            self.diverge(&m.topic, m.log_time_ns, String::new(), logged, Value::Null);
-        }
+        self.uncarried();
         let mut leftovers: Vec<(String, u64, Message)> = std::mem::take(&mut self.pending)
             .into_iter()
             .flat_map(|(topic, msgs)| msgs.into_iter().map(move |(at, m, _)| (topic.clone(), at, m)))
@@ -252,7 +266,7 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),
         pending: BTreeMap::new(),
-        measurements: VecDeque::new(),
+        measurement: None,
         report: ReplayReport::default(),
     };
     let mut last_log = 0;
@@ -281,7 +295,7 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
                 let message = parse_message(path, channel, data)?;
                 if let Message::CameraMeasurement(m) = &message {
                     let topic = channel.topic.clone();
-                    rx.measurements.push_back(LoggedMeasurement {
+                    rx.logged_measurement(LoggedMeasurement {
                         topic,
                         log_time_ns: log,
                         measurement: m.clone(),

@@ -184,7 +184,7 @@ impl<W: Write + Seek> Recorder<W> {
                 }
                 self.truth_batch.push(Pose::planar(p.pose.x, p.pose.y, p.pose.theta));
                 self.reference_batch.push(Pose::planar(p.reference.x, p.reference.y, p.reference.theta));
-                if p.robot_id.index() + 1 == self.robots && p.stamp_ns.is_multiple_of(VIZ_PERIOD_NS) {
+                if p.robot_id.index() == self.robots - 1 && p.stamp_ns.is_multiple_of(VIZ_PERIOD_NS) {
                     let truth = std::mem::take(&mut self.truth_batch);
                     let reference = std::mem::take(&mut self.reference_batch);
                     self.write_viz(VIZ_TRUTH, log_time_ns, truth)?;

@@ -49,7 +49,7 @@ pub fn monte_carlo_config(cfg: &Config, index: u64, radius: f64) -> Config {
         for attempt in 0..MAX_POSE_DRAWS {
             let key = DrawKey {
                 stream: Stream::InitialPose,
-                robot: i as u32 + 1,
+                robot: formlog_schemas::RobotId::from_index(i).get(),
                 channel: 0,
                 instant: index * MAX_POSE_DRAWS + attempt,
             };
