@@ -285,11 +285,12 @@ fn bad_inputs_get_one_line_and_exit_2() {
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(!out.exists() && !p(&format!("{name}.fixed.partial")).exists(), "no output left behind");
     }
-    // A file with the magic and nothing recoverable: exit 1, no output left behind.
+    // A file with the magic and nothing recoverable: a failure (exit 2; 1 means only
+    // "differences found"), no output left behind.
     std::fs::write(p("magic.mcap"), &bytes[..12]).unwrap();
     let out = p("magic.fixed");
     let o = run(&["recover", p("magic.mcap").to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!out.exists() && !p("magic.fixed.partial").exists());
 }
 

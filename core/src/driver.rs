@@ -99,14 +99,14 @@ pub fn drive(
     Ok(RunOutcome { metrics: sink.metrics(), end_ns, interrupted, inputs: inputs.len() })
 }
 
-/// Records an input, then lets the Centre process it and the world carry its outputs.
+/// Records an input, then lets the Centre process it and the world carry its outputs
+/// (recorded first, so the input that led to any failure is in the log).
 fn hand_over(
     centre: &mut Centre,
     world: &mut dyn World,
     sink: &mut dyn Sink,
     input: CentreInput,
 ) -> Result<(), SinkError> {
-    let outputs = centre.handle(&input);
-    sink.record(input.at_ns, input.at_ns, &Message::CentreInput(input))?;
-    world.send(outputs, sink)
+    sink.record(input.at_ns, input.at_ns, &Message::CentreInput(input.clone()))?;
+    world.send(centre.handle(&input), sink)
 }

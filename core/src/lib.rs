@@ -2,7 +2,7 @@
 //!
 //! - [`controller`]: the remote centre and what it computes (trajectory, UKF, control law,
 //!   triggers); pure, no I/O, builds without the recording and simulation crates;
-//! - [`sim`]: the simulated world, the discrete-event engine and the multi-run studies;
+//! - [`sim`]: the simulated world (a discrete-event [`driver::World`]) and the multi-run studies;
 //! - [`recording`]: MCAP writing, reading, recovery and replay;
 //! - [`analysis`]: metrics, diffs and figure series computed from messages.
 //!

@@ -28,7 +28,7 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         drop(file);
         drop(output); // removes the partial file: nothing worth keeping
         eprintln!("formlog: {}: no complete message could be recovered", a.broken.display());
-        return Ok(Code::Different);
+        return Ok(Code::Error);
     }
     output.commit(file)?;
     if a.json {

@@ -33,7 +33,7 @@ pub fn write_options() -> WriteOptions {
         .profile("formlog")
 }
 
-/// Writes a run to MCAP. Create with [`Recorder::new`], feed it to the engine, then
+/// Writes a run to MCAP. Create with [`Recorder::new`], hand it to a run as its sink, then
 /// [`Recorder::finish`].
 pub struct Recorder<W: Write + Seek> {
     path: PathBuf,
