@@ -4,7 +4,7 @@
 //!
 //! A scripted [`World`] stands in for a real one: it answers requests after seeded random
 //! delays (some after their decision, some never), swaps arrivals that are close in time,
-//! and wakes the Centre's ticks up to 40 ms late.
+//! and wakes the Centre's ticks up to 30 ms late.
 
 use formlog_core::config::{self, Config};
 use formlog_core::controller::centre::{Centre, Emitted, Output};
