@@ -34,6 +34,12 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         let info = json(&run(&["info", f.to_str().unwrap(), "--json"]));
         assert_eq!(info["run"]["strategy"], strategy);
         assert_eq!(info["run"]["format_version"], 2);
+        // A simulated run's clock is its own (origin 0), and our Centre refuses nothing.
+        assert_eq!(
+            (&info["run"]["world"], &info["run"]["origin_unix_ns"]),
+            (&"simulation".into(), &0.into())
+        );
+        assert_eq!(info["rejected_inputs"], 0);
         assert_eq!(info["from_summary"], true);
         let schema_of: BTreeMap<String, String> = info["topics"]
             .as_array()

@@ -169,7 +169,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
     let dir = tempfile::tempdir().unwrap();
     let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
     let newer = dir.path().join("newer.mcap");
-    with_run_key(&f, &newer, "format_version", "7");
+    with_run_keys(&f, &newer, &[("format_version", "7")]);
     let emptied = dir.path().join("emptied.mcap");
     rewrite(
         &f,
@@ -196,7 +196,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
         assert_eq!(stderr(&o).lines().count(), 1);
     }
     let field = dir.path().join("field.mcap");
-    with_run_key(&f, &field, "world", "field");
+    with_run_keys(&f, &field, &[("world", "field")]);
     let out = dir.path().join("x.mcap");
     let o =
         run(&["replay", field.to_str().unwrap(), "--strategy", "periodic", "--out", out.to_str().unwrap()]);
@@ -261,25 +261,6 @@ fn measurement_key(m: &serde_json::Value) -> (u64, u64, u64) {
         m["robot_id"].as_u64().unwrap(),
         m["acquired_at_ns"].as_u64().unwrap(),
     )
-}
-
-/// The run metadata of a recording, read by copying it (rewrite hands every metadata record over).
-fn run_metadata(f: &std::path::Path) -> std::collections::BTreeMap<String, String> {
-    let scratch = f.with_extension("meta-scratch.mcap");
-    let mut found = None;
-    rewrite(
-        f,
-        &scratch,
-        |_, _, _| {},
-        |name, m| {
-            if name == "formlog.run" {
-                found = Some(m.clone());
-            }
-            true
-        },
-    );
-    std::fs::remove_file(&scratch).unwrap();
-    found.expect("a formlog.run record")
 }
 
 #[test]
@@ -498,8 +479,8 @@ fn a_format_1_recording_is_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
     let old = dir.path().join("old.mcap");
-    with_run_key(&f, &old, "format_version", "1");
-    assert_eq!(run_metadata(&old)["format_version"], "1");
+    with_run_keys(&f, &old, &[("format_version", "1")]);
+    assert_eq!(run_info(&old)["format_version"], 1);
     let o = run(&["replay", old.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stdout(&o).is_empty(), "{}", stdout(&o));
@@ -562,18 +543,7 @@ fn a_field_recording_reexecutes() {
     let f = record(dir.path(), "s.mcap", &["--strategy", "decentralized", "--set", "run.duration=5"]);
     let field = dir.path().join("field.mcap");
     let origin = "1765000000000000000";
-    rewrite(
-        &f,
-        &field,
-        |_, _, _| {},
-        |name, m| {
-            if name == "formlog.run" {
-                m.insert("world".into(), "field".into());
-                m.insert("origin_unix_ns".into(), origin.into());
-            }
-            true
-        },
-    );
+    with_run_keys(&f, &field, &[("world", "field"), ("origin_unix_ns", origin)]);
     let info = json(&run(&["info", field.to_str().unwrap(), "--json"]));
     assert_eq!(info["run"]["world"], "field");
     let o = run(&["replay", field.to_str().unwrap(), "--json"]);
@@ -597,24 +567,29 @@ fn a_field_recording_reexecutes() {
     let (replayed, original) = (messages(&out), messages(&f));
     assert_eq!(replayed.len(), original.len());
     assert!(replayed == original, "the replayed field recording differs from the source's messages");
-    let meta = run_metadata(&out);
+    let meta = run_info(&out);
     assert_eq!(meta["world"], "field");
-    assert_eq!(meta["origin_unix_ns"], origin);
+    assert_eq!(meta["origin_unix_ns"].to_string(), origin);
     let o = run(&["replay", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
 }
 
-/// A copy of `src` whose `formlog.run` metadata has `key` set to `value`.
-fn with_run_key(src: &std::path::Path, dst: &std::path::Path, key: &str, value: &str) {
+/// A copy of `src` whose `formlog.run` metadata has each (key, value) set.
+fn with_run_keys(src: &std::path::Path, dst: &std::path::Path, keys: &[(&str, &str)]) {
     rewrite(
         src,
         dst,
         |_, _, _| {},
         |name, m| {
             if name == "formlog.run" {
-                m.insert(key.into(), value.into());
+                m.extend(keys.iter().map(|(k, v)| (k.to_string(), v.to_string())));
             }
             true
         },
     );
+}
+
+/// The `formlog.run` metadata of a recording, as `info --json` reports it.
+fn run_info(f: &std::path::Path) -> serde_json::Value {
+    json(&run(&["info", f.to_str().unwrap(), "--json"]))["run"].clone()
 }

@@ -96,7 +96,7 @@ pub fn drive(
         };
         hand_over(centre, world, &mut sink, input)?;
     };
-    Ok(RunOutcome { metrics: sink.metrics(), end_ns, interrupted, inputs: inputs.len() })
+    Ok(RunOutcome { metrics: sink.metrics(), end_ns, interrupted, inputs: inputs.handed_over() })
 }
 
 /// Records an input, then lets the Centre process it and the world carry its outputs

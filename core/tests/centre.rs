@@ -173,7 +173,7 @@ fn a_centre_started_later_keeps_its_schedule_relative_to_its_start() {
     assert_eq!(c.next_tick_ns(), Some(5_110 * MS));
     // The run lasts its duration (65 s) from its start: no decision at or after 70 s.
     let d = decisions(&c.on_tick(80_000 * MS));
-    assert!(d.last().unwrap().1.t_ns < 70_000 * MS);
-    assert!(d.last().unwrap().1.next_t_ns >= 70_000 * MS || c.next_tick_ns().is_none());
+    let last = &d.last().unwrap().1;
+    assert!(last.t_ns < 70_000 * MS && last.next_t_ns >= 70_000 * MS, "{last:?}");
     assert_eq!(c.next_tick_ns(), None, "every decision of the run is made");
 }

@@ -3,7 +3,7 @@
 use crate::cli::InfoArgs;
 use crate::exit::Code;
 use formlog_core::recording::inspect::{inspect, Inspection};
-use serde_json::json;
+use serde_json::{json, Value};
 
 /// Runs the verb.
 pub fn run(a: InfoArgs) -> anyhow::Result<Code> {
@@ -42,20 +42,17 @@ fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
         "topics": i.topics,
     });
     if let Some(run) = &i.run {
-        v["run"] = json!({
-            "format_version": run.format_version, "formlog_version": run.formlog_version, "world": run.world,
-            "strategy": run.strategy, "seed": run.seed, "scenario_name": run.scenario_name, "scenario": run.scenario,
-            "provenance": run.provenance,
-        });
+        v["run"] = serde_json::to_value(run).expect("run metadata serializes");
         v["complete"] = i.end.is_some().into();
         v["interrupted"] = i.end.as_ref().is_some_and(|e| e.interrupted).into();
     }
     if let Some(m) = &i.metrics {
-        v["robots"] = serde_json::to_value(&m.robots).expect("metrics serialize");
-        v["formation"] = serde_json::to_value(&m.formation).expect("metrics serialize");
-        v["wireless_messages"] = m.wireless_messages.into();
-        v["lost_messages"] = m.lost_messages.into();
-        v["unmeasured_updates"] = m.unmeasured_updates.into();
+        // Every metric at the top level, as `compare --json` has them per strategy.
+        if let (Value::Object(metrics), Some(top)) =
+            (serde_json::to_value(m).expect("metrics serialize"), v.as_object_mut())
+        {
+            top.extend(metrics);
+        }
     }
     v
 }

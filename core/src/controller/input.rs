@@ -38,12 +38,7 @@ impl InputSequence {
     }
 
     /// Inputs numbered so far.
-    pub fn len(&self) -> u64 {
+    pub fn handed_over(&self) -> u64 {
         self.handed_over
-    }
-
-    /// True before the first input.
-    pub fn is_empty(&self) -> bool {
-        self.handed_over == 0
     }
 }

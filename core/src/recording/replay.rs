@@ -166,15 +166,16 @@ impl Reexecution {
     }
 
     fn check_copy(&mut self, copy: &CameraMeasurement, input_time_ns: u64) {
+        let logged = self.measurement.take();
+        if logged.as_ref().is_some_and(|l| l.measurement == *copy && l.log_time_ns == input_time_ns) {
+            return;
+        }
         let fed = to_value(&Message::CameraMeasurement(copy.clone()));
-        let Some(logged) = self.measurement.take() else {
+        let Some(logged) = logged else {
             let topic = formlog_schemas::topics::CENTRE_INPUT;
             self.diverge(topic, input_time_ns, "measurement".into(), Value::Null, fed);
             return;
         };
-        if logged.measurement == *copy && logged.log_time_ns == input_time_ns {
-            return;
-        }
         let lv = to_value(&Message::CameraMeasurement(logged.measurement));
         let (field, a, b) = match first_difference(&lv, &fed, Tolerance::EXACT, &[]) {
             Some(d) => (d.path, d.a, d.b),

@@ -131,32 +131,29 @@ impl SimWorld {
     fn emit(&mut self, outputs: Vec<Output>, sink: &mut dyn Sink) -> Result<(), SinkError> {
         let now = self.now;
         for output in outputs {
-            let network = match &output {
-                Output::Request(r) => Some((NetworkMessageKind::Request, r.robot_ids[0], r.for_update_at_ns)),
-                Output::Command(c) => Some((NetworkMessageKind::Command, c.robot_id, c.effective_at_ns)),
-                Output::Telemetry(_) => None,
-            };
-            let Some((kind, robot_id, about_ns)) = network else {
-                sink.record(now, now, &output.into_message())?;
-                continue;
+            // What crosses the network: its kind, robot, the instant its draw is for, and
+            // what happens on delivery (not before `not_before`: a command waits for t_r).
+            let (kind, robot_id, about_ns, not_before, delivered) = match &output {
+                Output::Request(r) => {
+                    let arrives = Event::RequestArrives {
+                        request_id: r.request_id,
+                        robots: r.robot_ids.clone(),
+                        acquire_at_ns: r.acquire_at_ns,
+                    };
+                    (NetworkMessageKind::Request, r.robot_ids[0], r.for_update_at_ns, 0, arrives)
+                }
+                Output::Command(c) => {
+                    let apply = Event::Apply { robot: c.robot_id, v: c.v, omega: c.omega };
+                    (NetworkMessageKind::Command, c.robot_id, c.effective_at_ns, c.apply_at_ns, apply)
+                }
+                Output::Telemetry(_) => {
+                    sink.record(now, now, &output.into_message())?;
+                    continue;
+                }
             };
             let tx = self.devices.transmit(kind, robot_id, now, about_ns);
             if let Some(at) = tx.delivered_at_ns {
-                match &output {
-                    Output::Request(r) => self.push(
-                        at,
-                        Event::RequestArrives {
-                            request_id: r.request_id,
-                            robots: r.robot_ids.clone(),
-                            acquire_at_ns: r.acquire_at_ns,
-                        },
-                    ),
-                    Output::Command(c) => {
-                        let event = Event::Apply { robot: c.robot_id, v: c.v, omega: c.omega };
-                        self.push(c.apply_at_ns.max(at), event)
-                    }
-                    Output::Telemetry(_) => {}
-                }
+                self.push(at.max(not_before), delivered);
             }
             sink.record(now, now, &output.into_message())?;
             let event = NetworkEvent {
@@ -242,6 +239,15 @@ impl SimWorld {
         }
         Ok(None)
     }
+
+    fn leave(&mut self, at_ns: u64, outputs: Vec<Output>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        if at_ns <= self.now {
+            self.emit(outputs, sink)
+        } else {
+            self.push(at_ns, Event::Emit { outputs });
+            Ok(())
+        }
+    }
 }
 
 impl World for SimWorld {
@@ -281,17 +287,6 @@ impl World for SimWorld {
         match batch_at {
             Some(t) => self.leave(t, batch, sink),
             None => Ok(()),
-        }
-    }
-}
-
-impl SimWorld {
-    fn leave(&mut self, at_ns: u64, outputs: Vec<Output>, sink: &mut dyn Sink) -> Result<(), SinkError> {
-        if at_ns <= self.now {
-            self.emit(outputs, sink)
-        } else {
-            self.push(at_ns, Event::Emit { outputs });
-            Ok(())
         }
     }
 }
