@@ -122,15 +122,23 @@ fn compare_json_has_the_documented_keys() {
         let ids: Vec<u64> = robots.iter().map(|r| u64_at(r, "id")).collect();
         assert_eq!(ids, [1, 2, 3], "{s}");
         for r in robots {
-            assert_eq!(obj_keys(r), ["d_rms_m", "id", "updates"], "{s}");
+            assert_eq!(obj_keys(r), ["d_l2_m", "d_rms_m", "hold_updates", "id", "updates"], "{s}");
+            assert!(u64_at(r, "hold_updates") <= u64_at(r, "updates"), "{s}");
             assert!(u64_at(r, "updates") >= 1, "{s}: every robot is updated at least once");
             assert!(f64_at(r, "d_rms_m") >= 0.0);
         }
-        assert_eq!(obj_keys(&st["formation"]), ["d_rms_m", "updates"], "{s}");
+        assert_eq!(obj_keys(&st["formation"]), ["d_l2_m", "d_rms_m", "updates"], "{s}");
         assert!(u64_at(&st["formation"], "updates") >= 1);
         // Formation d_RMS is the sum over robots (DESIGN.md §7).
-        let sum: f64 = robots.iter().map(|r| f64_at(r, "d_rms_m")).sum();
-        assert!((f64_at(&st["formation"], "d_rms_m") - sum).abs() <= 1e-9 * sum.max(1.0), "{s}");
+        for key in ["d_rms_m", "d_l2_m"] {
+            let sum: f64 = robots.iter().map(|r| f64_at(r, key)).sum();
+            assert!((f64_at(&st["formation"], key) - sum).abs() <= 1e-9 * sum.max(1.0), "{s}: {key}");
+        }
+        // Over a run of T s, d_L2 ≤ d_RMS·√T_run (equal for constant error; T_run is the
+        // duration plus the lead before the first update, under 1 s).
+        for r in robots {
+            assert!(f64_at(r, "d_l2_m") <= f64_at(r, "d_rms_m") * 6.0f64.sqrt(), "{s}");
+        }
         assert!(u64_at(st, "wireless_messages") > 0);
         assert!(u64_at(st, "lost_messages") <= u64_at(st, "wireless_messages"));
         u64_at(st, "unmeasured_updates");

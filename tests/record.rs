@@ -33,7 +33,7 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         assert!(!dir.path().join(format!("{strategy}.mcap.partial")).exists());
         let info = json(&run(&["info", f.to_str().unwrap(), "--json"]));
         assert_eq!(info["run"]["strategy"], strategy);
-        assert_eq!(info["run"]["format_version"], 2);
+        assert_eq!(info["run"]["format_version"], 3);
         // A simulated run's clock is its own (origin 0), and our Centre refuses nothing.
         assert_eq!(
             (&info["run"]["world"], &info["run"]["origin_unix_ns"]),
@@ -61,8 +61,9 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         }
         assert_eq!(count("/centre/trigger"), info["formation"]["updates"].as_u64().unwrap());
         assert_eq!(count("/network/events"), info["wireless_messages"].as_u64().unwrap());
-        // 4 s at Δ = 10 ms: 400 truth samples per robot.
-        assert_eq!(count("/robot_1/truth"), 400);
+        // 4 s from the first update at 240 ms (paper-lab's acquisition lead plus one trip
+        // to the cameras), at Δ = 10 ms from t = 0: 424 truth samples per robot.
+        assert_eq!(count("/robot_1/truth"), 424);
         // Metrics equal those of compare on the same scenario and seed.
         let cmp = json(&run(&["compare", "--strategies", strategy, "--set", "run.duration=4", "--json"]));
         assert_eq!(cmp["strategies"][strategy]["formation"], info["formation"], "{strategy}");
@@ -140,8 +141,8 @@ fn cat_filters_by_topic_and_time_and_writes_csv() {
     for field in ["log_time_ns", "v", "omega", "state.x", "state.theta", "reference.v", "effective_at_ns"] {
         assert!(header.contains(&field), "{field} missing from {header:?}");
     }
-    // Periodic: the first update at 240 ms, then every 10 ms until 3 s → 276 commands.
-    assert_eq!(rows.count(), 276);
+    // Periodic: the first update at 240 ms, then every 10 ms for the 3 s run → 300 commands.
+    assert_eq!(rows.count(), 300);
 }
 
 /// Messages of a recording as (topic, log_time, raw JSON) through the mcap crate itself.
@@ -269,7 +270,7 @@ fn bad_inputs_get_one_line_and_exit_2() {
         ("text.mcap", "not an MCAP file"),
         ("empty.mcap", "empty file"),
         ("cut.mcap", "truncated MCAP"),
-        ("newer.mcap", "format_version 99 is newer than this build supports (2)"),
+        ("newer.mcap", "format_version 99 is newer than this build supports (3)"),
         ("missing.mcap", "No such file"),
     ];
     for (name, want) in cases {

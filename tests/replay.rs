@@ -186,7 +186,7 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
     let foreign = dir.path().join("foreign.mcap");
     rewrite(&f, &foreign, |_, _, _| {}, |_, _| false);
     for (file, want) in [
-        (&newer, "format_version 7 is newer than this build supports (2)"),
+        (&newer, "format_version 7 is newer than this build supports (3)"),
         (&emptied, "bad formlog.run metadata: missing key `format_version`"),
         (&foreign, "not a formlog recording (no formlog.run metadata)"),
     ] {
@@ -270,6 +270,11 @@ fn replay_is_identical_with_20_percent_loss_and_delays_near_their_maxima() {
     let table: toml::Table = stdout(&scenario).parse().unwrap();
     let tau_s = table["delays"]["tau_s"].as_float().unwrap();
     let tau_t = table["delays"]["tau_t"].as_float().unwrap();
+    let (tau_c, tau_r) =
+        (table["delays"]["tau_c"].as_float().unwrap(), table["delays"]["tau_r"].as_float().unwrap());
+    // The run lasts 10 s from its first update, which the first request can reach:
+    // one trip to the cameras, the acquisition lead τ_s + 2τ_t + τ_c + τ_r.
+    let end_ns = ((10.0 + tau_s + 3.0 * tau_t + tau_c + tau_r) * 1e9).round() as u64;
     // 1 ms under each maximum (the minima must not exceed the maxima).
     let (sensor_min, network_min) = (tau_s - 1e-3, tau_t - 1e-3);
     assert!(0.0 < sensor_min && sensor_min <= tau_s && 0.0 < network_min && network_min <= tau_t);
@@ -321,7 +326,7 @@ fn replay_is_identical_with_20_percent_loss_and_delays_near_their_maxima() {
         assert!(v["first_divergence"].is_null(), "{strategy}");
         assert!(v["diverged"].as_object().unwrap().is_empty(), "{strategy}");
         assert_eq!(v["inputs"]["measurement"].as_u64(), Some(inputs.len() as u64), "{strategy}");
-        assert_eq!(v["covered_until_ns"].as_u64(), Some(10_000_000_000), "{strategy}");
+        assert_eq!(v["covered_until_ns"].as_u64(), Some(end_ns), "{strategy}");
     }
 }
 

@@ -74,17 +74,18 @@ pub struct RunOutcome {
     pub inputs: u64,
 }
 
-/// Runs `centre` against `world` from `start_ns` until `end_ns`, every message to `sink`.
+/// Starts a fresh `centre` at `start_ns` and runs it against `world` until the end the
+/// Centre sets (its first update plus the run's duration), every message to `sink`.
 pub fn drive(
     centre: &mut Centre,
     world: &mut dyn World,
     start_ns: u64,
-    end_ns: u64,
     sink: &mut dyn Sink,
 ) -> Result<RunOutcome, SinkError> {
     let mut sink = Metered::new(sink);
     let mut inputs = InputSequence::new();
     hand_over(centre, world, &mut sink, inputs.start(start_ns))?;
+    let end_ns = centre.end_ns().expect("a started Centre knows its end");
     let (end_ns, interrupted) = loop {
         let due = centre.next_tick_ns().filter(|t| *t < end_ns);
         let horizon = due.map_or(Horizon::End(end_ns), Horizon::Tick);

@@ -8,7 +8,7 @@ use formlog_core::analysis::metrics::MetricsAccumulator;
 use formlog_core::config;
 use formlog_core::controller::centre::{Centre, Emitted, Output, Telemetry};
 use formlog_core::schemas::{
-    CameraMeasurement, InputKind, MeasurementRequest, Pose2D, RobotId, TriggerDecision,
+    CameraMeasurement, InputKind, MeasurementRequest, Pose2D, RobotId, TriggerDecision, TriggerReason,
 };
 use formlog_core::Strategy;
 
@@ -108,9 +108,14 @@ fn a_late_tick_catches_up_every_due_decision_in_order() {
     assert_eq!(c.lateness_ns(170 * MS), 0);
 
     // Centralized STC: a tick 10 s late catches up a chain of predicted instants, each
-    // decision starting where the previous one said the next would be.
+    // decision starting where the previous one said the next would be. (Measured at t_0;
+    // the unmeasured update after it brings the next forward to the first instant a request
+    // sent now can serve, which ends the chain.)
     let mut c = centre(Strategy::Centralized);
-    c.start(0);
+    let req = requests(&c.start(0)).remove(0);
+    for robot in 0..3 {
+        c.on_measurement(100 * MS, &answer(&req, robot));
+    }
     let now = 10_110 * MS;
     let d = decisions(&c.on_tick(now));
     assert!(d.len() >= 2, "{} decisions", d.len());
@@ -171,9 +176,46 @@ fn a_centre_started_later_keeps_its_schedule_relative_to_its_start() {
     let req = requests(&c.start(5_000 * MS)).remove(0);
     assert_eq!((req.for_update_at_ns, req.acquire_at_ns), (5_240 * MS, 5_020 * MS));
     assert_eq!(c.next_tick_ns(), Some(5_110 * MS));
-    // The run lasts its duration (65 s) from its start: no decision at or after 70 s.
+    // The run lasts its duration (65 s) from its first update: no decision at or after
+    // 5.24 s + 65 s.
+    assert_eq!(c.end_ns(), Some(70_240 * MS));
     let d = decisions(&c.on_tick(80_000 * MS));
     let last = &d.last().unwrap().1;
-    assert!(last.t_ns < 70_000 * MS && last.next_t_ns >= 70_000 * MS, "{last:?}");
+    assert!(last.t_ns < 70_240 * MS && last.next_t_ns >= 70_240 * MS, "{last:?}");
     assert_eq!(c.next_tick_ns(), None, "every decision of the run is made");
+}
+
+#[test]
+fn an_update_without_a_measurement_asks_again_and_comes_back_when_one_can_arrive() {
+    // Centralized, the first request lost: the decision at t_0 = 240 ms (made at 110 ms,
+    // leaving at 120 ms) holds every robot still and asks again. The new request reaches
+    // the cameras at 140 ms; acquired then, its measurement serves the update at
+    // 140 + 220 = 360 ms, which the next update is brought forward to.
+    let mut c = centre(Strategy::Centralized);
+    c.start(0);
+    let out = c.on_tick(110 * MS);
+    let d = decisions(&out);
+    assert_eq!(d.len(), 1);
+    let (at, first) = &d[0];
+    assert_eq!((*at, first.t_ns, first.measured), (120 * MS, 240 * MS, false));
+    assert_eq!((first.next_t_ns, first.next_reason), (360 * MS, TriggerReason::Remeasure));
+    let again = requests(&out);
+    assert_eq!(again.len(), 1, "one new request");
+    assert_eq!((again[0].acquire_at_ns, again[0].for_update_at_ns), (140 * MS, 360 * MS));
+    let holds: Vec<bool> = out
+        .iter()
+        .filter_map(|e| match &e.output {
+            Output::Command(cmd) => Some(cmd.hold && cmd.v == 0.0 && cmd.omega == 0.0),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(holds, [true, true, true], "never measured: held still, and marked so");
+    // Answered this time: the update at 360 ms is measured and a control update.
+    for robot in 0..3 {
+        c.on_measurement(300 * MS, &answer(&again[0], robot));
+    }
+    let out = c.on_tick(230 * MS);
+    let d = decisions(&out);
+    assert_eq!((d[0].1.t_ns, d[0].1.measured, d[0].1.reason), (360 * MS, true, TriggerReason::Remeasure));
+    assert!(out.iter().all(|e| !matches!(&e.output, Output::Command(cmd) if cmd.hold)));
 }

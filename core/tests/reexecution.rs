@@ -125,7 +125,7 @@ proptest! {
         let mut recorder = Recorder::new(&path, file, &RunInfo::simulation(&cfg, strategy), &cfg.to_toml(), 3).unwrap();
         let mut world = ScriptedWorld { draws: Draws(seed), loss_percent, now: 0, in_flight: Vec::new(), late_ticks: 0 };
         let mut centre = Centre::new(&cfg, strategy);
-        let outcome = drive(&mut centre, &mut world, 0, cfg.duration_ns(), &mut recorder).unwrap();
+        let outcome = drive(&mut centre, &mut world, 0, &mut recorder).unwrap();
         recorder.finish_run(&outcome).unwrap();
         prop_assert!(world.late_ticks > 0, "the script woke no tick late");
 

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// Version of the log contract. Bump it on any change to a message type, a topic name or
 /// the run metadata; readers refuse recordings with a newer version.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// A robot's id: 1-based, R1..R3 as in the paper, written as a plain integer. The one
 /// conversion to and from a 0-based index lives here, so no code adds or subtracts 1;
@@ -175,6 +175,9 @@ pub enum TriggerReason {
     TMax,
     /// Periodic control: every Δ.
     Periodic,
+    /// The previous update ran without a fresh measurement (it was lost, or never came):
+    /// this one was brought forward to the earliest instant a new measurement could reach.
+    Remeasure,
 }
 
 /// `formlog.TriggerDecision` on `/centre/trigger`: one control update and the predicted
@@ -221,6 +224,10 @@ pub struct VelocityCommand {
     pub state: Pose2D,
     /// The reference the control law was evaluated on.
     pub reference: ReferenceState,
+    /// True when the robot has never been measured: the command only holds it still
+    /// (v = ω = 0, `state` is the nominal initial pose) and is counted apart from control
+    /// updates (`hold_updates`).
+    pub hold: bool,
 }
 
 /// `formlog.Reference` on `/robot_{n}/reference`: a robot's reference at a control update.

@@ -11,8 +11,15 @@ pub struct RobotMetrics {
     pub id: u32,
     /// Control updates (velocity commands) of this robot.
     pub updates: u64,
+    /// Of those, commands that only held a never-measured robot still.
+    #[serde(default)]
+    pub hold_updates: u64,
     /// RMS of the distance error (2) over every Δ sample, m.
     pub d_rms_m: f64,
+    /// L2 norm of the distance error over the run, sqrt(∫ d² dt) (trapezoidal rule over
+    /// the samples), m·√s.
+    #[serde(default)]
+    pub d_l2_m: f64,
 }
 
 /// Metrics of the formation.
@@ -22,6 +29,9 @@ pub struct FormationMetrics {
     pub updates: u64,
     /// Sum of the robots' d_RMS (the paper's convention), m.
     pub d_rms_m: f64,
+    /// Sum of the robots' d_L2, m·√s.
+    #[serde(default)]
+    pub d_l2_m: f64,
 }
 
 /// The metrics of one run.
@@ -43,12 +53,35 @@ pub struct RunMetrics {
     pub rejected_inputs: u64,
 }
 
+/// ∫ d² dt by the trapezoidal rule over samples in time order.
+#[derive(Debug, Clone, Copy, Default)]
+struct L2Integral {
+    last: Option<(u64, f64)>,
+    integral: f64,
+}
+
+impl L2Integral {
+    fn add(&mut self, t_ns: u64, d: f64) {
+        if let Some((t0, d0)) = self.last {
+            let dt = t_ns.saturating_sub(t0) as f64 * 1e-9;
+            self.integral += 0.5 * (d0 * d0 + d * d) * dt;
+        }
+        self.last = Some((t_ns, d));
+    }
+
+    fn norm(&self) -> f64 {
+        libm::sqrt(self.integral)
+    }
+}
+
 /// Accumulates [`RunMetrics`] from messages.
 #[derive(Debug, Clone, Default)]
 pub struct MetricsAccumulator {
     updates: Vec<u64>,
+    holds: Vec<u64>,
     sq_err: Vec<f64>,
     samples: Vec<u64>,
+    l2: Vec<L2Integral>,
     events: u64,
     unmeasured: u64,
     wireless: u64,
@@ -66,8 +99,10 @@ impl MetricsAccumulator {
         let i = robot_id.index();
         if self.updates.len() <= i {
             self.updates.resize(i + 1, 0);
+            self.holds.resize(i + 1, 0);
             self.sq_err.resize(i + 1, 0.0);
             self.samples.resize(i + 1, 0);
+            self.l2.resize(i + 1, L2Integral::default());
         }
         i
     }
@@ -78,6 +113,7 @@ impl MetricsAccumulator {
             Message::VelocityCommand(c) => {
                 let i = self.slot(c.robot_id);
                 self.updates[i] += 1;
+                self.holds[i] += u64::from(c.hold);
             }
             Message::TriggerDecision(d) => {
                 self.events += 1;
@@ -87,6 +123,7 @@ impl MetricsAccumulator {
                 let i = self.slot(p.robot_id);
                 self.sq_err[i] += p.distance_error * p.distance_error;
                 self.samples[i] += 1;
+                self.l2[i].add(p.stamp_ns, p.distance_error);
             }
             Message::NetworkEvent(e) => {
                 self.wireless += 1;
@@ -103,6 +140,8 @@ impl MetricsAccumulator {
             .map(|i| RobotMetrics {
                 id: RobotId::from_index(i).get(),
                 updates: self.updates[i],
+                hold_updates: self.holds[i],
+                d_l2_m: self.l2[i].norm(),
                 d_rms_m: if self.samples[i] == 0 {
                     0.0
                 } else {
@@ -111,9 +150,10 @@ impl MetricsAccumulator {
             })
             .collect();
         let d_rms_m = robots.iter().map(|r| r.d_rms_m).sum();
+        let d_l2_m = robots.iter().map(|r| r.d_l2_m).sum();
         RunMetrics {
             robots,
-            formation: FormationMetrics { updates: self.events, d_rms_m },
+            formation: FormationMetrics { updates: self.events, d_rms_m, d_l2_m },
             wireless_messages: self.wireless,
             lost_messages: self.lost,
             unmeasured_updates: self.unmeasured,
@@ -128,9 +168,13 @@ mod tests {
     use formlog_schemas::*;
 
     fn truth(robot_id: u32, d: f64) -> Message {
+        truth_at(robot_id, 0, d)
+    }
+
+    fn truth_at(robot_id: u32, stamp_ns: u64, d: f64) -> Message {
         Message::TruePose(TruePose {
             robot_id: RobotId::try_from(robot_id).unwrap(),
-            stamp_ns: 0,
+            stamp_ns,
             pose: Pose2D::default(),
             v: 0.0,
             omega: 0.0,
@@ -150,5 +194,21 @@ mod tests {
         assert_eq!(out.robots[0].d_rms_m, 12.5f64.sqrt());
         assert_eq!(out.robots[1].d_rms_m, 1.0);
         assert_eq!(out.formation.d_rms_m, 12.5f64.sqrt() + 1.0);
+    }
+
+    #[test]
+    fn l2_norm_by_hand() {
+        let mut m = MetricsAccumulator::new();
+        // Robot 1: d = 2 m held for 4 s (samples every second) → sqrt(4 · 4) = 4.
+        for k in 0..=4u64 {
+            m.add(&truth_at(1, k * 1_000_000_000, 2.0));
+        }
+        // Robot 2: d rises 0 → 1 m over 1 s → trapezoid ½(0 + 1)·1 = 0.5 → √0.5.
+        m.add(&truth_at(2, 0, 0.0));
+        m.add(&truth_at(2, 1_000_000_000, 1.0));
+        let out = m.finish();
+        assert_eq!(out.robots[0].d_l2_m, 4.0);
+        assert_eq!(out.robots[1].d_l2_m, 0.5f64.sqrt());
+        assert_eq!(out.formation.d_l2_m, 4.0 + 0.5f64.sqrt());
     }
 }

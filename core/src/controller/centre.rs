@@ -112,6 +112,13 @@ struct Group {
     requested_until: Option<u64>,
 }
 
+/// A measurement request whose update instant has not been decided yet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct OpenRequest {
+    for_update: u64,
+    group: usize,
+}
+
 /// The remote centre.
 #[derive(Debug, Clone)]
 pub struct Centre {
@@ -125,11 +132,11 @@ pub struct Centre {
     nominal_initial: Vec<Pose2D>,
     ukfs: Vec<Ukf>,
     groups: Vec<Group>,
-    /// The end of the run on the Centre's clock (start + duration) once started.
+    /// The end of the run on the Centre's clock (t_0 + duration) once started.
     end: Option<u64>,
     next_request_id: u64,
-    /// request_id → the update instant it is for.
-    open_requests: BTreeMap<u64, u64>,
+    /// request_id → the update instant it is for and the group that asked.
+    open_requests: BTreeMap<u64, OpenRequest>,
     /// Per robot: the update instants whose requested measurement has arrived.
     measured_for: Vec<BTreeSet<u64>>,
 }
@@ -206,8 +213,8 @@ impl Centre {
                 format!("measurement of robot {}; the run has robots 1–{}", m.robot_id, self.ukfs.len());
             return rejected(now_ns, InputKind::Measurement, reason);
         }
-        if let Some(&for_update) = self.open_requests.get(&m.request_id) {
-            self.measured_for[index].insert(for_update);
+        if let Some(open) = self.open_requests.get(&m.request_id) {
+            self.measured_for[index].insert(open.for_update);
         }
         match self.ukfs[index].fold(m.acquired_at_ns, m.pose) {
             Folded::Corrected(e) => vec![Emitted::telemetry(
@@ -226,15 +233,18 @@ impl Centre {
     }
 
     /// Input: the run starts at `now_ns` (any instant: the Centre keeps its schedule
-    /// relative to it, and the run ends `duration` later). Requests the first measurements;
-    /// the first update t_0 is the earliest instant they can serve. A second start is refused.
+    /// relative to it). Requests the first measurements; the first update t_0 is the
+    /// earliest instant they can serve, and the run ends `duration` after t_0. A second
+    /// start is refused.
     pub fn start(&mut self, now_ns: u64) -> Vec<Emitted> {
         if self.end.is_some() {
             return rejected(now_ns, InputKind::Start, "start: the run has already started".into());
         }
-        self.end = Some(now_ns + self.duration);
+        let first = self.earliest_reachable(now_ns);
+        // The experiment's duration counts from its first update, as in the lab: periodic
+        // control then makes duration/Δ updates.
+        self.end = Some(first + self.duration);
         let mut out = Vec::new();
-        let first = now_ns + self.delays.tau_t + self.delays.acquisition_lead();
         for g in &mut self.groups {
             g.next_update = first;
         }
@@ -256,6 +266,11 @@ impl Centre {
             self.decide(gi, now_ns, &mut out);
         }
         out
+    }
+
+    /// The end of the run on the Centre's clock (t_0 + duration); `None` before start.
+    pub fn end_ns(&self) -> Option<u64> {
+        self.end
     }
 
     /// When the next tick is due on the Centre's clock: the earliest decision instant
@@ -313,85 +328,73 @@ impl Centre {
                 break;
             }
             self.groups[gi].requested_until = Some(u);
-            let lead = self.delays.acquisition_lead();
-            if u < lead || u - lead < send_at + self.delays.tau_t {
-                continue;
+            if u >= self.earliest_reachable(send_at) && !self.is_requested(gi, u) {
+                self.request(gi, u, send_at, out);
             }
-            let request_id = self.next_request_id;
-            self.next_request_id += 1;
-            self.open_requests.insert(request_id, u);
-            out.push(Emitted {
-                at_ns: send_at,
-                output: Output::Request(MeasurementRequest {
-                    request_id,
-                    robot_ids: self.groups[gi].robots.iter().map(|&i| RobotId::from_index(i)).collect(),
-                    acquire_at_ns: u - lead,
-                    for_update_at_ns: u,
-                }),
-            });
         }
     }
 
+    /// The earliest update instant a request sent at `send_at` can still serve: its
+    /// measurement must be acquired after the request reaches the cameras.
+    fn earliest_reachable(&self, send_at: u64) -> u64 {
+        send_at + self.delays.tau_t + self.delays.acquisition_lead()
+    }
+
+    /// The first grid instant after t_k that a request sent at `send_at` can serve.
+    fn next_reachable(&self, t_k: u64, send_at: u64) -> u64 {
+        let steps = self.earliest_reachable(send_at).saturating_sub(t_k).div_ceil(self.delta).max(1);
+        t_k + steps * self.delta
+    }
+
+    fn is_requested(&self, gi: usize, u: u64) -> bool {
+        self.open_requests.values().any(|o| o.group == gi && o.for_update == u)
+    }
+
+    /// Keeps a measurement coming for a group after its decision at `t_k`: when no request
+    /// of the group is still open (its last one was lost, or the next update comes too
+    /// soon for a measurement, Remark 5), asks for the earliest grid instant a measurement
+    /// can still reach. Without it a robot whose request was lost, or that was never
+    /// measured, would run blind until t_max, or for ever.
+    fn keep_measurement_coming(&mut self, gi: usize, t_k: u64, send_at: u64, out: &mut Vec<Emitted>) {
+        let end = self.end.expect("decisions are made once started");
+        let pending = self.open_requests.values().any(|o| o.group == gi && o.for_update > t_k);
+        // A measurement must serve an update of the run: none after the group's last.
+        if pending || self.groups[gi].next_update >= end {
+            return;
+        }
+        let u = self.next_reachable(t_k, send_at);
+        if u < end {
+            self.request(gi, u, send_at, out);
+        }
+    }
+
+    /// Sends a request for the group's robots to be acquired for the update at `u`.
+    fn request(&mut self, gi: usize, u: u64, send_at: u64, out: &mut Vec<Emitted>) {
+        let request_id = self.next_request_id;
+        self.next_request_id += 1;
+        self.open_requests.insert(request_id, OpenRequest { for_update: u, group: gi });
+        out.push(Emitted {
+            at_ns: send_at,
+            output: Output::Request(MeasurementRequest {
+                request_id,
+                robot_ids: self.groups[gi].robots.iter().map(|&i| RobotId::from_index(i)).collect(),
+                acquire_at_ns: u - self.delays.acquisition_lead(),
+                for_update_at_ns: u,
+            }),
+        });
+    }
+
+    /// The decision for group `gi` at its next update t_k, computed at `now_ns`: commands
+    /// every robot of the group, predicts the next update and asks for its measurement.
     fn decide(&mut self, gi: usize, now_ns: u64, out: &mut Vec<Emitted>) {
         let at = now_ns + self.delays.tau_c;
         let t_k = self.groups[gi].next_update;
         let robots = self.groups[gi].robots.clone();
-        let mut held = Vec::with_capacity(robots.len());
-        let mut measured = true;
-        for &i in &robots {
-            let id = RobotId::from_index(i);
-            measured &= self.measured_for[i].contains(&t_k);
-            self.measured_for[i] = self.measured_for[i].split_off(&(t_k + 1));
-            let reference = self.formation.reference(i, t_k);
-            let (state, v, omega) = match self.ukfs[i].estimate_at(t_k) {
-                Some(e) => {
-                    out.push(Emitted::telemetry(
-                        at,
-                        Telemetry::Ukf(UkfState {
-                            robot_id: id,
-                            stamp_ns: t_k,
-                            phase: UkfPhase::Predict,
-                            mean: e.mean,
-                            covariance: row_major(&e.cov),
-                            fallback: e.fallback,
-                        }),
-                    ));
-                    let u = control_law(e.mean, &reference, self.gains);
-                    (e.mean, u.v, u.omega)
-                }
-                // Never measured (its first measurement was lost): hold the robot still.
-                None => (self.nominal_initial[i], 0.0, 0.0),
-            };
-            self.ukfs[i].schedule_command(t_k, v, omega);
-            out.push(Emitted::telemetry(
-                at,
-                Telemetry::Reference(Reference { robot_id: id, stamp_ns: t_k, reference }),
-            ));
-            out.push(Emitted {
-                at_ns: at,
-                output: Output::Command(VelocityCommand {
-                    robot_id: id,
-                    v,
-                    omega,
-                    effective_at_ns: t_k,
-                    apply_at_ns: t_k - self.delays.tau_r,
-                    state,
-                    reference,
-                }),
-            });
-            held.push(HeldRobot { index: i, pose: state, v, omega });
-        }
-        let group = &self.groups[gi];
+        let measured = robots.iter().all(|&i| self.measured_for[i].contains(&t_k));
+        let held: Vec<HeldRobot> = robots.iter().map(|&i| self.command(i, t_k, at, out)).collect();
         let lyapunov = lyapunov_now(&self.formation, &held, t_k, self.stc.kv);
-        let stc = StcParams { threshold: group.threshold, ..self.stc };
-        let prediction = match self.strategy {
-            Strategy::Periodic => Prediction {
-                next_t_ns: t_k + self.delta,
-                reason: TriggerReason::Periodic,
-                lyapunov: lyapunov_held(&self.formation, &held, t_k, t_k + self.delta, self.stc.kv),
-            },
-            _ => predict_next(&self.formation, &held, t_k, &stc),
-        };
+        let prediction = self.plan_next(gi, &held, t_k, measured, at);
+        let group = &mut self.groups[gi];
         out.push(Emitted::telemetry(
             at,
             Telemetry::Decision(TriggerDecision {
@@ -407,11 +410,82 @@ impl Centre {
                 measured,
             }),
         ));
-        let group = &mut self.groups[gi];
         group.next_update = prediction.next_t_ns;
         group.next_reason = prediction.reason;
         // Measurements for t_k (of any group) have arrived by now; later ones are too late.
-        self.open_requests.retain(|_, u| *u > t_k);
+        self.open_requests.retain(|_, o| o.for_update > t_k);
         self.request_known_updates(gi, at, out);
+        self.keep_measurement_coming(gi, t_k, at, out);
+    }
+
+    /// Robot `i`'s update at t_k, emitted at `at`: the UKF prediction, the reference and the
+    /// velocity command; returns the robot as the trigger prediction holds it.
+    fn command(&mut self, i: usize, t_k: u64, at: u64, out: &mut Vec<Emitted>) -> HeldRobot {
+        let id = RobotId::from_index(i);
+        self.measured_for[i] = self.measured_for[i].split_off(&(t_k + 1));
+        let reference = self.formation.reference(i, t_k);
+        let (state, v, omega, hold) = match self.ukfs[i].estimate_at(t_k) {
+            Some(e) => {
+                out.push(Emitted::telemetry(
+                    at,
+                    Telemetry::Ukf(UkfState {
+                        robot_id: id,
+                        stamp_ns: t_k,
+                        phase: UkfPhase::Predict,
+                        mean: e.mean,
+                        covariance: row_major(&e.cov),
+                        fallback: e.fallback,
+                    }),
+                ));
+                let u = control_law(e.mean, &reference, self.gains);
+                (e.mean, u.v, u.omega, false)
+            }
+            // Never measured (its first measurement was lost): hold the robot still until a
+            // measurement arrives (one is always asked for, see `keep_measurement_coming`).
+            None => (self.nominal_initial[i], 0.0, 0.0, true),
+        };
+        self.ukfs[i].schedule_command(t_k, v, omega);
+        out.push(Emitted::telemetry(
+            at,
+            Telemetry::Reference(Reference { robot_id: id, stamp_ns: t_k, reference }),
+        ));
+        out.push(Emitted {
+            at_ns: at,
+            output: Output::Command(VelocityCommand {
+                robot_id: id,
+                v,
+                omega,
+                effective_at_ns: t_k,
+                apply_at_ns: t_k - self.delays.tau_r,
+                state,
+                reference,
+                hold,
+            }),
+        });
+        HeldRobot { index: i, pose: state, v, omega }
+    }
+
+    /// The group's next update after t_k: every Δ for periodic control, else the STC
+    /// prediction (26)/(27) — brought forward, when t_k ran without a fresh measurement, to
+    /// the earliest instant a measurement can reach: a prediction from a stale estimate (a
+    /// lost measurement, or a lost command the robot never applied) is not trusted for long.
+    fn plan_next(&self, gi: usize, held: &[HeldRobot], t_k: u64, measured: bool, send_at: u64) -> Prediction {
+        let kv = self.stc.kv;
+        if self.strategy == Strategy::Periodic {
+            let next_t_ns = t_k + self.delta;
+            let lyapunov = lyapunov_held(&self.formation, held, t_k, next_t_ns, kv);
+            return Prediction { next_t_ns, reason: TriggerReason::Periodic, lyapunov };
+        }
+        let stc = StcParams { threshold: self.groups[gi].threshold, ..self.stc };
+        let predicted = predict_next(&self.formation, held, t_k, &stc);
+        let remeasure = self.next_reachable(t_k, send_at).max(t_k + self.stc.t_min_ns);
+        // A robot held still for want of any measurement gains nothing from updates before
+        // its measurement can arrive.
+        let holding = held.iter().any(|r| self.ukfs[r.index].estimate_at(t_k).is_none());
+        if !holding && (measured || remeasure >= predicted.next_t_ns) {
+            return predicted;
+        }
+        let lyapunov = lyapunov_held(&self.formation, held, t_k, remeasure, kv);
+        Prediction { next_t_ns: remeasure, reason: TriggerReason::Remeasure, lyapunov }
     }
 }

@@ -17,5 +17,5 @@ use crate::sink::{Sink, SinkError};
 pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunOutcome, SinkError> {
     let mut centre = Centre::new(cfg, strategy);
     let mut world = world::SimWorld::new(cfg);
-    drive(&mut centre, &mut world, 0, cfg.duration_ns(), sink)
+    drive(&mut centre, &mut world, 0, sink)
 }
