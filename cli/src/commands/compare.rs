@@ -127,45 +127,94 @@ fn title(s: Strategy, marked: bool) -> String {
     }
 }
 
-/// A table in the paper's Table 1 layout: per strategy R1..Rn and Formation columns.
+/// A table in the paper's Table 1 layout: a label column, then per strategy a block of
+/// R1..Rn and Formation columns under the strategy's title.
+///
+/// Column widths are taken from the contents when rendering, so the `│` of the header
+/// lines fall exactly where the data rows have theirs, whatever the numbers.
 struct Table {
-    robots: usize,
-    head: String,
-    sub: String,
-    rows: Vec<(String, String)>,
+    titles: Vec<String>,
+    columns: Vec<String>,
+    /// Label, then per block the cells (robots, then the formation).
+    rows: Vec<(String, Vec<Vec<String>>)>,
+}
+
+/// Characters, not bytes: `│`, `Δ` and `·` are several bytes each.
+fn width(s: &str) -> usize {
+    s.chars().count()
+}
+
+/// `s` right-aligned in `w` characters.
+fn right(s: &str, w: usize) -> String {
+    format!("{}{s}", " ".repeat(w.saturating_sub(width(s))))
 }
 
 impl Table {
-    const COL: usize = 8;
-    fn new(first_col: &str, robots: usize, strategies: &[Strategy], marked: Option<Strategy>) -> Self {
-        let block = (robots + 1) * Table::COL + 10;
-        let mut head = format!("{:<20}", "");
-        let mut sub = format!("{first_col:<20}");
-        for s in strategies {
-            head.push_str(&format!("│ {:<w$}", title(*s, marked == Some(*s)), w = block - 2));
-            sub.push('│');
-            for r in 1..=robots {
-                sub.push_str(&format!("{:>w$}", format!("R{r}"), w = Table::COL));
-            }
-            sub.push_str(&format!("{:>10} ", "Formation"));
-        }
-        Table { robots, head, sub, rows: Vec::new() }
+    fn new(robots: usize, strategies: &[Strategy], marked: Option<Strategy>) -> Self {
+        let mut columns: Vec<String> = (1..=robots).map(|r| format!("R{r}")).collect();
+        columns.push("Formation".to_string());
+        let titles = strategies.iter().map(|s| title(*s, marked == Some(*s))).collect();
+        Table { titles, columns, rows: Vec::new() }
     }
+
+    /// A data row: per block the robots' cells and the formation's.
     fn row(&mut self, label: &str, blocks: Vec<(Vec<String>, String)>) {
-        let mut line = String::new();
-        for (cells, formation) in blocks {
-            line.push('│');
-            for c in cells.iter().take(self.robots) {
-                line.push_str(&format!("{c:>w$}", w = Table::COL));
-            }
-            line.push_str(&format!("{formation:>10} "));
-        }
-        self.rows.push((label.to_string(), line));
+        let cells = blocks
+            .into_iter()
+            .map(|(mut robots, formation)| {
+                robots.truncate(self.columns.len() - 1);
+                robots.push(formation);
+                robots
+            })
+            .collect();
+        self.rows.push((label.to_string(), cells));
     }
+
+    /// Widths of block `b`'s columns: the widest of header and cells; the last column
+    /// widens when the title needs more room than the columns give.
+    fn widths(&self, b: usize) -> Vec<usize> {
+        let mut w: Vec<usize> = self.columns.iter().map(|c| width(c)).collect();
+        for (_, blocks) in &self.rows {
+            for (wi, cell) in w.iter_mut().zip(&blocks[b]) {
+                *wi = (*wi).max(width(cell));
+            }
+        }
+        // Each column takes a space before it; the title takes one too.
+        let inner: usize = w.iter().map(|x| x + 1).sum();
+        if let Some(last) = w.last_mut() {
+            *last += (width(&self.titles[b]) + 1).saturating_sub(inner);
+        }
+        w
+    }
+
+    /// One line: the label, then per block `│` and the cells right-aligned; a space
+    /// closes each block but the last.
+    fn line(label: &str, label_w: usize, widths: &[Vec<usize>], blocks: &[Vec<String>]) -> String {
+        let mut out = format!("{label}{}", " ".repeat(label_w - width(label)));
+        for (i, (ws, cells)) in widths.iter().zip(blocks).enumerate() {
+            out.push_str(if i == 0 { "│" } else { " │" });
+            for (w, c) in ws.iter().zip(cells) {
+                out.push(' ');
+                out.push_str(&right(c, *w));
+            }
+        }
+        out
+    }
+
     fn render(&self) -> String {
-        let mut out = format!("{}\n{}\n", self.head.trim_end(), self.sub);
-        for (label, line) in &self.rows {
-            out.push_str(&format!("{label:<20}{line}\n"));
+        let label_w = self.rows.iter().map(|(l, _)| width(l) + 1).max().unwrap_or(0);
+        let widths: Vec<Vec<usize>> = (0..self.titles.len()).map(|b| self.widths(b)).collect();
+        let mut head = " ".repeat(label_w);
+        for (i, (t, ws)) in self.titles.iter().zip(&widths).enumerate() {
+            let inner: usize = ws.iter().map(|w| w + 1).sum();
+            let bar = if i == 0 { "│" } else { " │" };
+            head.push_str(&format!("{bar} {t}{}", " ".repeat(inner - 1 - width(t))));
+        }
+        let sub = vec![self.columns.clone(); self.titles.len()];
+        let mut out = format!("{}\n{}\n", head.trim_end(), Table::line("", label_w, &widths, &sub));
+        for (label, blocks) in &self.rows {
+            out.push_str(&Table::line(label, label_w, &widths, blocks));
+            out.push('\n');
         }
         out
     }
@@ -185,7 +234,7 @@ fn header(cfg: &Config) -> String {
 pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)], marked: Option<Strategy>) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let n = cfg.robots.len();
-    let mut t = Table::new("", n, &strategies, marked);
+    let mut t = Table::new(n, &strategies, marked);
     t.row(
         "Updates",
         results
@@ -274,7 +323,7 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 /// The human-readable Table 2.
 pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
-    let mut t = Table::new("", cfg.robots.len(), &strategies, None);
+    let mut t = Table::new(cfg.robots.len(), &strategies, None);
     type Pick = fn(&(Stats, Stats)) -> f64;
     let rows: [(&str, Pick, usize); 4] = [
         ("AVG Updates", |s| s.0.avg, 2),
@@ -303,4 +352,36 @@ pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, S
     ));
     out.push_str(&t.render());
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cells(robots: &[&str], formation: &str) -> (Vec<String>, String) {
+        (robots.iter().map(|s| s.to_string()).collect(), formation.to_string())
+    }
+
+    #[test]
+    fn columns_take_the_width_of_their_widest_cell_and_a_long_title_widens_its_block() {
+        let mut t = Table::new(1, &[Strategy::Periodic, Strategy::Centralized], Some(Strategy::Centralized));
+        t.row("Updates", vec![cells(&["6500"], "6500"), cells(&["29"], "29")]);
+        t.row("d [m]", vec![cells(&["1.31"], "3.74"), cells(&["1.12"], "3.62")]);
+        // Labels: 7 characters + 1. Block 1: R1 4 wide, Formation 9, " 6500 Formation" = 15
+        // characters, room for "Periodic [Δ]" (12 + 1). Block 2: its title (22 + 1 with the
+        // space) is wider than the 15 its columns need, so Formation grows by 8 to 17.
+        let want = [
+            "        │ Periodic [Δ]   │ STC Centralized (26) *",
+            "        │   R1 Formation │   R1         Formation",
+            "Updates │ 6500      6500 │   29                29",
+            "d [m]   │ 1.31      3.74 │ 1.12              3.62",
+        ];
+        assert_eq!(t.render(), want.map(|l| format!("{l}\n")).concat());
+    }
+
+    #[test]
+    fn width_counts_characters_not_bytes() {
+        assert_eq!(width("│Δ·"), 3);
+        assert_eq!(right("Δ", 3), "  Δ");
+    }
 }
