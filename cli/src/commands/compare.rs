@@ -256,16 +256,30 @@ pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)], marked: Op
             })
             .collect(),
     );
+    t.row(
+        "d_L2 [m√s]",
+        results
+            .iter()
+            .map(|(_, m)| {
+                (
+                    m.robots.iter().map(|r| format!("{:.3}", r.d_l2_m)).collect(),
+                    format!("{:.3}", m.formation.d_l2_m),
+                )
+            })
+            .collect(),
+    );
     let mut out = header(cfg);
     out.push_str(&t.render());
     out.push('\n');
     for (s, m) in results {
+        let holds: u64 = m.robots.iter().map(|r| r.hold_updates).sum();
         out.push_str(&format!(
-            "{:<14} wireless messages {:>6} (lost {}), updates without a fresh measurement {}\n",
+            "{:<14} wireless messages {:>6} (lost {}) · updates without a fresh measurement {} · holds {}\n",
             s.name(),
             m.wireless_messages,
             m.lost_messages,
-            m.unmeasured_updates
+            m.unmeasured_updates,
+            holds
         ));
     }
     out
