@@ -130,3 +130,212 @@ fn a_missing_file_is_an_input_error() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("is a directory; expected an MCAP recording"), "{}", stderr(&o));
 }
+
+/// A copy of `src` with the mcap crate (metadata kept), the content of the schema named
+/// `schema` edited by `edit`, and, when `extra_topic` is given, one more channel there that
+/// carries no message.
+fn with_schema_edit(
+    src: &std::path::Path,
+    dst: &std::path::Path,
+    schema: &str,
+    edit: impl Fn(&mut serde_json::Value),
+    extra_topic: Option<&str>,
+) {
+    use mcap::records::Record;
+    use std::collections::BTreeMap;
+    let bytes = std::fs::read(src).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
+    let (mut schemas, mut channels) = (BTreeMap::new(), BTreeMap::new());
+    for rec in mcap::read::ChunkFlattener::new(&bytes).unwrap() {
+        match rec.unwrap() {
+            Record::Schema { header, data } => {
+                let mut data = data.into_owned();
+                if header.name == schema {
+                    let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
+                    edit(&mut v);
+                    data = serde_json::to_vec(&v).unwrap();
+                }
+                schemas.insert(header.id, w.add_schema(&header.name, &header.encoding, &data).unwrap());
+            }
+            Record::Channel(c) => {
+                let id =
+                    w.add_channel(schemas[&c.schema_id], &c.topic, &c.message_encoding, &c.metadata).unwrap();
+                channels.insert(c.id, id);
+            }
+            Record::Message { header, data } => {
+                let h = mcap::records::MessageHeader { channel_id: channels[&header.channel_id], ..header };
+                w.write_to_known_channel(&h, &data).unwrap();
+            }
+            Record::Metadata(m) => w.write_metadata(&m).unwrap(),
+            Record::DataEnd(_) => break,
+            _ => {}
+        }
+    }
+    if let Some(topic) = extra_topic {
+        let any = *schemas.values().next().unwrap();
+        w.add_channel(any, topic, "json", &BTreeMap::new()).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+/// The NetworkEvent schema of formlog before `delivered_at_ns` became nullable.
+fn old_network_event(s: &mut serde_json::Value) {
+    s["properties"]["delivered_at_ns"]["type"] = "integer".into();
+}
+
+#[test]
+fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
+    let b = dir.path().join("b.mcap");
+    with_schema_edit(&a, &b, "formlog.NetworkEvent", old_network_event, None);
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let o = run(&["diff", a, b, "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    let v = json(&o);
+    assert_eq!(v["equivalent"], false);
+    assert!(v["first_divergence"].is_null(), "every message matches: {}", v["first_divergence"]);
+    assert_eq!(
+        v["schema_differences"],
+        serde_json::json!([{
+            "topic": "/network/events",
+            "what": "content",
+            "field": "properties.delivered_at_ns.type",
+            "a": ["integer", "null"],
+            "b": "integer",
+        }])
+    );
+    let o = run(&["diff", a, b]);
+    assert_eq!(o.status.code(), Some(1));
+    let text = stdout(&o);
+    let topics = v["topics"].as_object().unwrap().len();
+    assert!(text.contains(&format!("different: 0 of {topics} topics differ, 1 schema difference")), "{text}");
+    assert!(
+        text.contains(
+            r#"schema difference: /network/events content properties.delivered_at_ns.type: A ["integer","null"] vs B "integer""#
+        ),
+        "{text}"
+    );
+    // Skipped on request, and outside the topics asked for.
+    let o = run(&["diff", a, b, "--ignore-schemas", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    assert_eq!(json(&o)["schema_differences"], serde_json::json!([]));
+    assert_eq!(run(&["diff", a, b, "--topic", "/robot_1/truth"]).status.code(), Some(0));
+    assert_eq!(run(&["diff", a, b, "--topic", "/network/events"]).status.code(), Some(1));
+}
+
+#[test]
+fn issue_6_a_channel_in_one_file_only_is_a_schema_difference() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
+    let b = dir.path().join("b.mcap");
+    with_schema_edit(&a, &b, "none", |_| {}, Some("/extra"));
+    let o = run(&["diff", a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    let v = json(&o);
+    let d = v["schema_differences"].as_array().unwrap();
+    assert_eq!(d.len(), 1, "{d:?}");
+    assert_eq!(
+        (&d[0]["topic"], &d[0]["what"], &d[0]["a"]),
+        (&"/extra".into(), &"channel".into(), &serde_json::Value::Null)
+    );
+    assert!(d[0]["b"].as_str().unwrap().starts_with("f"), "a schema name: {}", d[0]["b"]);
+    // Swapped, the lone channel is A's.
+    let v = json(&run(&["diff", b.to_str().unwrap(), a.to_str().unwrap(), "--json"]));
+    assert!(v["schema_differences"][0]["b"].is_null() && v["schema_differences"][0]["a"].is_string());
+}
+
+const EPS: f64 = 1e-3;
+
+/// A planar heading as a quaternion, as `foxglove::Pose::planar` writes it.
+fn planar(theta: f64) -> serde_json::Value {
+    serde_json::json!({"x": 0.0, "y": 0.0, "z": (theta / 2.0).sin(), "w": (theta / 2.0).cos()})
+}
+
+/// A copy of `src` whose 10th R1 truth heading is `theta` and whose 10th /viz/truth
+/// orientation of R1 is that of `theta`.
+fn with_heading(src: &std::path::Path, dst: &std::path::Path, theta: f64) {
+    let (mut truths, mut viz) = (0, 0);
+    rewrite(
+        src,
+        dst,
+        |topic, _, v| {
+            if topic == "/robot_1/truth" {
+                truths += 1;
+                if truths == 10 {
+                    v["pose"]["theta"] = theta.into();
+                }
+            } else if topic == "/viz/truth" {
+                viz += 1;
+                if viz == 10 {
+                    v["poses"][0]["orientation"] = planar(theta);
+                }
+            }
+        },
+        |_, _| true,
+    );
+}
+
+#[test]
+fn issue_5_headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
+    use std::f64::consts::PI;
+    let dir = tempfile::tempdir().unwrap();
+    let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
+    let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+    with_heading(&src, &a, PI - EPS);
+    with_heading(&src, &b, -PI + EPS);
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    // 2ε apart (1 mrad either side of π), both as a heading and as an orientation.
+    assert_eq!(run(&["diff", a, b, "--abs-tol", "2.5e-3"]).status.code(), Some(0));
+    let o = run(&["diff", a, b, "--abs-tol", "1.5e-3", "--json"]);
+    assert_eq!(o.status.code(), Some(1));
+    let v = json(&o);
+    for (topic, field) in [("/robot_1/truth", "pose.theta"), ("/viz/truth", "poses.0.orientation")] {
+        let t = &v["topics"][topic];
+        assert_eq!(t["differing"], 1, "{topic}");
+        let max = t["fields"][field]["max_abs"].as_f64().unwrap();
+        assert!((max - 2.0 * EPS).abs() < 1e-12, "{topic} {field}: {max}");
+        assert_eq!(t["fields"].as_object().unwrap().len(), 1, "{topic}: {}", t["fields"]);
+    }
+    let text = stdout(&run(&["diff", a, b]));
+    assert!(text.contains("pose.theta: 2.000e-3"), "{text}");
+    assert!(text.contains("poses.0.orientation: 2.000e-3"), "{text}");
+}
+
+#[test]
+fn issue_5_a_heading_a_turn_later_and_a_negated_quaternion_are_the_same() {
+    use std::f64::consts::TAU;
+    let dir = tempfile::tempdir().unwrap();
+    let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
+    let b = dir.path().join("b.mcap");
+    rewrite(
+        &a,
+        &b,
+        |topic, _, v| {
+            if topic == "/robot_1/truth" {
+                v["pose"]["theta"] = (v["pose"]["theta"].as_f64().unwrap() + TAU).into();
+            } else if topic.starts_with("/viz/") {
+                for pose in v["poses"].as_array_mut().unwrap() {
+                    for c in ["x", "y", "z", "w"] {
+                        pose["orientation"][c] = (-pose["orientation"][c].as_f64().unwrap()).into();
+                    }
+                }
+            }
+        },
+        |_, _| true,
+    );
+    let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
+    // −q is q negated bit for bit: equal without any tolerance.
+    let o = run(&["diff", a, b, "--topic", "/viz/truth", "--topic", "/viz/estimate", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    // θ + 2π rounds, so the same heading is equal within a nanoradian, not 6.28 apart.
+    let o = run(&["diff", a, b, "--abs-tol", "1e-9", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    let o = run(&["diff", a, b, "--topic", "/robot_1/truth", "--json"]);
+    let v = json(&o);
+    // Exactly, only the rounding of θ + 2π is left (or nothing, where it rounds back).
+    let fields = v["topics"]["/robot_1/truth"]["fields"].as_object().unwrap();
+    assert!(fields.keys().all(|k| k == "pose.theta"), "{fields:?}");
+    let largest = fields.get("pose.theta").map_or(0.0, |s| s["max_abs"].as_f64().unwrap());
+    assert!(largest < 1e-14, "{largest}");
+}

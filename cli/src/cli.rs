@@ -141,6 +141,9 @@ pub struct DiffArgs {
     /// Skip this field path, e.g. covariance or state.x; log_time_ns skips log times (repeatable).
     #[arg(long = "ignore", value_name = "FIELD")]
     pub ignore: Vec<String>,
+    /// Do not compare the channels' schemas (name, encoding, content).
+    #[arg(long)]
+    pub ignore_schemas: bool,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

@@ -1,5 +1,5 @@
-//! `formlog diff`: two recordings compared message by message; exit 0 equivalent,
-//! 1 different, 2 error.
+//! `formlog diff`: two recordings compared schema by schema and message by message; exit 0
+//! equivalent, 1 different (a schema difference included), 2 error.
 
 use crate::cli::DiffArgs;
 use crate::exit::{Code, InputError};
@@ -17,6 +17,7 @@ pub fn run(a: DiffArgs) -> anyhow::Result<Code> {
         topics: a.topics.clone(),
         tolerance: Tolerance { abs: a.abs_tol, rel: a.rel_tol },
         ignore: a.ignore.clone(),
+        ignore_schemas: a.ignore_schemas,
     };
     let report = diff(&a.a, &a.b, &opts)?;
     if a.json {
@@ -34,10 +35,15 @@ pub fn run(a: DiffArgs) -> anyhow::Result<Code> {
 fn text(a: &DiffArgs, r: &DiffReport) -> String {
     let mut out = format!("A: {}\nB: {}\n", a.a.display(), a.b.display());
     let differing = r.topics.values().filter(|t| t.differing > 0).count();
+    let schemas = match r.schema_differences.len() {
+        0 => String::new(),
+        1 => ", 1 schema difference".to_string(),
+        n => format!(", {n} schema differences"),
+    };
     out.push_str(&if r.equivalent() {
         format!("equivalent: {} topics, every message matches\n", r.topics.len())
     } else {
-        format!("different: {differing} of {} topics differ\n", r.topics.len())
+        format!("different: {differing} of {} topics differ{schemas}\n", r.topics.len())
     });
     let w = r.topics.keys().map(|k| k.len()).max().unwrap_or(5);
     out.push_str(&format!(
@@ -53,6 +59,16 @@ fn text(a: &DiffArgs, r: &DiffReport) -> String {
         out.push_str(&format!(
             "  {topic:<w$}  {:>8}  {:>8}  {:>9}  {largest}\n",
             t.count_a, t.count_b, t.differing
+        ));
+    }
+    for d in &r.schema_differences {
+        let field = if d.field.is_empty() { String::new() } else { format!(" {}", d.field) };
+        out.push_str(&format!(
+            "schema difference: {} {}{field}: A {} vs B {}\n",
+            d.topic,
+            d.what,
+            shorten(&d.a),
+            shorten(&d.b)
         ));
     }
     if let Some(d) = &r.first_divergence {
@@ -99,16 +115,17 @@ fn text(a: &DiffArgs, r: &DiffReport) -> String {
     if !r.metadata_differences.is_empty() {
         out.push_str("metadata differences (not part of the verdict):\n");
         for d in &r.metadata_differences {
-            let show = |v: &serde_json::Value| {
-                let s = v.to_string();
-                if s.len() > 60 {
-                    format!("{}…", &s[..s.char_indices().nth(60).map_or(s.len(), |c| c.0)])
-                } else {
-                    s
-                }
-            };
-            out.push_str(&format!("  {}: {} → {}\n", d.key, show(&d.a), show(&d.b)));
+            out.push_str(&format!("  {}: {} → {}\n", d.key, shorten(&d.a), shorten(&d.b)));
         }
     }
     out
+}
+
+/// A value as JSON, cut after 60 characters (a schema or a scenario is long).
+fn shorten(v: &serde_json::Value) -> String {
+    let s = v.to_string();
+    match s.char_indices().nth(60) {
+        Some((cut, _)) => format!("{}…", &s[..cut]),
+        None => s,
+    }
 }

@@ -1,9 +1,11 @@
-//! Diff of two recordings: messages aligned per topic in order, every field and the log
-//! time compared (with optional tolerances), metrics side by side, metadata apart.
+//! Diff of two recordings: the channel schemas of each topic compared (`schemadiff`),
+//! messages aligned per topic in order, every field and the log time compared (with optional
+//! tolerances; angles and orientations as angles), metrics side by side, metadata apart.
 //! Both files are streamed; memory is bounded by how far their topics drift apart in time.
 
-use crate::analysis::jsondiff::{first_difference, numeric_pairs, Tolerance};
+use crate::analysis::jsondiff::{field_deltas, first_difference_with, Comparison, Tolerance};
 use crate::analysis::metrics::RunMetrics;
+use crate::analysis::schemadiff::{channel_schemas, schema_differences, SchemaDifference};
 use crate::recording::inspect::inspect;
 use crate::recording::reader::{read_run_info, Item, RecordingReader};
 use crate::recording::{LogError, RunInfo};
@@ -21,12 +23,22 @@ pub struct DiffOptions {
     pub tolerance: Tolerance,
     /// Field paths to skip (`state.x`, `covariance`; `log_time_ns` skips the log time).
     pub ignore: Vec<String>,
+    /// Do not compare the channels' schemas.
+    pub ignore_schemas: bool,
+}
+
+impl DiffOptions {
+    /// How a pair of messages is compared: headings and orientations as angles.
+    fn comparison(&self) -> Comparison<'_> {
+        Comparison { tolerance: self.tolerance, ignore: &self.ignore, angles: true }
+    }
 }
 
 /// The largest differences of one numeric field.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct FieldStats {
-    /// max |a − b|.
+    /// max |a − b| (for an angle the wrapped difference, for an orientation the rotation
+    /// angle between the two, radians).
     pub max_abs: f64,
     /// max |a − b| / max(|a|, |b|).
     pub max_rel: f64,
@@ -95,12 +107,14 @@ pub struct DiffReport {
     pub metrics: Option<MetricsComparison>,
     /// `formlog.run` keys that differ (they do not change the verdict).
     pub metadata_differences: Vec<MetadataDifference>,
+    /// Topics whose channel schemas differ (empty when schemas are ignored).
+    pub schema_differences: Vec<SchemaDifference>,
 }
 
 impl DiffReport {
-    /// True when no message differs.
+    /// True when no message and no schema differs.
     pub fn equivalent(&self) -> bool {
-        self.first_divergence.is_none()
+        self.first_divergence.is_none() && self.schema_differences.is_empty()
     }
 }
 
@@ -186,6 +200,10 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
         if let (Some(ma), Some(mb)) = (ia.metrics, ib.metrics) {
             report.metrics = Some(compare_metrics(&ma, &mb));
         }
+    }
+    if !opts.ignore_schemas {
+        report.schema_differences =
+            schema_differences(&channel_schemas(a)?, &channel_schemas(b)?, &opts.topics);
     }
     let mut state = Alignment::default();
     let deferred = align(a, b, opts, &opts.topics, max_pending(), &mut report, &mut state)?;
@@ -378,19 +396,19 @@ fn compare_pair(
     }
     if a.raw != b.raw {
         let (va, vb) = (a.value(), b.value());
-        numeric_pairs(&va, &vb, &opts.ignore, &mut |path, x, y| {
-            let abs = (x - y).abs();
-            if abs > 0.0 {
+        let cmp = opts.comparison();
+        field_deltas(&va, &vb, &cmp, &mut |path, d| {
+            if d.abs > 0.0 {
                 let s = entry.fields.entry(path.to_string()).or_default();
-                s.max_abs = s.max_abs.max(abs);
-                s.max_rel = s.max_rel.max(abs / x.abs().max(y.abs()));
+                s.max_abs = s.max_abs.max(d.abs);
+                s.max_rel = s.max_rel.max(d.relative());
             }
         });
         if difference.is_none() {
             let d = if va.is_null() && vb.is_null() {
                 Some(("".to_string(), Value::Null, Value::Null)) // non-JSON payloads that differ
             } else {
-                first_difference(&va, &vb, opts.tolerance, &opts.ignore).map(|d| (d.path, d.a, d.b))
+                first_difference_with(&va, &vb, &cmp).map(|d| (d.path, d.a, d.b))
             };
             difference = d;
         }

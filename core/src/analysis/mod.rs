@@ -1,7 +1,8 @@
 //! What is computed from message streams and recordings: the run metrics, field-level JSON
-//! comparison, the two-recording diff and the series of the paper's figures.
+//! comparison, channel schemas compared, the two-recording diff and the series of the paper's figures.
 
 pub mod diff;
 pub mod jsondiff;
 pub mod metrics;
 pub mod plotdata;
+pub mod schemadiff;
