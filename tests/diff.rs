@@ -131,53 +131,6 @@ fn a_missing_file_is_an_input_error() {
     assert!(stderr(&o).contains("is a directory; expected an MCAP recording"), "{}", stderr(&o));
 }
 
-/// A copy of `src` with the mcap crate (metadata kept), the content of the schema named
-/// `schema` edited by `edit`, and, when `extra_topic` is given, one more channel there that
-/// carries no message.
-fn with_schema_edit(
-    src: &std::path::Path,
-    dst: &std::path::Path,
-    schema: &str,
-    edit: impl Fn(&mut serde_json::Value),
-    extra_topic: Option<&str>,
-) {
-    use mcap::records::Record;
-    use std::collections::BTreeMap;
-    let bytes = std::fs::read(src).unwrap();
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
-    let (mut schemas, mut channels) = (BTreeMap::new(), BTreeMap::new());
-    for rec in mcap::read::ChunkFlattener::new(&bytes).unwrap() {
-        match rec.unwrap() {
-            Record::Schema { header, data } => {
-                let mut data = data.into_owned();
-                if header.name == schema {
-                    let mut v: serde_json::Value = serde_json::from_slice(&data).unwrap();
-                    edit(&mut v);
-                    data = serde_json::to_vec(&v).unwrap();
-                }
-                schemas.insert(header.id, w.add_schema(&header.name, &header.encoding, &data).unwrap());
-            }
-            Record::Channel(c) => {
-                let id =
-                    w.add_channel(schemas[&c.schema_id], &c.topic, &c.message_encoding, &c.metadata).unwrap();
-                channels.insert(c.id, id);
-            }
-            Record::Message { header, data } => {
-                let h = mcap::records::MessageHeader { channel_id: channels[&header.channel_id], ..header };
-                w.write_to_known_channel(&h, &data).unwrap();
-            }
-            Record::Metadata(m) => w.write_metadata(&m).unwrap(),
-            Record::DataEnd(_) => break,
-            _ => {}
-        }
-    }
-    if let Some(topic) = extra_topic {
-        let any = *schemas.values().next().unwrap();
-        w.add_channel(any, topic, "json", &BTreeMap::new()).unwrap();
-    }
-    w.finish().unwrap();
-}
-
 /// The NetworkEvent schema of formlog before `delivered_at_ns` became nullable.
 fn old_network_event(s: &mut serde_json::Value) {
     s["properties"]["delivered_at_ns"]["type"] = "integer".into();
@@ -188,7 +141,7 @@ fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
-    with_schema_edit(&a, &b, "formlog.NetworkEvent", old_network_event, None);
+    rewrite_schemas(&a, &b, "formlog.NetworkEvent", old_network_event, None);
     let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
     let o = run(&["diff", a, b, "--json"]);
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
@@ -229,7 +182,7 @@ fn issue_6_a_channel_in_one_file_only_is_a_schema_difference() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
-    with_schema_edit(&a, &b, "none", |_| {}, Some("/extra"));
+    rewrite_schemas(&a, &b, "none", |_| {}, Some("/extra"));
     let o = run(&["diff", a.to_str().unwrap(), b.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
     let v = json(&o);

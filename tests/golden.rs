@@ -1,6 +1,7 @@
 //! Golden-log regression tests (fixtures/golden/): each golden log is re-recorded from its
-//! scenario and compared with `formlog diff` (must be equivalent), and replayed (must be
-//! identical). A failure prints the first divergence.
+//! scenario and compared with `formlog diff` (must be equivalent, channel schemas included),
+//! and replayed (must be identical). A failure prints the schema differences and the first
+//! divergence.
 //!
 //! Bless (after a deliberate change, never in CI):
 //! `FORMLOG_BLESS=1 cargo test -p formlog --test golden` rewrites the logs and prints what
@@ -9,7 +10,7 @@
 mod common;
 use common::*;
 use serde_json::Value;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 fn golden_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../fixtures/golden")
@@ -75,31 +76,58 @@ fn golden_logs_are_reproduced_exactly() {
             golden.display()
         );
         assert!(std::fs::metadata(&golden).unwrap().len() < 1_000_000, "{} must stay under 1 MB", case.name);
-        let (theirs, ours) = (format_version(&golden), format_version(&new));
-        if theirs != ours {
-            failures.push(format!(
-                "{}: the golden log has format_version {theirs} but this build writes {ours}: the log contract changed; \
-                 review the change and bless (FORMLOG_BLESS=1 cargo test -p formlog --test golden)",
-                case.name
-            ));
-            continue;
-        }
-        let o = run(&["diff", golden.to_str().unwrap(), new.to_str().unwrap(), "--json"]);
-        let v = json(&o);
-        if o.status.code() != Some(0) {
-            failures.push(format!(
-                "{}: re-recording differs; first divergence: {}",
-                case.name, v["first_divergence"]
-            ));
-        }
-        let o = run(&["replay", golden.to_str().unwrap(), "--json"]);
-        let v: Value = json(&o);
-        if o.status.code() != Some(0) {
-            failures
-                .push(format!("{}: replay differs; first divergence: {}", case.name, v["first_divergence"]));
-        }
+        failures.extend(divergences(&case.name, &golden, &new));
     }
     assert!(failures.is_empty(), "golden logs:\n{}", failures.join("\n"));
+}
+
+/// Why `new` does not reproduce the golden log (format_version, schemas, messages), and
+/// whether the golden log replays exactly; empty when all is well.
+fn divergences(name: &str, golden: &Path, new: &Path) -> Vec<String> {
+    let (theirs, ours) = (format_version(golden), format_version(new));
+    if theirs != ours {
+        return vec![format!(
+            "{name}: the golden log has format_version {theirs} but this build writes {ours}: the log contract changed; \
+             review the change and bless (FORMLOG_BLESS=1 cargo test -p formlog --test golden)"
+        )];
+    }
+    let mut failures = Vec::new();
+    // diff compares the channel schemas too: schema drift fails here.
+    let o = run(&["diff", golden.to_str().unwrap(), new.to_str().unwrap(), "--json"]);
+    let v = json(&o);
+    if o.status.code() != Some(0) {
+        failures.push(format!(
+            "{name}: re-recording differs; schema differences: {}; first divergence: {}",
+            v["schema_differences"], v["first_divergence"]
+        ));
+    }
+    let o = run(&["replay", golden.to_str().unwrap(), "--json"]);
+    let v: Value = json(&o);
+    if o.status.code() != Some(0) {
+        failures.push(format!("{name}: replay differs; first divergence: {}", v["first_divergence"]));
+    }
+    failures
+}
+
+#[test]
+fn schema_drift_fails_the_golden_check() {
+    // A lab-loss "golden" log with the NetworkEvent schema of old (`delivered_at_ns` an
+    // integer): every message is the same, only the embedded schema drifted. Made from a
+    // fresh recording, so blessing (which rewrites the golden logs) cannot race with it.
+    let dir = tempfile::tempdir().unwrap();
+    let case = cases().into_iter().find(|c| c.name == "lab-loss").unwrap();
+    let new = fresh(dir.path(), &case);
+    let drifted = dir.path().join("drifted.mcap");
+    let old = |s: &mut Value| s["properties"]["delivered_at_ns"]["type"] = "integer".into();
+    rewrite_schemas(&new, &drifted, "formlog.NetworkEvent", old, None);
+    let failures = divergences("lab-loss", &drifted, &new);
+    assert_eq!(failures.len(), 1, "{failures:?}");
+    assert!(
+        failures[0].contains(r#""field":"properties.delivered_at_ns.type""#)
+            && failures[0].contains("first divergence: null"),
+        "{}",
+        failures[0]
+    );
 }
 
 #[test]

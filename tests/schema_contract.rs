@@ -3,6 +3,8 @@
 //! this build checks in. A golden log whose embedded schema its own messages violate pins a
 //! contract nobody can read.
 
+mod common;
+use common::rewrite_schemas;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -81,39 +83,9 @@ fn a_message_that_breaks_its_embedded_schema_is_found() {
     let dir = tempfile::tempdir().unwrap();
     let src = golden_dir().join("lab-loss.mcap");
     let dst = dir.path().join("old-schema.mcap");
-    copy_with_schema(&src, &dst, "formlog.NetworkEvent", |s| {
-        s["properties"]["delivered_at_ns"]["type"] = "integer".into();
-    });
+    let old = |s: &mut Value| s["properties"]["delivered_at_ns"]["type"] = "integer".into();
+    rewrite_schemas(&src, &dst, "formlog.NetworkEvent", old, None);
     let (found, _) = violations(&dst);
     assert!(!found.is_empty());
     assert!(found.iter().all(|f| f.starts_with("/network/events") && f.contains("null")), "{found:?}");
-}
-
-/// Copies a recording with the mcap crate, editing the content of the schema named `name`.
-fn copy_with_schema(src: &Path, dst: &Path, name: &str, edit: impl Fn(&mut Value)) {
-    let bytes = std::fs::read(src).unwrap();
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
-    let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        let id = *channels.entry(m.channel.id).or_insert_with(|| {
-            let s = m.channel.schema.as_ref().unwrap();
-            let mut data = s.data.to_vec();
-            if s.name == name {
-                let mut v: Value = serde_json::from_slice(&data).unwrap();
-                edit(&mut v);
-                data = serde_json::to_vec(&v).unwrap();
-            }
-            let sid = w.add_schema(&s.name, &s.encoding, &data).unwrap();
-            w.add_channel(sid, &m.channel.topic, &m.channel.message_encoding, &m.channel.metadata).unwrap()
-        });
-        let h = mcap::records::MessageHeader {
-            channel_id: id,
-            sequence: m.sequence,
-            log_time: m.log_time,
-            publish_time: m.publish_time,
-        };
-        w.write_to_known_channel(&h, &m.data).unwrap();
-    }
-    w.finish().unwrap();
 }

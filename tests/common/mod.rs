@@ -130,3 +130,49 @@ pub fn rewrite_keeping(
     }
     w.finish().unwrap();
 }
+
+/// A copy of `src` with the mcap crate (metadata kept), the content of the schema named
+/// `schema` edited by `edit`, and, when `extra_topic` is given, one more channel there that
+/// carries no message.
+pub fn rewrite_schemas(
+    src: &Path,
+    dst: &Path,
+    schema: &str,
+    edit: impl Fn(&mut Value),
+    extra_topic: Option<&str>,
+) {
+    use mcap::records::Record;
+    let bytes = std::fs::read(src).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
+    let (mut schemas, mut channels) = (BTreeMap::new(), BTreeMap::new());
+    for rec in mcap::read::ChunkFlattener::new(&bytes).unwrap() {
+        match rec.unwrap() {
+            Record::Schema { header, data } => {
+                let mut data = data.into_owned();
+                if header.name == schema {
+                    let mut v: Value = serde_json::from_slice(&data).unwrap();
+                    edit(&mut v);
+                    data = serde_json::to_vec(&v).unwrap();
+                }
+                schemas.insert(header.id, w.add_schema(&header.name, &header.encoding, &data).unwrap());
+            }
+            Record::Channel(c) => {
+                let id =
+                    w.add_channel(schemas[&c.schema_id], &c.topic, &c.message_encoding, &c.metadata).unwrap();
+                channels.insert(c.id, id);
+            }
+            Record::Message { header, data } => {
+                let h = mcap::records::MessageHeader { channel_id: channels[&header.channel_id], ..header };
+                w.write_to_known_channel(&h, &data).unwrap();
+            }
+            Record::Metadata(m) => w.write_metadata(&m).unwrap(),
+            Record::DataEnd(_) => break,
+            _ => {}
+        }
+    }
+    if let Some(topic) = extra_topic {
+        let any = *schemas.values().next().unwrap();
+        w.add_channel(any, topic, "json", &BTreeMap::new()).unwrap();
+    }
+    w.finish().unwrap();
+}
