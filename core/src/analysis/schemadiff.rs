@@ -245,4 +245,33 @@ mod tests {
             vec![("/e", &json!("formlog.E"), &Value::Null), ("/other", &Value::Null, &json!("formlog.E"))]
         );
     }
+
+    /// A small MCAP with one schema on two topics; `summary`: with summary records.
+    fn write(path: &Path, summary: bool) {
+        let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+        let mut w = mcap::WriteOptions::new().emit_summary_records(summary).create(file).unwrap();
+        let s = w.add_schema("formlog.E", "jsonschema", br#"{"type":"object"}"#).unwrap();
+        for topic in ["/a", "/b"] {
+            let c = w.add_channel(s, topic, "json", &BTreeMap::new()).unwrap();
+            let h = mcap::records::MessageHeader { channel_id: c, sequence: 1, log_time: 1, publish_time: 1 };
+            w.write_to_known_channel(&h, b"{}").unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn a_file_without_summary_records_is_scanned_to_the_same_schemas() {
+        let dir = tempfile::tempdir().unwrap();
+        let (with, without) = (dir.path().join("with.mcap"), dir.path().join("without.mcap"));
+        write(&with, true);
+        write(&without, false);
+        assert!(read_summary(&without).unwrap().is_none_or(|s| s.channels.is_empty()));
+        let expected = BTreeSet::from([schema("formlog.E", r#"{"type":"object"}"#)]);
+        let scanned = channel_schemas(&without).unwrap();
+        assert_eq!(
+            scanned,
+            BTreeMap::from([("/a".to_string(), expected.clone()), ("/b".to_string(), expected)])
+        );
+        assert_eq!(channel_schemas(&with).unwrap(), scanned);
+    }
 }
