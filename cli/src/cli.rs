@@ -200,9 +200,10 @@ pub struct CompareArgs {
     /// Statistical study: this many runs with random initial poses (Table 2).
     #[arg(long)]
     pub runs: Option<u64>,
-    /// With --runs: initial positions are drawn within this many metres of F1..F3.
-    #[arg(long, default_value_t = 2.0, allow_hyphen_values = true)]
-    pub radius: f64,
+    /// With --runs: initial positions are drawn within this many metres of F1..F3
+    /// [default: 2].
+    #[arg(long, allow_hyphen_values = true)]
+    pub radius: Option<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,

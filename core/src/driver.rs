@@ -6,6 +6,7 @@
 use crate::analysis::metrics::RunMetrics;
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::input::InputSequence;
+use crate::finite::Guarded;
 use crate::sink::{Metered, Sink, SinkError};
 use formlog_schemas::{CameraMeasurement, CentreInput, Message};
 
@@ -75,6 +76,7 @@ pub struct RunOutcome {
 }
 
 /// Runs `centre` against `world` from `start_ns` until `end_ns`, every message to `sink`.
+/// A message with a NaN or an infinity stops the run with a [`crate::finite::NonFinite`].
 pub fn drive(
     centre: &mut Centre,
     world: &mut dyn World,
@@ -82,7 +84,9 @@ pub fn drive(
     end_ns: u64,
     sink: &mut dyn Sink,
 ) -> Result<RunOutcome, SinkError> {
-    let mut sink = Metered::new(sink);
+    // Nothing non-finite reaches a sink: JSON would turn it into null (crate::finite).
+    let mut guarded = Guarded::new(sink);
+    let mut sink = Metered::new(&mut guarded);
     let mut inputs = InputSequence::new();
     hand_over(centre, world, &mut sink, inputs.start(start_ns))?;
     let (end_ns, interrupted) = loop {

@@ -9,13 +9,22 @@ use std::path::PathBuf;
 
 /// A sink could not take a message; names the file and keeps the cause.
 #[derive(Debug, thiserror::Error)]
-#[error("{}: cannot write: {source}", path.display())]
+#[error("{}", describe(.path, .source.as_ref()))]
 pub struct SinkError {
-    /// The file being written (the name the user gave, not a temporary one).
+    /// The file being written (the name the user gave, not a temporary one); empty when
+    /// the message was refused before any file ([`crate::finite::Guarded`]).
     pub path: PathBuf,
     /// Why (an I/O error, an MCAP writer error).
     #[source]
     pub source: Box<dyn std::error::Error + Send + Sync>,
+}
+
+fn describe(path: &std::path::Path, source: &(dyn std::error::Error + Send + Sync)) -> String {
+    if path.as_os_str().is_empty() {
+        source.to_string()
+    } else {
+        format!("{}: cannot write: {source}", path.display())
+    }
 }
 
 /// Where a run's messages go. `log_time` is when the Centre received or emitted the

@@ -6,6 +6,7 @@ use crate::cli::CompareArgs;
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
 use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::config::limits::{MAX_COORD_M, MAX_RUNS, MAX_STUDY_ROBOT_TICKS};
 use formlog_core::controller::trigger::Strategy;
 use formlog_core::sim::study::{self, Stats};
 use formlog_core::Config;
@@ -35,12 +36,21 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     if a.plot.is_some() && a.runs.is_some() {
         return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
     }
+    if a.radius.is_some() && a.runs.is_none() {
+        return Err(InputError(
+            "--radius: only applies to a study; give --runs N as well (a single comparison starts from the scenario's poses)".into(),
+        )
+        .into());
+    }
+    if let Some(runs) = a.runs {
+        check_study_size(&cfg, runs, strategies.len())?;
+    }
     match a.runs {
         None => {
             let results = match &a.plot {
-                None => study::compare(&cfg, &strategies),
+                None => study::compare(&cfg, &strategies)?,
                 Some(dir) => {
-                    let (results, data) = study::compare_with_plot_data(&cfg, &strategies);
+                    let (results, data) = study::compare_with_plot_data(&cfg, &strategies)?;
                     crate::plot::write_comparison(dir, &data)?;
                     results
                 }
@@ -65,23 +75,21 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             }
         }
         Some(runs) => {
-            if runs == 0 {
-                return Err(InputError("--runs: must be at least 1".into()).into());
-            }
-            if !(a.radius.is_finite() && a.radius >= 0.0) {
+            let radius = a.radius.unwrap_or(DEFAULT_RADIUS_M);
+            if !(radius.is_finite() && (0.0..=MAX_COORD_M).contains(&radius)) {
                 return Err(InputError(format!(
-                    "--radius: must be a distance in metres ≥ 0, got {}",
-                    a.radius
+                    "--radius: must be a distance in metres in [0, {MAX_COORD_M}], got {radius}"
                 ))
                 .into());
             }
             let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
-            let results = study::monte_carlo(&cfg, &strategies, runs, a.radius, &|| bar.inc(1));
+            let results = study::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1));
             bar.finish_and_clear();
+            let results = results?;
             let summary: Vec<(Strategy, Summary)> =
                 results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
             if a.json {
-                let mut v = study_json(&cfg, runs, a.radius, &summary);
+                let mut v = study_json(&cfg, runs, radius, &summary);
                 mark_recording(&mut v, &recorded);
                 println!("{}", serde_json::to_string_pretty(&v)?);
             } else {
@@ -90,11 +98,33 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                         "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"
                     );
                 }
-                print!("{}", study_table(&cfg, runs, a.radius, &summary));
+                print!("{}", study_table(&cfg, runs, radius, &summary));
             }
         }
     }
     Ok(Code::Ok)
+}
+
+/// Where Monte Carlo initial positions are drawn around F_n by default, m (Table 2).
+const DEFAULT_RADIUS_M: f64 = 2.0;
+
+/// Refuses a study beyond the documented limits before anything is allocated or run.
+fn check_study_size(cfg: &Config, runs: u64, strategies: usize) -> anyhow::Result<()> {
+    if !(1..=MAX_RUNS).contains(&runs) {
+        return Err(
+            InputError(format!("--runs {runs}: must be in 1..={MAX_RUNS} (the study runs limit)")).into()
+        );
+    }
+    // At most MAX_RUNS × 3 × MAX_ROBOT_TICKS: no overflow.
+    let work = runs * strategies as u64 * cfg.robot_ticks();
+    if work > MAX_STUDY_ROBOT_TICKS {
+        return Err(InputError(format!(
+            "--runs {runs}: {runs} runs × {strategies} strategies × {} robot-instants = {work}; at most {MAX_STUDY_ROBOT_TICKS} (the study size limit); use fewer runs or a shorter run.duration",
+            cfg.robot_ticks()
+        ))
+        .into());
+    }
+    Ok(())
 }
 
 /// Names the recording an A/B comparison was resimulated from, and its own strategy.

@@ -2,12 +2,14 @@
 //! [`Config`] is all a run needs. Reading it from TOML (files, built-ins, `--set`) is
 //! [`scenario`]'s job, so the controller layer needs no TOML parser.
 
+pub mod limits;
 #[cfg(feature = "tools")]
 mod scenario;
 #[cfg(feature = "tools")]
 pub use scenario::*;
 
 use crate::controller::time::ns_from_secs;
+use limits::*;
 use serde::{Deserialize, Serialize};
 
 /// A configuration that cannot be used, with what is allowed. Displays as one line:
@@ -53,7 +55,9 @@ pub struct RunConfig {
     pub duration: f64,
     /// The time grid Δ, s: the periodic control period and the resolution of STC instants.
     pub delta: f64,
-    /// Seed of every random draw of the run (noise, delays, losses).
+    /// Seed of every random draw of the run (noise, delays, losses). Any u64: TOML
+    /// integers stop at 2^63 − 1, so larger seeds are written as a decimal string.
+    #[serde(with = "seed")]
     pub seed: u64,
 }
 
@@ -187,66 +191,175 @@ fn first_null(v: &serde_json::Value, at: &str) -> Option<String> {
     }
 }
 
-/// The longest distance a robot may follow behind the leader, m.
-const MAX_BEHIND_M: f64 = 1000.0;
+/// A value that breaks a constraint: the dotted key and what is allowed. Displays as
+/// `<key>: <problem>` (the problem alone when it concerns the whole scenario).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Invalid {
+    /// The dotted key, e.g. `run.duration` or `robots.0.initial`.
+    pub key: String,
+    /// What is wrong and what is allowed.
+    pub problem: String,
+}
+
+impl std::fmt::Display for Invalid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}", self.problem)
+        } else {
+            write!(f, "{}: {}", self.key, self.problem)
+        }
+    }
+}
+
+/// A number as a person would write it: `1e9`, not `1000000000`.
+fn num(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e7).contains(&v.abs()) || !v.is_finite() {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
+fn bad(key: &str, problem: impl Into<String>) -> Invalid {
+    Invalid { key: key.to_string(), problem: problem.into() }
+}
 
 /// A duration in seconds converted to ns and checked to be on the Δ grid.
-fn grid_ns(key: &str, secs: f64, delta_ns: u64) -> Result<u64, String> {
-    let ns = ns_from_secs(secs).ok_or_else(|| format!("{key}: must be a time in seconds ≥ 0, got {secs}"))?;
+fn grid_ns(key: &str, secs: f64, delta_ns: u64) -> Result<u64, Invalid> {
+    let ns = ns_from_secs(secs)
+        .ok_or_else(|| bad(key, format!("must be a time in seconds ≥ 0, got {}", num(secs))))?;
     if ns % delta_ns != 0 {
-        return Err(format!(
-            "{key}: {secs} s is off the Δ grid; allowed are multiples of run.delta = {} s",
-            delta_ns as f64 * 1e-9
+        return Err(bad(
+            key,
+            format!(
+                "{secs} s is off the Δ grid; allowed are multiples of run.delta = {} s",
+                delta_ns as f64 * 1e-9
+            ),
         ));
     }
     Ok(ns)
 }
 
-fn positive(key: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{key}: must be > 0, got {v}"))
+/// `v` in (0, max]; `limit` names the limit in the message.
+fn positive(key: &str, v: f64, max: f64, limit: &str) -> Result<(), Invalid> {
+    if !(v.is_finite() && v > 0.0) {
+        return Err(bad(key, format!("must be > 0, got {}", num(v))));
     }
+    at_most(key, v, max, limit)
 }
 
-fn non_negative(key: &str, v: f64) -> Result<(), String> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(format!("{key}: must be ≥ 0, got {v}"))
+/// `v` in [0, max].
+fn non_negative(key: &str, v: f64, max: f64, limit: &str) -> Result<(), Invalid> {
+    if !(v.is_finite() && v >= 0.0) {
+        return Err(bad(key, format!("must be ≥ 0, got {}", num(v))));
     }
+    at_most(key, v, max, limit)
+}
+
+/// |v| ≤ max.
+fn bounded(key: &str, v: f64, max: f64, limit: &str) -> Result<(), Invalid> {
+    if !(v.is_finite() && v.abs() <= max) {
+        return Err(bad(key, format!("must be within ±{} {limit}, got {}", num(max), num(v))));
+    }
+    Ok(())
+}
+
+fn at_most(key: &str, v: f64, max: f64, limit: &str) -> Result<(), Invalid> {
+    if v > max {
+        return Err(bad(key, format!("must be at most {} {limit}, got {}", num(max), num(v))));
+    }
+    Ok(())
+}
+
+/// At most `max` entries in a list.
+fn count(key: &str, n: usize, max: usize, what: &str) -> Result<(), Invalid> {
+    if n > max {
+        return Err(bad(key, format!("{n} {what}; at most {max} (the {what} limit)")));
+    }
+    Ok(())
+}
+
+/// A pose [x, y, θ] within the arena and the angle bound.
+fn pose(key: &str, p: &[f64; 3]) -> Result<(), Invalid> {
+    bounded(&format!("{key}.0"), p[0], MAX_COORD_M, "m (the arena limit)")?;
+    bounded(&format!("{key}.1"), p[1], MAX_COORD_M, "m (the arena limit)")?;
+    bounded(&format!("{key}.2"), p[2], MAX_ANGLE_RAD, "rad (the heading limit)")
 }
 
 impl Config {
-    /// Checks every constraint a run relies on; the error names the key and what is allowed.
+    /// Checks every constraint a run relies on, and the limits of [`limits`]; the error
+    /// names the key and what is allowed.
     pub fn validate(&self) -> Result<(), String> {
+        self.check().map_err(|e| e.to_string())
+    }
+
+    /// [`Config::validate`] with the key kept apart from the problem.
+    pub fn check(&self) -> Result<(), Invalid> {
         // Every number must be finite (JSON has no NaN: they serialize as null).
         if let Some(path) = first_null(&serde_json::to_value(self).expect("config serializes"), "") {
-            return Err(format!("{path}: must be a finite number"));
+            return Err(bad(&path, "must be a finite number"));
         }
-        positive("run.delta", self.run.delta)?;
-        let delta = ns_from_secs(self.run.delta).filter(|d| *d > 0).ok_or("run.delta: must be > 0")?;
+        let delta = self.check_grid()?;
+        self.check_controller(delta)?;
+        self.check_path()?;
+        self.check_robots()?;
+        self.check_world()
+    }
+
+    /// run.*: Δ, the duration and the size of the grid; returns Δ in ns.
+    fn check_grid(&self) -> Result<u64, Invalid> {
+        positive("run.delta", self.run.delta, f64::MAX, "")?;
+        if self.run.delta < MIN_DELTA_S {
+            return Err(bad(
+                "run.delta",
+                format!("must be at least {MIN_DELTA_S} s (the finest grid), got {}", num(self.run.delta)),
+            ));
+        }
+        positive("run.duration", self.run.duration, MAX_DURATION_S, "s (the run length limit)")?;
+        let delta =
+            ns_from_secs(self.run.delta).filter(|d| *d > 0).ok_or_else(|| bad("run.delta", "must be > 0"))?;
         let duration = grid_ns("run.duration", self.run.duration, delta)?;
-        if duration == 0 {
-            return Err("run.duration: must be > 0".into());
+        let ticks = duration / delta;
+        if ticks > MAX_TICKS {
+            return Err(bad(
+                "run.duration",
+                format!(
+                    "{} s at run.delta = {} s is {ticks} grid instants; at most {MAX_TICKS} (the grid size limit)",
+                    self.run.duration, self.run.delta
+                ),
+            ));
         }
+        count("robots", self.robots.len(), MAX_ROBOTS, "robots")?;
+        let robot_ticks = ticks * self.robots.len() as u64;
+        if robot_ticks > MAX_ROBOT_TICKS {
+            return Err(bad(
+                "run.duration",
+                format!(
+                    "{} robots × {ticks} grid instants = {robot_ticks}; at most {MAX_ROBOT_TICKS} robot-instants (the run size limit)",
+                    self.robots.len()
+                ),
+            ));
+        }
+        Ok(delta)
+    }
+
+    fn check_controller(&self, delta: u64) -> Result<(), Invalid> {
         let c = &self.controller;
-        positive("controller.kv", c.kv)?;
-        positive("controller.kw", c.kw)?;
-        positive("controller.v0", c.v0)?;
+        positive("controller.kv", c.kv, MAX_GAIN, "1/s (the gain limit)")?;
+        positive("controller.kw", c.kw, MAX_GAIN, "(the gain limit)")?;
+        positive("controller.v0", c.v0, MAX_V0, "(the threshold limit)")?;
         let t_min = grid_ns("controller.t_min", c.t_min, delta)?;
         let t_max = grid_ns("controller.t_max", c.t_max, delta)?;
         if t_min < delta {
-            return Err(format!(
-                "controller.t_min: must be ≥ run.delta = {} s, got {}",
-                self.run.delta, c.t_min
+            return Err(bad(
+                "controller.t_min",
+                format!("must be ≥ run.delta = {} s, got {}", self.run.delta, c.t_min),
             ));
         }
         if t_min > t_max {
-            return Err(format!(
-                "controller.t_min ({}) > controller.t_max ({}); t_min must be ≤ t_max",
-                c.t_min, c.t_max
+            return Err(bad(
+                "controller.t_min",
+                format!("{} > controller.t_max ({}); t_min must be ≤ t_max", c.t_min, c.t_max),
             ));
         }
         let d = &self.delays;
@@ -256,67 +369,95 @@ impl Config {
             ("delays.tau_c", d.tau_c),
             ("delays.tau_r", d.tau_r),
         ] {
+            non_negative(k, v, MAX_DELAY_S, "s (the delay limit)")?;
             grid_ns(k, v, delta)?;
         }
-        positive("path.speed", self.path.speed)?;
+        Ok(())
+    }
+
+    fn check_path(&self) -> Result<(), Invalid> {
+        positive("path.speed", self.path.speed, MAX_SPEED_M_S, "m/s (the speed limit)")?;
+        pose("path.start", &self.path.start)?;
         if self.path.segments.is_empty() {
-            return Err("path.segments: the path is empty; give at least one [[path.segments]]".into());
+            return Err(bad("path.segments", "the path is empty; give at least one [[path.segments]]"));
         }
-        if self.robots.is_empty() {
-            return Err("robots: no robots; give at least one [[robots]]".into());
-        }
+        count("path.segments", self.path.segments.len(), MAX_SEGMENTS, "segments")?;
         let max_lateral = self.robots.iter().map(|r| r.lateral.abs()).fold(0.0, f64::max);
         for (i, s) in self.path.segments.iter().enumerate() {
-            positive(&format!("path.segments.{i}.length"), s.length)?;
-            if !s.curvature.is_finite() || s.curvature.abs() * max_lateral >= 1.0 {
-                return Err(format!(
-                    "path.segments.{i}.curvature: |κ| = {} makes a track at {max_lateral} m lateral infeasible; |κ| must be < {}",
-                    s.curvature.abs(),
-                    1.0 / max_lateral
+            let key = format!("path.segments.{i}");
+            positive(&format!("{key}.length"), s.length, MAX_SEGMENT_M, "m (the arena limit)")?;
+            let k = format!("{key}.curvature");
+            bounded(&k, s.curvature, MAX_CURVATURE, "1/m (the curvature limit)")?;
+            if s.curvature.abs() * max_lateral >= 1.0 {
+                return Err(bad(
+                    &k,
+                    format!(
+                        "|κ| = {} makes a track at {max_lateral} m lateral infeasible; |κ| must be < {}",
+                        s.curvature.abs(),
+                        1.0 / max_lateral
+                    ),
                 ));
+            }
+        }
+        Ok(())
+    }
+
+    fn check_robots(&self) -> Result<(), Invalid> {
+        if self.robots.is_empty() {
+            return Err(bad("robots", "no robots; give at least one [[robots]]"));
+        }
+        if self.cameras.is_empty() {
+            return Err(bad("cameras", "no cameras; give at least one [[cameras]]"));
+        }
+        count("cameras", self.cameras.len(), MAX_CAMERAS, "cameras")?;
+        for (i, cam) in self.cameras.iter().enumerate() {
+            let key = format!("cameras.{i}");
+            for (k, v) in
+                [("x_min", cam.x_min), ("x_max", cam.x_max), ("y_min", cam.y_min), ("y_max", cam.y_max)]
+            {
+                bounded(&format!("{key}.{k}"), v, MAX_COORD_M, "m (the arena limit)")?;
+            }
+            if !(cam.x_min < cam.x_max && cam.y_min < cam.y_max) {
+                return Err(bad(&key, "the view must have x_min < x_max and y_min < y_max"));
             }
         }
         for (i, r) in self.robots.iter().enumerate() {
-            non_negative(&format!("robots.{i}.behind"), r.behind)?;
-            if r.behind > MAX_BEHIND_M {
-                return Err(format!("robots.{i}.behind: at most {MAX_BEHIND_M} m, got {}", r.behind));
-            }
-            if r.initial.iter().any(|v| !v.is_finite()) {
-                return Err(format!("robots.{i}.initial: must be finite [x, y, theta]"));
-            }
+            let key = format!("robots.{i}");
+            non_negative(&format!("{key}.behind"), r.behind, MAX_BEHIND_M, "m (the following limit)")?;
+            bounded(&format!("{key}.lateral"), r.lateral, MAX_LATERAL_M, "m (the offset limit)")?;
+            pose(&format!("{key}.initial"), &r.initial)?;
             if !self.cameras.iter().any(|cam| cam.sees(r.initial[0], r.initial[1])) {
-                return Err(format!(
-                    "robots.{i}.initial: ({}, {}) is outside every camera's view; robots must start where a camera sees them",
-                    r.initial[0], r.initial[1]
+                return Err(bad(
+                    &format!("{key}.initial"),
+                    format!(
+                        "({}, {}) is outside every camera's view; robots must start where a camera sees them",
+                        r.initial[0], r.initial[1]
+                    ),
                 ));
             }
         }
-        if self.cameras.is_empty() {
-            return Err("cameras: no cameras; give at least one [[cameras]]".into());
-        }
-        for (i, cam) in self.cameras.iter().enumerate() {
-            if !(cam.x_min < cam.x_max && cam.y_min < cam.y_max) {
-                return Err(format!("cameras.{i}: the view must have x_min < x_max and y_min < y_max"));
-            }
-        }
-        let w = &self.world;
-        non_negative("world.servo_tau", w.servo_tau)?;
-        non_negative("world.noise_xy", w.noise_xy)?;
-        non_negative("world.noise_theta", w.noise_theta)?;
+        Ok(())
+    }
+
+    fn check_world(&self) -> Result<(), Invalid> {
+        let (w, d) = (&self.world, &self.delays);
+        non_negative("world.servo_tau", w.servo_tau, MAX_DELAY_S, "s (the delay limit)")?;
+        non_negative("world.noise_xy", w.noise_xy, MAX_NOISE_XY_M, "m (the noise limit)")?;
+        non_negative("world.noise_theta", w.noise_theta, MAX_NOISE_THETA_RAD, "rad (the noise limit)")?;
         if !(w.sensor_delay_min >= 0.0 && w.sensor_delay_min <= d.tau_s) {
-            return Err(format!(
-                "world.sensor_delay_min: must be in [0, delays.tau_s = {}], got {}",
-                d.tau_s, w.sensor_delay_min
+            return Err(bad(
+                "world.sensor_delay_min",
+                format!("must be in [0, delays.tau_s = {}], got {}", d.tau_s, w.sensor_delay_min),
             ));
         }
         if !(w.network_delay_min >= 0.0 && w.network_delay_min <= d.tau_t) {
-            return Err(format!(
-                "world.network_delay_min: must be in [0, delays.tau_t = {}], got {}",
-                d.tau_t, w.network_delay_min
+            return Err(bad(
+                "world.network_delay_min",
+                format!("must be in [0, delays.tau_t = {}], got {}", d.tau_t, w.network_delay_min),
             ));
         }
         if !(w.loss >= 0.0 && w.loss < 1.0) {
-            return Err(format!("world.loss: must be a probability in [0, 1), got {}", w.loss));
+            return Err(bad("world.loss", format!("must be a probability in [0, 1), got {}", w.loss)));
         }
         let e = &self.estimator;
         for (k, v) in [
@@ -325,7 +466,7 @@ impl Config {
             ("estimator.r_xy", e.r_xy),
             ("estimator.r_theta", e.r_theta),
         ] {
-            non_negative(k, v)?;
+            non_negative(k, v, MAX_ESTIMATOR_NOISE, "(the estimator noise limit)")?;
         }
         Ok(())
     }
@@ -338,8 +479,49 @@ impl Config {
     pub fn duration_ns(&self) -> u64 {
         self.ns(self.run.duration)
     }
+    /// Robots × grid instants: the size of one run (see [`limits::MAX_ROBOT_TICKS`]).
+    pub fn robot_ticks(&self) -> u64 {
+        self.duration_ns() / self.delta_ns() * self.robots.len() as u64
+    }
     /// A validated time in seconds, as ns.
     pub fn ns(&self, secs: f64) -> u64 {
         ns_from_secs(secs).expect("validated config time")
+    }
+}
+
+/// `run.seed` as any u64. TOML integers are i64, so a seed above `i64::MAX` is written as
+/// a decimal string; both forms are read back, in TOML and in JSON.
+mod seed {
+    use serde::de::{self, Visitor};
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(seed: &u64, s: S) -> Result<S::Ok, S::Error> {
+        if i64::try_from(*seed).is_ok() {
+            s.serialize_u64(*seed)
+        } else {
+            s.serialize_str(&seed.to_string())
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        d.deserialize_any(SeedVisitor)
+    }
+
+    struct SeedVisitor;
+
+    impl Visitor<'_> for SeedVisitor {
+        type Value = u64;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "a whole number in 0..={}", u64::MAX)
+        }
+        fn visit_u64<E: de::Error>(self, v: u64) -> Result<u64, E> {
+            Ok(v)
+        }
+        fn visit_i64<E: de::Error>(self, v: i64) -> Result<u64, E> {
+            u64::try_from(v).map_err(|_| E::invalid_value(de::Unexpected::Signed(v), &self))
+        }
+        fn visit_str<E: de::Error>(self, v: &str) -> Result<u64, E> {
+            v.trim().parse().map_err(|_| E::invalid_value(de::Unexpected::Str(v), &self))
+        }
     }
 }

@@ -1,7 +1,9 @@
 //! Scenarios as TOML: the file format, the built-in scenarios, `--set` overrides.
 
-use super::{Config, ConfigError};
+use super::limits::MAX_SCENARIO_BYTES;
+use super::{Config, ConfigError, Invalid};
 use std::fmt;
+use std::io::Read;
 use std::path::Path;
 
 impl ConfigError {
@@ -37,11 +39,24 @@ pub fn scenario_text(name_or_file: &str) -> Result<(String, String), ConfigError
             format!("unknown scenario; built-in scenarios are {}, or give a .toml file", builtin_names()),
         ));
     }
-    let path = Path::new(name_or_file);
-    let text = std::fs::read_to_string(path).map_err(|e| {
-        ConfigError::new(name_or_file, format!("cannot read scenario file: {}", io_reason(&e)))
-    })?;
+    let text =
+        read_capped(Path::new(name_or_file)).map_err(|detail| ConfigError::new(name_or_file, detail))?;
     Ok((name_or_file.to_string(), text))
+}
+
+/// Reads at most [`MAX_SCENARIO_BYTES`] + 1 bytes, so an endless file (`/dev/zero`, a
+/// FIFO) is refused without being read whole.
+fn read_capped(path: &Path) -> Result<String, String> {
+    let cannot = |e: std::io::Error| format!("cannot read scenario file: {}", io_reason(&e));
+    let file = std::fs::File::open(path).map_err(cannot)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_SCENARIO_BYTES + 1).read_to_end(&mut bytes).map_err(cannot)?;
+    if bytes.len() as u64 > MAX_SCENARIO_BYTES {
+        return Err(format!(
+            "scenario file is larger than {MAX_SCENARIO_BYTES} bytes (the scenario size limit)"
+        ));
+    }
+    String::from_utf8(bytes).map_err(|_| "cannot read scenario file: not UTF-8 text".to_string())
 }
 
 fn io_reason(e: &std::io::Error) -> String {
@@ -58,15 +73,51 @@ fn builtin_names() -> String {
 
 /// Parses, overrides and validates a scenario given as TOML text.
 pub fn from_toml_str(source: &str, text: &str, overrides: &[String]) -> Result<Config, ConfigError> {
-    let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+    let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
         ConfigError::new(source, format!("not a valid TOML scenario: {}", one_line(&e, text)))
     })?;
+    from_table(source, table, overrides)
+}
+
+/// Overrides, deserializes and validates a scenario table. An invalid value is blamed on
+/// the `--set` that caused it (the one naming its key, or else the one without which the
+/// scenario is valid), and otherwise on `source`.
+pub fn from_table(source: &str, table: toml::Table, overrides: &[String]) -> Result<Config, ConfigError> {
+    let invalid = match build(table.clone(), overrides)? {
+        Ok(config) => return Ok(config),
+        Err(invalid) => invalid,
+    };
+    let named = overrides.iter().find(|o| {
+        let key = override_key(o);
+        invalid.key == key || invalid.key.starts_with(&format!("{key}."))
+    });
+    if let Some(o) = named.filter(|o| override_key(o) == invalid.key) {
+        return Err(ConfigError::new(&format!("--set {o}"), invalid.problem));
+    }
+    let culprit = named.or_else(|| {
+        (0..overrides.len()).map(|i| &overrides[i]).find(|o| {
+            let others: Vec<String> = overrides.iter().filter(|x| x != o).cloned().collect();
+            matches!(build(table.clone(), &others), Ok(Ok(_)))
+        })
+    });
+    match culprit {
+        Some(o) => Err(ConfigError::new(&format!("--set {o}"), invalid.to_string())),
+        None => Err(ConfigError::new(source, invalid.to_string())),
+    }
+}
+
+/// Applies the overrides (an error there is final) and builds the config (an invalid
+/// value is returned for [`from_table`] to blame).
+fn build(mut table: toml::Table, overrides: &[String]) -> Result<Result<Config, Invalid>, ConfigError> {
     for o in overrides {
         apply_override(&mut table, o)?;
     }
-    let config = Config::deserialize_table(table).map_err(|detail| ConfigError::new(source, detail))?;
-    config.validate().map_err(|detail| ConfigError::new(source, detail))?;
-    Ok(config)
+    Ok(Config::from_table_unchecked(table).and_then(|c| c.check().map(|()| c)))
+}
+
+/// The dotted key of a `KEY=VALUE` override.
+fn override_key(assignment: &str) -> &str {
+    assignment.split_once('=').map_or(assignment, |(k, _)| k).trim()
 }
 
 fn one_line_message(s: &str) -> String {
@@ -136,14 +187,19 @@ impl Config {
     /// Deserializes a TOML table (no validation; see [`Config::validate`]). The error names
     /// the key: `controller.kv: invalid type: string "fast", expected f64`.
     pub fn deserialize_table(table: toml::Table) -> Result<Config, String> {
+        Config::from_table_unchecked(table).map_err(|e| e.to_string())
+    }
+
+    /// [`Config::deserialize_table`] with the key kept apart from the problem, and
+    /// serde's type names said in words (`expected a number`, not `expected f64`).
+    fn from_table_unchecked(table: toml::Table) -> Result<Config, Invalid> {
         serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let path = e.path().to_string();
-            let msg = one_line_message(e.inner().message());
-            if path.is_empty() || path == "." {
-                msg
-            } else {
-                format!("{path}: {msg}")
-            }
+            let key = if path == "." { String::new() } else { path };
+            let problem = one_line_message(e.inner().message())
+                .replace("expected f64", "expected a number")
+                .replace("expected u64", "expected a whole number ≥ 0");
+            Invalid { key, problem }
         })
     }
 
@@ -200,19 +256,22 @@ mod tests {
     #[test]
     fn every_bad_input_is_one_line_naming_the_key() {
         let cases: &[(&[&str], &str)] = &[
-            (&["controller.kv=0"], "controller.kv: must be > 0"),
-            (&["controller.kw=-1"], "controller.kw: must be > 0"),
-            (&["controller.v0=0"], "controller.v0: must be > 0"),
+            (&["controller.kv=0"], "--set controller.kv=0: must be > 0"),
+            (&["controller.kw=-1"], "--set controller.kw=-1: must be > 0"),
+            (&["controller.v0=0"], "--set controller.v0=0: must be > 0"),
             (&["controller.t_min=6"], "t_min must be ≤ t_max"),
             (&["controller.t_max=0.015"], "off the Δ grid"),
-            (&["run.duration=1.005"], "run.duration"),
+            (&["run.duration=1.005"], "--set run.duration=1.005: 1.005 s is off the Δ grid"),
             (&["controller.kv=\"fast\""], "invalid type"),
             (&["controller.kvv=1"], "unknown key `kvv`"),
             (&["robots.0.initial=[50.0, 50.0, 0.0]"], "outside every camera"),
             (&["path.segments=[]"], "path is empty"),
-            (&["robots.0.lateral=nan"], "robots.0.lateral: must be a finite number"),
-            (&["path.start=[0.0, inf, 0.0]"], "path.start.1: must be a finite number"),
-            (&["robots.0.behind=1e300"], "robots.0.behind: at most 1000 m"),
+            (&["robots.0.lateral=nan"], "--set robots.0.lateral=nan: must be a finite number"),
+            (
+                &["path.start=[0.0, inf, 0.0]"],
+                "--set path.start=[0.0, inf, 0.0]: path.start.1: must be a finite number",
+            ),
+            (&["robots.0.behind=1e300"], "--set robots.0.behind=1e300: must be at most 1000 m"),
             (&["nope.x=1"], "unknown section"),
         ];
         for (set, want) in cases {
@@ -230,5 +289,91 @@ mod tests {
         assert!(msg.starts_with("s.toml: not a valid TOML scenario: line 1"), "{msg}");
         assert!(load("nonexistent-scenario", &[]).unwrap_err().to_string().contains("unknown scenario"));
         assert!(load("/no/such/file.toml", &[]).unwrap_err().to_string().contains("no such file"));
+    }
+
+    #[test]
+    fn limits_name_the_key_the_value_and_the_limit() {
+        let robot = "{initial = [-2.7, -0.21, 0.0], behind = 1.0, lateral = 0.0}";
+        let robots = |n: usize| format!("robots=[{}]", vec![robot; n].join(", "));
+        let camera = "{x_min = -3.0, x_max = 3.0, y_min = -3.0, y_max = 3.0}";
+        let cameras = format!("cameras=[{}]", vec![camera; 65].join(", "));
+        let eleven = robots(11);
+        let ten = robots(10);
+        let cases: &[(&[&str], &str)] = &[
+            (&["run.duration=1e9"], "--set run.duration=1e9: must be at most 3600 s (the run length limit), got 1e9"),
+            (&["run.delta=1e-6"], "--set run.delta=1e-6: must be at least 0.001 s (the finest grid), got 1e-6"),
+            (
+                &["run.delta=0.001", "run.duration=3600"],
+                "--set run.duration=3600: 3600 s at run.delta = 0.001 s is 3600000 grid instants; at most 360000 (the grid size limit)",
+            ),
+            (&["controller.kv=1e308"], "--set controller.kv=1e308: must be at most 1000 1/s (the gain limit), got 1e308"),
+            (&["world.noise_xy=1e160"], "--set world.noise_xy=1e160: must be at most 100 m (the noise limit), got 1e160"),
+            (&["path.speed=1e160"], "--set path.speed=1e160: must be at most 100 m/s (the speed limit), got 1e160"),
+            (&["robots.0.initial=[1e300, 0.0, 0.0]"], "robots.0.initial.0: must be within ±1000000 m (the arena limit), got 1e300"),
+            (&[&eleven], "]: 11 robots; at most 10 (the robots limit)"),
+            (&[&cameras], "]: 65 cameras; at most 64 (the cameras limit)"),
+            // 10 robots × 360 000 instants = 3.6e6 > 3 × 360 000.
+            (
+                &[&ten, "run.duration=3600"],
+                "--set run.duration=3600: 10 robots × 360000 grid instants = 3600000; at most 1080000 robot-instants (the run size limit)",
+            ),
+        ];
+        for (set, want) in cases {
+            let msg = err(&lab(), set);
+            assert!(msg.contains(want), "{set:?}: {msg}");
+            assert!(!msg.contains('\n'), "{set:?}: not one line: {msg}");
+        }
+        // Just inside the limits: one hour at Δ = 10 ms, 10 robots for 1080 s.
+        load("paper-lab", &["run.duration=3600".into()]).unwrap();
+        load("paper-lab", &[ten.clone(), "run.duration=1080".into()]).unwrap();
+    }
+
+    #[test]
+    fn an_invalid_value_is_blamed_on_the_set_that_caused_it() {
+        // 65 s is not a multiple of 3 ms: the cause is run.delta, the key that was set.
+        let msg = err(&lab(), &["controller.v0=2e-4", "run.delta=0.003"]);
+        assert!(msg.starts_with("--set run.delta=0.003: run.duration: 65 s is off the Δ grid"), "{msg}");
+        // A wrong type: the --set, in words.
+        let msg = err(&lab(), &["controller.kv=abc"]);
+        assert_eq!(msg, "--set controller.kv=abc: invalid type: string \"abc\", expected a number");
+        // A problem of the file itself stays the file's.
+        let text = lab().replace("duration = 65.0", "duration = 1.005");
+        assert_ne!(text, lab());
+        let msg = err(&text, &["controller.v0=2e-4"]);
+        assert!(msg.starts_with("s.toml: run.duration: 1.005 s is off the Δ grid"), "{msg}");
+    }
+
+    #[test]
+    fn every_u64_seed_is_accepted_and_round_trips() {
+        for seed in [0, i64::MAX as u64, i64::MAX as u64 + 1, u64::MAX] {
+            let c = load("paper-lab", &[format!("run.seed={seed}")]).unwrap();
+            assert_eq!(c.run.seed, seed);
+            assert_eq!(from_toml_str("t", &c.to_toml(), &[]).unwrap(), c);
+            let json: Config = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
+            assert_eq!(json, c);
+        }
+        for bad in ["run.seed=-1", "run.seed=18446744073709551616", "run.seed=1.5"] {
+            let msg = err(&lab(), &[bad]);
+            assert!(msg.starts_with(&format!("--set {bad}: ")) && msg.contains("a whole number"), "{msg}");
+        }
+    }
+
+    #[test]
+    fn a_scenario_file_is_read_only_up_to_the_size_limit() {
+        let dir = tempfile::tempdir().unwrap();
+        let limit = super::MAX_SCENARIO_BYTES as usize;
+        let mut text = lab();
+        text.push_str(&format!("#{}\n", "x".repeat(limit - text.len() - 2)));
+        assert_eq!(text.len(), limit);
+        let at = dir.path().join("at.toml");
+        std::fs::write(&at, &text).unwrap();
+        assert_eq!(load(at.to_str().unwrap(), &[]).unwrap(), load("paper-lab", &[]).unwrap());
+        let over = dir.path().join("over.toml");
+        std::fs::write(&over, format!("{text} ")).unwrap();
+        let msg = load(over.to_str().unwrap(), &[]).unwrap_err().to_string();
+        assert!(
+            msg.ends_with("over.toml: scenario file is larger than 1048576 bytes (the scenario size limit)"),
+            "{msg}"
+        );
     }
 }

@@ -7,31 +7,30 @@ use crate::config::Config;
 use crate::controller::trigger::Strategy;
 use crate::sim::noise::{DrawKey, Noise, Stream};
 use crate::sim::run;
-use crate::sink::NullSink;
+use crate::sink::{NullSink, SinkError};
 use rayon::prelude::*;
 use serde::Serialize;
 
-/// Runs every strategy once on the same config and seed (paired noise).
-pub fn compare(cfg: &Config, strategies: &[Strategy]) -> Vec<(Strategy, RunMetrics)> {
-    strategies
-        .par_iter()
-        .map(|&s| (s, run(cfg, s, &mut NullSink).expect("a null sink never fails").metrics))
-        .collect()
+/// Runs every strategy once on the same config and seed (paired noise). Fails only when
+/// a run's numbers stop being finite ([`crate::finite`]).
+pub fn compare(cfg: &Config, strategies: &[Strategy]) -> Result<Vec<(Strategy, RunMetrics)>, SinkError> {
+    strategies.par_iter().map(|&s| Ok((s, run(cfg, s, &mut NullSink)?.metrics))).collect()
 }
 
+/// The figure series of every strategy, one per run.
+type PlotRuns = (Vec<(Strategy, RunMetrics)>, Vec<PlotData>);
+
 /// Like [`compare`], also gathering each run's figure series.
-pub fn compare_with_plot_data(
-    cfg: &Config,
-    strategies: &[Strategy],
-) -> (Vec<(Strategy, RunMetrics)>, Vec<PlotData>) {
-    strategies
+pub fn compare_with_plot_data(cfg: &Config, strategies: &[Strategy]) -> Result<PlotRuns, SinkError> {
+    let runs: Vec<((Strategy, RunMetrics), PlotData)> = strategies
         .par_iter()
         .map(|&s| {
             let mut data = PlotData::new(s.name(), cfg.controller.kv, cfg.robots.len());
-            let m = run(cfg, s, &mut data).expect("gathering plot data never fails").metrics;
-            ((s, m), data)
+            let m = run(cfg, s, &mut data)?.metrics;
+            Ok(((s, m), data))
         })
-        .unzip()
+        .collect::<Result<_, SinkError>>()?;
+    Ok(runs.into_iter().unzip())
 }
 
 /// How many draws a run may take to find initial poses every camera sees.
@@ -76,7 +75,7 @@ pub fn monte_carlo(
     runs: u64,
     radius: f64,
     on_done: &(dyn Fn() + Sync),
-) -> Vec<(Strategy, Vec<RunMetrics>)> {
+) -> Result<Vec<(Strategy, Vec<RunMetrics>)>, SinkError> {
     let jobs: Vec<(usize, u64)> =
         (0..strategies.len()).flat_map(|s| (0..runs).map(move |r| (s, r))).collect();
     // One task per run, so an idle thread steals single runs (periodic ones are ~8× longer).
@@ -85,13 +84,13 @@ pub fn monte_carlo(
         .with_max_len(1)
         .map(|&(s, r)| {
             let c = monte_carlo_config(cfg, r, radius);
-            let m = run(&c, strategies[s], &mut NullSink).expect("a null sink never fails").metrics;
+            let m = run(&c, strategies[s], &mut NullSink)?.metrics;
             on_done();
-            m
+            Ok(m)
         })
-        .collect();
+        .collect::<Result<_, SinkError>>()?;
     let mut it = results.into_iter();
-    strategies.iter().map(|&s| (s, it.by_ref().take(runs as usize).collect())).collect()
+    Ok(strategies.iter().map(|&s| (s, it.by_ref().take(runs as usize).collect())).collect())
 }
 
 /// Mean and sample standard deviation.
