@@ -37,9 +37,9 @@ fn assert_fits_and_aligns(args: &[&str], strategies: usize) {
         assert!(n <= MAX_COLUMNS, "compare {args:?}: a line of {n} characters:\n{line}\n\n{text}");
     }
     let (header, rows) = header_and_rows(&text);
-    // The title line and the R1..Formation line; Updates and d_RMS.
+    // The title line and the R1..Formation line; Updates, d_RMS and d_L2.
     assert_eq!(header.len(), 2, "compare {args:?}: header lines:\n{text}");
-    assert_eq!(rows.len(), 2, "compare {args:?}: data rows:\n{text}");
+    assert_eq!(rows.len(), 3, "compare {args:?}: data rows:\n{text}");
     let data = bars(rows[0]);
     assert_eq!(data.len(), strategies, "compare {args:?}: one `│` per strategy:\n{text}");
     for line in header.iter().chain(&rows) {
