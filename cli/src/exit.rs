@@ -22,9 +22,19 @@ pub enum Code {
 #[error("{0}")]
 pub struct InputError(pub String);
 
-/// The error and its causes on one line.
+/// True for a closed pipe (the reader went away).
+pub fn is_broken_pipe(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::BrokenPipe
+}
+
+/// The error and its causes on one line. mcap's generic I/O wrapper ("I/O error from
+/// writing, or reading a compression stream") is left out: the OS reason after it says more.
 pub fn one_line(err: &anyhow::Error) -> String {
-    let parts: Vec<String> = err.chain().map(|c| c.to_string()).collect();
+    let parts: Vec<String> = err
+        .chain()
+        .filter(|c| !matches!(c.downcast_ref::<mcap::McapError>(), Some(mcap::McapError::Io(_))))
+        .map(|c| c.to_string())
+        .collect();
     let mut out: Vec<String> = Vec::new();
     for p in parts {
         if !out.iter().any(|o| o.contains(&p)) {

@@ -1,10 +1,13 @@
-//! Output files that are never left half-written: written to `NAME.partial`, synced and
-//! renamed when complete, removed on failure.
+//! Output files that are never left half-written, never replace what they must not, and
+//! always name themselves in errors: written to `NAME.partial` (held by an exclusive lock,
+//! so two writers of one name cannot share it), synced, and renamed when complete — without
+//! replacing a file that appeared meanwhile unless `--force`; removed on failure or signal.
 
 use crate::exit::InputError;
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// The longest a flushed chunk may sit in the OS cache before it is synced to disk.
@@ -52,15 +55,63 @@ impl Seek for SyncingFile {
     }
 }
 
+/// The partial files of this process not yet committed: removed if a signal ends it. The
+/// lock is also held across a commit, so a signal never removes a file being renamed.
+static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn unfinished() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    UNFINISHED.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Removes every unfinished output and exits with `code` (the signal handler's job).
+pub fn abandon_all_and_exit(code: i32) -> ! {
+    let list = unfinished();
+    for p in list.iter() {
+        let _ = std::fs::remove_file(p);
+    }
+    let names: Vec<String> = list.iter().map(|p| p.display().to_string()).collect();
+    if names.is_empty() {
+        eprintln!("formlog: interrupted");
+    } else {
+        eprintln!("formlog: interrupted; removed the unfinished {}", names.join(", "));
+    }
+    std::process::exit(code)
+}
+
+/// `NAME.partial` for `NAME`.
+pub fn partial_path(target: &Path) -> PathBuf {
+    let mut partial = target.as_os_str().to_owned();
+    partial.push(".partial");
+    PathBuf::from(partial)
+}
+
+/// Refuses an output (`flag`) that is the input, or whose partial file is: writing it would
+/// destroy the data being read.
+pub fn refuse_input_as_output(flag: &str, out: &Path, input: &Path) -> Result<(), InputError> {
+    let same = |p: &Path| match (std::fs::canonicalize(p), std::fs::canonicalize(input)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    };
+    if same(out) || same(&partial_path(out)) {
+        return Err(InputError(format!(
+            "{flag} {}: would overwrite the input {}; write to another name",
+            out.display(),
+            input.display()
+        )));
+    }
+    Ok(())
+}
+
 /// An output being written under a temporary name.
 pub struct PartialOutput {
     target: PathBuf,
     partial: PathBuf,
+    force: bool,
     committed: bool,
 }
 
 impl PartialOutput {
-    /// Refuses an existing `target` unless `force`; opens `target.partial`.
+    /// Refuses an existing `target` unless `force`; opens and locks `target.partial`.
     pub fn create(target: &Path, force: bool) -> anyhow::Result<(Self, SyncingFile)> {
         if target.is_dir() {
             return Err(InputError(format!(
@@ -76,42 +127,48 @@ impl PartialOutput {
             ))
             .into());
         }
-        let mut partial = target.as_os_str().to_owned();
-        partial.push(".partial");
-        let partial = PathBuf::from(partial);
-        // An existing NAME.partial may be a killed recording worth recovering: never
-        // truncate it without --force.
-        let mut options = std::fs::OpenOptions::new();
-        options.write(true);
-        if force {
-            options.create(true).truncate(true);
-        } else {
-            options.create_new(true);
-        }
-        let file = options.open(&partial).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::AlreadyExists {
-                InputError(format!(
-                    "{}: already exists (an unfinished recording? `formlog recover` salvages it to another name); pass --force to overwrite it",
-                    partial.display()
-                ))
-            } else {
-                InputError(format!("{}: cannot create: {e}", partial.display()))
-            }
-        })?;
-        Ok((
-            PartialOutput { target: target.to_path_buf(), partial, committed: false },
-            SyncingFile::new(file),
-        ))
+        let partial = partial_path(target);
+        let file = open_partial(&partial, force)?;
+        take_partial(&file, &partial)?;
+        // Ours from here on: removed on failure.
+        unfinished().push(partial.clone());
+        let output = PartialOutput { target: target.to_path_buf(), partial, force, committed: false };
+        file.set_len(0).map_err(|e| output.named(e))?;
+        Ok((output, SyncingFile::new(file)))
     }
 
-    /// Syncs the file and renames it to its final name.
+    fn named(&self, e: std::io::Error) -> anyhow::Error {
+        anyhow::anyhow!("{}: cannot write: {e}", self.target.display())
+    }
+
+    /// Syncs the file and renames it to its final name; without `--force` a target that
+    /// appeared meanwhile is not replaced (the output is then kept as `NAME.partial`).
     pub fn commit(mut self, mut file: SyncingFile) -> anyhow::Result<()> {
-        let named =
-            |e: std::io::Error| anyhow::anyhow!("{}: cannot finish writing: {e}", self.target.display());
-        file.sync().map_err(named)?;
-        drop(file);
-        std::fs::rename(&self.partial, &self.target).map_err(named)?;
+        file.sync().map_err(|e| self.named(e))?;
+        let mut list = unfinished();
+        let renamed = if self.force {
+            std::fs::rename(&self.partial, &self.target)
+        } else {
+            rename_noreplace(&self.partial, &self.target)
+        };
+        match renamed {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                list.retain(|p| p != &self.partial);
+                self.committed = true; // complete: kept under its partial name
+                return Err(InputError(format!(
+                    "{}: appeared while formlog was writing it and is left untouched; the new output is kept as {} (pass --force to overwrite)",
+                    self.target.display(),
+                    self.partial.display()
+                ))
+                .into());
+            }
+            Err(e) => return Err(self.named(e)),
+        }
+        list.retain(|p| p != &self.partial);
         self.committed = true;
+        // The lock on the partial is released only now, after the rename (see take_partial).
+        drop(file);
         Ok(())
     }
 }
@@ -119,7 +176,132 @@ impl PartialOutput {
 impl Drop for PartialOutput {
     fn drop(&mut self) {
         if !self.committed {
+            let mut list = unfinished();
             let _ = std::fs::remove_file(&self.partial);
+            list.retain(|p| p != &self.partial);
         }
     }
+}
+
+/// Opens `partial` for writing, without truncating it: it may be another writer's.
+fn open_partial(partial: &Path, force: bool) -> Result<File, InputError> {
+    // An existing NAME.partial may be a killed recording worth recovering: never reuse it
+    // without --force.
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true);
+    if force {
+        options.create(true);
+    } else {
+        options.create_new(true);
+    }
+    options.open(partial).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            InputError(format!(
+                "{}: already exists (an unfinished recording? `formlog recover` salvages it to another name); pass --force to overwrite it",
+                partial.display()
+            ))
+        } else {
+            InputError(format!("{}: cannot create: {e}", partial.display()))
+        }
+    })
+}
+
+/// Takes `partial` for this process: an exclusive lock, then a check that the name still
+/// refers to the locked file (a writer that finished meanwhile renamed it away).
+fn take_partial(file: &File, partial: &Path) -> Result<(), InputError> {
+    let busy = || {
+        InputError(format!(
+            "{}: another formlog process is writing this output; wait for it to finish or choose another --out",
+            partial.display()
+        ))
+    };
+    try_lock(file).map_err(|e| match e.kind() {
+        std::io::ErrorKind::WouldBlock => busy(),
+        _ => InputError(format!("{}: cannot lock: {e}", partial.display())),
+    })?;
+    if !same_file(file, partial) {
+        return Err(busy());
+    }
+    Ok(())
+}
+
+#[cfg(unix)]
+fn try_lock(file: &File) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: flock on a descriptor this File owns; no memory is passed.
+    match unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } {
+        0 => Ok(()),
+        _ => Err(std::io::Error::last_os_error()),
+    }
+}
+
+#[cfg(not(unix))]
+fn try_lock(_file: &File) -> std::io::Result<()> {
+    Ok(())
+}
+
+#[cfg(unix)]
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_file: &File, path: &Path) -> bool {
+    path.exists()
+}
+
+/// Renames `from` to `to` unless `to` exists (then `AlreadyExists`), atomically.
+fn rename_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    match renameat2_noreplace(from, to) {
+        // A file system without RENAME_NOREPLACE: a hard link is just as exclusive.
+        Err(e) if matches!(e.raw_os_error(), Some(libc::EINVAL | libc::ENOSYS)) => {}
+        other => return other,
+    }
+    std::fs::hard_link(from, to)?;
+    std::fs::remove_file(from)
+}
+
+#[cfg(target_os = "linux")]
+fn renameat2_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let c = |p: &Path| {
+        CString::new(p.as_os_str().as_bytes())
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))
+    };
+    let (from, to) = (c(from)?, c(to)?);
+    // SAFETY: both paths are NUL-terminated strings that outlive the call.
+    let rc = unsafe {
+        libc::renameat2(libc::AT_FDCWD, from.as_ptr(), libc::AT_FDCWD, to.as_ptr(), libc::RENAME_NOREPLACE)
+    };
+    match rc {
+        0 => Ok(()),
+        _ => Err(std::io::Error::last_os_error()),
+    }
+}
+
+/// Writes `target` through `target.partial` with `write` (given the partial's path): renamed
+/// when complete, removed on failure or signal; errors name `target`. For outputs that a
+/// library writes by path (the SVG figures).
+pub fn write_via_partial(
+    target: &Path,
+    write: impl FnOnce(&Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let partial = partial_path(target);
+    unfinished().push(partial.clone());
+    let result = write(&partial).and_then(|()| {
+        let synced = File::open(&partial).and_then(|f| f.sync_all());
+        synced.and_then(|()| std::fs::rename(&partial, target)).map_err(Into::into)
+    });
+    let mut list = unfinished();
+    list.retain(|p| p != &partial);
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(&partial);
+        anyhow::anyhow!("{}: cannot write: {}", target.display(), crate::exit::one_line(&e))
+    })
 }

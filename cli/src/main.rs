@@ -2,12 +2,13 @@
 //!
 //! This file only maps an outcome to an exit code (DESIGN.md §6):
 //! 0 success / identical, 1 differences found (nothing else), 2 any error,
-//! 3 finished with data loss, 130 interrupted by Ctrl-C.
+//! 3 finished with data loss, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP).
 
 mod cli;
 mod commands;
 mod exit;
 mod files;
+mod interrupt;
 mod output;
 mod plot;
 
@@ -16,10 +17,16 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
+    interrupt::install();
     match commands::dispatch(args) {
         Ok(code) => ExitCode::from(code as u8),
+        // `formlog cat … | head`: the reader has all it wanted.
+        Err(err) if output::stdout_failure(&err).is_some_and(exit::is_broken_pipe) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("formlog: {}", exit::one_line(&err));
+            match output::stdout_failure(&err) {
+                Some(io) => eprintln!("formlog: stdout: {io}"),
+                None => eprintln!("formlog: {}", exit::one_line(&err)),
+            }
             ExitCode::from(exit::Code::Error as u8)
         }
     }

@@ -79,9 +79,7 @@ fn write_all(dir: &Path, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for (name, draw) in figures {
         let path = dir.join(name);
-        let partial = dir.join(format!("{name}.partial"));
-        draw(&partial, data)?;
-        std::fs::rename(&partial, &path)?;
+        crate::files::write_via_partial(&path, |partial| draw(partial, data))?;
         out.push(path);
     }
     Ok(out)

@@ -1,4 +1,6 @@
 //! `formlog cat`: a recording's messages as ndjson (one per line) or csv (per topic).
+//! A payload on a `json` channel that is not JSON is refused, never passed through: the
+//! output stays one valid JSON object per line.
 
 use crate::cli::{CatArgs, CatFormat};
 use crate::exit::{Code, InputError};
@@ -42,26 +44,17 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
     let simulated = run.as_ref().is_some_and(|r| r.world == WorldKind::Simulation);
     let window =
         Window::new(&a.file, if simulated { Some(0) } else { None }, summary.as_ref(), a.start, a.end)?;
-    let stdout = std::io::stdout().lock();
-    let mut out = BufWriter::with_capacity(1 << 16, stdout);
-    let result = match a.format {
-        CatFormat::Ndjson => ndjson(&a.file, &a.topics, &window, &mut out),
-        CatFormat::Csv => csv_per_topic(&a.file, &a.topics, &window, &mut out),
-    };
-    match result.and_then(|_| out.flush().map_err(Into::into)) {
-        Err(e) if is_broken_pipe(&e) => Ok(Code::Ok), // `formlog cat ... | head`
-        Err(e) => Err(e),
-        Ok(()) => Ok(Code::Ok),
+    if let Some(start) = a.start {
+        window.check_start(&a.file, summary.as_ref(), start)?;
     }
-}
-
-fn is_broken_pipe(e: &anyhow::Error) -> bool {
-    let broken = |io: &std::io::Error| io.kind() == std::io::ErrorKind::BrokenPipe;
-    e.chain().any(|c| {
-        c.downcast_ref::<std::io::Error>().is_some_and(broken)
-            || c.downcast_ref::<csv::Error>()
-                .is_some_and(|ce| matches!(ce.kind(), csv::ErrorKind::Io(io) if broken(io)))
-    })
+    // A closed or full stdout is an error `main` reports (quietly for a closed pipe).
+    let mut out = BufWriter::with_capacity(1 << 16, crate::output::stdout());
+    match a.format {
+        CatFormat::Ndjson => ndjson(&a.file, &a.topics, &window, &mut out)?,
+        CatFormat::Csv => csv_per_topic(&a.file, &a.topics, &window, &mut out)?,
+    }
+    out.flush()?;
+    Ok(Code::Ok)
 }
 
 /// The log-time window, as offsets from the recording's start.
@@ -92,6 +85,30 @@ impl Window {
         Ok(Window { base, start: start.map_or(0, ns), end: end.map(ns) })
     }
 
+    /// Refuses a `--start` after the recording's last message: an empty answer would look
+    /// like a recording with nothing in that span.
+    fn check_start(&self, path: &Path, summary: Option<&mcap::Summary>, start_s: f64) -> anyhow::Result<()> {
+        let last = match summary.and_then(|s| s.stats.as_ref()) {
+            Some(st) if st.message_count > 0 => Some(st.message_end_time),
+            Some(_) => None,
+            None => last_message_time(path)?,
+        };
+        let (Some(base), Some(last)) = (self.base, last) else {
+            return Ok(());
+        };
+        let duration = last.saturating_sub(base);
+        if self.start > duration {
+            return Err(InputError(format!(
+                "--start {start_s}: after the end of {}, whose messages span {:.3} s; give --start between 0 and {:.3}",
+                path.display(),
+                duration as f64 / 1e9,
+                duration as f64 / 1e9
+            ))
+            .into());
+        }
+        Ok(())
+    }
+
     fn contains(&mut self, t: u64) -> bool {
         let base = *self.base.get_or_insert(t);
         let off = t.saturating_sub(base);
@@ -109,6 +126,39 @@ fn first_message_time(path: &Path) -> anyhow::Result<Option<u64>> {
     Ok(None)
 }
 
+fn last_message_time(path: &Path) -> anyhow::Result<Option<u64>> {
+    let mut reader = RecordingReader::open(path)?;
+    let mut last = None;
+    while let Some(item) = reader.next() {
+        if let Item::Message { header, .. } = item? {
+            last = Some(last.map_or(header.log_time, |l: u64| l.max(header.log_time)));
+        }
+    }
+    Ok(last)
+}
+
+/// A `json` channel's payload as one line: checked to be JSON, and its newlines (whitespace
+/// between tokens in valid JSON, never inside a string) dropped.
+fn json_line<'a>(
+    path: &Path,
+    topic: &str,
+    log_time: u64,
+    data: &'a [u8],
+) -> anyhow::Result<std::borrow::Cow<'a, [u8]>> {
+    if let Err(e) = serde_json::from_slice::<serde::de::IgnoredAny>(data) {
+        return Err(InputError(format!(
+            "{}: the message on {topic} at {log_time} ns is not JSON ({e}) though its channel says json; `formlog recover` does not repair payloads",
+            path.display()
+        ))
+        .into());
+    }
+    let data = data.trim_ascii();
+    if data.iter().any(|b| matches!(b, b'\n' | b'\r')) {
+        return Ok(data.iter().copied().filter(|b| !matches!(b, b'\n' | b'\r')).collect());
+    }
+    Ok(std::borrow::Cow::Borrowed(data))
+}
+
 fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write) -> anyhow::Result<()> {
     let mut window = *window;
     let mut reader = RecordingReader::open(path)?;
@@ -124,7 +174,7 @@ fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write)
         write!(out, ",\"log_time_ns\":{},\"message\":", header.log_time)?;
         if channel.message_encoding == "json" {
             // The payload is JSON already: copied, not re-encoded.
-            out.write_all(data.trim_ascii())?;
+            out.write_all(&json_line(path, &channel.topic, header.log_time, data)?)?;
         } else {
             write!(out, "null,\"encoding\":")?;
             serde_json::to_writer(&mut *out, &channel.message_encoding)?;

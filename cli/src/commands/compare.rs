@@ -48,7 +48,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             if a.json {
                 let mut v = single_json(&cfg, &results);
                 mark_recording(&mut v, &recorded);
-                println!("{}", serde_json::to_string_pretty(&v)?);
+                crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
                 if let Some((file, s)) = &recorded {
                     let with = if a.scenario.overrides.is_empty() {
@@ -56,9 +56,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     } else {
                         format!(" with {}", a.scenario.overrides.join(" "))
                     };
-                    println!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world{with}");
+                    crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world{with}")?;
                 }
-                print!("{}", single_table(&cfg, &results, recorded.as_ref().map(|r| r.1)));
+                crate::out!("{}", single_table(&cfg, &results, recorded.as_ref().map(|r| r.1)))?;
             }
             if let Some(dir) = &a.plot {
                 eprintln!("figures written to {}", dir.display());
@@ -83,14 +83,14 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             if a.json {
                 let mut v = study_json(&cfg, runs, a.radius, &summary);
                 mark_recording(&mut v, &recorded);
-                println!("{}", serde_json::to_string_pretty(&v)?);
+                crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
                 if let Some((file, s)) = &recorded {
-                    println!(
+                    crate::outln!(
                         "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"
-                    );
+                    )?;
                 }
-                print!("{}", study_table(&cfg, runs, a.radius, &summary));
+                crate::out!("{}", study_table(&cfg, runs, a.radius, &summary))?;
             }
         }
     }

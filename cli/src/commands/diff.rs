@@ -24,9 +24,9 @@ pub fn run(a: DiffArgs) -> anyhow::Result<Code> {
         v["equivalent"] = report.equivalent().into();
         v["a"] = a.a.display().to_string().into();
         v["b"] = a.b.display().to_string().into();
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        print!("{}", text(&a, &report));
+        crate::out!("{}", text(&a, &report))?;
     }
     Ok(if report.equivalent() { Code::Ok } else { Code::Different })
 }

@@ -2,6 +2,7 @@
 
 use crate::cli::InfoArgs;
 use crate::exit::Code;
+use crate::{out, outln};
 use formlog_core::recording::inspect::{inspect, Inspection};
 use serde_json::{json, Value};
 
@@ -9,9 +10,9 @@ use serde_json::{json, Value};
 pub fn run(a: InfoArgs) -> anyhow::Result<Code> {
     let i = inspect(&a.file)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&a.file.display().to_string(), &i))?);
+        outln!("{}", serde_json::to_string_pretty(&to_json(&a.file.display().to_string(), &i))?)?;
     } else {
-        print!("{}", to_text(&a.file.display().to_string(), &i));
+        out!("{}", to_text(&a.file.display().to_string(), &i))?;
     }
     Ok(Code::Ok)
 }

@@ -21,7 +21,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
         }
     }
     for path in crate::plot::write_run(&a.out, &data)? {
-        println!("{}", path.display());
+        crate::outln!("{}", path.display())?;
     }
     Ok(Code::Ok)
 }

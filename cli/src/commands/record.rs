@@ -12,16 +12,13 @@ use formlog_core::sink::{Sink, SinkError};
 use formlog_core::Strategy;
 use indicatif::ProgressBar;
 use std::io::{Seek, Write};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Instant;
 
-/// The recorder seen by the engine, with a progress bar and Ctrl-C.
+/// The recorder seen by the engine, with a progress bar and a graceful stop on a signal.
 struct Recording<'a, W: Write + Seek> {
     recorder: Recorder<W>,
     bar: &'a ProgressBar,
     delta_ns: u64,
-    stop: &'a AtomicBool,
 }
 
 impl<W: Write + Seek> Sink for Recording<'_, W> {
@@ -34,31 +31,22 @@ impl<W: Write + Seek> Sink for Recording<'_, W> {
         }
     }
     fn should_stop(&self) -> bool {
-        self.stop.load(Ordering::Relaxed)
+        crate::interrupt::requested()
     }
-}
-
-/// Ctrl-C sets this flag; installed once per process.
-fn interrupt_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    // If a handler cannot be installed, Ctrl-C simply kills the process; the chunks
-    // closed every second are still recoverable.
-    let _ = ctrlc::set_handler(move || f.store(true, Ordering::Relaxed));
-    flag
 }
 
 /// Runs the verb.
 pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let strategy: Strategy = a.strategy.parse()?;
+    // Ctrl-C, SIGTERM and SIGHUP end the run early; the recording is then finished validly.
+    crate::interrupt::stop_gracefully();
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let info = RunInfo::simulation(&cfg, strategy);
     let recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
-    let stop = interrupt_flag();
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
     let started = Instant::now();
-    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns(), stop: &stop };
+    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns() };
     let outcome = formlog_core::run(&cfg, strategy, &mut sink)?;
     bar.finish_and_clear();
     let messages = sink.recorder.messages_written();

@@ -1,27 +1,15 @@
 //! `formlog recover`: salvage the complete messages of a broken recording.
 
 use crate::cli::RecoverArgs;
-use crate::exit::{Code, InputError};
-use crate::files::PartialOutput;
+use crate::exit::Code;
+use crate::files::{refuse_input_as_output, PartialOutput};
+use crate::outln;
 use formlog_core::recording::recover::recover;
 
 /// Runs the verb: exit 0 lossless, 3 lossy, 1 nothing recovered.
 pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
     // Writing NAME.partial for --out NAME would truncate the very file being salvaged.
-    let mut partial = a.out.as_os_str().to_owned();
-    partial.push(".partial");
-    let same = |p: &std::path::Path| match (std::fs::canonicalize(p), std::fs::canonicalize(&a.broken)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
-    };
-    if same(&a.out) || same(std::path::Path::new(&partial)) {
-        return Err(InputError(format!(
-            "--out {}: would overwrite the input {}; write the salvage to another name",
-            a.out.display(),
-            a.broken.display()
-        ))
-        .into());
-    }
+    refuse_input_as_output("--out", &a.out, &a.broken)?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let (report, file) = recover(&a.broken, file, &a.out)?;
     if report.recovered_messages == 0 {
@@ -35,33 +23,38 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         let mut v = serde_json::to_value(&report)?;
         v["lossless"] = report.lossless().into();
         v["out"] = a.out.display().to_string().into();
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         let last = report.last_log_time_ns.map_or("-".into(), |t| format!("{:.3} s", t as f64 / 1e9));
-        println!(
+        outln!(
             "recovered {} messages ({} chunks) into {}; last message at {last}",
             report.recovered_messages,
             report.chunks_ok,
             a.out.display()
-        );
+        )?;
         if report.chunks_corrupt > 0 {
-            println!(
+            outln!(
                 "lost: {} corrupt chunks holding {} messages (skipped)",
                 report.chunks_corrupt,
                 report.lost_messages - report.orphaned_messages
-            );
+            )?;
         }
         if report.orphaned_messages > 0 {
-            println!(
+            outln!(
                 "lost: {} intact messages whose channel was announced only in a corrupt chunk",
                 report.orphaned_messages
-            );
+            )?;
         }
         if let Some(at) = report.truncated_at_byte {
-            println!("lost: the file is cut at byte {at}; messages after the last complete chunk are gone");
+            outln!("lost: the file is cut at byte {at}; messages after the last complete chunk are gone")?;
+        }
+        if let (Some(n), Some(at)) = (report.trailing_bytes, report.trailing_at_byte) {
+            outln!(
+                "lost: {n} bytes after the end of the recording at byte {at} (a second recording appended?) are not salvaged"
+            )?;
         }
         if report.lossless() {
-            println!("nothing lost");
+            outln!("nothing lost")?;
         }
     }
     Ok(if report.lossless() { Code::Ok } else { Code::Lossy })

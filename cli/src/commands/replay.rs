@@ -3,7 +3,8 @@
 
 use crate::cli::ReplayArgs;
 use crate::exit::{Code, InputError};
-use crate::files::PartialOutput;
+use crate::files::{refuse_input_as_output, PartialOutput};
+use crate::{out, outln};
 use formlog_core::recording::replay::{self, ReplayReport};
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{Provenance, RunInfo};
@@ -30,6 +31,8 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
     let report = match &a.out {
         None => replay::reexecute(&a.file, &mut NullSink)?,
         Some(out) => {
+            // Replacing the source would destroy what is being verified.
+            refuse_input_as_output("--out", out, &a.file)?;
             let (output, file) = PartialOutput::create(out, a.force)?;
             let mut info = src.run.clone();
             info.provenance = Some(Provenance {
@@ -48,9 +51,9 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
         let mut v = serde_json::to_value(&report)?;
         v["kind"] = "re-execution".into();
         v["identical"] = report.identical().into();
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        print!("{}", text(&a.file, &report));
+        out!("{}", text(&a.file, &report))?;
     }
     Ok(if report.identical() { Code::Ok } else { Code::Different })
 }
@@ -94,6 +97,7 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         Some(s) => s.parse()?,
         None => src.strategy,
     };
+    refuse_input_as_output("--out", out, &a.file)?;
     let cfg = replay::counterfactual_config(&a.file, &src, &a.overrides)?;
     let mut info = RunInfo::simulation(&cfg, strategy);
     info.provenance = Some(Provenance {
@@ -112,9 +116,9 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
             "strategy": strategy.name(), "overrides": a.overrides, "seed": cfg.run.seed, "out": out.display().to_string(),
             "robots": m.robots, "formation": m.formation, "wireless_messages": m.wireless_messages,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
-        println!(
+        outln!(
             "resimulation (counterfactual): {} → {strategy} on the recorded world (seed {}){}; wrote {}",
             src.run.strategy,
             cfg.run.seed,
@@ -124,11 +128,13 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
                 format!(", overrides {}", a.overrides.join(" "))
             },
             out.display()
-        );
-        println!(
+        )?;
+        outln!(
             "formation: {} updates, d_RMS {:.3} m, {} wireless messages",
-            m.formation.updates, m.formation.d_rms_m, m.wireless_messages
-        );
+            m.formation.updates,
+            m.formation.d_rms_m,
+            m.wireless_messages
+        )?;
     }
     Ok(Code::Ok)
 }

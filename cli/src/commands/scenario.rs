@@ -2,6 +2,7 @@
 
 use crate::cli::ScenarioCommand;
 use crate::exit::{Code, InputError};
+use crate::{out, outln};
 use formlog_core::config::BUILTIN_SCENARIOS;
 
 /// Runs the verb.
@@ -16,11 +17,11 @@ pub fn run(c: ScenarioCommand) -> anyhow::Result<Code> {
                 ))
                 .into());
             };
-            print!("{text}");
+            out!("{text}")?;
         }
         ScenarioCommand::List => {
             for (name, _) in BUILTIN_SCENARIOS {
-                println!("{name}");
+                outln!("{name}")?;
             }
         }
     }

@@ -114,14 +114,22 @@ pub enum LogError {
         /// What is wrong.
         detail: String,
     },
-    /// Writing the MCAP failed.
-    #[error("{path}: cannot write: {source}")]
+    /// Writing the MCAP failed (for an I/O failure the OS reason is shown, not mcap's
+    /// generic wrapper text).
+    #[error("{path}: cannot write: {}", write_reason(source))]
     Write {
         /// The file being written.
         path: PathBuf,
         /// Why.
         source: mcap::McapError,
     },
+}
+
+fn write_reason(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
 }
 
 impl LogError {

@@ -59,6 +59,11 @@ pub fn classify(path: &Path, e: McapError) -> LogError {
             LogError::Truncated { path, detail: "it ends in the middle of a record".into() }
         }
         McapError::Io(io) => LogError::Io { path, source: io },
+        McapError::BytesAfterEndMagic => LogError::Corrupt {
+            path,
+            detail: "data after the end of the recording: two recordings concatenated, or trailing bytes"
+                .into(),
+        },
         other => LogError::Corrupt { path, detail: other.to_string() },
     }
 }
@@ -98,11 +103,13 @@ fn read_full(f: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
 pub const RECORD_LENGTH_LIMIT: usize = 1 << 30;
 
 /// The linear reader options of every formlog read: chunks are checked against their CRC
-/// before any record in them is parsed.
+/// before any record in them is parsed, and bytes after the end magic are an error (a
+/// second recording appended to the first would otherwise go unread and unreported).
 pub fn reader_options() -> LinearReaderOptions {
     LinearReaderOptions::default()
         .with_record_length_limit(RECORD_LENGTH_LIMIT)
         .with_prevalidate_chunk_crcs(true)
+        .with_check_finishes_after_end_magic(true)
 }
 
 /// Reads a recording front to back.
@@ -194,9 +201,62 @@ impl RecordingReader {
     }
 }
 
-/// Reads the summary section by seeking to the footer; `None` when the file has none.
+/// Bytes of a footer record (opcode, length, summary_start, summary_offset_start, crc) and
+/// the end magic after it.
+const FOOTER_AND_MAGIC: u64 = 9 + 20 + 8;
+
+/// True when the footer at the end of `file` belongs to a summary that ends there: its
+/// summary CRC holds over `[summary_start, CRC field)`. A file too short for a footer, a
+/// second recording appended to the first (whose footer points into the first), or trailing
+/// bytes all fail, and then the summary is not trusted: a linear read says what is wrong.
+fn footer_fits(file: &mut File, len: u64) -> std::io::Result<bool> {
+    if len < mcap::MAGIC.len() as u64 + FOOTER_AND_MAGIC {
+        return Ok(false);
+    }
+    let mut tail = [0u8; FOOTER_AND_MAGIC as usize];
+    file.seek(std::io::SeekFrom::Start(len - FOOTER_AND_MAGIC))?;
+    file.read_exact(&mut tail)?;
+    let word = |at: usize| u64::from_le_bytes(tail[at..at + 8].try_into().expect("8 bytes"));
+    if tail[0] != mcap::records::op::FOOTER || word(1) != 20 || tail[29..] != *mcap::MAGIC {
+        return Ok(false);
+    }
+    let (summary_start, saved) = (word(9), u32::from_le_bytes(tail[25..29].try_into().expect("4 bytes")));
+    let footer_at = len - FOOTER_AND_MAGIC;
+    if summary_start == 0 || saved == 0 {
+        // No summary, or no CRC to check it by: only its position can be checked.
+        return Ok(summary_start < footer_at);
+    }
+    if summary_start < mcap::MAGIC.len() as u64 || summary_start >= footer_at {
+        return Ok(false);
+    }
+    file.seek(std::io::SeekFrom::Start(summary_start))?;
+    let mut hasher = crc32fast::Hasher::new();
+    std::io::copy(&mut file.take(footer_at + 25 - summary_start), &mut HashWriter(&mut hasher))?;
+    Ok(hasher.finalize() == saved)
+}
+
+/// Feeds written bytes to a CRC.
+struct HashWriter<'a>(&'a mut crc32fast::Hasher);
+
+impl std::io::Write for HashWriter<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.update(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Reads the summary section by seeking to the footer; `None` when the file has none, or
+/// one that does not fit the file (see [`footer_fits`]).
 pub fn read_summary(path: &Path) -> Result<Option<Summary>, LogError> {
     let mut file = open_mcap(path)?;
+    let len = file.metadata().map_err(|e| LogError::io(path, e))?.len();
+    if !footer_fits(&mut file, len).map_err(|e| LogError::io(path, e))? {
+        return Ok(None);
+    }
+    file.rewind().map_err(|e| LogError::io(path, e))?;
     let mut reader = SummaryReader::new();
     while let Some(event) = reader.next_event() {
         let event = match event {
@@ -276,7 +336,7 @@ impl RecordingMeta {
 /// The run metadata of a formlog recording: from the summary when there is one, otherwise
 /// from the start of the file. Errors for a foreign MCAP or a newer format_version.
 pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
-    if let Ok(Some(summary)) = read_summary(path) {
+    if let Some(summary) = read_summary(path)? {
         let records = read_indexed_metadata(path, &summary)?;
         if let Some(run) = RecordingMeta::from_records(path, &records)?.run {
             return Ok(run);

@@ -1,7 +1,9 @@
 //! Recovery of a truncated or corrupt recording: every message of every intact chunk is
 //! copied to a new, valid, indexed MCAP; a corrupt chunk is skipped (its message index
 //! says how many messages it held) and reading goes on after it; a truncated tail ends
-//! the salvage.
+//! the salvage, and bytes after the end (a second recording appended) are reported, not
+//! copied. Messages keep their channel's original sequence numbers, so a lost chunk shows
+//! as a gap.
 
 use super::reader::open_mcap;
 use super::writer::write_options;
@@ -30,6 +32,11 @@ pub struct RecoverReport {
     pub orphaned_messages: u64,
     /// Where the file was cut, if it was (byte offset of the first unreadable record).
     pub truncated_at_byte: Option<u64>,
+    /// Bytes after the recording's end magic (for example a second recording appended to
+    /// the first), not salvaged; `None` when the file ends at its end magic.
+    pub trailing_bytes: Option<u64>,
+    /// Where those trailing bytes start (byte offset), when there are any.
+    pub trailing_at_byte: Option<u64>,
     /// Log time of the last recovered message, ns.
     pub last_log_time_ns: Option<u64>,
     /// Metadata records copied.
@@ -41,7 +48,7 @@ pub struct RecoverReport {
 impl RecoverReport {
     /// True when nothing was lost.
     pub fn lossless(&self) -> bool {
-        self.chunks_corrupt == 0 && self.truncated_at_byte.is_none()
+        self.chunks_corrupt == 0 && self.truncated_at_byte.is_none() && self.trailing_bytes.is_none()
     }
 }
 
@@ -52,7 +59,6 @@ struct Copier<W: Write + Seek> {
     /// Source channel id → destination channel id, or the source channel not yet added.
     channels: BTreeMap<u16, (String, u16, String)>,
     added: BTreeMap<u16, u16>,
-    sequence: BTreeMap<u16, u32>,
 }
 
 impl<W: Write + Seek> Copier<W> {
@@ -71,14 +77,8 @@ impl<W: Write + Seek> Copier<W> {
                     report.lost_messages += 1;
                     return Ok(());
                 };
-                let seq = self.sequence.entry(dest).or_insert(0);
-                *seq += 1;
-                let h = MessageHeader {
-                    channel_id: dest,
-                    sequence: *seq,
-                    log_time: header.log_time,
-                    publish_time: header.publish_time,
-                };
+                // The original sequence: a gap left by a lost chunk stays visible.
+                let h = MessageHeader { channel_id: dest, ..header };
                 self.writer.write_to_known_channel(&h, &data)?;
                 report.recovered_messages += 1;
                 report.last_log_time_ns =
@@ -130,6 +130,7 @@ fn chunk_records(header: &mcap::records::ChunkHeader, data: &[u8]) -> Option<Vec
         .filter(|s| *s <= super::reader::RECORD_LENGTH_LIMIT)?;
     let plain = match header.compression.as_str() {
         "zstd" => zstd::bulk::decompress(data, size).ok()?,
+        "lz4" => lz4_frame(data, size)?,
         "" => data.to_vec(),
         _ => return None,
     };
@@ -151,6 +152,16 @@ fn chunk_records(header: &mcap::records::ChunkHeader, data: &[u8]) -> Option<Vec
     Some(records)
 }
 
+/// An LZ4 frame (MCAP's `lz4` chunks) decompressed, `None` unless it holds exactly `size`
+/// bytes.
+fn lz4_frame(data: &[u8], size: usize) -> Option<Vec<u8>> {
+    let mut plain = Vec::with_capacity(size);
+    let decoder = lz4::Decoder::new(data).ok()?;
+    // One byte more than announced is read, so a longer stream is caught.
+    decoder.take(size as u64 + 1).read_to_end(&mut plain).ok()?;
+    Some(plain)
+}
+
 /// Salvages `input` into `out` (a fresh file). Fails only when `input` is not an MCAP at all.
 /// `out_path` names `out` in errors.
 pub fn recover<W: Write + Seek>(
@@ -159,13 +170,13 @@ pub fn recover<W: Write + Seek>(
     out_path: &Path,
 ) -> Result<(RecoverReport, W), LogError> {
     let mut file = open_mcap(input)?;
+    let file_len = file.metadata().map_err(|e| LogError::io(input, e))?.len();
     let werr = |e: mcap::McapError| LogError::Write { path: out_path.to_path_buf(), source: e };
     let mut copier = Copier {
         writer: write_options().create(out).map_err(werr)?,
         schemas: BTreeMap::new(),
         channels: BTreeMap::new(),
         added: BTreeMap::new(),
-        sequence: BTreeMap::new(),
     };
     // Channels and schemas from the summary when there is one: a corrupt chunk may be the
     // only place a channel was announced in the data section.
@@ -192,6 +203,13 @@ pub fn recover<W: Write + Seek>(
     while let Some(event) = reader.next_event() {
         let event = match event {
             Ok(e) => e,
+            Err(mcap::McapError::BytesAfterEndMagic) => {
+                // `consumed` ends at the footer; the end magic follows it.
+                let end = consumed + mcap::MAGIC.len() as u64;
+                report.trailing_at_byte = Some(end);
+                report.trailing_bytes = Some(file_len.saturating_sub(end));
+                break;
+            }
             Err(_) => {
                 report.truncated_at_byte = Some(consumed);
                 break;

@@ -100,7 +100,13 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     fn err(&self, e: mcap::McapError) -> SinkError {
-        SinkError { path: self.path.clone(), source: Box::new(e) }
+        // An I/O failure keeps the OS reason (file too large, no space left on device), not
+        // mcap's generic wrapper text.
+        let source: Box<dyn std::error::Error + Send + Sync> = match e {
+            mcap::McapError::Io(io) => Box::new(io),
+            other => Box::new(other),
+        };
+        SinkError { path: self.path.clone(), source }
     }
 
     /// The channel of a topic, created (with its schema) on first use.
