@@ -178,8 +178,13 @@ fn issue_5_two_concatenated_recordings_or_trailing_bytes_are_reported_by_every_v
         concatenated(dir.path(), "aa.mcap", &a, &std::fs::read(&a).unwrap()),
         concatenated(dir.path(), "junk.mcap", &a, b"trailing junk"),
     ];
-    for f in &cases {
-        for args in reading_verbs(f, &dir.path().join("figs")) {
+    for (n, f) in cases.iter().enumerate() {
+        let mut verbs = reading_verbs(f, &dir.path().join("figs"));
+        if n < 2 {
+            // compare reads only the run metadata, but a file ending as a finished MCAP is read whole.
+            verbs.push(vec!["compare".into(), s(f).into(), "--set".into(), "run.duration=2".into()]);
+        }
+        for args in verbs {
             let o = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
             assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
             let err = one_line(&o);

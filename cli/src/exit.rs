@@ -13,7 +13,8 @@ pub enum Code {
     Error = 2,
     /// Finished with data loss (recover).
     Lossy = 3,
-    /// Stopped by Ctrl-C (the output is valid but ends early).
+    /// Stopped by Ctrl-C, SIGTERM or SIGHUP (`record`: the output is valid but ends early;
+    /// other verbs remove their unfinished outputs).
     Interrupted = 130,
 }
 

@@ -343,6 +343,14 @@ pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
         }
         return Err(LogError::Foreign { path: path.to_path_buf() });
     }
+    if ends_with_magic(path)? {
+        // It ends as a finished MCAP, yet its footer does not fit (two recordings
+        // concatenated?): read it to the end, so every verb gives the reader's one answer.
+        let mut r = RecordingReader::open(path)?;
+        while let Some(item) = r.next() {
+            item?;
+        }
+    }
     // No summary: formlog writes the run metadata first, before any message.
     let mut r = RecordingReader::open(path)?;
     while let Some(item) = r.next() {
@@ -353,6 +361,19 @@ pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
         }
     }
     Err(LogError::Foreign { path: path.to_path_buf() })
+}
+
+/// True when the file's last bytes are the MCAP magic.
+fn ends_with_magic(path: &Path) -> Result<bool, LogError> {
+    let mut file = open_mcap(path)?;
+    let len = file.metadata().map_err(|e| LogError::io(path, e))?.len();
+    let mut tail = [0u8; 8];
+    if len < 16 {
+        return Ok(false);
+    }
+    file.seek(std::io::SeekFrom::Start(len - 8)).map_err(|e| LogError::io(path, e))?;
+    file.read_exact(&mut tail).map_err(|e| LogError::io(path, e))?;
+    Ok(tail == *mcap::MAGIC)
 }
 
 /// The run metadata when the file is a formlog recording, `None` for a foreign MCAP;
