@@ -46,6 +46,10 @@ fn another_strategy_differs_with_a_first_divergence_and_metric_deltas() {
         m["delta"]["updates"].as_i64().unwrap(),
         ib["formation"]["updates"].as_i64().unwrap() - ia["formation"]["updates"].as_i64().unwrap()
     );
+    for key in ["d_rms_m", "d_l2_m"] {
+        assert_eq!(m["a"][key], ia["formation"][key], "{key}");
+        assert_eq!(m["b"][key], ib["formation"][key], "{key}");
+    }
     // Metadata differences are listed apart.
     let keys: Vec<&str> =
         v["metadata_differences"].as_array().unwrap().iter().map(|d| d["key"].as_str().unwrap()).collect();

@@ -598,3 +598,31 @@ fn with_run_keys(src: &std::path::Path, dst: &std::path::Path, keys: &[(&str, &s
 fn run_info(f: &std::path::Path) -> serde_json::Value {
     json(&run(&["info", f.to_str().unwrap(), "--json"]))["run"].clone()
 }
+
+#[test]
+fn a_counterfactual_blames_the_set_that_broke_it_and_holds_to_the_limits() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
+    let out = dir.path().join("cf.mcap");
+    for (set, want) in [
+        ("controller.kv=abc", "--set controller.kv=abc: invalid type: string \"abc\", expected a number"),
+        (
+            "run.duration=1e9",
+            "--set run.duration=1e9: must be at most 3600 s (the run length limit), got 1e9",
+        ),
+    ] {
+        let o = run(&[
+            "replay",
+            f.to_str().unwrap(),
+            "--strategy",
+            "periodic",
+            "--set",
+            set,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{set}");
+        assert_eq!(stderr(&o).trim_end(), format!("formlog: {want}"), "{set}");
+        assert!(!out.exists() && !dir.path().join("cf.mcap.partial").exists(), "{set}");
+    }
+}

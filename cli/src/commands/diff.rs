@@ -90,14 +90,18 @@ fn text(a: &DiffArgs, r: &DiffReport) -> String {
     if let Some(m) = &r.metrics {
         out.push_str("metrics (A → B):\n");
         let row = |label: String, v: &serde_json::Value| {
+            let f = |side: &str, key: &str| v[side][key].as_f64().unwrap_or(0.0);
             format!(
-                "  {label:<10} updates {:>6} → {:<6} ({:+})   d_RMS {:.3} → {:.3} m ({:+.3})\n",
+                "  {label:<10} updates {:>6} → {:<6} ({:+})   d_RMS {:.3} → {:.3} m ({:+.3})   d_L2 {:.3} → {:.3} m√s ({:+.3})\n",
                 v["a"]["updates"],
                 v["b"]["updates"],
                 v["delta"]["updates"].as_i64().unwrap_or(0),
-                v["a"]["d_rms_m"].as_f64().unwrap_or(0.0),
-                v["b"]["d_rms_m"].as_f64().unwrap_or(0.0),
-                v["delta"]["d_rms_m"].as_f64().unwrap_or(0.0)
+                f("a", "d_rms_m"),
+                f("b", "d_rms_m"),
+                f("delta", "d_rms_m"),
+                f("a", "d_l2_m"),
+                f("b", "d_l2_m"),
+                f("delta", "d_l2_m"),
             )
         };
         for r in &m.robots {

@@ -106,13 +106,21 @@ fn to_text(file: &str, i: &Inspection) -> String {
     }
     if let Some(m) = &i.metrics {
         out.push_str("metrics:\n");
-        out.push_str(&format!("  {:<10}{:>10}{:>12}\n", "", "updates", "d_RMS [m]"));
-        for r in &m.robots {
-            out.push_str(&format!("  {:<10}{:>10}{:>12.3}\n", format!("R{}", r.id), r.updates, r.d_rms_m));
-        }
         out.push_str(&format!(
-            "  {:<10}{:>10}{:>12.3}\n",
-            "Formation", m.formation.updates, m.formation.d_rms_m
+            "  {:<10}{:>10}{:>12}{:>13}{:>8}\n",
+            "", "updates", "d_RMS [m]", "d_L2 [m√s]", "holds"
+        ));
+        for r in &m.robots {
+            let id = format!("R{}", r.id);
+            out.push_str(&format!(
+                "  {id:<10}{:>10}{:>12.3}{:>13.3}{:>8}\n",
+                r.updates, r.d_rms_m, r.d_l2_m, r.hold_updates
+            ));
+        }
+        let f = &m.formation;
+        out.push_str(&format!(
+            "  {:<10}{:>10}{:>12.3}{:>13.3}\n",
+            "Formation", f.updates, f.d_rms_m, f.d_l2_m
         ));
         out.push_str(&format!(
             "  wireless messages {} (lost {}), updates without a fresh measurement {}\n",

@@ -88,7 +88,7 @@ pub struct MetadataDifference {
 /// Metrics of both runs with B − A.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MetricsComparison {
-    /// Per robot: {id, a: {updates, d_rms_m}, b: {...}, delta: {...}}.
+    /// Per robot: {id, a: {updates, d_rms_m, d_l2_m}, b: {...}, delta: {...}}.
     pub robots: Vec<Value>,
     /// The formation, same shape.
     pub formation: Value,
@@ -439,11 +439,14 @@ fn metadata_differences(a: &RunInfo, b: &RunInfo) -> Vec<MetadataDifference> {
         .collect()
 }
 
-fn side(updates_a: u64, updates_b: u64, d_a: f64, d_b: f64) -> Value {
+/// One robot's or the formation's figures in a file: (updates, d_RMS, d_L2).
+type Figures = (u64, f64, f64);
+
+fn side((updates_a, d_a, l2_a): Figures, (updates_b, d_b, l2_b): Figures) -> Value {
     serde_json::json!({
-        "a": {"updates": updates_a, "d_rms_m": d_a},
-        "b": {"updates": updates_b, "d_rms_m": d_b},
-        "delta": {"updates": updates_b as i64 - updates_a as i64, "d_rms_m": d_b - d_a},
+        "a": {"updates": updates_a, "d_rms_m": d_a, "d_l2_m": l2_a},
+        "b": {"updates": updates_b, "d_rms_m": d_b, "d_l2_m": l2_b},
+        "delta": {"updates": updates_b as i64 - updates_a as i64, "d_rms_m": d_b - d_a, "d_l2_m": l2_b - l2_a},
     })
 }
 
@@ -454,14 +457,17 @@ pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
         .iter()
         .zip(&b.robots)
         .map(|(ra, rb)| {
-            let mut v = side(ra.updates, rb.updates, ra.d_rms_m, rb.d_rms_m);
+            let mut v = side((ra.updates, ra.d_rms_m, ra.d_l2_m), (rb.updates, rb.d_rms_m, rb.d_l2_m));
             v["id"] = ra.id.into();
             v
         })
         .collect();
     MetricsComparison {
         robots,
-        formation: side(a.formation.updates, b.formation.updates, a.formation.d_rms_m, b.formation.d_rms_m),
+        formation: side(
+            (a.formation.updates, a.formation.d_rms_m, a.formation.d_l2_m),
+            (b.formation.updates, b.formation.d_rms_m, b.formation.d_l2_m),
+        ),
         wireless_messages: serde_json::json!({
             "a": a.wireless_messages, "b": b.wireless_messages,
             "delta": b.wireless_messages as i64 - a.wireless_messages as i64,

@@ -11,7 +11,7 @@
 
 use crate::analysis::jsondiff::{first_difference, Tolerance};
 use crate::analysis::metrics::RunMetrics;
-use crate::config::{apply_override, Config, ConfigError};
+use crate::config::{from_table, Config, ConfigError};
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
 use crate::driver::RunOutcome;
@@ -347,15 +347,9 @@ pub fn counterfactual_config(
     if src.run.world != WorldKind::Simulation {
         return Err(ResimulationError::Field(path.display().to_string()));
     }
-    let mut table: toml::Table = toml::Table::try_from(&src.config).expect("config is TOML");
-    for o in overrides {
-        apply_override(&mut table, o)?;
-    }
+    let table: toml::Table = toml::Table::try_from(&src.config).expect("config is TOML");
     let source_name = format!("{} (recorded scenario)", path.display());
-    let cfg = Config::deserialize_table(table)
-        .map_err(|detail| ConfigError { source_name: source_name.clone(), detail })?;
-    cfg.validate().map_err(|detail| ConfigError { source_name, detail })?;
-    Ok(cfg)
+    Ok(from_table(&source_name, table, overrides)?)
 }
 
 /// Resimulates the recording's world with `strategy`, feeding `sink`.
