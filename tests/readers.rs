@@ -180,10 +180,18 @@ fn issue_5_two_concatenated_recordings_or_trailing_bytes_are_reported_by_every_v
     ];
     for (n, f) in cases.iter().enumerate() {
         let mut verbs = reading_verbs(f, &dir.path().join("figs"));
-        if n < 2 {
-            // compare reads only the run metadata, but a file ending as a finished MCAP is read whole.
-            verbs.push(vec!["compare".into(), s(f).into(), "--set".into(), "run.duration=2".into()]);
-        }
+        // compare and replay --strategy use only the recording's world, yet refuse a file
+        // that is not whole as the other verbs do.
+        verbs.push(vec!["compare".into(), s(f).into(), "--set".into(), "run.duration=2".into()]);
+        let cf = dir.path().join(format!("cf{n}.mcap"));
+        verbs.push(vec![
+            "replay".into(),
+            s(f).into(),
+            "--strategy".into(),
+            "periodic".into(),
+            "--out".into(),
+            s(&cf).into(),
+        ]);
         for args in verbs {
             let o = run(&args.iter().map(String::as_str).collect::<Vec<_>>());
             assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));

@@ -333,6 +333,20 @@ impl RecordingMeta {
     }
 }
 
+/// Checks that a recording is whole: a summary whose footer fits the file, or else a read
+/// to the end that meets no truncation, corruption or trailing data. For verbs that take
+/// only the metadata, so they give the same answer as the verbs that read everything.
+pub fn require_whole(path: &Path) -> Result<(), LogError> {
+    if read_summary(path)?.is_some() {
+        return Ok(());
+    }
+    let mut r = RecordingReader::open(path)?;
+    while let Some(item) = r.next() {
+        item?;
+    }
+    Ok(())
+}
+
 /// The run metadata of a formlog recording: from the summary when there is one, otherwise
 /// from the start of the file. Errors for a foreign MCAP or a newer format_version.
 pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {

@@ -103,9 +103,11 @@ pub struct Source {
     pub strategy: Strategy,
 }
 
-/// Reads the run metadata and configuration of a formlog recording.
+/// Reads the run metadata and configuration of a formlog recording, which must be whole (a
+/// truncated or corrupt file is refused here as by every verb that reads it all).
 pub fn source(path: &Path) -> Result<Source, LogError> {
     let run = read_run_info(path)?;
+    crate::recording::reader::require_whole(path)?;
     run.require_current(path)?;
     let config = run.config(path)?;
     let strategy = run.strategy.parse().map_err(|e: crate::controller::trigger::UnknownStrategy| {
