@@ -59,6 +59,7 @@ pub fn check(log_time_ns: u64, m: &Message) -> Result<(), NonFinite> {
         Message::NetworkEvent(x) => first_non_finite(x),
         Message::CentreInput(x) => first_non_finite(x),
         Message::RejectedInput(x) => first_non_finite(x),
+        Message::RejectedDatagram(x) => first_non_finite(x),
     };
     match found {
         None => Ok(()),

@@ -8,6 +8,8 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+pub mod wire;
+
 /// Version of the log contract. Bump it on any change to a message type, a topic name or
 /// the run metadata; readers refuse recordings with a newer version.
 pub const FORMAT_VERSION: u32 = 3;
@@ -228,6 +230,28 @@ pub struct VelocityCommand {
     /// (v = ω = 0, `state` is the nominal initial pose) and is counted apart from control
     /// updates (`hold_updates`).
     pub hold: bool,
+    /// True for the stop a live capture sends every robot on every way out (v = ω = 0):
+    /// not a Centre output, so re-execution leaves it out.
+    pub stop: bool,
+}
+
+/// `formlog.RejectedDatagram` on `/network/rejected` (field runs): a datagram refused
+/// before it could reach the Centre.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct RejectedDatagram {
+    /// When it arrived, ns on the Centre's clock.
+    pub at_ns: u64,
+    /// The address it came from ("ip:port").
+    pub sender: String,
+    /// Why: "oversized", "malformed", "version", "unknown_sender", "session", "replayed",
+    /// "forbidden_kind", "out_of_range", "unsigned", "bad_signature".
+    pub reason: String,
+    /// What exactly was wrong, in words.
+    pub detail: String,
+    /// Its first bytes (at most 64), hex.
+    pub first_bytes: String,
+    /// Its length, bytes.
+    pub length: u64,
 }
 
 /// `formlog.Reference` on `/robot_{n}/reference`: a robot's reference at a control update.
@@ -430,6 +454,7 @@ pub fn all_schemas() -> Vec<(&'static str, schemars::schema::RootSchema)> {
         ("formlog.NetworkEvent", schemars::schema_for!(NetworkEvent)),
         ("formlog.CentreInput", schemars::schema_for!(CentreInput)),
         ("formlog.RejectedInput", schemars::schema_for!(RejectedInput)),
+        ("formlog.RejectedDatagram", schemars::schema_for!(RejectedDatagram)),
     ]
 }
 
@@ -452,6 +477,8 @@ pub mod topics {
     pub const CENTRE_INPUT: &str = "/centre/input";
     /// Inputs the Centre refused.
     pub const CENTRE_REJECTED: &str = "/centre/rejected";
+    /// Datagrams refused before the Centre (field runs).
+    pub const NETWORK_REJECTED: &str = "/network/rejected";
 
     /// `/robot_{n}/ukf`.
     pub fn ukf(robot_id: RobotId) -> String {
@@ -494,6 +521,8 @@ pub enum Message {
     CentreInput(CentreInput),
     /// See [`RejectedInput`].
     RejectedInput(RejectedInput),
+    /// See [`RejectedDatagram`].
+    RejectedDatagram(RejectedDatagram),
 }
 
 impl Message {
@@ -510,6 +539,7 @@ impl Message {
             Message::NetworkEvent(_) => topics::NETWORK.to_string(),
             Message::CentreInput(_) => topics::CENTRE_INPUT.to_string(),
             Message::RejectedInput(_) => topics::CENTRE_REJECTED.to_string(),
+            Message::RejectedDatagram(_) => topics::NETWORK_REJECTED.to_string(),
         }
     }
 
@@ -526,6 +556,7 @@ impl Message {
             Message::NetworkEvent(_) => (7, 0),
             Message::CentreInput(_) => (8, 0),
             Message::RejectedInput(_) => (9, 0),
+            Message::RejectedDatagram(_) => (10, 0),
         }
     }
 
@@ -542,6 +573,7 @@ impl Message {
             Message::NetworkEvent(m) => serde_json::to_writer(&mut *out, m),
             Message::CentreInput(m) => serde_json::to_writer(&mut *out, m),
             Message::RejectedInput(m) => serde_json::to_writer(&mut *out, m),
+            Message::RejectedDatagram(m) => serde_json::to_writer(&mut *out, m),
         };
         r.expect("message types serialize infallibly")
     }
@@ -559,6 +591,7 @@ impl Message {
             Message::NetworkEvent(_) => "formlog.NetworkEvent",
             Message::CentreInput(_) => "formlog.CentreInput",
             Message::RejectedInput(_) => "formlog.RejectedInput",
+            Message::RejectedDatagram(_) => "formlog.RejectedDatagram",
         }
     }
 
@@ -582,6 +615,7 @@ impl Message {
             "formlog.NetworkEvent" => Message::NetworkEvent(serde_json::from_slice(bytes)?),
             "formlog.CentreInput" => Message::CentreInput(serde_json::from_slice(bytes)?),
             "formlog.RejectedInput" => Message::RejectedInput(serde_json::from_slice(bytes)?),
+            "formlog.RejectedDatagram" => Message::RejectedDatagram(serde_json::from_slice(bytes)?),
             other => {
                 return Err(serde::de::Error::custom(format!("unknown schema {other}")));
             }

@@ -4,12 +4,19 @@
 
 use std::path::PathBuf;
 
+/// The recorded messages' schemas and the wire protocol's.
+fn every_schema() -> Vec<(&'static str, schemars::schema::RootSchema)> {
+    let mut all = formlog_schemas::all_schemas();
+    all.extend(formlog_schemas::wire::wire_schemas());
+    all
+}
+
 #[test]
 fn checked_in_schemas_match_the_types() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("json");
     let bless = std::env::var_os("FORMLOG_BLESS").is_some();
     let mut drifted = Vec::new();
-    for (name, schema) in formlog_schemas::all_schemas() {
+    for (name, schema) in every_schema() {
         let path = dir.join(format!("{name}.json"));
         let want = serde_json::to_string_pretty(&schema).unwrap() + "\n";
         if bless {
@@ -26,13 +33,13 @@ fn checked_in_schemas_match_the_types() {
         "schemas drifted from the types: {drifted:?}; if the change is deliberate, bump FORMAT_VERSION and run FORMLOG_BLESS=1 cargo test -p formlog-schemas"
     );
     let files = std::fs::read_dir(&dir).unwrap().count();
-    assert_eq!(files, formlog_schemas::all_schemas().len(), "a stale schema file is in {}", dir.display());
+    assert_eq!(files, every_schema().len(), "a stale schema file is in {}", dir.display());
 }
 
 #[test]
 fn every_field_description_states_what_it_is() {
     // Every property of every formlog schema carries a description (units live there).
-    for (name, schema) in formlog_schemas::all_schemas() {
+    for (name, schema) in every_schema() {
         let v = serde_json::to_value(&schema).unwrap();
         let mut missing = Vec::new();
         check(&v, name, &mut missing);

@@ -2,6 +2,7 @@
 //! [`Config`] is all a run needs. Reading it from TOML (files, built-ins, `--set`) is
 //! [`scenario`]'s job, so the controller layer needs no TOML parser.
 
+pub mod field;
 pub mod limits;
 #[cfg(feature = "tools")]
 mod scenario;
@@ -45,6 +46,9 @@ pub struct Config {
     pub world: WorldConfig,
     /// The UKF's noise model.
     pub estimator: EstimatorConfig,
+    /// The devices of a live capture; absent in a simulation-only scenario.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<field::FieldConfig>,
 }
 
 /// `[run]`.
@@ -303,7 +307,11 @@ impl Config {
         self.check_controller(delta)?;
         self.check_path()?;
         self.check_robots()?;
-        self.check_world()
+        self.check_world()?;
+        match &self.field {
+            Some(f) => f.check(self.cameras.len(), self.robots.len()),
+            None => Ok(()),
+        }
     }
 
     /// run.*: Δ, the duration and the size of the grid; returns Δ in ns.

@@ -16,6 +16,7 @@ impl ConfigError {
 pub const BUILTIN_SCENARIOS: &[(&str, &str)] = &[
     ("paper-lab", include_str!("../../../fixtures/paper-lab.toml")),
     ("paper-sim", include_str!("../../../fixtures/paper-sim.toml")),
+    ("field-loopback", include_str!("../../../fixtures/field-loopback.toml")),
 ];
 
 /// The scenario used when none is named.
@@ -181,7 +182,7 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
     Ok(())
 }
 
-const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, world, estimator";
+const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, world, estimator, field";
 
 impl Config {
     /// Deserializes a TOML table (no validation; see [`Config::validate`]). The error names
@@ -226,6 +227,17 @@ mod tests {
     fn err(text: &str, overrides: &[&str]) -> String {
         let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
         from_toml_str("s.toml", text, &o).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn field_loopback_is_paper_lab_with_devices_on_loopback() {
+        let lab = load("paper-lab", &[]).unwrap();
+        let field = load("field-loopback", &[]).unwrap();
+        let f = field.field.clone().expect("a [field] section");
+        assert_eq!(Config { name: lab.name.clone(), field: None, ..field }, lab);
+        assert!(f.centre_addr().ip().is_loopback());
+        assert!(f.devices().iter().all(|(_, a)| a.ip().is_loopback()));
+        assert_eq!(f.devices().len(), lab.cameras.len() + lab.robots.len());
     }
 
     #[test]

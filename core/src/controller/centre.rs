@@ -460,6 +460,7 @@ impl Centre {
                 state,
                 reference,
                 hold,
+                stop: false,
             }),
         });
         HeldRobot { index: i, pose: state, v, omega }
