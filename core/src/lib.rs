@@ -16,6 +16,8 @@ pub mod controller;
 #[cfg(feature = "tools")]
 pub mod driver;
 #[cfg(feature = "tools")]
+pub mod field;
+#[cfg(feature = "tools")]
 pub mod finite;
 #[cfg(feature = "tools")]
 pub mod recording;

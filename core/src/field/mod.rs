@@ -1,0 +1,4 @@
+//! Live capture: the Centre against real (or emulated) cameras and robots over UDP, wire
+//! protocol v1 (docs/PROTOCOL.md). [`wire`] turns datagrams into checked envelopes and back.
+
+pub mod wire;
