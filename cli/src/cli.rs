@@ -43,6 +43,8 @@ pub enum Command {
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Run the Centre live against the cameras and robots of the scenario's [field], and record it.
+    Capture(CaptureArgs),
 }
 
 /// `formlog record`.
@@ -57,6 +59,26 @@ pub struct RecordArgs {
     /// The recording to write (.mcap).
     #[arg(long)]
     pub out: PathBuf,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `formlog capture`.
+#[derive(Debug, Args)]
+pub struct CaptureArgs {
+    /// Scenario (with a [field] section, e.g. field-loopback), seed and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Trigger strategy: periodic, centralized or decentralized.
+    #[arg(long)]
+    pub strategy: String,
+    /// The recording to write (.mcap).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// How long to wait for every device's hello, s.
+    #[arg(long, default_value_t = 10.0)]
+    pub wait: f64,
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,

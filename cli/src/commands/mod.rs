@@ -1,5 +1,6 @@
 //! One file per verb; [`dispatch`] runs the verb and returns its exit code.
 
+mod capture;
 mod cat;
 mod compare;
 mod diff;
@@ -27,6 +28,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Plot(a) => plot::run(a),
         Command::Diff(a) => diff::run(a),
         Command::Scenario(c) => scenario::run(c),
+        Command::Capture(a) => capture::run(a),
     }
 }
 

@@ -82,6 +82,9 @@ pub struct MetricsAccumulator {
     sq_err: Vec<f64>,
     samples: Vec<u64>,
     l2: Vec<L2Integral>,
+    /// The same from the estimate each command was computed on (for field runs, which
+    /// have no true pose).
+    estimated: Vec<(f64, u64, L2Integral)>,
     events: u64,
     unmeasured: u64,
     wireless: u64,
@@ -103,6 +106,7 @@ impl MetricsAccumulator {
             self.sq_err.resize(i + 1, 0.0);
             self.samples.resize(i + 1, 0);
             self.l2.resize(i + 1, L2Integral::default());
+            self.estimated.resize(i + 1, (0.0, 0, L2Integral::default()));
         }
         i
     }
@@ -112,8 +116,18 @@ impl MetricsAccumulator {
         match m {
             Message::VelocityCommand(c) => {
                 let i = self.slot(c.robot_id);
+                if c.stop {
+                    return; // a capture's safety stop, not a control update
+                }
                 self.updates[i] += 1;
                 self.holds[i] += u64::from(c.hold);
+                if !c.hold {
+                    let d = libm::hypot(c.reference.x - c.state.x, c.reference.y - c.state.y);
+                    let e = &mut self.estimated[i];
+                    e.0 += d * d;
+                    e.1 += 1;
+                    e.2.add(c.effective_at_ns, d);
+                }
             }
             Message::TriggerDecision(d) => {
                 self.events += 1;
@@ -134,6 +148,16 @@ impl MetricsAccumulator {
         }
     }
 
+    /// Robot `i`'s distance-error samples: from the true poses (every Δ) when there are
+    /// any, else from the estimates its commands were computed on (at every update).
+    fn distance(&self, i: usize) -> (f64, u64, L2Integral) {
+        if self.samples[i] > 0 {
+            (self.sq_err[i], self.samples[i], self.l2[i])
+        } else {
+            self.estimated[i]
+        }
+    }
+
     /// The metrics so far.
     pub fn finish(&self) -> RunMetrics {
         let robots: Vec<RobotMetrics> = (0..self.updates.len())
@@ -141,11 +165,10 @@ impl MetricsAccumulator {
                 id: RobotId::from_index(i).get(),
                 updates: self.updates[i],
                 hold_updates: self.holds[i],
-                d_l2_m: self.l2[i].norm(),
-                d_rms_m: if self.samples[i] == 0 {
-                    0.0
-                } else {
-                    libm::sqrt(self.sq_err[i] / self.samples[i] as f64)
+                d_l2_m: self.distance(i).2.norm(),
+                d_rms_m: match self.distance(i) {
+                    (_, 0, _) => 0.0,
+                    (sq, n, _) => libm::sqrt(sq / n as f64),
                 },
             })
             .collect();

@@ -1,4 +1,11 @@
 //! Live capture: the Centre against real (or emulated) cameras and robots over UDP, wire
-//! protocol v1 (docs/PROTOCOL.md). [`wire`] turns datagrams into checked envelopes and back.
+//! protocol v1 (docs/PROTOCOL.md). [`wire`] turns datagrams into checked envelopes and back;
+//! [`link`] is the Centre's socket and devices; [`clock`] their clocks; [`live`] the
+//! [`crate::driver::World`] of a capture; [`capture`] the whole procedure.
 
+pub mod capture;
+pub mod clock;
+pub mod link;
+pub mod live;
+pub mod queue;
 pub mod wire;

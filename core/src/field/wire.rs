@@ -295,11 +295,13 @@ impl Gate {
     /// Checks one datagram from `from`. A hello (re)starts the sender's session; any
     /// other kind must come in the current session with a sequence number above the last.
     pub fn admit(&mut self, from: SocketAddr, bytes: &[u8]) -> Result<Admitted, Rejection> {
+        // A stranger is refused before its bytes are even parsed.
+        if !self.peers.contains_key(&from) {
+            return Err(reject(Reason::UnknownSender, format!("{from} is not a device of the scenario")));
+        }
         let envelope = decode(bytes, self.key.as_ref())?;
         let robots = self.robots;
-        let peer = self.peers.get_mut(&from).ok_or_else(|| {
-            reject(Reason::UnknownSender, format!("{from} is not a device of the scenario"))
-        })?;
+        let peer = self.peers.get_mut(&from).expect("checked above");
         if envelope.sender != peer.name {
             let detail = format!("sends as {:?} from {}'s address {from}", envelope.sender, peer.name);
             return Err(reject(Reason::UnknownSender, detail));

@@ -219,6 +219,11 @@ impl RunInfo {
         }
     }
 
+    /// The metadata of a live capture of `cfg` whose t = 0 is `origin_unix_ns`.
+    pub fn field(cfg: &crate::Config, strategy: crate::Strategy, origin_unix_ns: u64) -> Self {
+        RunInfo { world: WorldKind::Field, origin_unix_ns, ..RunInfo::simulation(cfg, strategy) }
+    }
+
     /// As MCAP metadata (string map; nested values as JSON text).
     pub fn to_metadata(&self) -> BTreeMap<String, String> {
         let mut m = BTreeMap::new();
@@ -306,6 +311,9 @@ pub struct EndInfo {
     pub interrupted: bool,
     /// The run's metrics.
     pub metrics: crate::analysis::metrics::RunMetrics,
+    /// For a live capture: tick lateness, the recorder queue's high-water mark, rejected
+    /// datagrams by reason, silent robots, the devices' clock offsets.
+    pub field: Option<serde_json::Value>,
 }
 
 impl EndInfo {
@@ -315,6 +323,9 @@ impl EndInfo {
         m.insert("end_ns".into(), self.end_ns.to_string());
         m.insert("interrupted".into(), self.interrupted.to_string());
         m.insert("metrics".into(), serde_json::to_string(&self.metrics).expect("metrics serialize"));
+        if let Some(field) = &self.field {
+            m.insert("field".into(), field.to_string());
+        }
         m
     }
 
@@ -324,6 +335,7 @@ impl EndInfo {
             end_ns: m.get("end_ns")?.parse().ok()?,
             interrupted: m.get("interrupted")?.parse().ok()?,
             metrics: serde_json::from_str(m.get("metrics")?).ok()?,
+            field: m.get("field").and_then(|f| serde_json::from_str(f).ok()),
         })
     }
 }

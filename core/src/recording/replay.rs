@@ -306,12 +306,18 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
                 }
                 sink.record(log, header.publish_time, &message)?;
             }
+            // A capture's safety stops are the driver's, not the Centre's: passed through.
+            "formlog.VelocityCommand" if is_safety_stop(path, channel, data)? => {
+                sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
+            }
             s if CENTRE_OUTPUTS.contains(&s) => match rx.compare(channel, log, data) {
                 Some((at, replayed)) => sink.record(at, at, &replayed)?,
                 None => sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?,
             },
             // World messages pass through to the replayed recording; viz is derived again.
-            "formlog.TruePose" | "formlog.NetworkEvent" if sink.wants_world() => {
+            "formlog.TruePose" | "formlog.NetworkEvent" | "formlog.RejectedDatagram"
+                if sink.wants_world() =>
+            {
                 sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
             }
             _ => {}
@@ -321,6 +327,15 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     let mut report = rx.finish(covered);
     report.metrics = sink.metrics();
     Ok(report)
+}
+
+/// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
+/// so ordinary commands stay a byte comparison).
+fn is_safety_stop(path: &Path, channel: &ChannelInfo, data: &[u8]) -> Result<bool, LogError> {
+    if !data.windows(11).any(|w| w == b"\"stop\":true") {
+        return Ok(false);
+    }
+    Ok(matches!(parse_message(path, channel, data)?, Message::VelocityCommand(c) if c.stop))
 }
 
 /// A counterfactual: why it could not run.

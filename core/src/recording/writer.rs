@@ -220,8 +220,12 @@ impl<W: Write + Seek> Recorder<W> {
 
     /// Ends the recording: the end metadata (the run's metrics, counted by whoever drove
     /// it) and the summary section.
-    pub fn finish(mut self, end_ns: u64, interrupted: bool, metrics: RunMetrics) -> Result<W, LogError> {
-        let end = EndInfo { end_ns, interrupted, metrics };
+    pub fn finish(self, end_ns: u64, interrupted: bool, metrics: RunMetrics) -> Result<W, LogError> {
+        self.finish_with(EndInfo { end_ns, interrupted, metrics, field: None })
+    }
+
+    /// Ends the recording with the given end metadata.
+    pub fn finish_with(mut self, end: EndInfo) -> Result<W, LogError> {
         let path = self.path.clone();
         let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), source: e };
         self.writer

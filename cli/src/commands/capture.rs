@@ -1,0 +1,178 @@
+//! `formlog capture`: run the Centre in real time against the cameras and robots the
+//! scenario's `[field]` lists, and record everything. On every way out the robots are sent
+//! a stop first.
+
+use super::load_scenario;
+use crate::cli::CaptureArgs;
+use crate::exit::{Code, InputError};
+use crate::files::PartialOutput;
+use formlog_core::analysis::metrics::MetricsAccumulator;
+use formlog_core::config::field::{ClockPolicy, FieldConfig};
+use formlog_core::field::capture::{await_devices, probe_clocks};
+use formlog_core::field::link::Link;
+use formlog_core::field::queue::{QueuedSink, QUEUE_CAPACITY};
+use formlog_core::field::wire::Key;
+use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::{EndInfo, RunInfo};
+use formlog_core::schemas::Message;
+use formlog_core::sink::{Sink, SinkError};
+use formlog_core::{Config, Strategy};
+use indicatif::ProgressBar;
+use std::io::IsTerminal;
+use std::time::Duration;
+
+/// The longest `--wait` for the devices' hellos, s.
+const MAX_WAIT_S: f64 = 600.0;
+/// The largest key file read, bytes.
+const MAX_KEY_BYTES: u64 = 4096;
+
+/// Counts what the progress line shows, and the run's metrics (also when the run fails).
+struct Progress<'a> {
+    inner: &'a mut dyn Sink,
+    bar: ProgressBar,
+    metrics: MetricsAccumulator,
+    messages: u64,
+    rejected: u64,
+    last_shown_ns: u64,
+}
+
+impl Sink for Progress<'_> {
+    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
+        self.metrics.add(m);
+        self.messages += 1;
+        self.rejected += u64::from(matches!(m, Message::RejectedDatagram(_)));
+        self.inner.record(log, publish, m)
+    }
+    fn progress(&mut self, now_ns: u64) {
+        if now_ns >= self.last_shown_ns + 1_000_000_000 {
+            self.last_shown_ns = now_ns;
+            let updates = self.metrics.finish().formation.updates;
+            self.bar.set_message(format!(
+                "capturing: {:.0} s, {updates} updates, {} messages, {} rejected datagrams",
+                now_ns as f64 / 1e9,
+                self.messages,
+                self.rejected
+            ));
+        }
+    }
+}
+
+/// Runs the verb.
+pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
+    let cfg = load_scenario(&a.scenario)?;
+    let strategy: Strategy = a.strategy.parse()?;
+    let field = field_of(&cfg)?;
+    if !(a.wait > 0.0 && a.wait <= MAX_WAIT_S) {
+        return Err(InputError(format!("--wait {}: must be in (0, {MAX_WAIT_S}] seconds", a.wait)).into());
+    }
+    let key = read_key(&field)?;
+    crate::interrupt::stop_gracefully();
+    let (output, file) = PartialOutput::create(&a.out, a.force)?;
+    let mut link = Link::open(&field, cfg.robots.len() as u32, key)?;
+    eprintln!(
+        "formlog: waiting up to {} s for {} devices to say hello on {}",
+        a.wait,
+        link.devices.len(),
+        field.centre
+    );
+    await_devices(&mut link, Duration::from_secs_f64(a.wait), crate::interrupt::requested)?;
+    probe_clocks(&mut link, 5);
+    warn_about_clocks(&link, &field, cfg.delta_ns());
+    let info = RunInfo::field(&cfg, strategy, link.clock().origin_unix_ns());
+    let recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    let mut queued = QueuedSink::start(recorder, a.out.clone(), QUEUE_CAPACITY);
+    let bar =
+        if std::io::stderr().is_terminal() { ProgressBar::new_spinner() } else { ProgressBar::hidden() };
+    let mut progress = Progress {
+        inner: &mut queued,
+        bar,
+        metrics: MetricsAccumulator::new(),
+        messages: 0,
+        rejected: 0,
+        last_shown_ns: 0,
+    };
+    let capture =
+        formlog_core::field::capture::run(&cfg, strategy, link, crate::interrupt::requested, &mut progress);
+    progress.bar.finish_and_clear();
+    let metrics = progress.metrics.finish();
+    let report = capture.world.report(queued.high_water(), &capture.unstopped);
+    let recorder = queued.finish()?;
+    let (end_ns, interrupted, failure) = match &capture.outcome {
+        Ok(o) => (o.end_ns, o.interrupted, None),
+        Err(e) => (capture.world.now_ns(), true, Some(e.to_string())),
+    };
+    let file = recorder.finish_with(EndInfo { end_ns, interrupted, metrics, field: Some(report.clone()) })?;
+    output.commit(file)?;
+    summarize(&a, &capture.world, &report, &capture.unstopped);
+    match failure {
+        Some(e) => Err(anyhow::anyhow!("{e} (robots stopped; {} is valid up to there)", a.out.display())),
+        None if interrupted => Ok(Code::Interrupted),
+        None => Ok(Code::Ok),
+    }
+}
+
+fn field_of(cfg: &Config) -> anyhow::Result<FieldConfig> {
+    cfg.field.clone().ok_or_else(|| {
+        InputError(format!(
+            "{}: the scenario has no [field] section (the devices' addresses); see `formlog scenario show field-loopback`",
+            cfg.name
+        ))
+        .into()
+    })
+}
+
+fn read_key(field: &FieldConfig) -> anyhow::Result<Option<Key>> {
+    if field.key_file.is_empty() {
+        return Ok(None);
+    }
+    let path = &field.key_file;
+    let bad = |why: String| InputError(format!("field.key_file = {path}: {why}"));
+    let len = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
+    if len > MAX_KEY_BYTES {
+        return Err(bad(format!("{len} bytes; a key file holds at most {MAX_KEY_BYTES}")).into());
+    }
+    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+    Ok(Some(Key::from_file_bytes(&bytes).ok_or_else(|| bad("empty".into()))?))
+}
+
+/// With synchronized clocks, a measured offset beyond Δ/2 means the synchronization is off.
+fn warn_about_clocks(link: &Link, field: &FieldConfig, delta_ns: u64) {
+    if field.clock != ClockPolicy::Synchronized {
+        return;
+    }
+    for d in &link.devices {
+        if let Some(off) = d.clock.disagreement_ns().filter(|o| o.unsigned_abs() > u128::from(delta_ns / 2)) {
+            eprintln!(
+                "formlog: warning: {}'s clock is {:.1} ms off the Centre's (more than Δ/2); check chrony/PTP or use field.clock = \"estimated\"",
+                d.name,
+                off as f64 / 1e6
+            );
+        }
+    }
+}
+
+fn summarize(
+    a: &CaptureArgs,
+    world: &formlog_core::field::live::LiveWorld,
+    report: &serde_json::Value,
+    unstopped: &[u32],
+) {
+    let lateness = &report["tick_lateness_ns"];
+    eprintln!(
+        "captured {}: {} s, {} datagrams accepted, {} rejected; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
+        a.out.display(),
+        world.now_ns() / 1_000_000_000,
+        world.received,
+        report["rejected"]["total"],
+        lateness["p50"].as_f64().unwrap_or(0.0) / 1e6,
+        lateness["p99"].as_f64().unwrap_or(0.0) / 1e6,
+        lateness["max"].as_f64().unwrap_or(0.0) / 1e6,
+        report["queue_high_water"],
+    );
+    for n in &world.silent {
+        eprintln!("formlog: warning: robot {n} went silent (nothing heard for over 2 s)");
+    }
+    for n in unstopped {
+        eprintln!("formlog: warning: robot {n} did not acknowledge the stop within 1 s");
+    }
+}

@@ -1,0 +1,86 @@
+//! A whole live capture: wait for every device's hello, measure the clocks, run the Centre
+//! against the [`LiveWorld`], and on every way out stop the robots and say goodbye.
+
+use crate::config::Config;
+use crate::controller::centre::Centre;
+use crate::controller::trigger::Strategy;
+use crate::driver::{drive, RunOutcome};
+use crate::field::link::{missing, Incoming, Link};
+use crate::field::live::LiveWorld;
+use crate::sink::{Sink, SinkError};
+use std::time::Duration;
+
+/// Why a capture could not run or stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// Some devices never said hello.
+    #[error("--wait {wait_s} s: no hello from {}; check they run and send to field.centre", missing.join(", "))]
+    Missing {
+        /// How long it waited, s.
+        wait_s: f64,
+        /// Their names.
+        missing: Vec<String>,
+    },
+    /// Stopped by Ctrl-C before the run began.
+    #[error("interrupted while waiting for the devices")]
+    Interrupted,
+    /// The recording failed (the robots were stopped).
+    #[error(transparent)]
+    Sink(#[from] SinkError),
+}
+
+/// Waits until every device has said hello (answering each), for at most `wait`.
+pub fn await_devices(link: &mut Link, wait: Duration, stop: fn() -> bool) -> Result<(), CaptureError> {
+    let deadline = link.clock().now_ns() + wait.as_nanos() as u64;
+    while !missing(&link.devices).is_empty() {
+        if stop() {
+            return Err(CaptureError::Interrupted);
+        }
+        let now = link.clock().now_ns();
+        if now >= deadline {
+            return Err(CaptureError::Missing {
+                wait_s: wait.as_secs_f64(),
+                missing: missing(&link.devices),
+            });
+        }
+        let _ = link.receive(Duration::from_nanos(deadline - now).min(Duration::from_millis(20)));
+    }
+    Ok(())
+}
+
+/// Pings every device `rounds` times, 20 ms apart, so each clock has a best round trip
+/// before the run starts.
+pub fn probe_clocks(link: &mut Link, rounds: usize) {
+    for _ in 0..rounds {
+        for i in 0..link.devices.len() {
+            link.ping(i);
+        }
+        let until = link.clock().now_ns() + 20_000_000;
+        while link.clock().now_ns() < until {
+            if let Incoming::Idle = link.receive(Duration::from_millis(5)) {}
+        }
+    }
+}
+
+/// What a capture produced besides the recording.
+#[derive(Debug)]
+pub struct Capture {
+    /// The run (metrics, end, interrupted) or how it failed.
+    pub outcome: Result<RunOutcome, SinkError>,
+    /// The world after the run: lateness, rejected datagrams, silent robots.
+    pub world: LiveWorld,
+    /// Robots that acknowledged no stop within 1 s.
+    pub unstopped: Vec<u32>,
+}
+
+/// Runs the Centre against the devices from now until the run's end (or `stop`), every
+/// message to `sink`; then stops every robot (recorded) and says goodbye — also when the
+/// run failed.
+pub fn run(cfg: &Config, strategy: Strategy, link: Link, stop: fn() -> bool, sink: &mut dyn Sink) -> Capture {
+    let mut world = LiveWorld::new(link, stop);
+    let mut centre = Centre::new(cfg, strategy);
+    let start = world.now_ns();
+    let outcome = drive(&mut centre, &mut world, start, sink);
+    let unstopped = world.stop_robots(sink);
+    Capture { outcome, world, unstopped }
+}

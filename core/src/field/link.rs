@@ -1,0 +1,249 @@
+//! The Centre's end of the network: one UDP socket, the devices the scenario lists, their
+//! clocks, and every datagram in (through the [`Gate`]) and out (with the Centre's session
+//! and rising sequence numbers). Refused datagrams are counted by reason.
+
+use crate::config::field::{camera_name, robot_name, FieldConfig};
+use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
+use crate::field::wire::{encode, Admitted, Gate, Key, Reason, Rejection, Role};
+use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
+use formlog_schemas::RejectedDatagram;
+use std::collections::BTreeMap;
+use std::io::ErrorKind;
+use std::net::{SocketAddr, UdpSocket};
+use std::time::Duration;
+
+/// A device the Centre talks to.
+#[derive(Debug, Clone)]
+pub struct Device {
+    /// Wire name ("camera_2").
+    pub name: String,
+    /// Its role.
+    pub role: Role,
+    /// Its address.
+    pub addr: SocketAddr,
+    /// Its clock as the Centre sees it.
+    pub clock: DeviceClock,
+    /// Whether its hello has arrived.
+    pub greeted: bool,
+    /// Centre time it was last heard from (any accepted datagram), ns.
+    pub last_heard_ns: Option<u64>,
+}
+
+/// What came in: an accepted datagram, a refused one, or nothing before the timeout.
+#[derive(Debug)]
+pub enum Incoming {
+    /// From `device` (index into [`Link::devices`]), received at `at_ns` (Centre clock).
+    Accepted {
+        /// Index of the sender in [`Link::devices`].
+        device: usize,
+        /// The datagram.
+        admitted: Admitted,
+        /// Arrival, Centre clock, ns.
+        at_ns: u64,
+    },
+    /// Refused before the Centre: to be recorded on `/network/rejected`.
+    Rejected(RejectedDatagram),
+    /// Nothing arrived in time.
+    Idle,
+}
+
+/// The Centre's socket and what it knows of the devices.
+pub struct Link {
+    socket: UdpSocket,
+    gate: Gate,
+    key: Option<Key>,
+    session: u64,
+    seq: u64,
+    clock: CentreClock,
+    /// The devices, cameras first, in id order.
+    pub devices: Vec<Device>,
+    rejected: BTreeMap<Reason, u64>,
+    /// Ping seq → (device index, sent at).
+    pings: BTreeMap<u64, (usize, u64)>,
+    buffer: Vec<u8>,
+}
+
+/// The Centre's socket could not be opened.
+#[derive(Debug, thiserror::Error)]
+#[error("field.centre = {addr}: cannot bind: {source}")]
+pub struct BindError {
+    /// The address.
+    pub addr: SocketAddr,
+    /// Why.
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl Link {
+    /// Binds the Centre's address; the run's clock starts now (t = 0, recorded as the
+    /// origin), and the Centre starts when the devices are ready.
+    pub fn open(field: &FieldConfig, robots: u32, key: Option<Key>) -> Result<Link, BindError> {
+        let addr = field.centre_addr();
+        let socket = UdpSocket::bind(addr).map_err(|source| BindError { addr, source })?;
+        let clock = CentreClock::start();
+        let devices = field
+            .devices()
+            .into_iter()
+            .map(|(name, addr)| Device {
+                role: Role::of_name(&name).expect("scenario names"),
+                name,
+                addr,
+                clock: DeviceClock::new(field.clock, clock.origin_unix_ns()),
+                greeted: false,
+                last_heard_ns: None,
+            })
+            .collect::<Vec<_>>();
+        let peers: Vec<(String, SocketAddr)> = devices.iter().map(|d| (d.name.clone(), d.addr)).collect();
+        Ok(Link {
+            socket,
+            gate: Gate::new(&peers, robots, key.clone()),
+            key,
+            session: unix_now_ns(),
+            seq: 0,
+            clock,
+            devices,
+            rejected: BTreeMap::new(),
+            pings: BTreeMap::new(),
+            buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
+        })
+    }
+
+    /// The address the socket is bound to (the configured one; its port when 0 was given).
+    pub fn local_addr(&self) -> SocketAddr {
+        self.socket.local_addr().expect("a bound socket has an address")
+    }
+
+    /// The Centre's clock.
+    pub fn clock(&self) -> &CentreClock {
+        &self.clock
+    }
+
+    /// Refused datagrams so far, by reason.
+    pub fn rejected(&self) -> &BTreeMap<Reason, u64> {
+        &self.rejected
+    }
+
+    /// The device of a role, if the scenario has it.
+    pub fn device_of(&self, role: Role) -> Option<usize> {
+        self.devices.iter().position(|d| d.role == role)
+    }
+
+    /// Indices of the cameras.
+    pub fn cameras(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.devices.len()).filter(|&i| matches!(self.devices[i].role, Role::Camera(_)))
+    }
+
+    /// Indices of the robots.
+    pub fn robots(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.devices.len()).filter(|&i| matches!(self.devices[i].role, Role::Robot(_)))
+    }
+
+    /// Sends `body` to device `i`; returns the envelope's sequence number. A send error
+    /// (the device's port closed) is not fatal: the datagram counts as lost.
+    pub fn send(&mut self, i: usize, body: Body) -> u64 {
+        self.seq += 1;
+        let envelope = Envelope {
+            v: WIRE_VERSION,
+            sender: CENTRE.into(),
+            session: self.session,
+            seq: self.seq,
+            sent_at_ns: self.devices[i].clock.to_device(self.clock.now_ns()),
+            body,
+        };
+        let _ = self.socket.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr);
+        self.seq
+    }
+
+    /// Pings device `i` (a clock probe; for robots also the keep-alive).
+    pub fn ping(&mut self, i: usize) {
+        let sent = self.clock.now_ns();
+        let seq = self.send(i, Body::Ping {});
+        self.pings.insert(seq, (i, sent));
+        // Unanswered pings are forgotten after 64 newer ones: memory stays bounded.
+        while self.pings.len() > 64 * self.devices.len().max(1) {
+            self.pings.pop_first();
+        }
+    }
+
+    /// Waits up to `timeout` for one datagram and checks it. Hellos, pongs and the
+    /// bookkeeping of who was heard are handled here; the caller gets every accepted
+    /// datagram and every rejection.
+    pub fn receive(&mut self, timeout: Duration) -> Incoming {
+        let timeout = timeout.max(Duration::from_micros(50));
+        self.socket.set_read_timeout(Some(timeout)).expect("a non-zero timeout");
+        let (len, from) = match self.socket.recv_from(&mut self.buffer) {
+            Ok(r) => r,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                return Incoming::Idle
+            }
+            // ICMP port-unreachable from a device that is not up yet, and the like.
+            Err(_) => return Incoming::Idle,
+        };
+        let at_ns = self.clock.now_ns();
+        let bytes = self.buffer[..len].to_vec();
+        match self.gate.admit(from, &bytes) {
+            Ok(admitted) => self.accepted(from, admitted, at_ns),
+            Err(rejection) => self.refused(from, &bytes, rejection, at_ns),
+        }
+    }
+
+    fn accepted(&mut self, from: SocketAddr, admitted: Admitted, at_ns: u64) -> Incoming {
+        let device = self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these");
+        self.devices[device].last_heard_ns = Some(at_ns);
+        match admitted.envelope.body {
+            Body::Hello {} => {
+                self.devices[device].greeted = true;
+                self.send(device, Body::Hello {});
+            }
+            Body::Pong { ping_seq, received_at_ns } => {
+                self.pong(device, ping_seq, received_at_ns, &admitted, at_ns)
+            }
+            _ => {}
+        }
+        Incoming::Accepted { device, admitted, at_ns }
+    }
+
+    fn pong(&mut self, device: usize, ping_seq: u64, received_at_ns: u64, a: &Admitted, at_ns: u64) {
+        if let Some((i, sent_ns)) = self.pings.remove(&ping_seq).filter(|(i, _)| *i == device) {
+            let sample = PingSample {
+                sent_ns,
+                device_received_ns: received_at_ns,
+                device_sent_ns: a.envelope.sent_at_ns,
+                received_ns: at_ns,
+            };
+            self.devices[i].clock.observe(sample);
+        }
+    }
+
+    fn refused(&mut self, from: SocketAddr, bytes: &[u8], r: Rejection, at_ns: u64) -> Incoming {
+        *self.rejected.entry(r.reason).or_insert(0) += 1;
+        let first: String = bytes.iter().take(64).map(|b| format!("{b:02x}")).collect();
+        Incoming::Rejected(RejectedDatagram {
+            at_ns,
+            sender: from.to_string(),
+            reason: r.reason.name().into(),
+            detail: r.detail,
+            first_bytes: first,
+            length: bytes.len() as u64,
+        })
+    }
+}
+
+/// The names of devices that have not said hello.
+pub fn missing(devices: &[Device]) -> Vec<String> {
+    devices.iter().filter(|d| !d.greeted).map(|d| d.name.clone()).collect()
+}
+
+/// The wire name of a camera or robot id (for messages).
+pub fn name_of(role: Role) -> String {
+    match role {
+        Role::Centre => CENTRE.into(),
+        Role::Camera(c) => camera_name(c),
+        Role::Robot(n) => robot_name(n),
+    }
+}

@@ -1,0 +1,308 @@
+//! [`LiveWorld`]: the [`World`] of a live capture. Time is the monotonic clock; inputs are
+//! the measurements that arrive; outputs go out as datagrams the moment the Centre makes
+//! them. Everything the Centre is fed is recorded (by the driver), so re-execution is exact
+//! whatever the network did.
+
+use crate::controller::centre::{Emitted, Output};
+use crate::driver::{Horizon, Step, World};
+use crate::field::link::{Incoming, Link};
+use crate::field::wire::Role;
+use crate::sink::{Sink, SinkError};
+use formlog_schemas::wire::Body;
+use formlog_schemas::{CameraMeasurement, Message, RobotId, VelocityCommand};
+use std::time::Duration;
+
+/// How often every device is pinged (clock probe, and the robots' keep-alive: their
+/// watchdog stops them after 0.5 s without a datagram from the Centre).
+pub const PING_INTERVAL_NS: u64 = 250_000_000;
+/// The longest a receive waits, so a stop request is seen promptly.
+const POLL: Duration = Duration::from_millis(20);
+/// A robot not heard from for this long is reported silent.
+pub const SILENT_AFTER_NS: u64 = 2_000_000_000;
+
+/// Tick lateness: how late the world woke for each due decision, ns.
+#[derive(Debug, Clone, Default)]
+pub struct Lateness {
+    samples: Vec<u64>,
+}
+
+impl Lateness {
+    /// The `q` quantile (0..=1) of the samples, 0 when there are none.
+    pub fn quantile(&self, q: f64) -> u64 {
+        let mut s = self.samples.clone();
+        s.sort_unstable();
+        if s.is_empty() {
+            return 0;
+        }
+        s[((s.len() - 1) as f64 * q).round() as usize]
+    }
+    /// The largest sample.
+    pub fn max(&self) -> u64 {
+        self.samples.iter().copied().max().unwrap_or(0)
+    }
+    /// How many ticks.
+    pub fn count(&self) -> usize {
+        self.samples.len()
+    }
+}
+
+/// The world of a live capture.
+pub struct LiveWorld {
+    link: Link,
+    stop: fn() -> bool,
+    next_ping_ns: u64,
+    /// How late each tick came.
+    pub lateness: Lateness,
+    /// Accepted datagrams.
+    pub received: u64,
+    /// Commands acknowledged by their robots.
+    pub acks: u64,
+    /// Robots reported silent (once each).
+    pub silent: Vec<u32>,
+    /// Command envelope seq → robot device index, for the stop's acks.
+    sent_commands: std::collections::BTreeMap<u64, usize>,
+}
+
+impl LiveWorld {
+    /// A world on an open link whose devices have said hello; `stop` turns true on Ctrl-C.
+    pub fn new(link: Link, stop: fn() -> bool) -> Self {
+        LiveWorld {
+            link,
+            stop,
+            next_ping_ns: 0,
+            lateness: Lateness::default(),
+            received: 0,
+            acks: 0,
+            silent: Vec::new(),
+            sent_commands: Default::default(),
+        }
+    }
+
+    /// What a capture reports in `formlog.end`: tick lateness, the recorder queue's
+    /// high-water mark, rejected datagrams by reason, silent robots and the clocks.
+    pub fn report(&self, queue_high_water: usize, unstopped: &[u32]) -> serde_json::Value {
+        let rejected = self.link.rejected();
+        let by_reason: serde_json::Map<String, serde_json::Value> =
+            rejected.iter().map(|(r, n)| (r.name().to_string(), (*n).into())).collect();
+        let clocks: Vec<serde_json::Value> = self
+            .link
+            .devices
+            .iter()
+            .map(|d| {
+                let (offset, rtt) =
+                    d.clock.measured().map_or((None, None), |(o, r)| (Some(o as i64), Some(r as i64)));
+                serde_json::json!({"device": d.name, "measured_offset_ns": offset, "round_trip_ns": rtt,
+                                   "disagreement_ns": d.clock.disagreement_ns().map(|x| x as i64)})
+            })
+            .collect();
+        serde_json::json!({
+            "tick_lateness_ns": {"p50": self.lateness.quantile(0.5), "p99": self.lateness.quantile(0.99),
+                                 "max": self.lateness.max(), "ticks": self.lateness.count()},
+            "queue_high_water": queue_high_water,
+            "rejected": {"total": rejected.values().sum::<u64>(), "by_reason": by_reason},
+            "silent_robots": self.silent,
+            "unstopped_robots": unstopped,
+            "acks": self.acks,
+            "clocks": clocks,
+        })
+    }
+
+    /// The link (devices, clocks, rejected counts).
+    pub fn link(&self) -> &Link {
+        &self.link
+    }
+
+    /// The run's clock now, ns.
+    pub fn now_ns(&self) -> u64 {
+        self.link.clock().now_ns()
+    }
+
+    fn ping_due(&mut self, now: u64) {
+        if now < self.next_ping_ns {
+            return;
+        }
+        for i in 0..self.link.devices.len() {
+            self.link.ping(i);
+        }
+        self.next_ping_ns = now + PING_INTERVAL_NS;
+    }
+
+    fn note_silent(&mut self, now: u64) {
+        for i in self.link.robots().collect::<Vec<_>>() {
+            let d = &self.link.devices[i];
+            let Role::Robot(n) = d.role else { continue };
+            let quiet = d.last_heard_ns.is_none_or(|t| now.saturating_sub(t) > SILENT_AFTER_NS);
+            if quiet && !self.silent.contains(&n) {
+                self.silent.push(n);
+            }
+        }
+    }
+
+    /// Receives one datagram (or times out); a measurement comes back as the Centre's input.
+    fn poll(&mut self, wait: Duration, sink: &mut dyn Sink) -> Result<Option<Step>, SinkError> {
+        match self.link.receive(wait) {
+            Incoming::Idle => Ok(None),
+            Incoming::Rejected(r) => {
+                sink.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r))?;
+                Ok(None)
+            }
+            Incoming::Accepted { device, admitted, at_ns } => {
+                self.received += 1;
+                match admitted.envelope.body {
+                    Body::Measurement { robot_id, request_id, acquired_at_ns, pose } => {
+                        let Role::Camera(camera_id) = admitted.role else { return Ok(None) };
+                        let clock = self.link.devices[device].clock;
+                        // A measurement stamped before the run's origin cannot answer a request of it.
+                        let Some(acquired) = clock.to_centre(acquired_at_ns) else { return Ok(None) };
+                        let m = CameraMeasurement {
+                            camera_id,
+                            robot_id,
+                            request_id,
+                            acquired_at_ns: acquired,
+                            pose,
+                        };
+                        let sent = admitted.envelope.sent_at_ns;
+                        sink.record(at_ns, sent, &Message::CameraMeasurement(m.clone()))?;
+                        Ok(Some(Step::Arrival { at_ns, measurement: m }))
+                    }
+                    Body::Ack { command_seq, .. } => {
+                        self.acks += 1;
+                        self.sent_commands.remove(&command_seq);
+                        Ok(None)
+                    }
+                    _ => Ok(None),
+                }
+            }
+        }
+    }
+
+    fn send_one(&mut self, e: &Emitted) {
+        match &e.output {
+            Output::Request(r) => {
+                for i in self.link.cameras().collect::<Vec<_>>() {
+                    let clock = self.link.devices[i].clock;
+                    let body = Body::Request {
+                        request_id: r.request_id,
+                        robot_ids: r.robot_ids.clone(),
+                        acquire_at_ns: clock.to_device(r.acquire_at_ns),
+                        for_update_at_ns: clock.to_device(r.for_update_at_ns),
+                    };
+                    self.link.send(i, body);
+                }
+            }
+            Output::Command(c) => self.command(c),
+            Output::Telemetry(_) => {}
+        }
+    }
+
+    fn command(&mut self, c: &VelocityCommand) {
+        let Some(i) = self.link.device_of(Role::Robot(c.robot_id.get())) else { return };
+        let clock = self.link.devices[i].clock;
+        let body = Body::Command {
+            v: c.v,
+            omega: c.omega,
+            apply_at_ns: clock.to_device(c.apply_at_ns),
+            effective_at_ns: clock.to_device(c.effective_at_ns),
+            stop: c.stop,
+        };
+        let seq = self.link.send(i, body);
+        if c.stop {
+            self.sent_commands.insert(seq, i);
+        }
+    }
+
+    /// Sends every robot a stop (v = 0, ω = 0) and repeats it every 100 ms until each robot
+    /// acknowledged one, for at most 1 s; each stop is recorded like any command. Then says
+    /// goodbye to every device (three times: a lost goodbye costs only the emulator's margin).
+    pub fn stop_robots(&mut self, sink: &mut dyn Sink) -> Vec<u32> {
+        let robots: Vec<(usize, u32)> = self
+            .link
+            .robots()
+            .filter_map(|i| match self.link.devices[i].role {
+                Role::Robot(n) => Some((i, n)),
+                _ => None,
+            })
+            .collect();
+        let mut unacked: Vec<(usize, u32)> = robots.clone();
+        let deadline = self.now_ns() + 1_000_000_000;
+        while !unacked.is_empty() && self.now_ns() < deadline {
+            for &(_, n) in &unacked {
+                let now = self.now_ns();
+                let stop = stop_command(n, now);
+                // Recording may fail (that may be why we stop): the robots stop regardless.
+                let _ = sink.record(now, now, &Message::VelocityCommand(stop.clone()));
+                self.command(&stop);
+            }
+            let until = self.now_ns() + 100_000_000;
+            while self.now_ns() < until {
+                let _ = self.poll(Duration::from_millis(10), sink);
+            }
+            let pending: Vec<usize> = self.sent_commands.values().copied().collect();
+            unacked.retain(|(i, _)| pending.contains(i));
+            self.sent_commands.clear();
+        }
+        for _ in 0..3 {
+            for i in 0..self.link.devices.len() {
+                self.link.send(i, Body::Goodbye {});
+            }
+        }
+        unacked.into_iter().map(|(_, n)| n).collect()
+    }
+}
+
+/// The stop command for robot `n` at `now`: (0, 0) at once.
+fn stop_command(n: u32, now: u64) -> VelocityCommand {
+    VelocityCommand {
+        robot_id: RobotId::try_from(n).expect("robot ids from the scenario"),
+        v: 0.0,
+        omega: 0.0,
+        effective_at_ns: now,
+        apply_at_ns: now,
+        state: Default::default(),
+        reference: Default::default(),
+        hold: false,
+        stop: true,
+    }
+}
+
+impl World for LiveWorld {
+    fn advance(&mut self, horizon: Horizon, sink: &mut dyn Sink) -> Result<Step, SinkError> {
+        loop {
+            let now = self.now_ns();
+            if (self.stop)() {
+                return Ok(Step::Stopped { at_ns: now });
+            }
+            self.ping_due(now);
+            self.note_silent(now);
+            if now >= horizon.at_ns() {
+                if let Horizon::Tick(due) = horizon {
+                    self.lateness.samples.push(now - due);
+                }
+                sink.progress(now);
+                return Ok(Step::Reached { at_ns: now });
+            }
+            let wait = Duration::from_nanos(horizon.at_ns() - now).min(POLL);
+            if let Some(step) = self.poll(wait, sink)? {
+                return Ok(step);
+            }
+        }
+    }
+
+    fn send(&mut self, outputs: Vec<Emitted>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        for e in &outputs {
+            self.send_one(e);
+        }
+        for e in outputs {
+            let at = e.at_ns;
+            let message = e.output.into_message();
+            sink.record(at, at, &message)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::fmt::Debug for LiveWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LiveWorld").field("received", &self.received).field("acks", &self.acks).finish()
+    }
+}

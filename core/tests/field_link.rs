@@ -1,0 +1,170 @@
+//! The Centre's end of the network on loopback: the hello handshake, clock probes, and
+//! untrusted datagrams (a seeded fuzz: every one refused, counted by reason, none a crash).
+
+use formlog_core::config::field::{ClockPolicy, FieldConfig, FieldDevice};
+use formlog_core::field::capture::{await_devices, probe_clocks, CaptureError};
+use formlog_core::field::link::{Incoming, Link};
+use formlog_core::field::wire::{encode, Reason};
+use formlog_core::schemas::wire::{Body, Envelope, WIRE_VERSION};
+use std::net::UdpSocket;
+use std::time::Duration;
+
+fn never() -> bool {
+    false
+}
+
+/// A field section with one camera and one robot on loopback ports the OS picked.
+fn field(camera: &UdpSocket, robot: &UdpSocket) -> FieldConfig {
+    let dev = |id, s: &UdpSocket| FieldDevice { id, addr: s.local_addr().unwrap().to_string() };
+    FieldConfig {
+        centre: "127.0.0.1:0".into(),
+        clock: ClockPolicy::Estimated,
+        key_file: String::new(),
+        cameras: vec![dev(1, camera)],
+        robots: vec![dev(1, robot)],
+    }
+}
+
+fn loopback() -> UdpSocket {
+    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+    s
+}
+
+fn hello(name: &str, seq: u64) -> Vec<u8> {
+    let e = Envelope {
+        v: WIRE_VERSION,
+        sender: name.into(),
+        session: 42,
+        seq,
+        sent_at_ns: 0,
+        body: Body::Hello {},
+    };
+    encode(&e, None)
+}
+
+#[test]
+fn devices_are_awaited_welcomed_and_missing_ones_named() {
+    let (camera, robot) = (loopback(), loopback());
+    let mut link = Link::open(&field(&camera, &robot), 1, None).unwrap();
+    let centre = link.local_addr();
+    camera.send_to(&hello("camera_1", 1), centre).unwrap();
+    let err = await_devices(&mut link, Duration::from_millis(300), never).unwrap_err();
+    assert!(
+        matches!(&err, CaptureError::Missing { missing, .. } if missing == &["robot_1".to_string()]),
+        "{err}"
+    );
+    // The camera got the Centre's hello (the welcome).
+    let mut buf = [0u8; 1500];
+    let (n, _) = camera.recv_from(&mut buf).unwrap();
+    let welcome: Envelope = serde_json::from_slice(&buf[..n]).unwrap();
+    assert_eq!((welcome.sender.as_str(), welcome.body), ("centre", Body::Hello {}));
+    robot.send_to(&hello("robot_1", 1), centre).unwrap();
+    await_devices(&mut link, Duration::from_secs(2), never).unwrap();
+}
+
+#[test]
+fn a_device_that_answers_pings_gets_its_clock_estimated() {
+    let (camera, robot) = (loopback(), loopback());
+    let mut link = Link::open(&field(&camera, &robot), 1, None).unwrap();
+    let centre = link.local_addr();
+    // The camera's clock runs 5 s ahead of a clock started just after the Centre's: it
+    // answers every ping with its own time at once.
+    camera.send_to(&hello("camera_1", 1), centre).unwrap();
+    robot.send_to(&hello("robot_1", 1), centre).unwrap();
+    await_devices(&mut link, Duration::from_secs(2), never).unwrap();
+    let origin = std::time::Instant::now();
+    let answer = std::thread::spawn(move || {
+        let mut buf = [0u8; 1500];
+        let mut seq = 1;
+        while let Ok((n, from)) = camera.recv_from(&mut buf) {
+            let e: Envelope = serde_json::from_slice(&buf[..n]).unwrap();
+            if e.body != (Body::Ping {}) {
+                continue;
+            }
+            seq += 1;
+            let device_now = 5_000_000_000 + origin.elapsed().as_nanos() as u64;
+            let body = Body::Pong { ping_seq: e.seq, received_at_ns: device_now };
+            let pong = Envelope {
+                v: WIRE_VERSION,
+                sender: "camera_1".into(),
+                session: 42,
+                seq,
+                sent_at_ns: device_now,
+                body,
+            };
+            camera.send_to(&encode(&pong, None), from).unwrap();
+        }
+    });
+    probe_clocks(&mut link, 5);
+    let (offset, rtt) = link.devices[0].clock.measured().expect("pongs arrived");
+    // Device − Centre = 5 s plus the gap between the Centre's clock start and `origin`
+    // (both taken within this test, well under 1 s apart).
+    assert!((4_000_000_000..=5_000_000_000).contains(&offset), "offset {offset}");
+    assert!((0..50_000_000).contains(&rtt), "round trip {rtt}");
+    drop(link);
+    let _ = answer.join();
+}
+
+/// A reproducible stream of bytes (xorshift): no randomness from the environment.
+struct Bytes(u64);
+impl Bytes {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn datagram(&mut self, valid: &[u8]) -> Vec<u8> {
+        match self.next() % 4 {
+            // Noise of any length up to past the limit.
+            0 => (0..self.next() % 1600).map(|_| self.next() as u8).collect(),
+            // A valid datagram with bytes flipped.
+            1 => {
+                let mut d = valid.to_vec();
+                for _ in 0..1 + self.next() % 4 {
+                    let i = (self.next() as usize) % d.len();
+                    d[i] ^= 1 << (self.next() % 8);
+                }
+                d
+            }
+            // Cut short.
+            2 => valid[..(self.next() as usize) % valid.len()].to_vec(),
+            // Well-formed JSON that is not an envelope of ours.
+            _ => format!("{{\"v\":1,\"sender\":\"robot_{}\",\"kind\":\"x\"}}", self.next() % 9).into_bytes(),
+        }
+    }
+}
+
+#[test]
+fn ten_thousand_bad_datagrams_are_each_refused_and_counted() {
+    let (camera, robot) = (loopback(), loopback());
+    let stranger = loopback();
+    let mut link = Link::open(&field(&camera, &robot), 1, None).unwrap();
+    let centre = link.local_addr();
+    let valid = hello("camera_1", 1);
+    let mut bytes = Bytes(0x5eed);
+    let (mut refused, mut accepted) = (0u64, 0u64);
+    for i in 0..10_000 {
+        // From the camera's own address (the gate's checks) and from a stranger's.
+        let from = if i % 5 == 0 { &stranger } else { &camera };
+        from.send_to(&bytes.datagram(&valid), centre).unwrap();
+        match link.receive(Duration::from_millis(500)) {
+            Incoming::Rejected(r) => {
+                assert!(r.first_bytes.len() <= 128 && r.length <= 1600);
+                refused += 1;
+            }
+            Incoming::Accepted { .. } => accepted += 1,
+            Incoming::Idle => panic!("datagram {i} vanished"),
+        }
+    }
+    // A bit flip can leave a valid hello (a different session or seq): those few pass the
+    // gate, and nothing else does.
+    assert_eq!(refused + accepted, 10_000);
+    assert!(accepted < 100, "{accepted} accepted");
+    let counted: u64 = link.rejected().values().sum();
+    assert_eq!(counted, refused);
+    assert!(link.rejected()[&Reason::UnknownSender] >= 2_000, "the stranger's fifth, at least");
+    assert!(link.rejected().contains_key(&Reason::Malformed));
+    assert!(link.rejected().contains_key(&Reason::Oversized));
+}
