@@ -342,14 +342,17 @@ fn start_long_recording(out: &Path, stderr: std::process::Stdio) -> std::process
         .unwrap()
 }
 
+/// Waits until the recording has written `min_len` bytes: up to a minute, for a debug build
+/// on a loaded machine; the child is killed if it never gets there.
 #[cfg(unix)]
-fn wait_for_file(path: &Path, min_len: u64) {
-    for _ in 0..400 {
+fn wait_for_file(child: &mut std::process::Child, path: &Path, min_len: u64) {
+    for _ in 0..6000 {
         if std::fs::metadata(path).is_ok_and(|m| m.len() >= min_len) {
             return;
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
+    let _ = child.kill();
     panic!("{} never grew to {min_len} bytes", path.display());
 }
 
@@ -359,10 +362,9 @@ fn a_killed_recorder_loses_at_most_the_last_second() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("long.mcap");
     let partial = dir.path().join("long.mcap.partial");
-    let child = start_long_recording(&out, std::process::Stdio::null());
-    wait_for_file(&partial, 2_000_000);
+    let mut child = start_long_recording(&out, std::process::Stdio::null());
+    wait_for_file(&mut child, &partial, 2_000_000);
     signal(&child, "-KILL");
-    let mut child = child;
     child.wait().unwrap();
     assert!(!out.exists(), "an unfinished recording never takes the final name");
     let fixed = dir.path().join("fixed.mcap");
@@ -408,8 +410,8 @@ fn ctrl_c_finishes_a_valid_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("int.mcap");
     let partial = dir.path().join("int.mcap.partial");
-    let child = start_long_recording(&out, std::process::Stdio::piped());
-    wait_for_file(&partial, 1_000_000);
+    let mut child = start_long_recording(&out, std::process::Stdio::piped());
+    wait_for_file(&mut child, &partial, 1_000_000);
     signal(&child, "-INT");
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130));
