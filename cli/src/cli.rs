@@ -40,6 +40,10 @@ pub enum Command {
     Plot(PlotArgs),
     /// Compare two recordings message by message.
     Diff(DiffArgs),
+    /// Explain one trigger decision: measurements, estimate, control law, command, next instant.
+    Explain(ExplainArgs),
+    /// Write a self-contained HTML report of one or more recordings.
+    Report(ReportArgs),
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -157,6 +161,44 @@ pub struct PlotArgs {
     /// Directory to write the SVG figures into (created if missing).
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// `formlog explain`.
+#[derive(Debug, Args)]
+pub struct ExplainArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// The robot (1-based, as R1..R3).
+    #[arg(long)]
+    pub robot: u32,
+    /// The decision in force at this many seconds from the run's origin (the latest t_k at or before it).
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        conflicts_with = "decision",
+        required_unless_present = "decision"
+    )]
+    pub at: Option<f64>,
+    /// The robot's K-th decision instead, counted from 0 (k of t_k).
+    #[arg(long, value_name = "K")]
+    pub decision: Option<usize>,
+    /// Print JSON (with the predicted V curve).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `formlog report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The recordings (one run, or an A/B set).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// The HTML file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `formlog recover`.

@@ -3,11 +3,13 @@
 mod cat;
 mod compare;
 mod diff;
+pub(crate) mod explain;
 mod info;
 mod plot;
 mod record;
 mod recover;
 mod replay;
+mod report;
 mod scenario;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
@@ -26,6 +28,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Replay(a) => replay::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::Explain(a) => explain::run(a),
+        Command::Report(a) => report::run(a),
         Command::Scenario(c) => scenario::run(c),
     }
 }

@@ -4,24 +4,31 @@ use crate::cli::PlotArgs;
 use crate::exit::Code;
 use formlog_core::analysis::plotdata::PlotData;
 use formlog_core::recording::reader::{parse_message, Item, RecordingReader};
+use std::path::Path;
 
 /// Runs the verb.
 pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
-    let src = formlog_core::recording::replay::source(&a.file)?;
+    let data = read(&a.file)?;
+    for path in crate::plot::write_run(&a.out, &data)? {
+        crate::outln!("{}", path.display())?;
+    }
+    Ok(Code::Ok)
+}
+
+/// The series of a recording's figures.
+pub fn read(file: &Path) -> anyhow::Result<PlotData> {
+    let src = formlog_core::recording::replay::source(file)?;
     let mut data = PlotData::new(&src.run.strategy, src.config.controller.kv, src.config.robots.len());
-    let mut reader = RecordingReader::open(&a.file)?;
+    let mut reader = RecordingReader::open(file)?;
     while let Some(item) = reader.next() {
         if let Item::Message { channel, data: bytes, .. } = item? {
             if matches!(
                 channel.schema_name.as_str(),
                 "formlog.TruePose" | "formlog.VelocityCommand" | "formlog.TriggerDecision"
             ) {
-                data.add(&parse_message(&a.file, channel, bytes)?);
+                data.add(&parse_message(file, channel, bytes)?);
             }
         }
     }
-    for path in crate::plot::write_run(&a.out, &data)? {
-        crate::outln!("{}", path.display())?;
-    }
-    Ok(Code::Ok)
+    Ok(data)
 }

@@ -2,6 +2,7 @@
 //! comparison, channel schemas compared, the two-recording diff and the series of the paper's figures.
 
 pub mod diff;
+pub mod explain;
 pub mod jsondiff;
 pub mod metrics;
 pub mod plotdata;

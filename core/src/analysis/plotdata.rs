@@ -40,6 +40,9 @@ pub struct PlotData {
     pub robots: Vec<RobotSeries>,
     /// Update instants and the interval to the next one (t_k s, t_{k+1} − t_k s, robot id or 0 for all).
     pub events: Vec<(f64, f64, u32)>,
+    /// The trigger threshold the decisions carry: V0 (periodic, centralized) or V0/N
+    /// (decentralized); none before the first decision.
+    pub threshold: Option<f64>,
 }
 
 impl PlotData {
@@ -50,6 +53,7 @@ impl PlotData {
             kv,
             robots: vec![RobotSeries::default(); robots],
             events: Vec::new(),
+            threshold: None,
         }
     }
 
@@ -76,12 +80,19 @@ impl PlotData {
                 r.cmd_omega.push(c.omega);
             }
             Message::TriggerDecision(d) => {
+                self.threshold.get_or_insert(d.threshold);
                 let robot =
                     if d.robot_ids.len() == 1 && self.robots.len() > 1 { d.robot_ids[0].get() } else { 0 };
                 self.events.push((secs(d.t_ns), secs(d.next_t_ns.saturating_sub(d.t_ns)), robot));
             }
             _ => {}
         }
+    }
+
+    /// V0, the threshold of the formation's V (26), from the logged threshold.
+    pub fn v0(&self) -> Option<f64> {
+        let n = self.robots.len().max(1) as f64;
+        self.threshold.map(|t| if self.strategy == "decentralized" { t * n } else { t })
     }
 
     /// The formation's V (10) at each sample: the sum of the robots' V_n.

@@ -83,3 +83,8 @@ pub const MAX_NOISE_THETA_RAD: f64 = 10.0;
 /// Largest UKF noise parameter (q_xy, q_theta, r_xy, r_theta): covariances are their
 /// squares times time, far from overflow.
 pub const MAX_ESTIMATOR_NOISE: f64 = 1e6;
+
+/// Most trigger decisions of one recording in `formlog report` (each becomes a mark of the
+/// timeline with its `explain` summary): 3 × a 65 s periodic run (6500 decisions). The page
+/// stays a few MB and opens in a browser without waiting.
+pub const MAX_REPORT_DECISIONS: u64 = 20_000;
