@@ -206,12 +206,12 @@ fn trajectories(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
         chart
             .draw_series(at_none)
             .map_err(err)?
-            .label(format!("○ robot every {MARK_EVERY_S} s"))
+            .label(format!("robot every {MARK_EVERY_S} s"))
             .legend(move |(x, y)| Circle::new((x + 9, y), 5, grey.stroke_width(2)));
         chart
             .draw_series(std::iter::empty::<Cross<(f64, f64), i32>>())
             .map_err(err)?
-            .label(format!("× reference every {MARK_EVERY_S} s"))
+            .label(format!("reference every {MARK_EVERY_S} s"))
             .legend(move |(x, y)| Cross::new((x + 9, y), 5, grey.stroke_width(2)));
         draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     }
@@ -346,12 +346,13 @@ fn velocities(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
 const FLOOR: f64 = 1e-8;
 
 /// One Lyapunov panel of Fig. 6 over [0, t_end]: every V_n, the formation's V and the
-/// thresholds V0 (26) and V0/N (27).
+/// thresholds V0 (26) and V0/N (27), with or without the legend.
 fn lyapunov_panel(
     area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
     d: &PlotData,
     t_end: f64,
     title: &str,
+    legend: bool,
 ) -> anyhow::Result<()> {
     let t = d.robots.first().map(|r| r.t.as_slice()).unwrap_or_default();
     let formation = d.formation_lyapunov();
@@ -362,14 +363,22 @@ fn lyapunov_panel(
         .filter(|v| sane(*v))
         .chain(d.v0())
         .fold(FLOOR * 10.0, f64::max);
+    // The lowest value shown: the smallest visible V or threshold, never below FLOOR.
+    let visible = d.robots.iter().flat_map(|r| r.t.iter().zip(&r.lyapunov).filter(|(t, _)| **t <= t_end));
+    let lowest = visible
+        .map(|(_, v)| *v)
+        .chain(d.v0().map(|v0| v0 / d.robots.len().max(1) as f64))
+        .filter(|v| sane(*v) && *v > 0.0)
+        .fold(v_max, f64::min);
+    let floor = (lowest * 0.5).max(FLOOR);
     // Log scale: clamped from the floor up, never below it.
-    let clip = Clip { x: (0.0, 2.0 * t_end), y: (FLOOR, v_max * 4.0) };
+    let clip = Clip { x: (0.0, 2.0 * t_end), y: (floor, v_max * 4.0) };
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 15))
         .margin(8)
         .x_label_area_size(35)
         .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, (FLOOR..v_max * 2.0).log_scale())
+        .build_cartesian_2d(0.0..t_end, (floor..v_max * 2.0).log_scale())
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -385,14 +394,14 @@ fn lyapunov_panel(
         |pts: Vec<(f64, f64)>| -> Vec<(f64, f64)> { pts.into_iter().filter(|p| p.0 <= t_end).collect() };
     for (i, r) in d.robots.iter().enumerate() {
         let c = robot_color(i);
-        let pts = until(r.t.iter().zip(&r.lyapunov).map(|(t, v)| (*t, v.max(FLOOR))).collect());
+        let pts = until(r.t.iter().zip(&r.lyapunov).map(|(t, v)| (*t, v.max(floor))).collect());
         chart
             .draw_series(LineSeries::new(clip.series(&pts), c.stroke_width(1)))
             .map_err(err)?
             .label(format!("V{} (9)", subscript(i + 1)))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
     }
-    let pts = until(t.iter().zip(&formation).map(|(t, v)| (*t, v.max(FLOOR))).collect());
+    let pts = until(t.iter().zip(&formation).map(|(t, v)| (*t, v.max(floor))).collect());
     chart
         .draw_series(LineSeries::new(clip.series(&pts), REFERENCE.stroke_width(2)))
         .map_err(err)?
@@ -412,7 +421,11 @@ fn lyapunov_panel(
                 .legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 3u32, 3u32, style));
         }
     }
-    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
+    if !legend {
+        return Ok(());
+    }
+    // Lower left: in the first seconds V is still far above the thresholds.
+    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)
 }
 
 /// A number in Unicode subscript digits (V₁, V₂, …): the figures show no raw TeX.
@@ -476,8 +489,9 @@ fn lyapunov(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
         let t_end =
             d.robots.first().and_then(|r| r.t.last().copied()).filter(|t| sane(*t)).unwrap_or(1.0).max(1e-3);
         let title = format!("Lyapunov functions of the true pose — {}", d.strategy);
-        lyapunov_panel(&full, d, t_end, &title)?;
-        lyapunov_panel(&zoom, d, t_end.min(ZOOM_S), &format!("zoom: first {ZOOM_S} s"))?;
+        lyapunov_panel(&full, d, t_end, &title, false)?;
+        // The legend goes in the zoom, where it hides nothing; the colours are the same.
+        lyapunov_panel(&zoom, d, t_end.min(ZOOM_S), &format!("zoom: first {ZOOM_S} s"), true)?;
         inter_event_panel(&right, d, t_end)?;
     }
     root.present().map_err(err)?;
