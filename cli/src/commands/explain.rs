@@ -107,18 +107,24 @@ fn measurements(e: &Explanation) -> String {
         out += &line(label(i), &measurement(m));
     }
     if !e.decision.logged.measured {
-        let why = match &e.request {
+        let fresh = e.measurements.iter().any(|m| m.for_this_update && m.correction.is_some());
+        let alone = "the update ran on the UKF prediction alone";
+        let text = match &e.request {
+            _ if fresh => format!(
+                "R{}'s measurement for this update arrived, but not every robot's: the update counts as \
+                 not measured",
+                e.robot_id
+            ),
             Some(r) => format!(
-                "request {} (sent {}, acquire at {}) brought no measurement in time (lost or late)",
+                "request {} (sent {}, acquire at {}) brought no measurement in time (lost or late); {alone}",
                 r.request_id,
                 s(r.sent_at_ns),
                 s(r.acquire_at_ns)
             ),
-            None => {
-                "no measurement was requested for this update: it came too soon for one (Remark 5)".into()
-            }
+            None => format!(
+                "no measurement was requested for this update: it came too soon for one (Remark 5); {alone}"
+            ),
         };
-        let text = format!("{why}; the update ran on the UKF prediction alone");
         out += &line(label(e.measurements.len()), &text);
     }
     out

@@ -324,20 +324,16 @@ pub fn assemble(
         chain.commands.get(&(r.get(), d.t_ns)).ok_or_else(|| missing(format!("command for robot {r}")))
     };
     let mine = command_of(robot)?;
-    let held = d
-        .robot_ids
-        .iter()
-        .map(|&r| {
-            let c = &command_of(r)?.command;
-            Ok(HeldRobot { index: r.index(), pose: c.state, v: c.v, omega: c.omega })
-        })
-        .collect::<Result<Vec<_>, ExplainError>>()?;
-    let inputs = why::Inputs {
-        formation: &run.formation,
-        held: &held,
-        stc: run.stc(d.threshold),
-        holding: mine.command.hold,
-    };
+    let mut held = Vec::new();
+    let mut holding = Vec::new();
+    for &r in &d.robot_ids {
+        let c = &command_of(r)?.command;
+        held.push(HeldRobot { index: r.index(), pose: c.state, v: c.v, omega: c.omega });
+        if c.hold {
+            holding.push(r);
+        }
+    }
+    let inputs = why::Inputs { formation: &run.formation, held: &held, stc: run.stc(d.threshold), holding };
     let handed = chain.measurements.get(&(robot.get(), d.t_ns)).map_or(&[][..], |v| v.as_slice());
     Ok(Explanation {
         robot_id: robot,

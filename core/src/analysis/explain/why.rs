@@ -54,8 +54,8 @@ pub struct Inputs<'a> {
     pub held: &'a [HeldRobot],
     /// The run's STC parameters with this decision's threshold.
     pub stc: StcParams,
-    /// Whether this robot was held still for want of any measurement.
-    pub holding: bool,
+    /// The robots of the group held still for want of any measurement.
+    pub holding: Vec<formlog_schemas::RobotId>,
 }
 
 /// Explains the next instant of decision `d`.
@@ -131,10 +131,11 @@ fn words(d: &TriggerDecision, w: &WhyNext, inp: &Inputs<'_>) -> String {
             },
         },
         TriggerReason::Remeasure => {
-            let cause = if inp.holding {
-                "the robot has never been measured and is held still"
+            let held: Vec<String> = inp.holding.iter().map(|r| format!("R{r}")).collect();
+            let cause = if held.is_empty() {
+                "this update ran without a fresh measurement (measured: false)".to_string()
             } else {
-                "this update ran without a fresh measurement (measured: false)"
+                format!("{} never measured and held still", held.join(", "))
             };
             let stc = match (w.stc_next_t_ns, w.stc_reason) {
                 (Some(t), Some(r)) => format!(
