@@ -79,6 +79,7 @@ th{background:#f2f2f2}td.l,th.l{text-align:left}figure{margin:12px 0;overflow-x:
 figcaption{color:#555;font-size:13px}pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:12px}\
 .timeline rect{cursor:pointer}.timeline rect:hover{stroke:#000;stroke-width:1}\
 .detail{min-height:120px;white-space:pre-wrap}.legend span{display:inline-block;margin-right:14px}\
+.runs{display:flex;gap:32px;flex-wrap:wrap}.run{flex:1;min-width:420px}\
 .legend i{display:inline-block;width:10px;height:10px;margin-right:4px;vertical-align:middle}";
 
 const SCRIPT: &str = "document.querySelectorAll('svg.timeline').forEach(function(svg){\
@@ -110,8 +111,16 @@ fn page(runs: &[Run], figures: &[(&str, String)]) -> String {
     );
     h += "<p>Self-triggered formation control (<i>Self-Triggered Formation Control of Nonholonomic Robots</i>). \
           Equation numbers are the paper's.</p>\n";
+    h += "<div class=\"runs\">";
     for (i, r) in runs.iter().enumerate() {
         h += &run_section(i, r);
+    }
+    h += "</div>\n<h2>Trigger decisions</h2>\n<p>One mark per decision and robot, at t<sub>k</sub>, coloured by \
+          the reason of the update. Hover for a summary; click for the full <code>formlog explain</code> \
+          (the first decision is shown).</p>\n";
+    h += &legend();
+    for (i, r) in runs.iter().enumerate() {
+        h += &timeline(i, r);
     }
     h += "<h2>Figures</h2>\n";
     for (name, svg) in figures {
@@ -122,12 +131,6 @@ fn page(runs: &[Run], figures: &[(&str, String)]) -> String {
             inline_svg(svg),
             caption(name)
         );
-    }
-    h += "<h2>Trigger decisions</h2>\n<p>One mark per decision and robot, at t<sub>k</sub>, coloured by the \
-          reason of the update. Hover for a summary; click for the full <code>formlog explain</code>.</p>\n";
-    h += &legend();
-    for (i, r) in runs.iter().enumerate() {
-        h += &timeline(i, r);
     }
     let _ = write!(h, "<script>{SCRIPT}</script>\n</body></html>\n");
     h
@@ -147,7 +150,8 @@ fn caption(name: &str) -> &'static str {
 
 fn run_section(i: usize, r: &Run) -> String {
     let run = &r.src.run;
-    let mut h = format!("<h2 id=\"run-{i}\">{}</h2>\n<table>", esc(&file_name(&r.file)));
+    let mut h =
+        format!("<section class=\"run\"><h2 id=\"run-{i}\">{}</h2>\n<table>", esc(&file_name(&r.file)));
     let duration = match (r.inspection.start_ns, r.inspection.end_ns) {
         (Some(s), Some(e)) => format!("{:.2} s", (e - s) as f64 / 1e9),
         _ => "—".into(),
@@ -183,7 +187,7 @@ fn run_section(i: usize, r: &Run) -> String {
     let scenario = serde_json::to_string_pretty(&run.scenario).unwrap_or_default();
     let _ = writeln!(
         h,
-        "<details><summary>Scenario (effective configuration)</summary><pre>{}</pre></details>",
+        "<details><summary>Scenario (effective configuration)</summary><pre>{}</pre></details></section>",
         esc(&scenario)
     );
     h
@@ -297,9 +301,10 @@ fn timeline(i: usize, r: &Run) -> String {
     format!(
         "<h3>{name}</h3>\n<svg class=\"timeline\" id=\"timeline-{i}\" data-source=\"timeline-data-{i}\" \
          data-detail=\"detail-{i}\" width=\"{TIMELINE_W}\" height=\"{height}\" role=\"img\">{axis}{marks}</svg>\n\
-         <pre class=\"detail\" id=\"detail-{i}\">Click a mark for its explanation.</pre>\n\
+         <pre class=\"detail\" id=\"detail-{i}\">{first}</pre>\n\
          <script type=\"application/json\" id=\"timeline-data-{i}\">{json}</script>\n",
-        name = esc(&file_name(&r.file))
+        name = esc(&file_name(&r.file)),
+        first = r.decisions.first().and_then(|g| g.first()).map_or(String::new(), |e| esc(&super::explain::text(e)))
     )
 }
 
