@@ -248,3 +248,57 @@ pub fn read_chain(path: &Path, wants: &[Want]) -> Result<Chain, LogError> {
     }
     Ok(chain)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn decision(log_time_ns: u64) -> LoggedDecision {
+        LoggedDecision {
+            log_time_ns,
+            decision: TriggerDecision {
+                strategy: "centralized".into(),
+                robot_ids: vec![RobotId::from_index(0)],
+                t_ns: 0,
+                next_t_ns: 0,
+                reason: formlog_schemas::TriggerReason::Initial,
+                next_reason: formlog_schemas::TriggerReason::Lyapunov,
+                threshold: 0.0,
+                lyapunov: 0.0,
+                predicted_next_lyapunov: 0.0,
+                measured: true,
+            },
+        }
+    }
+
+    #[test]
+    fn a_decision_belongs_to_the_latest_tick_tau_c_before_it() {
+        // Ticks (seq, at): two at 200 ns (a late tick runs after an on-time one).
+        let d = Decisions { all: vec![], ticks: vec![(2, 100), (5, 200), (9, 200), (12, 300)], end_ns: 400 };
+        assert_eq!(d.tick_seq(&decision(230), 30), 9);
+        assert_eq!(d.tick_seq(&decision(110), 10), 2);
+        assert_eq!(d.tick_seq(&decision(299), 0), 9);
+        assert_eq!(d.tick_seq(&decision(50), 0), 0, "before any tick");
+    }
+
+    #[test]
+    fn an_input_falls_in_the_window_after_the_previous_decision() {
+        let want = |robot: usize, t_ns, after_seq, until_seq| Want {
+            robot: RobotId::from_index(robot),
+            t_ns,
+            group: vec![RobotId::from_index(robot)],
+            after_seq,
+            until_seq,
+        };
+        let wants = [want(0, 10, 0, 5), want(0, 20, 5, 9), want(1, 30, 3, 7)];
+        let w = Wanted::new(&wants);
+        let at = |robot: u32, seq| w.window(robot, seq).map(|w| w.t_ns);
+        assert_eq!(at(1, 1), Some(10));
+        assert_eq!(at(1, 5), Some(10), "the tick's own seq closes the window");
+        assert_eq!(at(1, 6), Some(20));
+        assert_eq!(at(1, 10), None, "after the last decision");
+        assert_eq!(at(2, 3), None, "at or before the previous decision");
+        assert_eq!(at(2, 4), Some(30));
+        assert_eq!(at(3, 4), None, "a robot not asked about");
+    }
+}
