@@ -105,3 +105,84 @@ fn report_refuses_an_existing_output_and_bad_inputs() {
     assert!(stderr(&o).contains("none.mcap"), "{}", stderr(&o));
     assert!(!dir.path().join("x.html").exists() && !dir.path().join("x.html.partial").exists());
 }
+
+/// A recording with more timeline marks than the report holds is refused before any work,
+/// with the counts: decisions × robots each updates.
+#[test]
+fn report_refuses_more_marks_than_its_limit() {
+    use formlog_core::config::limits::MAX_REPORT_MARKS;
+    let dir = tempfile::tempdir().unwrap();
+    let src = golden("lab-centralized.mcap");
+    let bytes = std::fs::read(&src).unwrap();
+    let big = dir.path().join("big.mcap");
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&big).unwrap())).unwrap();
+    for rec in mcap::read::ChunkFlattener::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = rec.unwrap() {
+            w.write_metadata(&m).unwrap();
+        }
+    }
+    // Centralized: every decision updates the three robots, so this many decisions is one
+    // mark over the limit.
+    let decisions = MAX_REPORT_MARKS / 3 + 1;
+    let schema = w.add_schema("formlog.TriggerDecision", "jsonschema", b"{}").unwrap();
+    let ch = w.add_channel(schema, "/centre/trigger", "json", &Default::default()).unwrap();
+    for k in 0..decisions {
+        let h =
+            mcap::records::MessageHeader { channel_id: ch, sequence: k as u32, log_time: k, publish_time: k };
+        w.write_to_known_channel(&h, b"{}").unwrap();
+    }
+    w.finish().unwrap();
+    drop(w);
+    let out = dir.path().join("r.html");
+    let o = run(&["report", big.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    let marks = decisions * 3;
+    assert!(
+        err.contains(&format!("{decisions} trigger decisions of 3 robot(s) make {marks} timeline marks")),
+        "{err}"
+    );
+    assert!(err.contains(&format!("at most {MAX_REPORT_MARKS}")), "{err}");
+    assert_eq!(err.lines().count(), 1);
+    assert!(!out.exists());
+}
+
+/// The figures of `formlog plot` (issue 13): no raw TeX, V in m² from the true pose, the
+/// thresholds V0 and V0/N, the first-2-s zoom, legend entries for the 13 s markers, the
+/// periodic intervals in words, and colour = strategy in Fig. 5 for a single run too.
+#[test]
+fn figures_read_like_the_papers() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = |log: &str, name: &str| {
+        let figs = dir.path().join(log);
+        let o = run(&["plot", golden(log).to_str().unwrap(), "--out", figs.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read_to_string(figs.join(name)).unwrap()
+    };
+    let info = common::json(&run(&["info", golden("lab-periodic.mcap").to_str().unwrap(), "--json"]));
+    let scenario = &info["run"]["scenario"];
+    let v0 = scenario["controller"]["v0"].as_f64().unwrap();
+    let delta_ms = scenario["run"]["delta"].as_f64().unwrap() * 1e3;
+    let updates = decisions(&golden("lab-periodic.mcap")).len();
+    let lyap = svg("lab-periodic.mcap", "lyapunov.svg");
+    assert!(lyap.contains(&format!("V₀ = {v0:.0e} (26)")), "V0 line");
+    assert!(lyap.contains(&format!("V₀/N = {:.1e} (27)", v0 / 3.0)), "V0/N line");
+    assert!(lyap.contains("zoom: first 2 s"));
+    assert!(lyap.contains("of the true pose"));
+    assert!(lyap.contains("[m²]"));
+    assert!(
+        lyap.contains(&format!("periodic: tₖ₊₁ − tₖ = Δ = {delta_ms} ms at each of the {updates} updates"))
+    );
+    let traj = svg("lab-periodic.mcap", "trajectories.svg");
+    assert!(traj.contains("robot every 13 s") && traj.contains("reference every 13 s"));
+    for log in ["lab-periodic.mcap", "lab-decentralized.mcap"] {
+        for name in ["trajectories.svg", "velocities.svg", "lyapunov.svg"] {
+            let s = svg(log, name);
+            assert!(!s.contains("_{") && !s.contains("dimensionless"), "{log} {name}");
+        }
+    }
+    // Decentralized is red, the reference green; no robot colour (R1 blue) in Fig. 5.
+    let vel = svg("lab-decentralized.mcap", "velocities.svg");
+    assert!(vel.contains("stroke=\"#FF0000\"") && vel.contains("stroke=\"#009600\""));
+    assert!(!vel.contains("stroke=\"#0000FF\""));
+}

@@ -8,7 +8,7 @@ use crate::exit::{Code, InputError};
 use formlog_core::analysis::explain::why::reason_name;
 use formlog_core::analysis::explain::{self, Explanation};
 use formlog_core::analysis::metrics::RunMetrics;
-use formlog_core::config::limits::MAX_REPORT_DECISIONS;
+use formlog_core::config::limits::MAX_REPORT_MARKS;
 use formlog_core::recording::inspect::{inspect, Inspection};
 use formlog_core::recording::replay::{source, Source};
 use serde_json::json;
@@ -43,16 +43,20 @@ pub fn run(a: ReportArgs) -> anyhow::Result<Code> {
     Ok(Code::Ok)
 }
 
-/// Reads a recording, refusing one with more decisions than the timeline holds before any
-/// work (the summary has the count).
+/// Reads a recording, refusing one with more timeline marks than the report holds before
+/// any work (the summary has the decision count; each updates a whole group).
 fn read(file: &Path) -> anyhow::Result<Run> {
     let src = source(file)?;
     let inspection = inspect(file)?;
     let count = inspection.topics.iter().find(|t| t.topic == "/centre/trigger").map_or(0, |t| t.count);
-    if count > MAX_REPORT_DECISIONS {
+    let robots = src.config.robots.len();
+    let group = robots / src.strategy.groups(robots).len().max(1);
+    let marks = count * group as u64;
+    if marks > MAX_REPORT_MARKS {
         return Err(InputError(format!(
-            "{}: {count} trigger decisions; report draws at most {MAX_REPORT_DECISIONS} (the report \
-             decision limit): cut the recording or explain single decisions with `formlog explain`",
+            "{}: {count} trigger decisions of {group} robot(s) make {marks} timeline marks; report draws at \
+             most {MAX_REPORT_MARKS} (the report mark limit): cut the recording, or explain single \
+             decisions with `formlog explain`",
             file.display()
         ))
         .into());

@@ -84,7 +84,7 @@ pub const MAX_NOISE_THETA_RAD: f64 = 10.0;
 /// squares times time, far from overflow.
 pub const MAX_ESTIMATOR_NOISE: f64 = 1e6;
 
-/// Most trigger decisions of one recording in `formlog report` (each becomes a mark of the
-/// timeline with its `explain` summary): 3 × a 65 s periodic run (6500 decisions). The page
-/// stays a few MB and opens in a browser without waiting.
-pub const MAX_REPORT_DECISIONS: u64 = 20_000;
+/// Most timeline marks of one recording in `formlog report` (a mark per decision and robot
+/// updated, each with its `explain` text, about 1.5 kB of page): a 65 s periodic run of the
+/// paper's three robots (19 500 marks, a 29 MB page) fits.
+pub const MAX_REPORT_MARKS: u64 = 20_000;
