@@ -4,11 +4,13 @@ mod capture;
 mod cat;
 mod compare;
 mod diff;
+pub(crate) mod explain;
 mod info;
 mod plot;
 mod record;
 mod recover;
 mod replay;
+mod report;
 mod scenario;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
@@ -27,6 +29,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Replay(a) => replay::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Diff(a) => diff::run(a),
+        Command::Explain(a) => explain::run(a),
+        Command::Report(a) => report::run(a),
         Command::Scenario(c) => scenario::run(c),
         Command::Capture(a) => capture::run(a),
     }

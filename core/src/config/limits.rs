@@ -83,3 +83,8 @@ pub const MAX_NOISE_THETA_RAD: f64 = 10.0;
 /// Largest UKF noise parameter (q_xy, q_theta, r_xy, r_theta): covariances are their
 /// squares times time, far from overflow.
 pub const MAX_ESTIMATOR_NOISE: f64 = 1e6;
+
+/// Most timeline marks of one recording in `formlog report` (a mark per decision and robot
+/// updated, each with its `explain` text, about 1.5 kB of page): a 65 s periodic run of the
+/// paper's three robots (19 500 marks, a 29 MB page) fits.
+pub const MAX_REPORT_MARKS: u64 = 20_000;
