@@ -43,6 +43,9 @@ pub enum Command {
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Golden-log regression: check recordings against fresh runs, bless, add entries.
+    #[command(subcommand)]
+    Golden(GoldenCommand),
 }
 
 /// `formlog record`.
@@ -225,4 +228,68 @@ pub enum ScenarioCommand {
     },
     /// List the built-in scenarios.
     List,
+}
+
+/// `formlog golden ...`: a golden directory holds `golden.toml` and one `NAME.mcap` per entry.
+#[derive(Debug, Subcommand)]
+pub enum GoldenCommand {
+    /// Re-record every entry and diff it against its golden recording (exit 0 all match,
+    /// 1 any differs, 2 an error).
+    Check(GoldenCheckArgs),
+    /// Re-record the chosen entries into their golden recordings and print what changed
+    /// (refused when CI is set).
+    Bless(GoldenBlessArgs),
+    /// Record a new entry and append it to the manifest.
+    Add(GoldenAddArgs),
+}
+
+/// `formlog golden check`.
+#[derive(Debug, Args)]
+pub struct GoldenCheckArgs {
+    /// The golden directory (holds golden.toml).
+    pub dir: PathBuf,
+    /// Only this entry (repeatable) [default: every entry].
+    #[arg(long = "name", value_name = "NAME")]
+    pub names: Vec<String>,
+    /// Also write a JUnit XML report here (one test case per entry).
+    #[arg(long, value_name = "FILE")]
+    pub junit: Option<PathBuf>,
+}
+
+/// `formlog golden bless`.
+#[derive(Debug, Args)]
+pub struct GoldenBlessArgs {
+    /// The golden directory (holds golden.toml).
+    pub dir: PathBuf,
+    /// Only this entry (repeatable) [default: every entry].
+    #[arg(long = "name", value_name = "NAME")]
+    pub names: Vec<String>,
+}
+
+/// `formlog golden add`.
+#[derive(Debug, Args)]
+pub struct GoldenAddArgs {
+    /// The golden directory (created with its golden.toml if missing).
+    pub dir: PathBuf,
+    /// The entry's name; its recording is DIR/NAME.mcap.
+    #[arg(long)]
+    pub name: String,
+    /// A built-in scenario (paper-lab, paper-sim) or a scenario .toml file.
+    #[arg(long)]
+    pub scenario: String,
+    /// Trigger strategy: periodic, centralized or decentralized.
+    #[arg(long)]
+    pub strategy: String,
+    /// Seed of every random draw (overrides run.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override a scenario key, e.g. --set controller.v0=2e-4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// What the entry protects, in a sentence (shown when it fails).
+    #[arg(long, default_value = "")]
+    pub pins: String,
+    /// Overwrite an existing DIR/NAME.mcap that no entry lists.
+    #[arg(long)]
+    pub force: bool,
 }

@@ -1,10 +1,11 @@
-//! formlog-core: the system of the paper as a deterministic library, in four layers:
+//! formlog-core: the system of the paper as a deterministic library, in these layers:
 //!
 //! - [`controller`]: the remote centre and what it computes (trajectory, UKF, control law,
 //!   triggers); pure, no I/O, builds without the recording and simulation crates;
 //! - [`sim`]: the simulated world (a discrete-event [`driver::World`]) and the multi-run studies;
 //! - [`recording`]: MCAP writing, reading, recovery and replay;
-//! - [`analysis`]: metrics, diffs and figure series computed from messages.
+//! - [`analysis`]: metrics, diffs and figure series computed from messages;
+//! - [`golden`]: golden-log regression (a manifest of entries, each re-recorded and diffed).
 //!
 //! [`config`] (the scenario) is shared by all of them.
 #![warn(missing_docs)]
@@ -17,6 +18,8 @@ pub mod controller;
 pub mod driver;
 #[cfg(feature = "tools")]
 pub mod finite;
+#[cfg(feature = "tools")]
+pub mod golden;
 #[cfg(feature = "tools")]
 pub mod recording;
 #[cfg(feature = "tools")]

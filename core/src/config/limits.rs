@@ -83,3 +83,17 @@ pub const MAX_NOISE_THETA_RAD: f64 = 10.0;
 /// Largest UKF noise parameter (q_xy, q_theta, r_xy, r_theta): covariances are their
 /// squares times time, far from overflow.
 pub const MAX_ESTIMATOR_NOISE: f64 = 1e6;
+
+/// Largest golden manifest (`golden.toml`), bytes; read at most this + 1 byte.
+pub const MAX_MANIFEST_BYTES: u64 = 1 << 20;
+
+/// Most entries in a golden manifest: each is a run and a recording checked in.
+pub const MAX_GOLDEN_ENTRIES: usize = 1000;
+
+/// Most robot-instants one `golden check` or `bless` may simulate (all its entries
+/// together): ten runs of the longest size ([`MAX_ROBOT_TICKS`]).
+pub const MAX_GOLDEN_ROBOT_TICKS: u64 = 10 * MAX_ROBOT_TICKS;
+
+/// Largest golden recording, bytes: a run of [`MAX_ROBOT_TICKS`] records about 300 MB,
+/// and the diff reads the golden file whole, however long it is.
+pub const MAX_GOLDEN_FILE_BYTES: u64 = 1 << 30;
