@@ -61,7 +61,13 @@ impl Manifest {
         let path = dir.join(MANIFEST);
         let bad = |detail: String| GoldenError::Manifest { path: path.clone(), detail };
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            bad(format!("not valid TOML: {}", e.message().split_whitespace().collect::<Vec<_>>().join(" ")))
+            let line = e.span().map_or(String::new(), |s| {
+                format!("line {}: ", text[..s.start.min(text.len())].matches('\n').count() + 1)
+            });
+            bad(format!(
+                "not valid TOML: {line}{}",
+                e.message().split_whitespace().collect::<Vec<_>>().join(" ")
+            ))
         })?;
         if let Some(other) = table.keys().find(|k| *k != "golden") {
             return Err(bad(format!("unknown key `{other}`; the manifest holds only [[golden]] entries")));
@@ -379,6 +385,7 @@ mod tests {
                 "entry `a`, key `name`: listed twice (entries #1 and #2)",
             ),
             (ONE.replace("[[golden]]", "[[goldens]]"), "unknown key `goldens`"),
+            (format!("{ONE}oops\n"), "not valid TOML: line 5: "),
         ];
         for (text, expected) in cases {
             let e = parse(&text).unwrap_err();

@@ -32,7 +32,7 @@ fn add(a: &GoldenAddArgs) -> anyhow::Result<Code> {
     let entry = Entry {
         name: a.name.clone(),
         scenario,
-        strategy: a.strategy.parse()?,
+        strategy: a.strategy.parse().map_err(|e| InputError(format!("--strategy: {e}")))?,
         seed: a.seed,
         set: a.overrides.clone(),
         pins: a.pins.clone(),

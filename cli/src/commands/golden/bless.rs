@@ -90,8 +90,9 @@ fn describe(dir: &Path, e: &Entry, change: &Change) -> String {
             let Outcome::Fail { details, .. } = Outcome::of(dir, e, Ok(v.clone())) else {
                 unreachable!("a difference is a failure")
             };
+            // Under its entry's line, without the advice to bless.
             let details: String =
-                details.lines().filter(|l| !l.contains("accept it:")).map(|l| format!("{l}\n")).collect();
+                details.lines().filter(|l| !l.contains("accept it:")).map(|l| format!("  {l}\n")).collect();
             format!("  rewritten  {}: old against new:\n{details}", e.name)
         }
         Change::Rewritten(Ok(Verdict::OtherFormat { found })) => {

@@ -12,6 +12,11 @@ use std::path::Path;
 pub fn run(a: GoldenCheckArgs) -> anyhow::Result<Code> {
     let manifest = Manifest::load(&a.dir)?;
     let entries = planned(&manifest, &a.names)?;
+    if let Some(dir) = a.junit.as_deref().and_then(Path::parent).filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            return Err(InputError(format!("--junit: {} is not a directory", dir.display())).into());
+        }
+    }
     let scratch = tempfile::Builder::new()
         .prefix("formlog-golden-")
         .tempdir()

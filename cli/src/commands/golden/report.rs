@@ -2,7 +2,8 @@
 //! the details (what it pins, the first divergence, schema and metadata differences, the
 //! metrics of the golden and the new run side by side).
 
-use formlog_core::analysis::diff::DiffReport;
+use formlog_core::analysis::diff::{DiffReport, MetadataDifference};
+use formlog_core::analysis::jsondiff::{first_difference as first_json_difference, Tolerance};
 use formlog_core::analysis::metrics::RunMetrics;
 use formlog_core::golden::{Entry, Verdict};
 use formlog_core::schemas::FORMAT_VERSION;
@@ -77,10 +78,18 @@ fn first_difference(r: &DiffReport) -> String {
         return format!("schema difference: {}{more}", schema_line(d));
     }
     match r.metadata_differences.first() {
-        Some(d) => {
-            format!("metadata difference: {}: golden {} vs new {}", d.key, shorten(&d.a), shorten(&d.b))
-        }
+        Some(d) => format!("metadata difference: {}", metadata_line(d)),
         None => "differs".into(),
+    }
+}
+
+/// A `formlog.run` key that differs; inside the scenario (JSON), the first field that does.
+fn metadata_line(d: &MetadataDifference) -> String {
+    match first_json_difference(&d.a, &d.b, Tolerance::EXACT, &[]) {
+        Some(inner) if !inner.path.is_empty() => {
+            format!("{}.{}: golden {} vs new {}", d.key, inner.path, shorten(&inner.a), shorten(&inner.b))
+        }
+        _ => format!("{}: golden {} vs new {}", d.key, shorten(&d.a), shorten(&d.b)),
     }
 }
 
@@ -103,12 +112,7 @@ fn details(entry: &Entry, v: &Verdict, bless: &str) -> String {
         }
         let skip = usize::from(report.first_divergence.is_none() && report.schema_differences.is_empty());
         for d in report.metadata_differences.iter().skip(skip) {
-            out.push_str(&format!(
-                "  metadata difference: {}: golden {} vs new {}\n",
-                d.key,
-                shorten(&d.a),
-                shorten(&d.b)
-            ));
+            out.push_str(&format!("  metadata difference: {}\n", metadata_line(d)));
         }
         let topics: Vec<String> = report
             .topics
@@ -132,7 +136,7 @@ pub fn metrics_table(g: &RunMetrics, n: &RunMetrics) -> String {
     let count = |a: u64, b: u64| format!("{a} → {b} ({:+})", b as i64 - a as i64);
     let metres = |a: f64, b: f64| format!("{a:.4} → {b:.4} ({:+.4})", b - a);
     let mut rows = vec![[
-        "metrics".to_string(),
+        "metrics, golden → new".to_string(),
         "updates".into(),
         "holds".into(),
         "d_RMS (m)".into(),
