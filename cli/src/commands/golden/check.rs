@@ -1,4 +1,4 @@
-//! `formlog golden check DIR`: every entry re-recorded into a scratch directory and compared
+//! `formlog golden check DIR`: every entry re-recorded into a temporary file and compared
 //! with its golden recording; exit 0 all match, 1 any differs, 2 any could not be checked.
 
 use super::report::Outcome;
@@ -6,7 +6,7 @@ use super::{each_entry, planned, record_fresh};
 use crate::cli::GoldenCheckArgs;
 use crate::exit::{Code, InputError};
 use formlog_core::golden::{self, Manifest};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Runs the verb.
 pub fn run(a: GoldenCheckArgs) -> anyhow::Result<Code> {
@@ -17,12 +17,8 @@ pub fn run(a: GoldenCheckArgs) -> anyhow::Result<Code> {
             return Err(InputError(format!("--junit: {} is not a directory", dir.display())).into());
         }
     }
-    let scratch = tempfile::Builder::new()
-        .prefix("formlog-golden-")
-        .tempdir()
-        .map_err(|e| anyhow::anyhow!("cannot create a scratch directory for the fresh recordings: {e}"))?;
     let outcomes = each_entry("golden check", &entries, |e, cfg| {
-        let verdict = record_fresh(e, cfg, &scratch.path().join(format!("{}.mcap", e.name)), true)
+        let verdict = record_fresh(e, cfg, &scratch(&e.name), true)
             .and_then(|fresh| Ok(golden::compare(&manifest.recording(e), &fresh.partial)?));
         Outcome::of(&a.dir, e, verdict)
     });
@@ -33,6 +29,12 @@ pub fn run(a: GoldenCheckArgs) -> anyhow::Result<Code> {
         crate::files::write_via_partial(path, |p| Ok(std::fs::write(p, xml)?))?;
     }
     verdict(&a.dir, &cases)
+}
+
+/// Where the fresh recording of entry `name` is written: a partial file in the temporary
+/// directory, never committed, so it is removed when compared, on failure and on a signal.
+fn scratch(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("formlog-golden-{}-{name}.mcap", std::process::id()))
 }
 
 /// A line per entry, then the details of each that differs or failed, then the counts.
