@@ -317,3 +317,25 @@ fn a_missing_golden_recording_is_an_error_for_its_entry_only() {
     assert!(stdout(&o).contains("  new        a: recorded"), "{}", stdout(&o));
     assert_eq!(code(&golden(&["check", s(&dir)])), Some(0));
 }
+
+#[test]
+fn a_metadata_difference_alone_fails() {
+    // paper-sim has no noise: another seed changes no message, only the run metadata.
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = two_entries(tmp.path());
+    let manifest = dir.join("golden.toml");
+    let text = std::fs::read_to_string(&manifest).unwrap().replacen(
+        "strategy = \"centralized\"\n",
+        "strategy = \"centralized\"\nseed = 5\n",
+        1,
+    );
+    std::fs::write(&manifest, text).unwrap();
+    let o = golden(&["check", s(&dir)]);
+    assert_eq!(code(&o), Some(1), "{}{}", stdout(&o), stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("  FAIL   a  metadata difference: scenario.run.seed: golden 1 vs new 5\n"), "{out}");
+    assert!(
+        out.contains("  metadata difference: seed: golden 1 vs new 5\n") && out.contains("  ok     b\n"),
+        "{out}"
+    );
+}
