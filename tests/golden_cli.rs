@@ -177,7 +177,7 @@ fn a_changed_schema_fails_though_every_message_matches() {
     let o = golden(&["check", s(&dir), "--name", "a"]);
     assert_eq!(code(&o), Some(1), "{}{}", stdout(&o), stderr(&o));
     let out = stdout(&o);
-    assert!(out.starts_with(&format!("golden check {}: 1 entries\n", dir.display())), "{out}");
+    assert!(out.starts_with(&format!("golden check {}: 1 entry\n", dir.display())), "{out}");
     assert!(
         out.contains("FAIL   a  schema difference: /centre/trigger content properties.threshold.type: golden \"string\" vs new \"number\"\n"),
         "{out}"

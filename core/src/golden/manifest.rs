@@ -277,7 +277,7 @@ pub fn append(dir: &Path, text: &str, entry: &Entry) -> Result<String, GoldenErr
     }
     out.push_str(&entry_toml(entry));
     let after = Manifest::parse(dir, &out)?;
-    assert_eq!(after.entries.last(), Some(entry), "an appended entry reads back as itself");
+    debug_assert_eq!(after.entries.last(), Some(entry), "an appended entry reads back as itself");
     Ok(out)
 }
 

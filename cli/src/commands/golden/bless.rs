@@ -3,7 +3,7 @@
 //! each what changed. Refused when `CI` is set: CI compares, it never writes.
 
 use super::report::{summary, Outcome};
-use super::{each_entry, planned, record_fresh};
+use super::{each_entry, entries_count, planned, record_fresh};
 use crate::cli::GoldenBlessArgs;
 use crate::exit::{Code, InputError};
 use formlog_core::golden::{self, Entry, Manifest, Verdict};
@@ -36,7 +36,7 @@ pub fn run(a: GoldenBlessArgs) -> anyhow::Result<Code> {
     let entries = planned(&manifest, &a.names)?;
     let results = each_entry("golden bless", &entries, |e, cfg| bless_one(&manifest, e, cfg));
     let mut errors = Vec::new();
-    crate::outln!("golden bless {}: {} entries", a.dir.display(), entries.len())?;
+    crate::outln!("golden bless {}: {}", a.dir.display(), entries_count(entries.len()))?;
     for ((e, _), r) in entries.iter().zip(results) {
         match r {
             Ok(change) => crate::out!("{}", describe(&a.dir, e, &change))?,

@@ -40,7 +40,7 @@ fn scratch(name: &str) -> PathBuf {
 /// A line per entry, then the details of each that differs or failed, then the counts.
 fn text(dir: &Path, cases: &[(&str, &Outcome)]) -> String {
     let w = cases.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
-    let mut out = format!("golden check {}: {} entries\n", dir.display(), cases.len());
+    let mut out = format!("golden check {}: {}\n", dir.display(), super::entries_count(cases.len()));
     for (name, o) in cases {
         out.push_str(&match o {
             Outcome::Pass => format!("  ok     {name}\n"),

@@ -26,7 +26,7 @@ pub fn run(c: GoldenCommand) -> anyhow::Result<Code> {
     }
 }
 
-/// The manifest of `dir` and the entries named (all when none), after the limits.
+/// The entries named (all when none) with their configurations, once the limits allow them.
 fn planned<'m>(manifest: &'m Manifest, names: &[String]) -> anyhow::Result<Vec<(&'m Entry, Config)>> {
     let entries = manifest.select(names)?;
     let configs = manifest.plan(&entries)?;
@@ -53,8 +53,7 @@ fn each_entry<T: Send>(
     out
 }
 
-/// A fresh recording of `entry` under `target.partial`: removed when the returned guard is
-/// dropped uncommitted, or on a signal.
+/// A fresh recording under `target.partial`: removed if dropped uncommitted, or on a signal.
 struct Fresh {
     output: PartialOutput,
     file: SyncingFile,
@@ -69,4 +68,13 @@ fn record_fresh(entry: &Entry, cfg: &Config, target: &Path, force: bool) -> anyh
     // Read back by path next: everything written must be in the file.
     file.sync().map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", target.display()))?;
     Ok(Fresh { output, file, partial: partial_path(target) })
+}
+
+/// "1 entry", "5 entries".
+fn entries_count(n: usize) -> String {
+    if n == 1 {
+        "1 entry".into()
+    } else {
+        format!("{n} entries")
+    }
 }
