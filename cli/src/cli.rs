@@ -10,7 +10,7 @@ use std::path::PathBuf;
     version,
     about,
     long_about = None,
-    after_help = "Exit codes: 0 success / identical, 1 differences found (replay, diff; recover: nothing \
+    after_help = "Exit codes: 0 success / identical, 1 differences found (replay, diff, golden check; recover: nothing \
                   salvaged), 2 usage or input error, 3 finished with data loss (recover), 130 interrupted.\n\
                   Start with `formlog compare`; docs/ARCHITECTURE.md explains the rest."
 )]

@@ -454,6 +454,41 @@ mod tests {
     }
 
     #[test]
+    fn the_manifest_and_each_golden_recording_are_bounded() {
+        let many: String =
+            (0..=MAX_GOLDEN_ENTRIES).map(|i| ONE.replace("\"a\"", &format!("\"e{i}\""))).collect();
+        let e = parse(&many).unwrap_err();
+        assert!(
+            e.ends_with(&format!(
+                "{} entries; at most {MAX_GOLDEN_ENTRIES} (the golden entry limit)",
+                MAX_GOLDEN_ENTRIES + 1
+            )),
+            "{e}"
+        );
+        let tmp = tempfile::tempdir().unwrap();
+        let padded = format!("{ONE}#{}\n", "x".repeat(MAX_MANIFEST_BYTES as usize));
+        std::fs::write(tmp.path().join(MANIFEST), padded).unwrap();
+        let e = Manifest::load(tmp.path()).unwrap_err().to_string();
+        assert!(
+            e.ends_with(&format!("larger than {MAX_MANIFEST_BYTES} bytes (the manifest size limit)")),
+            "{e}"
+        );
+        // A sparse golden recording one byte over the limit: refused before anything runs.
+        std::fs::write(tmp.path().join(MANIFEST), ONE).unwrap();
+        let m = Manifest::load(tmp.path()).unwrap();
+        let file = std::fs::File::create(m.recording(&m.entries[0])).unwrap();
+        file.set_len(MAX_GOLDEN_FILE_BYTES + 1).unwrap();
+        let e = m.plan(&m.select(&[]).unwrap()).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!(
+                "a.mcap is {} bytes; at most {MAX_GOLDEN_FILE_BYTES}",
+                MAX_GOLDEN_FILE_BYTES + 1
+            )),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn a_scenario_file_is_referred_to_from_the_golden_directory() {
         let tmp = tempfile::tempdir().unwrap();
         let (golden, other) = (tmp.path().join("g"), tmp.path().join("scen"));
