@@ -5,6 +5,7 @@ mod cat;
 mod compare;
 mod diff;
 pub(crate) mod explain;
+mod golden;
 mod info;
 mod plot;
 mod record;
@@ -33,6 +34,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Report(a) => report::run(a),
         Command::Scenario(c) => scenario::run(c),
         Command::Capture(a) => capture::run(a),
+        Command::Golden(c) => golden::run(c),
     }
 }
 
