@@ -46,6 +46,10 @@ fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
         v["run"] = serde_json::to_value(run).expect("run metadata serializes");
         v["complete"] = i.end.is_some().into();
         v["interrupted"] = i.end.as_ref().is_some_and(|e| e.interrupted).into();
+        if let Some(field) = i.end.as_ref().and_then(|e| e.field.clone()) {
+            // A capture's report: rejected.total and .by_reason, tick lateness, clocks, …
+            v["field"] = field;
+        }
     }
     if let Some(m) = &i.metrics {
         // Every metric at the top level, as `compare --json` has them per strategy.
@@ -77,6 +81,9 @@ fn to_text(file: &str, i: &Inspection) -> String {
                     "derived:   from {} (sha256 {}), overrides {:?}\n",
                     p.source_strategy, p.source_sha256, p.overrides
                 ));
+            }
+            if let Some(field) = i.end.as_ref().and_then(|e| e.field.as_ref()) {
+                out.push_str(&field_text(r, field));
             }
             match &i.end {
                 Some(e) if e.interrupted => out.push_str("state:     interrupted (valid, ends early)\n"),
@@ -126,6 +133,41 @@ fn to_text(file: &str, i: &Inspection) -> String {
             "  wireless messages {} (lost {}), updates without a fresh measurement {}\n",
             m.wireless_messages, m.lost_messages, m.unmeasured_updates
         ));
+    }
+    out
+}
+
+/// A capture's devices, clocks and network health, from `formlog.end`.
+fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
+    let mut out = format!("origin:    {} ns Unix time (t = 0 of the run)\n", r.origin_unix_ns);
+    let ms = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{:.3} ms", x / 1e6));
+    let l = &f["tick_lateness_ns"];
+    out.push_str(&format!(
+        "ticks:     {} late by p50 {}, p99 {}, max {}; recorder queue high-water {}\n",
+        l["ticks"],
+        ms(&l["p50"]),
+        ms(&l["p99"]),
+        ms(&l["max"]),
+        f["queue_high_water"]
+    ));
+    let by_reason = f["rejected"]["by_reason"]
+        .as_object()
+        .map_or(String::new(), |m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
+    out.push_str(&format!("rejected:  {} datagrams {by_reason}\n", f["rejected"]["total"]));
+    for c in f["clocks"].as_array().into_iter().flatten() {
+        out.push_str(&format!(
+            "clock:     {:<10} offset {} (round trip {})\n",
+            c["device"].as_str().unwrap_or("?"),
+            ms(&c["measured_offset_ns"]),
+            ms(&c["round_trip_ns"])
+        ));
+    }
+    for (key, what) in
+        [("silent_robots", "went silent"), ("unstopped_robots", "did not acknowledge the stop")]
+    {
+        if let Some(robots) = f[key].as_array().filter(|a| !a.is_empty()) {
+            out.push_str(&format!("warning:   robots {robots:?} {what}\n"));
+        }
     }
     out
 }

@@ -8,7 +8,6 @@ use crate::field::wire::{encode, Admitted, Gate, Key, Reason, Rejection, Role};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::RejectedDatagram;
 use std::collections::BTreeMap;
-use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
 
@@ -80,6 +79,7 @@ impl Link {
     pub fn open(field: &FieldConfig, robots: u32, key: Option<Key>) -> Result<Link, BindError> {
         let addr = field.centre_addr();
         let socket = UdpSocket::bind(addr).map_err(|source| BindError { addr, source })?;
+        socket.set_nonblocking(true).map_err(|source| BindError { addr, source })?;
         let clock = CentreClock::start();
         let devices = field
             .devices()
@@ -169,21 +169,12 @@ impl Link {
     /// bookkeeping of who was heard are handled here; the caller gets every accepted
     /// datagram and every rejection.
     pub fn receive(&mut self, timeout: Duration) -> Incoming {
-        let timeout = timeout.max(Duration::from_micros(50));
-        self.socket.set_read_timeout(Some(timeout)).expect("a non-zero timeout");
-        let (len, from) = match self.socket.recv_from(&mut self.buffer) {
-            Ok(r) => r,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
-            {
-                return Incoming::Idle
-            }
-            // ICMP port-unreachable from a device that is not up yet, and the like.
-            Err(_) => return Incoming::Idle,
-        };
+        if !wait_readable(&self.socket, timeout) {
+            return Incoming::Idle;
+        }
+        // Readable: the (non-blocking) read returns at once; an error is an ICMP
+        // port-unreachable from a device not up yet, and the like.
+        let Ok((len, from)) = self.socket.recv_from(&mut self.buffer) else { return Incoming::Idle };
         let at_ns = self.clock.now_ns();
         let bytes = self.buffer[..len].to_vec();
         match self.gate.admit(from, &bytes) {
@@ -246,4 +237,30 @@ pub fn name_of(role: Role) -> String {
         Role::Camera(c) => camera_name(c),
         Role::Robot(n) => robot_name(n),
     }
+}
+
+/// Waits until `socket` has a datagram or `timeout` passes; true when readable. A socket's
+/// own receive timeout is rounded to the kernel's tick (several ms); `ppoll` sleeps on a
+/// high-resolution timer, so a tick wakes within tens of µs of its instant.
+#[cfg(unix)]
+fn wait_readable(socket: &UdpSocket, timeout: Duration) -> bool {
+    use std::os::fd::AsRawFd;
+    let mut fd = libc::pollfd { fd: socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd and a valid timespec, both alive for the call; no signal mask.
+    let ready = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+    ready > 0
+}
+
+#[cfg(not(unix))]
+fn wait_readable(socket: &UdpSocket, timeout: Duration) -> bool {
+    let _ = socket.set_nonblocking(false);
+    let _ = socket.set_read_timeout(Some(timeout.max(Duration::from_micros(50))));
+    let mut probe = [0u8; 1];
+    let ready = socket.peek_from(&mut probe).is_ok();
+    let _ = socket.set_nonblocking(true);
+    ready
 }
