@@ -38,6 +38,19 @@ pub const MAX_RUNS: u64 = 100_000;
 /// minutes on two cores.
 pub const MAX_STUDY_ROBOT_TICKS: u64 = 200_000_000;
 
+/// Most points of a sweep grid (the product of its `--vary` counts): each point is a
+/// file, a row per strategy and a mark in the figure.
+pub const MAX_SWEEP_POINTS: u64 = 100_000;
+
+/// Most runs of a whole sweep grid, all shards together (points × strategies × runs per
+/// point): 10⁷ runs of the paper's 65 s are about 80 core-hours, a cluster's day.
+pub const MAX_SWEEP_RUNS: u64 = 10_000_000;
+
+/// Most robot-instants one sweep process may simulate (its share of the points ×
+/// strategies × runs × robots × ticks): 10 × the `compare` limit, about 25 minutes on two
+/// cores. A larger grid is split with `--shard K/N`.
+pub const MAX_SWEEP_ROBOT_TICKS: u64 = 10 * MAX_STUDY_ROBOT_TICKS;
+
 /// Largest scenario file, bytes (the built-in ones are under 5 kB). Checked while
 /// reading, so `/dev/zero` or a FIFO cannot exhaust memory.
 pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;

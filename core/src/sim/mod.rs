@@ -1,10 +1,11 @@
 //! The simulated world and what runs it: counter-based noise, the devices (robots,
 //! cameras, wireless channel), the event queue that moves them, and the studies of many
-//! runs.
+//! runs (compare, Monte Carlo, sweeps).
 
 pub mod devices;
 pub mod noise;
 pub mod study;
+pub mod sweep;
 pub mod world;
 
 use crate::config::Config;
