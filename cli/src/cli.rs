@@ -43,6 +43,9 @@ pub enum Command {
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Sweep scenario keys over a grid (every strategy, paired seeds); the Pareto front of
+    /// updates against d_RMS. `sweep merge` joins shards.
+    Sweep(SweepArgs),
 }
 
 /// `formlog record`.
@@ -225,4 +228,73 @@ pub enum ScenarioCommand {
     },
     /// List the built-in scenarios.
     List,
+}
+
+/// `formlog sweep` (docs/SWEEP.md).
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct SweepArgs {
+    /// `merge`: join shards.
+    #[command(subcommand)]
+    pub merge: Option<SweepCommand>,
+    /// The grid and how each point runs.
+    #[command(flatten)]
+    pub run: SweepRunArgs,
+}
+
+/// `formlog sweep merge`.
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Join the shard-K-of-N.json files of a sharded sweep into the results one run writes.
+    Merge(SweepMergeArgs),
+}
+
+/// `formlog sweep [FILE.mcap] --vary ... --out DIR`.
+#[derive(Debug, Args)]
+pub struct SweepRunArgs {
+    /// A simulated recording (.mcap): sweep its world (resimulation with paired noise).
+    pub recording: Option<PathBuf>,
+    /// A scenario key and its values: a list (controller.v0=1e-5,1e-4) or a range A:B:lin:N
+    /// or A:B:log:N (controller.v0=1e-6:1e-2:log:13). Several make a grid (repeatable).
+    #[arg(long = "vary", value_name = "KEY=SPEC", required = true)]
+    pub vary: Vec<String>,
+    /// Scenario, seed and overrides (the base every point starts from).
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Strategies to run at every point, comma-separated.
+    #[arg(long, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
+    pub strategies: Vec<String>,
+    /// Monte Carlo runs per point and strategy, with random initial poses (Table 2);
+    /// without it, one run from the scenario's poses.
+    #[arg(long)]
+    pub runs: Option<u64>,
+    /// With --runs: initial positions are drawn within this many metres of F1..F3
+    /// [default: 2].
+    #[arg(long, allow_hyphen_values = true)]
+    pub radius: Option<f64>,
+    /// Compute only share K of N of the points and write DIR/shard-K-of-N.json.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Also print, per strategy, the point with the fewest updates whose d_RMS is at most
+    /// this many metres.
+    #[arg(long, value_name = "METRES", allow_hyphen_values = true)]
+    pub max_d_rms: Option<f64>,
+    /// Directory for the results (created if missing); a rerun into it resumes.
+    #[arg(long, value_name = "DIR", required = true)]
+    pub out: Option<PathBuf>,
+}
+
+/// `formlog sweep merge DIR... --out DIR`.
+#[derive(Debug, Args)]
+pub struct SweepMergeArgs {
+    /// Directories holding shard-K-of-N.json files (or the files themselves).
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Directory for the merged results (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Also print, per strategy, the point with the fewest updates whose d_RMS is at most
+    /// this many metres.
+    #[arg(long, value_name = "METRES", allow_hyphen_values = true)]
+    pub max_d_rms: Option<f64>,
 }

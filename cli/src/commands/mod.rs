@@ -9,6 +9,7 @@ mod record;
 mod recover;
 mod replay;
 mod scenario;
+mod sweep;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 use crate::exit::{Code, InputError};
@@ -27,6 +28,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Plot(a) => plot::run(a),
         Command::Diff(a) => diff::run(a),
         Command::Scenario(c) => scenario::run(c),
+        Command::Sweep(a) => sweep::run(a),
     }
 }
 

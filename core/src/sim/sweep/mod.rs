@@ -57,7 +57,20 @@ pub enum SweepError {
     },
     /// The caller could not keep a finished point.
     #[error("{0}")]
-    Keep(Box<dyn std::error::Error + Send + Sync>),
+    Keep(KeepError),
+}
+
+/// The configuration of a grid point: `base` with the point's `KEY=VALUE` assignments
+/// applied, validated. An assignment that does not apply is blamed on `--vary` (the user's
+/// `--set` are already in `base`); anything else on `source`.
+pub fn point_config(base: &Config, source: &str, assignments: &[String]) -> Result<Config, ConfigError> {
+    let table = toml::Table::try_from(base).expect("a config is TOML");
+    crate::config::from_table(source, table, assignments).map_err(|mut e| {
+        if let Some(a) = e.source_name.strip_prefix("--set ") {
+            e.source_name = format!("--vary point {a}");
+        }
+        e
+    })
 }
 
 /// Runs one point's study of `cfg`; `on_run` is called after each run, from any thread.
@@ -71,6 +84,9 @@ pub fn run_point(cfg: &Config, study: &Study, on_run: &(dyn Fn() + Sync)) -> Res
     }
     Ok(per_strategy.iter().map(|(s, m)| Row::of(s.name(), m)).collect())
 }
+
+/// Why the caller could not keep a finished point (its own error, boxed).
+pub type KeepError = Box<dyn std::error::Error + Send + Sync>;
 
 /// What [`run_points`] needs from its caller.
 pub struct PointJobs<'a> {
@@ -86,7 +102,7 @@ pub struct PointJobs<'a> {
     pub on_run: &'a (dyn Fn() + Sync),
     /// Called with each finished point as soon as it is done, from any thread (to store
     /// it, so an interrupted sweep resumes from there).
-    pub keep: &'a (dyn Fn(&PointResult) -> Result<(), Box<dyn std::error::Error + Send + Sync>> + Sync),
+    pub keep: &'a (dyn Fn(&PointResult) -> Result<(), KeepError> + Sync),
 }
 
 /// Computes the points of `jobs.indices` in parallel (across points, and across runs
@@ -117,6 +133,22 @@ mod tests {
         let mut o = vec!["run.duration=3".to_string()];
         o.extend_from_slice(overrides);
         config::load("paper-sim", &o).unwrap()
+    }
+
+    #[test]
+    fn a_point_config_is_the_base_with_its_values_and_blames_vary() {
+        let base = short(&["controller.kv=0.5".into()]);
+        let c = point_config(&base, "paper-sim", &["controller.v0=3e-4".into(), "controller.t_max=2".into()])
+            .unwrap();
+        assert_eq!((c.controller.v0, c.controller.t_max, c.controller.kv), (3e-4, 2.0, 0.5));
+        let mut want = base.clone();
+        want.controller.v0 = 3e-4;
+        want.controller.t_max = 2.0;
+        assert_eq!(c, want);
+        let e = point_config(&base, "paper-sim", &["controller.v0=-1".into()]).unwrap_err().to_string();
+        assert!(e.starts_with("--vary point controller.v0=-1: must be > 0"), "{e}");
+        let e = point_config(&base, "paper-sim", &["controller.vzero=1".into()]).unwrap_err().to_string();
+        assert!(e.starts_with("--vary point controller.vzero=1: unknown key `vzero`"), "{e}");
     }
 
     #[test]

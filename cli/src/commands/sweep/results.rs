@@ -1,0 +1,259 @@
+//! The results of a whole sweep: `results.csv` and `results.json` (a row per point and
+//! strategy, with its Pareto mark), `pareto.svg`, and the summary lines. They are a
+//! function of the sweep and its points only, so a single run and any merge of shards
+//! write the same bytes.
+
+use super::figure::{self, Mark, Series};
+use super::plan::Sweep;
+use crate::exit::InputError;
+use crate::files::write_via_partial;
+use formlog_core::analysis::pareto::{best_under, pareto_optimal};
+use formlog_core::sim::sweep::{PointResult, Row};
+use serde_json::{json, Map, Value};
+use std::path::{Path, PathBuf};
+
+/// Per strategy (in the sweep's order), the Pareto mark of every point.
+pub fn marks(sweep: &Sweep, points: &[PointResult]) -> Vec<Vec<bool>> {
+    (0..sweep.study.strategies.len()).map(|s| pareto_optimal(&xy(points, s))).collect()
+}
+
+/// Formation updates and d_RMS (averages) of strategy `s` at every point.
+fn xy(points: &[PointResult], s: usize) -> Vec<(f64, f64)> {
+    points.iter().map(|p| (p.rows[s].updates.avg, p.rows[s].d_rms_m.avg)).collect()
+}
+
+/// Refuses a directory whose results belong to another sweep.
+pub fn refuse_other_sweep(dir: &Path, sweep: &Sweep) -> anyhow::Result<()> {
+    let path = dir.join("results.json");
+    let Ok(bytes) = std::fs::read(&path) else { return Ok(()) };
+    let theirs: Option<Value> = serde_json::from_slice::<Value>(&bytes).ok().map(|v| v["plan"].clone());
+    if theirs.as_ref() != Some(&sweep.json) {
+        return Err(InputError(format!(
+            "{}: holds the results of another sweep; use another --out (or delete it)",
+            path.display()
+        ))
+        .into());
+    }
+    Ok(())
+}
+
+/// Writes `results.csv`, `results.json` and `pareto.svg` into `dir`; `points` are the
+/// whole grid, by index. Returns the paths.
+pub fn write(dir: &Path, sweep: &Sweep, points: &[PointResult]) -> anyhow::Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| InputError(format!("{}: cannot create directory: {e}", dir.display())))?;
+    refuse_other_sweep(dir, sweep)?;
+    let marks = marks(sweep, points);
+    let csv = csv_text(sweep, points, &marks)?;
+    let mut json = serde_json::to_vec_pretty(&json_value(sweep, points, &marks))?;
+    json.push(b'\n');
+    let paths = [dir.join("results.csv"), dir.join("results.json"), dir.join("pareto.svg")];
+    write_via_partial(&paths[0], |p| Ok(std::fs::write(p, &csv)?))?;
+    write_via_partial(&paths[1], |p| Ok(std::fs::write(p, &json)?))?;
+    figure::write(&paths[2], &figure_title(sweep), &series(sweep, points, &marks))?;
+    Ok(paths.to_vec())
+}
+
+/// `{}` of an f64: the shortest text that reads back as the same number.
+fn num(v: f64) -> String {
+    format!("{v}")
+}
+
+fn csv_text(sweep: &Sweep, points: &[PointResult], marks: &[Vec<bool>]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut head: Vec<String> = vec!["point".into()];
+    head.extend(sweep.keys().iter().map(|k| k.to_string()));
+    head.extend(
+        [
+            "strategy",
+            "runs",
+            "updates_avg",
+            "updates_std",
+            "d_rms_avg_m",
+            "d_rms_std_m",
+            "d_l2_avg_m_sqrt_s",
+            "d_l2_std_m_sqrt_s",
+            "wireless_messages_avg",
+            "wireless_messages_std",
+            "lost_messages_avg",
+            "unmeasured_updates_avg",
+            "unmeasured_updates_std",
+            "hold_updates_avg",
+            "pareto_optimal",
+        ]
+        .map(String::from),
+    );
+    w.write_record(&head)?;
+    for (i, p) in points.iter().enumerate() {
+        for (s, r) in p.rows.iter().enumerate() {
+            let mut rec: Vec<String> = vec![p.index.to_string()];
+            rec.extend(p.values.iter().map(|v| num(*v)));
+            rec.push(r.strategy.clone());
+            rec.push(r.runs.to_string());
+            for sp in [r.updates, r.d_rms_m, r.d_l2_m, r.wireless_messages] {
+                rec.extend([num(sp.avg), num(sp.std)]);
+            }
+            rec.push(num(r.lost_messages.avg));
+            rec.extend([num(r.unmeasured_updates.avg), num(r.unmeasured_updates.std)]);
+            rec.push(num(r.hold_updates.avg));
+            rec.push(marks[s][i].to_string());
+            w.write_record(&rec)?;
+        }
+    }
+    w.into_inner().map_err(|e| anyhow::anyhow!("csv: {e}"))
+}
+
+fn json_value(sweep: &Sweep, points: &[PointResult], marks: &[Vec<bool>]) -> Value {
+    let mut rows = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        let values: Map<String, Value> =
+            sweep.keys().iter().zip(&p.values).map(|(k, v)| (k.to_string(), json!(v))).collect();
+        for (s, r) in p.rows.iter().enumerate() {
+            let mut row = serde_json::to_value(r).expect("a row serializes");
+            row["point"] = json!(p.index);
+            row["values"] = Value::Object(values.clone());
+            row["pareto_optimal"] = json!(marks[s][i]);
+            rows.push(row);
+        }
+    }
+    json!({"plan": sweep.json, "rows": rows})
+}
+
+/// `v0=1e-4, t_max=2`: the last part of each key (the whole key if two share it) and the
+/// value to 3 significant digits.
+pub fn label(sweep: &Sweep, values: &[f64]) -> String {
+    let keys = sweep.keys();
+    let short: Vec<&str> = keys.iter().map(|k| k.rsplit('.').next().unwrap_or(k)).collect();
+    let unique = (0..short.len()).all(|i| !short[..i].contains(&short[i]));
+    let names = if unique { short } else { keys };
+    names.iter().zip(values).map(|(k, v)| format!("{k}={}", short_number(*v))).collect::<Vec<_>>().join(", ")
+}
+
+/// 3 significant digits (whole numbers below 10⁴ in full): `1e-4`, `2.15e-6`, `0.25`, `6476`.
+pub fn short_number(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-2..1e4).contains(&a) {
+        // The decimal exponent, read from the text (no platform log10 in the output).
+        let e: i32 = format!("{a:e}").rsplit('e').next().and_then(|e| e.parse().ok()).unwrap_or(0);
+        let digits = (2 - e).max(0) as usize;
+        let s = format!("{v:.digits$}");
+        return if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+    }
+    let s = format!("{v:.2e}");
+    let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+    format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+}
+
+fn figure_title(sweep: &Sweep) -> String {
+    let runs = match sweep.study.runs {
+        Some(n) => format!("{n} runs per point"),
+        None => "one run per point".to_string(),
+    };
+    format!("Pareto front — {} · {} · {runs}", sweep.scenario_name(), sweep.keys().join(" × "))
+}
+
+fn series(sweep: &Sweep, points: &[PointResult], marks: &[Vec<bool>]) -> Vec<Series> {
+    sweep
+        .study
+        .strategies
+        .iter()
+        .enumerate()
+        .map(|(s, st)| Series {
+            strategy: st.name().to_string(),
+            marks: points
+                .iter()
+                .zip(&marks[s])
+                .map(|(p, &optimal)| {
+                    let r = &p.rows[s];
+                    Mark {
+                        x: r.updates.avg,
+                        x_std: r.updates.std,
+                        y: r.d_rms_m.avg,
+                        y_std: r.d_rms_m.std,
+                        label: label(sweep, &p.values),
+                        optimal,
+                    }
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+fn describe(sweep: &Sweep, values: &[f64], r: &Row) -> String {
+    let assignments: Vec<String> =
+        sweep.keys().iter().zip(values).map(|(k, v)| format!("{k}={}", short_number(*v))).collect();
+    format!(
+        "{}: {} ± {} updates, d_RMS {:.3} ± {:.3} m",
+        assignments.join(" "),
+        short_number(r.updates.avg),
+        short_number(r.updates.std),
+        r.d_rms_m.avg,
+        r.d_rms_m.std
+    )
+}
+
+/// Per strategy, its Pareto-optimal points; with `max_d_rms`, also the point with the
+/// fewest updates within the bound (or that none is).
+pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) -> String {
+    let marks = marks(sweep, points);
+    let mut out = String::new();
+    for (s, st) in sweep.study.strategies.iter().enumerate() {
+        let optimal: Vec<&PointResult> =
+            points.iter().zip(&marks[s]).filter(|(_, m)| **m).map(|(p, _)| p).collect();
+        let labels: Vec<String> = optimal.iter().map(|p| label(sweep, &p.values)).collect();
+        out.push_str(&format!(
+            "{:<14} Pareto-optimal at {} of {} points: {}\n",
+            st.name(),
+            optimal.len(),
+            points.len(),
+            labels.join("; ")
+        ));
+    }
+    if let Some(bound) = max_d_rms {
+        for (s, st) in sweep.study.strategies.iter().enumerate() {
+            let line = match best_under(&xy(points, s), bound) {
+                Some(i) => format!(
+                    "fewest updates with d_RMS ≤ {bound} m at {}",
+                    describe(sweep, &points[i].values, &points[i].rows[s])
+                ),
+                None => {
+                    let lowest =
+                        points.iter().min_by(|a, b| a.rows[s].d_rms_m.avg.total_cmp(&b.rows[s].d_rms_m.avg));
+                    let low = lowest.map_or(String::new(), |p| {
+                        format!(" (the lowest is at {})", describe(sweep, &p.values, &p.rows[s]))
+                    });
+                    format!("no point has d_RMS ≤ {bound} m{low}")
+                }
+            };
+            out.push_str(&format!("{:<14} {line}\n", st.name()));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn short_numbers_keep_three_significant_digits() {
+        let cases = [
+            (1e-4, "1e-4"),
+            (2.154434690031884e-6, "2.15e-6"),
+            (0.25, "0.25"),
+            (65.0, "65"),
+            (6476.0, "6476"),
+            (48.37, "48.4"),
+            (0.01, "0.01"),
+            (12345.0, "1.23e4"),
+            (-0.5, "-0.5"),
+            (0.0, "0"),
+        ];
+        for (v, want) in cases {
+            assert_eq!(short_number(v), want, "{v}");
+        }
+    }
+}
