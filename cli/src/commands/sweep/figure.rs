@@ -1,4 +1,4 @@
-//! `pareto.svg`: formation updates (log scale) against d_RMS, per strategy, each point
+//! `pareto.svg`: one panel per strategy, formation updates against d_RMS at every point
 //! with ±1 std error bars on both axes; the Pareto-optimal points filled, joined and
 //! labelled with their values.
 
@@ -48,102 +48,104 @@ pub fn write(path: &Path, title: &str, series: &[Series]) -> anyhow::Result<()> 
     write_via_partial(path, |partial| draw(partial, title, series))
 }
 
-/// Updates below this are drawn at it: the x axis is logarithmic.
-const MIN_UPDATES: f64 = 0.5;
-
-/// The axes: x from the error bars' ends (log scale, padded by a factor), y likewise
-/// (linear, from 0 when the data come near it).
-fn ranges(series: &[Series]) -> ((f64, f64), (f64, f64)) {
-    let marks = || series.iter().flat_map(|s| &s.marks).filter(|m| m.x.is_finite() && m.y.is_finite());
-    let x_lo = marks().map(|m| (m.x - m.x_std).max(MIN_UPDATES)).fold(f64::INFINITY, f64::min);
-    let x_hi = marks().map(|m| (m.x + m.x_std).max(MIN_UPDATES)).fold(f64::NEG_INFINITY, f64::max);
-    let y_lo = marks().map(|m| m.y - m.y_std).fold(f64::INFINITY, f64::min);
-    let y_hi = marks().map(|m| m.y + m.y_std).fold(f64::NEG_INFINITY, f64::max);
-    if !(x_lo.is_finite() && y_lo.is_finite()) {
-        return ((1.0, 10.0), (0.0, 1.0));
+/// One axis range from the averages (not the error bars: across random initial poses
+/// the spread is often far wider than the differences between points, which the paired
+/// seeds still resolve), padded; a single value gets a span of its own.
+fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    if !lo.is_finite() {
+        return (0.0, 1.0);
     }
-    let pad = ((y_hi - y_lo) * 0.08).max(1e-3);
-    ((x_lo / 1.6, x_hi * 1.6), ((y_lo - pad).max(0.0), y_hi + pad))
+    let pad = ((hi - lo) * 0.12).max(hi.abs().max(1e-3) * 0.02);
+    (lo - pad, hi + pad)
 }
 
 fn draw(path: &Path, title: &str, series: &[Series]) -> anyhow::Result<()> {
-    let root = SVGBackend::new(path, (1000, 680)).into_drawing_area();
+    let panel = (560, 600);
+    let root = SVGBackend::new(path, (panel.0 * series.len().max(1) as u32, panel.1)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
-    let ((x0, x1), (y0, y1)) = ranges(series);
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 18))
-        .margin(16)
+    let root = root.titled(title, ("sans-serif", 18)).map_err(err)?;
+    for (area, s) in root.split_evenly((1, series.len().max(1))).iter().zip(series) {
+        draw_panel(area, s)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+type Panel<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// One strategy: its points with error bars (clamped at the panel's edges), the front
+/// joined and its points filled and labelled.
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    s: &Series,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let c = color(&s.strategy);
+    let (x0, x1) = span(s.marks.iter().map(|m| m.x));
+    let (y0, y1) = span(s.marks.iter().map(|m| m.y));
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("{} — filled: Pareto-optimal", s.strategy), ("sans-serif", 15))
+        .margin(14)
         .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+        .y_label_area_size(62)
+        .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
     chart
         .configure_mesh()
-        .x_desc("formation updates (avg ± std, log scale)")
-        .y_desc("formation d_RMS [m] (avg ± std)")
-        .x_label_formatter(&|v| format!("{v:.0}"))
-        .y_label_formatter(&|v| format!("{v:.2}"))
+        .x_desc("formation updates (avg, bars ±1 std)")
+        .y_desc("formation d_RMS [m] (avg, bars ±1 std)")
+        .x_label_formatter(&|v| if x1 - x0 >= 10.0 { format!("{v:.0}") } else { format!("{v:.2}") })
+        .x_label_formatter(&|v| if x1 - x0 >= 10.0 { format!("{v:.0}") } else { format!("{v:.2}") })
+        .y_label_formatter(&|v| format!("{v:.3}"))
         .draw()
         .map_err(err)?;
-    let at = |x: f64| x.clamp(x0, x1);
-    for s in series {
-        let c = color(&s.strategy);
-        for m in &s.marks {
-            let (x, y) = (at(m.x.max(MIN_UPDATES)), m.y);
-            let bar = c.mix(0.45).stroke_width(1);
-            chart
-                .draw_series([PathElement::new(vec![(x, y - m.y_std), (x, y + m.y_std)], bar)])
-                .map_err(err)?;
-            let (xl, xr) = (at((m.x - m.x_std).max(MIN_UPDATES)), at(m.x + m.x_std));
-            chart.draw_series([PathElement::new(vec![(xl, y), (xr, y)], bar)]).map_err(err)?;
-        }
-        let mut front: Vec<(f64, f64)> =
-            s.marks.iter().filter(|m| m.optimal).map(|m| (at(m.x.max(MIN_UPDATES)), m.y)).collect();
-        front.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        front.dedup();
-        chart
-            .draw_series(LineSeries::new(front, c.stroke_width(2)))
-            .map_err(err)?
-            .label(format!("{} (filled: Pareto-optimal)", s.strategy))
-            .legend(move |(x, y)| {
-                EmptyElement::at((x + 9, y))
-                    + Circle::new((0, 0), 4, c.filled())
-                    + PathElement::new(vec![(-9, 0), (9, 0)], c.stroke_width(2))
-            });
-        chart
-            .draw_series(
-                s.marks
-                    .iter()
-                    .filter(|m| !m.optimal)
-                    .map(|m| Circle::new((at(m.x.max(MIN_UPDATES)), m.y), 3, c.stroke_width(1))),
-            )
-            .map_err(err)?;
-        draw_labels(&mut chart, s, c, &at)?;
+    let cx = |x: f64| x.clamp(x0, x1);
+    let cy = |y: f64| y.clamp(y0, y1);
+    let bar = c.mix(0.35).stroke_width(1);
+    for m in &s.marks {
+        let (x, y) = (cx(m.x), cy(m.y));
+        let lines = [
+            vec![(x, cy(m.y - m.y_std)), (x, cy(m.y + m.y_std))],
+            vec![(cx(m.x - m.x_std), y), (cx(m.x + m.x_std), y)],
+        ];
+        chart.draw_series(lines.into_iter().map(|l| PathElement::new(l, bar))).map_err(err)?;
     }
+    let mut front: Vec<(f64, f64)> =
+        s.marks.iter().filter(|m| m.optimal).map(|m| (cx(m.x), cy(m.y))).collect();
+    front.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    front.dedup();
+    chart.draw_series(LineSeries::new(front, c.stroke_width(2))).map_err(err)?;
     chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 12))
-        .draw()
+        .draw_series(
+            s.marks
+                .iter()
+                .filter(|m| !m.optimal)
+                .map(|m| Circle::new((cx(m.x), cy(m.y)), 4, c.stroke_width(1))),
+        )
         .map_err(err)?;
-    root.present().map_err(err)?;
-    Ok(())
+    // A label right of a point in the right quarter would leave the panel: put it left.
+    let left = |x: f64| x > x0 + 0.75 * (x1 - x0);
+    draw_labels(&mut chart, s, c, &|x, y| (cx(x), cy(y)), &left)
 }
 
 /// The Pareto-optimal points, filled, with their labels; copies of one point (the same
 /// averages at several grid points, as periodic control at every V0) get one label
 /// saying how many there are. Labels alternate above and below the front.
 fn draw_labels<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::combinators::LogCoord<f64>, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut Panel<'_, DB>,
     s: &Series,
     c: RGBColor,
-    at: &dyn Fn(f64) -> f64,
+    at: &dyn Fn(f64, f64) -> (f64, f64),
+    left: &dyn Fn(f64) -> bool,
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
@@ -160,10 +162,12 @@ where
     for (k, (x, y, label, n)) in groups.into_iter().enumerate() {
         let text = if n > 1 { format!("{label} (+{} alike)", n - 1) } else { label.to_string() };
         let dy = if k % 2 == 0 { -16 } else { 6 };
+        // About 6 px per character at 11 px.
+        let dx = if left(x) { -7 - 6 * text.chars().count() as i32 } else { 7 };
         chart
-            .draw_series([EmptyElement::at((at(x.max(MIN_UPDATES)), y))
+            .draw_series([EmptyElement::at(at(x, y))
                 + Circle::new((0, 0), 5, c.filled())
-                + Text::new(text, (7, dy), font.clone())])
+                + Text::new(text, (dx, dy), font.clone())])
             .map_err(err)?;
     }
     Ok(())
