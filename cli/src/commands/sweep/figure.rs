@@ -172,3 +172,34 @@ where
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mark(x: f64, y: f64, label: &str, optimal: bool) -> Mark {
+        Mark { x, x_std: 1.0, y, y_std: 0.01, label: label.into(), optimal }
+    }
+
+    #[test]
+    fn only_pareto_points_are_labelled_and_copies_share_a_label() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.svg");
+        let series = [Series {
+            strategy: "centralized".into(),
+            marks: vec![
+                mark(10.0, 0.9, "v0=1e-3", true),
+                mark(15.0, 0.95, "v0=5e-3", false),
+                mark(20.0, 0.5, "v0=1e-4", true),
+                mark(20.0, 0.5, "v0=1e-5", true),
+            ],
+        }];
+        write(&path, "test", &series).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        // plotters writes each text on a line of its own.
+        assert!(svg.contains("\nv0=1e-3\n"), "{svg}");
+        assert!(svg.contains("\nv0=1e-4 (+1 alike)\n"));
+        assert!(!svg.contains("v0=5e-3") && !svg.contains("v0=1e-5"));
+        assert!(!dir.path().join("p.svg.partial").exists());
+    }
+}
