@@ -58,7 +58,7 @@ fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.12).max(hi.abs().max(1e-3) * 0.02);
+    let pad = ((hi - lo) * 0.12).max(hi.abs().max(1e-2) * 2e-3);
     (lo - pad, hi + pad)
 }
 
@@ -105,7 +105,7 @@ where
         .y_desc("formation d_RMS [m] (avg, bars ±1 std)")
         .x_label_formatter(&|v| if x1 - x0 >= 10.0 { format!("{v:.0}") } else { format!("{v:.2}") })
         .x_label_formatter(&|v| if x1 - x0 >= 10.0 { format!("{v:.0}") } else { format!("{v:.2}") })
-        .y_label_formatter(&|v| format!("{v:.3}"))
+        .y_label_formatter(&|v| if y1 - y0 >= 0.02 { format!("{v:.3}") } else { format!("{v:.4}") })
         .draw()
         .map_err(err)?;
     let cx = |x: f64| x.clamp(x0, x1);
