@@ -42,7 +42,7 @@ fn read(p: PathBuf) -> Vec<u8> {
     std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// `N computed, M already` from a sweep's heading.
+/// `N to compute, M already` from a sweep's heading.
 fn counts(o: &std::process::Output) -> (u64, u64) {
     let text = stdout(o);
     let words: Vec<&str> = text.split_whitespace().collect();
@@ -50,7 +50,8 @@ fn counts(o: &std::process::Output) -> (u64, u64) {
         let i = words.iter().position(|x| *x == w).unwrap_or_else(|| panic!("no `{w}` in {text}"));
         words[i - 1].trim_start_matches(';').parse::<u64>().unwrap()
     };
-    (at("computed,"), at("already"))
+    let to = words.iter().position(|x| *x == "compute,").unwrap_or_else(|| panic!("no count in {text}"));
+    (words[to - 2].parse().unwrap(), at("already"))
 }
 
 fn point_files(dir: &Path) -> Vec<PathBuf> {
@@ -210,15 +211,22 @@ fn a_killed_sweep_resumes_where_it_stopped() {
         "--vary",
         "controller.kv=0.4:1.2:lin:40",
     ];
-    let mut child =
-        common::formlog().args(args).env("RAYON_NUM_THREADS", "1").stdout(Stdio::null()).spawn().unwrap();
+    let mut child = common::formlog()
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     while !dir.join("points").is_dir() || point_files(&dir).iter().all(|p| p.extension().unwrap() != "json") {
         assert!(child.try_wait().unwrap().is_none(), "the sweep ended before it could be killed");
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let status = Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
-    assert_eq!(child.wait().unwrap().code(), Some(130));
+    let killed = child.wait_with_output().unwrap();
+    assert_eq!(killed.status.code(), Some(130));
+    assert!(stderr(&killed).starts_with("formlog: interrupted"), "{}", stderr(&killed));
     let left = point_files(&dir);
     assert!(left.iter().all(|p| p.extension().unwrap() == "json"), "a partial point file was left: {left:?}");
     assert!(!dir.join("results.csv").exists());
@@ -331,6 +339,13 @@ fn merge_refuses_missing_duplicate_and_foreign_shards() {
     ok(&common::formlog().args(&args).output().unwrap());
     refused(&merge(&["k1", "other", "k3"]), "a shard of another sweep");
     refused(&merge(&["nowhere"]), "nowhere: cannot read");
+    // A doctored shard count is checked before it sizes anything.
+    let text = std::fs::read_to_string(d("k1/shard-1-of-3.json")).unwrap();
+    assert_eq!(text.matches("\"n\": 3").count(), 1);
+    std::fs::create_dir(d("huge")).unwrap();
+    std::fs::write(d("huge/shard-1-of-3.json"), text.replace("\"n\": 3", "\"n\": 1000000000000000000"))
+        .unwrap();
+    refused(&merge(&["huge"]), "--shard 1/1000000000000000000: K/N needs 1 ≤ K ≤ N ≤ 100000");
     ok(&merge(&["k1", "k2", "k3"]));
 }
 

@@ -17,7 +17,8 @@ pub fn run(m: SweepMergeArgs) -> anyhow::Result<Code> {
         files.into_iter().map(|f| store::read_shard(&f).map(|s| (f, s))).collect::<anyhow::Result<_>>()?;
     let (first_path, first) = &shards[0];
     let sweep = Sweep::from_json(&first.plan, &first_path.display().to_string())?;
-    let n = first.shard.n;
+    // Checked before `n` sizes anything.
+    let n = Shard::parse(&format!("{}/{}", first.shard.k, first.shard.n))?.n;
     let mut seen: Vec<Option<&PathBuf>> = vec![None; n as usize];
     let mut points: Vec<PointResult> = Vec::new();
     for (path, s) in &shards {

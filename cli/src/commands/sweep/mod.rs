@@ -78,7 +78,7 @@ fn compute(a: SweepRunArgs) -> anyhow::Result<Code> {
     Ok(Code::Ok)
 }
 
-/// `sweep of paper-lab: 13 points × 3 strategies × 20 runs (paired seeds); 13 computed, 0 already in DIR/points`.
+/// `sweep of paper-lab: 13 points × 3 strategies × 20 runs … (paired seeds); 13 to compute, 0 already in DIR/points`.
 fn heading(sweep: &Sweep, shard: Option<Shard>, owned: usize, missing: usize, out: &Path) -> String {
     let runs = match sweep.study.runs {
         Some(n) => format!("{n} runs with initial positions within {} m", sweep.study.radius),
@@ -89,7 +89,7 @@ fn heading(sweep: &Sweep, shard: Option<Shard>, owned: usize, missing: usize, ou
         None => String::new(),
     };
     format!(
-        "sweep of {}: {} points × {} strategies × {runs} (paired seeds){share}; {missing} computed, {} already in {}",
+        "sweep of {}: {} points × {} strategies × {runs} (paired seeds){share}; {missing} to compute, {} already in {}",
         sweep.scenario_name(),
         sweep.grid.len(),
         sweep.study.strategies.len(),
