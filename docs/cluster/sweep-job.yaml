@@ -12,7 +12,8 @@
 # The image is any image with formlog on its PATH
 # (built from this repository: cargo install --path cli --locked); the PersistentVolumeClaim
 # `formlog-sweep` must be ReadWriteMany so every pod sees the shards.
-# A pod that fails is retried (backoffLimitPerIndex) and keeps the points it had finished.
+# A pod that fails is retried (backoffLimitPerIndex, Kubernetes ≥ 1.29; on older clusters
+# use backoffLimit) and keeps the points it had finished, as they are on the volume.
 apiVersion: batch/v1
 kind: Job
 metadata:

@@ -11,7 +11,8 @@
 #
 #     sbatch --array=1-16 docs/cluster/sweep.sbatch        # 16 shards
 #
-# The array's size is the shard count N; SWEEP_ARGS is the sweep (same on every task).
+# The array's indices must be 1..N (N, the shard count, is the array's size); SWEEP_ARGS is
+# the sweep, the same on every task.
 # A task that dies (node failure, time limit) can be resubmitted with the same index and
 # OUT (OUT=sweep-1234 sbatch --array=7 ...): it keeps the points it had finished
 # (OUT/shard-7/points). The merge below then never runs (it waits for the whole first
