@@ -273,6 +273,7 @@ fn bad_specs_and_sizes_exit_2_with_one_line() {
         (&["--vary", "controller.v0=1e-4,-1"], "--vary point controller.v0=-1: must be > 0"),
         (&["--vary", "controller.v0=1e-4", "--shard", "4/3"], "--shard 4/3: K/N needs 1 ≤ K ≤ N"),
         (&["--vary", "controller.v0=1e-4", "--radius", "1"], "--radius: only applies with --runs"),
+        (&["--vary", "controller.v0=1e-4", "--shard", "1/2", "--max-d-rms", "0.5"], "--max-d-rms: a shard writes no results"),
         (&["--vary", "controller.v0=1e-4", "--runs", "0"], "--runs 0: must be in 1..="),
         (&["--vary", "controller.v0=1e-4", "--max-d-rms", "-1"], "--max-d-rms: must be a distance"),
         (&["--vary", "controller.v0=1e-4", "--strategies", "periodic,periodic"], "listed twice"),

@@ -37,6 +37,12 @@ fn compute(a: SweepRunArgs) -> anyhow::Result<Code> {
     let out = a.out.clone().ok_or_else(|| InputError("--out DIR: required".into()))?;
     let max_d_rms = bound(a.max_d_rms)?;
     let shard = a.shard.as_deref().map(Shard::parse).transpose()?;
+    if shard.is_some() && max_d_rms.is_some() {
+        return Err(InputError(
+            "--max-d-rms: a shard writes no results to summarize; give it to `formlog sweep merge`".into(),
+        )
+        .into());
+    }
     let axes = a.vary.iter().map(|v| Axis::parse(v)).collect::<Result<Vec<_>, _>>()?;
     let base = plan::base(&a)?;
     let sweep = Sweep::new(&base, Grid::new(axes)?, plan::study(&a)?);
