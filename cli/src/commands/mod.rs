@@ -13,6 +13,7 @@ mod recover;
 mod replay;
 mod report;
 mod scenario;
+mod sweep;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 use crate::exit::{Code, InputError};
@@ -35,6 +36,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Scenario(c) => scenario::run(c),
         Command::Capture(a) => capture::run(a),
         Command::Golden(c) => golden::run(c),
+        Command::Sweep(a) => sweep::run(a),
     }
 }
 
