@@ -43,6 +43,25 @@ pub enum Command {
     /// Work with scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Play every camera and robot of a scenario's [field] on loopback, for a capture.
+    Emulate(EmulateArgs),
+}
+
+/// `formlog emulate`.
+#[derive(Debug, Args)]
+pub struct EmulateArgs {
+    /// Scenario (with a [field] section, e.g. field-loopback), seed and overrides.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Also record the true poses and the commands as applied (.mcap).
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Overwrite an existing --truth file.
+    #[arg(long)]
+    pub force: bool,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `formlog record`.

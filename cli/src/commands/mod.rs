@@ -3,6 +3,7 @@
 mod cat;
 mod compare;
 mod diff;
+mod emulate;
 mod info;
 mod plot;
 mod record;
@@ -27,6 +28,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Plot(a) => plot::run(a),
         Command::Diff(a) => diff::run(a),
         Command::Scenario(c) => scenario::run(c),
+        Command::Emulate(a) => emulate::run(a),
     }
 }
 

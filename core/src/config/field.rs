@@ -42,6 +42,129 @@ pub struct FieldConfig {
     pub cameras: Vec<FieldDevice>,
     /// Every robot, by id.
     pub robots: Vec<FieldDevice>,
+    /// Faults `formlog emulate` injects (none by default).
+    #[serde(default)]
+    pub faults: FaultsConfig,
+}
+
+/// `[field.faults]`: what `formlog emulate` does wrong on purpose, so the Centre's defences
+/// can be tested (docs/PROTOCOL.md). Draws are seeded by `run.seed`; times are seconds
+/// after the emulator starts. Loss is `world.loss`, the channel's; these come on top.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaultsConfig {
+    /// Extra delay of every datagram a device sends, s.
+    pub delay: f64,
+    /// Extra delay drawn uniformly in [0, jitter] per datagram, s.
+    pub jitter: f64,
+    /// Probability that a datagram is held back `reorder_hold` so later ones overtake it.
+    pub reorder: f64,
+    /// How long a reordered datagram is held back, s.
+    pub reorder_hold: f64,
+    /// Probability that a datagram is sent twice.
+    pub duplicate: f64,
+    /// Probability that one byte of a datagram is flipped.
+    pub corrupt: f64,
+    /// Probability that a device re-sends its previous datagram (an old sequence number)
+    /// after a new one.
+    pub replay: f64,
+    /// Every this many s a stranger sends a hello as camera_1 from an unlisted loopback
+    /// address; 0 never.
+    pub stranger_period: f64,
+    /// A robot (id) that goes silent at `silent_at`: from then on it neither sends nor
+    /// hears anything, so its watchdog stops it; 0 none.
+    pub silent_robot: u32,
+    /// When the silent robot goes silent, s.
+    pub silent_at: f64,
+    /// A camera (id) that stalls in [`stall_from`, `stall_until`): it hears nothing and
+    /// sends nothing; 0 none.
+    ///
+    /// [`stall_from`]: FaultsConfig::stall_from
+    /// [`stall_until`]: FaultsConfig::stall_until
+    pub stall_camera: u32,
+    /// Start of the stall, s.
+    pub stall_from: f64,
+    /// End of the stall, s.
+    pub stall_until: f64,
+    /// Offset of every emulated device's clock from Unix time, s (may be negative).
+    pub clock_offset: f64,
+    /// Drift of every emulated device's clock, parts per million (may be negative).
+    pub clock_drift_ppm: f64,
+}
+
+/// The longest fault delay, hold, period or instant, s (an hour, the longest run).
+const MAX_FAULT_S: f64 = 3600.0;
+/// The largest clock drift, ppm: 1 %, far beyond any quartz.
+const MAX_DRIFT_PPM: f64 = 10_000.0;
+/// The shortest stranger period, s: at most 100 stranger datagrams a second.
+const MIN_STRANGER_PERIOD_S: f64 = 0.01;
+
+impl FaultsConfig {
+    /// Probabilities in [0, 1], times in [0, 1 h], drift within ±1 %, device ids of the
+    /// scenario, a stall that does not end before it starts.
+    pub fn check(&self, cameras: usize, robots: usize) -> Result<(), Invalid> {
+        for (key, p) in [
+            ("reorder", self.reorder),
+            ("duplicate", self.duplicate),
+            ("corrupt", self.corrupt),
+            ("replay", self.replay),
+        ] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(bad(
+                    &format!("field.faults.{key}"),
+                    format!("must be a probability in [0, 1], got {p}"),
+                ));
+            }
+        }
+        for (key, s) in [
+            ("delay", self.delay),
+            ("jitter", self.jitter),
+            ("reorder_hold", self.reorder_hold),
+            ("stranger_period", self.stranger_period),
+            ("silent_at", self.silent_at),
+            ("stall_from", self.stall_from),
+            ("stall_until", self.stall_until),
+        ] {
+            if !(0.0..=MAX_FAULT_S).contains(&s) {
+                return Err(bad(
+                    &format!("field.faults.{key}"),
+                    format!("must be in [0, {MAX_FAULT_S}] s, got {s}"),
+                ));
+            }
+        }
+        if self.stranger_period > 0.0 && self.stranger_period < MIN_STRANGER_PERIOD_S {
+            let problem = format!(
+                "must be 0 (never) or at least {MIN_STRANGER_PERIOD_S} s, got {}",
+                self.stranger_period
+            );
+            return Err(bad("field.faults.stranger_period", problem));
+        }
+        if self.stall_until < self.stall_from {
+            return Err(bad(
+                "field.faults.stall_until",
+                format!("must not be before stall_from ({} s)", self.stall_from),
+            ));
+        }
+        for (key, id, n) in
+            [("silent_robot", self.silent_robot, robots), ("stall_camera", self.stall_camera, cameras)]
+        {
+            if id as usize > n {
+                return Err(bad(
+                    &format!("field.faults.{key}"),
+                    format!("must be 0 (none) or an id 1–{n}, got {id}"),
+                ));
+            }
+        }
+        if self.clock_offset.abs() > MAX_FAULT_S {
+            let problem = format!("must be within ±{MAX_FAULT_S} s, got {}", self.clock_offset);
+            return Err(bad("field.faults.clock_offset", problem));
+        }
+        if self.clock_drift_ppm.abs() > MAX_DRIFT_PPM {
+            let problem = format!("must be within ±{MAX_DRIFT_PPM} ppm, got {}", self.clock_drift_ppm);
+            return Err(bad("field.faults.clock_drift_ppm", problem));
+        }
+        Ok(())
+    }
 }
 
 /// The sender name of camera `id` on the wire and in topics.
@@ -80,7 +203,7 @@ impl FieldConfig {
             }
             seen.push((name, addr));
         }
-        Ok(())
+        self.faults.check(cameras, robots)
     }
 }
 
@@ -112,6 +235,7 @@ mod tests {
             key_file: String::new(),
             cameras: vec![dev(1, 47811), dev(2, 47812)],
             robots: vec![dev(1, 47821)],
+            faults: FaultsConfig::default(),
         }
     }
 
@@ -128,5 +252,50 @@ mod tests {
         let mut garbled = field();
         garbled.centre = "localhost".into();
         assert!(garbled.check(2, 1).unwrap_err().problem.contains("\"ip:port\""));
+    }
+
+    #[test]
+    fn faults_are_checked_by_key() {
+        let key = |faults: FaultsConfig| {
+            let f = FieldConfig { faults, ..field() };
+            f.check(2, 1).err().map(|e| e.key)
+        };
+        assert_eq!(key(FaultsConfig::default()), None, "no faults is valid");
+        let all = FaultsConfig {
+            corrupt: 1.0,
+            stall_camera: 2,
+            stall_from: 1.0,
+            stall_until: 1.0,
+            ..Default::default()
+        };
+        assert_eq!(key(all), None, "edges are allowed: certain corruption, an empty stall");
+        let k = |s: &str| Some(s.to_string());
+        assert_eq!(key(FaultsConfig { duplicate: 1.5, ..Default::default() }), k("field.faults.duplicate"));
+        assert_eq!(key(FaultsConfig { jitter: -0.1, ..Default::default() }), k("field.faults.jitter"));
+        assert_eq!(key(FaultsConfig { delay: f64::NAN, ..Default::default() }), k("field.faults.delay"));
+        assert_eq!(
+            key(FaultsConfig { stranger_period: 0.001, ..Default::default() }),
+            k("field.faults.stranger_period")
+        );
+        let backwards = FaultsConfig { stall_from: 2.0, stall_until: 1.0, ..Default::default() };
+        assert_eq!(key(backwards), k("field.faults.stall_until"));
+        assert_eq!(
+            key(FaultsConfig { silent_robot: 2, ..Default::default() }),
+            k("field.faults.silent_robot"),
+            "one robot"
+        );
+        assert_eq!(
+            key(FaultsConfig { stall_camera: 3, ..Default::default() }),
+            k("field.faults.stall_camera")
+        );
+        assert_eq!(
+            key(FaultsConfig { clock_drift_ppm: -2e4, ..Default::default() }),
+            k("field.faults.clock_drift_ppm")
+        );
+        assert_eq!(
+            key(FaultsConfig { clock_offset: -5.0, ..Default::default() }),
+            None,
+            "a clock may be behind"
+        );
     }
 }

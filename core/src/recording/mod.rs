@@ -157,6 +157,9 @@ pub enum WorldKind {
     Simulation,
     /// Real (or emulated) devices on a network: only re-execution is possible.
     Field,
+    /// The true world of `formlog emulate` (`--truth`): true poses and commands as applied,
+    /// no Centre.
+    Emulation,
 }
 
 impl WorldKind {
@@ -165,6 +168,7 @@ impl WorldKind {
         match self {
             WorldKind::Simulation => "simulation",
             WorldKind::Field => "field",
+            WorldKind::Emulation => "emulation",
         }
     }
 }
@@ -175,7 +179,8 @@ impl std::str::FromStr for WorldKind {
         match s {
             "simulation" => Ok(WorldKind::Simulation),
             "field" => Ok(WorldKind::Field),
-            other => Err(format!("unknown world `{other}`; allowed are simulation, field")),
+            "emulation" => Ok(WorldKind::Emulation),
+            other => Err(format!("unknown world `{other}`; allowed are simulation, field, emulation")),
         }
     }
 }

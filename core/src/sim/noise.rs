@@ -16,6 +16,8 @@ pub enum Stream {
     Network = 3,
     /// Initial poses of a Monte Carlo run.
     InitialPose = 5,
+    /// Faults `formlog emulate` injects (jitter, reordering, duplication, corruption, replay).
+    Faults = 7,
 }
 
 /// The address of one draw.

@@ -1,0 +1,173 @@
+//! `formlog emulate`: play every camera and robot of a scenario's `[field]` on loopback
+//! (docs/PROTOCOL.md), optionally recording the truth. The verb only opens files and
+//! sockets and wires flags; the emulator is `formlog_core::field::emulator`.
+
+use super::load_scenario;
+use crate::cli::EmulateArgs;
+use crate::exit::{Code, InputError};
+use crate::files::{PartialOutput, SyncingFile};
+use crate::output::progress_bar;
+use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::config::field::FieldConfig;
+use formlog_core::field::emulator::clock::WireClock;
+use formlog_core::field::emulator::machine::{Emulator, END_MARGIN_NS};
+use formlog_core::field::emulator::runtime::{self, Clock, Ending, Sockets};
+use formlog_core::field::emulator::{EmulatorError, Stats};
+use formlog_core::field::wire::Key;
+use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::{RunInfo, WorldKind};
+use formlog_core::sink::{Metered, NullSink, Sink};
+use formlog_core::{Config, Strategy};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// The largest key file read, bytes: a key is a line of text.
+const MAX_KEY_BYTES: u64 = 4096;
+
+/// The monotonic clock from the emulator's start.
+struct Monotonic(Instant);
+
+impl Clock for Monotonic {
+    fn now_ns(&self) -> u64 {
+        self.0.elapsed().as_nanos() as u64
+    }
+}
+
+/// Runs the verb.
+pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
+    let cfg = load_scenario(&a.scenario)?;
+    let field = cfg.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;
+    let key = read_key(field)?;
+    // Ctrl-C, SIGTERM and SIGHUP end the emulation; the truth recording is then finished validly.
+    crate::interrupt::stop_gracefully();
+    let sockets = Sockets::bind(field)?;
+    let clock = Monotonic(Instant::now());
+    let unix_at_start =
+        SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+    let mut truth = match &a.truth {
+        Some(path) => Some(TruthFile::create(path, a.force, &cfg, unix_at_start)?),
+        None => None,
+    };
+    let faults = &field.faults;
+    let wire = WireClock::new(unix_at_start, faults.clock_offset, faults.clock_drift_ppm);
+    // Sessions differ between runs: they start from the Unix time of the start.
+    let mut emulator = Emulator::new(&cfg, wire, unix_at_start, key)?;
+    let (ending, stats) = match truth.as_mut() {
+        Some(t) => {
+            let mut metered = Metered::new(&mut t.recorder);
+            let done = emulate(&mut emulator, &sockets, &clock, &cfg, &mut metered)?;
+            t.metrics = Some(metered.metrics());
+            done
+        }
+        None => emulate(&mut emulator, &sockets, &clock, &cfg, &mut NullSink)?,
+    };
+    if let Some(t) = truth {
+        t.finish(clock.now_ns(), ending == Ending::Stopped)?;
+    }
+    report(&a, ending, &stats, clock.now_ns())?;
+    Ok(if ending == Ending::Stopped { Code::Interrupted } else { Code::Ok })
+}
+
+fn read_key(field: &FieldConfig) -> anyhow::Result<Option<Key>> {
+    if field.key_file.is_empty() {
+        return Ok(None);
+    }
+    let path = Path::new(&field.key_file);
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_KEY_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| InputError(format!("field.key_file: {}: {e}", path.display())))?;
+    if bytes.len() as u64 > MAX_KEY_BYTES {
+        let problem = format!("field.key_file: {}: larger than {MAX_KEY_BYTES} bytes", path.display());
+        return Err(InputError(problem).into());
+    }
+    let key = Key::from_file_bytes(&bytes).ok_or_else(|| {
+        InputError(format!("field.key_file: {}: empty; a key is a line of text", path.display()))
+    })?;
+    Ok(Some(key))
+}
+
+/// The run, with a progress line on a terminal (devices, requests, commands).
+fn emulate(
+    emulator: &mut Emulator,
+    sockets: &Sockets,
+    clock: &Monotonic,
+    cfg: &Config,
+    truth: &mut dyn Sink,
+) -> anyhow::Result<(Ending, Stats)> {
+    let longest_s = (cfg.duration_ns() + END_MARGIN_NS) / 1_000_000_000;
+    let bar = progress_bar(longest_s, "emulating", false);
+    let mut watch = |s: &Stats| {
+        bar.set_position(clock.now_ns() / 1_000_000_000);
+        bar.set_message(format!(
+            "devices {}/{} · requests {} · commands {} · rejected {}",
+            s.welcomed,
+            s.devices,
+            s.requests,
+            s.commands,
+            s.rejected_total()
+        ));
+        !crate::interrupt::requested()
+    };
+    let ending = runtime::run(emulator, sockets, clock, truth, &mut watch)?;
+    bar.finish_and_clear();
+    Ok((ending, emulator.stats()))
+}
+
+/// The `--truth` recording, in its partial file until finished.
+struct TruthFile {
+    path: PathBuf,
+    output: PartialOutput,
+    recorder: Recorder<SyncingFile>,
+    metrics: Option<RunMetrics>,
+}
+
+impl TruthFile {
+    fn create(path: &Path, force: bool, cfg: &Config, unix_at_start: u64) -> anyhow::Result<TruthFile> {
+        let (output, file) = PartialOutput::create(path, force)?;
+        let mut info = RunInfo::simulation(cfg, Strategy::Periodic);
+        info.world = WorldKind::Emulation;
+        // No Centre runs here: the strategy is the capture's.
+        info.strategy = "none".into();
+        info.origin_unix_ns = unix_at_start;
+        let recorder = Recorder::new(path, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+        Ok(TruthFile { path: path.to_path_buf(), output, recorder, metrics: None })
+    }
+
+    fn finish(self, end_ns: u64, interrupted: bool) -> anyhow::Result<()> {
+        let file = self.recorder.finish(end_ns, interrupted, self.metrics.unwrap_or_default())?;
+        self.output.commit(file)?;
+        eprintln!("recorded {}: the emulated world's truth", self.path.display());
+        Ok(())
+    }
+}
+
+/// One line on stderr; with --json the stats on stdout.
+fn report(a: &EmulateArgs, ending: Ending, stats: &Stats, end_ns: u64) -> anyhow::Result<()> {
+    let why = match ending {
+        Ending::Goodbye => "the Centre said goodbye",
+        Ending::TimeUp => "time up (no goodbye from the Centre)",
+        Ending::Stopped => "interrupted",
+    };
+    eprintln!(
+        "emulated {} devices for {:.1} s ({why}): {} requests, {} measurements, {} commands applied, {} watchdog stops, {} datagrams rejected",
+        stats.devices,
+        end_ns as f64 * 1e-9,
+        stats.requests,
+        stats.measurements,
+        stats.commands,
+        stats.watchdog_stops,
+        stats.rejected_total()
+    );
+    if a.json {
+        let ending = match ending {
+            Ending::Goodbye => "goodbye",
+            Ending::TimeUp => "time_up",
+            Ending::Stopped => "interrupted",
+        };
+        let json = serde_json::json!({ "ending": ending, "end_ns": end_ns, "stats": stats });
+        crate::outln!("{json}")?;
+    }
+    Ok(())
+}

@@ -1,0 +1,192 @@
+//! The faults `formlog emulate` injects into what its devices send (`[field.faults]`):
+//! extra delay and jitter, reordering, duplication, corruption and replayed sequence
+//! numbers, drawn per datagram from the run's seed; and when a device is silent or stalled.
+//! Loss and the channel's own delay are [`crate::sim::devices::Devices::transmit`]'s.
+
+use crate::config::field::FaultsConfig;
+use crate::controller::time::ns_from_secs;
+use crate::sim::noise::{DrawKey, Noise, Stream};
+
+/// One datagram as it will be put on the socket: when, and which bytes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Departure {
+    /// Emulator time, ns.
+    pub at_ns: u64,
+    /// The bytes.
+    pub bytes: Vec<u8>,
+}
+
+/// What was injected so far, for the summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FaultCounts {
+    /// Datagrams held back to be overtaken.
+    pub reordered: u64,
+    /// Datagrams sent twice.
+    pub duplicated: u64,
+    /// Datagrams with a flipped byte.
+    pub corrupted: u64,
+    /// Old datagrams sent again.
+    pub replayed: u64,
+    /// Datagrams from the stranger.
+    pub stranger: u64,
+}
+
+/// The seeded fault injector of one emulator run.
+#[derive(Debug, Clone)]
+pub struct Faults {
+    cfg: FaultsConfig,
+    noise: Noise,
+    drawn: u64,
+    /// What was injected.
+    pub counts: FaultCounts,
+}
+
+fn ns(s: f64) -> u64 {
+    ns_from_secs(s).expect("validated: a time in [0, 1 h]")
+}
+
+impl Faults {
+    /// The injector of a validated `[field.faults]`, seeded with `seed`.
+    pub fn new(cfg: &FaultsConfig, seed: u64) -> Self {
+        Faults { cfg: cfg.clone(), noise: Noise::new(seed), drawn: 0, counts: FaultCounts::default() }
+    }
+
+    /// The datagram `bytes`, delivered by the channel at `delivered_ns`, as it leaves:
+    /// delayed, jittered, maybe held back, corrupted or doubled, and maybe followed by the
+    /// device's `previous` datagram again.
+    pub fn shape(
+        &mut self,
+        delivered_ns: u64,
+        mut bytes: Vec<u8>,
+        previous: Option<&[u8]>,
+    ) -> Vec<Departure> {
+        // Draws are addressed by the datagram's number: the n-th datagram of a run meets the
+        // same faults whatever the others met.
+        self.drawn += 1;
+        let key = DrawKey { stream: Stream::Faults, robot: 0, channel: 0, instant: self.drawn };
+        let [u_jitter, u_reorder, u_corrupt, u_byte, u_duplicate, u_replay] = self.noise.uniforms::<6>(key);
+        let c = &self.cfg;
+        let mut at = delivered_ns + ns(c.delay) + libm::floor(u_jitter * ns(c.jitter) as f64) as u64;
+        if u_reorder < c.reorder {
+            at += ns(c.reorder_hold);
+            self.counts.reordered += 1;
+        }
+        if u_corrupt < c.corrupt && !bytes.is_empty() {
+            let i = ((u_byte * bytes.len() as f64) as usize).min(bytes.len() - 1);
+            // Every byte of a datagram is ASCII, so this one becomes invalid UTF-8: the
+            // receiver must see it as malformed (or wrongly signed), never as other values.
+            bytes[i] ^= 0xff;
+            self.counts.corrupted += 1;
+        }
+        let mut out = vec![Departure { at_ns: at, bytes }];
+        if u_duplicate < c.duplicate {
+            out.push(out[0].clone());
+            self.counts.duplicated += 1;
+        }
+        if let Some(old) = previous.filter(|_| u_replay < c.replay) {
+            out.push(Departure { at_ns: at, bytes: old.to_vec() });
+            self.counts.replayed += 1;
+        }
+        out
+    }
+
+    /// True when robot `id` is silent at emulator time `t_ns`.
+    pub fn robot_silent(&self, id: u32, t_ns: u64) -> bool {
+        id == self.cfg.silent_robot && t_ns >= ns(self.cfg.silent_at)
+    }
+
+    /// True when camera `id` is stalled at emulator time `t_ns`.
+    pub fn camera_stalled(&self, id: u32, t_ns: u64) -> bool {
+        id == self.cfg.stall_camera && (ns(self.cfg.stall_from)..ns(self.cfg.stall_until)).contains(&t_ns)
+    }
+
+    /// The stranger's period, ns, if there is one.
+    pub fn stranger_period_ns(&self) -> Option<u64> {
+        (self.cfg.stranger_period > 0.0).then(|| ns(self.cfg.stranger_period))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn faults(cfg: FaultsConfig) -> Faults {
+        Faults::new(&cfg, 3)
+    }
+
+    #[test]
+    fn without_faults_a_datagram_leaves_once_unchanged_on_delivery() {
+        let mut f = faults(FaultsConfig::default());
+        let out = f.shape(1_000, b"{\"v\":1}".to_vec(), Some(b"old"));
+        assert_eq!(out, vec![Departure { at_ns: 1_000, bytes: b"{\"v\":1}".to_vec() }]);
+        assert_eq!(f.counts, FaultCounts::default());
+    }
+
+    #[test]
+    fn certain_faults_always_happen() {
+        let cfg = FaultsConfig {
+            delay: 0.002,
+            reorder: 1.0,
+            reorder_hold: 0.03,
+            corrupt: 1.0,
+            duplicate: 1.0,
+            replay: 1.0,
+            ..Default::default()
+        };
+        let mut f = faults(cfg);
+        let sent = b"{\"kind\":\"hello\"}".to_vec();
+        let out = f.shape(1_000, sent.clone(), Some(b"old"));
+        // 1 µs + 2 ms delay + 30 ms hold; a copy of the corrupted datagram, then the old one.
+        let at = 1_000 + 2_000_000 + 30_000_000;
+        assert_eq!(out.len(), 3);
+        assert!(out.iter().all(|d| d.at_ns == at));
+        assert_eq!(out[0], out[1]);
+        let flipped: Vec<usize> = (0..sent.len()).filter(|i| out[0].bytes[*i] != sent[*i]).collect();
+        assert_eq!(flipped.len(), 1, "exactly one byte flipped");
+        assert_eq!(out[0].bytes[flipped[0]], sent[flipped[0]] ^ 0xff);
+        assert!(std::str::from_utf8(&out[0].bytes).is_err(), "never valid text again");
+        assert_eq!(out[2].bytes, b"old");
+        let want = FaultCounts { reordered: 1, duplicated: 1, corrupted: 1, replayed: 1, stranger: 0 };
+        assert_eq!(f.counts, want);
+    }
+
+    #[test]
+    fn jitter_stays_within_its_bound_and_rates_match() {
+        let cfg = FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() };
+        let mut f = faults(cfg);
+        let n = 4000;
+        let mut doubled = 0;
+        let mut latest = 0;
+        for _ in 0..n {
+            let out = f.shape(0, b"x".to_vec(), None);
+            latest = latest.max(out[0].at_ns);
+            doubled += usize::from(out.len() == 2);
+        }
+        assert!(latest < 5_000_000 && latest > 4_900_000, "{latest}");
+        assert!((doubled as f64 / n as f64 - 0.25).abs() < 0.03, "{doubled}");
+        // The same seed draws the same faults.
+        let mut again = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
+        let mut first = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
+        assert_eq!(first.shape(0, b"x".to_vec(), None), again.shape(0, b"x".to_vec(), None));
+    }
+
+    #[test]
+    fn silence_and_stalls_cover_their_intervals() {
+        let cfg = FaultsConfig {
+            silent_robot: 2,
+            silent_at: 1.0,
+            stall_camera: 3,
+            stall_from: 2.0,
+            stall_until: 3.0,
+            ..Default::default()
+        };
+        let f = faults(cfg);
+        assert!(!f.robot_silent(2, 999_999_999));
+        assert!(f.robot_silent(2, 1_000_000_000) && f.robot_silent(2, u64::MAX));
+        assert!(!f.robot_silent(1, 5_000_000_000), "only robot 2");
+        assert!(!f.camera_stalled(3, 1_999_999_999));
+        assert!(f.camera_stalled(3, 2_000_000_000) && f.camera_stalled(3, 2_999_999_999));
+        assert!(!f.camera_stalled(3, 3_000_000_000), "the end is excluded");
+        assert!(!f.camera_stalled(1, 2_500_000_000));
+    }
+}

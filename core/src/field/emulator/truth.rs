@@ -1,0 +1,149 @@
+//! What the emulator records with `--truth`: the true poses every Δ (`formlog.TruePose` on
+//! `/robot_{n}/truth`, with the distance error (2) against the formation reference) and
+//! each command as applied (`/robot_{n}/cmd_vel`), on emulator time.
+//!
+//! The reference runs on the Centre's run clock, which starts at the Centre's start input
+//! s. The emulator learns s from the first request: it is for the first update
+//! t_0 = s + τ_t + τ_s + 2τ_t + τ_c + τ_r (docs/ARCHITECTURE.md, "Timing of one update").
+//! Truth samples start at the first grid instant k·Δ ≥ s.
+
+use crate::config::Config;
+use crate::controller::control::errors;
+use crate::controller::trajectory::Formation;
+use crate::sim::devices::SimRobot;
+use crate::sink::{Sink, SinkError};
+use formlog_schemas::{Message, Pose2D, ReferenceState, RobotId, TruePose, VelocityCommand};
+
+/// The truth recorder's clock and formation.
+#[derive(Debug, Clone)]
+pub struct Truth {
+    formation: Formation,
+    delta_ns: u64,
+    first_update_after_start_ns: u64,
+    start_ns: Option<u64>,
+    sampling: bool,
+}
+
+impl Truth {
+    /// For a validated config; the run's start is not known yet.
+    pub fn new(cfg: &Config) -> Self {
+        let d = &cfg.delays;
+        let chain = cfg.ns(d.tau_t) * 3 + cfg.ns(d.tau_s) + cfg.ns(d.tau_c) + cfg.ns(d.tau_r);
+        Truth {
+            formation: Formation::new(&cfg.path, &cfg.robots),
+            delta_ns: cfg.delta_ns(),
+            first_update_after_start_ns: chain,
+            start_ns: None,
+            sampling: false,
+        }
+    }
+
+    /// Δ, ns.
+    pub fn delta_ns(&self) -> u64 {
+        self.delta_ns
+    }
+
+    /// The Centre's start s in emulator time, once learnt.
+    pub fn start_ns(&self) -> Option<u64> {
+        self.start_ns
+    }
+
+    /// A request for the update at `for_update_ns` (emulator time) arrived; the first one
+    /// fixes the start.
+    pub fn learn_start(&mut self, for_update_ns: u64) {
+        if self.start_ns.is_none() {
+            self.start_ns = Some(for_update_ns.saturating_sub(self.first_update_after_start_ns));
+        }
+    }
+
+    /// Once, when the start is known: the first grid instant k·Δ at or after both the start
+    /// and `now_ns`, where sampling begins.
+    pub fn first_sample_ns(&mut self, now_ns: u64) -> Option<u64> {
+        let start = self.start_ns.filter(|_| !self.sampling)?;
+        self.sampling = true;
+        Some(start.max(now_ns).div_ceil(self.delta_ns) * self.delta_ns)
+    }
+
+    fn reference(&self, index: usize, t_ns: u64) -> ReferenceState {
+        self.formation.reference(index, t_ns.saturating_sub(self.start_ns.unwrap_or(t_ns)))
+    }
+
+    /// Records every robot's true pose at `now_ns`.
+    pub fn sample(&self, now_ns: u64, robots: &[SimRobot], sink: &mut dyn Sink) -> Result<(), SinkError> {
+        for (i, r) in robots.iter().enumerate() {
+            let reference = self.reference(i, now_ns);
+            let m = Message::TruePose(TruePose {
+                robot_id: RobotId::from_index(i),
+                stamp_ns: now_ns,
+                pose: r.pose,
+                v: r.v,
+                omega: r.omega,
+                reference,
+                distance_error: errors(r.pose, &reference).d,
+            });
+            sink.record(now_ns, now_ns, &m)?;
+        }
+        sink.progress(now_ns);
+        Ok(())
+    }
+
+    /// Records a command robot `index` applied at `applied_ns` (for the update at
+    /// `effective_ns`, received at `received_ns`), with the true pose then as its state.
+    pub fn command(
+        &self,
+        index: usize,
+        (v, omega): (f64, f64),
+        pose: Pose2D,
+        (applied_ns, effective_ns, received_ns): (u64, u64, u64),
+        stop: bool,
+        sink: &mut dyn Sink,
+    ) -> Result<(), SinkError> {
+        let m = Message::VelocityCommand(VelocityCommand {
+            robot_id: RobotId::from_index(index),
+            v,
+            omega,
+            effective_at_ns: effective_ns,
+            apply_at_ns: applied_ns,
+            state: pose,
+            reference: self.reference(index, applied_ns),
+            hold: false,
+            stop,
+        });
+        sink.record(applied_ns, received_ns, &m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::devices::Devices;
+
+    #[test]
+    fn the_start_is_the_first_requested_update_less_the_delay_chain() {
+        let cfg = crate::config::load("field-loopback", &[]).unwrap();
+        let mut t = Truth::new(&cfg);
+        assert_eq!(t.first_sample_ns(0), None, "no request yet");
+        // paper-lab: t_0 = s + 3·20 + 70 + 10 + 100 ms = s + 240 ms.
+        t.learn_start(5_240_000_000);
+        t.learn_start(9_000_000_000);
+        assert_eq!(t.start_ns(), Some(5_000_000_000), "the first request fixes it");
+        assert_eq!(t.first_sample_ns(5_003_000_000), Some(5_010_000_000), "the next grid instant");
+        assert_eq!(t.first_sample_ns(6_000_000_000), None, "only once");
+    }
+
+    #[test]
+    fn a_sample_at_the_start_measures_the_initial_formation_error() {
+        let cfg = crate::config::load("field-loopback", &[]).unwrap();
+        let mut t = Truth::new(&cfg);
+        t.learn_start(2_240_000_000);
+        let mut null = crate::sink::NullSink;
+        let mut sink = crate::sink::Metered::new(&mut null);
+        let devices = Devices::new(&cfg);
+        t.sample(2_000_000_000, devices.robots(), &mut sink).unwrap();
+        // At run time 0 R1's reference is 1 m behind the leader's start (−1.1, −0.6): the
+        // point (−2.1, −0.6); R1 starts at (−2.70, −0.21).
+        let d1 = libm::hypot(-2.70 + 2.1, -0.21 + 0.6);
+        let m = sink.metrics();
+        assert!((m.robots[0].d_rms_m - d1).abs() < 1e-12, "{:?}", m.robots[0]);
+    }
+}
