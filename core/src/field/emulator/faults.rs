@@ -53,20 +53,26 @@ impl Faults {
 
     /// The datagram `bytes`, delivered by the channel at `delivered_ns`, as it leaves:
     /// delayed, jittered, maybe held back, corrupted or doubled, and maybe followed by the
-    /// device's `previous` datagram again.
+    /// device's `previous` datagram again. Delays are drawn apart, but a datagram does not
+    /// leave before `in_order_ns` (its device's previous one: a device's link is first in,
+    /// first out, and the Centre refuses a sequence number below one it has seen); only
+    /// the reorder fault breaks the order. Also returns the new `in_order_ns`.
     pub fn shape(
         &mut self,
         delivered_ns: u64,
+        in_order_ns: u64,
         mut bytes: Vec<u8>,
         previous: Option<&[u8]>,
-    ) -> Vec<Departure> {
+    ) -> (Vec<Departure>, u64) {
         // Draws are addressed by the datagram's number: the n-th datagram of a run meets the
         // same faults whatever the others met.
         self.drawn += 1;
         let key = DrawKey { stream: Stream::Faults, robot: 0, channel: 0, instant: self.drawn };
         let [u_jitter, u_reorder, u_corrupt, u_byte, u_duplicate, u_replay] = self.noise.uniforms::<6>(key);
         let c = &self.cfg;
-        let mut at = delivered_ns + ns(c.delay) + libm::floor(u_jitter * ns(c.jitter) as f64) as u64;
+        let in_order = (delivered_ns + ns(c.delay) + libm::floor(u_jitter * ns(c.jitter) as f64) as u64)
+            .max(in_order_ns);
+        let mut at = in_order;
         if u_reorder < c.reorder {
             at += ns(c.reorder_hold);
             self.counts.reordered += 1;
@@ -87,7 +93,7 @@ impl Faults {
             out.push(Departure { at_ns: at, bytes: old.to_vec() });
             self.counts.replayed += 1;
         }
-        out
+        (out, in_order)
     }
 
     /// True when robot `id` is silent at emulator time `t_ns`.
@@ -117,8 +123,11 @@ mod tests {
     #[test]
     fn without_faults_a_datagram_leaves_once_unchanged_on_delivery() {
         let mut f = faults(FaultsConfig::default());
-        let out = f.shape(1_000, b"{\"v\":1}".to_vec(), Some(b"old"));
+        let (out, next) = f.shape(1_000, 0, b"{\"v\":1}".to_vec(), Some(b"old"));
         assert_eq!(out, vec![Departure { at_ns: 1_000, bytes: b"{\"v\":1}".to_vec() }]);
+        assert_eq!(next, 1_000);
+        let (out, next) = f.shape(500, 1_000, b"x".to_vec(), None);
+        assert_eq!((out[0].at_ns, next), (1_000, 1_000), "never before the previous datagram");
         assert_eq!(f.counts, FaultCounts::default());
     }
 
@@ -135,7 +144,8 @@ mod tests {
         };
         let mut f = faults(cfg);
         let sent = b"{\"kind\":\"hello\"}".to_vec();
-        let out = f.shape(1_000, sent.clone(), Some(b"old"));
+        let (out, in_order) = f.shape(1_000, 0, sent.clone(), Some(b"old"));
+        assert_eq!(in_order, 1_000 + 2_000_000, "the hold does not delay the next datagram");
         // 1 µs + 2 ms delay + 30 ms hold; a copy of the corrupted datagram, then the old one.
         let at = 1_000 + 2_000_000 + 30_000_000;
         assert_eq!(out.len(), 3);
@@ -158,7 +168,7 @@ mod tests {
         let mut doubled = 0;
         let mut latest = 0;
         for _ in 0..n {
-            let out = f.shape(0, b"x".to_vec(), None);
+            let (out, _) = f.shape(0, 0, b"x".to_vec(), None);
             latest = latest.max(out[0].at_ns);
             doubled += usize::from(out.len() == 2);
         }
@@ -167,7 +177,7 @@ mod tests {
         // The same seed draws the same faults.
         let mut again = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
         let mut first = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
-        assert_eq!(first.shape(0, b"x".to_vec(), None), again.shape(0, b"x".to_vec(), None));
+        assert_eq!(first.shape(0, 0, b"x".to_vec(), None), again.shape(0, 0, b"x".to_vec(), None));
     }
 
     #[test]

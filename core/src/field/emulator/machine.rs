@@ -57,6 +57,8 @@ struct Endpoint {
     goodbye: bool,
     last_heard_ns: Option<u64>,
     previous: Option<Vec<u8>>,
+    /// When its latest datagram leaves the channel: a device's link is first in, first out.
+    channel_free_ns: u64,
 }
 
 /// What happens at an instant.
@@ -123,6 +125,7 @@ impl Emulator {
                 goodbye: false,
                 last_heard_ns: None,
                 previous: None,
+                channel_free_ns: 0,
             })
             .collect();
         let mut emulator = Emulator {
@@ -334,7 +337,10 @@ impl Emulator {
             self.stats.lost += 1;
             return;
         };
-        for Departure { at_ns, bytes } in self.faults.shape(delivered, bytes, previous.as_deref()) {
+        let floor = self.endpoints[i].channel_free_ns;
+        let (departures, in_order_ns) = self.faults.shape(delivered, floor, bytes, previous.as_deref());
+        self.endpoints[i].channel_free_ns = in_order_ns;
+        for Departure { at_ns, bytes } in departures {
             self.push(at_ns, Event::Depart(Datagram { socket: Socket::Device(i), bytes }));
         }
     }
