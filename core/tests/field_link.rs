@@ -22,6 +22,7 @@ fn field(camera: &UdpSocket, robot: &UdpSocket) -> FieldConfig {
         key_file: String::new(),
         cameras: vec![dev(1, camera)],
         robots: vec![dev(1, robot)],
+        faults: Default::default(),
     }
 }
 

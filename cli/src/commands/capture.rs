@@ -136,12 +136,15 @@ fn read_key(field: &FieldConfig) -> anyhow::Result<Option<Key>> {
 }
 
 /// With synchronized clocks, a measured offset beyond Δ/2 means the synchronization is off.
+/// A ping measures the offset only to within half its round trip (the two ways may differ),
+/// so that much is allowed on top.
 fn warn_about_clocks(link: &Link, field: &FieldConfig, delta_ns: u64) {
     if field.clock != ClockPolicy::Synchronized {
         return;
     }
     for d in &link.devices {
-        if let Some(off) = d.clock.disagreement_ns().filter(|o| o.unsigned_abs() > u128::from(delta_ns / 2)) {
+        let (Some(off), Some((_, rtt))) = (d.clock.disagreement_ns(), d.clock.measured()) else { continue };
+        if off.unsigned_abs() > u128::from(delta_ns / 2) + rtt.unsigned_abs() / 2 {
             eprintln!(
                 "formlog: warning: {}'s clock is {:.1} ms off the Centre's (more than Δ/2); check chrony/PTP or use field.clock = \"estimated\"",
                 d.name,

@@ -4,6 +4,7 @@ mod capture;
 mod cat;
 mod compare;
 mod diff;
+mod emulate;
 pub(crate) mod explain;
 mod golden;
 mod info;
@@ -37,6 +38,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Capture(a) => capture::run(a),
         Command::Golden(c) => golden::run(c),
         Command::Sweep(a) => sweep::run(a),
+        Command::Emulate(a) => emulate::run(a),
     }
 }
 

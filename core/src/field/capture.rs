@@ -5,9 +5,10 @@ use crate::config::Config;
 use crate::controller::centre::Centre;
 use crate::controller::trigger::Strategy;
 use crate::driver::{drive, RunOutcome};
-use crate::field::link::{missing, Incoming, Link};
+use crate::field::link::{missing, Link};
 use crate::field::live::LiveWorld;
 use crate::sink::{Sink, SinkError};
+use formlog_schemas::Message;
 use std::time::Duration;
 
 /// Why a capture could not run or stopped.
@@ -43,7 +44,7 @@ pub fn await_devices(link: &mut Link, wait: Duration, stop: fn() -> bool) -> Res
                 missing: missing(&link.devices),
             });
         }
-        let _ = link.receive(Duration::from_nanos(deadline - now).min(Duration::from_millis(20)));
+        link.receive_early(Duration::from_nanos(deadline - now).min(Duration::from_millis(20)));
     }
     Ok(())
 }
@@ -57,7 +58,7 @@ pub fn probe_clocks(link: &mut Link, rounds: usize) {
         }
         let until = link.clock().now_ns() + 20_000_000;
         while link.clock().now_ns() < until {
-            if let Incoming::Idle = link.receive(Duration::from_millis(5)) {}
+            link.receive_early(Duration::from_millis(5));
         }
     }
 }
@@ -76,8 +77,21 @@ pub struct Capture {
 /// Runs the Centre against the devices from now until the run's end (or `stop`), every
 /// message to `sink`; then stops every robot (recorded) and says goodbye — also when the
 /// run failed.
-pub fn run(cfg: &Config, strategy: Strategy, link: Link, stop: fn() -> bool, sink: &mut dyn Sink) -> Capture {
+pub fn run(
+    cfg: &Config,
+    strategy: Strategy,
+    mut link: Link,
+    stop: fn() -> bool,
+    sink: &mut dyn Sink,
+) -> Capture {
+    let early = link.take_early_rejections();
     let mut world = LiveWorld::new(link, stop);
+    if let Err(e) =
+        early.into_iter().try_for_each(|r| sink.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r)))
+    {
+        let unstopped = world.stop_robots(sink);
+        return Capture { outcome: Err(e), world, unstopped };
+    }
     let mut centre = Centre::new(cfg, strategy);
     let start = world.now_ns();
     let outcome = drive(&mut centre, &mut world, start, sink);

@@ -11,6 +11,9 @@ use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
 
+/// The most refused datagrams kept from before the recording began.
+pub const MAX_EARLY_REJECTIONS: usize = 10_000;
+
 /// A device the Centre talks to.
 #[derive(Debug, Clone)]
 pub struct Device {
@@ -57,6 +60,9 @@ pub struct Link {
     /// The devices, cameras first, in id order.
     pub devices: Vec<Device>,
     rejected: BTreeMap<Reason, u64>,
+    /// Datagrams refused before the recording began (the handshake), kept to record them
+    /// once it has; at most [`MAX_EARLY_REJECTIONS`], the rest only counted.
+    early: Vec<RejectedDatagram>,
     /// Ping seq → (device index, sent at).
     pings: BTreeMap<u64, (usize, u64)>,
     buffer: Vec<u8>,
@@ -103,6 +109,7 @@ impl Link {
             clock,
             devices,
             rejected: BTreeMap::new(),
+            early: Vec::new(),
             pings: BTreeMap::new(),
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
         })
@@ -152,6 +159,20 @@ impl Link {
         };
         let _ = self.socket.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr);
         self.seq
+    }
+
+    /// Waits for one datagram before the recording exists: a rejection is kept for later.
+    pub fn receive_early(&mut self, timeout: Duration) {
+        if let Incoming::Rejected(r) = self.receive(timeout) {
+            if self.early.len() < MAX_EARLY_REJECTIONS {
+                self.early.push(r);
+            }
+        }
+    }
+
+    /// The rejections kept from before the recording began.
+    pub fn take_early_rejections(&mut self) -> Vec<RejectedDatagram> {
+        std::mem::take(&mut self.early)
     }
 
     /// Pings device `i` (a clock probe; for robots also the keep-alive).

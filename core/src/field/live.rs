@@ -59,6 +59,10 @@ pub struct LiveWorld {
     pub acks: u64,
     /// Robots reported silent (once each).
     pub silent: Vec<u32>,
+    /// True once the run is over (stopping the robots).
+    ended: bool,
+    /// Measurements that arrived after the run, not fed to the Centre.
+    pub after_end: u64,
     /// Command envelope seq → robot device index, for the stop's acks.
     sent_commands: std::collections::BTreeMap<u64, usize>,
 }
@@ -74,6 +78,8 @@ impl LiveWorld {
             received: 0,
             acks: 0,
             silent: Vec::new(),
+            ended: false,
+            after_end: 0,
             sent_commands: Default::default(),
         }
     }
@@ -84,14 +90,18 @@ impl LiveWorld {
         let rejected = self.link.rejected();
         let by_reason: serde_json::Map<String, serde_json::Value> =
             rejected.iter().map(|(r, n)| (r.name().to_string(), (*n).into())).collect();
+        let origin = self.link.clock().origin_unix_ns() as i128;
         let clocks: Vec<serde_json::Value> = self
             .link
             .devices
             .iter()
             .map(|d| {
-                let (offset, rtt) =
-                    d.clock.measured().map_or((None, None), |(o, r)| (Some(o as i64), Some(r as i64)));
-                serde_json::json!({"device": d.name, "measured_offset_ns": offset, "round_trip_ns": rtt,
+                // The device's clock against Unix time at the Centre (≈ 0 when synchronized).
+                let (offset, rtt) = d
+                    .clock
+                    .measured()
+                    .map_or((None, None), |(o, r)| (Some((o - origin) as i64), Some(r as i64)));
+                serde_json::json!({"device": d.name, "offset_from_unix_ns": offset, "round_trip_ns": rtt,
                                    "disagreement_ns": d.clock.disagreement_ns().map(|x| x as i64)})
             })
             .collect();
@@ -103,6 +113,7 @@ impl LiveWorld {
             "silent_robots": self.silent,
             "unstopped_robots": unstopped,
             "acks": self.acks,
+            "measurements_after_end": self.after_end,
             "clocks": clocks,
         })
     }
@@ -149,6 +160,11 @@ impl LiveWorld {
             Incoming::Accepted { device, admitted, at_ns } => {
                 self.received += 1;
                 match admitted.envelope.body {
+                    // After the run the Centre takes no input: a late measurement is counted.
+                    Body::Measurement { .. } if self.ended => {
+                        self.after_end += 1;
+                        Ok(None)
+                    }
                     Body::Measurement { robot_id, request_id, acquired_at_ns, pose } => {
                         let Role::Camera(camera_id) = admitted.role else { return Ok(None) };
                         let clock = self.link.devices[device].clock;
@@ -215,6 +231,7 @@ impl LiveWorld {
     /// acknowledged one, for at most 1 s; each stop is recorded like any command. Then says
     /// goodbye to every device (three times: a lost goodbye costs only the emulator's margin).
     pub fn stop_robots(&mut self, sink: &mut dyn Sink) -> Vec<u32> {
+        self.ended = true;
         let robots: Vec<(usize, u32)> = self
             .link
             .robots()

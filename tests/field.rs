@@ -1,0 +1,193 @@
+//! Live capture end to end on loopback: `formlog emulate` and `formlog capture` as two
+//! processes, as a field engineer runs them (short runs, loose timing, free ports so tests
+//! run side by side). Each capture re-executes exactly; every way out stops the robots.
+
+mod common;
+use common::*;
+use serde_json::Value;
+use std::net::UdpSocket;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+/// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports.
+fn free_ports() -> Vec<String> {
+    let sockets: Vec<UdpSocket> = (0..8).map(|_| UdpSocket::bind("127.0.0.1:0").unwrap()).collect();
+    let port = |i: usize| sockets[i].local_addr().unwrap().port();
+    let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
+    sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));
+    sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", port(5 + r))));
+    sets
+}
+
+fn args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![verb, "--scenario", "field-loopback"];
+    for s in sets {
+        a.extend(["--set", s.as_str()]);
+    }
+    a.extend_from_slice(extra);
+    a
+}
+
+fn spawn(a: &[&str]) -> Child {
+    formlog().args(a).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Last `/robot_n/cmd_vel` message of each robot.
+fn last_commands(f: &Path) -> Vec<Value> {
+    (1..=3)
+        .map(|n| {
+            let o = run(&["cat", s(f), "--topic", &format!("/robot_{n}/cmd_vel")]);
+            let last = stdout(&o).lines().last().map(|l| serde_json::from_str::<Value>(l).unwrap());
+            last.unwrap_or_else(|| panic!("robot {n} got no command"))["message"].clone()
+        })
+        .collect()
+}
+
+#[test]
+fn a_two_process_experiment_for_each_strategy_re_executes_exactly_and_ends_with_stops() {
+    let dir = tempfile::tempdir().unwrap();
+    for strategy in ["periodic", "centralized", "decentralized"] {
+        let sets = free_ports();
+        let mut sets = sets;
+        sets.push("run.duration=2".into());
+        let truth = dir.path().join(format!("{strategy}-truth.mcap"));
+        let emulator = spawn(&args("emulate", &sets, &["--truth", s(&truth)]));
+        let out = dir.path().join(format!("{strategy}.mcap"));
+        let o = run(&args("capture", &sets, &["--strategy", strategy, "--out", s(&out)]));
+        assert_eq!(o.status.code(), Some(0), "{strategy}: {}", stderr(&o));
+        let e = emulator.wait_with_output().unwrap();
+        assert_eq!(e.status.code(), Some(0), "{strategy} emulator: {}", String::from_utf8_lossy(&e.stderr));
+        // Re-execution of a field recording: exact.
+        let r = run(&["replay", s(&out), "--json"]);
+        assert_eq!(r.status.code(), Some(0), "{strategy}: {}", stdout(&r));
+        assert!(json(&r)["inputs"]["measurement"].as_u64().unwrap() > 0, "{strategy}: measurements arrived");
+        // The recording says what it is, and the robots' last command is the stop.
+        let info = json(&run(&["info", s(&out), "--json"]));
+        assert_eq!(info["run"]["world"], "field", "{strategy}");
+        assert!(info["run"]["origin_unix_ns"].as_u64().unwrap() > 1_600_000_000_000_000_000);
+        assert_eq!(info["field"]["rejected"]["total"], 0, "{strategy}");
+        assert_eq!(info["field"]["unstopped_robots"], serde_json::json!([]), "{strategy}");
+        for c in last_commands(&out) {
+            assert_eq!(
+                (c["stop"].as_bool(), c["v"].as_f64(), c["omega"].as_f64()),
+                (Some(true), Some(0.0), Some(0.0))
+            );
+        }
+        // The emulator applied them: every robot's last applied command is (0, 0).
+        for c in last_commands(&truth) {
+            assert_eq!((c["v"].as_f64(), c["omega"].as_f64()), (Some(0.0), Some(0.0)), "{strategy}: {c}");
+        }
+    }
+}
+
+fn wait_for_start(child: &mut Child, path: &Path) {
+    for _ in 0..30_000 {
+        if std::fs::metadata(path).is_ok_and(|m| m.len() > 0) {
+            return;
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("capture ended ({status}) before recording");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    panic!("{} never appeared", path.display());
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("sh").arg("-c").arg(format!("kill {sig} {}", child.id())).status().unwrap();
+    assert!(ok.success());
+}
+
+#[test]
+fn ctrl_c_stops_every_robot_and_leaves_a_valid_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.push("run.duration=60".into());
+    let truth = dir.path().join("truth.mcap");
+    let emulator = spawn(&args("emulate", &sets, &["--truth", s(&truth)]));
+    let out = dir.path().join("int.mcap");
+    let mut capture = spawn(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    wait_for_start(&mut capture, &dir.path().join("int.mcap.partial"));
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    signal(&capture, "-INT");
+    let o = capture.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = emulator.wait_with_output().unwrap();
+    assert_eq!(e.status.code(), Some(0), "{}", String::from_utf8_lossy(&e.stderr));
+    let info = json(&run(&["info", s(&out), "--json"]));
+    assert_eq!((info["complete"].as_bool(), info["interrupted"].as_bool()), (Some(true), Some(true)));
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+    for c in last_commands(&truth) {
+        assert_eq!((c["v"].as_f64(), c["omega"].as_f64()), (Some(0.0), Some(0.0)), "{c}");
+    }
+}
+
+#[test]
+fn a_killed_capture_is_recovered_and_its_recovered_span_re_executes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.push("run.duration=60".into());
+    let emulator = spawn(&args("emulate", &sets, &[]));
+    let out = dir.path().join("killed.mcap");
+    let partial = dir.path().join("killed.mcap.partial");
+    let mut capture = spawn(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    wait_for_start(&mut capture, &partial);
+    // Long enough for a few closed chunks (the recorder syncs each one).
+    std::thread::sleep(std::time::Duration::from_millis(3000));
+    signal(&capture, "-KILL");
+    capture.wait().unwrap();
+    // The emulator's robots stop by their watchdog; it ends at its own deadline — kill it.
+    signal(&emulator, "-TERM");
+    let _ = emulator.wait_with_output();
+    let fixed = dir.path().join("fixed.mcap");
+    let r = run(&["recover", s(&partial), "--out", s(&fixed)]);
+    assert!(matches!(r.status.code(), Some(0 | 3)), "{}", stderr(&r));
+    let replay = run(&["replay", s(&fixed), "--json"]);
+    assert_eq!(replay.status.code(), Some(0), "{}", stdout(&replay));
+    assert!(json(&replay)["inputs"]["tick"].as_u64().unwrap() > 10);
+}
+
+#[test]
+fn a_capture_without_its_devices_names_the_missing_ones_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = free_ports();
+    let out = dir.path().join("none.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out), "--wait", "0.5"]));
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("no hello from camera_1, camera_2, camera_3, camera_4, robot_1, robot_2, robot_3"),
+        "{err}"
+    );
+    assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing left behind");
+    let o = run(&["capture", "--strategy", "centralized", "--out", s(&out)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("paper-lab: the scenario has no [field] section"), "{}", stderr(&o));
+}
+
+#[test]
+fn faults_from_the_network_are_rejected_counted_and_recorded_while_the_run_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.extend([
+        "run.duration=3".into(),
+        "field.faults.duplicate=0.2".into(),
+        "field.faults.corrupt=0.05".into(),
+    ]);
+    let emulator = spawn(&args("emulate", &sets, &[]));
+    let out = dir.path().join("faults.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let _ = emulator.wait_with_output();
+    let info = json(&run(&["info", s(&out), "--json"]));
+    let by_reason = &info["field"]["rejected"]["by_reason"];
+    assert!(by_reason["replayed"].as_u64().unwrap_or(0) > 0, "duplicates are replays: {by_reason}");
+    let total = info["field"]["rejected"]["total"].as_u64().unwrap();
+    let on_topic = stdout(&run(&["cat", s(&out), "--topic", "/network/rejected"])).lines().count() as u64;
+    assert_eq!(on_topic, total, "every rejected datagram is on /network/rejected");
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+}
