@@ -77,6 +77,16 @@ fn a_two_process_experiment_for_each_strategy_re_executes_exactly_and_ends_with_
                 (Some(true), Some(0.0), Some(0.0))
             );
         }
+        // Against the emulator's truth the formation tracks as the simulation of the same
+        // scenario does (the bound: within 25 %).
+        let t = json(&run(&["info", s(&out), "--truth", s(&truth), "--json"]));
+        let field_d = t["against_truth"]["formation"]["d_rms_m"].as_f64().unwrap();
+        let sim = json(&run(&["compare", "--strategies", strategy, "--set", "run.duration=2", "--json"]));
+        let sim_d = sim["strategies"][strategy]["formation"]["d_rms_m"].as_f64().unwrap();
+        assert!(
+            (field_d / sim_d - 1.0).abs() <= 0.25,
+            "{strategy}: d_RMS {field_d} against the truth, {sim_d} simulated"
+        );
         // The emulator applied them: every robot's last applied command is (0, 0).
         for c in last_commands(&truth) {
             assert_eq!((c["v"].as_f64(), c["omega"].as_f64()), (Some(0.0), Some(0.0)), "{strategy}: {c}");

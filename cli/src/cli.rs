@@ -118,6 +118,10 @@ pub struct CaptureArgs {
 pub struct InfoArgs {
     /// The recording.
     pub file: PathBuf,
+    /// For a field recording: the emulator's true poses (`formlog emulate --truth`), to
+    /// report the distance error against the truth as well as against the estimates.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

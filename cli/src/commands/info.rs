@@ -3,16 +3,25 @@
 use crate::cli::InfoArgs;
 use crate::exit::Code;
 use crate::{out, outln};
-use formlog_core::recording::inspect::{inspect, Inspection};
+use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::recording::inspect::{inspect, truth_metrics, Inspection};
 use serde_json::{json, Value};
 
 /// Runs the verb.
 pub fn run(a: InfoArgs) -> anyhow::Result<Code> {
     let i = inspect(&a.file)?;
+    let truth = a.truth.as_deref().map(truth_metrics).transpose()?;
     if a.json {
-        outln!("{}", serde_json::to_string_pretty(&to_json(&a.file.display().to_string(), &i))?)?;
+        let mut v = to_json(&a.file.display().to_string(), &i);
+        if let Some(t) = &truth {
+            v["against_truth"] = serde_json::to_value(t).expect("metrics serialize");
+        }
+        outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         out!("{}", to_text(&a.file.display().to_string(), &i))?;
+        if let Some(t) = &truth {
+            out!("{}", truth_text(t))?;
+        }
     }
     Ok(Code::Ok)
 }
@@ -169,5 +178,18 @@ fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
             out.push_str(&format!("warning:   robots {robots:?} {what}\n"));
         }
     }
+    out
+}
+
+/// The distance error against the emulator's true poses.
+fn truth_text(t: &RunMetrics) -> String {
+    let mut out = String::from("against the emulator's truth (--truth):\n");
+    for r in &t.robots {
+        out.push_str(&format!("  R{:<9}{:>22.3}{:>13.3}\n", r.id, r.d_rms_m, r.d_l2_m));
+    }
+    out.push_str(&format!(
+        "  {:<10}{:>22.3}{:>13.3}\n",
+        "Formation", t.formation.d_rms_m, t.formation.d_l2_m
+    ));
     out
 }

@@ -96,6 +96,22 @@ pub fn inspect(path: &Path) -> Result<Inspection, LogError> {
     scan(path)
 }
 
+/// The distance error of a run against the true poses an emulator recorded (`formlog
+/// emulate --truth`): d_RMS and d_L2 per robot from its `formlog.TruePose` messages alone.
+pub fn truth_metrics(path: &Path) -> Result<RunMetrics, LogError> {
+    crate::recording::reader::require_whole(path)?;
+    let mut reader = RecordingReader::open(path)?;
+    let mut metrics = MetricsAccumulator::new();
+    while let Some(item) = reader.next() {
+        if let Item::Message { channel, data, .. } = item? {
+            if channel.schema_name == "formlog.TruePose" {
+                metrics.add(&parse_message(path, channel, data)?);
+            }
+        }
+    }
+    Ok(metrics.finish())
+}
+
 /// Inspects by reading every record.
 pub fn scan(path: &Path) -> Result<Inspection, LogError> {
     let size_bytes = std::fs::metadata(path).map_err(|e| LogError::io(path, e))?.len();

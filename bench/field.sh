@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# bench/field.sh — tick lateness (p50/p99/max) and the recorder queue's high-water mark of a
+# live capture: `formlog emulate` and `formlog capture` on loopback, periodic control (the
+# busiest strategy: a decision every 10 ms), field-loopback for DURATION s (default 65).
+# Targets on a 2-core machine: p99 ≤ 1 ms, max ≤ 5 ms, no queue overflow.
+#
+# Usage: bench/field.sh            (DURATION=10 for a short run, NO_BUILD=1 to skip the build)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
+F=target/release/formlog
+DURATION=${DURATION:-65}
+dir=$(mktemp -d)
+trap 'rm -rf "$dir"' EXIT
+"$F" emulate --scenario field-loopback --set run.duration="$DURATION" >"$dir/emulate.log" 2>&1 &
+emulator=$!
+sleep 0.3
+"$F" capture --scenario field-loopback --strategy periodic --set run.duration="$DURATION" \
+  --out "$dir/run.mcap" 2>"$dir/capture.log"
+wait "$emulator"
+echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture"
+"$F" info "$dir/run.mcap" --json | python3 -c '
+import json, sys
+f = json.load(sys.stdin)["field"]
+l = f["tick_lateness_ns"]
+ms = lambda ns: ns / 1e6
+print(f"ticks {l[\"ticks\"]}: lateness p50 {ms(l[\"p50\"]):.3f} ms, p99 {ms(l[\"p99\"]):.3f} ms, max {ms(l[\"max\"]):.3f} ms")
+print(f"recorder queue high-water {f[\"queue_high_water\"]} messages; rejected datagrams {f[\"rejected\"][\"total\"]}")
+print("targets: p99 <= 1 ms", "met" if l["p99"] <= 1e6 else "MISSED", "· max <= 5 ms", "met" if l["max"] <= 5e6 else "MISSED")
+'
+"$F" replay "$dir/run.mcap" | tail -1
