@@ -19,13 +19,14 @@ sleep 0.3
   --out "$dir/run.mcap" 2>"$dir/capture.log"
 wait "$emulator"
 echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture"
-"$F" info "$dir/run.mcap" --json | python3 -c '
+"$F" info "$dir/run.mcap" --json >"$dir/info.json"
+python3 - "$dir/info.json" <<'PY'
 import json, sys
-f = json.load(sys.stdin)["field"]
+f = json.load(open(sys.argv[1]))["field"]
 l = f["tick_lateness_ns"]
-ms = lambda ns: ns / 1e6
-print(f"ticks {l[\"ticks\"]}: lateness p50 {ms(l[\"p50\"]):.3f} ms, p99 {ms(l[\"p99\"]):.3f} ms, max {ms(l[\"max\"]):.3f} ms")
-print(f"recorder queue high-water {f[\"queue_high_water\"]} messages; rejected datagrams {f[\"rejected\"][\"total\"]}")
-print("targets: p99 <= 1 ms", "met" if l["p99"] <= 1e6 else "MISSED", "· max <= 5 ms", "met" if l["max"] <= 5e6 else "MISSED")
-'
+ms = lambda key: l[key] / 1e6
+print(f"ticks {l['ticks']}: lateness p50 {ms('p50'):.3f} ms, p99 {ms('p99'):.3f} ms, max {ms('max'):.3f} ms")
+print(f"recorder queue high-water {f['queue_high_water']} messages; rejected datagrams {f['rejected']['total']}")
+print("targets: p99 <= 1 ms", "met" if l["p99"] <= 1e6 else "MISSED", "| max <= 5 ms", "met" if l["max"] <= 5e6 else "MISSED")
+PY
 "$F" replay "$dir/run.mcap" | tail -1
