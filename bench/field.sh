@@ -4,7 +4,8 @@
 # busiest strategy: a decision every 10 ms), field-loopback for DURATION s (default 65).
 # Targets on a 2-core machine: p99 ≤ 1 ms, max ≤ 5 ms, no queue overflow.
 #
-# Usage: bench/field.sh            (DURATION=10 for a short run, NO_BUILD=1 to skip the build)
+# Usage: bench/field.sh            (DURATION=10 for a short run, NO_BUILD=1 to skip the build,
+#                                   NICE=0 for the emulator at the capture's priority)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
@@ -12,7 +13,9 @@ F=target/release/formlog
 DURATION=${DURATION:-65}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
-"$F" emulate --scenario field-loopback --set run.duration="$DURATION" >"$dir/emulate.log" 2>&1 &
+# In a lab the devices are other machines; here they share 2 cores with the Centre, so the
+# emulator runs at a lower priority (NICE=0 to measure them competing as equals).
+nice -n "${NICE:-15}" "$F" emulate --scenario field-loopback --set run.duration="$DURATION" >"$dir/emulate.log" 2>&1 &
 emulator=$!
 sleep 0.3
 "$F" capture --scenario field-loopback --strategy periodic --set run.duration="$DURATION" \
