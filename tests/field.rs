@@ -201,3 +201,34 @@ fn faults_from_the_network_are_rejected_counted_and_recorded_while_the_run_goes_
     assert_eq!(on_topic, total, "every rejected datagram is on /network/rejected");
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
 }
+
+#[test]
+fn with_a_key_signed_devices_are_captured_and_unsigned_ones_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("lab.key");
+    std::fs::write(&key, "a shared lab secret\n").unwrap();
+    let key_set = format!("field.key_file=\"{}\"", key.display());
+    let mut sets = free_ports();
+    sets.extend(["run.duration=2".into(), key_set.clone()]);
+    // Both sides hold the key: a normal capture that re-executes.
+    let emulator = spawn(&args("emulate", &sets, &[]));
+    let out = dir.path().join("signed.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(emulator.wait_with_output().unwrap().status.code(), Some(0));
+    assert_eq!(json(&run(&["info", s(&out), "--json"]))["field"]["rejected"]["total"], 0);
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+    // Devices without the key: every hello is unsigned, so none is heard.
+    let mut unsigned = free_ports();
+    unsigned.push("run.duration=2".into());
+    let mut keyed = unsigned.clone();
+    keyed.push(key_set);
+    let mut emulator = spawn(&args("emulate", &unsigned, &[]));
+    let out = dir.path().join("refused.mcap");
+    let o = run(&args("capture", &keyed, &["--strategy", "centralized", "--out", s(&out), "--wait", "1"]));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no hello from camera_1"), "{}", stderr(&o));
+    assert!(!out.exists());
+    let _ = emulator.kill();
+    let _ = emulator.wait();
+}
