@@ -232,3 +232,50 @@ fn with_a_key_signed_devices_are_captured_and_unsigned_ones_are_refused() {
     let _ = emulator.kill();
     let _ = emulator.wait();
 }
+
+#[test]
+fn devices_whose_clocks_are_off_are_captured_with_estimated_clocks_and_warned_about_otherwise() {
+    let dir = tempfile::tempdir().unwrap();
+    // Every emulated device's clock runs 3 s ahead of Unix time and gains 50 ppm.
+    let mut sets = free_ports();
+    sets.extend([
+        "run.duration=2".into(),
+        "field.faults.clock_offset=3.0".into(),
+        "field.faults.clock_drift_ppm=50".into(),
+    ]);
+    let mut estimated = sets.clone();
+    estimated.push("field.clock=\"estimated\"".into());
+    let truth = dir.path().join("truth.mcap");
+    let emulator = spawn(&args("emulate", &estimated, &["--truth", s(&truth)]));
+    let out = dir.path().join("estimated.mcap");
+    let o = run(&args("capture", &estimated, &["--strategy", "centralized", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+    let _ = emulator.wait_with_output();
+    let info = json(&run(&["info", s(&out), "--truth", s(&truth), "--json"]));
+    for c in info["field"]["clocks"].as_array().unwrap() {
+        let off = c["offset_from_unix_ns"].as_i64().unwrap();
+        assert!((off - 3_000_000_000).abs() < 30_000_000, "{c}: the 3 s offset, measured");
+    }
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+    // Converted both ways, the measurements still land where they belong: the run tracks
+    // as the simulation does.
+    let field_d = info["against_truth"]["formation"]["d_rms_m"].as_f64().unwrap();
+    let sim = json(&run(&["compare", "--strategies", "centralized", "--set", "run.duration=2", "--json"]));
+    let sim_d = sim["strategies"]["centralized"]["formation"]["d_rms_m"].as_f64().unwrap();
+    assert!((field_d / sim_d - 1.0).abs() <= 0.25, "d_RMS {field_d} against the truth, {sim_d} simulated");
+    // The same devices under "synchronized": the capture says their clocks are off.
+    let mut sets = free_ports();
+    sets.extend(["run.duration=1".into(), "field.faults.clock_offset=3.0".into()]);
+    let emulator = spawn(&args("emulate", &sets, &[]));
+    let out = dir.path().join("synchronized.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    let _ = emulator.wait_with_output();
+    let warned: Vec<f64> = stderr(&o)
+        .lines()
+        .filter_map(|l| l.split("clock is ").nth(1)?.split(" ms").next()?.parse().ok())
+        .collect();
+    assert_eq!(warned.len(), 7, "every device warned about: {}", stderr(&o));
+    assert!(warned.iter().all(|ms| (ms - 3000.0).abs() < 30.0), "{warned:?}");
+    assert!(stderr(&o).contains("use field.clock = \"estimated\""), "{}", stderr(&o));
+}
