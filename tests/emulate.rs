@@ -430,6 +430,8 @@ fn injected_duplicates_and_a_stranger_reach_the_centre() {
     assert!(summary["stats"]["faults"]["duplicated"].as_u64().unwrap() >= 7, "{summary}");
 }
 
+/// 192.0.2.0/24 is reserved for documentation (RFC 5737): the emulator refuses it before
+/// binding or sending anything.
 #[test]
 fn a_device_off_loopback_is_refused_with_one_line() {
     let o = common::run(&[
@@ -437,12 +439,12 @@ fn a_device_off_loopback_is_refused_with_one_line() {
         "--scenario",
         "field-loopback",
         "--set",
-        "field.cameras.1.addr=192.168.0.7:47812",
+        "field.cameras.1.addr=192.0.2.7:47812",
     ]);
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(err.contains("field.cameras.1.addr: 192.168.0.7:47812 is not a loopback address"), "{err}");
+    assert!(err.contains("field.cameras.1.addr: 192.0.2.7:47812 is not a loopback address"), "{err}");
     let o = common::run(&["emulate", "--scenario", "paper-lab"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no [field] section"), "{}", stderr(&o));

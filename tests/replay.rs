@@ -579,21 +579,6 @@ fn a_field_recording_reexecutes() {
     assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
 }
 
-/// A copy of `src` whose `formlog.run` metadata has each (key, value) set.
-fn with_run_keys(src: &std::path::Path, dst: &std::path::Path, keys: &[(&str, &str)]) {
-    rewrite(
-        src,
-        dst,
-        |_, _, _| {},
-        |name, m| {
-            if name == "formlog.run" {
-                m.extend(keys.iter().map(|(k, v)| (k.to_string(), v.to_string())));
-            }
-            true
-        },
-    );
-}
-
 /// The `formlog.run` metadata of a recording, as `info --json` reports it.
 fn run_info(f: &std::path::Path) -> serde_json::Value {
     json(&run(&["info", f.to_str().unwrap(), "--json"]))["run"].clone()

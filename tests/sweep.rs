@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{record, rewrite, run, stderr, stdout};
+use common::{record, run, stderr, stdout, with_run_keys};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
@@ -348,21 +348,6 @@ fn merge_refuses_missing_duplicate_and_foreign_shards() {
         .unwrap();
     refused(&merge(&["huge"]), "--shard 1/1000000000000000000: K/N needs 1 ≤ K ≤ N ≤ 100000");
     ok(&merge(&["k1", "k2", "k3"]));
-}
-
-/// A copy of `src` whose `formlog.run` metadata has each (key, value) set.
-fn with_run_keys(src: &Path, dst: &Path, keys: &[(&str, &str)]) {
-    rewrite(
-        src,
-        dst,
-        |_, _, _| {},
-        |name, m| {
-            if name == "formlog.run" {
-                m.extend(keys.iter().map(|(k, v)| (k.to_string(), v.to_string())));
-            }
-            true
-        },
-    );
 }
 
 #[test]

@@ -176,3 +176,18 @@ pub fn rewrite_schemas(
     }
     w.finish().unwrap();
 }
+
+/// A copy of `src` whose `formlog.run` metadata has `keys` set (added or replaced).
+pub fn with_run_keys(src: &Path, dst: &Path, keys: &[(&str, &str)]) {
+    rewrite(
+        src,
+        dst,
+        |_, _, _| {},
+        |name, m| {
+            if name == "formlog.run" {
+                m.extend(keys.iter().map(|(k, v)| (k.to_string(), v.to_string())));
+            }
+            true
+        },
+    );
+}

@@ -11,7 +11,7 @@ use formlog_core::config::field::{ClockPolicy, FieldConfig};
 use formlog_core::field::capture::{await_devices, probe_clocks};
 use formlog_core::field::link::Link;
 use formlog_core::field::queue::{QueuedSink, QUEUE_CAPACITY};
-use formlog_core::field::wire::Key;
+use formlog_core::field::wire::read_key;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{EndInfo, RunInfo};
 use formlog_core::schemas::Message;
@@ -23,8 +23,6 @@ use std::time::Duration;
 
 /// The longest `--wait` for the devices' hellos, s.
 const MAX_WAIT_S: f64 = 600.0;
-/// The largest key file read, bytes.
-const MAX_KEY_BYTES: u64 = 4096;
 
 /// Counts what the progress line shows, and the run's metrics (also when the run fails).
 struct Progress<'a> {
@@ -65,7 +63,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     if !(a.wait > 0.0 && a.wait <= MAX_WAIT_S) {
         return Err(InputError(format!("--wait {}: must be in (0, {MAX_WAIT_S}] seconds", a.wait)).into());
     }
-    let key = read_key(&field)?;
+    let key = read_key(&field.key_file)?;
     crate::interrupt::stop_gracefully();
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let mut link = Link::open(&field, cfg.robots.len() as u32, key)?;
@@ -119,20 +117,6 @@ fn field_of(cfg: &Config) -> anyhow::Result<FieldConfig> {
         ))
         .into()
     })
-}
-
-fn read_key(field: &FieldConfig) -> anyhow::Result<Option<Key>> {
-    if field.key_file.is_empty() {
-        return Ok(None);
-    }
-    let path = &field.key_file;
-    let bad = |why: String| InputError(format!("field.key_file = {path}: {why}"));
-    let len = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?.len();
-    if len > MAX_KEY_BYTES {
-        return Err(bad(format!("{len} bytes; a key file holds at most {MAX_KEY_BYTES}")).into());
-    }
-    let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
-    Ok(Some(Key::from_file_bytes(&bytes).ok_or_else(|| bad("empty".into()))?))
 }
 
 /// With synchronized clocks, a measured offset beyond Δ/2 means the synchronization is off.

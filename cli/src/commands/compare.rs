@@ -17,14 +17,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     let (cfg, recorded) = match &a.recording {
         Some(file) => {
             // A/B from a recording: its world (config and seed), so the noise is paired.
-            let reseeded = a.scenario.overrides.iter().any(|o| o.trim_start().starts_with("run.seed"));
-            if a.scenario.scenario.is_some() || a.scenario.seed.is_some() || reseeded {
-                return Err(InputError(format!(
-                    "{}: a recording brings its own scenario and seed; drop --scenario, --seed and --set run.seed (other --set keys still apply)",
-                    file.display()
-                ))
-                .into());
-            }
+            super::refuse_own_world(file, &a.scenario)?;
             let src = formlog_core::recording::replay::source(file)?;
             let cfg =
                 formlog_core::recording::replay::counterfactual_config(file, &src, &a.scenario.overrides)?;

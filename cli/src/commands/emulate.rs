@@ -4,26 +4,21 @@
 
 use super::load_scenario;
 use crate::cli::EmulateArgs;
-use crate::exit::{Code, InputError};
+use crate::exit::Code;
 use crate::files::{PartialOutput, SyncingFile};
 use crate::output::progress_bar;
 use formlog_core::analysis::metrics::RunMetrics;
-use formlog_core::config::field::FieldConfig;
 use formlog_core::field::emulator::clock::WireClock;
 use formlog_core::field::emulator::machine::{Emulator, END_MARGIN_NS};
 use formlog_core::field::emulator::runtime::{self, Clock, Ending, Sockets};
 use formlog_core::field::emulator::{EmulatorError, Stats};
-use formlog_core::field::wire::Key;
+use formlog_core::field::wire::read_key;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{RunInfo, WorldKind};
 use formlog_core::sink::{Metered, NullSink, Sink};
 use formlog_core::{Config, Strategy};
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
-
-/// The largest key file read, bytes: a key is a line of text.
-const MAX_KEY_BYTES: u64 = 4096;
 
 /// The monotonic clock from the emulator's start.
 struct Monotonic(Instant);
@@ -38,7 +33,7 @@ impl Clock for Monotonic {
 pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let field = cfg.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;
-    let key = read_key(field)?;
+    let key = read_key(&field.key_file)?;
     // Ctrl-C, SIGTERM and SIGHUP end the emulation; the truth recording is then finished validly.
     crate::interrupt::stop_gracefully();
     let sockets = Sockets::bind(field)?;
@@ -67,25 +62,6 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     }
     report(&a, ending, &stats, clock.now_ns())?;
     Ok(if ending == Ending::Stopped { Code::Interrupted } else { Code::Ok })
-}
-
-fn read_key(field: &FieldConfig) -> anyhow::Result<Option<Key>> {
-    if field.key_file.is_empty() {
-        return Ok(None);
-    }
-    let path = Path::new(&field.key_file);
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_KEY_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(|e| InputError(format!("field.key_file: {}: {e}", path.display())))?;
-    if bytes.len() as u64 > MAX_KEY_BYTES {
-        let problem = format!("field.key_file: {}: larger than {MAX_KEY_BYTES} bytes", path.display());
-        return Err(InputError(problem).into());
-    }
-    let key = Key::from_file_bytes(&bytes).ok_or_else(|| {
-        InputError(format!("field.key_file: {}: empty; a key is a line of text", path.display()))
-    })?;
-    Ok(Some(key))
 }
 
 /// The run, with a progress line on a terminal (devices, requests, commands).

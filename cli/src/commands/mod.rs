@@ -70,3 +70,17 @@ pub fn parse_strategies(names: &[String]) -> anyhow::Result<Vec<Strategy>> {
     }
     Ok(out)
 }
+
+/// A verb that takes its world from a recording refuses a scenario or seed of its own
+/// (other `--set` keys still apply).
+pub fn refuse_own_world(file: &std::path::Path, a: &ScenarioArgs) -> anyhow::Result<()> {
+    let reseeded = a.overrides.iter().any(|o| o.trim_start().starts_with("run.seed"));
+    if a.scenario.is_some() || a.seed.is_some() || reseeded {
+        return Err(InputError(format!(
+            "{}: a recording brings its own scenario and seed; drop --scenario, --seed and --set run.seed (other --set keys still apply)",
+            file.display()
+        ))
+        .into());
+    }
+    Ok(())
+}

@@ -391,9 +391,10 @@ impl Centre {
         let t_k = self.groups[gi].next_update;
         let robots = self.groups[gi].robots.clone();
         let measured = robots.iter().all(|&i| self.measured_for[i].contains(&t_k));
-        let held: Vec<HeldRobot> = robots.iter().map(|&i| self.command(i, t_k, at, out)).collect();
+        let (held, holds): (Vec<HeldRobot>, Vec<bool>) =
+            robots.iter().map(|&i| self.command(i, t_k, at, out)).unzip();
         let lyapunov = lyapunov_now(&self.formation, &held, t_k, self.stc.kv);
-        let prediction = self.plan_next(gi, &held, t_k, measured, at);
+        let prediction = self.plan_next(gi, &held, t_k, measured, holds.contains(&true), at);
         let group = &mut self.groups[gi];
         out.push(Emitted::telemetry(
             at,
@@ -419,8 +420,9 @@ impl Centre {
     }
 
     /// Robot `i`'s update at t_k, emitted at `at`: the UKF prediction, the reference and the
-    /// velocity command; returns the robot as the trigger prediction holds it.
-    fn command(&mut self, i: usize, t_k: u64, at: u64, out: &mut Vec<Emitted>) -> HeldRobot {
+    /// velocity command; returns the robot as the trigger prediction holds it, and whether
+    /// the command only holds a never-measured robot still.
+    fn command(&mut self, i: usize, t_k: u64, at: u64, out: &mut Vec<Emitted>) -> (HeldRobot, bool) {
         let id = RobotId::from_index(i);
         self.measured_for[i] = self.measured_for[i].split_off(&(t_k + 1));
         let reference = self.formation.reference(i, t_k);
@@ -463,14 +465,22 @@ impl Centre {
                 stop: false,
             }),
         });
-        HeldRobot { index: i, pose: state, v, omega }
+        (HeldRobot { index: i, pose: state, v, omega }, hold)
     }
 
     /// The group's next update after t_k: every Δ for periodic control, else the STC
     /// prediction (26)/(27) — brought forward, when t_k ran without a fresh measurement, to
     /// the earliest instant a measurement can reach: a prediction from a stale estimate (a
     /// lost measurement, or a lost command the robot never applied) is not trusted for long.
-    fn plan_next(&self, gi: usize, held: &[HeldRobot], t_k: u64, measured: bool, send_at: u64) -> Prediction {
+    fn plan_next(
+        &self,
+        gi: usize,
+        held: &[HeldRobot],
+        t_k: u64,
+        measured: bool,
+        holding: bool,
+        send_at: u64,
+    ) -> Prediction {
         let kv = self.stc.kv;
         if self.strategy == Strategy::Periodic {
             let next_t_ns = t_k + self.delta;
@@ -482,7 +492,6 @@ impl Centre {
         let remeasure = self.next_reachable(t_k, send_at).max(t_k + self.stc.t_min_ns);
         // A robot held still for want of any measurement gains nothing from updates before
         // its measurement can arrive.
-        let holding = held.iter().any(|r| self.ukfs[r.index].estimate_at(t_k).is_none());
         if !holding && (measured || remeasure >= predicted.next_t_ns) {
             return predicted;
         }

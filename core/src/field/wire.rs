@@ -115,6 +115,38 @@ impl Key {
     }
 }
 
+/// The largest key file read, bytes.
+pub const MAX_KEY_BYTES: u64 = 4096;
+
+/// `field.key_file` cannot be used as a key.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("field.key_file = {path}: {problem}")]
+pub struct KeyFileError {
+    /// The file.
+    pub path: String,
+    /// What is wrong and what is allowed.
+    pub problem: String,
+}
+
+/// The pre-shared key of a `[field]` section: `None` when `key_file` is empty. The file is
+/// read at most [`MAX_KEY_BYTES`] + 1 bytes, so a wrong path (a device, a FIFO) cannot
+/// stall or fill memory. Both ends of a capture read their key here.
+pub fn read_key(key_file: &str) -> Result<Option<Key>, KeyFileError> {
+    use std::io::Read;
+    if key_file.is_empty() {
+        return Ok(None);
+    }
+    let bad = |problem: String| KeyFileError { path: key_file.to_string(), problem };
+    let mut bytes = Vec::new();
+    std::fs::File::open(key_file)
+        .and_then(|f| f.take(MAX_KEY_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(|e| bad(e.to_string()))?;
+    if bytes.len() as u64 > MAX_KEY_BYTES {
+        return Err(bad(format!("larger than {MAX_KEY_BYTES} bytes; a key is a line of text")));
+    }
+    Key::from_file_bytes(&bytes).map(Some).ok_or_else(|| bad("empty; a key is a line of text".into()))
+}
+
 impl fmt::Debug for Key {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str("Key(…)") // never print a secret
@@ -430,6 +462,23 @@ mod tests {
         let tail = &signed[signed.len() - 65..];
         assert_eq!(tail[0], b'\n');
         assert!(tail[1..].iter().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+    }
+
+    #[test]
+    fn a_key_file_is_read_capped_and_refused_when_empty_too_large_or_missing() {
+        let dir = std::env::temp_dir().join(format!("formlog-key-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+        std::fs::write(path("ok"), "secret\n").unwrap();
+        std::fs::write(path("empty"), " \n").unwrap();
+        std::fs::write(path("big"), vec![b'k'; MAX_KEY_BYTES as usize + 1]).unwrap();
+        assert!(read_key("").unwrap().is_none(), "no key file: nothing signed");
+        assert!(read_key(&path("ok")).unwrap().is_some());
+        let problem = |name: &str| read_key(&path(name)).unwrap_err().problem;
+        assert_eq!(problem("empty"), "empty; a key is a line of text");
+        assert_eq!(problem("big"), "larger than 4096 bytes; a key is a line of text");
+        assert!(problem("missing").contains("No such file"));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

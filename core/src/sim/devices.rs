@@ -6,7 +6,7 @@ use crate::config::{CameraConfig, Config};
 use crate::controller::control::{integrate_arc, ArcState};
 use crate::controller::time::secs;
 use crate::sim::noise::{DrawKey, Noise, Stream};
-use formlog_schemas::{NetworkMessageKind, Pose2D, RobotId};
+use formlog_schemas::{NetworkMessageKind, Pose2D, ReferenceState, RobotId, TruePose};
 
 /// The longest constant-velocity piece when a servo is simulated, ns.
 const SERVO_STEP_NS: u64 = 1_000_000;
@@ -22,6 +22,23 @@ pub struct SimRobot {
     pub omega: f64,
     /// The command the servo tracks.
     pub cmd: (f64, f64),
+}
+
+impl SimRobot {
+    /// Robot `index`'s true pose at `t_ns` as recorded on `/robot_{n}/truth`, with its
+    /// distance error (2) against `reference` (the simulated world and the emulator's truth
+    /// record it alike).
+    pub fn true_pose(&self, index: usize, t_ns: u64, reference: ReferenceState) -> TruePose {
+        TruePose {
+            robot_id: RobotId::from_index(index),
+            stamp_ns: t_ns,
+            pose: self.pose,
+            v: self.v,
+            omega: self.omega,
+            reference,
+            distance_error: crate::controller::control::errors(self.pose, &reference).d,
+        }
+    }
 }
 
 /// The outcome of putting one message on the channel.

@@ -6,11 +6,10 @@
 use super::devices::Devices;
 use crate::config::Config;
 use crate::controller::centre::{Emitted, Output};
-use crate::controller::control::errors;
 use crate::controller::trajectory::Formation;
 use crate::driver::{Horizon, Step, World};
 use crate::sink::{Sink, SinkError};
-use formlog_schemas::{CameraMeasurement, Message, NetworkEvent, NetworkMessageKind, RobotId, TruePose};
+use formlog_schemas::{CameraMeasurement, Message, NetworkEvent, NetworkMessageKind, RobotId};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -172,16 +171,7 @@ impl SimWorld {
         let now = self.now;
         self.devices.advance_to(now);
         for (i, r) in self.devices.robots().iter().enumerate() {
-            let reference = self.formation.reference(i, now);
-            let m = Message::TruePose(TruePose {
-                robot_id: RobotId::from_index(i),
-                stamp_ns: now,
-                pose: r.pose,
-                v: r.v,
-                omega: r.omega,
-                reference,
-                distance_error: errors(r.pose, &reference).d,
-            });
+            let m = Message::TruePose(r.true_pose(i, now, self.formation.reference(i, now)));
             sink.record(now, now, &m)?;
         }
         sink.progress(now);

@@ -110,14 +110,7 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
         let source = a.scenario.scenario.clone().unwrap_or_else(|| config.name.clone());
         return Ok(Base { config, source, recording: None });
     };
-    let reseeded = a.scenario.overrides.iter().any(|o| o.trim_start().starts_with("run.seed"));
-    if a.scenario.scenario.is_some() || a.scenario.seed.is_some() || reseeded {
-        return Err(InputError(format!(
-            "{}: a recording brings its own scenario and seed; drop --scenario, --seed and --set run.seed (other --set keys still apply)",
-            file.display()
-        ))
-        .into());
-    }
+    crate::commands::refuse_own_world(file, &a.scenario)?;
     let src = replay::source(file)?;
     if src.run.world != WorldKind::Simulation {
         return Err(InputError(format!(

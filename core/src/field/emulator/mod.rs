@@ -128,9 +128,14 @@ mod tests {
         assert!(check_loopback(&field).is_ok());
         field.robots[2].addr = "[::1]:47823".into();
         assert!(check_loopback(&field).is_ok());
-        for (addr, why) in
-            [("192.168.1.5:47823", "a LAN"), ("127.0.0.2:47823", "another 127/8"), ("0.0.0.0:47823", "any")]
-        {
+        for (addr, why) in [
+            (
+                "192.0.2.5:47823",
+                "a LAN address (RFC 5737 documentation range: refused before any socket exists)",
+            ),
+            ("127.0.0.2:47823", "another 127/8"),
+            ("0.0.0.0:47823", "any"),
+        ] {
             field.robots[2].addr = addr.into();
             let e = check_loopback(&field).unwrap_err().to_string();
             assert_eq!(

@@ -8,11 +8,10 @@
 //! Truth samples start at the first grid instant k·Δ ≥ s.
 
 use crate::config::Config;
-use crate::controller::control::errors;
 use crate::controller::trajectory::Formation;
 use crate::sim::devices::SimRobot;
 use crate::sink::{Sink, SinkError};
-use formlog_schemas::{Message, Pose2D, ReferenceState, RobotId, TruePose, VelocityCommand};
+use formlog_schemas::{Message, Pose2D, ReferenceState, RobotId, VelocityCommand};
 
 /// The truth recorder's clock and formation.
 #[derive(Debug, Clone)]
@@ -71,16 +70,7 @@ impl Truth {
     /// Records every robot's true pose at `now_ns`.
     pub fn sample(&self, now_ns: u64, robots: &[SimRobot], sink: &mut dyn Sink) -> Result<(), SinkError> {
         for (i, r) in robots.iter().enumerate() {
-            let reference = self.reference(i, now_ns);
-            let m = Message::TruePose(TruePose {
-                robot_id: RobotId::from_index(i),
-                stamp_ns: now_ns,
-                pose: r.pose,
-                v: r.v,
-                omega: r.omega,
-                reference,
-                distance_error: errors(r.pose, &reference).d,
-            });
+            let m = Message::TruePose(r.true_pose(i, now_ns, self.reference(i, now_ns)));
             sink.record(now_ns, now_ns, &m)?;
         }
         sink.progress(now_ns);
