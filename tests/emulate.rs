@@ -449,3 +449,27 @@ fn a_device_off_loopback_is_refused_with_one_line() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no [field] section"), "{}", stderr(&o));
 }
+
+#[test]
+fn without_leaves_the_named_devices_to_real_ones_and_refuses_unknown_names() {
+    let mut c = Centre::start(&["--without", "camera_2", "--without", "robot_1"]);
+    c.wait_until_up();
+    let (heard, _) = c.collect(Duration::from_millis(400));
+    let senders: std::collections::BTreeSet<String> = heard.iter().map(|(_, e)| e.sender.clone()).collect();
+    let expected: std::collections::BTreeSet<String> =
+        ["camera_1", "camera_3", "camera_4", "robot_2", "robot_3"].map(String::from).into();
+    assert_eq!(
+        senders, expected,
+        "four hello periods from the five played devices, none from the two left out"
+    );
+    c.devices.retain(|(n, _)| n != "camera_2" && n != "robot_1");
+    c.welcome_all();
+    let (code, summary, err) = c.goodbye();
+    assert_eq!((code, summary["stats"]["devices"].as_u64()), (0, Some(5)), "{err}");
+    let o = common::run(&["emulate", "--scenario", "field-loopback", "--without", "robot_9"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        stderr(&o).trim(),
+        "formlog: --without robot_9: the scenario has no such device; it lists camera_1, camera_2, camera_3, camera_4, robot_1, robot_2, robot_3"
+    );
+}

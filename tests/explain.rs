@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{json, run, stderr, stdout};
+use common::{json, logged_messages, run, stderr, stdout};
 use formlog_core::controller::control::{control_law, Gains};
 use formlog_schemas::{Pose2D, ReferenceState};
 use serde_json::Value;
@@ -13,19 +13,6 @@ use std::path::{Path, PathBuf};
 
 fn golden(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/golden").join(name)
-}
-
-/// The messages of `topic` as logged, read with `formlog cat` (not with explain's reader).
-fn logged(file: &Path, topic: &str) -> Vec<(u64, Value)> {
-    let o = run(&["cat", file.to_str().unwrap(), "--topic", topic]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    stdout(&o)
-        .lines()
-        .map(|l| {
-            let v: Value = serde_json::from_str(l).unwrap();
-            (v["log_time_ns"].as_u64().unwrap(), v["message"].clone())
-        })
-        .collect()
 }
 
 fn explain(file: &Path, robot: u32, k: usize) -> Value {
@@ -64,7 +51,7 @@ fn reference(v: &Value) -> ReferenceState {
 
 /// The decisions of `robot` in log order, from `/centre/trigger`.
 fn decisions_of(file: &Path, robot: u64) -> Vec<Value> {
-    logged(file, "/centre/trigger")
+    logged_messages(file, "/centre/trigger")
         .into_iter()
         .map(|(_, d)| d)
         .filter(|d| d["robot_ids"].as_array().unwrap().iter().any(|r| r.as_u64() == Some(robot)))
@@ -154,7 +141,7 @@ fn check_log(name: &str) -> usize {
     let mut checked = 0;
     for robot in 1..=3u64 {
         let ds = decisions_of(&file, robot);
-        let cmds = logged(&file, &format!("/robot_{robot}/cmd_vel"));
+        let cmds = logged_messages(&file, &format!("/robot_{robot}/cmd_vel"));
         for k in sample(ds.len()) {
             let e = explain(&file, robot as u32, k);
             assert_eq!(e["robot_id"].as_u64(), Some(robot));
@@ -213,7 +200,7 @@ fn fresh_measurement_age_is_the_acquisition_lead() {
 
 /// Requests for `robot`'s update at `t`, from `/centre/measurement_request`.
 fn requested(file: &Path, robot: u64, t: u64) -> bool {
-    logged(file, "/centre/measurement_request").iter().any(|(_, r)| {
+    logged_messages(file, "/centre/measurement_request").iter().any(|(_, r)| {
         r["for_update_at_ns"].as_u64() == Some(t)
             && r["robot_ids"].as_array().unwrap().iter().any(|i| i.as_u64() == Some(robot))
     })
@@ -267,7 +254,7 @@ fn unmeasured_updates_are_explained_by_their_cause() {
 #[test]
 fn command_delivery_follows_the_network_events() {
     let file = golden("lab-loss.mcap");
-    let events = logged(&file, "/network/events");
+    let events = logged_messages(&file, "/network/events");
     let lost: Vec<&Value> = events
         .iter()
         .map(|(_, e)| e)
@@ -277,7 +264,7 @@ fn command_delivery_follows_the_network_events() {
     for ev in lost {
         let robot = ev["robot_id"].as_u64().unwrap();
         let sent = ev["sent_at_ns"].as_u64().unwrap();
-        let cmds = logged(&file, &format!("/robot_{robot}/cmd_vel"));
+        let cmds = logged_messages(&file, &format!("/robot_{robot}/cmd_vel"));
         let (_, cmd) = cmds.iter().find(|(t, _)| *t == sent).unwrap();
         let ds = decisions_of(&file, robot);
         let k = ds.iter().position(|d| d["t_ns"] == cmd["effective_at_ns"]).unwrap();
@@ -305,7 +292,7 @@ fn held_robot_is_explained_as_held() {
         "hold.mcap",
         &["--seed", "8", "--set", "run.duration=2", "--set", "world.loss=0.3"],
     );
-    let cmds = logged(&file, "/robot_1/cmd_vel");
+    let cmds = logged_messages(&file, "/robot_1/cmd_vel");
     let k = cmds.iter().position(|(_, c)| c["hold"] == true).expect("R1 held in this run");
     let e = explain(&file, 1, k);
     assert_eq!(e["control"]["hold"], true);

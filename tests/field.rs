@@ -279,3 +279,164 @@ fn devices_whose_clocks_are_off_are_captured_with_estimated_clocks_and_warned_ab
     assert!(warned.iter().all(|ms| (ms - 3000.0).abs() < 30.0), "{warned:?}");
     assert!(stderr(&o).contains("use field.clock = \"estimated\""), "{}", stderr(&o));
 }
+
+/// The camera docs/PROTOCOL.md shows, on free ports: its Python source as the document has it.
+fn python_camera(centre_port: u16, own_port: u16) -> String {
+    let doc =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PROTOCOL.md")).unwrap();
+    let source = doc.split("```python\n").nth(1).and_then(|s| s.split("```").next()).expect("a python block");
+    let addresses = "(\"127.0.0.1\", 47800), (\"127.0.0.1\", 47811)";
+    assert!(source.contains(addresses), "the camera's address line changed: update this test");
+    source.replace(addresses, &format!("(\"127.0.0.1\", {centre_port}), (\"127.0.0.1\", {own_port})"))
+}
+
+fn port_of(set: &str) -> u16 {
+    set.rsplit(':').next().unwrap().trim_end_matches('"').parse().unwrap()
+}
+
+#[test]
+fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_devices() {
+    if std::env::var_os("FORMLOG_NO_PYTHON").is_some() {
+        eprintln!("FORMLOG_NO_PYTHON is set: the Python camera is not tried");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    let (centre, camera_1) = (port_of(&sets[0]), port_of(&sets[1]));
+    sets.push("run.duration=2".into());
+    let script = dir.path().join("camera.py");
+    std::fs::write(&script, python_camera(centre, camera_1)).unwrap();
+    let mut python = Command::new("python3")
+        .arg(&script)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 runs (set FORMLOG_NO_PYTHON=1 on a machine without it)");
+    let emulator = spawn(&args("emulate", &sets, &["--without", "camera_1", "--json"]));
+    let out = dir.path().join("python.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let e = emulator.wait_with_output().unwrap();
+    assert_eq!(json(&e)["stats"]["devices"], 6, "the emulator left camera_1 to Python");
+    // The Python camera heard the goodbye and ended by itself.
+    let mut ended = None;
+    for _ in 0..5_000 {
+        ended = python.try_wait().unwrap();
+        if ended.is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let Some(status) = ended else {
+        let _ = python.kill();
+        panic!("the Python camera did not end on the goodbye");
+    };
+    assert!(status.success(), "python: {status}");
+    let info = json(&run(&["info", s(&out), "--json"]));
+    assert_eq!(info["field"]["rejected"]["total"], 0, "every datagram of the Python camera was valid");
+    let clock =
+        info["field"]["clocks"].as_array().unwrap().iter().find(|c| c["device"] == "camera_1").cloned();
+    assert!(clock.unwrap()["round_trip_ns"].as_u64().is_some(), "it answered the pings");
+    // Its measurements (robot 3 standing at its start) reached the Centre and were recorded.
+    let measured = stdout(&run(&["cat", s(&out), "--topic", "/camera_1/measurement"]));
+    let poses: Vec<Value> =
+        measured.lines().map(|l| serde_json::from_str::<Value>(l).unwrap()["message"].clone()).collect();
+    assert!(!poses.is_empty(), "camera_1 measured");
+    for p in &poses {
+        assert_eq!(
+            (p["robot_id"].as_u64(), p["pose"]["x"].as_f64(), p["pose"]["y"].as_f64()),
+            (Some(3), Some(-1.71), Some(-0.78)),
+            "{p}"
+        );
+    }
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+}
+
+#[test]
+fn reordered_replayed_and_stranger_datagrams_are_each_refused_for_what_they_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    let listed: Vec<String> = sets.iter().map(|s| format!("127.0.0.1:{}", port_of(s))).collect();
+    sets.extend([
+        "run.duration=3".into(),
+        "field.faults.reorder=0.1".into(),
+        "field.faults.reorder_hold=0.03".into(),
+        "field.faults.replay=0.1".into(),
+        "field.faults.stranger_period=0.25".into(),
+    ]);
+    let emulator = spawn(&args("emulate", &sets, &["--json"]));
+    let out = dir.path().join("faults.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let injected = json(&emulator.wait_with_output().unwrap())["stats"]["faults"].clone();
+    let n = |k: &str| injected[k].as_u64().unwrap();
+    assert!(n("reordered") > 0 && n("replayed") > 0 && n("stranger") > 0, "{injected}");
+    let info = json(&run(&["info", s(&out), "--json"]));
+    let by_reason = &info["field"]["rejected"]["by_reason"];
+    let refused = |k: &str| by_reason[k].as_u64().unwrap_or(0);
+    // An old datagram sent again is always behind its sender's newest seq; a held-back one
+    // only when a later one overtook it. Those sent while no Centre listened are lost.
+    let replays = refused("replayed");
+    assert!(
+        replays >= n("replayed") / 2 && replays <= n("replayed") + n("reordered"),
+        "{by_reason} {injected}"
+    );
+    let strangers = refused("unknown_sender");
+    assert!(strangers >= 1 && strangers <= n("stranger"), "{by_reason} {injected}");
+    let total: u64 = by_reason.as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(total, replays + strangers, "nothing else was refused: {by_reason}");
+    for (_, r) in logged_messages(&out, "/network/rejected") {
+        let sender = r["sender"].as_str().unwrap().to_string();
+        match r["reason"].as_str().unwrap() {
+            "unknown_sender" => assert!(!listed.contains(&sender), "{r}"),
+            "replayed" => assert!(listed.contains(&sender), "{r}"),
+            other => panic!("refused as {other}: {r}"),
+        }
+    }
+    // The Centre was fed only what it accepted, and the run went on to its end.
+    let r = json(&run(&["replay", s(&out), "--json"]));
+    assert_eq!(r["inputs"]["tick"].as_u64(), Some(300), "every 10 ms grid tick of 3 s: {r}");
+}
+
+#[test]
+fn a_silent_robot_is_reported_and_a_stalled_camera_resumes_while_the_others_go_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.extend([
+        "run.duration=4".into(),
+        "field.faults.silent_robot=2".into(),
+        "field.faults.silent_at=1.0".into(),
+        "field.faults.stall_camera=3".into(),
+        "field.faults.stall_from=1.5".into(),
+        "field.faults.stall_until=2.5".into(),
+    ]);
+    let truth = dir.path().join("truth.mcap");
+    let emulator = spawn(&args("emulate", &sets, &["--truth", s(&truth)]));
+    let out = dir.path().join("silent.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let _ = emulator.wait_with_output();
+    assert!(stderr(&o).contains("warning: robot 2 went silent"), "{}", stderr(&o));
+    let field = json(&run(&["info", s(&out), "--json"]))["field"].clone();
+    assert_eq!(field["silent_robots"], serde_json::json!([2]));
+    assert_eq!(field["unstopped_robots"], serde_json::json!([2]), "a silent robot acks no stop");
+    // The others were commanded every 10 ms to the end and acked their stops.
+    for n in [1, 3] {
+        let commands = logged_messages(&out, &format!("/robot_{n}/cmd_vel"));
+        assert!(commands.len() > 400, "robot {n}: {} commands", commands.len());
+    }
+    // The silent robot's watchdog stopped it 0.5 s after it went silent (emulator time).
+    let (at, last) = logged_messages(&truth, "/robot_2/cmd_vel").pop().unwrap();
+    assert_eq!((last["v"].as_f64(), last["omega"].as_f64()), (Some(0.0), Some(0.0)));
+    assert!((1_450_000_000..1_600_000_000).contains(&at), "watchdog stop at {at} ns");
+    // Camera 3 (it sees two robots) went quiet for its 1 s stall, then measured again. The
+    // gap is the stall, plus the acquisitions whose measurement would have been ready in
+    // it and the requests already on their way when it ended (each well under 0.2 s).
+    let acquired: Vec<u64> = logged_messages(&out, "/camera_3/measurement")
+        .iter()
+        .map(|(_, m)| m["acquired_at_ns"].as_u64().unwrap())
+        .collect();
+    let gap = acquired.windows(2).map(|w| w[1].saturating_sub(w[0])).max().unwrap();
+    assert!((950_000_000..1_400_000_000).contains(&gap), "longest gap {gap} ns");
+    assert!(acquired.last().unwrap() - acquired[0] > gap + 500_000_000, "it resumed");
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+}

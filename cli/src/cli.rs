@@ -68,6 +68,10 @@ pub struct EmulateArgs {
     /// Also record the true poses and the commands as applied (.mcap).
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// A device not to play (camera_C or robot_N), because a real one stands in for it;
+    /// repeatable.
+    #[arg(long, value_name = "DEVICE")]
+    pub without: Vec<String>,
     /// Overwrite an existing --truth file.
     #[arg(long)]
     pub force: bool,

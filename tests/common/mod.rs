@@ -191,3 +191,17 @@ pub fn with_run_keys(src: &Path, dst: &Path, keys: &[(&str, &str)]) {
         },
     );
 }
+
+/// The messages of `topic` as logged, each as (log time, message), read with `formlog cat`
+/// (not with the reader of the verb under test).
+pub fn logged_messages(file: &Path, topic: &str) -> Vec<(u64, Value)> {
+    let o = run(&["cat", file.to_str().unwrap(), "--topic", topic]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    stdout(&o)
+        .lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            (v["log_time_ns"].as_u64().unwrap(), v["message"].clone())
+        })
+        .collect()
+}

@@ -5,9 +5,11 @@
 use super::load_scenario;
 use crate::cli::EmulateArgs;
 use crate::exit::Code;
+use crate::exit::InputError;
 use crate::files::{PartialOutput, SyncingFile};
 use crate::output::progress_bar;
 use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::config::field::{camera_name, robot_name};
 use formlog_core::field::emulator::clock::WireClock;
 use formlog_core::field::emulator::machine::{Emulator, END_MARGIN_NS};
 use formlog_core::field::emulator::runtime::{self, Clock, Ending, Sockets};
@@ -32,7 +34,8 @@ impl Clock for Monotonic {
 /// Runs the verb.
 pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
-    let field = cfg.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;
+    let played = without(&cfg, &a.without)?;
+    let field = played.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;
     let key = read_key(&field.key_file)?;
     // Ctrl-C, SIGTERM and SIGHUP end the emulation; the truth recording is then finished validly.
     crate::interrupt::stop_gracefully();
@@ -47,7 +50,7 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let faults = &field.faults;
     let wire = WireClock::new(unix_at_start, faults.clock_offset, faults.clock_drift_ppm);
     // Sessions differ between runs: they start from the Unix time of the start.
-    let mut emulator = Emulator::new(&cfg, wire, unix_at_start, key)?;
+    let mut emulator = Emulator::new(&played, wire, unix_at_start, key)?;
     let (ending, stats) = match truth.as_mut() {
         Some(t) => {
             let mut metered = Metered::new(&mut t.recorder);
@@ -62,6 +65,24 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     }
     report(&a, ending, &stats, clock.now_ns())?;
     Ok(if ending == Ending::Stopped { Code::Interrupted } else { Code::Ok })
+}
+
+/// The scenario with the `--without` devices left out of its `[field]` (their real
+/// counterparts talk to the Centre instead); the truth still records every robot.
+fn without(cfg: &Config, names: &[String]) -> anyhow::Result<Config> {
+    let mut played = cfg.clone();
+    let Some(field) = played.field.as_mut() else { return Ok(played) };
+    let listed: Vec<String> = field.devices().into_iter().map(|(name, _)| name).collect();
+    if let Some(unknown) = names.iter().find(|n| !listed.contains(n)) {
+        return Err(InputError(format!(
+            "--without {unknown}: the scenario has no such device; it lists {}",
+            listed.join(", ")
+        ))
+        .into());
+    }
+    field.cameras.retain(|d| !names.contains(&camera_name(d.id)));
+    field.robots.retain(|d| !names.contains(&robot_name(d.id)));
+    Ok(played)
 }
 
 /// The run, with a progress line on a terminal (devices, requests, commands).

@@ -139,11 +139,24 @@ fn to_text(file: &str, i: &Inspection) -> String {
             "Formation", f.updates, f.d_rms_m, f.d_l2_m
         ));
         out.push_str(&format!(
-            "  wireless messages {} (lost {}), updates without a fresh measurement {}\n",
-            m.wireless_messages, m.lost_messages, m.unmeasured_updates
+            "  {}, updates without a fresh measurement {}\n",
+            network_text(i, m),
+            m.unmeasured_updates
         ));
     }
     out
+}
+
+/// What the run says of its network: the simulated channel's messages, or for a capture
+/// (whose Centre cannot see what was lost on the way) its socket's datagrams.
+fn network_text(i: &Inspection, m: &RunMetrics) -> String {
+    match i.end.as_ref().and_then(|e| e.field.as_ref()) {
+        Some(f) => format!(
+            "datagrams sent {}, accepted {}, rejected {}",
+            f["datagrams"]["sent"], f["datagrams"]["accepted"], f["rejected"]["total"]
+        ),
+        None => format!("wireless messages {} (lost {})", m.wireless_messages, m.lost_messages),
+    }
 }
 
 /// A capture's devices, clocks and network health, from `formlog.end`.
@@ -162,12 +175,13 @@ fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
     let by_reason = f["rejected"]["by_reason"]
         .as_object()
         .map_or(String::new(), |m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
-    out.push_str(&format!("rejected:  {} datagrams {by_reason}\n", f["rejected"]["total"]));
+    let by_reason = if by_reason.is_empty() { by_reason } else { format!(" ({by_reason})") };
+    out.push_str(&format!("rejected:  {} datagrams{by_reason}\n", f["rejected"]["total"]));
     for c in f["clocks"].as_array().into_iter().flatten() {
         out.push_str(&format!(
-            "clock:     {:<10} offset {} (round trip {})\n",
+            "clock:     {:<10} {} from Unix time (round trip {})\n",
             c["device"].as_str().unwrap_or("?"),
-            ms(&c["measured_offset_ns"]),
+            ms(&c["offset_from_unix_ns"]),
             ms(&c["round_trip_ns"])
         ));
     }
@@ -175,7 +189,8 @@ fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
         [("silent_robots", "went silent"), ("unstopped_robots", "did not acknowledge the stop")]
     {
         if let Some(robots) = f[key].as_array().filter(|a| !a.is_empty()) {
-            out.push_str(&format!("warning:   robots {robots:?} {what}\n"));
+            let ids: Vec<String> = robots.iter().map(|n| format!("robot {n}")).collect();
+            out.push_str(&format!("warning:   {} {what}\n", ids.join(", ")));
         }
     }
     out

@@ -66,6 +66,17 @@ pub struct Link {
     /// Ping seq → (device index, sent at).
     pings: BTreeMap<u64, (usize, u64)>,
     buffer: Vec<u8>,
+    counts: DatagramCounts,
+}
+
+/// Datagrams through the Centre's socket since it was bound: what a field run can say of
+/// its network (the Centre cannot see what was lost on the way).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DatagramCounts {
+    /// Datagrams sent (pings, requests, commands, hellos, goodbyes).
+    pub sent: u64,
+    /// Datagrams the gate admitted.
+    pub accepted: u64,
 }
 
 /// The Centre's socket could not be opened.
@@ -112,6 +123,7 @@ impl Link {
             early: Vec::new(),
             pings: BTreeMap::new(),
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
+            counts: DatagramCounts::default(),
         })
     }
 
@@ -123,6 +135,11 @@ impl Link {
     /// The Centre's clock.
     pub fn clock(&self) -> &CentreClock {
         &self.clock
+    }
+
+    /// Datagrams sent and accepted so far.
+    pub fn counts(&self) -> DatagramCounts {
+        self.counts
     }
 
     /// Refused datagrams so far, by reason.
@@ -158,6 +175,7 @@ impl Link {
             body,
         };
         let _ = self.socket.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr);
+        self.counts.sent += 1;
         self.seq
     }
 
@@ -207,6 +225,7 @@ impl Link {
     fn accepted(&mut self, from: SocketAddr, admitted: Admitted, at_ns: u64) -> Incoming {
         let device = self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these");
         self.devices[device].last_heard_ns = Some(at_ns);
+        self.counts.accepted += 1;
         match admitted.envelope.body {
             Body::Hello {} => {
                 self.devices[device].greeted = true;

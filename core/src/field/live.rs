@@ -105,7 +105,9 @@ impl LiveWorld {
                                    "disagreement_ns": d.clock.disagreement_ns().map(|x| x as i64)})
             })
             .collect();
+        let counts = self.link.counts();
         serde_json::json!({
+            "datagrams": {"sent": counts.sent, "accepted": counts.accepted},
             "tick_lateness_ns": {"p50": self.lateness.quantile(0.5), "p99": self.lateness.quantile(0.99),
                                  "max": self.lateness.max(), "ticks": self.lateness.count()},
             "queue_high_water": queue_high_water,
