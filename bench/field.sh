@@ -5,7 +5,9 @@
 # Targets on a 2-core machine: p99 ≤ 1 ms, max ≤ 5 ms, no queue overflow.
 #
 # Usage: bench/field.sh            (DURATION=10 for a short run, NO_BUILD=1 to skip the build,
-#                                   NICE=0 for the emulator at the capture's priority)
+#                                   NICE=0 for the emulator at the capture's priority,
+#                                   REPEAT=9 for the stress run: every datagram the devices
+#                                   send goes out 10 times, the copies refused as replays)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
@@ -15,13 +17,14 @@ dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 # In a lab the devices are other machines; here they share 2 cores with the Centre, so the
 # emulator runs at a lower priority (NICE=0 to measure them competing as equals).
-nice -n "${NICE:-15}" "$F" emulate --scenario field-loopback --set run.duration="$DURATION" >"$dir/emulate.log" 2>&1 &
+nice -n "${NICE:-15}" "$F" emulate --scenario field-loopback --set run.duration="$DURATION" \
+  --set field.faults.repeat="${REPEAT:-0}" >"$dir/emulate.log" 2>&1 &
 emulator=$!
 sleep 0.3
-"$F" capture --scenario field-loopback --strategy periodic --set run.duration="$DURATION" \
+${CAPTURE_PREFIX:-} "$F" capture --scenario field-loopback --strategy periodic --set run.duration="$DURATION" \
   --out "$dir/run.mcap" 2>"$dir/capture.log"
 wait "$emulator"
-echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture"
+echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture, each device datagram sent $(( ${REPEAT:-0} + 1 ))x"
 "$F" info "$dir/run.mcap" --json >"$dir/info.json"
 python3 - "$dir/info.json" <<'PY'
 import json, sys

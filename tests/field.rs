@@ -71,6 +71,9 @@ fn a_two_process_experiment_for_each_strategy_re_executes_exactly_and_ends_with_
         assert!(info["run"]["origin_unix_ns"].as_u64().unwrap() > 1_600_000_000_000_000_000);
         assert_eq!(info["field"]["rejected"]["total"], 0, "{strategy}");
         assert_eq!(info["field"]["unstopped_robots"], serde_json::json!([]), "{strategy}");
+        // The loop ran under SCHED_FIFO 10, or the capture said why not.
+        let refused = stderr(&o).contains("SCHED_FIFO 10 refused");
+        assert_eq!(info["field"]["scheduling"], if refused { "normal" } else { "fifo 10" }, "{strategy}");
         for c in last_commands(&out) {
             assert_eq!(
                 (c["stop"].as_bool(), c["v"].as_f64(), c["omega"].as_f64()),
@@ -439,4 +442,24 @@ fn a_silent_robot_is_reported_and_a_stalled_camera_resumes_while_the_others_go_o
     assert!((950_000_000..1_400_000_000).contains(&gap), "longest gap {gap} ns");
     assert!(acquired.last().unwrap() - acquired[0] > gap + 500_000_000, "it resumed");
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+}
+
+#[test]
+fn rt_priority_0_leaves_the_loop_to_the_ordinary_scheduler_and_past_99_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.push("run.duration=1".into());
+    let emulator = spawn(&args("emulate", &sets, &[]));
+    let out = dir.path().join("normal.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "0"]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let _ = emulator.wait_with_output();
+    assert!(!stderr(&o).contains("SCHED_FIFO"), "nothing asked, nothing to say: {}", stderr(&o));
+    assert_eq!(json(&run(&["info", s(&out), "--json"]))["field"]["scheduling"], "normal");
+    let out = dir.path().join("never.mcap");
+    let o =
+        run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "100"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).trim(), "formlog: --rt-priority 100: must be 0 (ordinary scheduling) to 99");
+    assert!(!out.exists() && !dir.path().join("never.mcap.partial").exists());
 }

@@ -112,6 +112,11 @@ pub struct CaptureArgs {
     /// How long to wait for every device's hello, s.
     #[arg(long, default_value_t = 10.0)]
     pub wait: f64,
+    /// SCHED_FIFO priority of the control loop (1–99), so other work on the machine
+    /// cannot make ticks late; 0 leaves it to the ordinary scheduler. Needs root,
+    /// CAP_SYS_NICE or an rtprio limit; without, the capture runs normally and says so.
+    #[arg(long, default_value_t = formlog_core::field::realtime::DEFAULT_PRIORITY)]
+    pub rt_priority: u8,
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,

@@ -11,6 +11,7 @@ use formlog_core::config::field::{ClockPolicy, FieldConfig};
 use formlog_core::field::capture::{await_devices, probe_clocks};
 use formlog_core::field::link::Link;
 use formlog_core::field::queue::{QueuedSink, QUEUE_CAPACITY};
+use formlog_core::field::realtime::{self, Scheduling};
 use formlog_core::field::wire::read_key;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{EndInfo, RunInfo};
@@ -63,6 +64,14 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     if !(a.wait > 0.0 && a.wait <= MAX_WAIT_S) {
         return Err(InputError(format!("--wait {}: must be in (0, {MAX_WAIT_S}] seconds", a.wait)).into());
     }
+    if a.rt_priority > realtime::MAX_PRIORITY {
+        let problem = format!(
+            "--rt-priority {}: must be 0 (ordinary scheduling) to {}",
+            a.rt_priority,
+            realtime::MAX_PRIORITY
+        );
+        return Err(InputError(problem).into());
+    }
     let key = read_key(&field.key_file)?;
     crate::interrupt::stop_gracefully();
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
@@ -78,6 +87,16 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     warn_about_clocks(&link, &field, cfg.delta_ns());
     let info = RunInfo::field(&cfg, strategy, link.clock().origin_unix_ns());
     let recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    // Before the recorder's thread starts, so that it inherits the priority: the two share
+    // the allocator's locks, and a recorder preempted while holding one makes the loop wait
+    // (priority inversion: p99 0.9 ms against 0.09 ms in the stress run, BENCHMARKS.md).
+    let scheduling = realtime::raise(a.rt_priority);
+    if let Scheduling::Normal(Some(why)) = &scheduling {
+        eprintln!(
+            "formlog: note: the control loop runs at ordinary priority (SCHED_FIFO {} refused: {why}); ticks may come late on a busy machine — run as root, grant CAP_SYS_NICE, or pass --rt-priority 0 to silence this",
+            a.rt_priority
+        );
+    }
     let mut queued = QueuedSink::start(recorder, a.out.clone(), QUEUE_CAPACITY);
     let bar =
         if std::io::stderr().is_terminal() { ProgressBar::new_spinner() } else { ProgressBar::hidden() };
@@ -93,7 +112,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         formlog_core::field::capture::run(&cfg, strategy, link, crate::interrupt::requested, &mut progress);
     progress.bar.finish_and_clear();
     let metrics = progress.metrics.finish();
-    let report = capture.world.report(queued.high_water(), &capture.unstopped);
+    let report = capture.world.report(queued.high_water(), &capture.unstopped, &scheduling);
     let recorder = queued.finish()?;
     let (end_ns, interrupted, failure) = match &capture.outcome {
         Ok(o) => (o.end_ns, o.interrupted, None),

@@ -165,11 +165,12 @@ fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
     let ms = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{:.3} ms", x / 1e6));
     let l = &f["tick_lateness_ns"];
     out.push_str(&format!(
-        "ticks:     {} late by p50 {}, p99 {}, max {}; recorder queue high-water {}\n",
+        "ticks:     {} late by p50 {}, p99 {}, max {} (scheduling {}); recorder queue high-water {}\n",
         l["ticks"],
         ms(&l["p50"]),
         ms(&l["p99"]),
         ms(&l["max"]),
+        f["scheduling"].as_str().unwrap_or("not recorded"),
         f["queue_high_water"]
     ));
     let by_reason = f["rejected"]["by_reason"]

@@ -65,6 +65,10 @@ pub struct FaultsConfig {
     pub duplicate: f64,
     /// Probability that one byte of a datagram is flipped.
     pub corrupt: f64,
+    /// Copies that follow every datagram a device sends (0 none; at most
+    /// [`MAX_REPEAT`]). They are replays the Centre refuses: `repeat = 9` is a network at
+    /// 10× the normal message rate, the stress run of bench/field.sh.
+    pub repeat: u32,
     /// Probability that a device re-sends its previous datagram (an old sequence number)
     /// after a new one.
     pub replay: f64,
@@ -96,6 +100,8 @@ pub struct FaultsConfig {
 const MAX_FAULT_S: f64 = 3600.0;
 /// The largest clock drift, ppm: 1 %, far beyond any quartz.
 const MAX_DRIFT_PPM: f64 = 10_000.0;
+/// The most copies of each datagram: a network at 100× its normal message rate.
+pub const MAX_REPEAT: u32 = 99;
 /// The shortest stranger period, s: at most 100 stranger datagrams a second.
 const MIN_STRANGER_PERIOD_S: f64 = 0.01;
 
@@ -138,6 +144,10 @@ impl FaultsConfig {
                 self.stranger_period
             );
             return Err(bad("field.faults.stranger_period", problem));
+        }
+        if self.repeat > MAX_REPEAT {
+            let problem = format!("must be at most {MAX_REPEAT} copies, got {}", self.repeat);
+            return Err(bad("field.faults.repeat", problem));
         }
         if self.stall_until < self.stall_from {
             return Err(bad(
@@ -277,6 +287,8 @@ mod tests {
             key(FaultsConfig { stranger_period: 0.001, ..Default::default() }),
             k("field.faults.stranger_period")
         );
+        assert_eq!(key(FaultsConfig { repeat: 99, ..Default::default() }), None, "100x the rate");
+        assert_eq!(key(FaultsConfig { repeat: 100, ..Default::default() }), k("field.faults.repeat"));
         let backwards = FaultsConfig { stall_from: 2.0, stall_until: 1.0, ..Default::default() };
         assert_eq!(key(backwards), k("field.faults.stall_until"));
         assert_eq!(

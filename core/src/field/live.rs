@@ -6,6 +6,7 @@
 use crate::controller::centre::{Emitted, Output};
 use crate::driver::{Horizon, Step, World};
 use crate::field::link::{Incoming, Link};
+use crate::field::realtime::Scheduling;
 use crate::field::wire::Role;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::wire::Body;
@@ -85,8 +86,14 @@ impl LiveWorld {
     }
 
     /// What a capture reports in `formlog.end`: tick lateness, the recorder queue's
-    /// high-water mark, rejected datagrams by reason, silent robots and the clocks.
-    pub fn report(&self, queue_high_water: usize, unstopped: &[u32]) -> serde_json::Value {
+    /// high-water mark, rejected datagrams by reason, silent robots, the clocks and how the
+    /// control loop was scheduled.
+    pub fn report(
+        &self,
+        queue_high_water: usize,
+        unstopped: &[u32],
+        scheduling: &Scheduling,
+    ) -> serde_json::Value {
         let rejected = self.link.rejected();
         let by_reason: serde_json::Map<String, serde_json::Value> =
             rejected.iter().map(|(r, n)| (r.name().to_string(), (*n).into())).collect();
@@ -107,6 +114,7 @@ impl LiveWorld {
             .collect();
         let counts = self.link.counts();
         serde_json::json!({
+            "scheduling": scheduling.name(),
             "datagrams": {"sent": counts.sent, "accepted": counts.accepted},
             "tick_lateness_ns": {"p50": self.lateness.quantile(0.5), "p99": self.lateness.quantile(0.99),
                                  "max": self.lateness.max(), "ticks": self.lateness.count()},

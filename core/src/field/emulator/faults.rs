@@ -27,6 +27,8 @@ pub struct FaultCounts {
     pub corrupted: u64,
     /// Old datagrams sent again.
     pub replayed: u64,
+    /// Copies sent by `repeat`.
+    pub repeated: u64,
     /// Datagrams from the stranger.
     pub stranger: u64,
 }
@@ -89,6 +91,10 @@ impl Faults {
             out.push(out[0].clone());
             self.counts.duplicated += 1;
         }
+        for _ in 0..c.repeat {
+            out.push(out[0].clone());
+        }
+        self.counts.repeated += u64::from(c.repeat);
         if let Some(old) = previous.filter(|_| u_replay < c.replay) {
             out.push(Departure { at_ns: at, bytes: old.to_vec() });
             self.counts.replayed += 1;
@@ -156,7 +162,8 @@ mod tests {
         assert_eq!(out[0].bytes[flipped[0]], sent[flipped[0]] ^ 0xff);
         assert!(std::str::from_utf8(&out[0].bytes).is_err(), "never valid text again");
         assert_eq!(out[2].bytes, b"old");
-        let want = FaultCounts { reordered: 1, duplicated: 1, corrupted: 1, replayed: 1, stranger: 0 };
+        let want =
+            FaultCounts { reordered: 1, duplicated: 1, corrupted: 1, replayed: 1, repeated: 0, stranger: 0 };
         assert_eq!(f.counts, want);
     }
 
@@ -178,6 +185,14 @@ mod tests {
         let mut again = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
         let mut first = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
         assert_eq!(first.shape(0, 0, b"x".to_vec(), None), again.shape(0, 0, b"x".to_vec(), None));
+    }
+
+    #[test]
+    fn repeat_sends_every_datagram_that_many_more_times_at_its_instant() {
+        let mut f = faults(FaultsConfig { repeat: 9, ..Default::default() });
+        let (out, _) = f.shape(7_000, 0, b"x".to_vec(), None);
+        assert_eq!(out, vec![Departure { at_ns: 7_000, bytes: b"x".to_vec() }; 10], "ten in all");
+        assert_eq!(f.counts.repeated, 9);
     }
 
     #[test]

@@ -1,0 +1,89 @@
+//! Real-time scheduling for a capture's control loop (and its recorder thread, which
+//! shares the allocator's locks with it). On a shared machine an ordinary
+//! thread can wait several milliseconds for a core (a compiler, a browser, the emulator),
+//! which is a late tick; under `SCHED_FIFO` the loop preempts them all as soon as its
+//! `ppoll` returns (docs/BENCHMARKS.md has the figures). The kernel's real-time throttling
+//! (by default 5 % of every second left to ordinary threads) keeps a flooded loop from
+//! starving the machine.
+
+/// The priority a capture asks for by default: above ordinary threads and low among
+/// real-time ones, so the kernel's own real-time threads still come first.
+pub const DEFAULT_PRIORITY: u8 = 10;
+/// The highest `SCHED_FIFO` priority Linux has.
+pub const MAX_PRIORITY: u8 = 99;
+
+/// How the calling thread is scheduled after [`raise`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Scheduling {
+    /// `SCHED_FIFO` at this priority.
+    Fifo(u8),
+    /// The ordinary scheduler: not asked for (priority 0), or refused for this reason.
+    Normal(Option<String>),
+}
+
+impl Scheduling {
+    /// How `formlog.end` names it: `"fifo 10"` or `"normal"`.
+    pub fn name(&self) -> String {
+        match self {
+            Scheduling::Fifo(p) => format!("fifo {p}"),
+            Scheduling::Normal(_) => "normal".into(),
+        }
+    }
+}
+
+/// Puts the calling thread (only it: threads it starts later inherit the policy, those
+/// running already keep theirs) under `SCHED_FIFO` at `priority` (1..=99); 0 asks for
+/// nothing. Without the permission (root, `CAP_SYS_NICE` or an `rtprio` limit) the thread
+/// stays as it was and the reason is returned.
+pub fn raise(priority: u8) -> Scheduling {
+    if priority == 0 {
+        return Scheduling::Normal(None);
+    }
+    let param = libc::sched_param { sched_priority: i32::from(priority.min(MAX_PRIORITY)) };
+    // SAFETY: sched_setscheduler reads `param` and changes only the calling thread (pid 0).
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        Scheduling::Fifo(priority.min(MAX_PRIORITY))
+    } else {
+        Scheduling::Normal(Some(std::io::Error::last_os_error().to_string()))
+    }
+}
+
+/// The calling thread's current policy and priority, as the kernel reports them.
+pub fn current() -> (i32, i32) {
+    // SAFETY: both calls only read the calling thread's scheduling attributes into `param`.
+    unsafe {
+        let mut param = libc::sched_param { sched_priority: 0 };
+        libc::sched_getparam(0, &mut param);
+        (libc::sched_getscheduler(0), param.sched_priority)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn raising_changes_only_the_calling_thread_or_says_why_not() {
+        // On a thread of its own, so the test runner's threads keep their scheduling.
+        std::thread::spawn(|| {
+            assert_eq!(raise(0), Scheduling::Normal(None));
+            assert_eq!(current(), (libc::SCHED_OTHER, 0), "priority 0 asks for nothing");
+            match raise(12) {
+                Scheduling::Fifo(p) => {
+                    assert_eq!(p, 12);
+                    assert_eq!(current(), (libc::SCHED_FIFO, 12), "the kernel agrees");
+                    let child = std::thread::spawn(current).join().unwrap();
+                    assert_eq!(child, (libc::SCHED_FIFO, 12), "threads started later inherit it");
+                }
+                Scheduling::Normal(why) => {
+                    assert!(why.is_some_and(|w| !w.is_empty()), "a refusal says why");
+                    assert_eq!(current(), (libc::SCHED_OTHER, 0), "a refusal changes nothing");
+                }
+            }
+        })
+        .join()
+        .unwrap();
+        assert_eq!(current().0, libc::SCHED_OTHER, "the test's own thread is untouched");
+    }
+}
