@@ -12,16 +12,17 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
 F=target/release/formlog
+source bench/field_ports.sh
 DURATION=${DURATION:-65}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 # In a lab the devices are other machines; here they share 2 cores with the Centre, so the
 # emulator runs at a lower priority (NICE=0 to measure them competing as equals).
-nice -n "${NICE:-15}" "$F" emulate --scenario field-loopback --set run.duration="$DURATION" \
+nice -n "${NICE:-15}" "$F" emulate --scenario field-loopback "${FIELD_SETS[@]}" --set run.duration="$DURATION" \
   --set field.faults.repeat="${REPEAT:-0}" >"$dir/emulate.log" 2>&1 &
 emulator=$!
 sleep 0.3
-${CAPTURE_PREFIX:-} "$F" capture --scenario field-loopback --strategy periodic --set run.duration="$DURATION" \
+${CAPTURE_PREFIX:-} "$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --strategy periodic --set run.duration="$DURATION" \
   --out "$dir/run.mcap" 2>"$dir/capture.log"
 wait "$emulator"
 echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture, each device datagram sent $(( ${REPEAT:-0} + 1 ))x"
