@@ -463,3 +463,33 @@ fn rt_priority_0_leaves_the_loop_to_the_ordinary_scheduler_and_past_99_is_refuse
     assert_eq!(stderr(&o).trim(), "formlog: --rt-priority 100: must be 0 (ordinary scheduling) to 99");
     assert!(!out.exists() && !dir.path().join("never.mcap.partial").exists());
 }
+
+#[test]
+fn lost_delayed_and_jittered_datagrams_slow_the_measurements_by_what_was_added() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.extend([
+        "run.duration=3".into(),
+        "world.loss=0.05".into(),
+        "field.faults.delay=0.05".into(),
+        "field.faults.jitter=0.01".into(),
+    ]);
+    let emulator = spawn(&args("emulate", &sets, &["--json"]));
+    let out = dir.path().join("slow.mcap");
+    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let stats = json(&emulator.wait_with_output().unwrap())["stats"].clone();
+    let (sent, lost) = (stats["sent"].as_u64().unwrap(), stats["lost"].as_u64().unwrap());
+    assert!(lost > 0 && (lost as f64) < 0.1 * sent as f64, "5 % of {sent} lost: {lost}");
+    // From acquisition to arrival: the sensor delay (40–70 ms) and the channel's (2–20 ms)
+    // of paper-lab, plus the 50–60 ms added; a little more for the two processes' wake-ups.
+    let latencies: Vec<u64> = (1..=4)
+        .flat_map(|c| logged_messages(&out, &format!("/camera_{c}/measurement")))
+        .map(|(at, m)| at - m["acquired_at_ns"].as_u64().unwrap())
+        .collect();
+    assert!(latencies.len() > 20, "{} measurements", latencies.len());
+    let (fastest, slowest) = (*latencies.iter().min().unwrap(), *latencies.iter().max().unwrap());
+    assert!(fastest >= 92_000_000, "fastest {fastest} ns");
+    assert!(slowest <= 150_000_000 + 20_000_000, "slowest {slowest} ns");
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+}
