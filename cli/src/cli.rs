@@ -280,7 +280,7 @@ pub struct RecoverArgs {
 /// Which scenario, seed and overrides.
 #[derive(Debug, Args, Clone)]
 pub struct ScenarioArgs {
-    /// A built-in scenario (paper-lab, paper-sim) or a scenario .toml file [default: paper-lab].
+    /// A built-in scenario (paper-lab, paper-sim, field-loopback) or a scenario .toml file [default: paper-lab].
     #[arg(long)]
     pub scenario: Option<String>,
     /// Seed of every random draw (overrides run.seed).
@@ -373,7 +373,7 @@ pub struct GoldenAddArgs {
     /// The entry's name; its recording is DIR/NAME.mcap.
     #[arg(long)]
     pub name: String,
-    /// A built-in scenario (paper-lab, paper-sim) or a scenario .toml file.
+    /// A built-in scenario (paper-lab, paper-sim, field-loopback) or a scenario .toml file.
     #[arg(long)]
     pub scenario: String,
     /// Trigger strategy: periodic, centralized or decentralized.
