@@ -8,6 +8,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+pub mod end;
 pub mod wire;
 
 /// Version of the log contract. Bump it on any change to a message type, a topic name or

@@ -4,10 +4,11 @@
 
 use std::path::PathBuf;
 
-/// The recorded messages' schemas and the wire protocol's.
+/// The recorded messages' schemas, the wire protocol's and those of `formlog.end`'s objects.
 fn every_schema() -> Vec<(&'static str, schemars::schema::RootSchema)> {
     let mut all = formlog_schemas::all_schemas();
     all.extend(formlog_schemas::wire::wire_schemas());
+    all.extend(formlog_schemas::end::end_schemas());
     all
 }
 

@@ -115,3 +115,11 @@ pub const MAX_GOLDEN_ROBOT_TICKS: u64 = 10 * MAX_ROBOT_TICKS;
 /// Largest golden recording, bytes: a run of [`MAX_ROBOT_TICKS`] records about 300 MB,
 /// and the diff reads the golden file whole, however long it is.
 pub const MAX_GOLDEN_FILE_BYTES: u64 = 1 << 30;
+
+/// Slowest `--rate` of `record --realtime` and `play`, × real time: a run then lasts 10 ×
+/// its length (an hour's run, 10 h of wall time).
+pub const MIN_LIVE_RATE: f64 = 0.1;
+
+/// Fastest `--rate`, × real time: faster, the pacing is past what a viewer can follow and
+/// a plain `record` (no pacing) is what is wanted.
+pub const MAX_LIVE_RATE: f64 = 1000.0;

@@ -9,6 +9,7 @@ pub mod inspect;
 pub mod reader;
 pub mod recover;
 pub mod replay;
+pub mod tap;
 pub mod writer;
 
 use formlog_schemas::FORMAT_VERSION;
@@ -319,6 +320,9 @@ pub struct EndInfo {
     /// For a live capture: tick lateness, the recorder queue's high-water mark, rejected
     /// datagrams by reason, silent robots, the devices' clock offsets.
     pub field: Option<serde_json::Value>,
+    /// With `--live-view`: viewers seen at most, messages published and dropped (an
+    /// optional key: recordings without it read as before).
+    pub live_view: Option<formlog_schemas::end::LiveViewStats>,
 }
 
 impl EndInfo {
@@ -331,6 +335,9 @@ impl EndInfo {
         if let Some(field) = &self.field {
             m.insert("field".into(), field.to_string());
         }
+        if let Some(live) = &self.live_view {
+            m.insert("live_view".into(), serde_json::to_string(live).expect("counts serialize"));
+        }
         m
     }
 
@@ -341,6 +348,7 @@ impl EndInfo {
             interrupted: m.get("interrupted")?.parse().ok()?,
             metrics: serde_json::from_str(m.get("metrics")?).ok()?,
             field: m.get("field").and_then(|f| serde_json::from_str(f).ok()),
+            live_view: m.get("live_view").and_then(|l| serde_json::from_str(l).ok()),
         })
     }
 }

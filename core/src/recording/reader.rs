@@ -117,8 +117,11 @@ pub struct RecordingReader {
     path: PathBuf,
     file: File,
     reader: LinearReader,
-    schemas: BTreeMap<u16, String>,
+    /// Schema id → name and bytes.
+    schemas: BTreeMap<u16, (String, Vec<u8>)>,
     channels: BTreeMap<u16, ChannelInfo>,
+    /// Channel id → schema id.
+    channel_schemas: BTreeMap<u16, u16>,
     message: Vec<u8>,
 }
 
@@ -137,8 +140,15 @@ impl RecordingReader {
             reader: LinearReader::new_with_options(options),
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
+            channel_schemas: BTreeMap::new(),
             message: Vec::new(),
         })
+    }
+
+    /// The schema bytes of a channel read so far (`None` for a channel without a schema).
+    pub fn schema_data(&self, channel_id: u16) -> Option<&[u8]> {
+        let schema = self.channel_schemas.get(&channel_id)?;
+        self.schemas.get(schema).map(|s| &s.1[..])
     }
 
     /// The next item, `None` at the end of the file.
@@ -165,11 +175,12 @@ impl RecordingReader {
                 Err(e) => return Some(Err(classify(&self.path, e))),
             };
             match record {
-                Record::Schema { header, .. } => {
-                    self.schemas.insert(header.id, header.name);
+                Record::Schema { header, data } => {
+                    self.schemas.insert(header.id, (header.name, data.into_owned()));
                 }
                 Record::Channel(c) => {
-                    let schema_name = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                    let schema_name = self.schemas.get(&c.schema_id).map(|s| s.0.clone()).unwrap_or_default();
+                    self.channel_schemas.insert(c.id, c.schema_id);
                     let info = ChannelInfo {
                         id: c.id,
                         topic: c.topic,

@@ -1,5 +1,6 @@
 //! The MCAP recorder: a [`Sink`] that writes every message of a run.
 
+use super::tap::Tap;
 use super::{
     EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
     VIZ_TRUTH,
@@ -50,6 +51,8 @@ pub struct Recorder<W: Write + Seek> {
     estimates: Vec<Option<Pose2D>>,
     truth_batch: Vec<Pose>,
     reference_batch: Vec<Pose>,
+    /// A live view's tap; `None` (no tee at all) without `--live-view`.
+    tap: Option<Box<dyn Tap>>,
 }
 
 fn schema_json(name: &str) -> Vec<u8> {
@@ -96,7 +99,14 @@ impl<W: Write + Seek> Recorder<W> {
             estimates: vec![None; robots],
             truth_batch: Vec::with_capacity(robots),
             reference_batch: Vec::with_capacity(robots),
+            tap: None,
         })
+    }
+
+    /// Also hands every channel and message to `tap` as it is written (before any message).
+    pub fn with_tap(mut self, tap: Box<dyn Tap>) -> Self {
+        self.tap = Some(tap);
+        self
     }
 
     fn err(&self, e: mcap::McapError) -> SinkError {
@@ -114,19 +124,20 @@ impl<W: Write + Seek> Recorder<W> {
         if let Some(id) = self.channels.get(topic) {
             return Ok(*id);
         }
+        let data = schema_json(schema);
         let schema_id = match self.schemas.get(schema) {
             Some(id) => *id,
             None => {
-                let id = self
-                    .writer
-                    .add_schema(schema, "jsonschema", &schema_json(schema))
-                    .map_err(|e| self.err(e))?;
+                let id = self.writer.add_schema(schema, "jsonschema", &data).map_err(|e| self.err(e))?;
                 self.schemas.insert(schema, id);
                 id
             }
         };
         let id =
             self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.err(e))?;
+        if let Some(tap) = &mut self.tap {
+            tap.channel(id, topic, schema, &data);
+        }
         self.channels.insert(topic.to_string(), id);
         self.sequences.insert(id, 0);
         Ok(id)
@@ -166,7 +177,11 @@ impl<W: Write + Seek> Recorder<W> {
             log_time: log_time_ns,
             publish_time: publish_time_ns,
         };
-        self.writer.write_to_known_channel(&header, data).map_err(|e| self.err(e))
+        self.writer.write_to_known_channel(&header, data).map_err(|e| self.err(e))?;
+        if let Some(tap) = &mut self.tap {
+            tap.message(channel_id, log_time_ns, data);
+        }
+        Ok(())
     }
 
     fn write_viz(&mut self, topic: &str, t: u64, poses: Vec<Pose>) -> Result<(), SinkError> {
@@ -221,7 +236,7 @@ impl<W: Write + Seek> Recorder<W> {
     /// Ends the recording: the end metadata (the run's metrics, counted by whoever drove
     /// it) and the summary section.
     pub fn finish(self, end_ns: u64, interrupted: bool, metrics: RunMetrics) -> Result<W, LogError> {
-        self.finish_with(EndInfo { end_ns, interrupted, metrics, field: None })
+        self.finish_with(EndInfo { end_ns, interrupted, metrics, field: None, live_view: None })
     }
 
     /// Ends the recording with the given end metadata.

@@ -1,0 +1,77 @@
+//! The recorder's tap sees exactly what the file holds: every channel with its schema
+//! bytes, every message with its log time and bytes, in file order; and tapping changes
+//! nothing in the file.
+
+use formlog_core::config;
+use formlog_core::recording::tap::Tap;
+use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::RunInfo;
+use formlog_core::{run, Strategy};
+use std::collections::BTreeMap;
+use std::io::Cursor;
+use std::sync::{Arc, Mutex};
+
+#[derive(Default)]
+struct Seen {
+    /// Channel id → (topic, schema name, schema bytes).
+    channels: BTreeMap<u16, (String, String, Vec<u8>)>,
+    /// (topic, log time, bytes) in the order written.
+    messages: Vec<(String, u64, Vec<u8>)>,
+    /// A message on a channel the tap was not told of first.
+    unannounced: usize,
+}
+
+struct Collect(Arc<Mutex<Seen>>);
+
+impl Tap for Collect {
+    fn channel(&mut self, id: u16, topic: &str, schema: &str, schema_data: &[u8]) {
+        let mut s = self.0.lock().unwrap();
+        s.channels.insert(id, (topic.into(), schema.into(), schema_data.to_vec()));
+    }
+    fn message(&mut self, id: u16, log_time_ns: u64, data: &[u8]) {
+        let mut s = self.0.lock().unwrap();
+        match s.channels.get(&id).map(|c| c.0.clone()) {
+            Some(topic) => s.messages.push((topic, log_time_ns, data.to_vec())),
+            None => s.unannounced += 1,
+        }
+    }
+}
+
+fn record(tap: Option<Box<dyn Tap>>) -> Vec<u8> {
+    let cfg = config::load("paper-lab", &["run.duration=2".into()]).unwrap();
+    let info = RunInfo::simulation(&cfg, Strategy::Centralized);
+    let mut rec = Recorder::new("tap.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
+    if let Some(t) = tap {
+        rec = rec.with_tap(t);
+    }
+    let out = run(&cfg, Strategy::Centralized, &mut rec).unwrap();
+    rec.finish_run(&out).unwrap().into_inner()
+}
+
+#[test]
+fn the_tap_sees_the_files_channels_schemas_and_message_bytes() {
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let bytes = record(Some(Box::new(Collect(Arc::clone(&seen)))));
+    let seen = seen.lock().unwrap();
+    assert_eq!(seen.unannounced, 0);
+    let mut from_file = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m.channel.schema.as_ref().expect("every channel has a schema");
+        let (topic, name, data) = &seen.channels[&m.channel.id];
+        assert_eq!((topic, name), (&m.channel.topic, &schema.name));
+        assert_eq!(data[..], schema.data[..], "{topic}: schema bytes");
+        from_file.push((m.channel.topic.clone(), m.log_time, m.data.into_owned()));
+    }
+    // The file has /viz/* and the formlog topics; the tap saw every one of their messages.
+    assert!(from_file.iter().any(|m| m.0 == "/viz/truth"));
+    assert!(from_file.iter().any(|m| m.0 == "/centre/trigger"));
+    assert_eq!(seen.messages.len(), from_file.len());
+    assert!(seen.messages == from_file, "the tap's messages differ from the file's");
+}
+
+#[test]
+fn a_tapped_recording_is_byte_identical_to_an_untapped_one() {
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    assert!(record(Some(Box::new(Collect(seen)))) == record(None));
+}
