@@ -57,6 +57,25 @@ pub enum Command {
     Sweep(SweepArgs),
     /// Play every camera and robot of a scenario's [field] on loopback, for a capture.
     Emulate(EmulateArgs),
+    /// Serve a recording live to Foxglove (WebSocket), paced by its log time.
+    Play(PlayArgs),
+}
+
+/// `formlog play`.
+#[derive(Debug, Args)]
+pub struct PlayArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// Where to serve the Foxglove WebSocket view, HOST:PORT (e.g. 127.0.0.1:8765; port 0
+    /// picks a free one).
+    #[arg(long)]
+    pub live_view: String,
+    /// Speed, × real time.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Start this many seconds after the recording's first message.
+    #[arg(long, default_value_t = 0.0)]
+    pub start: f64,
 }
 
 /// `formlog emulate`.
@@ -91,6 +110,15 @@ pub struct RecordArgs {
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,
+    /// Pace the simulation to the wall clock (the recording is the same as without).
+    #[arg(long)]
+    pub realtime: bool,
+    /// With --realtime: speed, × real time.
+    #[arg(long, default_value_t = 1.0, requires = "realtime")]
+    pub rate: f64,
+    /// With --realtime: serve a Foxglove WebSocket view at HOST:PORT (e.g. 127.0.0.1:8765).
+    #[arg(long, requires = "realtime")]
+    pub live_view: Option<String>,
 }
 
 /// `formlog capture`.
@@ -111,6 +139,9 @@ pub struct CaptureArgs {
     /// Overwrite an existing file.
     #[arg(long)]
     pub force: bool,
+    /// Serve a Foxglove WebSocket view at HOST:PORT (e.g. 127.0.0.1:8765).
+    #[arg(long)]
+    pub live_view: Option<String>,
 }
 
 /// `formlog info`.

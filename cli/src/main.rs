@@ -9,7 +9,9 @@ mod commands;
 mod exit;
 mod files;
 mod interrupt;
+mod live_view;
 mod output;
+mod pace;
 mod plot;
 
 use clap::Parser;

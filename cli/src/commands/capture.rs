@@ -6,6 +6,7 @@ use super::load_scenario;
 use crate::cli::CaptureArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
+use crate::live_view::{viewers_text, LiveView};
 use formlog_core::analysis::metrics::MetricsAccumulator;
 use formlog_core::config::field::{ClockPolicy, FieldConfig};
 use formlog_core::field::capture::{await_devices, probe_clocks};
@@ -32,6 +33,7 @@ struct Progress<'a> {
     messages: u64,
     rejected: u64,
     last_shown_ns: u64,
+    live: Option<&'a LiveView>,
 }
 
 impl Sink for Progress<'_> {
@@ -45,8 +47,9 @@ impl Sink for Progress<'_> {
         if now_ns >= self.last_shown_ns + 1_000_000_000 {
             self.last_shown_ns = now_ns;
             let updates = self.metrics.finish().formation.updates;
+            let viewers = self.live.map_or(String::new(), |l| format!(", {}", viewers_text(l.viewers())));
             self.bar.set_message(format!(
-                "capturing: {:.0} s, {updates} updates, {} messages, {} rejected datagrams",
+                "capturing: {:.0} s, {updates} updates, {} messages, {} rejected datagrams{viewers}",
                 now_ns as f64 / 1e9,
                 self.messages,
                 self.rejected
@@ -64,6 +67,8 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         return Err(InputError(format!("--wait {}: must be in (0, {MAX_WAIT_S}] seconds", a.wait)).into());
     }
     let key = read_key(&field.key_file)?;
+    // Up before the devices are awaited, so a viewer can connect while they say hello.
+    let live = a.live_view.as_deref().map(LiveView::start).transpose()?;
     crate::interrupt::stop_gracefully();
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let mut link = Link::open(&field, cfg.robots.len() as u32, key)?;
@@ -77,7 +82,11 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &field, cfg.delta_ns());
     let info = RunInfo::field(&cfg, strategy, link.clock().origin_unix_ns());
-    let recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    let mut recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    // The tap runs on the recorder's thread, behind the queue: the control loop never sees it.
+    if let Some(l) = &live {
+        recorder = recorder.with_tap(l.tap());
+    }
     let mut queued = QueuedSink::start(recorder, a.out.clone(), QUEUE_CAPACITY);
     let bar =
         if std::io::stderr().is_terminal() { ProgressBar::new_spinner() } else { ProgressBar::hidden() };
@@ -88,6 +97,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         messages: 0,
         rejected: 0,
         last_shown_ns: 0,
+        live: live.as_ref(),
     };
     let capture =
         formlog_core::field::capture::run(&cfg, strategy, link, crate::interrupt::requested, &mut progress);
@@ -99,9 +109,14 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         Ok(o) => (o.end_ns, o.interrupted, None),
         Err(e) => (capture.world.now_ns(), true, Some(e.to_string())),
     };
-    let file = recorder.finish_with(EndInfo { end_ns, interrupted, metrics, field: Some(report.clone()) })?;
+    let live_view = live.map(LiveView::finish);
+    let end = EndInfo { end_ns, interrupted, metrics, field: Some(report.clone()), live_view };
+    let file = recorder.finish_with(end)?;
     output.commit(file)?;
     summarize(&a, &capture.world, &report, &capture.unstopped);
+    if let Some(s) = &live_view {
+        eprintln!("{}", crate::live_view::summary(s));
+    }
     match failure {
         Some(e) => Err(anyhow::anyhow!("{e} (robots stopped; {} is valid up to there)", a.out.display())),
         None if interrupted => Ok(Code::Interrupted),

@@ -59,6 +59,9 @@ fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
             // A capture's report: rejected.total and .by_reason, tick lateness, clocks, …
             v["field"] = field;
         }
+        if let Some(live) = i.end.as_ref().and_then(|e| e.live_view) {
+            v["live_view"] = serde_json::to_value(live).expect("counts serialize");
+        }
     }
     if let Some(m) = &i.metrics {
         // Every metric at the top level, as `compare --json` has them per strategy.
@@ -93,6 +96,10 @@ fn to_text(file: &str, i: &Inspection) -> String {
             }
             if let Some(field) = i.end.as_ref().and_then(|e| e.field.as_ref()) {
                 out.push_str(&field_text(r, field));
+            }
+            if let Some(live) = i.end.as_ref().and_then(|e| e.live_view) {
+                // "live view: " is as wide as the other labels.
+                out.push_str(&format!("{}\n", crate::live_view::summary(&live)));
             }
             match &i.end {
                 Some(e) if e.interrupted => out.push_str("state:     interrupted (valid, ends early)\n"),

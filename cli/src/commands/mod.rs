@@ -8,6 +8,7 @@ mod emulate;
 pub(crate) mod explain;
 mod golden;
 mod info;
+mod play;
 mod plot;
 mod record;
 mod recover;
@@ -39,6 +40,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Golden(c) => golden::run(c),
         Command::Sweep(a) => sweep::run(a),
         Command::Emulate(a) => emulate::run(a),
+        Command::Play(a) => play::run(a),
     }
 }
 
