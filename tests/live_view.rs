@@ -16,8 +16,12 @@ use std::time::{Duration, Instant};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
-/// The topics every view must advertise (the list).
+/// The topics a view of a simulated run must advertise (the list).
 const MUST_ADVERTISE: [&str; 3] = ["/viz/truth", "/centre/trigger", "/robot_1/cmd_vel"];
+
+/// A field run has no true poses: its 3D view is of the estimates and references.
+const MUST_ADVERTISE_FIELD: [&str; 4] =
+    ["/viz/estimate", "/viz/reference", "/centre/trigger", "/robot_1/cmd_vel"];
 
 /// Lines of a child's stderr, read on a thread so waiting for one is bounded.
 fn lines(stderr: ChildStderr) -> Receiver<String> {
@@ -141,8 +145,8 @@ impl Viewer {
 }
 
 /// Every received message is one of the recording's, on the same topic at the same log
-/// time, byte for byte; at least `at_least` arrived, on each topic of [`MUST_ADVERTISE`].
-fn assert_all_in_recording(v: &Viewer, recording: &Path, at_least: usize) {
+/// time, byte for byte; at least `at_least` arrived, on each of `topics`.
+fn assert_all_in_recording(v: &Viewer, recording: &Path, at_least: usize, topics: &[&str]) {
     let recorded: BTreeSet<(String, u64, Vec<u8>)> = messages(recording).into_iter().collect();
     assert!(v.received.len() >= at_least, "only {} messages received", v.received.len());
     for m in &v.received {
@@ -154,8 +158,8 @@ fn assert_all_in_recording(v: &Viewer, recording: &Path, at_least: usize) {
             String::from_utf8_lossy(&m.2)
         );
     }
-    for t in MUST_ADVERTISE {
-        assert!(v.received.iter().any(|m| m.0 == t), "nothing received on {t}");
+    for t in topics {
+        assert!(v.received.iter().any(|m| m.0 == *t), "nothing received on {t}");
     }
 }
 
@@ -210,7 +214,7 @@ fn a_viewer_of_record_realtime_receives_the_recordings_bytes() {
     v.subscribe_all();
     v.read_to_close(Duration::from_secs(60));
     assert!(wait(child, Duration::from_secs(60)).success(), "{seen:?}");
-    assert_all_in_recording(&v, &out, 100);
+    assert_all_in_recording(&v, &out, 100, &MUST_ADVERTISE);
     assert_schemas_are_the_recordings(&v, &out);
     // Every recorded message went through the live view's queue: published or dropped.
     let live = end_live_view(&out);
@@ -283,12 +287,12 @@ fn a_viewer_of_a_capture_receives_the_recordings_bytes() {
     let mut seen = Vec::new();
     let addr = live_view_addr(&rx, &mut seen, Duration::from_secs(30));
     let mut v = Viewer::connect(&addr);
-    v.await_channels(&MUST_ADVERTISE, Duration::from_secs(30));
+    v.await_channels(&MUST_ADVERTISE_FIELD, Duration::from_secs(30));
     v.subscribe_all();
     v.read_to_close(Duration::from_secs(60));
     assert!(wait(capture, Duration::from_secs(60)).success(), "{seen:?}");
     assert!(wait(emulator, Duration::from_secs(30)).success());
-    assert_all_in_recording(&v, &out, 100);
+    assert_all_in_recording(&v, &out, 100, &MUST_ADVERTISE_FIELD);
     assert_schemas_are_the_recordings(&v, &out);
     let live = end_live_view(&out);
     assert_eq!(live["viewers_max"], 1, "{live}");
@@ -318,7 +322,7 @@ fn a_viewer_of_play_receives_the_recording_from_start_to_its_end() {
     v.subscribe_all();
     v.read_to_close(Duration::from_secs(60));
     assert!(wait(child, Duration::from_secs(60)).success(), "{seen:?}");
-    assert_all_in_recording(&v, &file, 100);
+    assert_all_in_recording(&v, &file, 100, &MUST_ADVERTISE);
     assert_schemas_are_the_recordings(&v, &file);
     // Nothing from before --start; played up to the recording's last second.
     let first = messages(&file).iter().map(|m| m.1).min().unwrap();

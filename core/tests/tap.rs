@@ -75,3 +75,57 @@ fn a_tapped_recording_is_byte_identical_to_an_untapped_one() {
     let seen = Arc::new(Mutex::new(Seen::default()));
     assert!(record(Some(Box::new(Collect(seen)))) == record(None));
 }
+
+/// A field recording has no true poses: `/viz/estimate` and `/viz/reference` are written
+/// from the latest UKF state and reference of each robot, at most every 100 ms of log time.
+#[test]
+fn a_field_recording_views_the_estimates_and_references() {
+    use formlog_core::schemas::{Message, Pose2D, Reference, ReferenceState, RobotId, UkfPhase, UkfState};
+    use formlog_core::sink::Sink;
+    let cfg = config::load("field-loopback", &[]).unwrap();
+    let info = RunInfo::field(&cfg, Strategy::Periodic, 1);
+    let mut rec = Recorder::new("f.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
+    let ukf = |n: usize, x: f64| {
+        let mean = Pose2D { x, y: 0.0, theta: 0.0 };
+        let robot_id = RobotId::from_index(n);
+        Message::UkfState(UkfState {
+            robot_id,
+            stamp_ns: 0,
+            phase: UkfPhase::Predict,
+            mean,
+            covariance: [0.0; 9],
+            fallback: false,
+        })
+    };
+    let reference = |n: usize, y: f64| {
+        let reference = ReferenceState { x: 0.0, y, theta: 0.5, v: 0.1, omega: 0.0 };
+        Message::Reference(Reference { robot_id: RobotId::from_index(n), stamp_ns: 0, reference })
+    };
+    // t = 0: robots 1 and 2 only (no view: not every robot is known); 50 ms: robot 3;
+    // 120 ms: a newer estimate of robot 1, and the first view is written then.
+    for (t, m) in [(0, ukf(0, 1.0)), (0, reference(0, 1.0)), (0, ukf(1, 2.0)), (0, reference(1, 2.0))] {
+        rec.record(t, t, &m).unwrap();
+    }
+    for (t, m) in [(50_000_000, ukf(2, 3.0)), (50_000_000, reference(2, 3.0)), (120_000_000, ukf(0, 1.5))] {
+        rec.record(t, t, &m).unwrap();
+    }
+    let out = rec.finish(120_000_000, false, Default::default()).unwrap().into_inner();
+    let views: Vec<(String, u64, serde_json::Value)> = mcap::MessageStream::new(&out)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.starts_with("/viz/"))
+        .map(|m| (m.channel.topic.clone(), m.log_time, serde_json::from_slice(&m.data).unwrap()))
+        .collect();
+    let xy = |v: &serde_json::Value| -> Vec<(f64, f64)> {
+        let poses = v["poses"].as_array().unwrap();
+        poses
+            .iter()
+            .map(|p| (p["position"]["x"].as_f64().unwrap(), p["position"]["y"].as_f64().unwrap()))
+            .collect()
+    };
+    let topics: Vec<(&str, u64)> = views.iter().map(|v| (v.0.as_str(), v.1)).collect();
+    assert_eq!(topics, [("/viz/estimate", 120_000_000), ("/viz/reference", 120_000_000)]);
+    assert_eq!(xy(&views[0].2), [(1.5, 0.0), (2.0, 0.0), (3.0, 0.0)]);
+    assert_eq!(xy(&views[1].2), [(0.0, 1.0), (0.0, 2.0), (0.0, 3.0)]);
+    assert_eq!(views[0].2["frame_id"], "arena");
+}

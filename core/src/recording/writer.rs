@@ -53,6 +53,15 @@ pub struct Recorder<W: Write + Seek> {
     reference_batch: Vec<Pose>,
     /// A live view's tap; `None` (no tee at all) without `--live-view`.
     tap: Option<Box<dyn Tap>>,
+    /// A field run has no true poses: the view shows estimates and references instead,
+    /// every [`VIZ_PERIOD_NS`] of log time from this instant.
+    field_viz: Option<FieldViz>,
+}
+
+/// The latest reference of each robot and when the next field view is due.
+struct FieldViz {
+    references: Vec<Option<Pose2D>>,
+    next_ns: u64,
 }
 
 fn schema_json(name: &str) -> Vec<u8> {
@@ -100,6 +109,8 @@ impl<W: Write + Seek> Recorder<W> {
             truth_batch: Vec::with_capacity(robots),
             reference_batch: Vec::with_capacity(robots),
             tap: None,
+            field_viz: (info.world == super::WorldKind::Field)
+                .then(|| FieldViz { references: vec![None; robots], next_ns: 0 }),
         })
     }
 
@@ -190,6 +201,32 @@ impl<W: Write + Seek> Recorder<W> {
         self.write_raw(topic, "foxglove.PosesInFrame", t, t, &data)
     }
 
+    /// A field run's view: every [`VIZ_PERIOD_NS`] of log time, the latest estimate and
+    /// the reference of the latest update of every robot (once every robot has one).
+    fn update_field_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
+        let Some(f) = &mut self.field_viz else { return Ok(()) };
+        if let Message::Reference(r) = m {
+            if let Some(slot) = f.references.get_mut(r.robot_id.index()) {
+                let p = &r.reference;
+                *slot = Some(Pose2D { x: p.x, y: p.y, theta: p.theta });
+            }
+        }
+        if log_time_ns < f.next_ns {
+            return Ok(());
+        }
+        f.next_ns = (log_time_ns / VIZ_PERIOD_NS + 1) * VIZ_PERIOD_NS;
+        let planar = |p: &Pose2D| Pose::planar(p.x, p.y, p.theta);
+        let refs: Vec<Pose> = f.references.iter().flatten().map(planar).collect();
+        let est: Vec<Pose> = self.estimates.iter().flatten().map(planar).collect();
+        if est.len() == self.robots {
+            self.write_viz(VIZ_ESTIMATE, log_time_ns, est)?;
+        }
+        if refs.len() == self.robots {
+            self.write_viz(VIZ_REFERENCE, log_time_ns, refs)?;
+        }
+        Ok(())
+    }
+
     /// Keeps the Foxglove view in step: every [`VIZ_PERIOD_NS`], after the last robot's
     /// truth, the true, estimated (latest) and reference poses of every robot.
     fn update_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
@@ -268,6 +305,7 @@ impl<W: Write + Seek> Sink for Recorder<W> {
         let written = self.write_on(id, log_time_ns, publish_time_ns, &buf);
         self.buf = buf;
         written?;
-        self.update_viz(log_time_ns, message)
+        self.update_viz(log_time_ns, message)?;
+        self.update_field_viz(log_time_ns, message)
     }
 }
