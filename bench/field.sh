@@ -5,7 +5,9 @@
 # Targets on a 2-core machine: p99 ≤ 1 ms, max ≤ 5 ms, no queue overflow.
 #
 # Usage: bench/field.sh            (DURATION=10 for a short run, NO_BUILD=1 to skip the build,
-#                                   NICE=0 for the emulator at the capture's priority)
+#                                   NICE=0 for the emulator at the capture's priority,
+#                                   SLOW_VIEWER=1 for a live view with a viewer that subscribes
+#                                   to everything and never reads: bench/slow_viewer.py)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
@@ -18,10 +20,18 @@ trap 'rm -rf "$dir"' EXIT
 nice -n "${NICE:-15}" "$F" emulate --scenario field-loopback --set run.duration="$DURATION" >"$dir/emulate.log" 2>&1 &
 emulator=$!
 sleep 0.3
+live=()
+if [ -n "${SLOW_VIEWER:-}" ]; then
+  port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  live=(--live-view "127.0.0.1:$port")
+  python3 bench/slow_viewer.py "127.0.0.1:$port" 2>"$dir/viewer.log" &
+  viewer=$!
+  trap 'kill "$viewer" 2>/dev/null; rm -rf "$dir"' EXIT
+fi
 "$F" capture --scenario field-loopback --strategy periodic --set run.duration="$DURATION" \
-  --out "$dir/run.mcap" 2>"$dir/capture.log"
+  "${live[@]}" --out "$dir/run.mcap" 2>"$dir/capture.log"
 wait "$emulator"
-echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture"
+echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture${SLOW_VIEWER:+, with a viewer that never reads}"
 "$F" info "$dir/run.mcap" --json >"$dir/info.json"
 python3 - "$dir/info.json" <<'PY'
 import json, sys
@@ -30,6 +40,10 @@ l = f["tick_lateness_ns"]
 ms = lambda key: l[key] / 1e6
 print(f"ticks {l['ticks']}: lateness p50 {ms('p50'):.3f} ms, p99 {ms('p99'):.3f} ms, max {ms('max'):.3f} ms")
 print(f"recorder queue high-water {f['queue_high_water']} messages; rejected datagrams {f['rejected']['total']}")
+live = json.load(open(sys.argv[1])).get("live_view")
+if live:
+    print(f"live view: {live['viewers_max']} viewers at most, {live['published']} published, {live['dropped']} dropped")
 print("targets: p99 <= 1 ms", "met" if l["p99"] <= 1e6 else "MISSED", "| max <= 5 ms", "met" if l["max"] <= 5e6 else "MISSED")
 PY
+[ -z "${SLOW_VIEWER:-}" ] || cat "$dir/viewer.log"
 "$F" replay "$dir/run.mcap" | tail -1
