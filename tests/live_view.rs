@@ -58,6 +58,8 @@ struct Viewer {
     subscribed: BTreeMap<u32, u64>,
     /// (topic, log time, payload) of every messageData frame.
     received: Vec<(String, u64, Vec<u8>)>,
+    /// Subscriptions sent again (see `on_text`).
+    retries: u64,
 }
 
 impl Viewer {
@@ -69,7 +71,13 @@ impl Viewer {
         let (ws, resp) = tungstenite::client(req, stream).unwrap();
         let proto = resp.headers().get("Sec-WebSocket-Protocol").map(|v| v.to_str().unwrap().to_string());
         assert_eq!(proto.as_deref(), Some("foxglove.sdk.v1"), "the server accepts the SDK subprotocol");
-        Viewer { ws, channels: BTreeMap::new(), subscribed: BTreeMap::new(), received: Vec::new() }
+        Viewer {
+            ws,
+            channels: BTreeMap::new(),
+            subscribed: BTreeMap::new(),
+            received: Vec::new(),
+            retries: 0,
+        }
     }
 
     /// Reads one frame; false when the connection is closed (a read timeout is not).
@@ -88,6 +96,14 @@ impl Viewer {
 
     fn on_text(&mut self, t: &str) {
         let v: Value = serde_json::from_str(t).unwrap();
+        // SDK 0.30.3 queues an advertisement before it records the channel as advertised
+        // to this client, so a subscription sent at once can come back unknown: try again.
+        if let Some(id) = v["message"].as_str().and_then(|m| m.strip_prefix("Unknown channel ID: ")) {
+            let id: u64 = id.parse().unwrap();
+            self.retries += 1;
+            assert!(self.retries <= 100, "channel {id} stays unknown");
+            self.subscribe(&[id], 1000 * (self.retries + 1));
+        }
         if v["op"] == "advertise" {
             for c in v["channels"].as_array().unwrap() {
                 let fields = ["topic", "schemaName", "schema"].map(|k| c[k].as_str().unwrap().to_string());
@@ -126,12 +142,17 @@ impl Viewer {
         self.channels.values().map(|c| c.0.clone()).collect()
     }
 
-    /// Subscribes to every advertised channel (subscription id = channel id + 1000).
+    /// Subscribes to every advertised channel.
     fn subscribe_all(&mut self) {
-        let subs: Vec<Value> =
-            self.channels.keys().map(|&c| json!({"id": c + 1000, "channelId": c})).collect();
-        for &c in self.channels.keys() {
-            self.subscribed.insert(u32::try_from(c + 1000).unwrap(), c);
+        let ids: Vec<u64> = self.channels.keys().copied().collect();
+        self.subscribe(&ids, 1000);
+    }
+
+    /// Subscribes to `channels`, each with subscription id channel id + `base`.
+    fn subscribe(&mut self, channels: &[u64], base: u64) {
+        let subs: Vec<Value> = channels.iter().map(|&c| json!({"id": c + base, "channelId": c})).collect();
+        for &c in channels {
+            self.subscribed.insert(u32::try_from(c + base).unwrap(), c);
         }
         let msg = json!({"op": "subscribe", "subscriptions": subs}).to_string();
         self.ws.send(Message::Text(msg.into())).unwrap();
@@ -158,8 +179,12 @@ fn assert_all_in_recording(v: &Viewer, recording: &Path, at_least: usize, topics
             String::from_utf8_lossy(&m.2)
         );
     }
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    for m in &v.received {
+        *counts.entry(m.0.as_str()).or_default() += 1;
+    }
     for t in topics {
-        assert!(v.received.iter().any(|m| m.0 == *t), "nothing received on {t}");
+        assert!(counts.contains_key(t), "nothing received on {t}; received {counts:?}");
     }
 }
 
@@ -351,4 +376,42 @@ fn play_refuses_rates_and_starts_outside_their_limits_before_serving() {
     let o = run(&["play", f, "--live-view", "nowhere"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--live-view nowhere: not an address"), "{}", stderr(&o));
+}
+
+/// SIGINT, as Ctrl-C sends it.
+fn interrupt(child: &Child) {
+    let ok = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(ok.success());
+}
+
+#[test]
+fn ctrl_c_ends_play_and_record_realtime_with_130() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);
+    let out = dir.path().join("cut.mcap");
+    // Both would take 20 s of wall time at 0.1× real time; the signal ends them first.
+    let play = ["play", file.to_str().unwrap(), "--live-view", "127.0.0.1:0", "--rate", "0.1"];
+    let rec = [
+        "record",
+        "--realtime",
+        "--rate",
+        "0.1",
+        "--live-view",
+        "127.0.0.1:0",
+        "--set",
+        "run.duration=2",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    for args in [&play[..], &rec[..]] {
+        let mut child = formlog().args(args).stderr(Stdio::piped()).spawn().unwrap();
+        let rx = lines(child.stderr.take().unwrap());
+        live_view_addr(&rx, &mut Vec::new(), Duration::from_secs(30));
+        interrupt(&child);
+        assert_eq!(wait(child, Duration::from_secs(10)).code(), Some(130), "{}", args[0]);
+    }
+    // The interrupted recording is complete and valid, and says so.
+    let info = json(&run(&["info", out.to_str().unwrap(), "--json"]));
+    assert_eq!((info["complete"].as_bool(), info["interrupted"].as_bool()), (Some(true), Some(true)));
+    assert_eq!(info["live_view"]["viewers_max"], 0);
 }
