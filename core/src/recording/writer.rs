@@ -54,7 +54,7 @@ pub struct Recorder<W: Write + Seek> {
     /// A live view's tap; `None` (no tee at all) without `--live-view`.
     tap: Option<Box<dyn Tap>>,
     /// A field run has no true poses: the view shows estimates and references instead,
-    /// every [`VIZ_PERIOD_NS`] of log time from this instant.
+    /// every [`VIZ_PERIOD_NS`] of log time (until a true pose shows up).
     field_viz: Option<FieldViz>,
 }
 
@@ -204,6 +204,10 @@ impl<W: Write + Seek> Recorder<W> {
     /// A field run's view: every [`VIZ_PERIOD_NS`] of log time, the latest estimate and
     /// the reference of the latest update of every robot (once every robot has one).
     fn update_field_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
+        if matches!(m, Message::TruePose(_)) {
+            // True poses after all (a simulated run relabelled, replayed): they feed the view.
+            self.field_viz = None;
+        }
         let Some(f) = &mut self.field_viz else { return Ok(()) };
         if let Message::Reference(r) = m {
             if let Some(slot) = f.references.get_mut(r.robot_id.index()) {
