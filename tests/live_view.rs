@@ -415,3 +415,24 @@ fn ctrl_c_ends_play_and_record_realtime_with_130() {
     assert_eq!((info["complete"].as_bool(), info["interrupted"].as_bool()), (Some(true), Some(true)));
     assert_eq!(info["live_view"]["viewers_max"], 0);
 }
+
+#[test]
+fn an_address_off_loopback_is_warned_about_before_it_is_bound() {
+    // RFC 5737's documentation address: no machine has it, so nothing is ever bound, and
+    // what the user sees first is the warning, then why it cannot serve.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.mcap");
+    let o = run(&["record", "--realtime", "--live-view", "192.0.2.7:8765", "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    let lines: Vec<&str> = e.lines().collect();
+    assert_eq!(lines.len(), 2, "{e}");
+    assert!(
+        lines[0].contains(
+            "warning: the live view on 192.0.2.7:8765 is unauthenticated and reachable from the network"
+        ),
+        "{e}"
+    );
+    assert!(lines[1].starts_with("formlog: --live-view 192.0.2.7:8765: cannot serve"), "{e}");
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "no output, not even a partial one");
+}
