@@ -1,5 +1,6 @@
 //! The MCAP recorder: a [`Sink`] that writes every message of a run.
 
+use super::tap::Tap;
 use super::{
     EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
     VIZ_TRUTH,
@@ -50,6 +51,17 @@ pub struct Recorder<W: Write + Seek> {
     estimates: Vec<Option<Pose2D>>,
     truth_batch: Vec<Pose>,
     reference_batch: Vec<Pose>,
+    /// A live view's tap; `None` (no tee at all) without `--live-view`.
+    tap: Option<Box<dyn Tap>>,
+    /// A field run has no true poses: the view shows estimates and references instead,
+    /// every [`VIZ_PERIOD_NS`] of log time (until a true pose shows up).
+    field_viz: Option<FieldViz>,
+}
+
+/// The latest reference of each robot and when the next field view is due.
+struct FieldViz {
+    references: Vec<Option<Pose2D>>,
+    next_ns: u64,
 }
 
 fn schema_json(name: &str) -> Vec<u8> {
@@ -96,7 +108,16 @@ impl<W: Write + Seek> Recorder<W> {
             estimates: vec![None; robots],
             truth_batch: Vec::with_capacity(robots),
             reference_batch: Vec::with_capacity(robots),
+            tap: None,
+            field_viz: (info.world == super::WorldKind::Field)
+                .then(|| FieldViz { references: vec![None; robots], next_ns: 0 }),
         })
+    }
+
+    /// Also hands every channel and message to `tap` as it is written (before any message).
+    pub fn with_tap(mut self, tap: Box<dyn Tap>) -> Self {
+        self.tap = Some(tap);
+        self
     }
 
     fn err(&self, e: mcap::McapError) -> SinkError {
@@ -114,19 +135,20 @@ impl<W: Write + Seek> Recorder<W> {
         if let Some(id) = self.channels.get(topic) {
             return Ok(*id);
         }
+        let data = schema_json(schema);
         let schema_id = match self.schemas.get(schema) {
             Some(id) => *id,
             None => {
-                let id = self
-                    .writer
-                    .add_schema(schema, "jsonschema", &schema_json(schema))
-                    .map_err(|e| self.err(e))?;
+                let id = self.writer.add_schema(schema, "jsonschema", &data).map_err(|e| self.err(e))?;
                 self.schemas.insert(schema, id);
                 id
             }
         };
         let id =
             self.writer.add_channel(schema_id, topic, "json", &BTreeMap::new()).map_err(|e| self.err(e))?;
+        if let Some(tap) = &mut self.tap {
+            tap.channel(id, topic, schema, &data);
+        }
         self.channels.insert(topic.to_string(), id);
         self.sequences.insert(id, 0);
         Ok(id)
@@ -166,13 +188,47 @@ impl<W: Write + Seek> Recorder<W> {
             log_time: log_time_ns,
             publish_time: publish_time_ns,
         };
-        self.writer.write_to_known_channel(&header, data).map_err(|e| self.err(e))
+        self.writer.write_to_known_channel(&header, data).map_err(|e| self.err(e))?;
+        if let Some(tap) = &mut self.tap {
+            tap.message(channel_id, log_time_ns, data);
+        }
+        Ok(())
     }
 
     fn write_viz(&mut self, topic: &str, t: u64, poses: Vec<Pose>) -> Result<(), SinkError> {
         let m = PosesInFrame { timestamp: Time::from_ns(t), frame_id: "arena".into(), poses };
         let data = serde_json::to_vec(&m).expect("viz serializes");
         self.write_raw(topic, "foxglove.PosesInFrame", t, t, &data)
+    }
+
+    /// A field run's view: every [`VIZ_PERIOD_NS`] of log time, the latest estimate and
+    /// the reference of the latest update of every robot (once every robot has one).
+    fn update_field_viz(&mut self, log_time_ns: u64, m: &Message) -> Result<(), SinkError> {
+        if matches!(m, Message::TruePose(_)) {
+            // True poses after all (a simulated run relabelled, replayed): they feed the view.
+            self.field_viz = None;
+        }
+        let Some(f) = &mut self.field_viz else { return Ok(()) };
+        if let Message::Reference(r) = m {
+            if let Some(slot) = f.references.get_mut(r.robot_id.index()) {
+                let p = &r.reference;
+                *slot = Some(Pose2D { x: p.x, y: p.y, theta: p.theta });
+            }
+        }
+        if log_time_ns < f.next_ns {
+            return Ok(());
+        }
+        f.next_ns = (log_time_ns / VIZ_PERIOD_NS + 1) * VIZ_PERIOD_NS;
+        let planar = |p: &Pose2D| Pose::planar(p.x, p.y, p.theta);
+        let refs: Vec<Pose> = f.references.iter().flatten().map(planar).collect();
+        let est: Vec<Pose> = self.estimates.iter().flatten().map(planar).collect();
+        if est.len() == self.robots {
+            self.write_viz(VIZ_ESTIMATE, log_time_ns, est)?;
+        }
+        if refs.len() == self.robots {
+            self.write_viz(VIZ_REFERENCE, log_time_ns, refs)?;
+        }
+        Ok(())
     }
 
     /// Keeps the Foxglove view in step: every [`VIZ_PERIOD_NS`], after the last robot's
@@ -221,7 +277,7 @@ impl<W: Write + Seek> Recorder<W> {
     /// Ends the recording: the end metadata (the run's metrics, counted by whoever drove
     /// it) and the summary section.
     pub fn finish(self, end_ns: u64, interrupted: bool, metrics: RunMetrics) -> Result<W, LogError> {
-        self.finish_with(EndInfo { end_ns, interrupted, metrics, field: None })
+        self.finish_with(EndInfo { end_ns, interrupted, metrics, field: None, live_view: None })
     }
 
     /// Ends the recording with the given end metadata.
@@ -253,6 +309,7 @@ impl<W: Write + Seek> Sink for Recorder<W> {
         let written = self.write_on(id, log_time_ns, publish_time_ns, &buf);
         self.buf = buf;
         written?;
-        self.update_viz(log_time_ns, message)
+        self.update_viz(log_time_ns, message)?;
+        self.update_field_viz(log_time_ns, message)
     }
 }
