@@ -28,10 +28,22 @@ pub struct NonFinite {
 
 /// The dotted path of the first non-finite number in `value`, with that number.
 pub fn first_non_finite<T: Serialize + ?Sized>(value: &T) -> Option<(String, f64)> {
-    let mut probe = Probe::default();
-    // The probe itself never fails; a serialization error means nothing was found.
+    // Every message is checked and almost none fails: a first walk without the path
+    // (a few comparisons per float), the path only for the rare bad one.
+    if all_finite(value) {
+        return None;
+    }
+    let mut probe = Probe::<true>::default();
+    // The walk stops (with an error) at the first non-finite number.
     let _ = value.serialize(&mut probe);
     probe.found
+}
+
+/// True when every number in `value` is finite.
+fn all_finite<T: Serialize + ?Sized>(value: &T) -> bool {
+    let mut probe = Probe::<false>::default();
+    let _ = value.serialize(&mut probe);
+    probe.found.is_none()
 }
 
 /// A sink wrapper that refuses a message with a non-finite number.
@@ -90,16 +102,20 @@ enum Step {
     Index(usize),
 }
 
-/// A serializer that only looks at floats, remembering the path to the first bad one.
+/// A serializer that only looks at floats and stops at the first bad one; with `PATH`, it
+/// remembers the path to it (without, `found` holds an empty path).
 #[derive(Default)]
-struct Probe {
+struct Probe<const PATH: bool> {
     path: Vec<Step>,
     found: Option<(String, f64)>,
 }
 
-impl Probe {
-    fn float(&mut self, v: f64) {
-        if !v.is_finite() && self.found.is_none() {
+impl<const PATH: bool> Probe<PATH> {
+    fn float(&mut self, v: f64) -> Result<(), Never> {
+        if v.is_finite() {
+            return Ok(());
+        }
+        if self.found.is_none() {
             let parts: Vec<String> = self
                 .path
                 .iter()
@@ -110,8 +126,12 @@ impl Probe {
                 .collect();
             self.found = Some((parts.join("."), v));
         }
+        Err(Never)
     }
     fn at<T: Serialize + ?Sized>(&mut self, step: Step, value: &T) -> Result<(), Never> {
+        if !PATH {
+            return value.serialize(&mut *self);
+        }
         self.path.push(step);
         let r = value.serialize(&mut *self);
         self.path.pop();
@@ -136,12 +156,12 @@ impl ser::Error for Never {
 }
 
 /// Sequences, tuples and maps: elements by index (map keys are not floats in messages).
-struct Elements<'a> {
-    probe: &'a mut Probe,
+struct Elements<'a, const PATH: bool> {
+    probe: &'a mut Probe<PATH>,
     next: usize,
 }
 
-impl Elements<'_> {
+impl<const PATH: bool> Elements<'_, PATH> {
     fn element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
         self.next += 1;
         self.probe.at(Step::Index(self.next - 1), value)
@@ -150,7 +170,7 @@ impl Elements<'_> {
 
 macro_rules! elements {
     ($($trait:ident :: $method:ident),*) => {$(
-        impl ser::$trait for Elements<'_> {
+        impl<const PATH: bool> ser::$trait for Elements<'_, PATH> {
             type Ok = ();
             type Error = Never;
             fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
@@ -169,7 +189,7 @@ elements!(
     SerializeTupleVariant::serialize_field
 );
 
-impl ser::SerializeMap for Elements<'_> {
+impl<const PATH: bool> ser::SerializeMap for Elements<'_, PATH> {
     type Ok = ();
     type Error = Never;
     fn serialize_key<T: Serialize + ?Sized>(&mut self, _: &T) -> Result<(), Never> {
@@ -185,7 +205,7 @@ impl ser::SerializeMap for Elements<'_> {
 
 macro_rules! fields {
     ($($trait:ident),*) => {$(
-        impl ser::$trait for &mut Probe {
+        impl<const PATH: bool> ser::$trait for &mut Probe<PATH> {
             type Ok = ();
             type Error = Never;
             fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Never> {
@@ -207,14 +227,14 @@ macro_rules! ignore {
     )*};
 }
 
-impl<'a> ser::Serializer for &'a mut Probe {
+impl<'a, const PATH: bool> ser::Serializer for &'a mut Probe<PATH> {
     type Ok = ();
     type Error = Never;
-    type SerializeSeq = Elements<'a>;
-    type SerializeTuple = Elements<'a>;
-    type SerializeTupleStruct = Elements<'a>;
-    type SerializeTupleVariant = Elements<'a>;
-    type SerializeMap = Elements<'a>;
+    type SerializeSeq = Elements<'a, PATH>;
+    type SerializeTuple = Elements<'a, PATH>;
+    type SerializeTupleStruct = Elements<'a, PATH>;
+    type SerializeTupleVariant = Elements<'a, PATH>;
+    type SerializeMap = Elements<'a, PATH>;
     type SerializeStruct = Self;
     type SerializeStructVariant = Self;
 
@@ -224,12 +244,10 @@ impl<'a> ser::Serializer for &'a mut Probe {
         serialize_unit_struct: &'static str);
 
     fn serialize_f32(self, v: f32) -> Result<(), Never> {
-        self.float(v.into());
-        Ok(())
+        self.float(v.into())
     }
     fn serialize_f64(self, v: f64) -> Result<(), Never> {
-        self.float(v);
-        Ok(())
+        self.float(v)
     }
     fn serialize_none(self) -> Result<(), Never> {
         Ok(())
@@ -255,13 +273,13 @@ impl<'a> ser::Serializer for &'a mut Probe {
     ) -> Result<(), Never> {
         self.at(Step::Field(variant), v)
     }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'a>, Never> {
+    fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'a, PATH>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
-    fn serialize_tuple(self, _: usize) -> Result<Elements<'a>, Never> {
+    fn serialize_tuple(self, _: usize) -> Result<Elements<'a, PATH>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Elements<'a>, Never> {
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Elements<'a, PATH>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
     fn serialize_tuple_variant(
@@ -270,10 +288,10 @@ impl<'a> ser::Serializer for &'a mut Probe {
         _: u32,
         _: &'static str,
         _: usize,
-    ) -> Result<Elements<'a>, Never> {
+    ) -> Result<Elements<'a, PATH>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
-    fn serialize_map(self, _: Option<usize>) -> Result<Elements<'a>, Never> {
+    fn serialize_map(self, _: Option<usize>) -> Result<Elements<'a, PATH>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
     fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self, Never> {
