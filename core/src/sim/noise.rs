@@ -4,7 +4,7 @@
 //! (robot, camera, instant): A/B comparisons are paired (common random numbers).
 
 use rand_chacha::ChaCha8Rng;
-use rand_core::{RngCore, SeedableRng};
+use rand_core::SeedableRng;
 
 /// What a draw is for; each kind has its own independent stream.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,33 +36,78 @@ pub struct DrawKey {
 /// The seeded source of every random draw of a run.
 #[derive(Debug, Clone)]
 pub struct Noise {
-    /// The seeded generator every draw starts from (cloned: seeding is the costly part).
-    base: ChaCha8Rng,
+    /// The ChaCha key of the seed (rand_chacha's `seed_from_u64`), as little-endian words.
+    key: [u32; 8],
+}
+
+/// "expand 32-byte k", the ChaCha constants.
+const SIGMA: [u32; 4] = [0x6170_7865, 0x3320_646e, 0x7962_2d32, 0x6b20_6574];
+
+fn quarter(x: &mut [u32; 16], a: usize, b: usize, c: usize, d: usize) {
+    x[a] = x[a].wrapping_add(x[b]);
+    x[d] = (x[d] ^ x[a]).rotate_left(16);
+    x[c] = x[c].wrapping_add(x[d]);
+    x[b] = (x[b] ^ x[c]).rotate_left(12);
+    x[a] = x[a].wrapping_add(x[b]);
+    x[d] = (x[d] ^ x[a]).rotate_left(8);
+    x[c] = x[c].wrapping_add(x[d]);
+    x[b] = (x[b] ^ x[c]).rotate_left(7);
 }
 
 impl Noise {
     /// A source for one seed.
     pub fn new(seed: u64) -> Self {
-        Noise { base: ChaCha8Rng::seed_from_u64(seed) }
+        let bytes = ChaCha8Rng::seed_from_u64(seed).get_seed();
+        let key = std::array::from_fn(|i| u32::from_le_bytes(bytes[4 * i..4 * i + 4].try_into().unwrap()));
+        Noise { key }
     }
 
-    fn generator(&self, key: DrawKey) -> ChaCha8Rng {
-        let mut rng = self.base.clone();
-        // stream | robot | channel pick the ChaCha stream; the instant picks the block.
-        let stream_id =
-            ((key.stream as u64) << 56) | ((key.robot as u64 & 0xff_ffff) << 32) | key.channel as u64;
-        rng.set_stream(stream_id);
-        rng.set_word_pos(key.instant as u128 * 16);
-        rng
+    /// One ChaCha8 block: the 16 words `ChaCha8Rng` yields at block `block` of `stream`
+    /// (a draw reads the start of one block, so one block is computed instead of the
+    /// generator's four-block buffer, twice: once per repositioning).
+    fn block(&self, stream: u64, block: u64) -> [u32; 16] {
+        let mut input = [0u32; 16];
+        input[..4].copy_from_slice(&SIGMA);
+        input[4..12].copy_from_slice(&self.key);
+        input[12..].copy_from_slice(&[
+            block as u32,
+            (block >> 32) as u32,
+            stream as u32,
+            (stream >> 32) as u32,
+        ]);
+        let mut x = input;
+        for _ in 0..4 {
+            // A column round, then a diagonal round.
+            quarter(&mut x, 0, 4, 8, 12);
+            quarter(&mut x, 1, 5, 9, 13);
+            quarter(&mut x, 2, 6, 10, 14);
+            quarter(&mut x, 3, 7, 11, 15);
+            quarter(&mut x, 0, 5, 10, 15);
+            quarter(&mut x, 1, 6, 11, 12);
+            quarter(&mut x, 2, 7, 8, 13);
+            quarter(&mut x, 3, 4, 9, 14);
+        }
+        std::array::from_fn(|i| x[i].wrapping_add(input[i]))
     }
 
     /// `N` uniform draws in [0, 1) for one key.
     pub fn uniforms<const N: usize>(&self, key: DrawKey) -> [f64; N] {
-        let mut rng = self.generator(key);
+        // stream | robot | channel pick the ChaCha stream; the instant picks the block.
+        let stream =
+            ((key.stream as u64) << 56) | ((key.robot as u64 & 0xff_ffff) << 32) | key.channel as u64;
+        let mut words = [0u32; 16];
+        let mut block = key.instant;
         let mut out = [0.0; N];
-        for u in &mut out {
+        for (i, u) in out.iter_mut().enumerate() {
+            // Each u64 is two words, low first; more than 8 draws run into the next block.
+            if 2 * i % 16 == 0 {
+                words = self.block(stream, block);
+                block = block.wrapping_add(1);
+            }
+            let w = 2 * i % 16;
+            let r = u64::from(words[w]) | (u64::from(words[w + 1]) << 32);
             // 53 random bits → [0, 1).
-            *u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+            *u = (r >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
         }
         out
     }
@@ -102,6 +147,49 @@ mod tests {
         assert_ne!(a, Noise::new(8).normals3(key(10)));
         let other_stream = DrawKey { stream: Stream::Network, ..key(10) };
         assert_ne!(n.uniforms::<1>(key(10)), n.uniforms::<1>(other_stream));
+    }
+
+    /// The draws as rand_chacha's generator makes them (the implementation before the
+    /// single-block one): positioned at the key's stream and block, then read.
+    fn reference<const N: usize>(seed: u64, key: DrawKey) -> [f64; N] {
+        use rand_core::RngCore;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let stream =
+            ((key.stream as u64) << 56) | ((key.robot as u64 & 0xff_ffff) << 32) | key.channel as u64;
+        rng.set_stream(stream);
+        rng.set_word_pos(key.instant as u128 * 16);
+        std::array::from_fn(|_| (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64))
+    }
+
+    fn same_as_reference<const N: usize>(seed: u64, key: DrawKey) {
+        let ours = Noise::new(seed).uniforms::<N>(key);
+        let theirs = reference::<N>(seed, key);
+        assert_eq!(ours.map(f64::to_bits), theirs.map(f64::to_bits), "seed {seed}, {key:?}");
+    }
+
+    #[test]
+    fn draws_are_bit_identical_to_rand_chacha() {
+        let streams = [Stream::CameraNoise, Stream::Network, Stream::InitialPose, Stream::Faults];
+        // Instants from 0 to past 2^32 blocks (the counter's high word), robots past 2^24
+        // (masked), channels and seeds at their extremes.
+        let instants = [0, 1, 10_000_000, 65_000_000_000, u32::MAX as u64 + 3, u64::MAX - 1];
+        for seed in [0, 1, 7, u64::MAX] {
+            for (i, &instant) in instants.iter().enumerate() {
+                let stream = streams[i % streams.len()];
+                let key = DrawKey {
+                    stream,
+                    robot: [0, 3, 1 << 25][i % 3],
+                    channel: [0, 2, u32::MAX][i % 3],
+                    instant,
+                };
+                same_as_reference::<1>(seed, key);
+                same_as_reference::<5>(seed, key);
+                same_as_reference::<6>(seed, key);
+                same_as_reference::<8>(seed, key);
+                // More than one block's worth.
+                same_as_reference::<12>(seed, key);
+            }
+        }
     }
 
     #[test]
