@@ -9,6 +9,7 @@ use crate::analysis::schemadiff::{channel_schemas, schema_differences, SchemaDif
 use crate::recording::inspect::inspect;
 use crate::recording::reader::{read_run_info, Item, RecordingReader};
 use crate::recording::{LogError, RunInfo};
+use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, VecDeque};
@@ -207,8 +208,16 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
     }
     let mut state = Alignment::default();
     let deferred = align(a, b, opts, &opts.topics, max_pending(), &mut report, &mut state)?;
-    for topic in deferred {
-        align_by_index(a, b, opts, &topic, &mut report, &mut state)?;
+    // Each set-aside topic reads both files again: the passes are independent, so they run
+    // on every core, and their findings are merged in the order the topics were set aside.
+    let passes: Vec<Result<(TopicDiff, Option<FirstDivergence>), LogError>> =
+        deferred.par_iter().map(|topic| align_by_index(a, b, opts, topic)).collect();
+    for (topic, pass) in deferred.into_iter().zip(passes) {
+        let (entry, first) = pass?;
+        if let Some(first) = first {
+            note_first(&mut state.firsts, first);
+        }
+        report.topics.insert(topic, entry);
     }
     report.first_divergence =
         state.firsts.into_values().min_by(|x, y| (x.log_time_ns, &x.topic).cmp(&(y.log_time_ns, &y.topic)));
@@ -216,14 +225,27 @@ pub fn diff(a: &Path, b: &Path, opts: &DiffOptions) -> Result<DiffReport, LogErr
 }
 
 /// One topic in a pass of its own: the n-th message of A against the n-th of B, read in
-/// lockstep, so nothing is held whatever the two files' rates.
+/// lockstep, so nothing is held whatever the two files' rates. Returns the topic's
+/// findings and its first difference.
 fn align_by_index(
     a: &Path,
     b: &Path,
     opts: &DiffOptions,
     topic: &str,
+) -> Result<(TopicDiff, Option<FirstDivergence>), LogError> {
+    let mut report = DiffReport::default();
+    let mut firsts = BTreeMap::new();
+    lockstep(a, b, opts, topic, &mut report, &mut firsts)?;
+    Ok((report.topics.remove(topic).unwrap_or_default(), firsts.remove(topic)))
+}
+
+fn lockstep(
+    a: &Path,
+    b: &Path,
+    opts: &DiffOptions,
+    topic: &str,
     report: &mut DiffReport,
-    state: &mut Alignment,
+    firsts: &mut BTreeMap<String, FirstDivergence>,
 ) -> Result<(), LogError> {
     let only = [topic.to_string()];
     let mut sa = Side { reader: RecordingReader::open(a)?, done: false, last_time: 0 };
@@ -239,7 +261,7 @@ fn align_by_index(
             (Some((_, pa)), Some((_, pb))) => {
                 entry.count_a += 1;
                 entry.count_b += 1;
-                compare_pair(report, &mut state.firsts, topic, index, &pa, &pb, opts, check_time);
+                compare_pair(report, firsts, topic, index, &pa, &pb, opts, check_time);
                 None
             }
             (Some((_, pa)), None) => {
@@ -261,7 +283,7 @@ fn align_by_index(
                 a: va,
                 b: vb,
             };
-            note_first(&mut state.firsts, d);
+            note_first(firsts, d);
         }
         index += 1;
     }
