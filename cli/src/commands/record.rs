@@ -5,6 +5,7 @@ use crate::cli::RecordArgs;
 use crate::exit::Code;
 use crate::files::PartialOutput;
 use crate::output::progress_bar;
+use formlog_core::recording::pipelined::Pipelined;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::RunInfo;
 use formlog_core::schemas::Message;
@@ -15,13 +16,14 @@ use std::io::{Seek, Write};
 use std::time::Instant;
 
 /// The recorder seen by the engine, with a progress bar and a graceful stop on a signal.
-struct Recording<'a, W: Write + Seek> {
-    recorder: Recorder<W>,
+/// The recorder runs on its own thread (same bytes, the simulation does not wait on it).
+struct Recording<'a, W: Write + Seek + Send + 'static> {
+    recorder: Pipelined<W>,
     bar: &'a ProgressBar,
     delta_ns: u64,
 }
 
-impl<W: Write + Seek> Sink for Recording<'_, W> {
+impl<W: Write + Seek + Send + 'static> Sink for Recording<'_, W> {
     fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
         self.recorder.record(log, publish, m)
     }
@@ -46,11 +48,11 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
     let started = Instant::now();
-    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns() };
+    let mut sink =
+        Recording { recorder: Pipelined::start(recorder, &a.out), bar: &bar, delta_ns: cfg.delta_ns() };
     let outcome = formlog_core::run(&cfg, strategy, &mut sink)?;
     bar.finish_and_clear();
-    let messages = sink.recorder.messages_written();
-    let file = sink.recorder.finish_run(&outcome)?;
+    let (file, messages) = sink.recorder.finish_run(&outcome)?;
     output.commit(file)?;
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
     let wall = started.elapsed().as_secs_f64();

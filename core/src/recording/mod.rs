@@ -6,6 +6,7 @@
 //! end state and metrics in [`END_METADATA`], so `info` answers from the summary alone.
 
 pub mod inspect;
+pub mod pipelined;
 pub mod reader;
 pub mod recover;
 pub mod replay;

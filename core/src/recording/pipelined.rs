@@ -1,0 +1,171 @@
+//! The recorder on a thread of its own: the run hands its messages over in batches and goes
+//! on simulating while the other core encodes JSON, frames MCAP and compresses. The
+//! recorder sees exactly the calls it would see on the run's thread, in the same order, so
+//! the file is byte-for-byte the single-threaded one (DESIGN.md §3; tested below).
+
+use super::writer::Recorder;
+use super::LogError;
+use crate::driver::RunOutcome;
+use crate::sink::{Sink, SinkError};
+use formlog_schemas::Message;
+use std::io::{Seek, Write};
+use std::path::PathBuf;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::thread::JoinHandle;
+
+/// Messages per hand-over: one channel operation per batch, not per message.
+const BATCH: usize = 512;
+/// Batches in flight: the run waits (never drops) when the recorder is this far behind, so
+/// memory stays bounded (about 4 k messages).
+const IN_FLIGHT: usize = 8;
+
+type Batch = Vec<(u64, u64, Message)>;
+/// What the recorder's thread gives back: the recorder and its first error.
+type Finished<W> = (Recorder<W>, Result<(), SinkError>);
+
+/// A [`Recorder`] written from another thread. Create with [`Pipelined::start`], hand it
+/// to a run as its sink, then [`Pipelined::finish_run`].
+pub struct Pipelined<W: Write + Seek + Send + 'static> {
+    batch: Batch,
+    tx: Option<SyncSender<Batch>>,
+    writer: Option<JoinHandle<Finished<W>>>,
+    path: PathBuf,
+}
+
+fn write_batches<W: Write + Seek>(mut recorder: Recorder<W>, rx: Receiver<Batch>) -> Finished<W> {
+    for batch in rx {
+        for (log, publish, m) in &batch {
+            if let Err(e) = recorder.record(*log, *publish, m) {
+                // Dropping the receiver tells the run at its next hand-over.
+                return (recorder, Err(e));
+            }
+        }
+    }
+    (recorder, Ok(()))
+}
+
+impl<W: Write + Seek + Send + 'static> Pipelined<W> {
+    /// Starts the recorder's thread; `path` is the file `recorder` writes, named in errors.
+    pub fn start(recorder: Recorder<W>, path: impl Into<PathBuf>) -> Self {
+        let (tx, rx) = sync_channel(IN_FLIGHT);
+        let writer = std::thread::spawn(move || write_batches(recorder, rx));
+        Pipelined { batch: Vec::with_capacity(BATCH), tx: Some(tx), writer: Some(writer), path: path.into() }
+    }
+
+    /// Hands the current batch over; the recorder's error if it has stopped.
+    fn hand_over(&mut self) -> Result<(), SinkError> {
+        let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
+        let sent = self.tx.as_ref().is_some_and(|tx| tx.send(batch).is_ok());
+        if sent {
+            return Ok(());
+        }
+        match self.join() {
+            (_, Err(e)) => Err(e),
+            (_, Ok(())) => Err(SinkError { path: self.path.clone(), source: "the recorder stopped".into() }),
+        }
+    }
+
+    fn join(&mut self) -> (Option<Recorder<W>>, Result<(), SinkError>) {
+        self.tx = None;
+        match self.writer.take() {
+            Some(w) => {
+                let (recorder, result) = w.join().expect("the recorder thread does not panic");
+                (Some(recorder), result)
+            }
+            None => (None, Ok(())),
+        }
+    }
+
+    /// Waits for every message to be written, then ends the recording as
+    /// [`Recorder::finish_run`] does; also returns the messages written (viz topics included).
+    pub fn finish_run(mut self, outcome: &RunOutcome) -> Result<(W, u64), LogError> {
+        let last = self.hand_over();
+        let (recorder, result) = self.join();
+        let stopped = |e: SinkError| LogError::Write {
+            path: self.path.clone(),
+            source: mcap::McapError::Io(std::io::Error::other(e.source.to_string())),
+        };
+        last.and(result).map_err(stopped)?;
+        let recorder = recorder.expect("joined once");
+        let written = recorder.messages_written();
+        Ok((recorder.finish_run(outcome)?, written))
+    }
+}
+
+impl<W: Write + Seek + Send + 'static> Sink for Pipelined<W> {
+    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, m: &Message) -> Result<(), SinkError> {
+        self.batch.push((log_time_ns, publish_time_ns, m.clone()));
+        if self.batch.len() == BATCH {
+            self.hand_over()?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::RunInfo;
+    use crate::{config, Strategy};
+    use std::io::Cursor;
+
+    fn recorder(cfg: &config::Config, s: Strategy) -> Recorder<Cursor<Vec<u8>>> {
+        let info = RunInfo::simulation(cfg, s);
+        Recorder::new("run.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), cfg.robots.len()).unwrap()
+    }
+
+    #[test]
+    fn the_file_is_byte_identical_to_the_single_threaded_one() {
+        // 3 s of periodic paper-lab: several thousand messages, so many batches, a partial
+        // last one, and several forced chunk closes.
+        let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
+        for s in [Strategy::Periodic, Strategy::Centralized] {
+            let mut direct = recorder(&cfg, s);
+            let out = crate::sim::run(&cfg, s, &mut direct).unwrap();
+            let direct_written = direct.messages_written();
+            let single = direct.finish_run(&out).unwrap().into_inner();
+
+            let mut piped = Pipelined::start(recorder(&cfg, s), "run.mcap");
+            let out = crate::sim::run(&cfg, s, &mut piped).unwrap();
+            let (threaded, written) = piped.finish_run(&out).unwrap();
+            assert_eq!(written, direct_written);
+            assert!(direct_written > 2 * BATCH as u64, "{direct_written} messages");
+            let threaded = threaded.into_inner();
+            assert!(single == threaded, "{s}: {} bytes vs {} bytes", single.len(), threaded.len());
+        }
+    }
+
+    /// Accepts `room` bytes, then fails as a full disk does.
+    struct Full {
+        inner: Cursor<Vec<u8>>,
+        room: usize,
+    }
+    impl Write for Full {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if self.inner.get_ref().len() + buf.len() > self.room {
+                return Err(std::io::Error::other("no space left on device"));
+            }
+            self.inner.write(buf)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    impl Seek for Full {
+        fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.inner.seek(pos)
+        }
+    }
+
+    #[test]
+    fn a_write_error_stops_the_run_with_the_recorders_reason() {
+        let cfg = config::load("paper-lab", &["run.duration=20".into()]).unwrap();
+        let info = RunInfo::simulation(&cfg, Strategy::Periodic);
+        // Room for the header and the first chunks, not for 20 s of periodic messages.
+        let out = Full { inner: Cursor::new(Vec::new()), room: 200_000 };
+        let rec = Recorder::new("run.mcap", out, &info, &cfg.to_toml(), 3).unwrap();
+        let mut piped = Pipelined::start(rec, "run.mcap");
+        let err = crate::sim::run(&cfg, Strategy::Periodic, &mut piped).unwrap_err();
+        assert!(err.to_string().contains("no space left on device"), "{err}");
+    }
+}
