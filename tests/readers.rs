@@ -240,3 +240,25 @@ fn issue_7_cat_start_after_the_end_is_an_error_naming_the_duration() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert_eq!(stdout(&o).lines().count(), 1);
 }
+
+#[test]
+fn cat_ndjson_writes_every_line_before_a_bad_payload_and_none_after() {
+    // Past one hand-over batch (1024 lines) of the checking thread: the bad payload at index
+    // 1500 stops the output after exactly the 1500 lines before it.
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("x.mcap");
+    let good = b"{\"a\":1}".as_slice();
+    let mut payloads = vec![good; 2500];
+    // A raw newline inside a string is not JSON, though dropping it would make it so: the
+    // check reads the payload as recorded.
+    payloads[1500] = b"{\"s\":\"a\nb\"}";
+    json_channel_file(&f, &payloads);
+    let o = run(&["cat", s(&f)]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = one_line(&o);
+    assert!(err.contains("the message on /x at 1500000 ns is not JSON"), "{err}");
+    let out = stdout(&o);
+    assert_eq!(out.lines().count(), 1500);
+    assert!(out.lines().all(|l| l.ends_with("\"message\":{\"a\":1}}")), "only the good lines");
+    assert!(out.ends_with("\"log_time_ns\":1499000,\"message\":{\"a\":1}}\n"));
+}

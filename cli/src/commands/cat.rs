@@ -48,12 +48,14 @@ pub fn run(a: CatArgs) -> anyhow::Result<Code> {
         window.check_start(&a.file, summary.as_ref(), start)?;
     }
     // A closed or full stdout is an error `main` reports (quietly for a closed pipe).
-    let mut out = BufWriter::with_capacity(1 << 16, crate::output::stdout());
     match a.format {
-        CatFormat::Ndjson => ndjson(&a.file, &a.topics, &window, &mut out)?,
-        CatFormat::Csv => csv_per_topic(&a.file, &a.topics, &window, &mut out)?,
+        CatFormat::Ndjson => ndjson(&a.file, &a.topics, &window)?,
+        CatFormat::Csv => {
+            let mut out = BufWriter::with_capacity(1 << 16, crate::output::stdout());
+            csv_per_topic(&a.file, &a.topics, &window, &mut out)?;
+            out.flush()?;
+        }
     }
-    out.flush()?;
     Ok(Code::Ok)
 }
 
@@ -137,14 +139,8 @@ fn last_message_time(path: &Path) -> anyhow::Result<Option<u64>> {
     Ok(last)
 }
 
-/// A `json` channel's payload as one line: checked to be JSON, and its newlines (whitespace
-/// between tokens in valid JSON, never inside a string) dropped.
-fn json_line<'a>(
-    path: &Path,
-    topic: &str,
-    log_time: u64,
-    data: &'a [u8],
-) -> anyhow::Result<std::borrow::Cow<'a, [u8]>> {
+/// Checks that a `json` channel's payload is JSON.
+fn check_json(path: &Path, topic: &str, log_time: u64, data: &[u8]) -> anyhow::Result<()> {
     if let Err(e) = serde_json::from_slice::<serde::de::IgnoredAny>(data) {
         return Err(InputError(format!(
             "{}: the message on {topic} at {log_time} ns is not JSON ({e}) though its channel says json; `formlog recover` does not repair payloads",
@@ -152,16 +148,103 @@ fn json_line<'a>(
         ))
         .into());
     }
-    let data = data.trim_ascii();
-    if data.iter().any(|b| matches!(b, b'\n' | b'\r')) {
-        return Ok(data.iter().copied().filter(|b| !matches!(b, b'\n' | b'\r')).collect());
-    }
-    Ok(std::borrow::Cow::Borrowed(data))
+    Ok(())
 }
 
-fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write) -> anyhow::Result<()> {
+/// A JSON payload as one line: its newlines (whitespace between tokens in valid JSON, never
+/// inside a string) dropped.
+fn one_line(data: &[u8], out: &mut Vec<u8>) {
+    let data = data.trim_ascii();
+    if data.iter().any(|b| matches!(b, b'\n' | b'\r')) {
+        out.extend(data.iter().copied().filter(|b| !matches!(b, b'\n' | b'\r')));
+    } else {
+        out.extend_from_slice(data);
+    }
+}
+
+/// Messages read on one thread and handed to another that checks each payload is JSON and
+/// formats the lines (checking and formatting are half of the work; reading the other).
+#[derive(Default)]
+struct Batch {
+    lines: Vec<Line>,
+    /// The payloads, as recorded.
+    raw: Vec<u8>,
+}
+
+/// Messages per batch.
+const BATCH: usize = 1024;
+
+/// One message: its channel, log time and payload's range in [`Batch::raw`].
+struct Line {
+    channel: std::sync::Arc<Channel>,
+    log_time: u64,
+    payload: std::ops::Range<usize>,
+}
+
+/// A channel's topic (and the JSON string of it) and encoding.
+struct Channel {
+    topic: String,
+    topic_json: Vec<u8>,
+    encoding: String,
+}
+
+/// Every message as an ndjson line, in file order; a payload that is not JSON stops the
+/// output after the lines before it.
+fn ndjson(path: &Path, topics: &[String], window: &Window) -> anyhow::Result<()> {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Batch>(4);
+    std::thread::scope(|s| {
+        let writer = s.spawn(move || write_lines(path, rx));
+        let read = read_messages(path, topics, window, &tx);
+        drop(tx);
+        // The writer's error is about a message before any the reader failed on.
+        let written = writer.join().expect("the writer does not panic");
+        written.and(read)
+    })
+}
+
+/// Checks and writes each batch's lines, up to the first payload that is not JSON.
+fn write_lines(path: &Path, rx: std::sync::mpsc::Receiver<Batch>) -> anyhow::Result<()> {
+    let mut out = BufWriter::with_capacity(1 << 16, crate::output::stdout());
+    let mut line = Vec::with_capacity(1024);
+    for batch in rx {
+        for Line { channel, log_time, payload } in &batch.lines {
+            let data = &batch.raw[payload.clone()];
+            line.clear();
+            line.extend_from_slice(b"{\"topic\":");
+            line.extend_from_slice(&channel.topic_json);
+            write!(line, ",\"log_time_ns\":{log_time},\"message\":")?;
+            if channel.encoding == "json" {
+                if let Err(e) = check_json(path, &channel.topic, *log_time, data) {
+                    out.flush()?;
+                    return Err(e);
+                }
+                // The payload is JSON already: copied, not re-encoded.
+                one_line(data, &mut line);
+            } else {
+                line.extend_from_slice(b"null,\"encoding\":");
+                serde_json::to_writer(&mut line, &channel.encoding)?;
+                write!(line, ",\"bytes\":{}", data.len())?;
+            }
+            line.extend_from_slice(b"}\n");
+            out.write_all(&line)?;
+        }
+    }
+    out.flush()?;
+    Ok(())
+}
+
+/// Reads the messages, handing them over a batch at a time; stops quietly when the writer
+/// has stopped (its error is the one reported).
+fn read_messages(
+    path: &Path,
+    topics: &[String],
+    window: &Window,
+    tx: &std::sync::mpsc::SyncSender<Batch>,
+) -> anyhow::Result<()> {
     let mut window = *window;
     let mut reader = RecordingReader::open(path)?;
+    let mut channels: std::collections::BTreeMap<u16, std::sync::Arc<Channel>> = Default::default();
+    let mut batch = Batch::default();
     while let Some(item) = reader.next() {
         let Item::Message { channel, header, data } = item? else {
             continue;
@@ -169,19 +252,22 @@ fn ndjson(path: &Path, topics: &[String], window: &Window, out: &mut impl Write)
         if !window.contains(header.log_time) || (!topics.is_empty() && !topics.contains(&channel.topic)) {
             continue;
         }
-        out.write_all(b"{\"topic\":")?;
-        serde_json::to_writer(&mut *out, &channel.topic)?;
-        write!(out, ",\"log_time_ns\":{},\"message\":", header.log_time)?;
-        if channel.message_encoding == "json" {
-            // The payload is JSON already: copied, not re-encoded.
-            out.write_all(&json_line(path, &channel.topic, header.log_time, data)?)?;
-        } else {
-            write!(out, "null,\"encoding\":")?;
-            serde_json::to_writer(&mut *out, &channel.message_encoding)?;
-            write!(out, ",\"bytes\":{}", data.len())?;
+        let channel = channels.entry(channel.id).or_insert_with(|| {
+            std::sync::Arc::new(Channel {
+                topic: channel.topic.clone(),
+                topic_json: serde_json::to_vec(&channel.topic).expect("a string serializes"),
+                encoding: channel.message_encoding.clone(),
+            })
+        });
+        let at = batch.raw.len();
+        batch.raw.extend_from_slice(data);
+        let payload = at..batch.raw.len();
+        batch.lines.push(Line { channel: channel.clone(), log_time: header.log_time, payload });
+        if batch.lines.len() == BATCH && tx.send(std::mem::take(&mut batch)).is_err() {
+            return Ok(());
         }
-        out.write_all(b"}\n")?;
     }
+    let _ = tx.send(batch);
     Ok(())
 }
 
