@@ -7,6 +7,7 @@
 
 pub mod inspect;
 pub mod pipelined;
+pub mod readahead;
 pub mod reader;
 pub mod recover;
 pub mod replay;

@@ -15,7 +15,8 @@ use crate::config::{from_table, Config, ConfigError};
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
 use crate::driver::RunOutcome;
-use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item, RecordingReader};
+use crate::recording::readahead::ReadAhead;
+use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item};
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
 use crate::sink::{Metered, Sink, SinkError};
 use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message};
@@ -274,7 +275,8 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     };
     let mut last_log = 0;
     let mut end: Option<EndInfo> = None;
-    let mut reader = RecordingReader::open(path)?;
+    // Decompression runs ahead on another core; the items and errors are the reader's.
+    let mut reader = ReadAhead::open(path)?;
     while let Some(item) = reader.next() {
         let (channel, header, data) = match item? {
             Item::Message { channel, header, data } => (channel, header, data),

@@ -1,0 +1,173 @@
+//! A [`RecordingReader`] on a thread of its own: the file is read, decompressed and split
+//! into records on one core while the caller works on the items before them on another.
+//! Items come in file order, errors at the point they happened, so a caller sees exactly
+//! what a [`RecordingReader`] would give it.
+
+use super::reader::{ChannelInfo, Item, RecordingReader};
+use super::LogError;
+use mcap::records::{MessageHeader, Metadata};
+use std::ops::Range;
+use std::path::Path;
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
+use std::sync::Arc;
+
+/// Items per hand-over.
+const BATCH: usize = 1024;
+/// Batches in flight: the reader waits when it is this far ahead (memory stays bounded).
+const IN_FLIGHT: usize = 4;
+
+/// An item that owns its data (a message's payload is a range of its batch's bytes).
+enum Owned {
+    Message {
+        channel: Arc<ChannelInfo>,
+        header: MessageHeader,
+        data: Range<usize>,
+    },
+    Metadata(Metadata),
+    Attachment {
+        name: String,
+        data: Vec<u8>,
+    },
+    Failed(LogError),
+    /// Already handed out.
+    Taken,
+}
+
+#[derive(Default)]
+struct Batch {
+    items: Vec<Owned>,
+    raw: Vec<u8>,
+}
+
+/// Reads a recording front to back, ahead of its caller.
+pub struct ReadAhead {
+    rx: Receiver<Batch>,
+    batch: Batch,
+    next: usize,
+}
+
+impl ReadAhead {
+    /// Opens a recording (errors opening it are returned here) and starts reading it.
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        let reader = RecordingReader::open(path)?;
+        let (tx, rx) = sync_channel(IN_FLIGHT);
+        // The thread ends at the end of the file, at its first error, or when the caller
+        // drops its end (the next hand-over fails).
+        std::thread::spawn(move || read_all(reader, tx));
+        Ok(ReadAhead { rx, batch: Batch::default(), next: 0 })
+    }
+
+    /// The next item, `None` at the end of the file (or after an error).
+    #[allow(clippy::should_implement_trait)] // a lending iterator, as RecordingReader's
+    pub fn next(&mut self) -> Option<Result<Item<'_>, LogError>> {
+        if self.next == self.batch.items.len() {
+            self.batch = self.rx.recv().ok()?;
+            self.next = 0;
+        }
+        let i = self.next;
+        self.next += 1;
+        if matches!(self.batch.items[i], Owned::Message { .. }) {
+            let Owned::Message { channel, header, data } = &self.batch.items[i] else { unreachable!() };
+            return Some(Ok(Item::Message { channel, header: *header, data: &self.batch.raw[data.clone()] }));
+        }
+        // Everything else is handed out by value, once.
+        Some(match std::mem::replace(&mut self.batch.items[i], Owned::Taken) {
+            Owned::Failed(e) => Err(e),
+            Owned::Metadata(m) => Ok(Item::Metadata(m)),
+            Owned::Attachment { name, data } => Ok(Item::Attachment { name, data }),
+            Owned::Message { .. } | Owned::Taken => unreachable!("each item is read once"),
+        })
+    }
+}
+
+fn read_all(mut reader: RecordingReader, tx: SyncSender<Batch>) {
+    let mut channels: std::collections::BTreeMap<u16, Arc<ChannelInfo>> = Default::default();
+    let mut batch = Batch::default();
+    while let Some(item) = reader.next() {
+        let owned = match item {
+            Ok(Item::Message { channel, header, data }) => {
+                let channel = channels.entry(channel.id).or_insert_with(|| Arc::new(channel.clone())).clone();
+                let at = batch.raw.len();
+                batch.raw.extend_from_slice(data);
+                Owned::Message { channel, header, data: at..batch.raw.len() }
+            }
+            Ok(Item::Metadata(m)) => Owned::Metadata(m),
+            Ok(Item::Attachment { name, data }) => Owned::Attachment { name, data },
+            Err(e) => {
+                batch.items.push(Owned::Failed(e));
+                let _ = tx.send(batch);
+                return;
+            }
+        };
+        batch.items.push(owned);
+        if batch.items.len() == BATCH && tx.send(std::mem::take(&mut batch)).is_err() {
+            return;
+        }
+    }
+    let _ = tx.send(batch);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::writer::Recorder;
+    use crate::recording::RunInfo;
+    use crate::{config, Strategy};
+
+    /// What a reader yields, item by item, up to its first error: a message as (topic, log
+    /// time, payload); other items by name; the error by its text.
+    fn items(mut next: impl FnMut(&mut dyn FnMut(Result<Item<'_>, LogError>)) -> bool) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        while !out.last().is_some_and(|l| l.starts_with("error "))
+            && next(&mut |item| {
+                out.push(match item {
+                    Ok(Item::Message { channel, header, data }) => {
+                        format!("{} {} {}", channel.topic, header.log_time, String::from_utf8_lossy(data))
+                    }
+                    Ok(Item::Metadata(m)) => format!("metadata {}", m.name),
+                    Ok(Item::Attachment { name, data }) => format!("attachment {name} {}", data.len()),
+                    Err(e) => format!("error {e}"),
+                })
+            })
+        {}
+        out
+    }
+
+    fn both(path: &Path) -> (Vec<String>, Vec<String>) {
+        let mut direct = RecordingReader::open(path).unwrap();
+        let a = items(|f| direct.next().map(f).is_some());
+        let mut ahead = ReadAhead::open(path).unwrap();
+        let b = items(|f| ahead.next().map(f).is_some());
+        (a, b)
+    }
+
+    #[test]
+    fn yields_what_the_reader_yields_errors_included() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
+        let info = RunInfo::simulation(&cfg, Strategy::Periodic);
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut rec = Recorder::new(&path, file, &info, &cfg.to_toml(), 3).unwrap();
+        let out = crate::sim::run(&cfg, Strategy::Periodic, &mut rec).unwrap();
+        rec.finish_run(&out).unwrap();
+
+        let (direct, ahead) = both(&path);
+        // Several batches, the attachment and both metadata records.
+        assert!(direct.len() > 3 * BATCH, "{} items", direct.len());
+        assert_eq!(direct.iter().filter(|i| i.starts_with("metadata ")).count(), 2);
+        assert!(direct.iter().any(|i| i.starts_with("attachment ")));
+        assert_eq!(direct, ahead);
+
+        // Cut in the middle of a chunk: the same items, then the same error, then nothing.
+        let bytes = std::fs::read(&path).unwrap();
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let (direct, ahead) = both(&cut);
+        assert!(direct.last().unwrap().starts_with("error "), "{:?}", direct.last());
+        assert_eq!(direct, ahead);
+        let mut after = ReadAhead::open(&cut).unwrap();
+        while let Some(Ok(_)) = after.next() {}
+        assert!(after.next().is_none(), "nothing after the error");
+    }
+}
