@@ -60,7 +60,8 @@ impl ReadAhead {
     /// The next item, `None` at the end of the file (or after an error).
     #[allow(clippy::should_implement_trait)] // a lending iterator, as RecordingReader's
     pub fn next(&mut self) -> Option<Result<Item<'_>, LogError>> {
-        if self.next == self.batch.items.len() {
+        // A batch may be empty (the last one, when the items filled the ones before).
+        while self.next == self.batch.items.len() {
             self.batch = self.rx.recv().ok()?;
             self.next = 0;
         }
@@ -169,5 +170,30 @@ mod tests {
         let mut after = ReadAhead::open(&cut).unwrap();
         while let Some(Ok(_)) = after.next() {}
         assert!(after.next().is_none(), "nothing after the error");
+    }
+
+    /// An MCAP of `n` messages on one channel.
+    fn messages(path: &Path, n: usize) {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap())).unwrap();
+        let ch = w.add_channel(0, "/x", "json", &Default::default()).unwrap();
+        for i in 0..n as u64 {
+            let h = MessageHeader { channel_id: ch, sequence: i as u32, log_time: i, publish_time: i };
+            w.write_to_known_channel(&h, format!("{{\"i\":{i}}}").as_bytes()).unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn regression_a_last_batch_left_empty_ends_the_items() {
+        // Exactly one or two batches' worth, and nothing: the reader's last hand-over is
+        // then an empty batch, which must read as "go on", not as an item.
+        let dir = tempfile::tempdir().unwrap();
+        for n in [0, BATCH, 2 * BATCH] {
+            let path = dir.path().join(format!("{n}.mcap"));
+            messages(&path, n);
+            let (direct, ahead) = both(&path);
+            assert_eq!(direct.len(), n);
+            assert_eq!(direct, ahead);
+        }
     }
 }
