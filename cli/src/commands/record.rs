@@ -7,6 +7,7 @@ use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
 use crate::output::progress_bar;
 use crate::pace::{check_rate, Pacer};
+use formlog_core::recording::pipelined::{Pipelined, BATCH};
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{EndInfo, RunInfo};
 use formlog_core::schemas::Message;
@@ -17,16 +18,17 @@ use std::io::{Seek, Write};
 use std::time::Instant;
 
 /// The recorder seen by the engine, with a progress bar and a graceful stop on a signal;
-/// with `--realtime`, each Δ waits for the wall clock.
-struct Recording<'a, W: Write + Seek> {
-    recorder: Recorder<W>,
+/// with `--realtime`, each Δ waits for the wall clock. The recorder runs on its own thread
+/// (same bytes; the simulation does not wait on it).
+struct Recording<'a, W: Write + Seek + Send + 'static> {
+    recorder: Pipelined<W>,
     bar: &'a ProgressBar,
     delta_ns: u64,
     pacer: Option<Pacer>,
     live: Option<&'a LiveView>,
 }
 
-impl<W: Write + Seek> Sink for Recording<'_, W> {
+impl<W: Write + Seek + Send + 'static> Sink for Recording<'_, W> {
     fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
         self.recorder.record(log, publish, m)
     }
@@ -64,11 +66,14 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
     let started = Instant::now();
     let pacer = a.realtime.then(|| Pacer::new(0, rate));
+    // Paced, every message goes to the recorder (and the live view) at once.
+    let batch = if a.realtime { 1 } else { BATCH };
+    let recorder = Pipelined::with_batches_of(batch, recorder, &a.out);
     let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns(), pacer, live: live.as_ref() };
     let outcome = formlog_core::run(&cfg, strategy, &mut sink)?;
     bar.finish_and_clear();
-    let messages = sink.recorder.messages_written();
-    let recorder = sink.recorder;
+    let recorder = sink.recorder.drain()?;
+    let messages = recorder.messages_written();
     let live_stats = live.map(LiveView::finish);
     let end = EndInfo {
         end_ns: outcome.end_ns,

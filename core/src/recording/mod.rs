@@ -6,6 +6,8 @@
 //! end state and metrics in [`END_METADATA`], so `info` answers from the summary alone.
 
 pub mod inspect;
+pub mod pipelined;
+pub mod readahead;
 pub mod reader;
 pub mod recover;
 pub mod replay;
