@@ -9,13 +9,21 @@
 #                                   REPEAT=9 for the stress run: every datagram the devices
 #                                   send goes out 10 times, the copies refused as replays,
 #                                   SLOW_VIEWER=1 for a live view with a viewer that subscribes
-#                                   to everything and never reads: bench/slow_viewer.py)
+#                                   to everything and never reads: bench/slow_viewer.py,
+#                                   FLOOR=1 to measure first the machine's own wake-up
+#                                   latency: cyclictest, SCHED_FIFO 10, every 10 ms for as
+#                                   long; apt-get install rt-tests)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
 F=target/release/formlog
 source bench/field_ports.sh
 DURATION=${DURATION:-65}
+if [ -n "${FLOOR:-}" ]; then
+  # What no program on this machine can beat: a thread that only sleeps and wakes.
+  max_us=$(cyclictest -m -p 10 -i 10000 -l $(( DURATION * 100 )) -q | awk '/^T:/ {print $NF}')
+  echo "machine floor (cyclictest, SCHED_FIFO 10, ${DURATION} s every 10 ms): max wake-up latency ${max_us} us"
+fi
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 # In a lab the devices are other machines; here they share 2 cores with the Centre, so the

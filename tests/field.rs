@@ -74,6 +74,8 @@ fn a_two_process_experiment_for_each_strategy_re_executes_exactly_and_ends_with_
         // The loop ran under SCHED_FIFO 10, or the capture said why not.
         let refused = stderr(&o).contains("SCHED_FIFO 10 refused");
         assert_eq!(info["field"]["scheduling"], if refused { "normal" } else { "fifo 10" }, "{strategy}");
+        let unlocked = stderr(&o).contains("memory not locked");
+        assert_eq!(info["field"]["memory_locked"], !unlocked, "{strategy}");
         for c in last_commands(&out) {
             assert_eq!(
                 (c["stop"].as_bool(), c["v"].as_f64(), c["omega"].as_f64()),
@@ -455,7 +457,11 @@ fn rt_priority_0_leaves_the_loop_to_the_ordinary_scheduler_and_past_99_is_refuse
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let _ = emulator.wait_with_output();
     assert!(!stderr(&o).contains("SCHED_FIFO"), "nothing asked, nothing to say: {}", stderr(&o));
-    assert_eq!(json(&run(&["info", s(&out), "--json"]))["field"]["scheduling"], "normal");
+    let field = json(&run(&["info", s(&out), "--json"]))["field"].clone();
+    assert_eq!(
+        (field["scheduling"].as_str(), field["memory_locked"].as_bool()),
+        (Some("normal"), Some(false))
+    );
     let out = dir.path().join("never.mcap");
     let o =
         run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "100"]));

@@ -96,9 +96,11 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     if let Some(l) = &live {
         recorder = recorder.with_tap(l.tap());
     }
-    // Before the recorder's thread starts, so that it inherits the priority: the two share
-    // the allocator's locks, and a recorder preempted while holding one makes the loop wait
-    // (priority inversion: p99 0.9 ms against 0.09 ms in the stress run, BENCHMARKS.md).
+    // The recorder's thread inherits a real-time priority one below the loop's: the two
+    // share the allocator's locks, and a recorder preempted by ordinary work while holding
+    // one would make the loop wait (priority inversion, BENCHMARKS.md).
+    let memory = realtime_setup(a.rt_priority);
+    let mut queued = QueuedSink::start(recorder, a.out.clone(), QUEUE_CAPACITY);
     let scheduling = realtime::raise(a.rt_priority);
     if let Scheduling::Normal(Some(why)) = &scheduling {
         eprintln!(
@@ -106,7 +108,6 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
             a.rt_priority
         );
     }
-    let mut queued = QueuedSink::start(recorder, a.out.clone(), QUEUE_CAPACITY);
     let bar =
         if std::io::stderr().is_terminal() { ProgressBar::new_spinner() } else { ProgressBar::hidden() };
     let mut progress = Progress {
@@ -122,7 +123,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         formlog_core::field::capture::run(&cfg, strategy, link, crate::interrupt::requested, &mut progress);
     progress.bar.finish_and_clear();
     let metrics = progress.metrics.finish();
-    let report = capture.world.report(queued.high_water(), &capture.unstopped, &scheduling);
+    let report = capture.world.report(queued.high_water(), &capture.unstopped, &scheduling, memory);
     let recorder = queued.finish()?;
     let (end_ns, interrupted, failure) = match &capture.outcome {
         Ok(o) => (o.end_ns, o.interrupted, None),
@@ -141,6 +142,23 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         None if interrupted => Ok(Code::Interrupted),
         None => Ok(Code::Ok),
     }
+}
+
+/// Before the recorder's thread starts: memory locked (with a real-time loop) and the
+/// calling thread at the recorder's priority. Whether memory is locked, for the report.
+fn realtime_setup(priority: u8) -> bool {
+    if priority == 0 {
+        return false;
+    }
+    let locked = match realtime::lock_memory() {
+        Ok(()) => true,
+        Err(why) => {
+            eprintln!("formlog: note: memory not locked ({why}); the loop may take page faults");
+            false
+        }
+    };
+    realtime::raise(realtime::helper_priority(priority));
+    locked
 }
 
 fn field_of(cfg: &Config) -> anyhow::Result<FieldConfig> {

@@ -177,7 +177,11 @@ fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
         ms(&l["p50"]),
         ms(&l["p99"]),
         ms(&l["max"]),
-        f["scheduling"].as_str().unwrap_or("not recorded"),
+        match (f["scheduling"].as_str(), f["memory_locked"].as_bool()) {
+            (Some(s), Some(true)) => format!("{s}, memory locked"),
+            (Some(s), _) => s.to_string(),
+            (None, _) => "not recorded".into(),
+        },
         f["queue_high_water"]
     ));
     let by_reason = f["rejected"]["by_reason"]

@@ -93,6 +93,7 @@ impl LiveWorld {
         queue_high_water: usize,
         unstopped: &[u32],
         scheduling: &Scheduling,
+        memory_locked: bool,
     ) -> serde_json::Value {
         let rejected = self.link.rejected();
         let by_reason: serde_json::Map<String, serde_json::Value> =
@@ -115,6 +116,7 @@ impl LiveWorld {
         let counts = self.link.counts();
         serde_json::json!({
             "scheduling": scheduling.name(),
+            "memory_locked": memory_locked,
             "datagrams": {"sent": counts.sent, "accepted": counts.accepted},
             "tick_lateness_ns": {"p50": self.lateness.quantile(0.5), "p99": self.lateness.quantile(0.99),
                                  "max": self.lateness.max(), "ticks": self.lateness.count()},

@@ -49,6 +49,34 @@ pub fn raise(priority: u8) -> Scheduling {
     }
 }
 
+/// The priority of the thread a loop at `priority` starts to work for it (the recorder):
+/// one below, so it is ahead of every ordinary thread but never in the loop's way when the
+/// two share a core (equal `SCHED_FIFO` priorities do not preempt each other). 0 stays 0.
+pub fn helper_priority(priority: u8) -> u8 {
+    match priority {
+        0 => 0,
+        p => (p - 1).max(1),
+    }
+}
+
+/// Keeps every page of the process in memory, now and later (`mlockall`), and stops the
+/// allocator from handing memory back to the kernel (`mallopt`), so the loop takes no
+/// page fault once warm: the usual real-time Linux recipe. Refused (no `CAP_IPC_LOCK`, a
+/// low `RLIMIT_MEMLOCK`): the reason, and nothing changed but the allocator's settings.
+pub fn lock_memory() -> Result<(), String> {
+    // SAFETY: mallopt only changes glibc's allocator parameters; mlockall only the
+    // process's paging. Neither touches memory Rust owns.
+    unsafe {
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error().to_string())
+        }
+    }
+}
+
 /// The calling thread's current policy and priority, as the kernel reports them.
 pub fn current() -> (i32, i32) {
     // SAFETY: both calls only read the calling thread's scheduling attributes into `param`.
@@ -62,6 +90,11 @@ pub fn current() -> (i32, i32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_helper_thread_runs_one_step_below_the_loop_and_never_below_1() {
+        assert_eq!([0, 1, 2, 10, 99].map(helper_priority), [0, 1, 1, 9, 98]);
+    }
 
     #[test]
     fn raising_changes_only_the_calling_thread_or_says_why_not() {
