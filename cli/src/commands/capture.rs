@@ -198,10 +198,11 @@ fn summarize(
 ) {
     let lateness = &report["tick_lateness_ns"];
     eprintln!(
-        "captured {}: {} s, {} datagrams accepted, {} rejected; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
+        "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
         a.out.display(),
         world.now_ns() / 1_000_000_000,
-        world.received,
+        report["datagrams"]["sent"],
+        report["datagrams"]["accepted"],
         report["rejected"]["total"],
         lateness["p50"].as_f64().unwrap_or(0.0) / 1e6,
         lateness["p99"].as_f64().unwrap_or(0.0) / 1e6,

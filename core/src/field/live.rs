@@ -54,8 +54,6 @@ pub struct LiveWorld {
     next_ping_ns: u64,
     /// How late each tick came.
     pub lateness: Lateness,
-    /// Accepted datagrams.
-    pub received: u64,
     /// Commands acknowledged by their robots.
     pub acks: u64,
     /// Robots reported silent (once each).
@@ -76,7 +74,6 @@ impl LiveWorld {
             stop,
             next_ping_ns: 0,
             lateness: Lateness::default(),
-            received: 0,
             acks: 0,
             silent: Vec::new(),
             ended: false,
@@ -170,7 +167,6 @@ impl LiveWorld {
                 Ok(None)
             }
             Incoming::Accepted { device, admitted, at_ns } => {
-                self.received += 1;
                 match admitted.envelope.body {
                     // After the run the Centre takes no input: a late measurement is counted.
                     Body::Measurement { .. } if self.ended => {
@@ -332,6 +328,6 @@ impl World for LiveWorld {
 
 impl std::fmt::Debug for LiveWorld {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LiveWorld").field("received", &self.received).field("acks", &self.acks).finish()
+        f.debug_struct("LiveWorld").field("datagrams", &self.link.counts()).field("acks", &self.acks).finish()
     }
 }
