@@ -262,3 +262,21 @@ fn cat_ndjson_writes_every_line_before_a_bad_payload_and_none_after() {
     assert!(out.lines().all(|l| l.ends_with("\"message\":{\"a\":1}}")), "only the good lines");
     assert!(out.ends_with("\"log_time_ns\":1499000,\"message\":{\"a\":1}}\n"));
 }
+
+#[test]
+fn cat_of_a_cut_recording_prints_every_message_before_the_damage_then_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    // Centralized, 3 s: fewer messages before the cut than cat hands its writer in a batch.
+    let whole = record(dir.path(), "whole.mcap", &["--strategy", "centralized", "--set", "run.duration=3"]);
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let all = stdout(&run(&["cat", whole.to_str().unwrap()]));
+    let o = run(&["cat", cut.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let printed = stdout(&o);
+    let (n, of) = (printed.lines().count(), all.lines().count());
+    // Two thirds of the file is well past its first chunks, and short of its last.
+    assert!(n > of / 3 && n < of, "{n} of {of} lines printed");
+    assert!(all.starts_with(&printed), "the lines printed are the whole file's first {n}");
+}

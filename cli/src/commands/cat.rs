@@ -246,7 +246,15 @@ fn read_messages(
     let mut channels: std::collections::BTreeMap<u16, std::sync::Arc<Channel>> = Default::default();
     let mut batch = Batch::default();
     while let Some(item) = reader.next() {
-        let Item::Message { channel, header, data } = item? else {
+        let item = match item {
+            Ok(item) => item,
+            Err(e) => {
+                // What was read before the damage is printed first, as a reader would expect.
+                let _ = tx.send(batch);
+                return Err(e.into());
+            }
+        };
+        let Item::Message { channel, header, data } = item else {
             continue;
         };
         if !window.contains(header.log_time) || (!topics.is_empty() && !topics.contains(&channel.topic)) {
