@@ -31,12 +31,15 @@ commit=$(git rev-parse --short HEAD)
 load_before=$(cut -d' ' -f1 /proc/loadavg)
 
 # Median seconds of each command (one hyperfine run, commands interleaved by hyperfine's
-# order), one per line. The first argument is the number of runs.
+# order), one per line. The first argument is the number of runs. A command that fails
+# stops the script (a fast failure must not pass for a fast run); IGNORE_EXIT=1 accepts
+# any exit code, for `diff`, which exits 1 when it finds differences.
 medians() {
-  local runs=$1 json
+  local runs=$1 json ignore=()
   shift
+  [ -z "${IGNORE_EXIT:-}" ] || ignore=(-i)
   json=$(mktemp)
-  hyperfine -N -i --style none --warmup 1 --runs "$runs" --export-json "$json" "$@" >/dev/null 2>&1
+  hyperfine -N "${ignore[@]}" --style none --warmup 1 --runs "$runs" --export-json "$json" "$@" >/dev/null
   python3 -c 'import json,sys; [print(r["median"]) for r in json.load(open(sys.argv[1]))["results"]]' "$json"
   rm -f "$json"
 }
@@ -59,7 +62,7 @@ t_lib=$(target/release/examples/single_run paper-lab periodic 15)
 # 4. replay against the raw read, side by side
 mapfile -t rr < <(medians "$REPS" "$F replay $W/periodic.mcap" "$RAW $W/periodic.mcap")
 # 5. diff of the long recordings (exit 1: differences found), and its peak RSS
-t_diff=$(medians 3 "$F diff $W/long-periodic.mcap $W/long-centralized.mcap")
+t_diff=$(IGNORE_EXIT=1 medians 3 "$F diff $W/long-periodic.mcap $W/long-centralized.mcap")
 rss_diff=$( /usr/bin/time -f %M "$F" diff "$W/long-periodic.mcap" "$W/long-centralized.mcap" 2>&1 >/dev/null | tail -n1 || true)
 # 6. cat against Python, side by side (same bytes out)
 if ! cmp -s <("$F" cat "$W/periodic.mcap") <(python3 bench/cat_mcap.py "$W/periodic.mcap"); then

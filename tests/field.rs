@@ -295,6 +295,16 @@ fn python_camera(centre_port: u16, own_port: u16) -> String {
     source.replace(addresses, &format!("(\"127.0.0.1\", {centre_port}), (\"127.0.0.1\", {own_port})"))
 }
 
+/// A child process killed (and reaped) when the test ends, however it ends.
+struct KillOnDrop(Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn port_of(set: &str) -> u16 {
     set.rsplit(':').next().unwrap().trim_end_matches('"').parse().unwrap()
 }
@@ -311,11 +321,13 @@ fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_device
     sets.push("run.duration=2".into());
     let script = dir.path().join("camera.py");
     std::fs::write(&script, python_camera(centre, camera_1)).unwrap();
-    let mut python = Command::new("python3")
+    let python = Command::new("python3")
         .arg(&script)
         .stderr(Stdio::piped())
         .spawn()
         .expect("python3 runs (set FORMLOG_NO_PYTHON=1 on a machine without it)");
+    // A failed assert must not leave the camera running (it gives up only after an hour).
+    let mut python = KillOnDrop(python);
     let emulator = spawn(&args("emulate", &sets, &["--without", "camera_1", "--json"]));
     let out = dir.path().join("python.mcap");
     let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
@@ -325,16 +337,13 @@ fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_device
     // The Python camera heard the goodbye and ended by itself.
     let mut ended = None;
     for _ in 0..5_000 {
-        ended = python.try_wait().unwrap();
+        ended = python.0.try_wait().unwrap();
         if ended.is_some() {
             break;
         }
         std::thread::sleep(std::time::Duration::from_millis(1));
     }
-    let Some(status) = ended else {
-        let _ = python.kill();
-        panic!("the Python camera did not end on the goodbye");
-    };
+    let Some(status) = ended else { panic!("the Python camera did not end on the goodbye") };
     assert!(status.success(), "python: {status}");
     let info = json(&run(&["info", s(&out), "--json"]));
     assert_eq!(info["field"]["rejected"]["total"], 0, "every datagram of the Python camera was valid");

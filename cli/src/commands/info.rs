@@ -158,10 +158,16 @@ fn to_text(file: &str, i: &Inspection) -> String {
 /// (whose Centre cannot see what was lost on the way) its socket's datagrams.
 fn network_text(i: &Inspection, m: &RunMetrics) -> String {
     match i.end.as_ref().and_then(|e| e.field.as_ref()) {
-        Some(f) => format!(
-            "datagrams sent {}, accepted {}, rejected {}",
-            f["datagrams"]["sent"], f["datagrams"]["accepted"], f["rejected"]["total"]
-        ),
+        Some(f) => {
+            // Captures before 0.2.0's datagram counts have none: a dash, not "null".
+            let n = |v: &Value| v.as_u64().map_or("–".to_string(), |n| n.to_string());
+            format!(
+                "datagrams sent {}, accepted {}, rejected {}",
+                n(&f["datagrams"]["sent"]),
+                n(&f["datagrams"]["accepted"]),
+                n(&f["rejected"]["total"])
+            )
+        }
         None => format!("wireless messages {} (lost {})", m.wireless_messages, m.lost_messages),
     }
 }

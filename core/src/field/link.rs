@@ -73,7 +73,7 @@ pub struct Link {
 /// its network (the Centre cannot see what was lost on the way).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct DatagramCounts {
-    /// Datagrams sent (pings, requests, commands, hellos, goodbyes).
+    /// Datagrams the socket took (pings, requests, commands, hellos, goodbyes).
     pub sent: u64,
     /// Datagrams the gate admitted.
     pub accepted: u64,
@@ -174,8 +174,9 @@ impl Link {
             sent_at_ns: self.devices[i].clock.to_device(self.clock.now_ns()),
             body,
         };
-        let _ = self.socket.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr);
-        self.counts.sent += 1;
+        if self.socket.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr).is_ok() {
+            self.counts.sent += 1;
+        }
         self.seq
     }
 

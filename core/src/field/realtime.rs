@@ -51,29 +51,42 @@ pub fn raise(priority: u8) -> Scheduling {
 
 /// The priority of the thread a loop at `priority` starts to work for it (the recorder):
 /// one below, so it is ahead of every ordinary thread but never in the loop's way when the
-/// two share a core (equal `SCHED_FIFO` priorities do not preempt each other). 0 stays 0.
+/// two share a core (equal `SCHED_FIFO` priorities do not preempt each other). Below 2
+/// there is no step down: 0, the ordinary scheduler.
 pub fn helper_priority(priority: u8) -> u8 {
-    match priority {
-        0 => 0,
-        p => (p - 1).max(1),
-    }
+    priority.saturating_sub(1)
 }
 
 /// Keeps every page of the process in memory, now and later (`mlockall`), and stops the
 /// allocator from handing memory back to the kernel (`mallopt`), so the loop takes no
-/// page fault once warm: the usual real-time Linux recipe. Refused (no `CAP_IPC_LOCK`, a
-/// low `RLIMIT_MEMLOCK`): the reason, and nothing changed but the allocator's settings.
+/// page fault once warm: the usual real-time Linux recipe. Only where locking cannot run
+/// into a limit (root, or an unlimited `RLIMIT_MEMLOCK`): past a finite limit a later
+/// allocation would fail and end the capture. Otherwise, or when refused: the reason, and
+/// nothing changed.
 pub fn lock_memory() -> Result<(), String> {
-    // SAFETY: mallopt only changes glibc's allocator parameters; mlockall only the
-    // process's paging. Neither touches memory Rust owns.
+    if !memlock_unbounded() {
+        return Err("RLIMIT_MEMLOCK is finite, and a capture past it could not allocate".into());
+    }
+    // SAFETY: mlockall only changes the process's paging, mallopt only glibc's allocator
+    // parameters. Neither touches memory Rust owns.
     unsafe {
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
+            return Err(std::io::Error::last_os_error().to_string());
+        }
         libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
         libc::mallopt(libc::M_MMAP_MAX, 0);
-        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) == 0 {
-            Ok(())
-        } else {
-            Err(std::io::Error::last_os_error().to_string())
-        }
+    }
+    Ok(())
+}
+
+/// Root (whose `CAP_IPC_LOCK` ignores the limit) or an unlimited `RLIMIT_MEMLOCK`.
+fn memlock_unbounded() -> bool {
+    let mut limit = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: geteuid has no preconditions; getrlimit writes only `limit`.
+    unsafe {
+        libc::geteuid() == 0
+            || (libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut limit) == 0
+                && limit.rlim_cur == libc::RLIM_INFINITY)
     }
 }
 
@@ -92,8 +105,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_helper_thread_runs_one_step_below_the_loop_and_never_below_1() {
-        assert_eq!([0, 1, 2, 10, 99].map(helper_priority), [0, 1, 1, 9, 98]);
+    fn a_helper_thread_runs_one_step_below_the_loop_or_ordinarily() {
+        assert_eq!([0, 1, 2, 10, 99].map(helper_priority), [0, 0, 1, 9, 98]);
     }
 
     #[test]
