@@ -5,19 +5,8 @@
 mod common;
 use common::*;
 use serde_json::Value;
-use std::net::UdpSocket;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-
-/// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports.
-fn free_ports() -> Vec<String> {
-    let sockets: Vec<UdpSocket> = (0..8).map(|_| UdpSocket::bind("127.0.0.1:0").unwrap()).collect();
-    let port = |i: usize| sockets[i].local_addr().unwrap().port();
-    let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
-    sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));
-    sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", port(5 + r))));
-    sets
-}
 
 fn args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec![verb, "--scenario", "field-loopback"];

@@ -8,7 +8,7 @@ use common::*;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::{BufRead, BufReader};
-use std::net::{TcpStream, UdpSocket};
+use std::net::TcpStream;
 use std::path::Path;
 use std::process::{Child, ChildStderr, Stdio};
 use std::sync::mpsc::{channel, Receiver};
@@ -206,7 +206,22 @@ fn end_live_view(recording: &Path) -> Value {
     json(&run(&["info", recording.to_str().unwrap(), "--json"]))["live_view"].clone()
 }
 
-fn wait(mut child: Child, limit: Duration) -> std::process::ExitStatus {
+/// Connects a viewer to the live view `child` announces, waits for `channels` (within
+/// `advertised`), subscribes to everything and reads until the server closes; `child`
+/// must then exit 0. The viewer, with all it received.
+fn watch_to_the_end(child: &mut Child, channels: &[&str], advertised: Duration) -> Viewer {
+    let rx = lines(child.stderr.take().unwrap());
+    let mut seen = Vec::new();
+    let addr = live_view_addr(&rx, &mut seen, Duration::from_secs(30));
+    let mut v = Viewer::connect(&addr);
+    v.await_channels(channels, advertised);
+    v.subscribe_all();
+    v.read_to_close(Duration::from_secs(60));
+    assert!(wait(child, Duration::from_secs(60)).success(), "{seen:?}");
+    v
+}
+
+fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
     let end = Instant::now() + limit;
     loop {
         if let Some(status) = child.try_wait().unwrap() {
@@ -231,14 +246,7 @@ fn a_viewer_of_record_realtime_receives_the_recordings_bytes() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let rx = lines(child.stderr.take().unwrap());
-    let mut seen = Vec::new();
-    let addr = live_view_addr(&rx, &mut seen, Duration::from_secs(30));
-    let mut v = Viewer::connect(&addr);
-    v.await_channels(&MUST_ADVERTISE, Duration::from_secs(10));
-    v.subscribe_all();
-    v.read_to_close(Duration::from_secs(60));
-    assert!(wait(child, Duration::from_secs(60)).success(), "{seen:?}");
+    let v = watch_to_the_end(&mut child, &MUST_ADVERTISE, Duration::from_secs(10));
     assert_all_in_recording(&v, &out, 100, &MUST_ADVERTISE);
     assert_schemas_are_the_recordings(&v, &out);
     // Every recorded message went through the live view's queue: published or dropped.
@@ -271,17 +279,6 @@ fn pacing_and_a_live_view_never_change_the_recorded_messages() {
     );
 }
 
-/// `--set`s that move field-loopback's devices and Centre to free loopback ports (as in
-/// tests/field.rs).
-fn free_ports() -> Vec<String> {
-    let sockets: Vec<UdpSocket> = (0..8).map(|_| UdpSocket::bind("127.0.0.1:0").unwrap()).collect();
-    let port = |i: usize| sockets[i].local_addr().unwrap().port();
-    let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
-    sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));
-    sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", port(5 + r))));
-    sets
-}
-
 fn with_sets(verb: &str, sets: &[String]) -> Vec<String> {
     let mut a = vec![verb.to_string(), "--scenario".into(), "field-loopback".into()];
     for s in sets {
@@ -296,7 +293,7 @@ fn a_viewer_of_a_capture_receives_the_recordings_bytes() {
     let mut sets = free_ports();
     sets.push("run.duration=4".into());
     let out = dir.path().join("capture.mcap");
-    let emulator = formlog()
+    let mut emulator = formlog()
         .args(with_sets("emulate", &sets))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -308,15 +305,8 @@ fn a_viewer_of_a_capture_receives_the_recordings_bytes() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let rx = lines(capture.stderr.take().unwrap());
-    let mut seen = Vec::new();
-    let addr = live_view_addr(&rx, &mut seen, Duration::from_secs(30));
-    let mut v = Viewer::connect(&addr);
-    v.await_channels(&MUST_ADVERTISE_FIELD, Duration::from_secs(30));
-    v.subscribe_all();
-    v.read_to_close(Duration::from_secs(60));
-    assert!(wait(capture, Duration::from_secs(60)).success(), "{seen:?}");
-    assert!(wait(emulator, Duration::from_secs(30)).success());
+    let v = watch_to_the_end(&mut capture, &MUST_ADVERTISE_FIELD, Duration::from_secs(30));
+    assert!(wait(&mut emulator, Duration::from_secs(30)).success());
     assert_all_in_recording(&v, &out, 100, &MUST_ADVERTISE_FIELD);
     assert_schemas_are_the_recordings(&v, &out);
     let live = end_live_view(&out);
@@ -339,14 +329,7 @@ fn a_viewer_of_play_receives_the_recording_from_start_to_its_end() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let rx = lines(child.stderr.take().unwrap());
-    let mut seen = Vec::new();
-    let addr = live_view_addr(&rx, &mut seen, Duration::from_secs(30));
-    let mut v = Viewer::connect(&addr);
-    v.await_channels(&MUST_ADVERTISE, Duration::from_secs(10));
-    v.subscribe_all();
-    v.read_to_close(Duration::from_secs(60));
-    assert!(wait(child, Duration::from_secs(60)).success(), "{seen:?}");
+    let v = watch_to_the_end(&mut child, &MUST_ADVERTISE, Duration::from_secs(10));
     assert_all_in_recording(&v, &file, 100, &MUST_ADVERTISE);
     assert_schemas_are_the_recordings(&v, &file);
     // Nothing from before --start; played up to the recording's last second.
@@ -408,7 +391,7 @@ fn ctrl_c_ends_play_and_record_realtime_with_130() {
         let rx = lines(child.stderr.take().unwrap());
         live_view_addr(&rx, &mut Vec::new(), Duration::from_secs(30));
         interrupt(&child);
-        assert_eq!(wait(child, Duration::from_secs(10)).code(), Some(130), "{}", args[0]);
+        assert_eq!(wait(&mut child, Duration::from_secs(10)).code(), Some(130), "{}", args[0]);
     }
     // The interrupted recording is complete and valid, and says so.
     let info = json(&run(&["info", out.to_str().unwrap(), "--json"]));
@@ -417,22 +400,17 @@ fn ctrl_c_ends_play_and_record_realtime_with_130() {
 }
 
 #[test]
-fn an_address_off_loopback_is_warned_about_before_it_is_bound() {
-    // RFC 5737's documentation address: no machine has it, so nothing is ever bound, and
-    // what the user sees first is the warning, then why it cannot serve.
+fn an_address_that_cannot_be_served_is_one_line_and_leaves_nothing() {
+    // A loopback port already taken. (The warning for an address off loopback is a unit
+    // test of live_view::addr: no test binds or sends off loopback.)
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap().to_string();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("x.mcap");
-    let o = run(&["record", "--realtime", "--live-view", "192.0.2.7:8765", "--out", out.to_str().unwrap()]);
+    let o = run(&["record", "--realtime", "--live-view", &addr, "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
-    let lines: Vec<&str> = e.lines().collect();
-    assert_eq!(lines.len(), 2, "{e}");
-    assert!(
-        lines[0].contains(
-            "warning: the live view on 192.0.2.7:8765 is unauthenticated and reachable from the network"
-        ),
-        "{e}"
-    );
-    assert!(lines[1].starts_with("formlog: --live-view 192.0.2.7:8765: cannot serve"), "{e}");
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(e.starts_with(&format!("formlog: --live-view {addr}: cannot serve")), "{e}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "no output, not even a partial one");
 }

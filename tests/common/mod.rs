@@ -205,3 +205,14 @@ pub fn logged_messages(file: &Path, topic: &str) -> Vec<(u64, Value)> {
         })
         .collect()
 }
+
+/// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports.
+pub fn free_ports() -> Vec<String> {
+    let sockets: Vec<std::net::UdpSocket> =
+        (0..8).map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap()).collect();
+    let port = |i: usize| sockets[i].local_addr().unwrap().port();
+    let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
+    sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));
+    sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", port(5 + r))));
+    sets
+}

@@ -148,8 +148,8 @@ impl LiveWorld {
     }
 
     fn note_silent(&mut self, now: u64) {
-        for i in self.link.robots().collect::<Vec<_>>() {
-            let d = &self.link.devices[i];
+        // Runs at every turn of the control loop: no allocation.
+        for d in &self.link.devices {
             let Role::Robot(n) = d.role else { continue };
             let quiet = d.last_heard_ns.is_none_or(|t| now.saturating_sub(t) > SILENT_AFTER_NS);
             if quiet && !self.silent.contains(&n) {

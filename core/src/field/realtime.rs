@@ -90,19 +90,19 @@ fn memlock_unbounded() -> bool {
     }
 }
 
-/// The calling thread's current policy and priority, as the kernel reports them.
-pub fn current() -> (i32, i32) {
-    // SAFETY: both calls only read the calling thread's scheduling attributes into `param`.
-    unsafe {
-        let mut param = libc::sched_param { sched_priority: 0 };
-        libc::sched_getparam(0, &mut param);
-        (libc::sched_getscheduler(0), param.sched_priority)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The calling thread's current policy and priority, as the kernel reports them.
+    fn current() -> (i32, i32) {
+        // SAFETY: both calls only read the calling thread's scheduling attributes into `param`.
+        unsafe {
+            let mut param = libc::sched_param { sched_priority: 0 };
+            libc::sched_getparam(0, &mut param);
+            (libc::sched_getscheduler(0), param.sched_priority)
+        }
+    }
 
     #[test]
     fn a_helper_thread_runs_one_step_below_the_loop_or_ordinarily() {
