@@ -6,7 +6,7 @@ use crate::cli::CompareArgs;
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
 use formlog_core::analysis::metrics::RunMetrics;
-use formlog_core::config::limits::{MAX_COORD_M, MAX_RUNS, MAX_STUDY_ROBOT_TICKS};
+use formlog_core::config::limits::{MAX_RUNS, MAX_STUDY_ROBOT_TICKS};
 use formlog_core::controller::trigger::Strategy;
 use formlog_core::sim::study::{self, Stats};
 use formlog_core::Config;
@@ -68,13 +68,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             }
         }
         Some(runs) => {
-            let radius = a.radius.unwrap_or(DEFAULT_RADIUS_M);
-            if !(radius.is_finite() && (0.0..=MAX_COORD_M).contains(&radius)) {
-                return Err(InputError(format!(
-                    "--radius: must be a distance in metres in [0, {MAX_COORD_M}], got {radius}"
-                ))
-                .into());
-            }
+            let radius = super::study_radius(a.radius)?;
             let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
             let results = study::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1));
             bar.finish_and_clear();
@@ -97,9 +91,6 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     }
     Ok(Code::Ok)
 }
-
-/// Where Monte Carlo initial positions are drawn around F_n by default, m (Table 2).
-const DEFAULT_RADIUS_M: f64 = 2.0;
 
 /// Refuses a study beyond the documented limits before anything is allocated or run.
 fn check_study_size(cfg: &Config, runs: u64, strategies: usize) -> anyhow::Result<()> {

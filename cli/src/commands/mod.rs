@@ -86,3 +86,18 @@ pub fn refuse_own_world(file: &std::path::Path, a: &ScenarioArgs) -> anyhow::Res
     }
     Ok(())
 }
+
+/// Where Monte Carlo initial positions are drawn around F_n by default, m (Table 2).
+pub const DEFAULT_RADIUS_M: f64 = 2.0;
+
+/// A study's `--radius` (the default when not given), checked against the coordinate limit.
+pub fn study_radius(given: Option<f64>) -> Result<f64, crate::exit::InputError> {
+    use formlog_core::config::limits::MAX_COORD_M;
+    let radius = given.unwrap_or(DEFAULT_RADIUS_M);
+    if radius.is_finite() && (0.0..=MAX_COORD_M).contains(&radius) {
+        return Ok(radius);
+    }
+    Err(crate::exit::InputError(format!(
+        "--radius: must be a distance in metres in [0, {MAX_COORD_M}], got {radius}"
+    )))
+}

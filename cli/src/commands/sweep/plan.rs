@@ -5,7 +5,7 @@
 use super::super::{load_scenario, parse_strategies};
 use crate::cli::SweepRunArgs;
 use crate::exit::InputError;
-use formlog_core::config::limits::{MAX_COORD_M, MAX_RUNS, MAX_SWEEP_ROBOT_TICKS, MAX_SWEEP_RUNS};
+use formlog_core::config::limits::{MAX_RUNS, MAX_SWEEP_ROBOT_TICKS, MAX_SWEEP_RUNS};
 use formlog_core::recording::replay;
 use formlog_core::recording::WorldKind;
 use formlog_core::sim::sweep::{point_config, Axis, Grid, Shard, Study};
@@ -15,9 +15,6 @@ use sha2::{Digest, Sha256};
 
 /// Version of the sweep files' layout (point files, shards, results).
 const SWEEP_FORMAT: u64 = 1;
-
-/// Where Monte Carlo initial positions are drawn around F_n by default, m (Table 2).
-const DEFAULT_RADIUS_M: f64 = 2.0;
 
 /// A sweep: its grid and study, the JSON that describes it and that JSON's SHA-256.
 pub struct Sweep {
@@ -141,13 +138,7 @@ pub fn study(a: &SweepRunArgs) -> anyhow::Result<Study> {
             .into());
         }
     }
-    let radius = a.radius.unwrap_or(DEFAULT_RADIUS_M);
-    if !(radius.is_finite() && (0.0..=MAX_COORD_M).contains(&radius)) {
-        return Err(InputError(format!(
-            "--radius: must be a distance in metres in [0, {MAX_COORD_M}], got {radius}"
-        ))
-        .into());
-    }
+    let radius = crate::commands::study_radius(a.radius)?;
     Ok(Study { strategies, runs: a.runs, radius })
 }
 
