@@ -128,6 +128,7 @@ impl<const PATH: bool> Probe<PATH> {
         }
         Err(Never)
     }
+    #[inline]
     fn at<T: Serialize + ?Sized>(&mut self, step: Step, value: &T) -> Result<(), Never> {
         if !PATH {
             return value.serialize(&mut *self);

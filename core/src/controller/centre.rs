@@ -261,7 +261,9 @@ impl Centre {
         if self.end.is_none() {
             return rejected(now_ns, InputKind::Tick, "tick before start".into());
         }
-        let mut out = Vec::new();
+        // A decision's outputs: per robot a prediction, a reference and a command, then the
+        // decision and a request or two.
+        let mut out = Vec::with_capacity(3 * self.ukfs.len() + 3);
         while let Some(gi) = self.due_group(now_ns) {
             self.decide(gi, now_ns, &mut out);
         }

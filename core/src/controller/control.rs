@@ -30,7 +30,7 @@ pub fn integrate_arc(p: Pose2D, v: f64, omega: f64, dt: f64) -> Pose2D {
 }
 
 /// A pose with the sine and cosine of its heading, for chaining arcs without
-/// recomputing them (the UKF's sigma points ride many short arcs).
+/// recomputing them (the simulated robots' servo ride many short arcs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArcState {
     /// X, metres.
@@ -74,6 +74,59 @@ impl ArcState {
     }
 }
 
+/// The rigid motion of a robot that drives a chain of constant-command arcs, in the frame
+/// of its pose at the start: where it ends (dx forward, dy to the left) and how far it
+/// turned. The motion does not depend on the start pose, so the UKF composes the chain of
+/// scheduled commands once and moves every sigma point by it ([`Motion::apply`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Forward displacement, metres.
+    pub dx: f64,
+    /// Leftward displacement, metres.
+    pub dy: f64,
+    /// Turn, radians (not wrapped).
+    pub dtheta: f64,
+    /// sin of the turn.
+    sin: f64,
+    /// cos of the turn.
+    cos: f64,
+}
+
+impl Motion {
+    /// No motion.
+    pub const NONE: Motion = Motion { dx: 0.0, dy: 0.0, dtheta: 0.0, sin: 0.0, cos: 1.0 };
+
+    /// The motion of one arc of (v, ω) held for `dt` seconds; `turn` is (sin, cos) of ω·dt.
+    pub fn arc(v: f64, omega: f64, dt: f64, turn: (f64, f64)) -> Motion {
+        let (sin, cos) = turn;
+        // (r·sin φ, r·(1 − cos φ)) with r = v/ω, 1 − cos φ written as sin²φ/(1 + cos φ)
+        // where that avoids cancellation.
+        let (dx, dy) = if (omega * dt).abs() < 1e-12 {
+            (v * dt, 0.0)
+        } else {
+            let r = v / omega;
+            let versine = if cos > 0.0 { sin * sin / (1.0 + cos) } else { 1.0 - cos };
+            (r * sin, r * versine)
+        };
+        Motion { dx, dy, dtheta: omega * dt, sin, cos }
+    }
+
+    /// Appends a motion that starts where this one ends.
+    pub fn then(&mut self, next: &Motion) {
+        // The next motion starts at (dx, dy), heading the turn so far.
+        (self.dx, self.dy) = next.apply(self.dx, self.dy, self.sin, self.cos);
+        let sin = self.sin * next.cos + self.cos * next.sin;
+        self.cos = self.cos * next.cos - self.sin * next.sin;
+        self.sin = sin;
+        self.dtheta += next.dtheta;
+    }
+
+    /// Where a robot at (x, y) with heading sine and cosine (s, c) ends: its (x, y).
+    pub fn apply(&self, x: f64, y: f64, s: f64, c: f64) -> (f64, f64) {
+        (x + c * self.dx - s * self.dy, y + s * self.dx + c * self.dy)
+    }
+}
+
 /// The error variables of (2)–(4): distance d, angle α to the target point, heading error e_Θ.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Errors {
@@ -106,9 +159,26 @@ struct DesiredVelocity {
     dvy: f64,
 }
 
-fn desired_velocity(p: Pose2D, r: &ReferenceState, kv: f64, v: f64) -> DesiredVelocity {
-    let (sr, cr) = sin_cos(r.theta);
-    let (s, c) = sin_cos(p.theta);
+/// sin and cos of the reference's heading and of the robot's, computed once for all the
+/// terms that need them.
+#[derive(Debug, Clone, Copy)]
+struct Headings {
+    sr: f64,
+    cr: f64,
+    s: f64,
+    c: f64,
+}
+
+impl Headings {
+    fn of(p: Pose2D, r: &ReferenceState) -> Self {
+        let (sr, cr) = sin_cos(r.theta);
+        let (s, c) = sin_cos(p.theta);
+        Headings { sr, cr, s, c }
+    }
+}
+
+fn desired_velocity(p: Pose2D, r: &ReferenceState, h: Headings, kv: f64, v: f64) -> DesiredVelocity {
+    let Headings { sr, cr, s, c } = h;
     DesiredVelocity {
         vx: r.v * cr + kv * (r.x - p.x),
         vy: r.v * sr + kv * (r.y - p.y),
@@ -118,8 +188,8 @@ fn desired_velocity(p: Pose2D, r: &ReferenceState, kv: f64, v: f64) -> DesiredVe
 }
 
 /// Θ_md (7), v_md (8) and Θ̇_md for a robot moving with linear velocity `v`.
-fn heading_terms(p: Pose2D, r: &ReferenceState, kv: f64, v: f64) -> (f64, f64, f64) {
-    let dv = desired_velocity(p, r, kv, v);
+fn heading_terms(p: Pose2D, r: &ReferenceState, h: Headings, kv: f64, v: f64) -> (f64, f64, f64) {
+    let dv = desired_velocity(p, r, h, kv, v);
     let v_md2 = dv.vx * dv.vx + dv.vy * dv.vy;
     let v_md = libm::sqrt(v_md2);
     if v_md < V_MD_EPS {
@@ -152,7 +222,7 @@ pub fn control_law(p: Pose2D, r: &ReferenceState, g: Gains) -> LawOutput {
     let (sa, ca) = sin_cos(e.alpha);
     let (se, ce) = sin_cos(e.e_theta);
     let v = g.kv * e.d * ca + r.v * ce; // (5)
-    let (theta_md, v_md, theta_md_dot) = heading_terms(p, r, g.kv, v);
+    let (theta_md, v_md, theta_md_dot) = heading_terms(p, r, Headings::of(p, r), g.kv, v);
     let omega = theta_md_dot + v_md * (g.kw * (g.kv * e.d * sa + r.v * se) + e.d * sa); // (6)
     LawOutput { v, omega, theta_md, v_md, theta_md_dot }
 }
@@ -160,7 +230,7 @@ pub fn control_law(p: Pose2D, r: &ReferenceState, g: Gains) -> LawOutput {
 /// The robot's Lyapunov function V_n (9) = ½d² + 1 − cos(Θ_md − Θ). Dimensionless (m² + 1).
 pub fn lyapunov(p: Pose2D, r: &ReferenceState, kv: f64) -> f64 {
     // Θ_md does not depend on the robot's velocity; any v gives the same heading.
-    let (theta_md, _, _) = heading_terms(p, r, kv, 0.0);
+    let (theta_md, _, _) = heading_terms(p, r, Headings::of(p, r), kv, 0.0);
     let d2 = (r.x - p.x) * (r.x - p.x) + (r.y - p.y) * (r.y - p.y);
     0.5 * d2 + 1.0 - libm::cos(theta_md - p.theta)
 }
@@ -168,11 +238,11 @@ pub fn lyapunov(p: Pose2D, r: &ReferenceState, kv: f64) -> f64 {
 /// V_n (9) and its time derivative V̇_n when the robot moves with (v, ω) held (ZOH) and
 /// the reference moves with its own (v_r, ω_r).
 pub fn lyapunov_and_rate(p: Pose2D, r: &ReferenceState, kv: f64, v: f64, omega: f64) -> (f64, f64) {
-    let (theta_md, _, theta_md_dot) = heading_terms(p, r, kv, v);
+    let h = Headings::of(p, r);
+    let (theta_md, _, theta_md_dot) = heading_terms(p, r, h, kv, v);
     let ex = r.x - p.x;
     let ey = r.y - p.y;
-    let (sr, cr) = sin_cos(r.theta);
-    let (s, c) = sin_cos(p.theta);
+    let Headings { sr, cr, s, c } = h;
     let phi = theta_md - p.theta;
     let (sphi, cphi) = sin_cos(phi);
     let value = 0.5 * (ex * ex + ey * ey) + 1.0 - cphi;
@@ -228,6 +298,52 @@ mod tests {
         }
         assert!((a.x - p.x).abs() < 1e-12 && (a.y - p.y).abs() < 1e-12);
         assert!(wrap(a.theta - p.theta).abs() < 1e-12);
+    }
+
+    #[test]
+    fn motion_quarter_circle_by_hand() {
+        // v = π/2 m/s, ω = π/2 rad/s for 1 s: a quarter of the unit circle to the left, so
+        // 1 m forward and 1 m left of the start, turned by 90°.
+        let mut m = Motion::NONE;
+        let phi = FRAC_PI_2;
+        m.then(&Motion::arc(FRAC_PI_2, FRAC_PI_2, 1.0, sin_cos(phi)));
+        assert!((m.dx - 1.0).abs() < 1e-15 && (m.dy - 1.0).abs() < 1e-15);
+        assert_eq!(m.dtheta, FRAC_PI_2);
+        // Applied to a robot at (2, 3) heading 90° (+y): forward is +y, left is −x.
+        let (x, y) = m.apply(2.0, 3.0, 1.0, 0.0);
+        assert!((x - 1.0).abs() < 1e-15 && (y - 4.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn motion_of_a_chain_is_the_chain_of_arcs() {
+        // A small turn, a straight piece, and turns past 90° (cos φ < 0), from several
+        // headings. (Smaller turns lose digits in `integrate_arc`'s r·(sin θ₁ − sin θ₀).)
+        let pieces =
+            [(0.3, 1e-3, 0.01), (0.2, 0.0, 0.5), (0.4, 0.7, 0.02), (0.1, -2.5, 1.0), (0.3, 4.0, 0.6)];
+        for theta0 in [-3.0, -0.4, 0.0, 1.2, 3.1] {
+            let p0 = pose(0.3, -0.2, theta0);
+            let mut m = Motion::NONE;
+            let mut p = p0;
+            for (v, w, dt) in pieces {
+                m.then(&Motion::arc(v, w, dt, sin_cos(w * dt)));
+                p = integrate_arc(p, v, w, dt);
+            }
+            let (s, c) = sin_cos(theta0);
+            let (x, y) = m.apply(p0.x, p0.y, s, c);
+            // integrate_arc's r·(sin θ₁ − sin θ₀) with r = 300 m keeps about 3·10⁻¹⁴ m.
+            assert!((x - p.x).abs() < 1e-13 && (y - p.y).abs() < 1e-13, "θ0 {theta0}: {x},{y} vs {p:?}");
+            assert!(wrap(theta0 + m.dtheta - p.theta).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn motion_of_a_tiny_turn_keeps_its_digits() {
+        // φ = 10⁻⁹ over 1 s at 0.3 m/s: r·sin φ = 0.3·(1 − φ²/6) and r·(1 − cos φ) = 0.3·φ/2
+        // to 17 digits; the textbook r·(1 − cos φ) with r = 3·10⁸ would keep none of them.
+        let mut m = Motion::NONE;
+        m.then(&Motion::arc(0.3, 1e-9, 1.0, sin_cos(1e-9)));
+        assert!((m.dx - 0.3).abs() < 1e-16, "{}", m.dx);
+        assert!((m.dy - 1.5e-10).abs() < 1e-25, "{}", m.dy);
     }
 
     #[test]

@@ -7,7 +7,7 @@
 
 use crate::config::EstimatorConfig;
 use crate::controller::angle::{sin_cos, wrap};
-use crate::controller::control::ArcState;
+use crate::controller::control::Motion;
 use crate::controller::time::{secs, secs_between};
 use formlog_schemas::Pose2D;
 use nalgebra::{Matrix3, Vector3};
@@ -44,25 +44,26 @@ pub enum Folded {
     Stale,
 }
 
-/// A command the robot follows from `at` on, with the rotation of its last-used piece
+/// A command the robot follows from `at` on, with the motion of its last-used piece
 /// (the same pieces are predicted again at every decision; the cache spares the trig).
 #[derive(Debug, Clone)]
 struct Scheduled {
     at: u64,
     v: f64,
     omega: f64,
-    /// (piece length ns, (sin, cos) of ω·dt).
-    turn: Cell<Option<(u64, (f64, f64))>>,
+    /// (piece length ns, its motion).
+    piece: Cell<Option<(u64, Motion)>>,
 }
 
 impl Scheduled {
-    fn turn(&self, dt_ns: u64) -> (f64, f64) {
-        match self.turn.get() {
-            Some((d, t)) if d == dt_ns => t,
+    fn piece(&self, dt_ns: u64) -> Motion {
+        match self.piece.get() {
+            Some((d, m)) if d == dt_ns => m,
             _ => {
-                let t = sin_cos(self.omega * secs(dt_ns));
-                self.turn.set(Some((dt_ns, t)));
-                t
+                let dt = secs(dt_ns);
+                let m = Motion::arc(self.v, self.omega, dt, sin_cos(self.omega * dt));
+                self.piece.set(Some((dt_ns, m)));
+                m
             }
         }
     }
@@ -106,19 +107,15 @@ pub fn repair_covariance(p: Matrix3<f64>, fallback: Matrix3<f64>) -> (Matrix3<f6
     (fallback, true)
 }
 
-/// Sigma points of N(mean, cov) (zero covariance: all at the mean).
-fn sigma_points(mean: &Vector3<f64>, cov: &Matrix3<f64>) -> [Vector3<f64>; 2 * N + 1] {
-    let mut pts = [*mean; 2 * N + 1];
+/// The sigma points of N(mean, cov) other than the mean, as offsets from it: point ±j is
+/// the mean ± column j of the Cholesky factor of (n + λ)·cov (all zero for a zero
+/// covariance, or one that has none).
+fn sigma_offsets(cov: &Matrix3<f64>) -> [Vector3<f64>; N] {
     if cov.iter().all(|v| *v == 0.0) {
-        return pts;
+        return [Vector3::zeros(); N];
     }
     let l = (cov * (N as f64 + LAMBDA)).cholesky().map(|c| c.l()).unwrap_or_else(Matrix3::zeros);
-    for i in 0..N {
-        let col = l.column(i).into_owned();
-        pts[1 + i] = mean + col;
-        pts[1 + N + i] = mean - col;
-    }
-    pts
+    [0, 1, 2].map(|j| l.column(j).into_owned())
 }
 
 fn weights() -> (f64, f64, f64) {
@@ -130,35 +127,26 @@ fn weights() -> (f64, f64, f64) {
     (w0m, w0c, wi)
 }
 
-/// Weighted mean with θ averaged on the circle; relative to point 0 so that equal points
-/// give exactly that point.
-fn sigma_mean(pts: &[Vector3<f64>; 2 * N + 1]) -> Vector3<f64> {
-    let (w0m, _, wi) = weights();
-    let (mut dx, mut dy, mut s, mut c) = (0.0, 0.0, 0.0, 0.0);
-    for (i, p) in pts.iter().enumerate() {
-        let w = if i == 0 { w0m } else { wi };
-        dx += w * (p[0] - pts[0][0]);
-        dy += w * (p[1] - pts[0][1]);
-        let (sp, cp) = sin_cos(wrap(p[2] - pts[0][2]));
-        s += w * sp;
-        c += w * cp;
-    }
-    let dth = if s == 0.0 { 0.0 } else { libm::atan2(s, c) };
-    Vector3::new(pts[0][0] + dx, pts[0][1] + dy, wrap(pts[0][2] + dth))
-}
-
 fn residual(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
     Vector3::new(a[0] - b[0], a[1] - b[1], wrap(a[2] - b[2]))
 }
 
-fn sigma_cov(pts: &[Vector3<f64>; 2 * N + 1], mean: &Vector3<f64>) -> Matrix3<f64> {
-    let (_, w0c, wi) = weights();
-    let mut p = Matrix3::zeros();
-    for (i, x) in pts.iter().enumerate() {
-        let d = residual(x, mean);
-        p += d * d.transpose() * if i == 0 { w0c } else { wi };
+/// The sigma points moved by a motion: (x, y) of the central point, then of each ± pair.
+/// Point ±j heads θ ± l_j: its sine and cosine come from those of θ and l_j by the
+/// angle-addition formulas, so the seven headings cost two `sincos` per pair less.
+fn moved_points(mean: Pose2D, offsets: &[Vector3<f64>; N], motion: &Motion) -> [[f64; 2]; 2 * N + 1] {
+    let (s0, c0) = sin_cos(mean.theta);
+    let mut out = [[0.0; 2]; 2 * N + 1];
+    let (x, y) = motion.apply(mean.x, mean.y, s0, c0);
+    out[0] = [x, y];
+    for (j, o) in offsets.iter().enumerate() {
+        let (sl, cl) = sin_cos(o[2]);
+        let (x, y) = motion.apply(mean.x + o[0], mean.y + o[1], s0 * cl + c0 * sl, c0 * cl - s0 * sl);
+        out[1 + j] = [x, y];
+        let (x, y) = motion.apply(mean.x - o[0], mean.y - o[1], s0 * cl - c0 * sl, c0 * cl + s0 * sl);
+        out[1 + N + j] = [x, y];
     }
-    p
+    out
 }
 
 impl Ukf {
@@ -181,69 +169,81 @@ impl Ukf {
     /// Registers a command the robot will follow from `effective_at_ns` on.
     pub fn schedule_command(&mut self, effective_at_ns: u64, v: f64, omega: f64) {
         let at = self.commands.partition_point(|c| c.at <= effective_at_ns);
-        self.commands.insert(at, Scheduled { at: effective_at_ns, v, omega, turn: Cell::new(None) });
+        self.commands.insert(at, Scheduled { at: effective_at_ns, v, omega, piece: Cell::new(None) });
     }
 
-    /// Propagates an estimate to `t_ns` through the scheduled commands: the sigma points
-    /// ride the exact arcs of every constant-command piece, and the process noise of the
-    /// whole interval is added once.
-    fn predict(&self, from: &Estimate, t_ns: u64) -> Estimate {
-        if t_ns <= from.t_ns {
-            return *from;
-        }
-        let mean = to_vec(from.mean);
-        let mut pts = sigma_points(&mean, &from.cov);
-        let mut arcs = pts.map(|p| ArcState::new(p[0], p[1], p[2]));
-        let mut t = from.t_ns;
+    /// The motion the scheduled commands drive from `from_ns` to `to_ns` (at rest before
+    /// the first command).
+    fn motion(&self, from_ns: u64, to_ns: u64) -> Motion {
+        let mut motion = Motion::NONE;
+        let mut t = from_ns;
         // Commands [..next] are in effect at t.
         let mut next = self.commands.partition_point(|c| c.at <= t);
-        while t < t_ns {
-            let until = self.commands.get(next).map_or(t_ns, |c| c.at.min(t_ns));
-            // Before the first command the robot is at rest.
+        while t < to_ns {
+            let until = self.commands.get(next).map_or(to_ns, |c| c.at.min(to_ns));
             if let Some(c) = next.checked_sub(1).map(|i| &self.commands[i]) {
-                let dt = secs(until - t);
-                let turn = c.turn(until - t);
-                for a in &mut arcs {
-                    a.step(c.v, c.omega, dt, turn);
-                }
+                motion.then(&c.piece(until - t));
             }
             t = until;
             next += 1;
         }
-        for (p, a) in pts.iter_mut().zip(&arcs) {
-            *p = Vector3::new(a.x, a.y, wrap(a.theta));
-        }
-        let dt = secs_between(from.t_ns, t_ns);
-        let m = sigma_mean(&pts);
-        let cov = sigma_cov(&pts, &m) + self.q * dt;
-        let (cov, repaired) = repair_covariance(cov, self.r + self.q * dt);
-        Estimate { t_ns, mean: to_pose(&m), cov, fallback: from.fallback || repaired }
+        motion
     }
 
+    /// Propagates an estimate to `t_ns` through the scheduled commands: every sigma point
+    /// rides the exact arcs of every constant-command piece (composed once into one rigid
+    /// motion), and the process noise of the whole interval is added once.
+    ///
+    /// Every sigma point turns by the same angle, so the heading offsets ±l_j of the ± pairs
+    /// survive the prediction unchanged: the circular mean of the headings is the central
+    /// heading turned, and each heading residual is ±l_j (the unscented transform of the
+    /// headings, evaluated exactly).
+    fn predict(&self, from: &Estimate, t_ns: u64) -> Estimate {
+        if t_ns <= from.t_ns {
+            return *from;
+        }
+        let motion = self.motion(from.t_ns, t_ns);
+        let offsets = sigma_offsets(&from.cov);
+        let pts = moved_points(from.mean, &offsets, &motion);
+        let (w0m, w0c, wi) = weights();
+        // The mean relative to the central point, so equal points give exactly that point.
+        let (mut dx, mut dy) = (0.0, 0.0);
+        for (i, p) in pts.iter().enumerate() {
+            let w = if i == 0 { w0m } else { wi };
+            dx += w * (p[0] - pts[0][0]);
+            dy += w * (p[1] - pts[0][1]);
+        }
+        let mean = Vector3::new(pts[0][0] + dx, pts[0][1] + dy, from.mean.theta + motion.dtheta);
+        let heading = |i: usize| match i {
+            0 => 0.0,
+            i if i <= N => wrap(offsets[i - 1][2]),
+            i => wrap(-offsets[i - 1 - N][2]),
+        };
+        let mut cov = Matrix3::zeros();
+        for (i, p) in pts.iter().enumerate() {
+            let d = Vector3::new(p[0] - mean[0], p[1] - mean[1], heading(i));
+            cov += d * d.transpose() * if i == 0 { w0c } else { wi };
+        }
+        let dt = secs_between(from.t_ns, t_ns);
+        let (cov, repaired) = repair_covariance(cov + self.q * dt, self.r + self.q * dt);
+        Estimate { t_ns, mean: to_pose(&mean), cov, fallback: from.fallback || repaired }
+    }
+
+    /// The correction by a measurement of the pose itself. With a measurement model that is
+    /// the identity, the unscented transform is exact: its sigma points give back the prior
+    /// mean, the innovation covariance P + R and the cross covariance P, so the UKF's
+    /// correction is the Kalman update, computed here in closed form (θ's innovation wrapped).
     fn correct(&self, prior: &Estimate, z: Pose2D) -> Estimate {
         if self.exact {
             return Estimate { t_ns: prior.t_ns, mean: z, cov: Matrix3::zeros(), fallback: false };
         }
         let mean = to_vec(prior.mean);
-        let pts = sigma_points(&mean, &prior.cov);
-        // Measurement model: the camera measures the pose itself.
-        let z_mean = sigma_mean(&pts);
-        let (_, w0c, wi) = weights();
-        let mut s = self.r;
-        let mut cxz = Matrix3::zeros();
-        for (i, p) in pts.iter().enumerate() {
-            let w = if i == 0 { w0c } else { wi };
-            let dz = residual(p, &z_mean);
-            let dx = residual(p, &mean);
-            s += dz * dz.transpose() * w;
-            cxz += dx * dz.transpose() * w;
-        }
+        let s = prior.cov + self.r;
         let Some(s_inv) = s.try_inverse() else {
             return Estimate { t_ns: prior.t_ns, mean: z, cov: self.r, fallback: true };
         };
-        let k = cxz * s_inv;
-        let innovation = residual(&to_vec(z), &z_mean);
-        let m = mean + k * innovation;
+        let k = prior.cov * s_inv;
+        let m = mean + k * residual(&to_vec(z), &mean);
         let cov = prior.cov - k * s * k.transpose();
         let (cov, repaired) = repair_covariance(cov, self.r);
         Estimate { t_ns: prior.t_ns, mean: to_pose(&m), cov, fallback: repaired }
@@ -386,6 +386,96 @@ mod tests {
         let mut f = Ukf::new(&cfg());
         f.fold(5 * S, pose(1.0, 0.0, 0.0));
         assert_eq!(f.fold(S, pose(0.0, 0.0, 0.0)), Folded::Stale);
+    }
+
+    /// The unscented transform done the long way, independently of `predict`'s shortcuts:
+    /// the seven sigma points each driven through every piece by `integrate_arc`, their
+    /// mean with θ averaged on the circle, and their weighted covariance.
+    fn unscented_by_hand(
+        mean: Pose2D,
+        cov: Matrix3<f64>,
+        pieces: &[(f64, f64, f64)],
+    ) -> (Pose2D, Matrix3<f64>) {
+        let l = (cov * 3.0).cholesky().unwrap().l();
+        let mut pts = vec![mean];
+        for sign in [1.0, -1.0] {
+            for j in 0..3 {
+                pts.push(pose(
+                    mean.x + sign * l[(0, j)],
+                    mean.y + sign * l[(1, j)],
+                    mean.theta + sign * l[(2, j)],
+                ));
+            }
+        }
+        for p in &mut pts {
+            for &(v, w, dt) in pieces {
+                *p = integrate_arc(*p, v, w, dt);
+            }
+        }
+        let (w0, wi) = (2.0, 1.0 / 6.0);
+        let (mut x, mut y, mut s, mut c) = (0.0, 0.0, 0.0, 0.0);
+        for p in &pts[1..] {
+            x += wi * p.x;
+            y += wi * p.y;
+            s += wi * p.theta.sin();
+            c += wi * p.theta.cos();
+        }
+        let m = pose(x, y, s.atan2(c));
+        let mut p = Matrix3::zeros();
+        for (i, q) in pts.iter().enumerate() {
+            let d = Vector3::new(q.x - m.x, q.y - m.y, wrap(q.theta - m.theta));
+            p += d * d.transpose() * if i == 0 { w0 } else { wi };
+        }
+        (m, p)
+    }
+
+    #[test]
+    fn prediction_is_the_unscented_transform_of_the_arcs() {
+        let cfg = EstimatorConfig { q_xy: 0.0, q_theta: 0.0, r_xy: 0.05, r_theta: 0.3 };
+        let mut f = Ukf::new(&cfg);
+        // Commands from 0, 0.3 s and 0.35 s; the prediction from 0.1 s to 1.2 s rides
+        // pieces of 0.2, 0.05 and 0.85 s.
+        f.schedule_command(0, 0.3, 0.8);
+        f.schedule_command(3 * S / 10, 0.5, -1.5);
+        f.schedule_command(35 * S / 100, 0.2, 0.0);
+        let start = pose(1.0, -2.0, 3.0);
+        f.fold(S / 10, start);
+        let e = f.estimate_at(12 * S / 10).unwrap();
+        let r = Matrix3::from_diagonal(&Vector3::new(0.05 * 0.05, 0.05 * 0.05, 0.3 * 0.3));
+        let (m, p) = unscented_by_hand(start, r, &[(0.3, 0.8, 0.2), (0.5, -1.5, 0.05), (0.2, 0.0, 0.85)]);
+        assert!((e.mean.x - m.x).abs() < 1e-13 && (e.mean.y - m.y).abs() < 1e-13, "{:?} vs {m:?}", e.mean);
+        assert!(wrap(e.mean.theta - m.theta).abs() < 1e-13);
+        assert!((e.cov - p).abs().max() < 1e-13, "{} vs {p}", e.cov);
+    }
+
+    #[test]
+    fn correction_is_the_unscented_update() {
+        // A prior with correlated errors, corrected by a measurement across θ = ±π: the
+        // update the sigma points give (by hand, with the identity measurement model).
+        let cfg = EstimatorConfig { q_xy: 0.0, q_theta: 0.0, r_xy: 0.1, r_theta: 0.2 };
+        let f = Ukf::new(&cfg);
+        let cov = Matrix3::new(0.04, 0.01, 0.002, 0.01, 0.09, -0.003, 0.002, -0.003, 0.05);
+        let prior = Estimate { t_ns: 0, mean: pose(1.0, 2.0, 3.1), cov, fallback: false };
+        let z = pose(1.1, 1.9, -3.1);
+        let post = f.correct(&prior, z);
+        // Sigma points x ± columns of chol(3P); weights 2 (centre, covariance only), 1/6.
+        let l = (cov * 3.0).cholesky().unwrap().l();
+        let (mut s, mut cxz) = (f.r, Matrix3::zeros());
+        for sign in [1.0, -1.0] {
+            for j in 0..3 {
+                let d = l.column(j) * sign;
+                s += d * d.transpose() / 6.0;
+                cxz += d * d.transpose() / 6.0;
+            }
+        }
+        let k = cxz * s.try_inverse().unwrap();
+        let innovation = Vector3::new(0.1, -0.1, wrap(-3.1 - 3.1));
+        let m = Vector3::new(1.0, 2.0, 3.1) + k * innovation;
+        assert!((post.mean.x - m[0]).abs() < 1e-14 && (post.mean.y - m[1]).abs() < 1e-14);
+        assert!(wrap(post.mean.theta - m[2]).abs() < 1e-14);
+        assert!((post.cov - (cov - k * s * k.transpose())).abs().max() < 1e-14);
+        // The innovation went the short way round: θ moved up through π, not down past 0.
+        assert!(post.mean.theta > 3.1 || post.mean.theta < -3.0, "{}", post.mean.theta);
     }
 
     #[test]

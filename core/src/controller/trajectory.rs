@@ -5,6 +5,7 @@ use crate::config::{PathConfig, RobotConfig};
 use crate::controller::angle::{sin_cos, wrap};
 use crate::controller::time::secs;
 use formlog_schemas::{Pose2D, ReferenceState};
+use std::cell::Cell;
 
 /// A rigid planar transform, used to repeat a lap of the path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,14 +130,22 @@ impl LeaderPath {
 pub struct Formation {
     path: LeaderPath,
     slots: Vec<(f64, f64)>,
+    /// Per robot, the last two references computed, by instant: a decision asks for the
+    /// reference at t_k twice and at t_{k+1} once, and the next decision for t_{k+1} again.
+    recent: Vec<Cell<[(u64, ReferenceState); 2]>>,
 }
+
+/// An instant no reference is asked for (the run ends long before).
+const NO_INSTANT: u64 = u64::MAX;
 
 impl Formation {
     /// Builds the formation of a validated config.
     pub fn new(path: &PathConfig, robots: &[RobotConfig]) -> Self {
+        let none = (NO_INSTANT, ReferenceState { x: 0.0, y: 0.0, theta: 0.0, v: 0.0, omega: 0.0 });
         Formation {
             path: LeaderPath::new(path),
             slots: robots.iter().map(|r| (r.behind, r.lateral)).collect(),
+            recent: robots.iter().map(|_| Cell::new([none; 2])).collect(),
         }
     }
 
@@ -154,6 +163,16 @@ impl Formation {
     /// metres back, shifted `lateral` metres to the left, with v_r = v_L − ω_L·lateral and
     /// ω_r = ω_L (piecewise constant, Assumption 1).
     pub fn reference(&self, index: usize, t_ns: u64) -> ReferenceState {
+        let recent = self.recent[index].get();
+        if let Some((_, r)) = recent.iter().find(|(t, _)| *t == t_ns && t_ns != NO_INSTANT) {
+            return *r;
+        }
+        let r = self.compute_reference(index, t_ns);
+        self.recent[index].set([(t_ns, r), recent[0]]);
+        r
+    }
+
+    fn compute_reference(&self, index: usize, t_ns: u64) -> ReferenceState {
         let (behind, lateral) = self.slots[index];
         let v_l = self.path.speed();
         let (p, k) = self.path.at_arc_length(v_l * secs(t_ns) - behind);

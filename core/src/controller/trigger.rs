@@ -111,7 +111,7 @@ pub struct Prediction {
 fn group_lyapunov(formation: &Formation, robots: &[HeldRobot], t_k: u64, t_ns: u64, kv: f64) -> (f64, f64) {
     let dt = secs(t_ns - t_k);
     robots.iter().fold((0.0, 0.0), |(v, dv), r| {
-        let p = integrate_arc(r.pose, r.v, r.omega, dt);
+        let p = if t_ns == t_k { r.pose } else { integrate_arc(r.pose, r.v, r.omega, dt) };
         let (vn, dvn) = lyapunov_and_rate(p, &formation.reference(r.index, t_ns), kv, r.v, r.omega);
         (v + vn, dv + dvn)
     })

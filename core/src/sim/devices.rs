@@ -56,6 +56,8 @@ pub struct Devices {
     robots: Vec<SimRobot>,
     t_ns: u64,
     servo_tau: f64,
+    /// The servo's response over one full step (see [`ServoStep`]), computed once.
+    full_step: ServoStep,
     cameras: Vec<CameraConfig>,
     noise: Noise,
     noise_xy: f64,
@@ -64,6 +66,23 @@ pub struct Devices {
     network_delay: (u64, u64),
     loss: f64,
     next_message_id: u64,
+}
+
+/// The exact first-order response of the velocity servo over a piece of `h` seconds: the
+/// velocity error decays by `decay`, and the mean velocity over the piece is the command
+/// plus `mean_gain` times the error at its start.
+#[derive(Debug, Clone, Copy)]
+struct ServoStep {
+    h: f64,
+    decay: f64,
+    mean_gain: f64,
+}
+
+impl ServoStep {
+    fn new(h: f64, tau: f64) -> Self {
+        let decay = libm::exp(-h / tau);
+        ServoStep { h, decay, mean_gain: tau / h * (1.0 - decay) }
+    }
 }
 
 fn uniform_ns(range: (u64, u64), u: f64) -> u64 {
@@ -90,6 +109,7 @@ impl Devices {
                 .collect(),
             t_ns: 0,
             servo_tau: cfg.world.servo_tau,
+            full_step: ServoStep::new(secs(SERVO_STEP_NS), cfg.world.servo_tau),
             cameras: cfg.cameras.clone(),
             noise: Noise::new(cfg.run.seed),
             noise_xy: cfg.world.noise_xy,
@@ -123,10 +143,10 @@ impl Devices {
             let mut t = self.t_ns;
             while t < t_ns {
                 let step = (t_ns - t).min(SERVO_STEP_NS);
-                let h = secs(step);
-                // Exact first-order response over the piece; the pose follows the mean velocity.
-                let decay = libm::exp(-h / tau);
-                let mean_gain = tau / h * (1.0 - decay);
+                let servo =
+                    if step == SERVO_STEP_NS { self.full_step } else { ServoStep::new(secs(step), tau) };
+                let ServoStep { h, decay, mean_gain } = servo;
+                // The pose follows the mean velocity over the piece.
                 let v_mean = r.cmd.0 + (r.v - r.cmd.0) * mean_gain;
                 let w_mean = r.cmd.1 + (r.omega - r.cmd.1) * mean_gain;
                 arc.step(v_mean, w_mean, h, crate::controller::angle::sin_cos(w_mean * h));
