@@ -128,7 +128,8 @@ impl<const PATH: bool> Probe<PATH> {
         }
         Err(Never)
     }
-    #[inline]
+    // Inlined into every field's visit: the walk is the guard's whole cost.
+    #[inline(always)]
     fn at<T: Serialize + ?Sized>(&mut self, step: Step, value: &T) -> Result<(), Never> {
         if !PATH {
             return value.serialize(&mut *self);

@@ -265,7 +265,7 @@ impl World for SimWorld {
         // One batch per emission instant, in order: a batch leaves whole before anything it
         // causes. Outputs leaving now (a correction on a measurement's arrival, a decision
         // when τ_c = 0) go out at once.
-        let mut batch: Vec<Output> = Vec::new();
+        let mut batch: Vec<Output> = Vec::with_capacity(outputs.len());
         let mut batch_at = None;
         for Emitted { at_ns, output } in outputs {
             if let Some(t) = batch_at.filter(|t| *t != at_ns) {
