@@ -19,7 +19,10 @@ impl Se2 {
     const IDENTITY: Se2 = Se2 { x: 0.0, y: 0.0, theta: 0.0 };
 
     fn apply(&self, p: Pose2D) -> Pose2D {
-        let (s, c) = sin_cos(self.theta);
+        self.apply_turned(sin_cos(self.theta), p)
+    }
+    /// [`Se2::apply`] with sin and cos of the transform's angle already known.
+    fn apply_turned(&self, (s, c): (f64, f64), p: Pose2D) -> Pose2D {
         Pose2D {
             x: self.x + c * p.x - s * p.y,
             y: self.y + s * p.x + c * p.y,
@@ -66,7 +69,11 @@ impl Se2 {
 
 /// Pose after driving `u` metres along an arc of curvature `k` from `p`.
 fn along_arc(p: Pose2D, k: f64, u: f64) -> Pose2D {
-    let (s0, c0) = sin_cos(p.theta);
+    along_arc_turned(p, sin_cos(p.theta), k, u)
+}
+
+/// [`along_arc`] with sin and cos of the start heading already known.
+fn along_arc_turned(p: Pose2D, (s0, c0): (f64, f64), k: f64, u: f64) -> Pose2D {
     if k == 0.0 {
         return Pose2D { x: p.x + u * c0, y: p.y + u * s0, theta: p.theta };
     }
@@ -81,6 +88,8 @@ struct Segment {
     length: f64,
     curvature: f64,
     start: Pose2D,
+    /// sin and cos of the start heading.
+    start_turn: (f64, f64),
 }
 
 /// The virtual leader's path: arcs driven at constant speed, repeated lap after lap.
@@ -92,6 +101,9 @@ pub struct LeaderPath {
     lap_length: f64,
     /// Transform from the start of one lap to the start of the next (identity for a closed circuit).
     lap: Se2,
+    /// The last lap asked for, its transform (`lap` to that power) and the transform's sin
+    /// and cos: consecutive instants are almost always on the same lap.
+    last_lap: Cell<(i64, Se2, (f64, f64))>,
 }
 
 impl LeaderPath {
@@ -102,11 +114,23 @@ impl LeaderPath {
         let mut s = 0.0;
         let mut segments = Vec::with_capacity(cfg.segments.len());
         for seg in &cfg.segments {
-            segments.push(Segment { start_s: s, length: seg.length, curvature: seg.curvature, start: pose });
+            segments.push(Segment {
+                start_s: s,
+                length: seg.length,
+                curvature: seg.curvature,
+                start: pose,
+                start_turn: sin_cos(pose.theta),
+            });
             pose = along_arc(pose, seg.curvature, seg.length);
             s += seg.length;
         }
-        LeaderPath { speed: cfg.speed, segments, lap_length: s, lap: Se2::from_to(start, pose) }
+        LeaderPath {
+            speed: cfg.speed,
+            segments,
+            lap_length: s,
+            lap: Se2::from_to(start, pose),
+            last_lap: Cell::new((0, Se2::IDENTITY, sin_cos(0.0))),
+        }
     }
 
     /// Leader speed v_L, m/s.
@@ -120,8 +144,22 @@ impl LeaderPath {
         let local = (s - lap * self.lap_length).clamp(0.0, self.lap_length);
         let idx = self.segments.partition_point(|seg| seg.start_s <= local).saturating_sub(1);
         let seg = &self.segments[idx];
-        let p = along_arc(seg.start, seg.curvature, (local - seg.start_s).min(seg.length));
-        (self.lap.power(lap as i64).apply(p), seg.curvature)
+        let p =
+            along_arc_turned(seg.start, seg.start_turn, seg.curvature, (local - seg.start_s).min(seg.length));
+        let (transform, turn) = self.lap_transform(lap as i64);
+        (transform.apply_turned(turn, p), seg.curvature)
+    }
+
+    /// The transform to lap `n` and its sin and cos.
+    fn lap_transform(&self, n: i64) -> (Se2, (f64, f64)) {
+        let (last, transform, turn) = self.last_lap.get();
+        if last == n {
+            return (transform, turn);
+        }
+        let transform = self.lap.power(n);
+        let turn = sin_cos(transform.theta);
+        self.last_lap.set((n, transform, turn));
+        (transform, turn)
     }
 }
 
