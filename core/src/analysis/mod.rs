@@ -2,6 +2,7 @@
 //! comparison, channel schemas compared, the two-recording diff, the series of the paper's figures and the
 //! Pareto front of a sweep.
 
+mod align;
 pub mod diff;
 pub mod explain;
 pub mod jsondiff;
@@ -9,3 +10,4 @@ pub mod metrics;
 pub mod pareto;
 pub mod plotdata;
 pub mod schemadiff;
+mod spill;
