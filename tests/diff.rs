@@ -296,3 +296,49 @@ fn issue_5_a_heading_a_turn_later_and_a_negated_quaternion_are_the_same() {
     let largest = fields.get("pose.theta").map_or(0.0, |s| s["max_abs"].as_f64().unwrap());
     assert!(largest < 1e-14, "{largest}");
 }
+
+/// An MCAP without statistics (so diff has no per-topic counts to plan with): `n` JSON
+/// messages of about 100 kB on `/x`, the k-th at `start_ms + k` ms.
+fn big_messages_without_counts(path: &std::path::Path, start_ms: u64, n: u64) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::WriteOptions::new().emit_statistics(false).create(file).unwrap();
+    let ch = w.add_channel(0, "/x", "json", &Default::default()).unwrap();
+    for k in 0..n {
+        let t = (start_ms + k) * 1_000_000;
+        let h =
+            mcap::records::MessageHeader { channel_id: ch, sequence: k as u32, log_time: t, publish_time: t };
+        let payload = serde_json::json!({"k": k, "pad": "p".repeat(100_000)}).to_string();
+        w.write_to_known_channel(&h, payload.as_bytes()).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn messages_that_wait_past_the_memory_budget_wait_on_disk_and_leave_nothing_behind() {
+    // A's 120 messages (12 MB, over diff's 8 MiB budget) all come before B's first: they
+    // wait for their partners, partly in a temporary file.
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+    big_messages_without_counts(&a, 0, 120);
+    big_messages_without_counts(&b, 1_000, 120);
+    let tmp = dir.path().join("tmp");
+    std::fs::create_dir(&tmp).unwrap();
+    let args = ["diff", a.to_str().unwrap(), b.to_str().unwrap(), "--ignore", "log_time_ns"];
+    let o = formlog().args(args).env("TMPDIR", &tmp).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    assert!(stdout(&o).contains("equivalent: 1 topics, every message matches"), "{}", stdout(&o));
+    assert_eq!(std::fs::read_dir(&tmp).unwrap().count(), 0, "no spill file left");
+    // Without the log times ignored, every pair differs by 1 s, the first at message #0.
+    let o = formlog().args(&args[..3]).env("TMPDIR", &tmp).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stdout(&o).contains("first divergence: /x #0 at 0.000 s (0 ns), log_time_ns: A 0 vs B 1000000000")
+    );
+    // Nowhere to spill: one line naming the directory and what it is for, exit 2.
+    let missing = dir.path().join("missing");
+    let o = formlog().args(args).env("TMPDIR", &missing).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains(&format!("{} (TMPDIR", missing.display())), "{err}");
+}

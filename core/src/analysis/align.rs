@@ -13,8 +13,7 @@
 use crate::analysis::diff::{DiffOptions, FirstDivergence, TopicDiff};
 use crate::analysis::jsondiff::{field_deltas, first_difference_with};
 use crate::analysis::spill::{Budget, Pending, SpillQueue};
-use crate::recording::readahead::ReadAhead;
-use crate::recording::reader::{read_summary, Item};
+use crate::recording::reader::{read_summary, Item, RecordingReader};
 use crate::recording::LogError;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -22,7 +21,7 @@ use std::path::Path;
 
 /// Payload bytes all topics' queues may hold in memory together; beyond it messages wait
 /// in temporary files.
-pub const MEMORY_BUDGET: usize = 16 << 20;
+pub const MEMORY_BUDGET: usize = crate::config::limits::MAX_DIFF_HELD_BYTES;
 
 /// Messages per topic in A and in B, from the files' summaries.
 pub(crate) type Counts = BTreeMap<String, [u64; 2]>;
@@ -67,6 +66,15 @@ fn summary_counts(a: &Path, b: &Path) -> Option<Counts> {
         }
     }
     Some(counts)
+}
+
+/// A spill file that cannot be made, written or read: named by its directory.
+fn spill_error(e: std::io::Error) -> LogError {
+    let at = format!(
+        "{} (TMPDIR, where diff keeps messages waiting for their partner)",
+        std::env::temp_dir().display()
+    );
+    LogError::io(Path::new(&at), e)
 }
 
 /// One message as read (borrowed from the reader).
@@ -138,7 +146,7 @@ impl Topic {
 
 /// One recording being read.
 struct Side {
-    reader: ReadAhead,
+    reader: RecordingReader,
     done: bool,
     last_time: u64,
     /// Channel id → its topic and the topic's slot (`None`: not compared).
@@ -168,7 +176,12 @@ impl<'o> Pass<'o> {
 
     fn run(&mut self, a: &Path, b: &Path) -> Result<(), LogError> {
         let open = |p: &Path| -> Result<Side, LogError> {
-            Ok(Side { reader: ReadAhead::open(p)?, done: false, last_time: 0, channels: BTreeMap::new() })
+            Ok(Side {
+                reader: RecordingReader::open(p)?,
+                done: false,
+                last_time: 0,
+                channels: BTreeMap::new(),
+            })
         };
         let mut sides = [open(a)?, open(b)?];
         while !(sides[0].done && sides[1].done) {
@@ -198,7 +211,7 @@ impl<'o> Pass<'o> {
         let Some(t) = slot else { return Ok(()) };
         side.last_time = header.log_time;
         let m = Msg { log_time: header.log_time, json: channel.message_encoding == "json", raw: data };
-        self.message(t, s, m, other_done).map_err(|e| LogError::io(&std::env::temp_dir(), e))
+        self.message(t, s, m, other_done).map_err(spill_error)
     }
 
     /// The slot of a topic, made on its first message; `None` for a topic not compared.
@@ -265,7 +278,7 @@ impl<'o> Pass<'o> {
                 // The oldest waiting message is the one right after the last pair.
                 let index = topic.paired;
                 let front = topic.waiting[s].front(&mut self.budget);
-                let front = front.map_err(|e| LogError::io(&std::env::temp_dir(), e))?;
+                let front = front.map_err(spill_error)?;
                 let p = front.expect("a message waits").clone();
                 topic.unpaired(s, index, Msg::of(&p));
                 topic.found.differing += left - 1;

@@ -89,7 +89,7 @@ impl SpillQueue {
 
     /// Removes and returns the oldest message.
     pub fn pop(&mut self, budget: &mut Budget) -> io::Result<Option<Pending>> {
-        self.load(budget)?;
+        self.load(budget, usize::MAX)?;
         let p = self.mem.pop_front();
         if let Some(p) = &p {
             budget.held -= p.cost();
@@ -98,9 +98,9 @@ impl SpillQueue {
         Ok(p)
     }
 
-    /// The oldest message, left in the queue.
+    /// The oldest message, left in the queue (read back alone if it was on disk).
     pub fn front(&mut self, budget: &mut Budget) -> io::Result<Option<&Pending>> {
-        self.load(budget)?;
+        self.load(budget, 1)?;
         Ok(self.mem.front())
     }
 
@@ -116,10 +116,10 @@ impl SpillQueue {
         }
     }
 
-    /// When memory is empty, reads the next messages back from disk.
-    fn load(&mut self, budget: &mut Budget) -> io::Result<()> {
+    /// When memory is empty, reads up to `most` of the next messages back from disk.
+    fn load(&mut self, budget: &mut Budget, most: usize) -> io::Result<()> {
         match &mut self.disk {
-            Some(d) if self.mem.is_empty() && d.unread > 0 => d.refill(&mut self.mem, budget),
+            Some(d) if self.mem.is_empty() && d.unread > 0 => d.refill(&mut self.mem, budget, most),
             _ => Ok(()),
         }
     }
@@ -152,15 +152,16 @@ impl Disk {
         Ok(())
     }
 
-    /// Moves messages from disk to `mem` (empty) while the budget has room, at least one.
+    /// Moves up to `most` messages from disk to `mem` (empty) while the budget has room, at
+    /// least one.
     /// Once everything spilled has been read back the file is emptied, so it holds at most
     /// what has waited on disk since it last ran dry.
-    fn refill(&mut self, mem: &mut VecDeque<Pending>, budget: &mut Budget) -> io::Result<()> {
+    fn refill(&mut self, mem: &mut VecDeque<Pending>, budget: &mut Budget, most: usize) -> io::Result<()> {
         self.writer.flush()?;
         let file = self.writer.get_mut();
         file.seek(SeekFrom::Start(self.read_at))?;
         let mut r = BufReader::new(&*file);
-        while self.unread > 0 {
+        while self.unread > 0 && mem.len() < most {
             let mut head = [0u8; HEADER];
             r.read_exact(&mut head)?;
             let len = u32::from_le_bytes(head[9..13].try_into().expect("4 bytes")) as usize;
@@ -233,11 +234,11 @@ mod tests {
     }
 
     proptest! {
-        /// Any sequence of pushes and pops on two queues sharing a small budget gives what two
-        /// plain in-memory queues give, and the budget is never exceeded by more than one
-        /// message read back.
+        /// Any sequence of pushes, pops and looks at the front on two queues sharing a small
+        /// budget gives what two plain in-memory queues give, and the budget is never
+        /// exceeded by more than one message read back.
         #[test]
-        fn behaves_as_a_plain_queue(ops in proptest::collection::vec((0u8..3, 0usize..300), 0..400)) {
+        fn behaves_as_a_plain_queue(ops in proptest::collection::vec((0u8..4, 0usize..300), 0..400)) {
             let limit = 3 * cost(150);
             let mut budget = Budget::new(limit);
             let mut queues = [SpillQueue::default(), SpillQueue::default()];
@@ -246,6 +247,8 @@ mod tests {
                 let which = size % 2;
                 if op == 0 {
                     prop_assert_eq!(queues[which].pop(&mut budget).unwrap(), model[which].pop_front());
+                } else if op == 1 {
+                    prop_assert_eq!(queues[which].front(&mut budget).unwrap(), model[which].front());
                 } else {
                     queues[which].push(msg(k as u64, size), &mut budget).unwrap();
                     model[which].push_back(msg(k as u64, size));
