@@ -118,7 +118,8 @@ struct Topic {
 }
 
 impl Topic {
-    fn read(&self, side: usize) -> u64 {
+    /// Messages read so far on `side` (0: A, 1: B).
+    fn count(&self, side: usize) -> u64 {
         [self.found.count_a, self.found.count_b][side]
     }
 
@@ -236,7 +237,7 @@ impl<'o> Pass<'o> {
 
     fn message(&mut self, t: usize, s: usize, m: Msg, other_done: bool) -> std::io::Result<()> {
         let topic = &mut self.topics[t];
-        let index = topic.read(s);
+        let index = topic.count(s);
         if s == 0 {
             topic.found.count_a += 1;
         } else {
