@@ -43,6 +43,98 @@ pub struct Noise {
 /// "expand 32-byte k", the ChaCha constants.
 const SIGMA: [u32; 4] = [0x6170_7865, 0x3320_646e, 0x7962_2d32, 0x6b20_6574];
 
+/// ChaCha's eight rounds (four double rounds) over a block's input, with the input added
+/// back: one 128-bit register per row of the state on x86_64 (SSE2 is always there), the
+/// four quarter rounds of a column or diagonal round done at once.
+#[cfg(target_arch = "x86_64")]
+fn rounds(input: &[u32; 16]) -> [u32; 16] {
+    // SAFETY: SSE2 is part of the x86_64 baseline: every x86_64 processor has it.
+    unsafe { rounds_sse2(input) }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse2")]
+fn rounds_sse2(input: &[u32; 16]) -> [u32; 16] {
+    use std::arch::x86_64::*;
+    macro_rules! row {
+        ($r:expr) => {
+            _mm_set_epi32(
+                input[4 * $r + 3] as i32,
+                input[4 * $r + 2] as i32,
+                input[4 * $r + 1] as i32,
+                input[4 * $r] as i32,
+            )
+        };
+    }
+    macro_rules! rotl {
+        ($x:expr, $n:literal) => {
+            _mm_or_si128(_mm_slli_epi32::<$n>($x), _mm_srli_epi32::<{ 32 - $n }>($x))
+        };
+    }
+    macro_rules! quarters {
+        ($a:ident, $b:ident, $c:ident, $d:ident) => {
+            $a = _mm_add_epi32($a, $b);
+            $d = rotl!(_mm_xor_si128($d, $a), 16);
+            $c = _mm_add_epi32($c, $d);
+            $b = rotl!(_mm_xor_si128($b, $c), 12);
+            $a = _mm_add_epi32($a, $b);
+            $d = rotl!(_mm_xor_si128($d, $a), 8);
+            $c = _mm_add_epi32($c, $d);
+            $b = rotl!(_mm_xor_si128($b, $c), 7);
+        };
+    }
+    let (mut a, mut b, mut c, mut d) = (row!(0), row!(1), row!(2), row!(3));
+    for _ in 0..4 {
+        quarters!(a, b, c, d);
+        // The diagonals (0, 5, 10, 15), (1, 6, 11, 12), … become columns once rows b, c, d
+        // are turned by 1, 2 and 3 lanes; then they are turned back.
+        b = _mm_shuffle_epi32::<0b00_11_10_01>(b);
+        c = _mm_shuffle_epi32::<0b01_00_11_10>(c);
+        d = _mm_shuffle_epi32::<0b10_01_00_11>(d);
+        quarters!(a, b, c, d);
+        b = _mm_shuffle_epi32::<0b10_01_00_11>(b);
+        c = _mm_shuffle_epi32::<0b01_00_11_10>(c);
+        d = _mm_shuffle_epi32::<0b00_11_10_01>(d);
+    }
+    macro_rules! lanes {
+        ($x:expr) => {
+            [
+                _mm_cvtsi128_si32($x),
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<1>($x)),
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<2>($x)),
+                _mm_cvtsi128_si32(_mm_shuffle_epi32::<3>($x)),
+            ]
+        };
+    }
+    let x = [lanes!(a), lanes!(b), lanes!(c), lanes!(d)];
+    std::array::from_fn(|i| (x[i / 4][i % 4] as u32).wrapping_add(input[i]))
+}
+
+/// The same rounds one quarter round at a time: for other machines, and to check the
+/// SSE2 form against.
+#[cfg(any(test, not(target_arch = "x86_64")))]
+fn rounds_scalar(input: &[u32; 16]) -> [u32; 16] {
+    let mut x = *input;
+    for _ in 0..4 {
+        // A column round, then a diagonal round.
+        quarter(&mut x, 0, 4, 8, 12);
+        quarter(&mut x, 1, 5, 9, 13);
+        quarter(&mut x, 2, 6, 10, 14);
+        quarter(&mut x, 3, 7, 11, 15);
+        quarter(&mut x, 0, 5, 10, 15);
+        quarter(&mut x, 1, 6, 11, 12);
+        quarter(&mut x, 2, 7, 8, 13);
+        quarter(&mut x, 3, 4, 9, 14);
+    }
+    std::array::from_fn(|i| x[i].wrapping_add(input[i]))
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn rounds(input: &[u32; 16]) -> [u32; 16] {
+    rounds_scalar(input)
+}
+
+#[cfg(any(test, not(target_arch = "x86_64")))]
 fn quarter(x: &mut [u32; 16], a: usize, b: usize, c: usize, d: usize) {
     x[a] = x[a].wrapping_add(x[b]);
     x[d] = (x[d] ^ x[a]).rotate_left(16);
@@ -75,19 +167,7 @@ impl Noise {
             stream as u32,
             (stream >> 32) as u32,
         ]);
-        let mut x = input;
-        for _ in 0..4 {
-            // A column round, then a diagonal round.
-            quarter(&mut x, 0, 4, 8, 12);
-            quarter(&mut x, 1, 5, 9, 13);
-            quarter(&mut x, 2, 6, 10, 14);
-            quarter(&mut x, 3, 7, 11, 15);
-            quarter(&mut x, 0, 5, 10, 15);
-            quarter(&mut x, 1, 6, 11, 12);
-            quarter(&mut x, 2, 7, 8, 13);
-            quarter(&mut x, 3, 4, 9, 14);
-        }
-        std::array::from_fn(|i| x[i].wrapping_add(input[i]))
+        rounds(&input)
     }
 
     /// `N` uniform draws in [0, 1) for one key.
@@ -189,6 +269,26 @@ mod tests {
                 // More than one block's worth.
                 same_as_reference::<12>(seed, key);
             }
+        }
+    }
+
+    #[test]
+    fn the_sse2_rounds_are_the_scalar_rounds() {
+        // Inputs with every bit pattern class: zeros, ones, a counter, and mixed words.
+        let mut x = 0x9e37_79b9_u32;
+        for case in 0..200 {
+            let input: [u32; 16] = std::array::from_fn(|i| match case {
+                0 => 0,
+                1 => u32::MAX,
+                2 => i as u32,
+                _ => {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    x
+                }
+            });
+            assert_eq!(rounds(&input), rounds_scalar(&input), "case {case}");
         }
     }
 
