@@ -60,6 +60,10 @@ impl<'a> Guarded<'a> {
 
 /// The message's first non-finite field as an error.
 pub fn check(log_time_ns: u64, m: &Message) -> Result<(), NonFinite> {
+    if crate::floats::all_finite(m) {
+        return Ok(());
+    }
+    // The rare bad message: serde's walk finds the field's path.
     let found = match m {
         Message::CameraMeasurement(x) => first_non_finite(x),
         Message::MeasurementRequest(x) => first_non_finite(x),

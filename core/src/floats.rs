@@ -1,0 +1,243 @@
+//! Every float a message carries, visited by hand: the run guard's fast path
+//! ([`crate::finite`]). The guard sees every message of every run, and a visit by field is
+//! a few instructions where a walk through serde costs a couple of hundred. Each visit
+//! destructures its type with every field named, so a field added to a message does not
+//! compile until it is visited or named as holding no float; a test counts the floats
+//! against serde's walk.
+
+use formlog_schemas::{
+    CameraMeasurement, CentreInput, MeasurementRequest, Message, NetworkEvent, Pose2D, Reference,
+    ReferenceState, RejectedDatagram, RejectedInput, TriggerDecision, TruePose, UkfState, VelocityCommand,
+};
+
+/// A type whose floats can be visited.
+pub(crate) trait Floats {
+    /// Calls `f` with every float of the value.
+    fn floats(&self, f: &mut impl FnMut(f64));
+}
+
+/// True when every float of the message is finite.
+pub(crate) fn all_finite(m: &Message) -> bool {
+    let mut finite = true;
+    m.floats(&mut |v| finite &= v.is_finite());
+    finite
+}
+
+impl Floats for Pose2D {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let Pose2D { x, y, theta } = self;
+        [*x, *y, *theta].into_iter().for_each(f);
+    }
+}
+
+impl Floats for ReferenceState {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let ReferenceState { x, y, theta, v, omega } = self;
+        [*x, *y, *theta, *v, *omega].into_iter().for_each(f);
+    }
+}
+
+impl Floats for CameraMeasurement {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let CameraMeasurement { camera_id: _, robot_id: _, request_id: _, acquired_at_ns: _, pose } = self;
+        pose.floats(f);
+    }
+}
+
+impl Floats for UkfState {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let UkfState { robot_id: _, stamp_ns: _, phase: _, mean, covariance, fallback: _ } = self;
+        mean.floats(f);
+        covariance.iter().copied().for_each(f);
+    }
+}
+
+impl Floats for TriggerDecision {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let TriggerDecision {
+            strategy: _,
+            robot_ids: _,
+            t_ns: _,
+            next_t_ns: _,
+            reason: _,
+            next_reason: _,
+            threshold,
+            lyapunov,
+            predicted_next_lyapunov,
+            measured: _,
+        } = self;
+        [*threshold, *lyapunov, *predicted_next_lyapunov].into_iter().for_each(f);
+    }
+}
+
+impl Floats for VelocityCommand {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let VelocityCommand {
+            robot_id: _,
+            v,
+            omega,
+            effective_at_ns: _,
+            apply_at_ns: _,
+            state,
+            reference,
+            hold: _,
+            stop: _,
+        } = self;
+        [*v, *omega].into_iter().for_each(&mut *f);
+        state.floats(f);
+        reference.floats(f);
+    }
+}
+
+impl Floats for Reference {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let Reference { robot_id: _, stamp_ns: _, reference } = self;
+        reference.floats(f);
+    }
+}
+
+impl Floats for TruePose {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let TruePose { robot_id: _, stamp_ns: _, pose, v, omega, reference, distance_error } = self;
+        pose.floats(f);
+        [*v, *omega].into_iter().for_each(&mut *f);
+        reference.floats(f);
+        f(*distance_error);
+    }
+}
+
+impl Floats for CentreInput {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        let CentreInput { seq: _, at_ns: _, kind: _, late_ns: _, measurement } = self;
+        if let Some(m) = measurement {
+            m.floats(f);
+        }
+    }
+}
+
+/// Messages without a float: named field by field all the same, so that one added later
+/// has to be looked at here.
+impl Floats for MeasurementRequest {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let MeasurementRequest { request_id: _, robot_ids: _, acquire_at_ns: _, for_update_at_ns: _ } = self;
+    }
+}
+
+impl Floats for NetworkEvent {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let NetworkEvent { kind: _, message_id: _, robot_id: _, sent_at_ns: _, delivered_at_ns: _ } = self;
+    }
+}
+
+impl Floats for RejectedInput {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let RejectedInput { at_ns: _, kind: _, reason: _ } = self;
+    }
+}
+
+impl Floats for RejectedDatagram {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let RejectedDatagram { at_ns: _, sender: _, reason: _, detail: _, first_bytes: _, length: _ } = self;
+    }
+}
+
+impl Floats for Message {
+    fn floats(&self, f: &mut impl FnMut(f64)) {
+        match self {
+            Message::CameraMeasurement(x) => x.floats(f),
+            Message::MeasurementRequest(x) => x.floats(f),
+            Message::UkfState(x) => x.floats(f),
+            Message::TriggerDecision(x) => x.floats(f),
+            Message::VelocityCommand(x) => x.floats(f),
+            Message::Reference(x) => x.floats(f),
+            Message::TruePose(x) => x.floats(f),
+            Message::NetworkEvent(x) => x.floats(f),
+            Message::CentreInput(x) => x.floats(f),
+            Message::RejectedInput(x) => x.floats(f),
+            Message::RejectedDatagram(x) => x.floats(f),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sink::{Sink, SinkError};
+    use crate::{config, Strategy};
+    use formlog_schemas::{InputKind, RobotId};
+    use serde_json::Value;
+    use std::collections::BTreeSet;
+
+    /// Every message of a short lossy periodic run.
+    struct Keep(Vec<Message>);
+
+    impl Sink for Keep {
+        fn record(&mut self, _: u64, _: u64, m: &Message) -> Result<(), SinkError> {
+            self.0.push(m.clone());
+            Ok(())
+        }
+    }
+
+    /// The floats serde writes (JSON keeps a float a float, even an integral one).
+    fn serde_floats(v: &Value) -> usize {
+        match v {
+            Value::Number(n) => usize::from(n.is_f64()),
+            Value::Array(a) => a.iter().map(serde_floats).sum(),
+            Value::Object(o) => o.values().map(serde_floats).sum(),
+            _ => 0,
+        }
+    }
+
+    fn visited(m: &Message) -> usize {
+        let mut n = 0;
+        m.floats(&mut |_| n += 1);
+        n
+    }
+
+    #[test]
+    fn every_float_serde_writes_is_visited() {
+        let cfg = config::load("paper-lab", &["run.duration=1".into(), "world.loss=0.2".into()]).unwrap();
+        let mut keep = Keep(Vec::new());
+        crate::run(&cfg, Strategy::Periodic, &mut keep).unwrap();
+        let mut messages = keep.0;
+        messages.push(Message::RejectedInput(RejectedInput {
+            at_ns: 1,
+            kind: InputKind::Tick,
+            reason: "tick before start".into(),
+        }));
+        messages.push(Message::RejectedDatagram(RejectedDatagram {
+            at_ns: 1,
+            sender: "127.0.0.1:9".into(),
+            reason: "malformed".into(),
+            detail: "not JSON".into(),
+            first_bytes: "00".into(),
+            length: 1,
+        }));
+        let mut kinds = BTreeSet::new();
+        for m in &messages {
+            let json: Value = serde_json::from_slice(&m.to_json()).unwrap();
+            assert_eq!(visited(m), serde_floats(&json), "{json}");
+            kinds.insert(m.topic_key().0);
+        }
+        assert_eq!(kinds.len(), 11, "every kind of message is in the sample: {kinds:?}");
+    }
+
+    #[test]
+    fn one_non_finite_float_anywhere_is_seen() {
+        let mut t = TruePose {
+            robot_id: RobotId::from_index(0),
+            stamp_ns: 0,
+            pose: Pose2D { x: 1.0, y: 2.0, theta: 0.5 },
+            v: 0.1,
+            omega: 0.2,
+            reference: ReferenceState { x: 1.0, y: 2.0, theta: 0.0, v: 0.3, omega: 0.0 },
+            distance_error: 0.0,
+        };
+        assert!(all_finite(&Message::TruePose(t.clone())));
+        t.reference.omega = f64::NEG_INFINITY;
+        assert!(!all_finite(&Message::TruePose(t.clone())));
+        t.reference.omega = 0.0;
+        t.distance_error = f64::NAN;
+        assert!(!all_finite(&Message::TruePose(t)));
+    }
+}
