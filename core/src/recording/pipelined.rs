@@ -1,7 +1,9 @@
-//! The recorder on a thread of its own: the run hands its messages over in batches and goes
-//! on simulating while the other core encodes JSON, frames MCAP and compresses. The
-//! recorder sees exactly the calls it would see on the run's thread, in the same order, so
-//! the file is byte-for-byte the single-threaded one (DESIGN.md §3; tested below).
+//! The recorder on threads of its own: the run hands its messages over in batches and goes
+//! on simulating while one thread encodes each batch's JSON and another frames MCAP and
+//! compresses (the two halves of the recorder's work, so three threads share two cores
+//! evenly). The recorder sees exactly the calls it would see on the run's thread, with the
+//! same JSON, in the same order, so the file is byte-for-byte the single-threaded one
+//! (DESIGN.md §3; tested below).
 
 use super::writer::Recorder;
 use super::LogError;
@@ -20,6 +22,12 @@ pub const BATCH: usize = 512;
 const IN_FLIGHT: usize = 8;
 
 type Batch = Vec<(u64, u64, Message)>;
+/// A batch and its messages' JSON, one after another: message `i` ends at `ends[i]`.
+struct Encoded {
+    batch: Batch,
+    json: Vec<u8>,
+    ends: Vec<usize>,
+}
 /// What the recorder's thread gives back: the recorder and its first error.
 type Finished<W> = (Recorder<W>, Result<(), SinkError>);
 
@@ -30,16 +38,35 @@ pub struct Pipelined<W: Write + Seek + Send + 'static> {
     batch_len: usize,
     tx: Option<SyncSender<Batch>>,
     writer: Option<JoinHandle<Finished<W>>>,
+    encoder: Option<JoinHandle<()>>,
     path: PathBuf,
 }
 
-fn write_batches<W: Write + Seek>(mut recorder: Recorder<W>, rx: Receiver<Batch>) -> Finished<W> {
+/// Encodes each batch's JSON and passes it on; stops when the recorder has stopped (its
+/// receiver dropped), which the run then sees at its next hand-over.
+fn encode_batches(rx: Receiver<Batch>, tx: SyncSender<Encoded>) {
     for batch in rx {
-        for (log, publish, m) in &batch {
-            if let Err(e) = recorder.record(*log, *publish, m) {
-                // Dropping the receiver tells the run at its next hand-over.
+        let mut json = Vec::with_capacity(batch.len() * 256);
+        let mut ends = Vec::with_capacity(batch.len());
+        for (_, _, m) in &batch {
+            m.write_json(&mut json);
+            ends.push(json.len());
+        }
+        if tx.send(Encoded { batch, json, ends }).is_err() {
+            return;
+        }
+    }
+}
+
+fn write_batches<W: Write + Seek>(mut recorder: Recorder<W>, rx: Receiver<Encoded>) -> Finished<W> {
+    for Encoded { batch, json, ends } in rx {
+        let mut start = 0;
+        for ((log, publish, m), end) in batch.iter().zip(ends) {
+            if let Err(e) = recorder.record_encoded(*log, *publish, m, &json[start..end]) {
+                // Dropping the receiver tells the encoder, and through it the run.
                 return (recorder, Err(e));
             }
+            start = end;
         }
     }
     (recorder, Ok(()))
@@ -56,9 +83,18 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
     pub fn with_batches_of(batch_len: usize, recorder: Recorder<W>, path: impl Into<PathBuf>) -> Self {
         let batch_len = batch_len.max(1);
         let (tx, rx) = sync_channel(IN_FLIGHT);
-        let writer = std::thread::spawn(move || write_batches(recorder, rx));
+        let (encoded_tx, encoded_rx) = sync_channel(IN_FLIGHT);
+        let encoder = std::thread::spawn(move || encode_batches(rx, encoded_tx));
+        let writer = std::thread::spawn(move || write_batches(recorder, encoded_rx));
         let batch = Vec::with_capacity(batch_len);
-        Pipelined { batch, batch_len, tx: Some(tx), writer: Some(writer), path: path.into() }
+        Pipelined {
+            batch,
+            batch_len,
+            tx: Some(tx),
+            writer: Some(writer),
+            encoder: Some(encoder),
+            path: path.into(),
+        }
     }
 
     /// Hands the current batch over; the recorder's error if it has stopped.
@@ -76,6 +112,9 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
 
     fn join(&mut self) -> (Option<Recorder<W>>, Result<(), SinkError>) {
         self.tx = None;
+        if let Some(e) = self.encoder.take() {
+            e.join().expect("the encoder thread does not panic");
+        }
         match self.writer.take() {
             Some(w) => {
                 let (recorder, result) = w.join().expect("the recorder thread does not panic");

@@ -292,8 +292,16 @@ impl<W: Write + Seek> Recorder<W> {
     }
 }
 
-impl<W: Write + Seek> Sink for Recorder<W> {
-    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError> {
+impl<W: Write + Seek> Recorder<W> {
+    /// Writes a message whose JSON (`message.write_json`) was encoded elsewhere: what
+    /// [`Sink::record`] does after encoding, so the file is the same whoever encodes.
+    pub fn record_encoded(
+        &mut self,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        message: &Message,
+        json: &[u8],
+    ) -> Result<(), SinkError> {
         let key = message.topic_key();
         let id = match self.by_key.get(&key) {
             Some(id) => *id,
@@ -303,13 +311,19 @@ impl<W: Write + Seek> Sink for Recorder<W> {
                 id
             }
         };
+        self.write_on(id, log_time_ns, publish_time_ns, json)?;
+        self.update_viz(log_time_ns, message)?;
+        self.update_field_viz(log_time_ns, message)
+    }
+}
+
+impl<W: Write + Seek> Sink for Recorder<W> {
+    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError> {
         let mut buf = std::mem::take(&mut self.buf);
         buf.clear();
         message.write_json(&mut buf);
-        let written = self.write_on(id, log_time_ns, publish_time_ns, &buf);
+        let written = self.record_encoded(log_time_ns, publish_time_ns, message, &buf);
         self.buf = buf;
-        written?;
-        self.update_viz(log_time_ns, message)?;
-        self.update_field_viz(log_time_ns, message)
+        written
     }
 }
