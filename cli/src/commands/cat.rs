@@ -2,6 +2,8 @@
 //! A payload on a `json` channel that is not JSON is refused, never passed through: the
 //! output stays one valid JSON object per line.
 
+mod json;
+
 use crate::cli::{CatArgs, CatFormat};
 use crate::exit::{Code, InputError};
 use formlog_core::recording::reader::{formlog_run_info, read_summary, Item, RecordingReader};
@@ -152,14 +154,30 @@ fn check_json(path: &Path, topic: &str, log_time: u64, data: &[u8]) -> anyhow::R
 }
 
 /// A JSON payload as one line: its newlines (whitespace between tokens in valid JSON, never
-/// inside a string) dropped.
-fn one_line(data: &[u8], out: &mut Vec<u8>) {
+/// inside a string) dropped; `newline` false when the payload is known to have none.
+fn one_line(data: &[u8], newline: bool, out: &mut Vec<u8>) {
     let data = data.trim_ascii();
-    if data.iter().any(|b| matches!(b, b'\n' | b'\r')) {
+    if newline && data.iter().any(|b| matches!(b, b'\n' | b'\r')) {
         out.extend(data.iter().copied().filter(|b| !matches!(b, b'\n' | b'\r')));
     } else {
         out.extend_from_slice(data);
     }
+}
+
+/// Appends `v` in decimal (what `write!` does, without the formatting machinery: one call
+/// per line).
+fn push_decimal(mut v: u64, out: &mut Vec<u8>) {
+    let mut digits = [0u8; 20];
+    let mut at = digits.len();
+    loop {
+        at -= 1;
+        digits[at] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    out.extend_from_slice(&digits[at..]);
 }
 
 /// Messages read on one thread and handed to another that checks each payload is JSON and
@@ -212,14 +230,24 @@ fn write_lines(path: &Path, rx: std::sync::mpsc::Receiver<Batch>) -> anyhow::Res
             line.clear();
             line.extend_from_slice(b"{\"topic\":");
             line.extend_from_slice(&channel.topic_json);
-            write!(line, ",\"log_time_ns\":{log_time},\"message\":")?;
+            line.extend_from_slice(b",\"log_time_ns\":");
+            push_decimal(*log_time, &mut line);
+            line.extend_from_slice(b",\"message\":");
             if channel.encoding == "json" {
-                if let Err(e) = check_json(path, &channel.topic, *log_time, data) {
-                    out.flush()?;
-                    return Err(e);
-                }
+                // The fast check decides the plain payloads; serde_json the rest (and words
+                // the error).
+                let newline = match json::check(data) {
+                    json::Verdict::Json { newline } => newline,
+                    json::Verdict::Unsure => {
+                        if let Err(e) = check_json(path, &channel.topic, *log_time, data) {
+                            out.flush()?;
+                            return Err(e);
+                        }
+                        true
+                    }
+                };
                 // The payload is JSON already: copied, not re-encoded.
-                one_line(data, &mut line);
+                one_line(data, newline, &mut line);
             } else {
                 line.extend_from_slice(b"null,\"encoding\":");
                 serde_json::to_writer(&mut line, &channel.encoding)?;
@@ -354,4 +382,36 @@ fn csv_per_topic(
         csv.flush()?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn push_decimal_writes_what_display_writes() {
+        let cases = [
+            (0, "0"),
+            (7, "7"),
+            (10, "10"),
+            (1_500_000_000, "1500000000"),
+            (9_999_999_999_999_999_999, "9999999999999999999"),
+            (u64::MAX, "18446744073709551615"),
+        ];
+        for (v, want) in cases {
+            let mut out = b"x".to_vec();
+            push_decimal(v, &mut out);
+            assert_eq!(out, format!("x{want}").as_bytes());
+        }
+    }
+
+    #[test]
+    fn one_line_drops_newlines_only_when_told_there_may_be_some() {
+        let mut out = Vec::new();
+        one_line(b" {\n\"a\": 1\r\n} ", true, &mut out);
+        assert_eq!(out, b"{\"a\": 1}");
+        out.clear();
+        one_line(b"\t{\"a\":1}\n", false, &mut out);
+        assert_eq!(out, b"{\"a\":1}", "the ends are trimmed either way");
+    }
 }
