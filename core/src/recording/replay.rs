@@ -137,6 +137,16 @@ struct Reexecution {
     report: ReplayReport,
 }
 
+/// Adds one to a per-topic (or per-kind) count; the key is allocated only the first time.
+fn count(counts: &mut BTreeMap<String, u64>, key: &str) {
+    match counts.get_mut(key) {
+        Some(n) => *n += 1,
+        None => {
+            counts.insert(key.to_string(), 1);
+        }
+    }
+}
+
 fn to_value(m: &Message) -> Value {
     serde_json::from_slice(&m.to_json()).expect("messages are JSON")
 }
@@ -156,7 +166,7 @@ impl Reexecution {
 
     /// Feeds one input record; a measurement's copy must agree with the logged message.
     fn feed(&mut self, input: &CentreInput, log_time_ns: u64) {
-        *self.report.inputs.entry(kind_name(input.kind).to_string()).or_insert(0) += 1;
+        count(&mut self.report.inputs, kind_name(input.kind));
         if input.at_ns != log_time_ns {
             let (a, b) = (log_time_ns.into(), input.at_ns.into());
             self.diverge(formlog_schemas::topics::CENTRE_INPUT, log_time_ns, "at_ns".into(), a, b);
@@ -208,8 +218,11 @@ impl Reexecution {
     /// outputs are matched by emission time, and by content among equal times.
     fn compare(&mut self, channel: &ChannelInfo, log: u64, data: &[u8]) -> Option<(u64, Message)> {
         let topic = channel.topic.as_str();
-        *self.report.compared.entry(topic.to_string()).or_insert(0) += 1;
-        let queue = self.pending.entry(topic.to_string()).or_default();
+        count(&mut self.report.compared, topic);
+        if !self.pending.contains_key(topic) {
+            self.pending.insert(topic.to_string(), VecDeque::new());
+        }
+        let queue = self.pending.get_mut(topic).expect("inserted above");
         let index = queue
             .iter()
             .position(|(at, _, bytes)| *at == log && bytes == data)
