@@ -1,10 +1,13 @@
 //! A [`RecordingReader`] on a thread of its own: the file is read, decompressed and split
 //! into records on one core while the caller works on the items before them on another.
 //! Items come in file order, errors at the point they happened, so a caller sees exactly
-//! what a [`RecordingReader`] would give it.
+//! what a [`RecordingReader`] would give it. It can also parse the messages of chosen
+//! schemas on its thread ([`ReadAhead::parsing`]), for a caller that would parse each of
+//! them anyway: the same [`parse_message`] result, moved to the other core.
 
-use super::reader::{ChannelInfo, Item, RecordingReader};
+use super::reader::{parse_message, ChannelInfo, Item, RecordingReader};
 use super::LogError;
+use formlog_schemas::Message;
 use mcap::records::{MessageHeader, Metadata};
 use std::ops::Range;
 use std::path::Path;
@@ -22,6 +25,8 @@ enum Owned {
         channel: Arc<ChannelInfo>,
         header: MessageHeader,
         data: Range<usize>,
+        /// Parsed on the reading thread when its schema was asked for; taken once.
+        parsed: Option<Result<Message, LogError>>,
     },
     Metadata(Metadata),
     Attachment {
@@ -49,17 +54,30 @@ pub struct ReadAhead {
 impl ReadAhead {
     /// Opens a recording (errors opening it are returned here) and starts reading it.
     pub fn open(path: &Path) -> Result<Self, LogError> {
+        Self::parsing(path, &[])
+    }
+
+    /// The same, also parsing every message whose schema is in `schemas` on the reading
+    /// thread (see [`ReadAhead::next_parsed`]).
+    pub fn parsing(path: &Path, schemas: &'static [&'static str]) -> Result<Self, LogError> {
         let reader = RecordingReader::open(path)?;
         let (tx, rx) = sync_channel(IN_FLIGHT);
+        let path = path.to_path_buf();
         // The thread ends at the end of the file, at its first error, or when the caller
         // drops its end (the next hand-over fails).
-        std::thread::spawn(move || read_all(reader, tx));
+        std::thread::spawn(move || read_all(reader, &path, schemas, tx));
         Ok(ReadAhead { rx, batch: Batch::default(), next: 0 })
     }
 
     /// The next item, `None` at the end of the file (or after an error).
     #[allow(clippy::should_implement_trait)] // a lending iterator, as RecordingReader's
     pub fn next(&mut self) -> Option<Result<Item<'_>, LogError>> {
+        Some(self.next_parsed()?.map(|(item, _)| item))
+    }
+
+    /// The next item and, for a message of a schema given to [`ReadAhead::parsing`], what
+    /// [`parse_message`] makes of it (an error in it is the caller's to report or not).
+    pub fn next_parsed(&mut self) -> Option<Result<ItemParsed<'_>, LogError>> {
         // A batch may be empty (the last one, when the items filled the ones before).
         while self.next == self.batch.items.len() {
             self.batch = self.rx.recv().ok()?;
@@ -68,29 +86,38 @@ impl ReadAhead {
         let i = self.next;
         self.next += 1;
         if matches!(self.batch.items[i], Owned::Message { .. }) {
-            let Owned::Message { channel, header, data } = &self.batch.items[i] else { unreachable!() };
-            return Some(Ok(Item::Message { channel, header: *header, data: &self.batch.raw[data.clone()] }));
+            let Owned::Message { channel, header, data, parsed } = &mut self.batch.items[i] else {
+                unreachable!()
+            };
+            let item = Item::Message { channel, header: *header, data: &self.batch.raw[data.clone()] };
+            return Some(Ok((item, parsed.take())));
         }
         // Everything else is handed out by value, once.
         Some(match std::mem::replace(&mut self.batch.items[i], Owned::Taken) {
             Owned::Failed(e) => Err(e),
-            Owned::Metadata(m) => Ok(Item::Metadata(m)),
-            Owned::Attachment { name, data } => Ok(Item::Attachment { name, data }),
+            Owned::Metadata(m) => Ok((Item::Metadata(m), None)),
+            Owned::Attachment { name, data } => Ok((Item::Attachment { name, data }, None)),
             Owned::Message { .. } | Owned::Taken => unreachable!("each item is read once"),
         })
     }
 }
 
-fn read_all(mut reader: RecordingReader, tx: SyncSender<Batch>) {
+/// An item, and its message parsed when its schema was asked for.
+pub type ItemParsed<'a> = (Item<'a>, Option<Result<Message, LogError>>);
+
+fn read_all(mut reader: RecordingReader, path: &Path, schemas: &[&str], tx: SyncSender<Batch>) {
     let mut channels: std::collections::BTreeMap<u16, Arc<ChannelInfo>> = Default::default();
     let mut batch = Batch::default();
     while let Some(item) = reader.next() {
         let owned = match item {
             Ok(Item::Message { channel, header, data }) => {
                 let channel = channels.entry(channel.id).or_insert_with(|| Arc::new(channel.clone())).clone();
+                let parsed = schemas
+                    .contains(&channel.schema_name.as_str())
+                    .then(|| parse_message(path, &channel, data));
                 let at = batch.raw.len();
                 batch.raw.extend_from_slice(data);
-                Owned::Message { channel, header, data: at..batch.raw.len() }
+                Owned::Message { channel, header, data: at..batch.raw.len(), parsed }
             }
             Ok(Item::Metadata(m)) => Owned::Metadata(m),
             Ok(Item::Attachment { name, data }) => Owned::Attachment { name, data },
@@ -181,6 +208,44 @@ mod tests {
             w.write_to_known_channel(&h, format!("{{\"i\":{i}}}").as_bytes()).unwrap();
         }
         w.finish().unwrap();
+    }
+
+    #[test]
+    fn parses_ahead_what_parse_message_makes_of_the_chosen_schemas_errors_included() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("inputs.mcap");
+        // Two channels of one schema and one of another; one payload that is not the schema.
+        let mut w =
+            mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
+        let chosen = w.add_schema("formlog.CentreInput", "jsonschema", b"{}").unwrap();
+        let other = w.add_schema("formlog.Other", "jsonschema", b"{}").unwrap();
+        let a = w.add_channel(chosen, "/centre/input", "json", &Default::default()).unwrap();
+        let b = w.add_channel(other, "/other", "json", &Default::default()).unwrap();
+        let good = br#"{"seq":1,"at_ns":5,"kind":"tick","late_ns":0,"measurement":null}"#;
+        let payloads: [(u16, &[u8]); 4] = [(a, good), (b, b"{}"), (a, b"{\"at_ns\":"), (a, good)];
+        for (i, (ch, data)) in payloads.iter().enumerate() {
+            let h =
+                MessageHeader { channel_id: *ch, sequence: i as u32, log_time: i as u64, publish_time: 0 };
+            w.write_to_known_channel(&h, data).unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+
+        let mut direct = RecordingReader::open(&path).unwrap();
+        let mut ahead = ReadAhead::parsing(&path, &["formlog.CentreInput"]).unwrap();
+        let mut seen = Vec::new();
+        while let Some(item) = direct.next() {
+            let Item::Message { channel, data, .. } = item.unwrap() else { continue };
+            let want = (channel.schema_name == "formlog.CentreInput")
+                .then(|| format!("{:?}", parse_message(&path, channel, data)));
+            let (_, parsed) = ahead.next_parsed().unwrap().unwrap();
+            let got = parsed.map(|p| format!("{p:?}"));
+            assert_eq!(got, want);
+            seen.push(got.map(|g| g.starts_with("Ok")));
+        }
+        assert!(ahead.next_parsed().is_none());
+        // Parsed, not asked for, failed to parse, parsed.
+        assert_eq!(seen, [Some(true), None, Some(false), Some(true)]);
     }
 
     #[test]

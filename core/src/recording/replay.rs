@@ -288,10 +288,13 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     };
     let mut last_log = 0;
     let mut end: Option<EndInfo> = None;
-    // Decompression runs ahead on another core; the items and errors are the reader's.
-    let mut reader = ReadAhead::open(path)?;
-    while let Some(item) = reader.next() {
-        let (channel, header, data) = match item? {
+    // Decompression, and parsing the inputs, run ahead on another core; the items and
+    // errors are the reader's and parse_message's, in file order.
+    let mut reader = ReadAhead::parsing(path, PARSED_AHEAD)?;
+    while let Some(item) = reader.next_parsed() {
+        let (item, parsed) = item?;
+        let parsed = |channel, data| parsed.unwrap_or_else(|| parse_message(path, channel, data));
+        let (channel, header, data) = match item {
             Item::Message { channel, header, data } => (channel, header, data),
             Item::Metadata(m) if m.name == END_METADATA => {
                 end = EndInfo::from_metadata(&m.metadata);
@@ -303,14 +306,14 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
         last_log = last_log.max(log);
         match channel.schema_name.as_str() {
             "formlog.CentreInput" => {
-                let message = parse_message(path, channel, data)?;
+                let message = parsed(channel, data)?;
                 if let Message::CentreInput(input) = &message {
                     rx.feed(input, log);
                 }
                 sink.record(log, header.publish_time, &message)?;
             }
             "formlog.CameraMeasurement" => {
-                let message = parse_message(path, channel, data)?;
+                let message = parsed(channel, data)?;
                 if let Message::CameraMeasurement(m) = &message {
                     let topic = channel.topic.clone();
                     rx.logged_measurement(LoggedMeasurement {
@@ -343,6 +346,10 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     report.metrics = sink.metrics();
     Ok(report)
 }
+
+/// The schemas re-execution parses every message of (it feeds them to the Centre), so
+/// their parsing can move to the read-ahead thread.
+const PARSED_AHEAD: &[&str] = &["formlog.CentreInput", "formlog.CameraMeasurement"];
 
 /// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
 /// so ordinary commands stay a byte comparison).
