@@ -192,6 +192,15 @@ struct Batch {
 /// Messages per batch.
 const BATCH: usize = 1024;
 
+impl Batch {
+    /// Hands the batch over, leaving an empty one with room for as much again: a batch's
+    /// payloads are never copied by growing.
+    fn take_sized(&mut self) -> Batch {
+        let next = Batch { lines: Vec::with_capacity(BATCH), raw: Vec::with_capacity(self.raw.len()) };
+        std::mem::replace(self, next)
+    }
+}
+
 /// One message: its channel, log time and payload's range in [`Batch::raw`].
 struct Line {
     channel: std::sync::Arc<Channel>,
@@ -299,7 +308,7 @@ fn read_messages(
         batch.raw.extend_from_slice(data);
         let payload = at..batch.raw.len();
         batch.lines.push(Line { channel: channel.clone(), log_time: header.log_time, payload });
-        if batch.lines.len() == BATCH && tx.send(std::mem::take(&mut batch)).is_err() {
+        if batch.lines.len() == BATCH && tx.send(batch.take_sized()).is_err() {
             return Ok(());
         }
     }

@@ -44,6 +44,15 @@ struct Batch {
     raw: Vec<u8>,
 }
 
+impl Batch {
+    /// Hands the batch over, leaving an empty one with room for as much again: a batch's
+    /// payloads are never copied by growing.
+    fn take_sized(&mut self) -> Batch {
+        let next = Batch { items: Vec::with_capacity(BATCH), raw: Vec::with_capacity(self.raw.len()) };
+        std::mem::replace(self, next)
+    }
+}
+
 /// Reads a recording front to back, ahead of its caller.
 pub struct ReadAhead {
     rx: Receiver<Batch>,
@@ -128,7 +137,7 @@ fn read_all(mut reader: RecordingReader, path: &Path, schemas: &[&str], tx: Sync
             }
         };
         batch.items.push(owned);
-        if batch.items.len() == BATCH && tx.send(std::mem::take(&mut batch)).is_err() {
+        if batch.items.len() == BATCH && tx.send(batch.take_sized()).is_err() {
             return;
         }
     }
