@@ -17,8 +17,9 @@ use std::thread::JoinHandle;
 
 /// Messages per hand-over: one channel operation per batch, not per message.
 pub const BATCH: usize = 512;
-/// Batches in flight: the run waits (never drops) when the recorder is this far behind, so
-/// memory stays bounded (about 4 k messages).
+/// Batches in flight at each of the two hand-overs (run to encoder, encoder to writer): the
+/// run waits (never drops) when the recorder is this far behind, so memory stays bounded
+/// (at most 2 × 8 queued and one batch in each thread: about 10 k messages and their JSON).
 const IN_FLIGHT: usize = 8;
 
 type Batch = Vec<(u64, u64, Message)>;
