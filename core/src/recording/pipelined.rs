@@ -180,13 +180,21 @@ mod tests {
             let direct_written = direct.messages_written();
             let single = direct.finish_run(&out).unwrap().into_inner();
 
-            let mut piped = Pipelined::start(recorder(&cfg, s), "run.mcap");
-            let out = crate::sim::run(&cfg, s, &mut piped).unwrap();
-            let (threaded, written) = piped.finish_run(&out).unwrap();
-            assert_eq!(written, direct_written);
-            assert!(direct_written > 2 * BATCH as u64, "{direct_written} messages");
-            let threaded = threaded.into_inner();
-            assert!(single == threaded, "{s}: {} bytes vs {} bytes", single.len(), threaded.len());
+            // Batches of one too: a paced run's hand-over, every message through both threads.
+            for batch in [BATCH, 1] {
+                let mut piped = Pipelined::with_batches_of(batch, recorder(&cfg, s), "run.mcap");
+                let out = crate::sim::run(&cfg, s, &mut piped).unwrap();
+                let (threaded, written) = piped.finish_run(&out).unwrap();
+                assert_eq!(written, direct_written);
+                assert!(direct_written > 2 * BATCH as u64, "{direct_written} messages");
+                let threaded = threaded.into_inner();
+                assert!(
+                    single == threaded,
+                    "{s}, batches of {batch}: {} vs {} bytes",
+                    single.len(),
+                    threaded.len()
+                );
+            }
         }
     }
 
