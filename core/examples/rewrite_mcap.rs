@@ -5,8 +5,10 @@
 //! log time, as formlog's recorder closes them.
 //!
 //! ```sh
-//! cargo run --release -p formlog-core --example rewrite_mcap -- FILE.mcap THREADS LEVEL
+//! cargo run --release -p formlog-core --example rewrite_mcap -- FILE.mcap THREADS LEVEL [CHUNK_BYTES]
 //! ```
+//!
+//! CHUNK_BYTES is the mcap crate's `chunk_size` (default formlog's 4 MiB).
 
 use std::collections::BTreeMap;
 use std::process::ExitCode;
@@ -19,17 +21,21 @@ fn main() -> ExitCode {
         args.get(1).and_then(|t| t.parse::<u32>().ok()),
         args.get(2).and_then(|l| l.parse::<i32>().ok()),
     ) else {
-        eprintln!("usage: rewrite_mcap FILE.mcap THREADS LEVEL (LEVEL may be negative)");
+        eprintln!("usage: rewrite_mcap FILE.mcap THREADS LEVEL [CHUNK_BYTES] (LEVEL may be negative)");
         return ExitCode::from(2);
     };
+    let chunk = args.get(3).and_then(|c| c.parse::<u64>().ok()).unwrap_or(4 * 1024 * 1024);
     let started = Instant::now();
-    match rewrite(path, threads, level) {
+    match rewrite(path, threads, level, chunk) {
         Ok(out) => {
             let hash = out
                 .iter()
                 .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3));
             let s = started.elapsed().as_secs_f64();
-            println!("threads {threads} level {level}: {} bytes in {s:.3} s, fnv1a {hash:016x}", out.len());
+            println!(
+                "threads {threads} level {level} chunk {chunk}: {} bytes in {s:.3} s, fnv1a {hash:016x}",
+                out.len()
+            );
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -40,14 +46,14 @@ fn main() -> ExitCode {
 }
 
 /// The file's messages written again; the new file's bytes.
-fn rewrite(path: &str, threads: u32, level: i32) -> Result<Vec<u8>, Box<dyn std::error::Error>> {
+fn rewrite(path: &str, threads: u32, level: i32, chunk: u64) -> Result<Vec<u8>, Box<dyn std::error::Error>> {
     let buf = std::fs::read(path)?;
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         // The crate takes a u32 and hands zstd `level as i32`: a negative level wraps through.
         .compression_level(level as u32)
         .compression_threads(threads)
-        .chunk_size(Some(4 * 1024 * 1024))
+        .chunk_size(Some(chunk))
         .create(std::io::Cursor::new(Vec::new()))?;
     let mut ids: BTreeMap<u16, u16> = BTreeMap::new();
     let mut next_close = 1_000_000_000u64;
