@@ -27,6 +27,17 @@ pub(super) fn check(data: &[u8]) -> Verdict {
     }
 }
 
+/// The bytes a string holds as they are: printable ASCII but the quote and the backslash.
+const PLAIN: [bool; 256] = {
+    let mut t = [false; 256];
+    let mut b = 0x20;
+    while b <= 0x7f {
+        t[b] = b != b'"' as usize && b != b'\\' as usize;
+        b += 1;
+    }
+    t
+};
+
 struct Parser<'a> {
     d: &'a [u8],
     i: usize,
@@ -112,6 +123,9 @@ impl Parser<'_> {
     fn string(&mut self) -> Option<()> {
         self.eat(b'"')?;
         loop {
+            // The plain run, then the byte that ends it.
+            let run = self.d[self.i..].iter().take_while(|&&b| PLAIN[b as usize]).count();
+            self.i += run;
             let b = self.peek()?;
             self.i += 1;
             match b {
@@ -120,7 +134,6 @@ impl Parser<'_> {
                     b'"' | b'\\' | b'/' | b'b' | b'f' | b'n' | b'r' | b't' => self.i += 1,
                     _ => return None,
                 },
-                0x20..=0x7f => {}
                 _ => return None,
             }
         }
