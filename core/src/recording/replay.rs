@@ -137,6 +137,16 @@ struct Reexecution {
     report: ReplayReport,
 }
 
+/// Adds one to a per-topic (or per-kind) count; the key is allocated only the first time.
+fn count(counts: &mut BTreeMap<String, u64>, key: &str) {
+    match counts.get_mut(key) {
+        Some(n) => *n += 1,
+        None => {
+            counts.insert(key.to_string(), 1);
+        }
+    }
+}
+
 fn to_value(m: &Message) -> Value {
     serde_json::from_slice(&m.to_json()).expect("messages are JSON")
 }
@@ -156,7 +166,7 @@ impl Reexecution {
 
     /// Feeds one input record; a measurement's copy must agree with the logged message.
     fn feed(&mut self, input: &CentreInput, log_time_ns: u64) {
-        *self.report.inputs.entry(kind_name(input.kind).to_string()).or_insert(0) += 1;
+        count(&mut self.report.inputs, kind_name(input.kind));
         if input.at_ns != log_time_ns {
             let (a, b) = (log_time_ns.into(), input.at_ns.into());
             self.diverge(formlog_schemas::topics::CENTRE_INPUT, log_time_ns, "at_ns".into(), a, b);
@@ -208,8 +218,11 @@ impl Reexecution {
     /// outputs are matched by emission time, and by content among equal times.
     fn compare(&mut self, channel: &ChannelInfo, log: u64, data: &[u8]) -> Option<(u64, Message)> {
         let topic = channel.topic.as_str();
-        *self.report.compared.entry(topic.to_string()).or_insert(0) += 1;
-        let queue = self.pending.entry(topic.to_string()).or_default();
+        count(&mut self.report.compared, topic);
+        if !self.pending.contains_key(topic) {
+            self.pending.insert(topic.to_string(), VecDeque::new());
+        }
+        let queue = self.pending.get_mut(topic).expect("inserted above");
         let index = queue
             .iter()
             .position(|(at, _, bytes)| *at == log && bytes == data)
@@ -275,10 +288,13 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     };
     let mut last_log = 0;
     let mut end: Option<EndInfo> = None;
-    // Decompression runs ahead on another core; the items and errors are the reader's.
-    let mut reader = ReadAhead::open(path)?;
-    while let Some(item) = reader.next() {
-        let (channel, header, data) = match item? {
+    // Decompression, and parsing the inputs, run ahead on another core; the items and
+    // errors are the reader's and parse_message's, in file order.
+    let mut reader = ReadAhead::parsing(path, PARSED_AHEAD)?;
+    while let Some(item) = reader.next_parsed() {
+        let (item, parsed) = item?;
+        let parsed = |channel, data| parsed.unwrap_or_else(|| parse_message(path, channel, data));
+        let (channel, header, data) = match item {
             Item::Message { channel, header, data } => (channel, header, data),
             Item::Metadata(m) if m.name == END_METADATA => {
                 end = EndInfo::from_metadata(&m.metadata);
@@ -290,14 +306,14 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
         last_log = last_log.max(log);
         match channel.schema_name.as_str() {
             "formlog.CentreInput" => {
-                let message = parse_message(path, channel, data)?;
+                let message = parsed(channel, data)?;
                 if let Message::CentreInput(input) = &message {
                     rx.feed(input, log);
                 }
                 sink.record(log, header.publish_time, &message)?;
             }
             "formlog.CameraMeasurement" => {
-                let message = parse_message(path, channel, data)?;
+                let message = parsed(channel, data)?;
                 if let Message::CameraMeasurement(m) = &message {
                     let topic = channel.topic.clone();
                     rx.logged_measurement(LoggedMeasurement {
@@ -330,6 +346,10 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
     report.metrics = sink.metrics();
     Ok(report)
 }
+
+/// The schemas re-execution parses every message of (it feeds them to the Centre), so
+/// their parsing can move to the read-ahead thread.
+const PARSED_AHEAD: &[&str] = &["formlog.CentreInput", "formlog.CameraMeasurement"];
 
 /// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
 /// so ordinary commands stay a byte comparison).
