@@ -51,10 +51,25 @@ impl Event {
     }
 }
 
-/// A queued event; ordered by (time, kind, sequence) only.
+/// A queued event; ordered by (time, kind, sequence) only, packed into one integer (time
+/// in the high 64 bits, then the kind's 8, then a 56-bit sequence) so that the queue's
+/// many comparisons are one each.
 struct Queued {
-    key: (u64, u8, u64),
+    key: u128,
     event: Event,
+}
+
+impl Queued {
+    fn key(t: u64, priority: u8, seq: u64) -> u128 {
+        debug_assert!(seq < 1 << 56, "a run queues fewer than 2^56 events");
+        (u128::from(t) << 64) | (u128::from(priority) << 56) | u128::from(seq)
+    }
+    fn time(&self) -> u64 {
+        (self.key >> 64) as u64
+    }
+    fn priority(&self) -> u8 {
+        (self.key >> 56) as u8
+    }
 }
 
 impl PartialEq for Queued {
@@ -104,7 +119,7 @@ impl SimWorld {
 
     fn push(&mut self, t: u64, event: Event) {
         self.seq += 1;
-        let key = (t, event.priority(), self.seq);
+        let key = Queued::key(t, event.priority(), self.seq);
         self.heap.push(Reverse(Queued { key, event }));
     }
 
@@ -112,8 +127,8 @@ impl SimWorld {
     fn before(&self, horizon: Horizon) -> bool {
         let Some(Reverse(next)) = self.heap.peek() else { return false };
         match horizon {
-            Horizon::Tick(t) => next.key.0 < t || (next.key.0 == t && next.key.1 < TICK_PRIORITY),
-            Horizon::End(t) => next.key.0 < t,
+            Horizon::Tick(t) => next.time() < t || (next.time() == t && next.priority() < TICK_PRIORITY),
+            Horizon::End(t) => next.time() < t,
         }
     }
 
@@ -243,12 +258,13 @@ impl SimWorld {
 impl World for SimWorld {
     fn advance(&mut self, horizon: Horizon, sink: &mut dyn Sink) -> Result<Step, SinkError> {
         while self.before(horizon) {
-            let t = self.heap.peek().expect("checked").0.key.0;
+            let t = self.heap.peek().expect("checked").0.time();
             if self.stop_requested(t, sink) {
                 return Ok(Step::Stopped { at_ns: t });
             }
-            let Reverse(Queued { key, event }) = self.heap.pop().expect("checked");
-            self.now = key.0;
+            let Reverse(queued) = self.heap.pop().expect("checked");
+            self.now = queued.time();
+            let event = queued.event;
             if let Some(measurement) = self.process(event, sink)? {
                 return Ok(Step::Arrival { at_ns: self.now, measurement });
             }
