@@ -20,6 +20,7 @@ pub mod driver;
 pub mod field;
 #[cfg(feature = "tools")]
 pub mod finite;
+#[cfg(feature = "tools")]
 mod floats;
 #[cfg(feature = "tools")]
 pub mod golden;
