@@ -314,9 +314,11 @@ fn big_messages_without_counts(path: &std::path::Path, start_ms: u64, n: u64) {
 }
 
 #[test]
-fn messages_that_wait_past_the_memory_budget_wait_on_disk_and_leave_nothing_behind() {
+fn messages_that_wait_past_the_memory_budget_wait_on_disk() {
     // A's 120 messages (12 MB, over diff's 8 MiB budget) all come before B's first: they
-    // wait for their partners, partly in a temporary file.
+    // wait for their partners, partly in a temporary file (unnamed: the system frees it,
+    // so there is nothing to clean up). That the file is used shows below, where TMPDIR
+    // does not exist.
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
     big_messages_without_counts(&a, 0, 120);
@@ -327,7 +329,6 @@ fn messages_that_wait_past_the_memory_budget_wait_on_disk_and_leave_nothing_behi
     let o = formlog().args(args).env("TMPDIR", &tmp).output().unwrap();
     assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
     assert!(stdout(&o).contains("equivalent: 1 topics, every message matches"), "{}", stdout(&o));
-    assert_eq!(std::fs::read_dir(&tmp).unwrap().count(), 0, "no spill file left");
     // Without the log times ignored, every pair differs by 1 s, the first at message #0.
     let o = formlog().args(&args[..3]).env("TMPDIR", &tmp).output().unwrap();
     assert_eq!(o.status.code(), Some(1));

@@ -178,20 +178,26 @@ mod tests {
         }
     }
 
-    /// The floats serde writes (JSON keeps a float a float, even an integral one).
-    fn serde_floats(v: &Value) -> usize {
+    /// The floats serde writes (JSON keeps a float a float, even an integral one), as bit
+    /// patterns in order: a float visited twice and another missed do not cancel out.
+    fn serde_floats(v: &Value, out: &mut Vec<u64>) {
         match v {
-            Value::Number(n) => usize::from(n.is_f64()),
-            Value::Array(a) => a.iter().map(serde_floats).sum(),
-            Value::Object(o) => o.values().map(serde_floats).sum(),
-            _ => 0,
+            Value::Number(n) if n.is_f64() => out.push(n.as_f64().unwrap().to_bits()),
+            Value::Array(a) => a.iter().for_each(|v| serde_floats(v, out)),
+            Value::Object(o) => o.values().for_each(|v| serde_floats(v, out)),
+            _ => {}
         }
     }
 
-    fn visited(m: &Message) -> usize {
-        let mut n = 0;
-        m.floats(&mut |_| n += 1);
-        n
+    fn sorted(mut bits: Vec<u64>) -> Vec<u64> {
+        bits.sort_unstable();
+        bits
+    }
+
+    fn visited(m: &Message) -> Vec<u64> {
+        let mut bits = Vec::new();
+        m.floats(&mut |v| bits.push(v.to_bits()));
+        sorted(bits)
     }
 
     #[test]
@@ -216,7 +222,10 @@ mod tests {
         let mut kinds = BTreeSet::new();
         for m in &messages {
             let json: Value = serde_json::from_slice(&m.to_json()).unwrap();
-            assert_eq!(visited(m), serde_floats(&json), "{json}");
+            let mut written = Vec::new();
+            serde_floats(&json, &mut written);
+            // (Object keys come back sorted, so the orders differ: compared as sets.)
+            assert_eq!(visited(m), sorted(written), "{json}");
             kinds.insert(m.topic_key().0);
         }
         assert_eq!(kinds.len(), 11, "every kind of message is in the sample: {kinds:?}");

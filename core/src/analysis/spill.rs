@@ -234,6 +234,7 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(ProptestConfig { rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_5b11), ..ProptestConfig::default() })]
         /// Any sequence of pushes, pops and looks at the front on two queues sharing a small
         /// budget gives what two plain in-memory queues give, and the budget is never
         /// exceeded by more than one message read back.

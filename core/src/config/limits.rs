@@ -124,7 +124,8 @@ pub const MIN_LIVE_RATE: f64 = 0.1;
 /// a plain `record` (no pacing) is what is wanted.
 pub const MAX_LIVE_RATE: f64 = 1000.0;
 
-/// Most payload bytes `diff` holds in memory, all topics together, while messages wait for
+/// Most bytes `diff` holds in memory (each message's payload and about 40 bytes of
+/// bookkeeping), all topics together, while messages wait for
 /// their partner in the other recording; beyond it they wait in unnamed temporary files
 /// (see `analysis/align.rs`). A 600 s periodic against a 600 s centralized paper-lab
 /// recording holds 2.8 MB at its peak.

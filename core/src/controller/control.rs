@@ -30,7 +30,7 @@ pub fn integrate_arc(p: Pose2D, v: f64, omega: f64, dt: f64) -> Pose2D {
 }
 
 /// A pose with the sine and cosine of its heading, for chaining arcs without
-/// recomputing them (the simulated robots' servo ride many short arcs).
+/// recomputing them (the simulated servo drives each robot along many short arcs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ArcState {
     /// X, metres.
@@ -96,7 +96,8 @@ impl Motion {
     /// No motion.
     pub const NONE: Motion = Motion { dx: 0.0, dy: 0.0, dtheta: 0.0, sin: 0.0, cos: 1.0 };
 
-    /// The motion of one arc of (v, ω) held for `dt` seconds; `turn` is (sin, cos) of ω·dt.
+    /// The motion of one arc of (v, ω) held for `dt` seconds. `turn` must be (sin, cos) of
+    /// ω·dt: the caller computes it, because the UKF keeps it per command and piece length.
     pub fn arc(v: f64, omega: f64, dt: f64, turn: (f64, f64)) -> Motion {
         let (sin, cos) = turn;
         // (r·sin φ, r·(1 − cos φ)) with r = v/ω, 1 − cos φ written as sin²φ/(1 + cos φ)

@@ -13,9 +13,13 @@ use formlog_schemas::Pose2D;
 use nalgebra::{Matrix3, Vector3};
 use std::cell::Cell;
 use std::collections::VecDeque;
+use std::f64::consts::PI;
 
 /// How many past corrections are kept to fold in a late measurement.
 pub const HISTORY: usize = 32;
+
+/// Commands older than every kept correction leave the schedule this many at a time.
+const TRIM_BATCH: usize = 16;
 
 /// UKF scaling: α = 1, κ = 0 (λ = 0), β = 2, for n = 3.
 const N: usize = 3;
@@ -79,6 +83,9 @@ pub struct Ukf {
     history: VecDeque<(Estimate, Pose2D)>,
     /// Scheduled commands, in time order.
     commands: Vec<Scheduled>,
+    /// The sigma basis of the last estimate predicted from: each correction is predicted
+    /// from twice, for the decision after it and for the next measurement's fold.
+    last_basis: Cell<Option<(Estimate, SigmaBasis)>>,
 }
 
 fn to_vec(p: Pose2D) -> Vector3<f64> {
@@ -131,22 +138,39 @@ fn residual(a: &Vector3<f64>, b: &Vector3<f64>) -> Vector3<f64> {
     Vector3::new(a[0] - b[0], a[1] - b[1], wrap(a[2] - b[2]))
 }
 
-/// The sigma points moved by a motion: (x, y) of the central point, then of each ± pair.
-/// Point ±j heads θ ± l_j: its sine and cosine come from those of θ and l_j by the
-/// angle-addition formulas, so the seven headings cost two `sincos` per pair less.
-fn moved_points(mean: Pose2D, offsets: &[Vector3<f64>; N], motion: &Motion) -> [[f64; 2]; 2 * N + 1] {
-    let (s0, c0) = sin_cos(mean.theta);
-    let mut out = [[0.0; 2]; 2 * N + 1];
-    let (x, y) = motion.apply(mean.x, mean.y, s0, c0);
-    out[0] = [x, y];
-    for (j, o) in offsets.iter().enumerate() {
-        let (sl, cl) = sin_cos(o[2]);
-        let (x, y) = motion.apply(mean.x + o[0], mean.y + o[1], s0 * cl + c0 * sl, c0 * cl - s0 * sl);
-        out[1 + j] = [x, y];
-        let (x, y) = motion.apply(mean.x - o[0], mean.y - o[1], s0 * cl - c0 * sl, c0 * cl + s0 * sl);
-        out[1 + N + j] = [x, y];
+/// What moving an estimate's sigma points needs before the motion: the ± pairs' offsets
+/// and the sine and cosine of every point's heading. Point ±j heads θ ± l_j, so its sine
+/// and cosine come from those of θ and of l_j by the angle-addition formulas: four
+/// `sincos` for seven headings.
+#[derive(Debug, Clone, Copy)]
+struct SigmaBasis {
+    offsets: [Vector3<f64>; N],
+    /// sin and cos of the central heading θ.
+    centre: (f64, f64),
+    /// sin and cos of each pair's heading offset l_j.
+    pairs: [(f64, f64); N],
+}
+
+impl SigmaBasis {
+    fn of(e: &Estimate) -> Self {
+        let offsets = sigma_offsets(&e.cov);
+        SigmaBasis { offsets, centre: sin_cos(e.mean.theta), pairs: offsets.map(|o| sin_cos(o[2])) }
     }
-    out
+
+    /// The sigma points moved by a motion: (x, y) of the central point, then of each ± pair.
+    fn moved(&self, mean: Pose2D, motion: &Motion) -> [[f64; 2]; 2 * N + 1] {
+        let (s0, c0) = self.centre;
+        let mut out = [[0.0; 2]; 2 * N + 1];
+        let (x, y) = motion.apply(mean.x, mean.y, s0, c0);
+        out[0] = [x, y];
+        for (j, (o, &(sl, cl))) in self.offsets.iter().zip(&self.pairs).enumerate() {
+            let (x, y) = motion.apply(mean.x + o[0], mean.y + o[1], s0 * cl + c0 * sl, c0 * cl - s0 * sl);
+            out[1 + j] = [x, y];
+            let (x, y) = motion.apply(mean.x - o[0], mean.y - o[1], s0 * cl - c0 * sl, c0 * cl + s0 * sl);
+            out[1 + N + j] = [x, y];
+        }
+        out
+    }
 }
 
 impl Ukf {
@@ -163,6 +187,7 @@ impl Ukf {
             exact: cfg.r_xy == 0.0 && cfg.r_theta == 0.0,
             history: VecDeque::with_capacity(HISTORY),
             commands: Vec::new(),
+            last_basis: Cell::new(None),
         }
     }
 
@@ -195,16 +220,18 @@ impl Ukf {
     /// motion), and the process noise of the whole interval is added once.
     ///
     /// Every sigma point turns by the same angle, so the heading offsets ±l_j of the ± pairs
-    /// survive the prediction unchanged: the circular mean of the headings is the central
-    /// heading turned, and each heading residual is ±l_j (the unscented transform of the
-    /// headings, evaluated exactly).
+    /// survive the prediction unchanged. The pairs' sines cancel, so the circular mean of
+    /// the headings is the central heading turned, or that plus π when the spread is so
+    /// wide that Σ cos l_j < 0 (|l_j| past 90°); each heading residual is ±l_j less that
+    /// (the unscented transform of the headings, evaluated exactly).
     fn predict(&self, from: &Estimate, t_ns: u64) -> Estimate {
         if t_ns <= from.t_ns {
             return *from;
         }
         let motion = self.motion(from.t_ns, t_ns);
-        let offsets = sigma_offsets(&from.cov);
-        let pts = moved_points(from.mean, &offsets, &motion);
+        let basis = self.basis(from);
+        let offsets = basis.offsets;
+        let pts = basis.moved(from.mean, &motion);
         let (w0m, w0c, wi) = weights();
         // The mean relative to the central point, so equal points give exactly that point.
         let (mut dx, mut dy) = (0.0, 0.0);
@@ -213,11 +240,12 @@ impl Ukf {
             dx += w * (p[0] - pts[0][0]);
             dy += w * (p[1] - pts[0][1]);
         }
-        let mean = Vector3::new(pts[0][0] + dx, pts[0][1] + dy, from.mean.theta + motion.dtheta);
+        let across = if basis.pairs.iter().map(|&(_, cos)| cos).sum::<f64>() < 0.0 { PI } else { 0.0 };
+        let mean = Vector3::new(pts[0][0] + dx, pts[0][1] + dy, from.mean.theta + motion.dtheta + across);
         let heading = |i: usize| match i {
-            0 => 0.0,
-            i if i <= N => wrap(offsets[i - 1][2]),
-            i => wrap(-offsets[i - 1 - N][2]),
+            0 => wrap(-across),
+            i if i <= N => wrap(offsets[i - 1][2] - across),
+            i => wrap(-offsets[i - 1 - N][2] - across),
         };
         let mut cov = Matrix3::zeros();
         for (i, p) in pts.iter().enumerate() {
@@ -227,6 +255,17 @@ impl Ukf {
         let dt = secs_between(from.t_ns, t_ns);
         let (cov, repaired) = repair_covariance(cov + self.q * dt, self.r + self.q * dt);
         Estimate { t_ns, mean: to_pose(&mean), cov, fallback: from.fallback || repaired }
+    }
+
+    fn basis(&self, e: &Estimate) -> SigmaBasis {
+        match self.last_basis.get() {
+            Some((cached, basis)) if cached == *e => basis,
+            _ => {
+                let basis = SigmaBasis::of(e);
+                self.last_basis.set(Some((*e, basis)));
+                basis
+            }
+        }
     }
 
     /// The correction by a measurement of the pose itself. With a measurement model that is
@@ -264,8 +303,9 @@ impl Ukf {
         if at == 0 {
             return Folded::Stale;
         }
-        // Undo the corrections after the late measurement, then redo them in order.
-        let redo: Vec<(Estimate, Pose2D)> = self.history.drain(at..).collect();
+        // Undo the corrections after a late measurement, then redo them in order.
+        let redo: Vec<(Estimate, Pose2D)> =
+            if at == self.history.len() { Vec::new() } else { self.history.drain(at..).collect() };
         let out = self.fold_after_last(acquired_ns, z);
         for (e, zr) in redo {
             self.fold_after_last(e.t_ns, zr);
@@ -274,9 +314,13 @@ impl Ukf {
             self.history.pop_front();
         }
         if let Some((oldest, _)) = self.history.front() {
-            // Keep the command in effect at the oldest kept estimate and every later one.
+            // Keep the command in effect at the oldest kept estimate and every later one;
+            // the older ones are never read again, and leave in batches (one shift of the
+            // vector per batch, not per measurement).
             let keep_from = self.commands.partition_point(|c| c.at <= oldest.t_ns).saturating_sub(1);
-            self.commands.drain(..keep_from);
+            if keep_from >= TRIM_BATCH {
+                self.commands.drain(..keep_from);
+            }
         }
         Folded::Corrected(out)
     }
@@ -446,6 +490,24 @@ mod tests {
         assert!((e.mean.x - m.x).abs() < 1e-13 && (e.mean.y - m.y).abs() < 1e-13, "{:?} vs {m:?}", e.mean);
         assert!(wrap(e.mean.theta - m.theta).abs() < 1e-13);
         assert!((e.cov - p).abs().max() < 1e-13, "{} vs {p}", e.cov);
+        // From correlated errors (every Cholesky column mixes position and heading), and
+        // from a heading spread past 90° (the circular mean turns round by π).
+        let correlated = Matrix3::new(0.04, 0.01, 0.02, 0.01, 0.09, -0.03, 0.02, -0.03, 0.05);
+        // (Cholesky θ entries of 3P: 2.60, 2.60 and 3.67 rad, so Σ cos l_j < 0.)
+        let wide = Matrix3::new(0.04, 0.0, 0.3, 0.0, 0.04, 0.3, 0.3, 0.3, 9.0);
+        for cov in [correlated, wide] {
+            let from = Estimate { t_ns: S / 10, mean: start, cov, fallback: false };
+            let e = f.predict(&from, 12 * S / 10);
+            let (m, p) =
+                unscented_by_hand(start, cov, &[(0.3, 0.8, 0.2), (0.5, -1.5, 0.05), (0.2, 0.0, 0.85)]);
+            assert!(
+                (e.mean.x - m.x).abs() < 1e-13 && (e.mean.y - m.y).abs() < 1e-13,
+                "{:?} vs {m:?}",
+                e.mean
+            );
+            assert!(wrap(e.mean.theta - m.theta).abs() < 1e-13, "{} vs {}", e.mean.theta, m.theta);
+            assert!((e.cov - p).abs().max() < 1e-12, "{} vs {p}", e.cov);
+        }
     }
 
     #[test]

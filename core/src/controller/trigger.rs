@@ -1,6 +1,7 @@
 //! Trigger policies: periodic, centralized STC (26) and decentralized STC (27), and the
 //! self-triggered prediction of the next update instant.
 
+use crate::controller::angle::wrap;
 use crate::controller::control::{integrate_arc, lyapunov_and_rate};
 use crate::controller::time::secs;
 use crate::controller::trajectory::Formation;
@@ -111,7 +112,12 @@ pub struct Prediction {
 fn group_lyapunov(formation: &Formation, robots: &[HeldRobot], t_k: u64, t_ns: u64, kv: f64) -> (f64, f64) {
     let dt = secs(t_ns - t_k);
     robots.iter().fold((0.0, 0.0), |(v, dv), r| {
-        let p = if t_ns == t_k { r.pose } else { integrate_arc(r.pose, r.v, r.omega, dt) };
+        // No motion at t_k itself: the pose as integrate_arc would leave it, heading wrapped.
+        let p = if t_ns == t_k {
+            Pose2D { theta: wrap(r.pose.theta), ..r.pose }
+        } else {
+            integrate_arc(r.pose, r.v, r.omega, dt)
+        };
         let (vn, dvn) = lyapunov_and_rate(p, &formation.reference(r.index, t_ns), kv, r.v, r.omega);
         (v + vn, dv + dvn)
     })

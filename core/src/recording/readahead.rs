@@ -10,9 +10,10 @@ use super::LogError;
 use formlog_schemas::Message;
 use mcap::records::{MessageHeader, Metadata};
 use std::ops::Range;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender};
 use std::sync::Arc;
+use std::thread::JoinHandle;
 
 /// Items per hand-over.
 const BATCH: usize = 1024;
@@ -58,6 +59,9 @@ pub struct ReadAhead {
     rx: Receiver<Batch>,
     batch: Batch,
     next: usize,
+    /// The reading thread and its file: joined once its channel closes, so that a panic
+    /// there is an error here, never an early end of the file.
+    reader: Option<(JoinHandle<()>, PathBuf)>,
 }
 
 impl ReadAhead {
@@ -71,11 +75,11 @@ impl ReadAhead {
     pub fn parsing(path: &Path, schemas: &'static [&'static str]) -> Result<Self, LogError> {
         let reader = RecordingReader::open(path)?;
         let (tx, rx) = sync_channel(IN_FLIGHT);
-        let path = path.to_path_buf();
+        let file = path.to_path_buf();
         // The thread ends at the end of the file, at its first error, or when the caller
         // drops its end (the next hand-over fails).
-        std::thread::spawn(move || read_all(reader, &path, schemas, tx));
-        Ok(ReadAhead { rx, batch: Batch::default(), next: 0 })
+        let handle = std::thread::spawn(move || read_all(reader, &file, schemas, tx));
+        Ok(ReadAhead { rx, batch: Batch::default(), next: 0, reader: Some((handle, path.to_path_buf())) })
     }
 
     /// The next item, `None` at the end of the file (or after an error).
@@ -89,7 +93,10 @@ impl ReadAhead {
     pub fn next_parsed(&mut self) -> Option<Result<ItemParsed<'_>, LogError>> {
         // A batch may be empty (the last one, when the items filled the ones before).
         while self.next == self.batch.items.len() {
-            self.batch = self.rx.recv().ok()?;
+            match self.rx.recv() {
+                Ok(batch) => self.batch = batch,
+                Err(_) => return self.reader_stopped().map(Err),
+            }
             self.next = 0;
         }
         let i = self.next;
@@ -107,6 +114,19 @@ impl ReadAhead {
             Owned::Metadata(m) => Ok((Item::Metadata(m), None)),
             Owned::Attachment { name, data } => Ok((Item::Attachment { name, data }, None)),
             Owned::Message { .. } | Owned::Taken => unreachable!("each item is read once"),
+        })
+    }
+}
+
+impl ReadAhead {
+    /// The reading thread has handed over its last batch: `None` when it ended as it
+    /// should, the error when it panicked (once; `None` after).
+    fn reader_stopped(&mut self) -> Option<LogError> {
+        let (handle, path) = self.reader.take()?;
+        let panicked = handle.join().is_err();
+        panicked.then(|| LogError::Io {
+            path,
+            source: std::io::Error::other("the thread reading the recording stopped before its end"),
         })
     }
 }
@@ -147,6 +167,26 @@ fn read_all(mut reader: RecordingReader, path: &Path, schemas: &[&str], tx: Sync
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reading_thread_that_panics_is_an_error_not_an_end() {
+        let (tx, rx) = sync_channel::<Batch>(1);
+        let handle = std::thread::spawn(move || {
+            let _hands_over_nothing = tx;
+            panic!("a parse that panics");
+        });
+        let mut ahead =
+            ReadAhead { rx, batch: Batch::default(), next: 0, reader: Some((handle, "x.mcap".into())) };
+        match ahead.next() {
+            Some(Err(LogError::Io { path, source })) => {
+                assert_eq!(path, Path::new("x.mcap"));
+                assert!(source.to_string().contains("stopped before its end"), "{source}");
+            }
+            Some(Ok(_)) => panic!("an item out of nowhere"),
+            other => panic!("expected the error, got {:?}", other.map(|r| r.map(|_| ()))),
+        }
+        assert!(ahead.next().is_none(), "reported once");
+    }
     use crate::recording::writer::Recorder;
     use crate::recording::RunInfo;
     use crate::{config, Strategy};

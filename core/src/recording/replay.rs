@@ -305,14 +305,14 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
         let log = header.log_time;
         last_log = last_log.max(log);
         match channel.schema_name.as_str() {
-            "formlog.CentreInput" => {
+            CENTRE_INPUT_SCHEMA => {
                 let message = parsed(channel, data)?;
                 if let Message::CentreInput(input) = &message {
                     rx.feed(input, log);
                 }
                 sink.record(log, header.publish_time, &message)?;
             }
-            "formlog.CameraMeasurement" => {
+            CAMERA_MEASUREMENT_SCHEMA => {
                 let message = parsed(channel, data)?;
                 if let Message::CameraMeasurement(m) = &message {
                     let topic = channel.topic.clone();
@@ -349,7 +349,9 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
 
 /// The schemas re-execution parses every message of (it feeds them to the Centre), so
 /// their parsing can move to the read-ahead thread.
-const PARSED_AHEAD: &[&str] = &["formlog.CentreInput", "formlog.CameraMeasurement"];
+const PARSED_AHEAD: &[&str] = &[CENTRE_INPUT_SCHEMA, CAMERA_MEASUREMENT_SCHEMA];
+const CENTRE_INPUT_SCHEMA: &str = "formlog.CentreInput";
+const CAMERA_MEASUREMENT_SCHEMA: &str = "formlog.CameraMeasurement";
 
 /// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
 /// so ordinary commands stay a byte comparison).

@@ -44,15 +44,17 @@ pub struct Noise {
 const SIGMA: [u32; 4] = [0x6170_7865, 0x3320_646e, 0x7962_2d32, 0x6b20_6574];
 
 /// ChaCha's eight rounds (four double rounds) over a block's input, with the input added
-/// back: one 128-bit register per row of the state on x86_64 (SSE2 is always there), the
-/// four quarter rounds of a column or diagonal round done at once.
-#[cfg(target_arch = "x86_64")]
+/// back: one 128-bit register per row of the state where the target has SSE2 (every
+/// x86_64 one but those that turn it off), the four quarter rounds of a column or diagonal
+/// round done at once.
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 fn rounds(input: &[u32; 16]) -> [u32; 16] {
-    // SAFETY: SSE2 is part of the x86_64 baseline: every x86_64 processor has it.
+    // SAFETY: compiled only where the target enables SSE2 (the cfg above; x86_64's baseline
+    // has it), so every processor this code runs on has the instructions.
     unsafe { rounds_sse2(input) }
 }
 
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 #[target_feature(enable = "sse2")]
 fn rounds_sse2(input: &[u32; 16]) -> [u32; 16] {
     use std::arch::x86_64::*;
@@ -112,7 +114,7 @@ fn rounds_sse2(input: &[u32; 16]) -> [u32; 16] {
 
 /// The same rounds one quarter round at a time: for other machines, and to check the
 /// SSE2 form against.
-#[cfg(any(test, not(target_arch = "x86_64")))]
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 fn rounds_scalar(input: &[u32; 16]) -> [u32; 16] {
     let mut x = *input;
     for _ in 0..4 {
@@ -129,12 +131,12 @@ fn rounds_scalar(input: &[u32; 16]) -> [u32; 16] {
     std::array::from_fn(|i| x[i].wrapping_add(input[i]))
 }
 
-#[cfg(not(target_arch = "x86_64"))]
+#[cfg(not(all(target_arch = "x86_64", target_feature = "sse2")))]
 fn rounds(input: &[u32; 16]) -> [u32; 16] {
     rounds_scalar(input)
 }
 
-#[cfg(any(test, not(target_arch = "x86_64")))]
+#[cfg(any(test, not(all(target_arch = "x86_64", target_feature = "sse2"))))]
 fn quarter(x: &mut [u32; 16], a: usize, b: usize, c: usize, d: usize) {
     x[a] = x[a].wrapping_add(x[b]);
     x[d] = (x[d] ^ x[a]).rotate_left(16);
@@ -273,6 +275,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
     fn the_sse2_rounds_are_the_scalar_rounds() {
         // Inputs with every bit pattern class: zeros, ones, a counter, and mixed words.
         let mut x = 0x9e37_79b9_u32;

@@ -3,7 +3,9 @@
 //! accepts (tested below on every one-byte mutation and cut of a set of documents), and
 //! [`Verdict::Unsure`] for anything it does not fully handle (non-ASCII or control bytes in
 //! strings, `\u` escapes, deep nesting, any error), which the caller hands to serde_json
-//! for the verdict and its error message.
+//! for the verdict and its error message. The verdict it must agree with is serde_json's
+//! `IgnoredAny` (cat never builds a value): a check that built values would refuse more
+//! (`1e400`, out of range), and this one would have to follow.
 
 /// What [`check`] found.
 #[derive(Debug, PartialEq, Eq)]
