@@ -8,15 +8,6 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
-fn args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> Vec<&'a str> {
-    let mut a = vec![verb, "--scenario", "field-loopback"];
-    for s in sets {
-        a.extend(["--set", s.as_str()]);
-    }
-    a.extend_from_slice(extra);
-    a
-}
-
 fn spawn(a: &[&str]) -> Child {
     formlog().args(a).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()
 }
@@ -44,9 +35,9 @@ fn a_two_process_experiment_for_each_strategy_re_executes_exactly_and_ends_with_
         let mut sets = sets;
         sets.push("run.duration=2".into());
         let truth = dir.path().join(format!("{strategy}-truth.mcap"));
-        let emulator = spawn(&args("emulate", &sets, &["--truth", s(&truth)]));
+        let emulator = spawn(&field_args("emulate", &sets, &["--truth", s(&truth)]));
         let out = dir.path().join(format!("{strategy}.mcap"));
-        let o = run(&args("capture", &sets, &["--strategy", strategy, "--out", s(&out)]));
+        let o = run(&field_args("capture", &sets, &["--strategy", strategy, "--out", s(&out)]));
         assert_eq!(o.status.code(), Some(0), "{strategy}: {}", stderr(&o));
         let e = emulator.wait_with_output().unwrap();
         assert_eq!(e.status.code(), Some(0), "{strategy} emulator: {}", String::from_utf8_lossy(&e.stderr));
@@ -112,9 +103,9 @@ fn ctrl_c_stops_every_robot_and_leaves_a_valid_file() {
     let mut sets = free_ports();
     sets.push("run.duration=60".into());
     let truth = dir.path().join("truth.mcap");
-    let emulator = spawn(&args("emulate", &sets, &["--truth", s(&truth)]));
+    let emulator = spawn(&field_args("emulate", &sets, &["--truth", s(&truth)]));
     let out = dir.path().join("int.mcap");
-    let mut capture = spawn(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    let mut capture = spawn(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
     wait_for_start(&mut capture, &dir.path().join("int.mcap.partial"));
     std::thread::sleep(std::time::Duration::from_millis(1500));
     signal(&capture, "-INT");
@@ -135,10 +126,10 @@ fn a_killed_capture_is_recovered_and_its_recovered_span_re_executes() {
     let dir = tempfile::tempdir().unwrap();
     let mut sets = free_ports();
     sets.push("run.duration=60".into());
-    let emulator = spawn(&args("emulate", &sets, &[]));
+    let emulator = spawn(&field_args("emulate", &sets, &[]));
     let out = dir.path().join("killed.mcap");
     let partial = dir.path().join("killed.mcap.partial");
-    let mut capture = spawn(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    let mut capture = spawn(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
     wait_for_start(&mut capture, &partial);
     // Long enough for a few closed chunks (the recorder syncs each one).
     std::thread::sleep(std::time::Duration::from_millis(3000));
@@ -160,7 +151,8 @@ fn a_capture_without_its_devices_names_the_missing_ones_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let sets = free_ports();
     let out = dir.path().join("none.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out), "--wait", "0.5"]));
+    let o =
+        run(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out), "--wait", "0.5"]));
     assert_eq!(o.status.code(), Some(2));
     let err = stderr(&o);
     assert!(
@@ -182,9 +174,9 @@ fn faults_from_the_network_are_rejected_counted_and_recorded_while_the_run_goes_
         "field.faults.duplicate=0.2".into(),
         "field.faults.corrupt=0.05".into(),
     ]);
-    let emulator = spawn(&args("emulate", &sets, &[]));
+    let emulator = spawn(&field_args("emulate", &sets, &[]));
     let out = dir.path().join("faults.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let _ = emulator.wait_with_output();
     let info = json(&run(&["info", s(&out), "--json"]));
@@ -205,9 +197,9 @@ fn with_a_key_signed_devices_are_captured_and_unsigned_ones_are_refused() {
     let mut sets = free_ports();
     sets.extend(["run.duration=2".into(), key_set.clone()]);
     // Both sides hold the key: a normal capture that re-executes.
-    let emulator = spawn(&args("emulate", &sets, &[]));
+    let emulator = spawn(&field_args("emulate", &sets, &[]));
     let out = dir.path().join("signed.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert_eq!(emulator.wait_with_output().unwrap().status.code(), Some(0));
     assert_eq!(json(&run(&["info", s(&out), "--json"]))["field"]["rejected"]["total"], 0);
@@ -217,9 +209,10 @@ fn with_a_key_signed_devices_are_captured_and_unsigned_ones_are_refused() {
     unsigned.push("run.duration=2".into());
     let mut keyed = unsigned.clone();
     keyed.push(key_set);
-    let mut emulator = spawn(&args("emulate", &unsigned, &[]));
+    let mut emulator = spawn(&field_args("emulate", &unsigned, &[]));
     let out = dir.path().join("refused.mcap");
-    let o = run(&args("capture", &keyed, &["--strategy", "centralized", "--out", s(&out), "--wait", "1"]));
+    let o =
+        run(&field_args("capture", &keyed, &["--strategy", "centralized", "--out", s(&out), "--wait", "1"]));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("no hello from camera_1"), "{}", stderr(&o));
     assert!(!out.exists());
@@ -240,9 +233,9 @@ fn devices_whose_clocks_are_off_are_captured_with_estimated_clocks_and_warned_ab
     let mut estimated = sets.clone();
     estimated.push("field.clock=\"estimated\"".into());
     let truth = dir.path().join("truth.mcap");
-    let emulator = spawn(&args("emulate", &estimated, &["--truth", s(&truth)]));
+    let emulator = spawn(&field_args("emulate", &estimated, &["--truth", s(&truth)]));
     let out = dir.path().join("estimated.mcap");
-    let o = run(&args("capture", &estimated, &["--strategy", "centralized", "--out", s(&out)]));
+    let o = run(&field_args("capture", &estimated, &["--strategy", "centralized", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
     let _ = emulator.wait_with_output();
@@ -261,9 +254,9 @@ fn devices_whose_clocks_are_off_are_captured_with_estimated_clocks_and_warned_ab
     // The same devices under "synchronized": the capture says their clocks are off.
     let mut sets = free_ports();
     sets.extend(["run.duration=1".into(), "field.faults.clock_offset=3.0".into()]);
-    let emulator = spawn(&args("emulate", &sets, &[]));
+    let emulator = spawn(&field_args("emulate", &sets, &[]));
     let out = dir.path().join("synchronized.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
     let _ = emulator.wait_with_output();
     let warned: Vec<f64> = stderr(&o)
         .lines()
@@ -317,9 +310,9 @@ fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_device
         .expect("python3 runs (set FORMLOG_NO_PYTHON=1 on a machine without it)");
     // A failed assert must not leave the camera running (it gives up only after an hour).
     let mut python = KillOnDrop(python);
-    let emulator = spawn(&args("emulate", &sets, &["--without", "camera_1", "--json"]));
+    let emulator = spawn(&field_args("emulate", &sets, &["--without", "camera_1", "--json"]));
     let out = dir.path().join("python.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let e = emulator.wait_with_output().unwrap();
     assert_eq!(json(&e)["stats"]["devices"], 6, "the emulator left camera_1 to Python");
@@ -366,9 +359,9 @@ fn reordered_replayed_and_stranger_datagrams_are_each_refused_for_what_they_are(
         "field.faults.replay=0.1".into(),
         "field.faults.stranger_period=0.25".into(),
     ]);
-    let emulator = spawn(&args("emulate", &sets, &["--json"]));
+    let emulator = spawn(&field_args("emulate", &sets, &["--json"]));
     let out = dir.path().join("faults.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let injected = json(&emulator.wait_with_output().unwrap())["stats"]["faults"].clone();
     let n = |k: &str| injected[k].as_u64().unwrap();
@@ -413,9 +406,9 @@ fn a_silent_robot_is_reported_and_a_stalled_camera_resumes_while_the_others_go_o
         "field.faults.stall_until=2.5".into(),
     ]);
     let truth = dir.path().join("truth.mcap");
-    let emulator = spawn(&args("emulate", &sets, &["--truth", s(&truth)]));
+    let emulator = spawn(&field_args("emulate", &sets, &["--truth", s(&truth)]));
     let out = dir.path().join("silent.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let _ = emulator.wait_with_output();
     assert!(stderr(&o).contains("warning: robot 2 went silent"), "{}", stderr(&o));
@@ -449,9 +442,13 @@ fn rt_priority_0_leaves_the_loop_to_the_ordinary_scheduler_and_past_99_is_refuse
     let dir = tempfile::tempdir().unwrap();
     let mut sets = free_ports();
     sets.push("run.duration=1".into());
-    let emulator = spawn(&args("emulate", &sets, &[]));
+    let emulator = spawn(&field_args("emulate", &sets, &[]));
     let out = dir.path().join("normal.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "0"]));
+    let o = run(&field_args(
+        "capture",
+        &sets,
+        &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "0"],
+    ));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let _ = emulator.wait_with_output();
     assert!(!stderr(&o).contains("SCHED_FIFO"), "nothing asked, nothing to say: {}", stderr(&o));
@@ -461,8 +458,11 @@ fn rt_priority_0_leaves_the_loop_to_the_ordinary_scheduler_and_past_99_is_refuse
         (Some("normal"), Some(false))
     );
     let out = dir.path().join("never.mcap");
-    let o =
-        run(&args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "100"]));
+    let o = run(&field_args(
+        "capture",
+        &sets,
+        &["--strategy", "periodic", "--out", s(&out), "--rt-priority", "100"],
+    ));
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o).trim(), "formlog: --rt-priority 100: must be 0 (ordinary scheduling) to 99");
     assert!(!out.exists() && !dir.path().join("never.mcap.partial").exists());
@@ -478,9 +478,9 @@ fn lost_delayed_and_jittered_datagrams_slow_the_measurements_by_what_was_added()
         "field.faults.delay=0.05".into(),
         "field.faults.jitter=0.01".into(),
     ]);
-    let emulator = spawn(&args("emulate", &sets, &["--json"]));
+    let emulator = spawn(&field_args("emulate", &sets, &["--json"]));
     let out = dir.path().join("slow.mcap");
-    let o = run(&args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    let o = run(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let stats = json(&emulator.wait_with_output().unwrap())["stats"].clone();
     let (sent, lost) = (stats["sent"].as_u64().unwrap(), stats["lost"].as_u64().unwrap());

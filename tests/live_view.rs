@@ -206,6 +206,17 @@ fn end_live_view(recording: &Path) -> Value {
     json(&run(&["info", recording.to_str().unwrap(), "--json"]))["live_view"].clone()
 }
 
+/// Runs `command` (a simulated run or a play of `recording` with a live view), watches it
+/// to the end, and checks that what the viewer got is the recording's: at least 100
+/// messages of every topic that must be advertised, and the recording's schemas.
+fn watch_recording(command: &mut std::process::Command, recording: &Path) -> Viewer {
+    let mut child = command.stderr(Stdio::piped()).spawn().unwrap();
+    let v = watch_to_the_end(&mut child, &MUST_ADVERTISE, Duration::from_secs(10));
+    assert_all_in_recording(&v, recording, 100, &MUST_ADVERTISE);
+    assert_schemas_are_the_recordings(&v, recording);
+    v
+}
+
 /// Connects a viewer to the live view `child` announces, waits for `channels` (within
 /// `advertised`), subscribes to everything and reads until the server closes; `child`
 /// must then exit 0. The viewer, with all it received.
@@ -240,15 +251,10 @@ fn a_viewer_of_record_realtime_receives_the_recordings_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("live.mcap");
     // 20 s simulated at 10× real time: 2 s to connect, subscribe and watch.
-    let mut child = formlog()
-        .args(["record", "--realtime", "--rate", "10", "--live-view", "127.0.0.1:0"])
-        .args(["--strategy", "centralized", "--set", "run.duration=20", "--out", out.to_str().unwrap()])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let v = watch_to_the_end(&mut child, &MUST_ADVERTISE, Duration::from_secs(10));
-    assert_all_in_recording(&v, &out, 100, &MUST_ADVERTISE);
-    assert_schemas_are_the_recordings(&v, &out);
+    let mut record = formlog();
+    record.args(["record", "--realtime", "--rate", "10", "--live-view", "127.0.0.1:0"]);
+    record.args(["--strategy", "centralized", "--set", "run.duration=20", "--out", out.to_str().unwrap()]);
+    watch_recording(&mut record, &out);
     // Every recorded message went through the live view's queue: published or dropped.
     let live = end_live_view(&out);
     let total = messages(&out).len() as u64;
@@ -279,14 +285,6 @@ fn pacing_and_a_live_view_never_change_the_recorded_messages() {
     );
 }
 
-fn with_sets(verb: &str, sets: &[String]) -> Vec<String> {
-    let mut a = vec![verb.to_string(), "--scenario".into(), "field-loopback".into()];
-    for s in sets {
-        a.extend(["--set".to_string(), s.clone()]);
-    }
-    a
-}
-
 #[test]
 fn a_viewer_of_a_capture_receives_the_recordings_bytes() {
     let dir = tempfile::tempdir().unwrap();
@@ -294,13 +292,13 @@ fn a_viewer_of_a_capture_receives_the_recordings_bytes() {
     sets.push("run.duration=4".into());
     let out = dir.path().join("capture.mcap");
     let mut emulator = formlog()
-        .args(with_sets("emulate", &sets))
+        .args(field_args("emulate", &sets, &[]))
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
     let mut capture = formlog()
-        .args(with_sets("capture", &sets))
+        .args(field_args("capture", &sets, &[]))
         .args(["--strategy", "periodic", "--live-view", "127.0.0.1:0", "--out", out.to_str().unwrap()])
         .stderr(Stdio::piped())
         .spawn()
@@ -324,14 +322,9 @@ fn a_viewer_of_play_receives_the_recording_from_start_to_its_end() {
     let dir = tempfile::tempdir().unwrap();
     let file = record(dir.path(), "r.mcap", &["--strategy", "periodic", "--set", "run.duration=20"]);
     // From 5 s on, at 10× real time: 1.5 s of playing.
-    let mut child = formlog()
-        .args(["play", file.to_str().unwrap(), "--live-view", "127.0.0.1:0", "--rate", "10", "--start", "5"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let v = watch_to_the_end(&mut child, &MUST_ADVERTISE, Duration::from_secs(10));
-    assert_all_in_recording(&v, &file, 100, &MUST_ADVERTISE);
-    assert_schemas_are_the_recordings(&v, &file);
+    let mut play = formlog();
+    play.args(["play", file.to_str().unwrap(), "--live-view", "127.0.0.1:0", "--rate", "10", "--start", "5"]);
+    let v = watch_recording(&mut play, &file);
     // Nothing from before --start; played up to the recording's last second.
     let first = messages(&file).iter().map(|m| m.1).min().unwrap();
     let last = messages(&file).iter().map(|m| m.1).max().unwrap();

@@ -27,23 +27,12 @@ pub struct NonFinite {
 }
 
 /// The dotted path of the first non-finite number in `value`, with that number.
+/// (The guard's fast path is [`crate::floats`]; this walk names the field of a bad one.)
 pub fn first_non_finite<T: Serialize + ?Sized>(value: &T) -> Option<(String, f64)> {
-    // Every message is checked and almost none fails: a first walk without the path
-    // (a few comparisons per float), the path only for the rare bad one.
-    if all_finite(value) {
-        return None;
-    }
-    let mut probe = Probe::<true>::default();
+    let mut probe = Probe::default();
     // The walk stops (with an error) at the first non-finite number.
     let _ = value.serialize(&mut probe);
     probe.found
-}
-
-/// True when every number in `value` is finite.
-fn all_finite<T: Serialize + ?Sized>(value: &T) -> bool {
-    let mut probe = Probe::<false>::default();
-    let _ = value.serialize(&mut probe);
-    probe.found.is_none()
 }
 
 /// A sink wrapper that refuses a message with a non-finite number.
@@ -106,15 +95,15 @@ enum Step {
     Index(usize),
 }
 
-/// A serializer that only looks at floats and stops at the first bad one; with `PATH`, it
-/// remembers the path to it (without, `found` holds an empty path).
+/// A serializer that only looks at floats, stops at the first bad one and remembers the
+/// path to it.
 #[derive(Default)]
-struct Probe<const PATH: bool> {
+struct Probe {
     path: Vec<Step>,
     found: Option<(String, f64)>,
 }
 
-impl<const PATH: bool> Probe<PATH> {
+impl Probe {
     fn float(&mut self, v: f64) -> Result<(), Never> {
         if v.is_finite() {
             return Ok(());
@@ -132,12 +121,7 @@ impl<const PATH: bool> Probe<PATH> {
         }
         Err(Never)
     }
-    // Inlined into every field's visit: the walk is the guard's whole cost.
-    #[inline(always)]
     fn at<T: Serialize + ?Sized>(&mut self, step: Step, value: &T) -> Result<(), Never> {
-        if !PATH {
-            return value.serialize(&mut *self);
-        }
         self.path.push(step);
         let r = value.serialize(&mut *self);
         self.path.pop();
@@ -162,12 +146,12 @@ impl ser::Error for Never {
 }
 
 /// Sequences, tuples and maps: elements by index (map keys are not floats in messages).
-struct Elements<'a, const PATH: bool> {
-    probe: &'a mut Probe<PATH>,
+struct Elements<'a> {
+    probe: &'a mut Probe,
     next: usize,
 }
 
-impl<const PATH: bool> Elements<'_, PATH> {
+impl Elements<'_> {
     fn element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
         self.next += 1;
         self.probe.at(Step::Index(self.next - 1), value)
@@ -176,7 +160,7 @@ impl<const PATH: bool> Elements<'_, PATH> {
 
 macro_rules! elements {
     ($($trait:ident :: $method:ident),*) => {$(
-        impl<const PATH: bool> ser::$trait for Elements<'_, PATH> {
+        impl ser::$trait for Elements<'_> {
             type Ok = ();
             type Error = Never;
             fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
@@ -195,7 +179,7 @@ elements!(
     SerializeTupleVariant::serialize_field
 );
 
-impl<const PATH: bool> ser::SerializeMap for Elements<'_, PATH> {
+impl ser::SerializeMap for Elements<'_> {
     type Ok = ();
     type Error = Never;
     fn serialize_key<T: Serialize + ?Sized>(&mut self, _: &T) -> Result<(), Never> {
@@ -211,7 +195,7 @@ impl<const PATH: bool> ser::SerializeMap for Elements<'_, PATH> {
 
 macro_rules! fields {
     ($($trait:ident),*) => {$(
-        impl<const PATH: bool> ser::$trait for &mut Probe<PATH> {
+        impl ser::$trait for &mut Probe {
             type Ok = ();
             type Error = Never;
             fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Never> {
@@ -233,14 +217,14 @@ macro_rules! ignore {
     )*};
 }
 
-impl<'a, const PATH: bool> ser::Serializer for &'a mut Probe<PATH> {
+impl<'a> ser::Serializer for &'a mut Probe {
     type Ok = ();
     type Error = Never;
-    type SerializeSeq = Elements<'a, PATH>;
-    type SerializeTuple = Elements<'a, PATH>;
-    type SerializeTupleStruct = Elements<'a, PATH>;
-    type SerializeTupleVariant = Elements<'a, PATH>;
-    type SerializeMap = Elements<'a, PATH>;
+    type SerializeSeq = Elements<'a>;
+    type SerializeTuple = Elements<'a>;
+    type SerializeTupleStruct = Elements<'a>;
+    type SerializeTupleVariant = Elements<'a>;
+    type SerializeMap = Elements<'a>;
     type SerializeStruct = Self;
     type SerializeStructVariant = Self;
 
@@ -279,13 +263,13 @@ impl<'a, const PATH: bool> ser::Serializer for &'a mut Probe<PATH> {
     ) -> Result<(), Never> {
         self.at(Step::Field(variant), v)
     }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'a, PATH>, Never> {
+    fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'a>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
-    fn serialize_tuple(self, _: usize) -> Result<Elements<'a, PATH>, Never> {
+    fn serialize_tuple(self, _: usize) -> Result<Elements<'a>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Elements<'a, PATH>, Never> {
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Elements<'a>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
     fn serialize_tuple_variant(
@@ -294,10 +278,10 @@ impl<'a, const PATH: bool> ser::Serializer for &'a mut Probe<PATH> {
         _: u32,
         _: &'static str,
         _: usize,
-    ) -> Result<Elements<'a, PATH>, Never> {
+    ) -> Result<Elements<'a>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
-    fn serialize_map(self, _: Option<usize>) -> Result<Elements<'a, PATH>, Never> {
+    fn serialize_map(self, _: Option<usize>) -> Result<Elements<'a>, Never> {
         Ok(Elements { probe: self, next: 0 })
     }
     fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self, Never> {

@@ -206,6 +206,16 @@ pub fn logged_messages(file: &Path, topic: &str) -> Vec<(u64, Value)> {
         .collect()
 }
 
+/// The arguments of `verb` on the field-loopback scenario with these `--set`s, then `extra`.
+pub fn field_args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![verb, "--scenario", "field-loopback"];
+    for s in sets {
+        a.extend(["--set", s.as_str()]);
+    }
+    a.extend_from_slice(extra);
+    a
+}
+
 /// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports.
 pub fn free_ports() -> Vec<String> {
     let sockets: Vec<std::net::UdpSocket> =

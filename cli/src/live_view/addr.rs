@@ -37,8 +37,9 @@ mod tests {
     #[test]
     fn an_address_off_loopback_is_accepted_with_one_warning_line() {
         // RFC 5737 documentation address and the wildcard: both reach beyond this machine.
+        // A pure function of the address: nothing is bound or sent.
         for a in ["192.0.2.7:8765", "0.0.0.0:8765"] {
-            let w = warning(parse(a).unwrap()).expect(a);
+            let w = warning(a.parse().unwrap()).expect(a);
             assert!(w.contains("unauthenticated") && !w.contains('\n'), "{w}");
         }
     }

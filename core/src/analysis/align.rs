@@ -338,8 +338,19 @@ mod tests {
     use crate::{config, Strategy};
     use mcap::records::MessageHeader;
     use serde_json::json;
+    use std::path::PathBuf;
 
-    fn record(dir: &Path, name: &str, s: Strategy) -> std::path::PathBuf {
+    /// Periodic as A, centralized as B (3 s each), the default options, and their findings
+    /// aligned with the counts ignored.
+    fn periodic_and_centralized(dir: &Path) -> (PathBuf, PathBuf, DiffOptions, Findings) {
+        let a = record(dir, "a.mcap", Strategy::Periodic);
+        let b = record(dir, "b.mcap", Strategy::Centralized);
+        let opts = DiffOptions::default();
+        let plain = align_with(&a, &b, &opts, MEMORY_BUDGET, None).unwrap();
+        (a, b, opts, plain)
+    }
+
+    fn record(dir: &Path, name: &str, s: Strategy) -> PathBuf {
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
         let path = dir.join(name);
         let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
@@ -367,7 +378,7 @@ mod tests {
 
     /// A: /fast at 0..9 ms, /slow at 20, 600, 1200 ms. B: /fast 12 messages at 500..511 ms
     /// (far behind A's), the 8th (#7) with x = 70; /slow with #2's y = 5; /extra twice.
-    fn drifting_pair(dir: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    fn drifting_pair(dir: &Path) -> (PathBuf, PathBuf) {
         let mut a: Vec<(&str, u64, Value)> = (0..10).map(|k| ("/fast", k, json!({"x": k}))).collect();
         a.extend([20, 600, 1200].into_iter().zip(0..).map(|(ms, k)| ("/slow", ms, json!({"y": k}))));
         a.sort_by_key(|m| m.1);
@@ -436,10 +447,7 @@ mod tests {
     fn spilling_and_summary_counts_give_the_same_findings() {
         // Periodic against centralized: /centre/trigger runs hundreds of messages ahead in A.
         let dir = tempfile::tempdir().unwrap();
-        let a = record(dir.path(), "a.mcap", Strategy::Periodic);
-        let b = record(dir.path(), "b.mcap", Strategy::Centralized);
-        let opts = DiffOptions::default();
-        let plain = align_with(&a, &b, &opts, MEMORY_BUDGET, None).unwrap();
+        let (a, b, opts, plain) = periodic_and_centralized(dir.path());
         let trigger = &plain["/centre/trigger"].0;
         assert!(trigger.count_a > trigger.count_b + 200, "{trigger:?}");
         let counts = summary_counts(&a, &b).unwrap();
@@ -454,10 +462,7 @@ mod tests {
         // /viz/reference is identical in both: B said to have one message fewer would make
         // A's last one unpaired (and B's too) if the counts were trusted.
         let dir = tempfile::tempdir().unwrap();
-        let a = record(dir.path(), "a.mcap", Strategy::Periodic);
-        let b = record(dir.path(), "b.mcap", Strategy::Centralized);
-        let opts = DiffOptions::default();
-        let plain = align_with(&a, &b, &opts, MEMORY_BUDGET, None).unwrap();
+        let (a, b, opts, plain) = periodic_and_centralized(dir.path());
         assert_eq!(plain["/viz/reference"].0.differing, 0);
         for delta in [-1i64, 1] {
             let mut counts = summary_counts(&a, &b).unwrap();

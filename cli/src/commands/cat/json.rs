@@ -82,39 +82,32 @@ impl Parser<'_> {
     }
 
     fn object(&mut self, depth: usize) -> Option<()> {
-        self.i += 1;
-        self.ws()?;
-        if self.eat(b'}').is_some() {
-            return Some(());
-        }
-        loop {
-            self.string()?;
-            self.ws()?;
-            self.eat(b':')?;
-            self.ws()?;
-            self.value(depth)?;
-            self.ws()?;
-            match self.peek()? {
-                b',' => self.i += 1,
-                b'}' => return self.eat(b'}'),
-                _ => return None,
-            }
-            self.ws()?;
-        }
+        self.list(b'}', |p| {
+            p.string()?;
+            p.ws()?;
+            p.eat(b':')?;
+            p.ws()?;
+            p.value(depth)
+        })
     }
 
     fn array(&mut self, depth: usize) -> Option<()> {
+        self.list(b']', |p| p.value(depth))
+    }
+
+    /// After an opening bracket: `item`s separated by commas (or none) up to `close`.
+    fn list(&mut self, close: u8, mut item: impl FnMut(&mut Self) -> Option<()>) -> Option<()> {
         self.i += 1;
         self.ws()?;
-        if self.eat(b']').is_some() {
+        if self.eat(close).is_some() {
             return Some(());
         }
         loop {
-            self.value(depth)?;
+            item(self)?;
             self.ws()?;
             match self.peek()? {
                 b',' => self.i += 1,
-                b']' => return self.eat(b']'),
+                b if b == close => return self.eat(close),
                 _ => return None,
             }
             self.ws()?;
