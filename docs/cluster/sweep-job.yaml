@@ -6,14 +6,24 @@
 # results one machine would write, byte for byte (docs/SWEEP.md).
 #
 #     kubectl apply -f docs/cluster/sweep-job.yaml -l step=shards
-#     kubectl wait --for=condition=complete job/formlog-sweep --timeout=2h
-#     kubectl apply -f docs/cluster/sweep-job.yaml -l step=merge
+#     # (bash) Waits until the Job is Complete (0) or Failed (1), at most 2 h (then 1):
+#     # `kubectl wait` for one condition alone would wait out its timeout on a failed Job.
+#     kubectl wait --for=condition=complete job/formlog-sweep --timeout=2h &
+#     (kubectl wait --for=condition=failed job/formlog-sweep --timeout=2h && exit 1) &
+#     wait -n; status=$?; kill $(jobs -p) 2>/dev/null
+#     [ "$status" = 0 ] && kubectl apply -f docs/cluster/sweep-job.yaml -l step=merge
 #
-# The image is any image with formlog on its PATH
-# (built from this repository: cargo install --path cli --locked); the PersistentVolumeClaim
-# `formlog-sweep` must be ReadWriteMany so every pod sees the shards.
+# The image is any image with formlog on its PATH (built from this repository: cargo
+# install --path cli --locked --profile dist); `imagePullPolicy: IfNotPresent` uses an
+# image built or loaded on the nodes (kind load, minikube image load) under that tag
+# instead of pulling it. The PersistentVolumeClaim `formlog-sweep` must be ReadWriteMany so
+# every pod sees the shards. One CPU per pod fits any node; on larger nodes raise the
+# requests, the limits and RAYON_NUM_THREADS together.
 # A pod that fails is retried (backoffLimitPerIndex, Kubernetes ≥ 1.29; on older clusters
-# use backoffLimit) and keeps the points it had finished, as they are on the volume.
+# use backoffLimit) and keeps the points it had finished, as they are on the volume; an
+# index that fails every retry fails the Job, which ends the wait above with exit 1. To
+# redo it, delete the Job (`kubectl delete job formlog-sweep`) and apply the shards again:
+# the finished shards are read back from the volume, not recomputed.
 apiVersion: batch/v1
 kind: Job
 metadata:
@@ -30,14 +40,15 @@ spec:
       containers:
         - name: shard
           image: formlog:latest
+          imagePullPolicy: IfNotPresent
           resources:
-            requests: {cpu: "4", memory: 512Mi}
-            limits: {cpu: "4", memory: 1Gi}
+            requests: {cpu: "1", memory: 512Mi}
+            limits: {cpu: "1", memory: 1Gi}
           env:
             - name: N
               value: "16"    # keep equal to completions
             - name: RAYON_NUM_THREADS
-              value: "4"     # the CPUs requested, not the node's
+              value: "1"     # the CPUs requested, not the node's
             - name: SWEEP_ARGS
               value: "--scenario paper-lab --vary controller.v0=1e-6:1e-2:log:13 --vary controller.t_max=1,2,5,10 --runs 100"
           command: ["/bin/sh", "-c"]
@@ -65,6 +76,7 @@ spec:
       containers:
         - name: merge
           image: formlog:latest
+          imagePullPolicy: IfNotPresent
           command: ["/bin/sh", "-c"]
           args:
             - exec formlog sweep merge /sweep/shard-* --out /sweep/results
