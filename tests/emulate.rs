@@ -473,3 +473,39 @@ fn without_leaves_the_named_devices_to_real_ones_and_refuses_unknown_names() {
         "formlog: --without robot_9: the scenario has no such device; it lists camera_1, camera_2, camera_3, camera_4, robot_1, robot_2, robot_3"
     );
 }
+
+/// Nobody answers the hellos: after its `--wait` the emulator ends by itself, with one line
+/// naming the wait and the scenario, exit 2, and leaves no truth recording.
+#[test]
+fn with_no_centre_answering_emulate_ends_after_its_wait_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = dir.path().join("truth.mcap");
+    let started = Instant::now();
+    let mut c = Centre::start(&["--wait", "1", "--truth", truth.to_str().unwrap()]);
+    c.wait_until_up(); // hellos arrive, and are never answered
+    let end = started + Duration::from_secs(20); // a hung emulator fails here, not in CI's timeout
+    while Instant::now() < end && c.child.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if c.child.try_wait().unwrap().is_none() {
+        c.child.kill().unwrap();
+        panic!("the emulator was still running 20 s after its 1 s wait");
+    }
+    let took = started.elapsed();
+    let o = c.child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(took >= Duration::from_secs(1), "ended after {took:?}, before its wait");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with(
+            "formlog: no Centre said hello within --wait 1 s to any of the 7 devices of scenario field-loopback"
+        ),
+        "{err}"
+    );
+    assert!(!truth.exists() && !dir.path().join("truth.mcap.partial").exists(), "no truth is left");
+    // The wait is checked like capture's.
+    let o = common::run(&["emulate", "--scenario", "field-loopback", "--wait", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(stderr(&o).trim(), "formlog: --wait 0: must be in (0, 600] seconds");
+}

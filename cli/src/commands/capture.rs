@@ -26,6 +26,15 @@ use std::time::Duration;
 /// The longest `--wait` for the devices' hellos, s.
 const MAX_WAIT_S: f64 = 600.0;
 
+/// `--wait S` (capture's for the devices' hellos, emulate's for the Centre's) as a
+/// duration, or one line naming the flag and the range allowed.
+pub(super) fn wait_of(wait: f64) -> Result<Duration, InputError> {
+    if !(wait > 0.0 && wait <= MAX_WAIT_S) {
+        return Err(InputError(format!("--wait {wait}: must be in (0, {MAX_WAIT_S}] seconds")));
+    }
+    Ok(Duration::from_secs_f64(wait))
+}
+
 /// Counts what the progress line shows, and the run's metrics (also when the run fails).
 struct Progress<'a> {
     inner: &'a mut dyn Sink,
@@ -64,9 +73,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let strategy: Strategy = a.strategy.parse()?;
     let field = field_of(&cfg)?;
-    if !(a.wait > 0.0 && a.wait <= MAX_WAIT_S) {
-        return Err(InputError(format!("--wait {}: must be in (0, {MAX_WAIT_S}] seconds", a.wait)).into());
-    }
+    let wait = wait_of(a.wait)?;
     if a.rt_priority > realtime::MAX_PRIORITY {
         let problem = format!(
             "--rt-priority {}: must be 0 (ordinary scheduling) to {}",
@@ -87,7 +94,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         link.devices.len(),
         field.centre
     );
-    await_devices(&mut link, Duration::from_secs_f64(a.wait), crate::interrupt::requested)?;
+    await_devices(&mut link, wait, crate::interrupt::requested)?;
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &field, cfg.delta_ns());
     let info = RunInfo::field(&cfg, strategy, link.clock().origin_unix_ns());

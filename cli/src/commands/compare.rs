@@ -25,6 +25,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         }
         None => (load_scenario(&a.scenario)?, None),
     };
+    let shown = shown_scenario(&cfg, a.scenario.scenario.as_deref());
     let strategies = parse_strategies(&a.strategies)?;
     if a.plot.is_some() && a.runs.is_some() {
         return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
@@ -61,7 +62,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     };
                     crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world{with}")?;
                 }
-                crate::out!("{}", single_table(&cfg, &results, recorded.as_ref().map(|r| r.1)))?;
+                crate::out!("{}", single_table(&cfg, &shown, &results, recorded.as_ref().map(|r| r.1)))?;
             }
             if let Some(dir) = &a.plot {
                 eprintln!("figures written to {}", dir.display());
@@ -85,7 +86,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                         "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"
                     )?;
                 }
-                crate::out!("{}", study_table(&cfg, runs, radius, &summary))?;
+                crate::out!("{}", study_table(&cfg, &shown, runs, radius, &summary))?;
             }
         }
     }
@@ -234,10 +235,24 @@ impl Table {
     }
 }
 
-fn header(cfg: &Config) -> String {
+/// What the tables call the scenario: the file it was read from (whatever `name` the file
+/// keeps inside: `scenario show paper-lab > my.toml` keeps `paper-lab`), else its name.
+fn shown_scenario(cfg: &Config, given: Option<&str>) -> String {
+    match given {
+        Some(g) if !formlog_core::config::BUILTIN_SCENARIOS.iter().any(|(n, _)| *n == g) => {
+            if g == cfg.name {
+                g.to_string()
+            } else {
+                format!("{g} (name {})", cfg.name)
+            }
+        }
+        _ => cfg.name.clone(),
+    }
+}
+
+fn header(cfg: &Config, shown: &str) -> String {
     format!(
-        "scenario {} · seed {} · {} s · Δ = {} ms\n",
-        cfg.name,
+        "scenario {shown} · seed {} · {} s · Δ = {} ms\n",
         cfg.run.seed,
         cfg.run.duration,
         cfg.run.delta * 1e3
@@ -245,7 +260,12 @@ fn header(cfg: &Config) -> String {
 }
 
 /// The human-readable Table 1.
-pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)], marked: Option<Strategy>) -> String {
+pub fn single_table(
+    cfg: &Config,
+    shown: &str,
+    results: &[(Strategy, RunMetrics)],
+    marked: Option<Strategy>,
+) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let n = cfg.robots.len();
     let mut t = Table::new(n, &strategies, marked);
@@ -282,7 +302,7 @@ pub fn single_table(cfg: &Config, results: &[(Strategy, RunMetrics)], marked: Op
             })
             .collect(),
     );
-    let mut out = header(cfg);
+    let mut out = header(cfg, shown);
     out.push_str(&t.render());
     out.push('\n');
     for (s, m) in results {
@@ -349,7 +369,13 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 }
 
 /// The human-readable Table 2.
-pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> String {
+pub fn study_table(
+    cfg: &Config,
+    shown: &str,
+    runs: u64,
+    radius: f64,
+    results: &[(Strategy, Summary)],
+) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
     let mut t = Table::new(cfg.robots.len(), &strategies, None);
     type Pick = fn(&(Stats, Stats)) -> f64;
@@ -373,7 +399,7 @@ pub fn study_table(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, S
                 .collect(),
         );
     }
-    let mut out = header(cfg);
+    let mut out = header(cfg, shown);
     out.push_str(&format!(
         "{runs} runs, initial positions within {radius} m of F1..F{}, headings uniform in (−π, π]\n",
         cfg.robots.len()

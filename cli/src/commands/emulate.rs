@@ -34,6 +34,7 @@ impl Clock for Monotonic {
 /// Runs the verb.
 pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
+    let wait_ns = super::capture::wait_of(a.wait)?.as_nanos() as u64;
     let played = without(&cfg, &a.without)?;
     let field = played.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;
     let key = read_key(&field.key_file)?;
@@ -54,11 +55,24 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let (ending, stats) = match truth.as_mut() {
         Some(t) => {
             let mut metered = Metered::new(&mut t.recorder);
-            let done = emulate(&mut emulator, &sockets, &clock, &cfg, &mut metered)?;
+            let done = emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut metered)?;
             t.metrics = Some(metered.metrics());
             done
         }
-        None => emulate(&mut emulator, &sockets, &clock, &cfg, &mut NullSink)?,
+        None => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut NullSink)?,
+    };
+    let ending = match ending {
+        Ended::Runtime(ending) => ending,
+        Ended::Unanswered => {
+            // Nothing was emulated for anyone: the truth file (still partial) is removed.
+            drop(truth);
+            return Err(InputError(format!(
+                "no Centre said hello within --wait {} s to any of the {} devices of scenario {}: \
+                 start `formlog capture` with the same scenario within that time",
+                a.wait, stats.devices, cfg.name
+            ))
+            .into());
+        }
     };
     if let Some(t) = truth {
         t.finish(clock.now_ns(), ending == Ending::Stopped)?;
@@ -85,17 +99,33 @@ fn without(cfg: &Config, names: &[String]) -> anyhow::Result<Config> {
     Ok(played)
 }
 
-/// The run, with a progress line on a terminal (devices, requests, commands).
+/// How an emulation ended: as the runtime says, or because no Centre answered in time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Ended {
+    /// The runtime's own ending (goodbye, time up, interrupted).
+    Runtime(Ending),
+    /// `--wait` passed without any device welcomed.
+    Unanswered,
+}
+
+/// The run, with a progress line on a terminal (devices, requests, commands); ended early
+/// when no device is welcomed within `wait_ns` of the start.
 fn emulate(
     emulator: &mut Emulator,
     sockets: &Sockets,
     clock: &Monotonic,
     cfg: &Config,
+    wait_ns: u64,
     truth: &mut dyn Sink,
-) -> anyhow::Result<(Ending, Stats)> {
+) -> anyhow::Result<(Ended, Stats)> {
     let longest_s = (cfg.duration_ns() + END_MARGIN_NS) / 1_000_000_000;
     let bar = progress_bar(longest_s, "emulating", false);
+    let mut unanswered = false;
     let mut watch = |s: &Stats| {
+        if s.welcomed == 0 && clock.now_ns() >= wait_ns {
+            unanswered = true;
+            return false;
+        }
         bar.set_position(clock.now_ns() / 1_000_000_000);
         bar.set_message(format!(
             "devices {}/{} · requests {} · commands {} · rejected {}",
@@ -109,7 +139,8 @@ fn emulate(
     };
     let ending = runtime::run(emulator, sockets, clock, truth, &mut watch)?;
     bar.finish_and_clear();
-    Ok((ending, emulator.stats()))
+    let ended = if unanswered { Ended::Unanswered } else { Ended::Runtime(ending) };
+    Ok((ended, emulator.stats()))
 }
 
 /// The `--truth` recording, in its partial file until finished.

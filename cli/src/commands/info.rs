@@ -174,7 +174,11 @@ fn network_text(i: &Inspection, m: &RunMetrics) -> String {
 
 /// A capture's devices, clocks and network health, from `formlog.end`.
 fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
-    let mut out = format!("origin:    {} ns Unix time (t = 0 of the run)\n", r.origin_unix_ns);
+    let mut out = format!(
+        "origin:    {} ns Unix time, {} (t = 0 of the run)\n",
+        r.origin_unix_ns,
+        utc_of_unix_ns(r.origin_unix_ns)
+    );
     let ms = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{:.3} ms", x / 1e6));
     let l = &f["tick_lateness_ns"];
     out.push_str(&format!(
@@ -225,4 +229,51 @@ fn truth_text(t: &RunMetrics) -> String {
         "Formation", t.formation.d_rms_m, t.formation.d_l2_m
     ));
     out
+}
+
+/// A Unix time in ns as a UTC date and time to the nanosecond, `2026-12-17 08:44:30.438965530 UTC`
+/// (the proleptic Gregorian calendar; Unix time has no leap seconds).
+fn utc_of_unix_ns(ns: u64) -> String {
+    let (secs, frac) = (ns / 1_000_000_000, ns % 1_000_000_000);
+    let (days, of_day) = (secs / 86_400, secs % 86_400);
+    let (y, m, d) = civil_from_days(days);
+    let (h, min, s) = (of_day / 3600, of_day / 60 % 60, of_day % 60);
+    format!("{y:04}-{m:02}-{d:02} {h:02}:{min:02}:{s:02}.{frac:09} UTC")
+}
+
+/// The (year, month 1–12, day 1–31) of `days` after 1970-01-01: H. Hinnant's
+/// `civil_from_days`, counting in 400-year eras of 146 097 days that start on 1 March, so
+/// the leap day is the last day of an era's year.
+fn civil_from_days(days: u64) -> (u64, u64, u64) {
+    // 719 468 days from 0000-03-01 to 1970-01-01.
+    let z = days + 719_468;
+    let era = z / 146_097;
+    let doe = z % 146_097; // day of the era, 0..=146 096
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365; // 0..=399
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100); // day of the March-based year
+    let mp = (5 * doy + 2) / 153; // month from March, 0..=11
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + u64::from(m <= 2);
+    (y, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::utc_of_unix_ns;
+
+    /// Expected values from Python's `datetime.fromtimestamp(s, timezone.utc)`.
+    #[test]
+    fn unix_ns_as_utc() {
+        for (ns, utc) in [
+            (0, "1970-01-01 00:00:00.000000000 UTC"),
+            (1_797_497_070_438_965_530, "2026-12-17 08:44:30.438965530 UTC"),
+            (951_782_400_999_999_999, "2000-02-29 00:00:00.999999999 UTC"),
+            (1_709_164_800_000_000_000, "2024-02-29 00:00:00.000000000 UTC"),
+            (4_107_542_399_000_000_000, "2100-02-28 23:59:59.000000000 UTC"),
+            (u64::MAX, "2554-07-21 23:34:33.709551615 UTC"),
+        ] {
+            assert_eq!(utc_of_unix_ns(ns), utc, "{ns}");
+        }
+    }
 }

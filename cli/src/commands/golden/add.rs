@@ -1,5 +1,6 @@
 //! `formlog golden add DIR --name N --scenario S --strategy X`: records a new entry into
-//! `DIR/N.mcap` and appends it to `DIR/golden.toml` (both created if missing).
+//! `DIR/N.mcap` and appends it to `DIR/golden.toml` (both created if missing). The same
+//! entry added again, with its recording in place, changes nothing and succeeds.
 
 use super::record_fresh;
 use crate::cli::GoldenAddArgs;
@@ -23,10 +24,8 @@ pub fn run(a: GoldenAddArgs) -> anyhow::Result<Code> {
 }
 
 fn add(a: &GoldenAddArgs) -> anyhow::Result<Code> {
-    let text = match read_text(&a.dir.join(MANIFEST))? {
-        Some(text) => text,
-        None => HEADER.to_string(),
-    };
+    let existing = read_text(&a.dir.join(MANIFEST))?;
+    let text = existing.clone().unwrap_or_else(|| HEADER.to_string());
     let scenario = scenario_reference(&a.dir, &a.scenario)
         .map_err(|why| InputError(format!("--scenario {}: {why}", a.scenario)))?;
     let entry = Entry {
@@ -37,6 +36,18 @@ fn add(a: &GoldenAddArgs) -> anyhow::Result<Code> {
         set: a.overrides.clone(),
         pins: a.pins.clone(),
     };
+    if let Some(text) = &existing {
+        // The same entry added again (a script run twice): nothing to do, as `git add`.
+        let manifest = Manifest::parse(&a.dir, text)?;
+        if manifest.entries.contains(&entry) && manifest.recording(&entry).is_file() {
+            crate::outln!(
+                "{} is already in {} as given, with its recording; nothing changed",
+                entry.name,
+                manifest.path.display()
+            )?;
+            return Ok(Code::Ok);
+        }
+    }
     let new_text = append(&a.dir, &text, &entry)?;
     let manifest = Manifest::parse(&a.dir, &new_text)?;
     // Before the scenario is read: a path to it may pass through the directory (`DIR/../s.toml`).
