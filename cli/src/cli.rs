@@ -1,4 +1,4 @@
-//! The command-line surface (DESIGN.md §6): clap structs only.
+//! The command-line surface: clap structs only.
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -10,8 +10,10 @@ use std::path::PathBuf;
     version,
     about,
     long_about = None,
-    after_help = "Exit codes: 0 success / identical, 1 differences found (replay, diff, golden check; recover: nothing \
-                  salvaged), 2 usage or input error, 3 finished with data loss (recover), 130 interrupted.\n\
+    after_help = "Exit codes (README.md): 0 success (replay, diff, golden check: identical; recover: nothing lost); \
+                  1 differences found (replay, diff, golden check), nothing else; 2 any error (usage, input, I/O; \
+                  recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 130 interrupted \
+                  (Ctrl-C, SIGTERM, SIGHUP; record: the file is valid but ends early).\n\
                   Start with `formlog compare`; docs/ARCHITECTURE.md explains the rest."
 )]
 pub struct Cli {
@@ -91,6 +93,11 @@ pub struct EmulateArgs {
     /// repeatable.
     #[arg(long, value_name = "DEVICE")]
     pub without: Vec<String>,
+    /// How long to wait for a Centre, s: when no device has been welcomed by then (no
+    /// `capture` answered a hello), emulate ends with one line (exit 2) instead of playing
+    /// to the scenario's end, and writes no --truth.
+    #[arg(long, default_value_t = 10.0)]
+    pub wait: f64,
     /// Overwrite an existing --truth file.
     #[arg(long)]
     pub force: bool,

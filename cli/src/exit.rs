@@ -1,17 +1,20 @@
-//! Exit codes (DESIGN.md §6). Every failure is [`Code::Error`], whatever its cause
-//! (usage, input, I/O); 1 is only ever "differences found", which is not an error.
+//! Exit codes, as README.md's table and `formlog --help` state them (tests/exit_codes.rs
+//! checks all three agree with the binary). Every failure is [`Code::Error`], whatever its
+//! cause (usage, input, I/O); 1 is only ever "differences found", which is not an error.
 
 /// Documented exit codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
 pub enum Code {
-    /// Success; for diff and replay: identical.
+    /// Success; for replay, diff and golden check: identical (or equivalent); for recover:
+    /// nothing lost.
     Ok = 0,
-    /// Differences found (diff, replay), and nothing else.
+    /// Differences found (replay, diff, golden check), and nothing else.
     Different = 1,
-    /// Any error: usage, input, I/O (one line on stderr names the input).
+    /// Any error: usage, input, I/O (one line on stderr names the input); for recover:
+    /// not one complete message could be salvaged (no output is left).
     Error = 2,
-    /// Finished with data loss (recover).
+    /// Finished with data loss: recover salvaged only part of the recording.
     Lossy = 3,
     /// Stopped by Ctrl-C, SIGTERM or SIGHUP (`record`: the output is valid but ends early;
     /// other verbs remove their unfinished outputs).

@@ -6,7 +6,8 @@ use crate::files::{refuse_input_as_output, PartialOutput};
 use crate::outln;
 use formlog_core::recording::recover::recover;
 
-/// Runs the verb: exit 0 lossless, 3 lossy, 1 nothing recovered.
+/// Runs the verb: exit 0 lossless, 3 lossy (part salvaged), 2 nothing recovered (an error:
+/// no output is kept).
 pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
     // Writing NAME.partial for --out NAME would truncate the very file being salvaged.
     refuse_input_as_output("--out", &a.out, &a.broken)?;
