@@ -323,3 +323,23 @@ fn unknown_names_and_bad_flags_are_input_errors() {
     );
     assert_compare_rejects(&["--runs", "0"], &["--runs"]);
 }
+
+/// A scenario file is shown as the file the table was computed from, not as the `name`
+/// the file keeps inside (`scenario show paper-lab > my.toml` keeps `paper-lab`); a
+/// built-in scenario is shown by its name.
+#[test]
+fn compare_heads_its_table_with_the_scenario_file_it_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = write_scenario(dir.path(), "paper-lab", "my.toml");
+    let f = file.to_str().unwrap();
+    for args in [&["compare", "--scenario", f][..], &["compare", "--scenario", f, "--runs", "1"]] {
+        let text = stdout_of(&strs(&with(args, &SHORT)));
+        let first = text.lines().next().unwrap();
+        assert!(
+            first.starts_with(&format!("scenario {f} (name paper-lab) · seed 1 · 5 s")),
+            "{args:?}: {first}"
+        );
+    }
+    let text = stdout_of(&strs(&with(&["compare", "--scenario", "paper-sim"], &SHORT)));
+    assert!(text.starts_with("scenario paper-sim · seed 1 · 5 s"), "{text}");
+}

@@ -119,6 +119,24 @@ fn a_scenario_file_is_kept_relative_to_the_golden_directory() {
     assert_eq!(code(&o), Some(2));
     assert!(stderr(&o).contains("entry `mine`, key `name`: already an entry"), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(dir.join("golden.toml")).unwrap(), text);
+    // The very same entry again (a script run twice) succeeds and changes nothing.
+    let recording = std::fs::read(dir.join("mine.mcap")).unwrap();
+    let o = golden(&[
+        "add",
+        s(&dir),
+        "--name",
+        "mine",
+        "--scenario",
+        s(&file),
+        "--strategy",
+        "periodic",
+        "--set",
+        SHORT,
+    ]);
+    assert_eq!(code(&o), Some(0), "{}", stderr(&o));
+    assert!(stdout(&o).starts_with("mine is already in"), "{}", stdout(&o));
+    assert_eq!(std::fs::read_to_string(dir.join("golden.toml")).unwrap(), text);
+    assert_eq!(std::fs::read(dir.join("mine.mcap")).unwrap(), recording);
 }
 
 #[test]
