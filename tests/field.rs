@@ -48,7 +48,20 @@ fn a_two_process_experiment_for_each_strategy_re_executes_exactly_and_ends_with_
         // The recording says what it is, and the robots' last command is the stop.
         let info = json(&run(&["info", s(&out), "--json"]));
         assert_eq!(info["run"]["world"], "field", "{strategy}");
-        assert!(info["run"]["origin_unix_ns"].as_u64().unwrap() > 1_600_000_000_000_000_000);
+        let origin = info["run"]["origin_unix_ns"].as_u64().unwrap();
+        assert!(origin > 1_600_000_000_000_000_000);
+        // The text form gives the origin as a UTC date and time too, as GNU date reads it.
+        let utc = std::process::Command::new("date")
+            .args(["-u", "-d", &format!("@{}", origin / 1_000_000_000), "+%F %T"])
+            .output()
+            .unwrap();
+        let utc =
+            format!("{}.{:09} UTC", String::from_utf8(utc.stdout).unwrap().trim(), origin % 1_000_000_000);
+        let text = stdout(&run(&["info", s(&out)]));
+        assert!(
+            text.contains(&format!("origin:    {origin} ns Unix time, {utc} (t = 0 of the run)")),
+            "{text}"
+        );
         assert_eq!(info["field"]["rejected"]["total"], 0, "{strategy}");
         assert_eq!(info["field"]["unstopped_robots"], serde_json::json!([]), "{strategy}");
         // The loop ran under SCHED_FIFO 10, or the capture said why not.
