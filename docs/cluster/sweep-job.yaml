@@ -6,12 +6,12 @@
 # results one machine would write, byte for byte (docs/SWEEP.md).
 #
 #     kubectl apply -f docs/cluster/sweep-job.yaml -l step=shards
-#     # (bash) Waits until the Job is Complete (0) or Failed (1), at most 2 h (then 1):
-#     # `kubectl wait` for one condition alone would wait out its timeout on a failed Job.
-#     kubectl wait --for=condition=complete job/formlog-sweep --timeout=2h &
-#     (kubectl wait --for=condition=failed job/formlog-sweep --timeout=2h && exit 1) &
-#     wait -n; status=$?; kill $(jobs -p) 2>/dev/null
-#     [ "$status" = 0 ] && kubectl apply -f docs/cluster/sweep-job.yaml -l step=merge
+#     # (bash) Until the Job is Complete or Failed, at most 2 h: `kubectl wait` for one
+#     # condition alone would wait out its timeout on a failed Job. The merge only if Complete.
+#     kubectl wait --for=condition=complete job/formlog-sweep --timeout=2h & ok=$!
+#     kubectl wait --for=condition=failed job/formlog-sweep --timeout=2h & failed=$!
+#     wait -n; kill $ok $failed 2>/dev/null
+#     wait $ok && kubectl apply -f docs/cluster/sweep-job.yaml -l step=merge
 #
 # The image is any image with formlog on its PATH (built from this repository: cargo
 # install --path cli --locked --profile dist); `imagePullPolicy: IfNotPresent` uses an
