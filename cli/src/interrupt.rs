@@ -1,11 +1,15 @@
 //! Ctrl-C, SIGTERM and SIGHUP. One handler for the whole process: a verb that can end early
-//! with a valid output (`record`) asks for a graceful stop and polls [`requested`]; for every
-//! other verb the signal removes the unfinished outputs and exits 130 at once.
+//! with a valid output (`record`, `capture`, `emulate`) asks for a graceful stop and hands
+//! [`stop_token`] to the run; for every other verb the signal removes the unfinished outputs
+//! and exits 130 at once.
 
+use formlog_core::runtime::StopToken;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::LazyLock;
 
 static GRACEFUL: AtomicBool = AtomicBool::new(false);
-static REQUESTED: AtomicBool = AtomicBool::new(false);
+/// The process's one stop token: set by a signal in graceful mode.
+static STOP: LazyLock<StopToken> = LazyLock::new(StopToken::new);
 
 /// Installs the handler; call once, before any output file is created.
 pub fn install() {
@@ -13,7 +17,7 @@ pub fn install() {
     // recording is still recoverable.
     let _ = ctrlc::set_handler(|| {
         if GRACEFUL.load(Ordering::SeqCst) {
-            REQUESTED.store(true, Ordering::SeqCst);
+            STOP.request();
         } else {
             crate::files::abandon_all_and_exit(crate::exit::Code::Interrupted as i32);
         }
@@ -21,15 +25,15 @@ pub fn install() {
     ignore_file_size_signal();
 }
 
-/// From now on a signal only sets [`requested`]: the verb stops on its own and finishes
-/// its output.
+/// From now on a signal only sets the [`stop_token`]: the verb stops on its own and
+/// finishes its output.
 pub fn stop_gracefully() {
     GRACEFUL.store(true, Ordering::SeqCst);
 }
 
-/// True once a signal arrived in graceful mode.
-pub fn requested() -> bool {
-    REQUESTED.load(Ordering::SeqCst)
+/// The token a signal sets in graceful mode, to hand to a run's runtime.
+pub fn stop_token() -> StopToken {
+    STOP.clone()
 }
 
 /// Over a file-size limit (`ulimit -f`), a write then fails with EFBIG, which names the

@@ -1,13 +1,12 @@
 //! The run guard against non-finite numbers: JSON has no NaN or infinity (serde_json
 //! writes them as `null`), so a run whose arithmetic overflowed would leave a recording
-//! that reads as corrupt. [`Guarded`] checks every message on its way to a sink and stops
-//! the run at the first non-finite field, naming the topic, the field and the time.
+//! that reads as corrupt. [`check`] looks at every message on its way through the run's sink
+//! stack ([`crate::runtime::RunSink`]) and stops the run at the first non-finite field,
+//! naming the topic, the field and the time.
 
-use crate::sink::{Sink, SinkError};
 use formlog_schemas::Message;
 use serde::ser::{self, Serialize};
 use std::fmt;
-use std::path::PathBuf;
 
 /// A message carried a NaN or an infinity.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -35,18 +34,6 @@ pub fn first_non_finite<T: Serialize + ?Sized>(value: &T) -> Option<(String, f64
     probe.found
 }
 
-/// A sink wrapper that refuses a message with a non-finite number.
-pub struct Guarded<'a> {
-    inner: &'a mut dyn Sink,
-}
-
-impl<'a> Guarded<'a> {
-    /// Wraps a sink.
-    pub fn new(inner: &'a mut dyn Sink) -> Self {
-        Guarded { inner }
-    }
-}
-
 /// The message's first non-finite field as an error.
 pub fn check(log_time_ns: u64, m: &Message) -> Result<(), NonFinite> {
     if crate::floats::all_finite(m) {
@@ -69,22 +56,6 @@ pub fn check(log_time_ns: u64, m: &Message) -> Result<(), NonFinite> {
     match found {
         None => Ok(()),
         Some((field, value)) => Err(NonFinite { topic: m.topic(), field, value, at_ns: log_time_ns }),
-    }
-}
-
-impl Sink for Guarded<'_> {
-    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, m: &Message) -> Result<(), SinkError> {
-        check(log_time_ns, m).map_err(|e| SinkError { path: PathBuf::new(), source: Box::new(e) })?;
-        self.inner.record(log_time_ns, publish_time_ns, m)
-    }
-    fn progress(&mut self, now_ns: u64) {
-        self.inner.progress(now_ns)
-    }
-    fn wants_world(&self) -> bool {
-        self.inner.wants_world()
-    }
-    fn should_stop(&self) -> bool {
-        self.inner.should_stop()
     }
 }
 
@@ -303,7 +274,8 @@ mod tests {
     use super::*;
     use crate::config;
     use crate::controller::centre::{Centre, Emitted};
-    use crate::driver::{drive, Horizon, Step, World};
+    use crate::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
+    use crate::sink::{Sink, SinkError};
     use crate::Strategy;
     use formlog_schemas::{RobotId, TruePose};
     use serde::Serialize;
@@ -354,13 +326,13 @@ mod tests {
     }
 
     impl World for Overflowing {
-        fn advance(&mut self, horizon: Horizon, sink: &mut dyn Sink) -> Result<Step, SinkError> {
+        fn advance(&mut self, horizon: Horizon, ctx: &mut Ctx<'_, '_>) -> Result<Step, SinkError> {
             self.advanced += 1;
-            sink.record(1_000_000_000, 1_000_000_000, &truth(1, 0.5, 1_000_000_000))?;
-            sink.record(1_500_000_000, 1_500_000_000, &truth(1, f64::INFINITY, 1_500_000_000))?;
+            ctx.record(1_000_000_000, 1_000_000_000, &truth(1, 0.5, 1_000_000_000))?;
+            ctx.record(1_500_000_000, 1_500_000_000, &truth(1, f64::INFINITY, 1_500_000_000))?;
             Ok(Step::Reached { at_ns: horizon.at_ns() })
         }
-        fn send(&mut self, _: Vec<Emitted>, _: &mut dyn Sink) -> Result<(), SinkError> {
+        fn send(&mut self, _: Vec<Emitted>, _: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
             Ok(())
         }
     }
@@ -381,13 +353,15 @@ mod tests {
         let mut centre = Centre::new(&cfg, Strategy::Centralized);
         let mut world = Overflowing { advanced: 0 };
         let mut keep = Keep(Vec::new());
-        let err = drive(&mut centre, &mut world, 0, &mut keep).unwrap_err();
+        let mut out = RunSink::new(&mut keep);
+        let err = drive(&mut centre, &mut world, 0, &mut Runtime::simulated(), &mut out).unwrap_err();
         assert_eq!(
             err.to_string(),
             "run stopped at 1.500 s: /robot_2/truth field `omega` is inf (not a finite number); the scenario's numbers overflow"
         );
         assert_eq!(world.advanced, 1, "the run stops at the first bad message");
         // The start input and the finite pose got through; the infinite one did not.
+        drop(out);
         assert_eq!(keep.0.len(), 2);
         assert_eq!(keep.0[1], truth(1, 0.5, 1_000_000_000));
     }

@@ -2,7 +2,7 @@
 //!
 //! - [`controller`]: the remote centre and what it computes (trajectory, UKF, control law,
 //!   triggers); pure, no I/O, builds without the recording and simulation crates;
-//! - [`sim`]: the simulated world (a discrete-event [`driver::World`]) and the multi-run studies;
+//! - [`sim`]: the simulated world (a discrete-event [`runtime::World`]) and the multi-run studies;
 //! - [`recording`]: MCAP writing, reading, recovery and replay;
 //! - [`analysis`]: metrics, diffs and figure series computed from messages;
 //! - [`golden`]: golden-log regression (a manifest of entries, each re-recorded and diffed).
@@ -15,8 +15,6 @@ pub mod analysis;
 pub mod config;
 pub mod controller;
 #[cfg(feature = "tools")]
-pub mod driver;
-#[cfg(feature = "tools")]
 pub mod field;
 #[cfg(feature = "tools")]
 pub mod finite;
@@ -27,14 +25,16 @@ pub mod golden;
 #[cfg(feature = "tools")]
 pub mod recording;
 #[cfg(feature = "tools")]
+pub mod runtime;
+#[cfg(feature = "tools")]
 pub mod sim;
 #[cfg(feature = "tools")]
 pub mod sink;
 
 pub use config::{Config, ConfigError};
 pub use controller::trigger::Strategy;
-#[cfg(feature = "tools")]
-pub use driver::RunOutcome;
 pub use formlog_schemas as schemas;
+#[cfg(feature = "tools")]
+pub use runtime::RunOutcome;
 #[cfg(feature = "tools")]
 pub use sim::run;

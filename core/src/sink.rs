@@ -1,9 +1,8 @@
-//! Message streams: the [`Sink`] every consumer of a run implements (a recorder, a
-//! progress display, the figure series), and [`Metered`], which counts the run's metrics
-//! once on the way through. Drivers, the recorder and replay all meet here, and none of
-//! them imports another.
+//! Message streams: the [`Sink`] every consumer of a run's messages implements (a
+//! recorder, the figure series, nothing). A sink only takes data: time, stopping and
+//! progress belong to the runtime ([`crate::runtime`]). Drivers, the recorder and replay all
+//! meet here, and none of them imports another.
 
-use crate::analysis::metrics::{MetricsAccumulator, RunMetrics};
 use formlog_schemas::Message;
 use std::path::PathBuf;
 
@@ -32,17 +31,10 @@ fn describe(path: &std::path::Path, source: &(dyn std::error::Error + Send + Syn
 pub trait Sink {
     /// Takes one message.
     fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError>;
-    /// Run time reached `now_ns` (called once per Δ); for progress displays.
-    fn progress(&mut self, _now_ns: u64) {}
     /// False when the sink only wants the Centre's messages (so replay without output
     /// skips decoding the world's).
     fn wants_world(&self) -> bool {
         true
-    }
-    /// True to stop the run early (Ctrl-C); checked at every grid instant, the run then
-    /// ends before that instant as if its duration were reached.
-    fn should_stop(&self) -> bool {
-        false
     }
 }
 
@@ -55,39 +47,5 @@ impl Sink for NullSink {
     }
     fn wants_world(&self) -> bool {
         false
-    }
-}
-
-/// Counts the run's metrics from every message passed on to `inner`: the one place they
-/// are accumulated.
-pub struct Metered<'a> {
-    inner: &'a mut dyn Sink,
-    metrics: MetricsAccumulator,
-}
-
-impl<'a> Metered<'a> {
-    /// Wraps a sink.
-    pub fn new(inner: &'a mut dyn Sink) -> Self {
-        Metered { inner, metrics: MetricsAccumulator::new() }
-    }
-    /// The metrics of everything recorded so far.
-    pub fn metrics(&self) -> RunMetrics {
-        self.metrics.finish()
-    }
-}
-
-impl Sink for Metered<'_> {
-    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError> {
-        self.metrics.add(message);
-        self.inner.record(log_time_ns, publish_time_ns, message)
-    }
-    fn progress(&mut self, now_ns: u64) {
-        self.inner.progress(now_ns)
-    }
-    fn wants_world(&self) -> bool {
-        self.inner.wants_world()
-    }
-    fn should_stop(&self) -> bool {
-        self.inner.should_stop()
     }
 }

@@ -5,13 +5,10 @@ use formlog_core::config::field::{ClockPolicy, FieldConfig, FieldDevice};
 use formlog_core::field::capture::{await_devices, probe_clocks, CaptureError};
 use formlog_core::field::link::{Incoming, Link};
 use formlog_core::field::wire::{encode, Reason};
+use formlog_core::runtime::StopToken;
 use formlog_core::schemas::wire::{Body, Envelope, WIRE_VERSION};
 use std::net::UdpSocket;
 use std::time::Duration;
-
-fn never() -> bool {
-    false
-}
 
 /// A field section with one camera and one robot on loopback ports the OS picked.
 fn field(camera: &UdpSocket, robot: &UdpSocket) -> FieldConfig {
@@ -50,7 +47,7 @@ fn devices_are_awaited_welcomed_and_missing_ones_named() {
     let mut link = Link::open(&field(&camera, &robot), 1, None).unwrap();
     let centre = link.local_addr();
     camera.send_to(&hello("camera_1", 1), centre).unwrap();
-    let err = await_devices(&mut link, Duration::from_millis(300), never).unwrap_err();
+    let err = await_devices(&mut link, Duration::from_millis(300), &StopToken::new()).unwrap_err();
     assert!(
         matches!(&err, CaptureError::Missing { missing, .. } if missing == &["robot_1".to_string()]),
         "{err}"
@@ -61,7 +58,7 @@ fn devices_are_awaited_welcomed_and_missing_ones_named() {
     let welcome: Envelope = serde_json::from_slice(&buf[..n]).unwrap();
     assert_eq!((welcome.sender.as_str(), welcome.body), ("centre", Body::Hello {}));
     robot.send_to(&hello("robot_1", 1), centre).unwrap();
-    await_devices(&mut link, Duration::from_secs(2), never).unwrap();
+    await_devices(&mut link, Duration::from_secs(2), &StopToken::new()).unwrap();
 }
 
 #[test]
@@ -73,7 +70,7 @@ fn a_device_that_answers_pings_gets_its_clock_estimated() {
     // answers every ping with its own time at once.
     camera.send_to(&hello("camera_1", 1), centre).unwrap();
     robot.send_to(&hello("robot_1", 1), centre).unwrap();
-    await_devices(&mut link, Duration::from_secs(2), never).unwrap();
+    await_devices(&mut link, Duration::from_secs(2), &StopToken::new()).unwrap();
     let origin = std::time::Instant::now();
     let answer = std::thread::spawn(move || {
         let mut buf = [0u8; 1500];

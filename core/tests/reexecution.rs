@@ -8,12 +8,12 @@
 
 use formlog_core::config::{self, Config};
 use formlog_core::controller::centre::{Centre, Emitted, Output};
-use formlog_core::driver::{drive, Horizon, Step, World};
 use formlog_core::recording::replay::reexecute;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::RunInfo;
+use formlog_core::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
 use formlog_core::schemas::{CameraMeasurement, Message, Pose2D};
-use formlog_core::sink::{NullSink, Sink, SinkError};
+use formlog_core::sink::{NullSink, SinkError};
 use formlog_core::Strategy;
 use proptest::prelude::*;
 
@@ -45,7 +45,7 @@ struct ScriptedWorld {
 }
 
 impl World for ScriptedWorld {
-    fn advance(&mut self, horizon: Horizon, sink: &mut dyn Sink) -> Result<Step, SinkError> {
+    fn advance(&mut self, horizon: Horizon, ctx: &mut Ctx<'_, '_>) -> Result<Step, SinkError> {
         self.in_flight.sort_by_key(|(at, m)| (*at, m.request_id, m.robot_id));
         // Arrivals within 2 ms of each other may come in either order.
         if self.in_flight.len() >= 2
@@ -61,7 +61,7 @@ impl World for ScriptedWorld {
         if due {
             let (at, m) = self.in_flight.remove(0);
             self.now = self.now.max(at);
-            sink.record(self.now, at, &Message::CameraMeasurement(m.clone()))?;
+            ctx.record(self.now, at, &Message::CameraMeasurement(m.clone()))?;
             return Ok(Step::Arrival { at_ns: self.now, measurement: m });
         }
         let late = match horizon {
@@ -73,7 +73,7 @@ impl World for ScriptedWorld {
         Ok(Step::Reached { at_ns: self.now })
     }
 
-    fn send(&mut self, outputs: Vec<Emitted>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+    fn send(&mut self, outputs: Vec<Emitted>, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
         for Emitted { at_ns, output } in outputs {
             if let Output::Request(r) = &output {
                 for &robot in &r.robot_ids {
@@ -95,7 +95,7 @@ impl World for ScriptedWorld {
                     self.in_flight.push((arrival, m));
                 }
             }
-            sink.record(at_ns, at_ns, &output.into_message())?;
+            ctx.output_left(at_ns, output)?;
         }
         Ok(())
     }
@@ -125,7 +125,8 @@ proptest! {
         let mut recorder = Recorder::new(&path, file, &RunInfo::simulation(&cfg, strategy), &cfg.to_toml(), 3).unwrap();
         let mut world = ScriptedWorld { draws: Draws(seed), loss_percent, now: 0, in_flight: Vec::new(), late_ticks: 0 };
         let mut centre = Centre::new(&cfg, strategy);
-        let outcome = drive(&mut centre, &mut world, 0, &mut recorder).unwrap();
+        let outcome =
+            drive(&mut centre, &mut world, 0, &mut Runtime::simulated(), &mut RunSink::new(&mut recorder)).unwrap();
         recorder.finish_run(&outcome).unwrap();
         prop_assert!(world.late_ticks > 0, "the script woke no tick late");
 

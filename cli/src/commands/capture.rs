@@ -7,7 +7,6 @@ use crate::cli::CaptureArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
-use formlog_core::analysis::metrics::MetricsAccumulator;
 use formlog_core::config::field::{ClockPolicy, FieldConfig};
 use formlog_core::field::capture::{await_devices, probe_clocks};
 use formlog_core::field::link::Link;
@@ -16,46 +15,43 @@ use formlog_core::field::realtime::{self, Scheduling};
 use formlog_core::field::wire::read_key;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{EndInfo, RunInfo};
+use formlog_core::runtime::{RunSink, Runtime};
 use formlog_core::schemas::Message;
 use formlog_core::sink::{Sink, SinkError};
 use formlog_core::{Config, Strategy};
 use indicatif::ProgressBar;
+use std::cell::Cell;
 use std::io::IsTerminal;
 use std::time::Duration;
 
 /// The longest `--wait` for the devices' hellos, s.
 const MAX_WAIT_S: f64 = 600.0;
 
-/// Counts what the progress line shows, and the run's metrics (also when the run fails).
-struct Progress<'a> {
-    inner: &'a mut dyn Sink,
-    bar: ProgressBar,
-    metrics: MetricsAccumulator,
-    messages: u64,
-    rejected: u64,
-    last_shown_ns: u64,
-    live: Option<&'a LiveView>,
+/// What the progress line shows, counted on the way to the recorder (display only: the
+/// run's metrics are the sink stack's).
+#[derive(Default)]
+struct Shown {
+    messages: Cell<u64>,
+    rejected: Cell<u64>,
+    updates: Cell<u64>,
 }
 
-impl Sink for Progress<'_> {
+/// The recorder's queue behind a counter of [`Shown`].
+struct Counting<'a> {
+    inner: &'a mut dyn Sink,
+    shown: &'a Shown,
+}
+
+impl Sink for Counting<'_> {
     fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
-        self.metrics.add(m);
-        self.messages += 1;
-        self.rejected += u64::from(matches!(m, Message::RejectedDatagram(_)));
-        self.inner.record(log, publish, m)
-    }
-    fn progress(&mut self, now_ns: u64) {
-        if now_ns >= self.last_shown_ns + 1_000_000_000 {
-            self.last_shown_ns = now_ns;
-            let updates = self.metrics.finish().formation.updates;
-            let viewers = self.live.map_or(String::new(), |l| format!(", {}", viewers_text(l.viewers())));
-            self.bar.set_message(format!(
-                "capturing: {:.0} s, {updates} updates, {} messages, {} rejected datagrams{viewers}",
-                now_ns as f64 / 1e9,
-                self.messages,
-                self.rejected
-            ));
+        let bump = |c: &Cell<u64>| c.set(c.get() + 1);
+        bump(&self.shown.messages);
+        match m {
+            Message::RejectedDatagram(_) => bump(&self.shown.rejected),
+            Message::VelocityCommand(c) if !c.stop => bump(&self.shown.updates),
+            _ => {}
         }
+        self.inner.record(log, publish, m)
     }
 }
 
@@ -87,10 +83,11 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         link.devices.len(),
         field.centre
     );
-    await_devices(&mut link, Duration::from_secs_f64(a.wait), crate::interrupt::requested)?;
+    let stop = crate::interrupt::stop_token();
+    await_devices(&mut link, Duration::from_secs_f64(a.wait), &stop)?;
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &field, cfg.delta_ns());
-    let info = RunInfo::field(&cfg, strategy, link.clock().origin_unix_ns());
+    let info = RunInfo::field(&cfg, strategy, link.origin_unix_ns());
     let mut recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
     // The tap runs on the recorder's thread, behind the queue: the control loop never sees it.
     if let Some(l) = &live {
@@ -110,19 +107,29 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     }
     let bar =
         if std::io::stderr().is_terminal() { ProgressBar::new_spinner() } else { ProgressBar::hidden() };
-    let mut progress = Progress {
-        inner: &mut queued,
-        bar,
-        metrics: MetricsAccumulator::new(),
-        messages: 0,
-        rejected: 0,
-        last_shown_ns: 0,
-        live: live.as_ref(),
+    let shown = Shown::default();
+    let mut last_shown_ns = 0;
+    let mut show = |now_ns: u64| {
+        if now_ns >= last_shown_ns + 1_000_000_000 {
+            last_shown_ns = now_ns;
+            let viewers = live.as_ref().map_or(String::new(), |l| format!(", {}", viewers_text(l.viewers())));
+            bar.set_message(format!(
+                "capturing: {:.0} s, {} updates, {} messages, {} rejected datagrams{viewers}",
+                now_ns as f64 / 1e9,
+                shown.updates.get(),
+                shown.messages.get(),
+                shown.rejected.get()
+            ));
+        }
     };
-    let capture =
-        formlog_core::field::capture::run(&cfg, strategy, link, crate::interrupt::requested, &mut progress);
-    progress.bar.finish_and_clear();
-    let metrics = progress.metrics.finish();
+    let mut rt = Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show);
+    let mut counting = Counting { inner: &mut queued, shown: &shown };
+    let mut out = RunSink::new(&mut counting);
+    let capture = formlog_core::field::capture::run(&cfg, strategy, link, &mut rt, &mut out);
+    drop(rt);
+    bar.finish_and_clear();
+    let metrics = out.metrics();
+    drop(out);
     let report = capture.world.report(queued.high_water(), &capture.unstopped, &scheduling, memory);
     let recorder = queued.finish()?;
     let (end_ns, interrupted, failure) = match &capture.outcome {

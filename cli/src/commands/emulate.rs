@@ -10,26 +10,18 @@ use crate::files::{PartialOutput, SyncingFile};
 use crate::output::progress_bar;
 use formlog_core::analysis::metrics::RunMetrics;
 use formlog_core::config::field::{camera_name, robot_name};
+use formlog_core::field::clock::CentreClock;
 use formlog_core::field::emulator::clock::WireClock;
 use formlog_core::field::emulator::machine::{Emulator, END_MARGIN_NS};
-use formlog_core::field::emulator::runtime::{self, Clock, Ending, Sockets};
+use formlog_core::field::emulator::runtime::{self, Ending, Sockets};
 use formlog_core::field::emulator::{EmulatorError, Stats};
 use formlog_core::field::wire::read_key;
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{RunInfo, WorldKind};
-use formlog_core::sink::{Metered, NullSink, Sink};
+use formlog_core::runtime::RunSink;
+use formlog_core::sink::{NullSink, Sink};
 use formlog_core::{Config, Strategy};
 use std::path::{Path, PathBuf};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
-
-/// The monotonic clock from the emulator's start.
-struct Monotonic(Instant);
-
-impl Clock for Monotonic {
-    fn now_ns(&self) -> u64 {
-        self.0.elapsed().as_nanos() as u64
-    }
-}
 
 /// Runs the verb.
 pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
@@ -40,9 +32,9 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     // Ctrl-C, SIGTERM and SIGHUP end the emulation; the truth recording is then finished validly.
     crate::interrupt::stop_gracefully();
     let sockets = Sockets::bind(field)?;
-    let clock = Monotonic(Instant::now());
-    let unix_at_start =
-        SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+    // Emulator time: the monotonic clock from now, whose Unix time is the wire clocks' start.
+    let clock = CentreClock::start();
+    let unix_at_start = clock.origin_unix_ns();
     let mut truth = match &a.truth {
         Some(path) => Some(TruthFile::create(path, a.force, &cfg, unix_at_start)?),
         None => None,
@@ -53,7 +45,7 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let mut emulator = Emulator::new(&played, wire, unix_at_start, key)?;
     let (ending, stats) = match truth.as_mut() {
         Some(t) => {
-            let mut metered = Metered::new(&mut t.recorder);
+            let mut metered = RunSink::new(&mut t.recorder);
             let done = emulate(&mut emulator, &sockets, &clock, &cfg, &mut metered)?;
             t.metrics = Some(metered.metrics());
             done
@@ -89,7 +81,7 @@ fn without(cfg: &Config, names: &[String]) -> anyhow::Result<Config> {
 fn emulate(
     emulator: &mut Emulator,
     sockets: &Sockets,
-    clock: &Monotonic,
+    clock: &CentreClock,
     cfg: &Config,
     truth: &mut dyn Sink,
 ) -> anyhow::Result<(Ending, Stats)> {
@@ -105,7 +97,7 @@ fn emulate(
             s.commands,
             s.rejected_total()
         ));
-        !crate::interrupt::requested()
+        !crate::interrupt::stop_token().is_requested()
     };
     let ending = runtime::run(emulator, sockets, clock, truth, &mut watch)?;
     bar.finish_and_clear();

@@ -5,10 +5,11 @@
 use crate::cli::PlayArgs;
 use crate::exit::{Code, InputError};
 use crate::live_view::LiveView;
-use crate::pace::{check_rate, Pacer};
+use crate::pace::check_rate;
 use formlog_core::recording::inspect::inspect;
 use formlog_core::recording::reader::{Item, RecordingReader};
 use formlog_core::recording::tap::Tap;
+use formlog_core::runtime::{Clock, PacedClock, StopToken};
 use std::collections::BTreeSet;
 
 /// Runs the verb.
@@ -25,7 +26,7 @@ pub fn run(a: PlayArgs) -> anyhow::Result<Code> {
         a.start
     );
     let mut tap = live.tap();
-    serve(&a.file, from, &Pacer::new(from, rate), tap.as_mut())?;
+    serve(&a.file, from, &PacedClock::new(from, rate), tap.as_mut())?;
     drop(tap);
     eprintln!("{}", crate::live_view::summary(&live.finish()));
     Ok(Code::Ok)
@@ -43,9 +44,11 @@ fn start_offset_ns(start_s: f64, length_ns: u64) -> Result<u64, InputError> {
 
 /// Every message from `from_ns` on, each when due; channels are advertised when first read,
 /// so a viewer sees every topic even when playing from the middle.
-fn serve(file: &std::path::Path, from_ns: u64, pacer: &Pacer, tap: &mut dyn Tap) -> anyhow::Result<()> {
+fn serve(file: &std::path::Path, from_ns: u64, clock: &PacedClock, tap: &mut dyn Tap) -> anyhow::Result<()> {
     let mut reader = RecordingReader::open(file)?;
     let mut announced = BTreeSet::new();
+    // Play is not a graceful verb: Ctrl-C exits (130) from inside the wait, so nothing sets this.
+    let never = StopToken::new();
     loop {
         let (id, topic, schema, log_time, data) = match reader.next() {
             None => return Ok(()),
@@ -63,8 +66,7 @@ fn serve(file: &std::path::Path, from_ns: u64, pacer: &Pacer, tap: &mut dyn Tap)
             tap.channel(id, &topic, &schema, reader.schema_data(id).unwrap_or_default());
         }
         if log_time >= from_ns {
-            // Play is not a graceful verb: Ctrl-C exits (130) from inside the wait.
-            pacer.wait_until(log_time, || false);
+            clock.wait_until(log_time, &never);
             tap.message(id, log_time, &data);
         }
     }

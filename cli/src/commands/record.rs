@@ -6,48 +6,13 @@ use crate::exit::Code;
 use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
 use crate::output::progress_bar;
-use crate::pace::{check_rate, Pacer};
+use crate::pace::check_rate;
 use formlog_core::recording::pipelined::{Pipelined, BATCH};
 use formlog_core::recording::writer::Recorder;
 use formlog_core::recording::{EndInfo, RunInfo};
-use formlog_core::schemas::Message;
-use formlog_core::sink::{Sink, SinkError};
+use formlog_core::runtime::{PacedClock, RunSink, Runtime};
 use formlog_core::Strategy;
-use indicatif::ProgressBar;
-use std::io::{Seek, Write};
 use std::time::Instant;
-
-/// The recorder seen by the engine, with a progress bar and a graceful stop on a signal;
-/// with `--realtime`, each Δ waits for the wall clock. The recorder runs on its own thread
-/// (same bytes; the simulation does not wait on it).
-struct Recording<'a, W: Write + Seek + Send + 'static> {
-    recorder: Pipelined<W>,
-    bar: &'a ProgressBar,
-    delta_ns: u64,
-    pacer: Option<Pacer>,
-    live: Option<&'a LiveView>,
-}
-
-impl<W: Write + Seek + Send + 'static> Sink for Recording<'_, W> {
-    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
-        self.recorder.record(log, publish, m)
-    }
-    fn progress(&mut self, now_ns: u64) {
-        if let Some(p) = &self.pacer {
-            // A stop request ends the wait; should_stop then ends the run.
-            p.wait_until(now_ns, crate::interrupt::requested);
-        }
-        if now_ns.is_multiple_of(100 * self.delta_ns) {
-            self.bar.set_position(now_ns / self.delta_ns);
-            if let Some(live) = self.live {
-                self.bar.set_message(format!("recording, {}", viewers_text(live.viewers())));
-            }
-        }
-    }
-    fn should_stop(&self) -> bool {
-        crate::interrupt::requested()
-    }
-}
 
 /// Runs the verb.
 pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
@@ -65,14 +30,28 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     }
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
     let started = Instant::now();
-    let pacer = a.realtime.then(|| Pacer::new(0, rate));
     // Paced, every message goes to the recorder (and the live view) at once.
     let batch = if a.realtime { 1 } else { BATCH };
-    let recorder = Pipelined::with_batches_of(batch, recorder, &a.out);
-    let mut sink = Recording { recorder, bar: &bar, delta_ns: cfg.delta_ns(), pacer, live: live.as_ref() };
-    let outcome = formlog_core::run(&cfg, strategy, &mut sink)?;
+    // The recorder runs on its own thread (same bytes; the simulation does not wait on it).
+    let mut recorder = Pipelined::with_batches_of(batch, recorder, &a.out);
+    let delta_ns = cfg.delta_ns();
+    let mut show = |now_ns: u64| {
+        if now_ns.is_multiple_of(100 * delta_ns) {
+            bar.set_position(now_ns / delta_ns);
+            if let Some(live) = &live {
+                bar.set_message(format!("recording, {}", viewers_text(live.viewers())));
+            }
+        }
+    };
+    let rt = match a.realtime {
+        true => Runtime::new(PacedClock::new(0, rate)),
+        false => Runtime::simulated(),
+    };
+    let mut rt = rt.stopped_by(crate::interrupt::stop_token()).observed_by(&mut show);
+    let outcome = formlog_core::sim::run_on(&cfg, strategy, &mut rt, &mut RunSink::new(&mut recorder))?;
+    drop(rt);
     bar.finish_and_clear();
-    let recorder = sink.recorder.drain()?;
+    let recorder = recorder.drain()?;
     let messages = recorder.messages_written();
     let live_stats = live.map(LiveView::finish);
     let end = EndInfo {

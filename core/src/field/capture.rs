@@ -4,9 +4,9 @@
 use crate::config::Config;
 use crate::controller::centre::Centre;
 use crate::controller::trigger::Strategy;
-use crate::driver::{drive, RunOutcome};
 use crate::field::link::{missing, Link};
 use crate::field::live::LiveWorld;
+use crate::runtime::{drive, RunOutcome, RunSink, Runtime, StopToken};
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::Message;
 use std::time::Duration;
@@ -31,10 +31,10 @@ pub enum CaptureError {
 }
 
 /// Waits until every device has said hello (answering each), for at most `wait`.
-pub fn await_devices(link: &mut Link, wait: Duration, stop: fn() -> bool) -> Result<(), CaptureError> {
+pub fn await_devices(link: &mut Link, wait: Duration, stop: &StopToken) -> Result<(), CaptureError> {
     let deadline = link.clock().now_ns() + wait.as_nanos() as u64;
     while !missing(&link.devices).is_empty() {
-        if stop() {
+        if stop.is_requested() {
             return Err(CaptureError::Interrupted);
         }
         let now = link.clock().now_ns();
@@ -74,27 +74,27 @@ pub struct Capture {
     pub unstopped: Vec<u32>,
 }
 
-/// Runs the Centre against the devices from now until the run's end (or `stop`), every
-/// message to `sink`; then stops every robot (recorded) and says goodbye — also when the
-/// run failed.
+/// Runs the Centre against the devices from now until the run's end (or the runtime's
+/// stop), every message through `out`; then stops every robot (recorded through `out` too,
+/// so `formlog.end` counts from one place) and says goodbye — also when the run failed.
 pub fn run(
     cfg: &Config,
     strategy: Strategy,
     mut link: Link,
-    stop: fn() -> bool,
-    sink: &mut dyn Sink,
+    rt: &mut Runtime<'_>,
+    out: &mut RunSink<'_>,
 ) -> Capture {
     let early = link.take_early_rejections();
-    let mut world = LiveWorld::new(link, stop);
+    let mut world = LiveWorld::new(link);
     if let Err(e) =
-        early.into_iter().try_for_each(|r| sink.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r)))
+        early.into_iter().try_for_each(|r| out.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r)))
     {
-        let unstopped = world.stop_robots(sink);
+        let unstopped = world.stop_robots(out);
         return Capture { outcome: Err(e), world, unstopped };
     }
     let mut centre = Centre::new(cfg, strategy);
     let start = world.now_ns();
-    let outcome = drive(&mut centre, &mut world, start, sink);
-    let unstopped = world.stop_robots(sink);
+    let outcome = drive(&mut centre, &mut world, start, rt, out);
+    let unstopped = world.stop_robots(out);
     Capture { outcome, world, unstopped }
 }

@@ -5,7 +5,8 @@
 //! are still measured and logged, so a bad synchronization shows.
 
 use crate::config::field::ClockPolicy;
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use crate::runtime::{Clock, StopToken};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// Unix-epoch time now, ns.
 pub fn unix_now_ns() -> u64 {
@@ -33,6 +34,15 @@ impl CentreClock {
     /// The origin as Unix-epoch ns (recorded as `origin_unix_ns`).
     pub fn origin_unix_ns(&self) -> u64 {
         self.origin_unix_ns
+    }
+}
+
+impl Clock for CentreClock {
+    fn now_ns(&self) -> u64 {
+        CentreClock::now_ns(self)
+    }
+    fn wait_until(&self, t_ns: u64, stop: &StopToken) -> bool {
+        crate::runtime::clock::sleep_until(self.origin + Duration::from_nanos(t_ns), stop)
     }
 }
 

@@ -1,15 +1,64 @@
 //! The Centre's end of the network: one UDP socket, the devices the scenario lists, their
 //! clocks, and every datagram in (through the [`Gate`]) and out (with the Centre's session
 //! and rising sequence numbers). Refused datagrams are counted by reason.
+//!
+//! The link is sans IO below its [`Transport`]: a capture puts it on a UDP socket and the
+//! monotonic clock ([`Link::open`]); tests and the in-memory emulator put it on scripted
+//! datagrams and a virtual clock ([`Link::over`]), so the capture's behaviour is tested
+//! deterministically without sockets.
 
 use crate::config::field::{camera_name, robot_name, FieldConfig};
 use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
 use crate::field::wire::{encode, Admitted, Gate, Key, Reason, Rejection, Role};
+use crate::runtime::Clock;
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::RejectedDatagram;
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
 use std::time::Duration;
+
+/// How datagrams leave and arrive: a UDP socket in a capture, a script in tests.
+pub trait Transport: Send {
+    /// Sends one datagram to `to`; false when it could not be handed over (the datagram is
+    /// then lost, as on any network).
+    fn send_to(&mut self, bytes: &[u8], to: SocketAddr) -> bool;
+    /// Waits up to `timeout` for one datagram, copied into `buf`: its length and sender.
+    fn receive(&mut self, buf: &mut [u8], timeout: Duration) -> Option<(usize, SocketAddr)>;
+    /// The address the Centre is reached at.
+    fn local_addr(&self) -> SocketAddr;
+}
+
+/// The Centre's UDP socket (non-blocking, waited on with `ppoll`).
+pub struct UdpTransport {
+    socket: UdpSocket,
+}
+
+impl UdpTransport {
+    /// Binds `addr`.
+    pub fn bind(addr: SocketAddr) -> Result<Self, BindError> {
+        let socket = UdpSocket::bind(addr).map_err(|source| BindError { addr, source })?;
+        socket.set_nonblocking(true).map_err(|source| BindError { addr, source })?;
+        Ok(UdpTransport { socket })
+    }
+}
+
+impl Transport for UdpTransport {
+    fn send_to(&mut self, bytes: &[u8], to: SocketAddr) -> bool {
+        self.socket.send_to(bytes, to).is_ok()
+    }
+    fn receive(&mut self, buf: &mut [u8], timeout: Duration) -> Option<(usize, SocketAddr)> {
+        if !wait_readable(&self.socket, timeout) {
+            return None;
+        }
+        // Readable: the (non-blocking) read returns at once; an error is an ICMP
+        // port-unreachable from a device not up yet, and the like.
+        self.socket.recv_from(buf).ok()
+    }
+    fn local_addr(&self) -> SocketAddr {
+        self.socket.local_addr().expect("a bound socket has an address")
+    }
+}
 
 /// The most refused datagrams kept from before the recording began.
 pub const MAX_EARLY_REJECTIONS: usize = 10_000;
@@ -51,12 +100,13 @@ pub enum Incoming {
 
 /// The Centre's socket and what it knows of the devices.
 pub struct Link {
-    socket: UdpSocket,
+    transport: Box<dyn Transport>,
     gate: Gate,
     key: Option<Key>,
     session: u64,
     seq: u64,
-    clock: CentreClock,
+    clock: Arc<dyn Clock>,
+    origin_unix_ns: u64,
     /// The devices, cameras first, in id order.
     pub devices: Vec<Device>,
     rejected: BTreeMap<Reason, u64>,
@@ -94,10 +144,23 @@ impl Link {
     /// Binds the Centre's address; the run's clock starts now (t = 0, recorded as the
     /// origin), and the Centre starts when the devices are ready.
     pub fn open(field: &FieldConfig, robots: u32, key: Option<Key>) -> Result<Link, BindError> {
-        let addr = field.centre_addr();
-        let socket = UdpSocket::bind(addr).map_err(|source| BindError { addr, source })?;
-        socket.set_nonblocking(true).map_err(|source| BindError { addr, source })?;
+        let transport = UdpTransport::bind(field.centre_addr())?;
         let clock = CentreClock::start();
+        let origin = clock.origin_unix_ns();
+        Ok(Link::over(Box::new(transport), Arc::new(clock), origin, field, robots, key, unix_now_ns()))
+    }
+
+    /// The link on any transport and clock: `origin_unix_ns` is the Unix time of the
+    /// clock's t = 0, `session` the Centre's session number.
+    pub fn over(
+        transport: Box<dyn Transport>,
+        clock: Arc<dyn Clock>,
+        origin_unix_ns: u64,
+        field: &FieldConfig,
+        robots: u32,
+        key: Option<Key>,
+        session: u64,
+    ) -> Link {
         let devices = field
             .devices()
             .into_iter()
@@ -105,36 +168,42 @@ impl Link {
                 role: Role::of_name(&name).expect("scenario names"),
                 name,
                 addr,
-                clock: DeviceClock::new(field.clock, clock.origin_unix_ns()),
+                clock: DeviceClock::new(field.clock, origin_unix_ns),
                 greeted: false,
                 last_heard_ns: None,
             })
             .collect::<Vec<_>>();
         let peers: Vec<(String, SocketAddr)> = devices.iter().map(|d| (d.name.clone(), d.addr)).collect();
-        Ok(Link {
-            socket,
+        Link {
+            transport,
             gate: Gate::new(&peers, robots, key.clone()),
             key,
-            session: unix_now_ns(),
+            session,
             seq: 0,
             clock,
+            origin_unix_ns,
             devices,
             rejected: BTreeMap::new(),
             early: Vec::new(),
             pings: BTreeMap::new(),
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
-        })
+        }
     }
 
     /// The address the socket is bound to (the configured one; its port when 0 was given).
     pub fn local_addr(&self) -> SocketAddr {
-        self.socket.local_addr().expect("a bound socket has an address")
+        self.transport.local_addr()
     }
 
-    /// The Centre's clock.
-    pub fn clock(&self) -> &CentreClock {
+    /// The Centre's clock (run time, ns from the origin).
+    pub fn clock(&self) -> &Arc<dyn Clock> {
         &self.clock
+    }
+
+    /// The Unix time of the clock's t = 0, ns (recorded as `origin_unix_ns`).
+    pub fn origin_unix_ns(&self) -> u64 {
+        self.origin_unix_ns
     }
 
     /// Datagrams sent and accepted so far.
@@ -174,7 +243,7 @@ impl Link {
             sent_at_ns: self.devices[i].clock.to_device(self.clock.now_ns()),
             body,
         };
-        if self.socket.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr).is_ok() {
+        if self.transport.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr) {
             self.counts.sent += 1;
         }
         self.seq
@@ -209,12 +278,9 @@ impl Link {
     /// bookkeeping of who was heard are handled here; the caller gets every accepted
     /// datagram and every rejection.
     pub fn receive(&mut self, timeout: Duration) -> Incoming {
-        if !wait_readable(&self.socket, timeout) {
+        let Some((len, from)) = self.transport.receive(&mut self.buffer, timeout) else {
             return Incoming::Idle;
-        }
-        // Readable: the (non-blocking) read returns at once; an error is an ICMP
-        // port-unreachable from a device not up yet, and the like.
-        let Ok((len, from)) = self.socket.recv_from(&mut self.buffer) else { return Incoming::Idle };
+        };
         let at_ns = self.clock.now_ns();
         let bytes = self.buffer[..len].to_vec();
         match self.gate.admit(from, &bytes) {

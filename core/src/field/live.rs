@@ -4,10 +4,10 @@
 //! whatever the network did.
 
 use crate::controller::centre::{Emitted, Output};
-use crate::driver::{Horizon, Step, World};
 use crate::field::link::{Incoming, Link};
 use crate::field::realtime::Scheduling;
 use crate::field::wire::Role;
+use crate::runtime::{Ctx, Horizon, Step, World};
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::wire::Body;
 use formlog_schemas::{CameraMeasurement, Message, RobotId, VelocityCommand};
@@ -50,7 +50,6 @@ impl Lateness {
 /// The world of a live capture.
 pub struct LiveWorld {
     link: Link,
-    stop: fn() -> bool,
     next_ping_ns: u64,
     /// How late each tick came.
     pub lateness: Lateness,
@@ -67,11 +66,10 @@ pub struct LiveWorld {
 }
 
 impl LiveWorld {
-    /// A world on an open link whose devices have said hello; `stop` turns true on Ctrl-C.
-    pub fn new(link: Link, stop: fn() -> bool) -> Self {
+    /// A world on an open link whose devices have said hello.
+    pub fn new(link: Link) -> Self {
         LiveWorld {
             link,
-            stop,
             next_ping_ns: 0,
             lateness: Lateness::default(),
             acks: 0,
@@ -95,7 +93,7 @@ impl LiveWorld {
         let rejected = self.link.rejected();
         let by_reason: serde_json::Map<String, serde_json::Value> =
             rejected.iter().map(|(r, n)| (r.name().to_string(), (*n).into())).collect();
-        let origin = self.link.clock().origin_unix_ns() as i128;
+        let origin = self.link.origin_unix_ns() as i128;
         let clocks: Vec<serde_json::Value> = self
             .link
             .devices
@@ -291,10 +289,10 @@ fn stop_command(n: u32, now: u64) -> VelocityCommand {
 }
 
 impl World for LiveWorld {
-    fn advance(&mut self, horizon: Horizon, sink: &mut dyn Sink) -> Result<Step, SinkError> {
+    fn advance(&mut self, horizon: Horizon, ctx: &mut Ctx<'_, '_>) -> Result<Step, SinkError> {
         loop {
             let now = self.now_ns();
-            if (self.stop)() {
+            if ctx.rt.stop_requested() {
                 return Ok(Step::Stopped { at_ns: now });
             }
             self.ping_due(now);
@@ -303,26 +301,21 @@ impl World for LiveWorld {
                 if let Horizon::Tick(due) = horizon {
                     self.lateness.samples.push(now - due);
                 }
-                sink.progress(now);
+                ctx.rt.progress(now);
                 return Ok(Step::Reached { at_ns: now });
             }
             let wait = Duration::from_nanos(horizon.at_ns() - now).min(POLL);
-            if let Some(step) = self.poll(wait, sink)? {
+            if let Some(step) = self.poll(wait, ctx.out)? {
                 return Ok(step);
             }
         }
     }
 
-    fn send(&mut self, outputs: Vec<Emitted>, sink: &mut dyn Sink) -> Result<(), SinkError> {
+    fn send(&mut self, outputs: Vec<Emitted>, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
         for e in &outputs {
             self.send_one(e);
         }
-        for e in outputs {
-            let at = e.at_ns;
-            let message = e.output.into_message();
-            sink.record(at, at, &message)?;
-        }
-        Ok(())
+        outputs.into_iter().try_for_each(|e| ctx.output_left(e.at_ns, e.output))
     }
 }
 

@@ -7,7 +7,7 @@
 
 use super::writer::Recorder;
 use super::LogError;
-use crate::driver::RunOutcome;
+use crate::runtime::RunOutcome;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::Message;
 use std::io::{Seek, Write};

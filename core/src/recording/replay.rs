@@ -14,11 +14,11 @@ use crate::analysis::metrics::RunMetrics;
 use crate::config::{from_table, Config, ConfigError};
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
-use crate::driver::RunOutcome;
 use crate::recording::readahead::ReadAhead;
 use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item};
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
-use crate::sink::{Metered, Sink, SinkError};
+use crate::runtime::{RunOutcome, RunSink};
+use crate::sink::{Sink, SinkError};
 use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message};
 use serde::Serialize;
 use serde_json::Value;
@@ -279,7 +279,7 @@ fn kind_name(kind: InputKind) -> &'static str {
 /// world messages and inputs, replayed Centre outputs).
 pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
     let src = source(path)?;
-    let mut sink = Metered::new(sink);
+    let mut sink = RunSink::new(sink);
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),
         pending: BTreeMap::new(),

@@ -270,7 +270,7 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Ends the recording of a run with the run's own end and metrics.
-    pub fn finish_run(self, outcome: &crate::driver::RunOutcome) -> Result<W, LogError> {
+    pub fn finish_run(self, outcome: &crate::runtime::RunOutcome) -> Result<W, LogError> {
         self.finish(outcome.end_ns, outcome.interrupted, outcome.metrics.clone())
     }
 

@@ -3,6 +3,7 @@
 //! runs (compare, Monte Carlo, sweeps).
 
 pub mod devices;
+pub mod engine;
 pub mod noise;
 pub mod study;
 pub mod sweep;
@@ -11,12 +12,24 @@ pub mod world;
 use crate::config::Config;
 use crate::controller::centre::Centre;
 use crate::controller::trigger::Strategy;
-use crate::driver::{drive, RunOutcome};
+use crate::runtime::{drive, RunOutcome, RunSink, Runtime};
 use crate::sink::{Sink, SinkError};
 
-/// Runs one simulated experiment of `cfg` with `strategy` from t = 0, every message to `sink`.
+/// Runs one simulated experiment of `cfg` with `strategy` from t = 0 as fast as it
+/// computes, every message to `sink`.
 pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunOutcome, SinkError> {
+    run_on(cfg, strategy, &mut Runtime::simulated(), &mut RunSink::new(sink))
+}
+
+/// [`run`] on a given runtime (a paced clock, a stop token, a progress observer) and sink
+/// stack, which keeps the metrics when the run fails.
+pub fn run_on(
+    cfg: &Config,
+    strategy: Strategy,
+    rt: &mut Runtime<'_>,
+    out: &mut RunSink<'_>,
+) -> Result<RunOutcome, SinkError> {
     let mut centre = Centre::new(cfg, strategy);
     let mut world = world::SimWorld::new(cfg);
-    drive(&mut centre, &mut world, 0, sink)
+    drive(&mut centre, &mut world, 0, rt, out)
 }

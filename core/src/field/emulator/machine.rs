@@ -1,7 +1,9 @@
 //! The emulator's state machine, sans IO: datagrams from the Centre in, datagrams to send
 //! out, on an injected clock (emulator time, ns since its start). It plays every camera and
 //! robot of `[field]` with the simulated world's physics, camera model, noise and channel
-//! ([`Devices`]), in a queue of timed events, so the world only moves forward and exactly.
+//! ([`Devices`]), on the simulation's own device [`Engine`] (one event queue, one ordering
+//! rule, the physics moved only at device events), so the world only moves forward and
+//! exactly as a simulated one does.
 
 use super::clock::WireClock;
 use super::faults::{Departure, Faults};
@@ -10,10 +12,10 @@ use super::{EmulatorError, Stats};
 use crate::config::Config;
 use crate::field::wire::{encode, Gate, Key, Role};
 use crate::sim::devices::Devices;
+use crate::sim::engine::{self, Engine, Kind};
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
 use formlog_schemas::{NetworkMessageKind, Pose2D, RobotId};
-use std::collections::BTreeMap;
 use std::net::SocketAddr;
 
 /// A device repeats its hello this often until the Centre's welcome, ns.
@@ -85,16 +87,29 @@ enum Event {
     Stranger,
 }
 
+impl engine::Event for Event {
+    fn kind(&self) -> Kind {
+        match self {
+            Event::Hello(_) => Kind::Hello,
+            Event::Acquire { .. } => Kind::Acquire,
+            Event::Ready { .. } => Kind::CameraReady,
+            Event::Apply { .. } => Kind::Apply,
+            Event::Watchdog(_) => Kind::Watchdog,
+            Event::Truth => Kind::Truth,
+            Event::Depart(_) => Kind::Depart,
+            Event::Stranger => Kind::Stranger,
+        }
+    }
+}
+
 /// The emulated cameras and robots of one scenario.
 pub struct Emulator {
-    devices: Devices,
+    engine: Engine<Event>,
     endpoints: Vec<Endpoint>,
     key: Option<Key>,
     clock: WireClock,
     faults: Faults,
     truth: Truth,
-    queue: BTreeMap<(u64, u64), Event>,
-    inserted: u64,
     now: u64,
     end_ns: u64,
     stats: Stats,
@@ -133,14 +148,12 @@ impl Emulator {
             })
             .collect();
         let mut emulator = Emulator {
-            devices: Devices::new(cfg),
+            engine: Engine::new(Devices::new(cfg)),
             endpoints,
             key,
             clock,
             faults: Faults::new(&field.faults, cfg.run.seed),
             truth: Truth::new(cfg),
-            queue: BTreeMap::new(),
-            inserted: 0,
             now: 0,
             end_ns: cfg.duration_ns() + END_MARGIN_NS,
             stats: Stats::new(),
@@ -162,7 +175,7 @@ impl Emulator {
 
     /// The emulator time of the next event, or of the end.
     pub fn next_deadline_ns(&self) -> u64 {
-        self.queue.keys().next().map_or(self.end_ns, |k| k.0.min(self.end_ns))
+        self.engine.next().map_or(self.end_ns, |(t, _)| t.min(self.end_ns))
     }
 
     /// True once every device had its goodbye, or when the time is up (the latest end, or
@@ -177,25 +190,19 @@ impl Emulator {
     }
 
     fn has_departures(&self) -> bool {
-        self.queue.values().any(|e| matches!(e, Event::Depart(_)))
+        self.engine.any_queued(|e| matches!(e, Event::Depart(_)))
     }
 
     fn push(&mut self, at_ns: u64, event: Event) {
-        self.inserted += 1;
-        self.queue.insert((at_ns.max(self.now), self.inserted), event);
+        self.engine.push(at_ns.max(self.now), event);
     }
 
     /// Runs every event due at or before `now_ns`, in time order; returns the datagrams to
     /// send now. True poses and applied commands go to `truth`.
     pub fn poll(&mut self, now_ns: u64, truth: &mut dyn Sink) -> Result<Vec<Datagram>, SinkError> {
         let mut out = Vec::new();
-        while let Some(entry) = self.queue.first_entry() {
-            if entry.key().0 > now_ns {
-                break;
-            }
-            let ((at, _), event) = entry.remove_entry();
+        while let Some((at, event)) = self.engine.pop_due(now_ns) {
             self.now = self.now.max(at);
-            self.devices.advance_to(self.now);
             if let Some(d) = self.process(event, truth)? {
                 out.push(d);
             }
@@ -222,7 +229,7 @@ impl Emulator {
             }
             Event::Watchdog(i) => self.watchdog(i, truth)?,
             Event::Truth => {
-                self.truth.sample(self.now, self.devices.robots(), truth)?;
+                self.truth.sample(self.now, self.engine.sample(self.now), truth)?;
                 self.push(self.now + self.truth.delta_ns(), Event::Truth);
             }
             Event::Depart(d) => return Ok(Some(d)),
@@ -242,13 +249,12 @@ impl Emulator {
 
     fn acquire(&mut self, camera: usize, robot: RobotId, request_id: u64, acquired_wire_ns: u64) {
         let Role::Camera(id) = self.endpoints[camera].role else { return };
-        let pose = self.devices.robots()[robot.index()].pose;
         // Only the camera that sees the robot (nearest view centre) answers.
-        if self.devices.camera_for(pose.x, pose.y) != Some(id) {
-            return;
-        }
-        if let Some((_, pose, ready_ns)) = self.devices.measure(robot.index()) {
-            self.push(ready_ns, Event::Ready { camera, robot, request_id, acquired_wire_ns, pose });
+        match self.engine.acquire(self.now, robot.index()) {
+            Some((seen_by, pose, ready_ns)) if seen_by == id => {
+                self.push(ready_ns, Event::Ready { camera, robot, request_id, acquired_wire_ns, pose })
+            }
+            _ => {}
         }
     }
 
@@ -269,9 +275,9 @@ impl Emulator {
         }
         self.endpoints[robot].halted |= stop;
         let index = RobotId::try_from(id).expect("ids from 1").index();
-        self.devices.apply_command(index, v, omega);
+        self.engine.apply(self.now, index, v, omega);
         self.stats.commands += 1;
-        let pose = self.devices.robots()[index].pose;
+        let pose = self.engine.devices().robots()[index].pose;
         self.truth.command(index, (v, omega), pose, (self.now, effective_ns, received_ns), stop, truth)
     }
 
@@ -285,7 +291,7 @@ impl Emulator {
         }
         let Role::Robot(id) = self.endpoints[i].role else { return Ok(()) };
         let index = RobotId::try_from(id).expect("ids from 1").index();
-        if self.devices.robots()[index].cmd != (0.0, 0.0) {
+        if self.engine.devices().robots()[index].cmd != (0.0, 0.0) {
             self.stats.watchdog_stops += 1;
             self.apply(i, 0.0, 0.0, self.now, self.now, true, truth)?;
         }
@@ -340,7 +346,8 @@ impl Emulator {
         let bytes = encode(&envelope, self.key.as_ref());
         let previous = e.previous.replace(bytes.clone());
         self.stats.sent += 1;
-        let Some(delivered) = self.devices.transmit(about.0, about.1, self.now, about.2).delivered_at_ns
+        let Some(delivered) =
+            self.engine.devices_mut().transmit(about.0, about.1, self.now, about.2).delivered_at_ns
         else {
             self.stats.lost += 1;
             return;
@@ -358,7 +365,6 @@ impl Emulator {
     /// otherwise ignored.
     pub fn on_datagram(&mut self, now_ns: u64, i: usize, from: SocketAddr, bytes: &[u8]) {
         self.now = self.now.max(now_ns);
-        self.devices.advance_to(self.now);
         if self.mute(i) {
             self.stats.unheard += 1;
             return;

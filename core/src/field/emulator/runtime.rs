@@ -6,6 +6,7 @@
 use super::machine::{Datagram, Emulator, Socket};
 use super::{EmulatorError, Stats};
 use crate::config::field::FieldConfig;
+use crate::runtime::Clock;
 use crate::sink::Sink;
 use formlog_schemas::wire::MAX_DATAGRAM_BYTES;
 use std::io::ErrorKind;
@@ -18,12 +19,6 @@ use std::time::Duration;
 const WATCH_PERIOD: Duration = Duration::from_millis(50);
 /// How often a receiving thread checks whether the run is over.
 const RECEIVE_POLL: Duration = Duration::from_millis(20);
-
-/// Emulator time: ns since the emulator started, on a monotonic clock.
-pub trait Clock: Sync {
-    /// Now, ns.
-    fn now_ns(&self) -> u64;
-}
 
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
