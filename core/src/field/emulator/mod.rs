@@ -8,6 +8,7 @@
 
 pub mod clock;
 pub mod faults;
+pub mod in_memory;
 pub mod machine;
 pub mod runtime;
 pub mod truth;

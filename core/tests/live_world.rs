@@ -1,0 +1,189 @@
+//! The capture's world, sans IO: `field::capture` with its `LiveWorld` driven against the
+//! emulator in memory (`field::emulator::in_memory`) on one virtual clock — no socket, no
+//! wall clock — so late ticks, silent devices, stops and rejected datagrams are tested
+//! deterministically.
+
+use formlog_core::config::{self, Config};
+use formlog_core::field::capture::{await_devices, probe_clocks, run, Capture};
+use formlog_core::field::emulator::clock::WireClock;
+use formlog_core::field::emulator::in_memory::InMemory;
+use formlog_core::field::emulator::machine::Emulator;
+use formlog_core::field::link::Link;
+use formlog_core::runtime::{RunSink, Runtime, StopToken, VirtualClock};
+use formlog_core::schemas::{InputKind, Message};
+use formlog_core::sink::{Sink, SinkError};
+use formlog_core::Strategy;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+
+const MS: u64 = 1_000_000;
+/// Unix time of the run's t = 0 (every clock synchronized to it).
+const UNIX: u64 = 1_800_000_000_000_000_000;
+
+/// Every message with its log and publish times.
+#[derive(Default)]
+struct Log(Vec<(u64, u64, Message)>);
+
+impl Sink for Log {
+    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
+        self.0.push((log, publish, m.clone()));
+        Ok(())
+    }
+}
+
+fn scenario(sets: &[&str]) -> Config {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    config::load("field-loopback", &sets).unwrap()
+}
+
+/// The emulated devices of `cfg` behind an in-memory link; `script` adds stalls,
+/// injections or a stop before the capture starts.
+fn devices(cfg: &Config, clock: &Arc<VirtualClock>) -> InMemory {
+    let field = cfg.field.as_ref().unwrap();
+    let emulator = Emulator::new(cfg, WireClock::new(UNIX, 0.0, 0.0), 100, None).unwrap();
+    let addrs = field.devices().into_iter().map(|(_, a)| a).collect();
+    InMemory::new(emulator, clock.clone(), field.centre_addr(), addrs)
+}
+
+/// A whole capture as `formlog capture` runs it: hellos, clock probe, the run, the stops.
+fn capture(
+    cfg: &Config,
+    strategy: Strategy,
+    script: impl FnOnce(&mut InMemory, &StopToken),
+) -> (Capture, Vec<(u64, u64, Message)>) {
+    let clock = Arc::new(VirtualClock::new());
+    let stop = StopToken::new();
+    let mut transport = devices(cfg, &clock);
+    script(&mut transport, &stop);
+    let field = cfg.field.as_ref().unwrap();
+    let mut link = Link::over(Box::new(transport), clock.clone(), UNIX, field, 3, None, 42);
+    await_devices(&mut link, Duration::from_secs(2), &stop).unwrap();
+    probe_clocks(&mut link, 5);
+    let mut log = Log::default();
+    let mut rt = Runtime::new(clock.clone()).stopped_by(stop);
+    let capture = run(cfg, strategy, link, &mut rt, &mut RunSink::new(&mut log));
+    (capture, log.0)
+}
+
+fn commands(log: &[(u64, u64, Message)], robot: u32) -> Vec<(u64, bool)> {
+    log.iter()
+        .filter_map(|(t, _, m)| match m {
+            Message::VelocityCommand(c) if c.robot_id.get() == robot => Some((*t, c.stop)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_capture_on_a_virtual_clock_is_deterministic_and_ends_with_every_robot_stopped() {
+    let cfg = scenario(&["run.duration=2"]);
+    let (a, log_a) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    let (_, log_b) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    assert!(log_a == log_b, "the same script gives the same messages, times and order");
+    let outcome = a.outcome.unwrap();
+    assert!(!outcome.interrupted);
+    // Periodic: a decision every Δ = 10 ms from t_0 = start + 240 ms for 2 s.
+    assert_eq!(outcome.metrics.formation.updates, 200, "{:?}", outcome.metrics.formation);
+    assert!(a.unstopped.is_empty(), "every robot acknowledged its stop");
+    for robot in 1..=3 {
+        let cmds = commands(&log_a, robot);
+        assert_eq!(cmds.last().map(|c| c.1), Some(true), "robot {robot}'s last command is a stop");
+    }
+    let measured = log_a
+        .iter()
+        .filter(|(_, _, m)| matches!(m, Message::CentreInput(i) if i.kind == InputKind::Measurement))
+        .count();
+    assert!(measured > 150, "the cameras answered ({measured} measurements)");
+}
+
+#[test]
+fn a_late_tick_is_recorded_with_its_lateness_and_runs_every_decision_due() {
+    let cfg = scenario(&["run.duration=2"]);
+    let (on_time, _) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    let (late, log) = capture(&cfg, Strategy::Periodic, |t, _| t.stall(1_000 * MS, 35 * MS));
+    let lateness: Vec<u64> = log
+        .iter()
+        .filter_map(|(_, _, m)| match m {
+            Message::CentreInput(i) if i.kind == InputKind::Tick => i.late_ns,
+            _ => None,
+        })
+        .collect();
+    let worst = *lateness.iter().max().unwrap();
+    // Frozen from 1.000 s to 1.035 s: the first tick due after 1.000 s comes late by 35 ms
+    // less how far after 1.000 s it was due (under a Δ).
+    assert!((25 * MS..=35 * MS).contains(&worst), "one tick late by the stall less under a Δ: {worst}");
+    assert_eq!(
+        lateness.iter().filter(|l| **l > 0).count(),
+        1,
+        "the late tick runs every decision due: {lateness:?}"
+    );
+    // Caught up: every decision of the run was made, none skipped.
+    let decisions: Vec<u64> = log
+        .iter()
+        .filter_map(|(_, _, m)| match m {
+            Message::TriggerDecision(d) => Some(d.t_ns),
+            _ => None,
+        })
+        .collect();
+    assert!(decisions.windows(2).all(|w| w[1] == w[0] + 10 * MS), "one decision every Δ, in order");
+    assert_eq!(
+        late.outcome.unwrap().metrics.formation.updates,
+        on_time.outcome.unwrap().metrics.formation.updates
+    );
+}
+
+#[test]
+fn a_silent_robot_is_reported() {
+    let cfg = scenario(&["run.duration=3", "field.faults.silent_robot=2", "field.faults.silent_at=0.3"]);
+    let (c, _) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    assert_eq!(c.world.silent, vec![2], "robot 2 went quiet 2 s before the end");
+    assert_eq!(c.unstopped, vec![2], "and so acknowledged no stop");
+}
+
+#[test]
+fn a_stop_ends_the_run_where_it_came_and_the_robots_are_stopped() {
+    let cfg = scenario(&["run.duration=3"]);
+    let (c, log) = capture(&cfg, Strategy::Centralized, |t, stop| t.stop_at(1_500 * MS, stop.clone()));
+    let outcome = c.outcome.unwrap();
+    assert!(outcome.interrupted);
+    let start = log
+        .iter()
+        .find_map(|(t, _, m)| {
+            matches!(m, Message::CentreInput(i) if i.kind == InputKind::Start).then_some(*t)
+        })
+        .unwrap();
+    assert!(
+        (1_500 * MS..1_520 * MS).contains(&outcome.end_ns),
+        "ends at the stop: {} (start {start})",
+        outcome.end_ns
+    );
+    for robot in 1..=3 {
+        let cmds = commands(&log, robot);
+        let first_stop = cmds.iter().position(|c| c.1).expect("a stop was sent");
+        assert!(cmds[first_stop..].iter().all(|c| c.1), "robot {robot}: nothing but stops after the first");
+        assert!(cmds[first_stop].0 >= outcome.end_ns);
+    }
+}
+
+#[test]
+fn a_strangers_datagram_is_recorded_as_rejected_and_changes_nothing() {
+    let cfg = scenario(&["run.duration=2"]);
+    let stranger: SocketAddr = "127.0.0.1:9".parse().unwrap();
+    let (clean, clean_log) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    let (dirty, log) =
+        capture(&cfg, Strategy::Periodic, |t, _| t.inject(1_000 * MS, stranger, b"{\"v\":1}".to_vec()));
+    let rejected: Vec<_> = log
+        .iter()
+        .filter_map(|(t, _, m)| match m {
+            Message::RejectedDatagram(r) => Some((*t, r.reason.clone(), r.sender.clone())),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(rejected, vec![(1_000 * MS, "unknown_sender".to_string(), stranger.to_string())]);
+    let without = |log: &[(u64, u64, Message)]| -> Vec<(u64, u64, Message)> {
+        log.iter().filter(|(_, _, m)| !matches!(m, Message::RejectedDatagram(_))).cloned().collect()
+    };
+    assert!(without(&log) == without(&clean_log), "the Centre saw exactly what it saw without the stranger");
+    assert_eq!(dirty.outcome.unwrap().metrics, clean.outcome.unwrap().metrics);
+}
