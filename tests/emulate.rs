@@ -6,9 +6,9 @@
 mod common;
 
 use common::{messages, stderr};
-use formlog_core::field::wire::{encode, Gate, Reason};
-use formlog_core::schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
-use formlog_core::schemas::RobotId;
+use formlog_core::field::{encode, Gate, Reason};
+use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
+use formlog_schemas::RobotId;
 use serde_json::Value;
 use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Stdio};
@@ -391,7 +391,7 @@ fn bad_datagrams_are_ignored_and_counted_by_reason() {
     let seq = c.seq + 1;
     let forged = Envelope { seq, ..stale.clone() };
     stranger.send_to(&encode(&forged, None), cam).unwrap();
-    let pose = formlog_core::schemas::Pose2D { x: 0.0, y: 0.0, theta: 0.0 };
+    let pose = formlog_schemas::Pose2D { x: 0.0, y: 0.0, theta: 0.0 };
     let body = Body::Measurement { robot_id: robots(&[1])[0], request_id: 1, acquired_at_ns: 0, pose };
     c.send("camera_1", body); // the Centre may not send measurements
     c.send(

@@ -6,7 +6,7 @@
 mod common;
 
 use common::{json, logged_messages, run, stderr, stdout};
-use formlog_core::controller::control::{control_law, Gains};
+use formlog_core::controller::{control_law, Gains};
 use formlog_schemas::{Pose2D, ReferenceState};
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -5,7 +5,7 @@
 //! (R1 blue, R2 red, R3 black, formation green) and strategy in Fig. 5 (periodic blue,
 //! decentralized red, centralized black, reference green), in `plot` and `compare --plot`.
 
-use formlog_core::analysis::plotdata::{PlotData, RobotSeries};
+use formlog_core::analysis::{PlotData, RobotSeries};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::CoordTranslate;
 use plotters::element::DashedPathElement;

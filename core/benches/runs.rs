@@ -30,8 +30,8 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use formlog_core::config::{self, Config};
 use formlog_core::run;
-use formlog_core::sim::study::monte_carlo;
-use formlog_core::sink::NullSink;
+use formlog_core::sim::monte_carlo;
+use formlog_core::NullSink;
 use formlog_core::Strategy;
 use std::hint::black_box;
 use std::time::Duration;

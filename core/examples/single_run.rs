@@ -7,7 +7,7 @@
 //! cargo run --release -p formlog-core --example single_run -- [SCENARIO] [STRATEGY] [REPS]
 //! ```
 
-use formlog_core::sink::NullSink;
+use formlog_core::NullSink;
 use formlog_core::{config, run, Strategy};
 use std::hint::black_box;
 use std::time::Instant;

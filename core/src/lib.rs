@@ -9,6 +9,9 @@
 //!
 //! [`config`] (the scenario) is shared by all of them.
 #![warn(missing_docs)]
+// Without `tools` the crate is the controller layer alone, built to prove it needs none of
+// the tools' dependencies; what it offers there is used by the layers left out.
+#![cfg_attr(not(feature = "tools"), allow(dead_code))]
 
 #[cfg(feature = "tools")]
 pub mod analysis;
@@ -38,3 +41,5 @@ pub use formlog_schemas as schemas;
 pub use runtime::RunOutcome;
 #[cfg(feature = "tools")]
 pub use sim::run;
+#[cfg(feature = "tools")]
+pub use sink::{NullSink, Sink, SinkError};

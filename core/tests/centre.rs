@@ -4,13 +4,13 @@
 //! 130 ms before it, and a run started at t = 0 has its first update at t_0 = 240 ms
 //! (decided at 110 ms, leaving at 120 ms).
 
-use formlog_core::analysis::metrics::MetricsAccumulator;
+use formlog_core::analysis::MetricsAccumulator;
 use formlog_core::config;
-use formlog_core::controller::centre::{Centre, Emitted, Output, Telemetry};
-use formlog_core::schemas::{
+use formlog_core::controller::{Centre, Emitted, Output, Telemetry};
+use formlog_core::Strategy;
+use formlog_schemas::{
     CameraMeasurement, InputKind, MeasurementRequest, Pose2D, RobotId, TriggerDecision, TriggerReason,
 };
-use formlog_core::Strategy;
 
 const MS: u64 = 1_000_000;
 

@@ -1,12 +1,12 @@
 //! The Centre's end of the network on loopback: the hello handshake, clock probes, and
 //! untrusted datagrams (a seeded fuzz: every one refused, counted by reason, none a crash).
 
-use formlog_core::config::field::{ClockPolicy, FieldConfig, FieldDevice};
-use formlog_core::field::capture::{await_devices, probe_clocks, CaptureError};
-use formlog_core::field::link::{Incoming, Link};
-use formlog_core::field::wire::{encode, Reason};
+use formlog_core::config::{ClockPolicy, FieldConfig, FieldDevice};
+use formlog_core::field::{await_devices, probe_clocks, CaptureError};
+use formlog_core::field::{encode, Reason};
+use formlog_core::field::{Incoming, Link};
 use formlog_core::runtime::StopToken;
-use formlog_core::schemas::wire::{Body, Envelope, WIRE_VERSION};
+use formlog_schemas::wire::{Body, Envelope, WIRE_VERSION};
 use std::net::UdpSocket;
 use std::time::Duration;
 

@@ -3,8 +3,8 @@
 //! whatever `recover` writes must itself read back cleanly.
 
 use formlog_core::config;
-use formlog_core::recording::reader::RecordingReader;
-use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::Recorder;
+use formlog_core::recording::RecordingReader;
 use formlog_core::recording::{inspect, recover, RunInfo};
 use formlog_core::run;
 use formlog_core::Strategy as Trigger;
@@ -73,9 +73,9 @@ proptest! {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.mcap");
         std::fs::write(&path, apply(&m)).unwrap();
-        let _ = inspect::inspect(&path);
+        let _ = inspect(&path);
         let _ = read_all(&path);
-        if let Ok((report, out)) = recover::recover(&path, Cursor::new(Vec::new()), Path::new("out.mcap")) {
+        if let Ok((report, out)) = recover(&path, Cursor::new(Vec::new()), Path::new("out.mcap")) {
             let fixed = dir.path().join("fixed.mcap");
             std::fs::write(&fixed, out.into_inner()).unwrap();
             let n = read_all(&fixed);
@@ -90,10 +90,10 @@ fn the_unmutated_recording_reads_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("ok.mcap");
     std::fs::write(&path, recording()).unwrap();
-    let i = inspect::inspect(&path).unwrap();
+    let i = inspect(&path).unwrap();
     assert!(i.from_summary && i.run.is_some() && i.end.is_some());
     assert!(read_all(&path).unwrap() >= i.message_count);
-    let (report, _) = recover::recover(&path, Cursor::new(Vec::new()), Path::new("out.mcap")).unwrap();
+    let (report, _) = recover(&path, Cursor::new(Vec::new()), Path::new("out.mcap")).unwrap();
     assert!(report.lossless());
     assert_eq!(report.recovered_messages, i.message_count);
 }

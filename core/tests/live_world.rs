@@ -4,15 +4,15 @@
 //! deterministically.
 
 use formlog_core::config::{self, Config};
-use formlog_core::field::capture::{await_devices, probe_clocks, run, Capture};
-use formlog_core::field::emulator::clock::WireClock;
-use formlog_core::field::emulator::in_memory::InMemory;
-use formlog_core::field::emulator::machine::Emulator;
-use formlog_core::field::link::Link;
+use formlog_core::field::Emulator;
+use formlog_core::field::InMemory;
+use formlog_core::field::Link;
+use formlog_core::field::WireClock;
+use formlog_core::field::{await_devices, capture as run_capture, probe_clocks, Capture};
 use formlog_core::runtime::{RunSink, Runtime, StopToken, VirtualClock};
-use formlog_core::schemas::{InputKind, Message};
-use formlog_core::sink::{Sink, SinkError};
 use formlog_core::Strategy;
+use formlog_core::{Sink, SinkError};
+use formlog_schemas::{InputKind, Message};
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
@@ -62,7 +62,7 @@ fn capture(
     probe_clocks(&mut link, 5);
     let mut log = Log::default();
     let mut rt = Runtime::new(clock.clone()).stopped_by(stop);
-    let capture = run(cfg, strategy, link, &mut rt, &mut RunSink::new(&mut log));
+    let capture = run_capture(cfg, strategy, link, &mut rt, &mut RunSink::new(&mut log));
     (capture, log.0)
 }
 

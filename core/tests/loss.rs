@@ -3,12 +3,12 @@
 //! formation tracks nearly as well as without loss (the targets of the hardening issue,
 //! over seeds 1–20 at 5 % loss).
 
-use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::analysis::RunMetrics;
 use formlog_core::config;
 use formlog_core::run;
-use formlog_core::schemas::{Message, RobotId};
-use formlog_core::sink::{NullSink, Sink, SinkError};
 use formlog_core::Strategy;
+use formlog_core::{NullSink, Sink, SinkError};
+use formlog_schemas::{Message, RobotId};
 use rayon::prelude::*;
 
 fn lab(seed: u64, loss: f64) -> config::Config {

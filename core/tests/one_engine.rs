@@ -4,15 +4,15 @@
 //! memory), the simulation through `World::send`; neither world is told about the other.
 
 use formlog_core::config::{self, Config};
-use formlog_core::controller::centre::{Emitted, Output};
-use formlog_core::field::emulator::clock::WireClock;
-use formlog_core::field::emulator::machine::Emulator;
-use formlog_core::field::wire::encode;
+use formlog_core::controller::{Emitted, Output};
+use formlog_core::field::encode;
+use formlog_core::field::Emulator;
+use formlog_core::field::WireClock;
 use formlog_core::runtime::{Ctx, Horizon, RunSink, Runtime, World};
-use formlog_core::schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
-use formlog_core::schemas::{MeasurementRequest, Message, RobotId, TruePose, VelocityCommand};
-use formlog_core::sim::world::SimWorld;
-use formlog_core::sink::{Sink, SinkError};
+use formlog_core::sim::SimWorld;
+use formlog_core::{Sink, SinkError};
+use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
+use formlog_schemas::{MeasurementRequest, Message, RobotId, TruePose, VelocityCommand};
 
 const MS: u64 = 1_000_000;
 /// The wire clocks' Unix time at t = 0 (synchronized devices: wire = UNIX + t).

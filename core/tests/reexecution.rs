@@ -7,14 +7,14 @@
 //! and wakes the Centre's ticks up to 30 ms late.
 
 use formlog_core::config::{self, Config};
-use formlog_core::controller::centre::{Centre, Emitted, Output};
-use formlog_core::recording::replay::reexecute;
-use formlog_core::recording::writer::Recorder;
+use formlog_core::controller::{Centre, Emitted, Output};
+use formlog_core::recording::reexecute;
+use formlog_core::recording::Recorder;
 use formlog_core::recording::RunInfo;
 use formlog_core::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
-use formlog_core::schemas::{CameraMeasurement, Message, Pose2D};
-use formlog_core::sink::{NullSink, SinkError};
 use formlog_core::Strategy;
+use formlog_core::{NullSink, SinkError};
+use formlog_schemas::{CameraMeasurement, Message, Pose2D};
 use proptest::prelude::*;
 
 const MS: u64 = 1_000_000;

@@ -3,9 +3,9 @@
 
 use formlog_core::config::{self, Config};
 use formlog_core::run;
-use formlog_core::schemas::{Message, RobotId, TriggerReason};
-use formlog_core::sink::{Sink, SinkError};
 use formlog_core::Strategy;
+use formlog_core::{Sink, SinkError};
+use formlog_schemas::{Message, RobotId, TriggerReason};
 
 /// Keeps every message with its log time.
 #[derive(Default)]
@@ -199,7 +199,7 @@ fn the_papers_trend_holds() {
     // d_RMS of the same magnitude (within a factor of two).
     for (name, limit) in [("paper-sim", 0.03), ("paper-lab", 0.10)] {
         let cfg = config::load(name, &[]).unwrap();
-        let results = formlog_core::sim::study::compare(&cfg, &Strategy::ALL).unwrap();
+        let results = formlog_core::sim::compare(&cfg, &Strategy::ALL).unwrap();
         let periodic = &results[0].1;
         for (s, m) in &results[1..] {
             let share = m.formation.updates as f64 / periodic.formation.updates as f64;

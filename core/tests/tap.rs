@@ -3,9 +3,9 @@
 //! nothing in the file.
 
 use formlog_core::config;
-use formlog_core::recording::tap::Tap;
-use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::Recorder;
 use formlog_core::recording::RunInfo;
+use formlog_core::recording::Tap;
 use formlog_core::{run, Strategy};
 use std::collections::BTreeMap;
 use std::io::Cursor;
@@ -80,8 +80,8 @@ fn a_tapped_recording_is_byte_identical_to_an_untapped_one() {
 /// from the latest UKF state and reference of each robot, at most every 100 ms of log time.
 #[test]
 fn a_field_recording_views_the_estimates_and_references() {
-    use formlog_core::schemas::{Message, Pose2D, Reference, ReferenceState, RobotId, UkfPhase, UkfState};
-    use formlog_core::sink::Sink;
+    use formlog_core::Sink;
+    use formlog_schemas::{Message, Pose2D, Reference, ReferenceState, RobotId, UkfPhase, UkfState};
     let cfg = config::load("field-loopback", &[]).unwrap();
     let info = RunInfo::field(&cfg, Strategy::Periodic, 1);
     let mut rec = Recorder::new("f.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();

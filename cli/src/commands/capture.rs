@@ -7,18 +7,18 @@ use crate::cli::CaptureArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
-use formlog_core::config::field::{ClockPolicy, FieldConfig};
-use formlog_core::field::capture::{await_devices, probe_clocks};
-use formlog_core::field::link::Link;
-use formlog_core::field::queue::{QueuedSink, QUEUE_CAPACITY};
+use formlog_core::config::{ClockPolicy, FieldConfig};
+use formlog_core::field::read_key;
 use formlog_core::field::realtime::{self, Scheduling};
-use formlog_core::field::wire::read_key;
-use formlog_core::recording::writer::Recorder;
+use formlog_core::field::Link;
+use formlog_core::field::{await_devices, probe_clocks};
+use formlog_core::field::{QueuedSink, QUEUE_CAPACITY};
+use formlog_core::recording::Recorder;
 use formlog_core::recording::{EndInfo, RunInfo};
 use formlog_core::runtime::{RunSink, Runtime};
-use formlog_core::schemas::Message;
-use formlog_core::sink::{Sink, SinkError};
 use formlog_core::{Config, Strategy};
+use formlog_core::{Sink, SinkError};
+use formlog_schemas::Message;
 use indicatif::ProgressBar;
 use std::cell::Cell;
 use std::io::IsTerminal;
@@ -125,7 +125,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let mut rt = Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show);
     let mut counting = Counting { inner: &mut queued, shown: &shown };
     let mut out = RunSink::new(&mut counting);
-    let capture = formlog_core::field::capture::run(&cfg, strategy, link, &mut rt, &mut out);
+    let capture = formlog_core::field::capture(&cfg, strategy, link, &mut rt, &mut out);
     drop(rt);
     bar.finish_and_clear();
     let metrics = out.metrics();
@@ -199,7 +199,7 @@ fn warn_about_clocks(link: &Link, field: &FieldConfig, delta_ns: u64) {
 
 fn summarize(
     a: &CaptureArgs,
-    world: &formlog_core::field::live::LiveWorld,
+    world: &formlog_core::field::LiveWorld,
     report: &serde_json::Value,
     unstopped: &[u32],
 ) {

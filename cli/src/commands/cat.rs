@@ -6,8 +6,8 @@ mod json;
 
 use crate::cli::{CatArgs, CatFormat};
 use crate::exit::{Code, InputError};
-use formlog_core::recording::reader::{formlog_run_info, read_summary, Item, RecordingReader};
 use formlog_core::recording::WorldKind;
+use formlog_core::recording::{formlog_run_info, read_summary, Item, RecordingReader};
 use serde_json::Value;
 use std::io::{BufWriter, Write};
 use std::path::Path;

@@ -5,11 +5,11 @@ use super::{load_scenario, parse_strategies};
 use crate::cli::CompareArgs;
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
-use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::analysis::RunMetrics;
 use formlog_core::config::limits::{MAX_RUNS, MAX_STUDY_ROBOT_TICKS};
-use formlog_core::controller::trigger::Strategy;
-use formlog_core::sim::study::{self, Stats};
+use formlog_core::sim::{self, Stats};
 use formlog_core::Config;
+use formlog_core::Strategy;
 use serde_json::{json, Map, Value};
 
 /// Runs the verb.
@@ -18,9 +18,8 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         Some(file) => {
             // A/B from a recording: its world (config and seed), so the noise is paired.
             super::refuse_own_world(file, &a.scenario)?;
-            let src = formlog_core::recording::replay::source(file)?;
-            let cfg =
-                formlog_core::recording::replay::counterfactual_config(file, &src, &a.scenario.overrides)?;
+            let src = formlog_core::recording::source(file)?;
+            let cfg = formlog_core::recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
             (cfg, Some((file.display().to_string(), src.strategy)))
         }
         None => (load_scenario(&a.scenario)?, None),
@@ -41,9 +40,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     match a.runs {
         None => {
             let results = match &a.plot {
-                None => study::compare(&cfg, &strategies)?,
+                None => sim::compare(&cfg, &strategies)?,
                 Some(dir) => {
-                    let (results, data) = study::compare_with_plot_data(&cfg, &strategies)?;
+                    let (results, data) = sim::compare_with_plot_data(&cfg, &strategies)?;
                     crate::plot::write_comparison(dir, &data)?;
                     results
                 }
@@ -70,7 +69,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         Some(runs) => {
             let radius = super::study_radius(a.radius)?;
             let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
-            let results = study::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1));
+            let results = sim::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1));
             bar.finish_and_clear();
             let results = results?;
             let summary: Vec<(Strategy, Summary)> =

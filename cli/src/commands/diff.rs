@@ -3,8 +3,8 @@
 
 use crate::cli::DiffArgs;
 use crate::exit::{Code, InputError};
-use formlog_core::analysis::diff::{diff, DiffOptions, DiffReport};
-use formlog_core::analysis::jsondiff::Tolerance;
+use formlog_core::analysis::Tolerance;
+use formlog_core::analysis::{diff, DiffOptions, DiffReport};
 
 /// Runs the verb.
 pub fn run(a: DiffArgs) -> anyhow::Result<Code> {

@@ -1,6 +1,6 @@
 //! `formlog emulate`: play every camera and robot of a scenario's `[field]` on loopback
 //! (docs/PROTOCOL.md), optionally recording the truth. The verb only opens files and
-//! sockets and wires flags; the emulator is `formlog_core::field::emulator`.
+//! sockets and wires flags; the emulator is `formlog_core::field` (`Emulator`, `emulate`).
 
 use super::load_scenario;
 use crate::cli::EmulateArgs;
@@ -8,19 +8,19 @@ use crate::exit::Code;
 use crate::exit::InputError;
 use crate::files::{PartialOutput, SyncingFile};
 use crate::output::progress_bar;
-use formlog_core::analysis::metrics::RunMetrics;
-use formlog_core::config::field::{camera_name, robot_name};
-use formlog_core::field::clock::CentreClock;
-use formlog_core::field::emulator::clock::WireClock;
-use formlog_core::field::emulator::machine::{Emulator, END_MARGIN_NS};
-use formlog_core::field::emulator::runtime::{self, Ending, Sockets};
-use formlog_core::field::emulator::{EmulatorError, Stats};
-use formlog_core::field::wire::read_key;
-use formlog_core::recording::writer::Recorder;
+use formlog_core::analysis::RunMetrics;
+use formlog_core::config::{camera_name, robot_name};
+use formlog_core::field::read_key;
+use formlog_core::field::CentreClock;
+use formlog_core::field::WireClock;
+use formlog_core::field::{self, Ending, Sockets};
+use formlog_core::field::{Emulator, END_MARGIN_NS};
+use formlog_core::field::{EmulatorError, EmulatorStats as Stats};
+use formlog_core::recording::Recorder;
 use formlog_core::recording::{RunInfo, WorldKind};
 use formlog_core::runtime::RunSink;
-use formlog_core::sink::{NullSink, Sink};
 use formlog_core::{Config, Strategy};
+use formlog_core::{NullSink, Sink};
 use std::path::{Path, PathBuf};
 
 /// Runs the verb.
@@ -99,7 +99,7 @@ fn emulate(
         ));
         !crate::interrupt::stop_token().is_requested()
     };
-    let ending = runtime::run(emulator, sockets, clock, truth, &mut watch)?;
+    let ending = field::emulate(emulator, sockets, clock, truth, &mut watch)?;
     bar.finish_and_clear();
     Ok((ending, emulator.stats()))
 }

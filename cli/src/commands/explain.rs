@@ -3,8 +3,8 @@
 
 use crate::cli::ExplainArgs;
 use crate::exit::{Code, InputError};
-use formlog_core::analysis::explain::why::reason_name;
-use formlog_core::analysis::explain::{self, Explanation, FoldedMeasurement, Select};
+use formlog_core::analysis::reason_name;
+use formlog_core::analysis::{self, Explanation, FoldedMeasurement, Select};
 use formlog_schemas::Pose2D;
 
 /// Runs the verb.
@@ -14,8 +14,8 @@ pub fn run(a: ExplainArgs) -> anyhow::Result<Code> {
         (None, Some(k)) => Select::Index(k),
         _ => return Err(InputError("give one of --at SECONDS or --decision K".into()).into()),
     };
-    let src = formlog_core::recording::replay::source(&a.file)?;
-    let e = explain::explain(&a.file, &src.config, a.robot, sel)?;
+    let src = formlog_core::recording::source(&a.file)?;
+    let e = analysis::explain(&a.file, &src.config, a.robot, sel)?;
     if a.json {
         crate::outln!("{}", serde_json::to_string_pretty(&e)?)?;
     } else {

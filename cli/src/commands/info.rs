@@ -3,8 +3,8 @@
 use crate::cli::InfoArgs;
 use crate::exit::Code;
 use crate::{out, outln};
-use formlog_core::analysis::metrics::RunMetrics;
-use formlog_core::recording::inspect::{inspect, truth_metrics, Inspection};
+use formlog_core::analysis::RunMetrics;
+use formlog_core::recording::{inspect, truth_metrics, Inspection};
 use serde_json::{json, Value};
 
 /// Runs the verb.

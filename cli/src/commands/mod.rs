@@ -19,8 +19,8 @@ mod sweep;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 use crate::exit::{Code, InputError};
-use formlog_core::controller::trigger::Strategy;
 use formlog_core::Config;
+use formlog_core::Strategy;
 
 /// Runs the command.
 pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {

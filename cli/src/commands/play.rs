@@ -6,9 +6,9 @@ use crate::cli::PlayArgs;
 use crate::exit::{Code, InputError};
 use crate::live_view::LiveView;
 use crate::pace::check_rate;
-use formlog_core::recording::inspect::inspect;
-use formlog_core::recording::reader::{Item, RecordingReader};
-use formlog_core::recording::tap::Tap;
+use formlog_core::recording::inspect;
+use formlog_core::recording::Tap;
+use formlog_core::recording::{Item, RecordingReader};
 use formlog_core::runtime::{Clock, PacedClock, StopToken};
 use std::collections::BTreeSet;
 

@@ -2,8 +2,8 @@
 
 use crate::cli::PlotArgs;
 use crate::exit::Code;
-use formlog_core::analysis::plotdata::PlotData;
-use formlog_core::recording::reader::{parse_message, Item, RecordingReader};
+use formlog_core::analysis::PlotData;
+use formlog_core::recording::{parse_message, Item, RecordingReader};
 use std::path::Path;
 
 /// Runs the verb.
@@ -17,7 +17,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
 
 /// The series of a recording's figures.
 pub fn read(file: &Path) -> anyhow::Result<PlotData> {
-    let src = formlog_core::recording::replay::source(file)?;
+    let src = formlog_core::recording::source(file)?;
     let mut data = PlotData::new(&src.run.strategy, src.config.controller.kv, src.config.robots.len());
     let mut reader = RecordingReader::open(file)?;
     while let Some(item) = reader.next() {

@@ -4,7 +4,7 @@ use crate::cli::RecoverArgs;
 use crate::exit::Code;
 use crate::files::{refuse_input_as_output, PartialOutput};
 use crate::outln;
-use formlog_core::recording::recover::recover;
+use formlog_core::recording::recover;
 
 /// Runs the verb: exit 0 lossless, 3 lossy, 1 nothing recovered.
 pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {

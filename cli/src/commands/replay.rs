@@ -5,10 +5,10 @@ use crate::cli::ReplayArgs;
 use crate::exit::{Code, InputError};
 use crate::files::{refuse_input_as_output, PartialOutput};
 use crate::{out, outln};
-use formlog_core::recording::replay::{self, ReplayReport};
-use formlog_core::recording::writer::Recorder;
+use formlog_core::recording::Recorder;
+use formlog_core::recording::{self, ReplayReport};
 use formlog_core::recording::{Provenance, RunInfo};
-use formlog_core::sink::NullSink;
+use formlog_core::NullSink;
 use formlog_core::Strategy;
 use serde_json::json;
 use sha2::{Digest, Sha256};
@@ -27,9 +27,9 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
     if a.strategy.is_some() || !a.overrides.is_empty() {
         return resimulate(a);
     }
-    let src = replay::source(&a.file)?;
+    let src = recording::source(&a.file)?;
     let report = match &a.out {
-        None => replay::reexecute(&a.file, &mut NullSink)?,
+        None => recording::reexecute(&a.file, &mut NullSink)?,
         Some(out) => {
             // Replacing the source would destroy what is being verified.
             refuse_input_as_output("--out", out, &a.file)?;
@@ -41,7 +41,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
                 overrides: Vec::new(),
             });
             let mut rec = Recorder::new(out, file, &info, &src.config.to_toml(), src.config.robots.len())?;
-            let report = replay::reexecute(&a.file, &mut rec)?;
+            let report = recording::reexecute(&a.file, &mut rec)?;
             // The replayed file covers the span the source does (read once, by the replay).
             output.commit(rec.finish(report.covered_until_ns, false, report.metrics.clone())?)?;
             report
@@ -92,13 +92,13 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     let Some(out) = &a.out else {
         return Err(InputError("resimulation writes a new recording: give --out NEW.mcap".into()).into());
     };
-    let src = replay::source(&a.file)?;
+    let src = recording::source(&a.file)?;
     let strategy: Strategy = match &a.strategy {
         Some(s) => s.parse()?,
         None => src.strategy,
     };
     refuse_input_as_output("--out", out, &a.file)?;
-    let cfg = replay::counterfactual_config(&a.file, &src, &a.overrides)?;
+    let cfg = recording::counterfactual_config(&a.file, &src, &a.overrides)?;
     let mut info = RunInfo::simulation(&cfg, strategy);
     info.provenance = Some(Provenance {
         source_sha256: sha256_file(&a.file)?,
@@ -107,7 +107,7 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     });
     let (output, file) = PartialOutput::create(out, a.force)?;
     let mut rec = Recorder::new(out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
-    let outcome = replay::resimulate(&cfg, strategy, &mut rec)?;
+    let outcome = recording::resimulate(&cfg, strategy, &mut rec)?;
     output.commit(rec.finish_run(&outcome)?)?;
     let m = &outcome.metrics;
     if a.json {

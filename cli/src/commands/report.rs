@@ -5,12 +5,12 @@
 
 use crate::cli::ReportArgs;
 use crate::exit::{Code, InputError};
-use formlog_core::analysis::explain::why::reason_name;
-use formlog_core::analysis::explain::{self, Explanation};
-use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::analysis::reason_name;
+use formlog_core::analysis::RunMetrics;
+use formlog_core::analysis::{self, Explanation};
 use formlog_core::config::limits::MAX_REPORT_MARKS;
-use formlog_core::recording::inspect::{inspect, Inspection};
-use formlog_core::recording::replay::{source, Source};
+use formlog_core::recording::{inspect, Inspection};
+use formlog_core::recording::{source, Source};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -61,7 +61,7 @@ fn read(file: &Path) -> anyhow::Result<Run> {
         ))
         .into());
     }
-    let decisions = explain::explain_all(file, &src.config)?;
+    let decisions = analysis::explain_all(file, &src.config)?;
     Ok(Run { file: file.to_path_buf(), src, inspection, decisions })
 }
 

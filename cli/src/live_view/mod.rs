@@ -13,8 +13,8 @@ mod addr;
 mod ring;
 mod server;
 
-use formlog_core::recording::tap::Tap;
-use formlog_core::schemas::end::LiveViewStats;
+use formlog_core::recording::Tap;
+use formlog_schemas::end::LiveViewStats;
 use ring::Ring;
 use server::Server;
 use std::sync::Arc;

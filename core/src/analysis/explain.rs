@@ -20,7 +20,7 @@ use formlog_schemas::{Pose2D, ReferenceState, RobotId, TriggerDecision, UkfState
 use index::{Chain, Decisions, Handed, LoggedCommand, Want};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
-pub use why::{CurvePoint, WhyNext};
+pub use why::WhyNext;
 
 /// Which decision of a robot to explain.
 #[derive(Debug, Clone, Copy, PartialEq)]

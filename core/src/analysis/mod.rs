@@ -3,11 +3,20 @@
 //! Pareto front of a sweep.
 
 mod align;
-pub mod diff;
-pub mod explain;
-pub mod jsondiff;
-pub mod metrics;
-pub mod pareto;
-pub mod plotdata;
-pub mod schemadiff;
+pub(crate) mod diff;
+pub(crate) mod explain;
+pub(crate) mod jsondiff;
+pub(crate) mod metrics;
+pub(crate) mod pareto;
+pub(crate) mod plotdata;
+pub(crate) mod schemadiff;
 mod spill;
+
+pub use diff::{diff, DiffOptions, DiffReport, MetadataDifference};
+pub use explain::why::reason_name;
+pub use explain::{explain, explain_all, Explanation, FoldedMeasurement, Select};
+pub use jsondiff::{first_difference, Tolerance};
+pub use metrics::{FormationMetrics, MetricsAccumulator, RobotMetrics, RunMetrics};
+pub use pareto::{best_under, pareto_optimal};
+pub use plotdata::{PlotData, RobotSeries};
+pub use schemadiff::SchemaDifference;

@@ -2,7 +2,8 @@
 //! [`Config`] is all a run needs. Reading it from TOML (files, built-ins, `--set`) is
 //! [`scenario`]'s job, so the controller layer needs no TOML parser.
 
-pub mod field;
+pub(crate) mod field;
+pub use field::{camera_name, robot_name, ClockPolicy, FieldConfig, FieldDevice};
 pub mod limits;
 #[cfg(feature = "tools")]
 mod scenario;

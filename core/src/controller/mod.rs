@@ -4,11 +4,15 @@
 //!
 //! Data flows [`trajectory`] → [`estimation`] → [`control`] → [`trigger`] → [`centre`].
 
-pub mod angle;
-pub mod centre;
-pub mod control;
-pub mod estimation;
-pub mod input;
-pub mod time;
-pub mod trajectory;
-pub mod trigger;
+pub(crate) mod angle;
+pub(crate) mod centre;
+pub(crate) mod control;
+pub(crate) mod estimation;
+pub(crate) mod input;
+pub(crate) mod time;
+pub(crate) mod trajectory;
+pub(crate) mod trigger;
+
+pub use centre::{Centre, Emitted, Output, Telemetry};
+pub use control::{control_law, Gains};
+pub use trigger::{Strategy, UnknownStrategy};

@@ -1,6 +1,7 @@
 //! Integer-nanosecond time (DESIGN.md §3): seconds appear only at the edges.
 
 /// Nanoseconds per second.
+#[cfg(test)]
 pub const NS_PER_S: u64 = 1_000_000_000;
 
 /// Nanoseconds to seconds, for display and for the physics of one step.

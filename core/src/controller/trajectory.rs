@@ -187,16 +187,6 @@ impl Formation {
         }
     }
 
-    /// Number of robots.
-    pub fn len(&self) -> usize {
-        self.slots.len()
-    }
-
-    /// True when there are no robots.
-    pub fn is_empty(&self) -> bool {
-        self.slots.is_empty()
-    }
-
     /// Reference of robot `index` (0-based) at `t_ns`: the leader's path point `behind`
     /// metres back, shifted `lateral` metres to the left, with v_r = v_L − ω_L·lateral and
     /// ω_r = ω_L (piecewise constant, Assumption 1).

@@ -116,12 +116,12 @@ impl DeviceClock {
     }
 
     /// A device time as Centre run time; `None` before the origin or beyond u64.
-    pub fn to_centre(&self, device_ns: u64) -> Option<u64> {
+    pub fn to_centre(self, device_ns: u64) -> Option<u64> {
         u64::try_from(device_ns as i128 - self.offset_ns).ok()
     }
 
     /// A Centre run time on the device's clock (saturating at 0).
-    pub fn to_device(&self, centre_ns: u64) -> u64 {
+    pub fn to_device(self, centre_ns: u64) -> u64 {
         u64::try_from(centre_ns as i128 + self.offset_ns).unwrap_or(0)
     }
 }

@@ -7,7 +7,7 @@
 //! datagrams and a virtual clock ([`Link::over`]), so the capture's behaviour is tested
 //! deterministically without sockets.
 
-use crate::config::field::{camera_name, robot_name, FieldConfig};
+use crate::config::field::FieldConfig;
 use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
 use crate::field::wire::{encode, Admitted, Gate, Key, Reason, Rejection, Role};
 use crate::runtime::Clock;
@@ -335,15 +335,6 @@ impl Link {
 /// The names of devices that have not said hello.
 pub fn missing(devices: &[Device]) -> Vec<String> {
     devices.iter().filter(|d| !d.greeted).map(|d| d.name.clone()).collect()
-}
-
-/// The wire name of a camera or robot id (for messages).
-pub fn name_of(role: Role) -> String {
-    match role {
-        Role::Centre => CENTRE.into(),
-        Role::Camera(c) => camera_name(c),
-        Role::Robot(n) => robot_name(n),
-    }
 }
 
 /// Waits until `socket` has a datagram or `timeout` passes; true when readable. A socket's

@@ -4,11 +4,22 @@
 //! [`crate::driver::World`] of a capture; [`capture`] the whole procedure; [`emulator`]
 //! plays the devices; [`realtime`] schedules the control loop ahead of other work.
 
-pub mod capture;
-pub mod clock;
-pub mod emulator;
-pub mod link;
-pub mod live;
-pub mod queue;
+pub(crate) mod capture;
+pub(crate) mod clock;
+pub(crate) mod emulator;
+pub(crate) mod link;
+pub(crate) mod live;
+pub(crate) mod queue;
 pub mod realtime;
-pub mod wire;
+pub(crate) mod wire;
+
+pub use capture::{await_devices, probe_clocks, run as capture, Capture, CaptureError};
+pub use clock::CentreClock;
+pub use emulator::{
+    emulate, Emulator, EmulatorError, Ending, InMemory, Sockets, Stats as EmulatorStats, WireClock,
+    END_MARGIN_NS,
+};
+pub use link::{Incoming, Link};
+pub use live::LiveWorld;
+pub use queue::{QueuedSink, QUEUE_CAPACITY};
+pub use wire::{encode, read_key, Gate, Reason};

@@ -4,8 +4,10 @@
 //! diffing the new recording against its golden one: messages, channel schemas and run
 //! metadata. The `formlog golden` verbs and the project's own golden tests go through here.
 
-pub mod check;
-pub mod manifest;
+pub(crate) mod check;
+pub(crate) mod manifest;
+
+pub use manifest::{append, read_text, scenario_reference};
 
 pub use check::{compare, record, Verdict};
 pub use manifest::{Entry, Manifest, MANIFEST};

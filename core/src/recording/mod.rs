@@ -5,14 +5,25 @@
 //! a full summary. Run metadata lives in the Metadata record [`RUN_METADATA`]; the run's
 //! end state and metrics in [`END_METADATA`], so `info` answers from the summary alone.
 
-pub mod inspect;
-pub mod pipelined;
-pub mod readahead;
-pub mod reader;
-pub mod recover;
-pub mod replay;
-pub mod tap;
-pub mod writer;
+pub(crate) mod inspect;
+pub(crate) mod pipelined;
+pub(crate) mod readahead;
+pub(crate) mod reader;
+pub(crate) mod recover;
+pub(crate) mod replay;
+pub(crate) mod tap;
+pub(crate) mod writer;
+
+pub use inspect::{inspect, truth_metrics, Inspection};
+pub use pipelined::{Pipelined, BATCH};
+pub use reader::{formlog_run_info, parse_message, read_summary, ChannelInfo, Item, RecordingReader};
+pub use recover::recover;
+pub use replay::{
+    counterfactual_config, reexecute, resimulate, source, Divergence, ReplayError, ReplayReport,
+    ResimulationError, Source,
+};
+pub use tap::Tap;
+pub use writer::Recorder;
 
 use formlog_schemas::FORMAT_VERSION;
 use serde::{Deserialize, Serialize};

@@ -66,6 +66,7 @@ pub struct ReadAhead {
 
 impl ReadAhead {
     /// Opens a recording (errors opening it are returned here) and starts reading it.
+    #[cfg(test)]
     pub fn open(path: &Path) -> Result<Self, LogError> {
         Self::parsing(path, &[])
     }
@@ -83,6 +84,7 @@ impl ReadAhead {
     }
 
     /// The next item, `None` at the end of the file (or after an error).
+    #[cfg(test)]
     #[allow(clippy::should_implement_trait)] // a lending iterator, as RecordingReader's
     pub fn next(&mut self) -> Option<Result<Item<'_>, LogError>> {
         Some(self.next_parsed()?.map(|(item, _)| item))

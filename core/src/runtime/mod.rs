@@ -7,9 +7,9 @@
 //! ([`crate::field::live::LiveWorld`]) implement [`World`]; re-execution needs no world,
 //! since it feeds the recorded inputs back (docs/DESIGN.md, "Replay").
 
-pub mod clock;
-pub mod stack;
-pub mod stop;
+pub(crate) mod clock;
+pub(crate) mod stack;
+pub(crate) mod stop;
 
 use crate::analysis::metrics::RunMetrics;
 use crate::controller::centre::{Centre, Emitted, Output};

@@ -2,12 +2,16 @@
 //! cameras, wireless channel), the event queue that moves them, and the studies of many
 //! runs (compare, Monte Carlo, sweeps).
 
-pub mod devices;
-pub mod engine;
-pub mod noise;
-pub mod study;
-pub mod sweep;
-pub mod world;
+pub(crate) mod devices;
+pub(crate) mod engine;
+pub(crate) mod noise;
+pub(crate) mod study;
+pub(crate) mod sweep;
+pub(crate) mod world;
+
+pub use study::{compare, compare_with_plot_data, monte_carlo, Stats};
+pub use sweep::{point_config, run_points, Axis, Grid, PointJobs, PointResult, Row, Shard, Study};
+pub use world::SimWorld;
 
 use crate::config::Config;
 use crate::controller::centre::Centre;

@@ -195,6 +195,7 @@ impl Noise {
     }
 
     /// Three standard normal draws (Box–Muller over libm) for one key.
+    #[cfg(test)]
     pub fn normals3(&self, key: DrawKey) -> [f64; 3] {
         let [a, b, c, _] = self.normals3_and_uniform(key);
         [a, b, c]

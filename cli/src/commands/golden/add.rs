@@ -4,7 +4,7 @@
 use super::record_fresh;
 use crate::cli::GoldenAddArgs;
 use crate::exit::{Code, InputError};
-use formlog_core::golden::manifest::{append, read_text, scenario_reference};
+use formlog_core::golden::{append, read_text, scenario_reference};
 use formlog_core::golden::{Entry, Manifest, MANIFEST};
 
 /// The first lines of a manifest `add` starts.

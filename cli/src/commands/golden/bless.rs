@@ -7,8 +7,8 @@ use super::{each_entry, entries_count, planned, record_fresh};
 use crate::cli::GoldenBlessArgs;
 use crate::exit::{Code, InputError};
 use formlog_core::golden::{self, Entry, Manifest, Verdict};
-use formlog_core::schemas::FORMAT_VERSION;
 use formlog_core::Config;
+use formlog_schemas::FORMAT_VERSION;
 use std::io::Read;
 use std::path::Path;
 

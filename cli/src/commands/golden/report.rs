@@ -2,11 +2,11 @@
 //! the details (what it pins, the first divergence, schema and metadata differences, the
 //! metrics of the golden and the new run side by side).
 
-use formlog_core::analysis::diff::{DiffReport, MetadataDifference};
-use formlog_core::analysis::jsondiff::{first_difference as first_json_difference, Tolerance};
-use formlog_core::analysis::metrics::RunMetrics;
+use formlog_core::analysis::RunMetrics;
+use formlog_core::analysis::{first_difference as first_json_difference, Tolerance};
+use formlog_core::analysis::{DiffReport, MetadataDifference};
 use formlog_core::golden::{Entry, Verdict};
-use formlog_core::schemas::FORMAT_VERSION;
+use formlog_schemas::FORMAT_VERSION;
 use serde_json::Value;
 use std::path::Path;
 
@@ -93,7 +93,7 @@ fn metadata_line(d: &MetadataDifference) -> String {
     }
 }
 
-fn schema_line(d: &formlog_core::analysis::schemadiff::SchemaDifference) -> String {
+fn schema_line(d: &formlog_core::analysis::SchemaDifference) -> String {
     let field = if d.field.is_empty() { String::new() } else { format!(" {}", d.field) };
     format!("{} {}{field}: golden {} vs new {}", d.topic, d.what, shorten(&d.a), shorten(&d.b))
 }
@@ -188,7 +188,7 @@ fn shorten(v: &Value) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use formlog_core::analysis::metrics::{FormationMetrics, RobotMetrics};
+    use formlog_core::analysis::{FormationMetrics, RobotMetrics};
 
     fn metrics(updates: u64, d: f64) -> RunMetrics {
         RunMetrics {

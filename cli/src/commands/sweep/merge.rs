@@ -6,7 +6,7 @@ use super::store::{self, ShardFile};
 use super::{bound, results};
 use crate::cli::SweepMergeArgs;
 use crate::exit::{Code, InputError};
-use formlog_core::sim::sweep::{PointResult, Shard};
+use formlog_core::sim::{PointResult, Shard};
 use std::path::PathBuf;
 
 /// Runs `sweep merge`.

@@ -11,7 +11,7 @@ mod store;
 use crate::cli::{SweepArgs, SweepCommand, SweepRunArgs};
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
-use formlog_core::sim::sweep::{point_config, run_points, Axis, Grid, PointJobs, PointResult, Shard};
+use formlog_core::sim::{point_config, run_points, Axis, Grid, PointJobs, PointResult, Shard};
 use plan::Sweep;
 use std::path::Path;
 

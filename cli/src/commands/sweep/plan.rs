@@ -6,9 +6,9 @@ use super::super::{load_scenario, parse_strategies};
 use crate::cli::SweepRunArgs;
 use crate::exit::InputError;
 use formlog_core::config::limits::{MAX_RUNS, MAX_SWEEP_ROBOT_TICKS, MAX_SWEEP_RUNS};
-use formlog_core::recording::replay;
+use formlog_core::recording;
 use formlog_core::recording::WorldKind;
-use formlog_core::sim::sweep::{point_config, Axis, Grid, Shard, Study};
+use formlog_core::sim::{point_config, Axis, Grid, Shard, Study};
 use formlog_core::{Config, Strategy};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
@@ -108,7 +108,7 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
         return Ok(Base { config, source, recording: None });
     };
     crate::commands::refuse_own_world(file, &a.scenario)?;
-    let src = replay::source(file)?;
+    let src = recording::source(file)?;
     if src.run.world != WorldKind::Simulation {
         return Err(InputError(format!(
             "{}: a field recording; a sweep resimulates a world, and calibrated resimulation of field recordings does not exist yet (only a simulated recording can be swept)",
@@ -116,7 +116,7 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
         ))
         .into());
     }
-    let config = replay::counterfactual_config(file, &src, &a.scenario.overrides)?;
+    let config = recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
     let source = format!("{} (recorded scenario)", file.display());
     Ok(Base { config, source, recording: Some((file.display().to_string(), src.strategy)) })
 }

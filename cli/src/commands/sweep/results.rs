@@ -7,8 +7,8 @@ use super::figure::{self, Mark, Series};
 use super::plan::Sweep;
 use crate::exit::InputError;
 use crate::files::write_via_partial;
-use formlog_core::analysis::pareto::{best_under, pareto_optimal};
-use formlog_core::sim::sweep::{PointResult, Row};
+use formlog_core::analysis::{best_under, pareto_optimal};
+use formlog_core::sim::{PointResult, Row};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 

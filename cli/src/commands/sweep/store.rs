@@ -5,7 +5,7 @@
 use super::plan::Sweep;
 use crate::exit::InputError;
 use crate::files::write_via_partial;
-use formlog_core::sim::sweep::{PointResult, Shard};
+use formlog_core::sim::{PointResult, Shard};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -6,12 +6,17 @@
 //! puts it on UDP sockets; [`clock`] is the devices' wire clock (offset and drift);
 //! [`faults`] what they do wrong on purpose; [`truth`] what `--truth` records.
 
-pub mod clock;
-pub mod faults;
-pub mod in_memory;
-pub mod machine;
-pub mod runtime;
-pub mod truth;
+pub(crate) mod clock;
+pub(crate) mod faults;
+pub(crate) mod in_memory;
+pub(crate) mod machine;
+pub(crate) mod runtime;
+pub(crate) mod truth;
+
+pub use clock::WireClock;
+pub use in_memory::InMemory;
+pub use machine::{Emulator, END_MARGIN_NS};
+pub use runtime::{run as emulate, Ending, Sockets};
 
 use crate::config::field::FieldConfig;
 use crate::sink::SinkError;

@@ -43,6 +43,7 @@ impl Truth {
     }
 
     /// The Centre's start s in emulator time, once learnt.
+    #[cfg(test)]
     pub fn start_ns(&self) -> Option<u64> {
         self.start_ns
     }

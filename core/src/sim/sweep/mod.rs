@@ -6,8 +6,8 @@
 pub mod spec;
 pub mod summary;
 
-pub use spec::{Axis, Grid, Shard, SpecError};
-pub use summary::{PointResult, Row, Spread};
+pub use spec::{Axis, Grid, Shard};
+pub use summary::{PointResult, Row};
 
 use crate::config::{Config, ConfigError};
 use crate::controller::trigger::Strategy;
