@@ -96,18 +96,11 @@ fn a_scenario_file_is_kept_relative_to_the_golden_directory() {
     let file = scenarios.join("mine.toml");
     std::fs::write(&file, stdout(&run(&["scenario", "show", "paper-sim"]))).unwrap();
     let dir = tmp.path().join("goldens");
-    let o = golden(&[
-        "add",
-        s(&dir),
-        "--name",
-        "mine",
-        "--scenario",
-        s(&file),
-        "--strategy",
-        "periodic",
-        "--set",
-        SHORT,
-    ]);
+    let add_mine = || {
+        let args = ["add", s(&dir), "--name", "mine", "--scenario", s(&file), "--strategy", "periodic"];
+        golden(&[&args[..], &["--set", SHORT]].concat())
+    };
+    let o = add_mine();
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(dir.join("golden.toml")).unwrap();
     assert!(text.contains("scenario = \"../scenarios/mine.toml\""), "{text}");
@@ -121,18 +114,7 @@ fn a_scenario_file_is_kept_relative_to_the_golden_directory() {
     assert_eq!(std::fs::read_to_string(dir.join("golden.toml")).unwrap(), text);
     // The very same entry again (a script run twice) succeeds and changes nothing.
     let recording = std::fs::read(dir.join("mine.mcap")).unwrap();
-    let o = golden(&[
-        "add",
-        s(&dir),
-        "--name",
-        "mine",
-        "--scenario",
-        s(&file),
-        "--strategy",
-        "periodic",
-        "--set",
-        SHORT,
-    ]);
+    let o = add_mine();
     assert_eq!(code(&o), Some(0), "{}", stderr(&o));
     assert!(stdout(&o).starts_with("mine is already in"), "{}", stdout(&o));
     assert_eq!(std::fs::read_to_string(dir.join("golden.toml")).unwrap(), text);
