@@ -8,9 +8,9 @@
 
 use formlog_core::config::{self, Config};
 use formlog_core::controller::{Centre, Emitted, Output};
-use formlog_core::recording::reexecute;
 use formlog_core::recording::Recorder;
 use formlog_core::recording::RunInfo;
+use formlog_core::recording::{reexecute, source};
 use formlog_core::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
 use formlog_core::Strategy;
 use formlog_core::{NullSink, SinkError};
@@ -130,7 +130,7 @@ proptest! {
         recorder.finish_run(&outcome).unwrap();
         prop_assert!(world.late_ticks > 0, "the script woke no tick late");
 
-        let report = reexecute(&path, &mut NullSink).unwrap();
+        let report = reexecute(&source(&path).unwrap(), &mut NullSink).unwrap();
         prop_assert!(report.identical(), "{:?}", report.first_divergence);
         prop_assert_eq!(report.inputs.values().sum::<u64>(), outcome.inputs);
         prop_assert_eq!(&report.metrics.formation, &outcome.metrics.formation);

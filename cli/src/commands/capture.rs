@@ -18,6 +18,7 @@ use formlog_core::recording::{EndInfo, RunInfo};
 use formlog_core::runtime::{RunSink, Runtime};
 use formlog_core::{Config, Strategy};
 use formlog_core::{Sink, SinkError};
+use formlog_schemas::end::FieldReport;
 use formlog_schemas::Message;
 use indicatif::ProgressBar;
 use std::cell::Cell;
@@ -88,7 +89,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &field, cfg.delta_ns());
     let info = RunInfo::field(&cfg, strategy, link.origin_unix_ns());
-    let mut recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    let mut recorder = Recorder::for_run(&a.out, file, &cfg, &info)?;
     // The tap runs on the recorder's thread, behind the queue: the control loop never sees it.
     if let Some(l) = &live {
         recorder = recorder.with_tap(l.tap());
@@ -200,21 +201,22 @@ fn warn_about_clocks(link: &Link, field: &FieldConfig, delta_ns: u64) {
 fn summarize(
     a: &CaptureArgs,
     world: &formlog_core::field::LiveWorld,
-    report: &serde_json::Value,
+    report: &FieldReport,
     unstopped: &[u32],
 ) {
-    let lateness = &report["tick_lateness_ns"];
+    let lateness = &report.tick_lateness_ns;
+    let ms = |ns: u64| ns as f64 / 1e6;
     eprintln!(
         "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
         a.out.display(),
         world.now_ns() / 1_000_000_000,
-        report["datagrams"]["sent"],
-        report["datagrams"]["accepted"],
-        report["rejected"]["total"],
-        lateness["p50"].as_f64().unwrap_or(0.0) / 1e6,
-        lateness["p99"].as_f64().unwrap_or(0.0) / 1e6,
-        lateness["max"].as_f64().unwrap_or(0.0) / 1e6,
-        report["queue_high_water"],
+        report.datagrams.sent,
+        report.datagrams.accepted,
+        report.rejected.total,
+        ms(lateness.p50),
+        ms(lateness.p99),
+        ms(lateness.max),
+        report.queue_high_water,
     );
     for n in &world.silent {
         eprintln!("formlog: warning: robot {n} went silent (nothing heard for over 2 s)");

@@ -4,7 +4,7 @@
 use crate::cli::DiffArgs;
 use crate::exit::{Code, InputError};
 use formlog_core::analysis::Tolerance;
-use formlog_core::analysis::{diff, DiffOptions, DiffReport};
+use formlog_core::analysis::{diff, DiffOptions, DiffReport, FiguresComparison};
 
 /// Runs the verb.
 pub fn run(a: DiffArgs) -> anyhow::Result<Code> {
@@ -89,32 +89,20 @@ fn text(a: &DiffArgs, r: &DiffReport) -> String {
     }
     if let Some(m) = &r.metrics {
         out.push_str("metrics (A → B):\n");
-        let row = |label: String, v: &serde_json::Value| {
-            let f = |side: &str, key: &str| v[side][key].as_f64().unwrap_or(0.0);
+        let row = |v: &FiguresComparison| {
+            let label = v.id.map_or("Formation".to_string(), |id| format!("R{id}"));
+            let (a, b, d) = (v.a, v.b, v.delta);
             format!(
                 "  {label:<10} updates {:>6} → {:<6} ({:+})   d_RMS {:.3} → {:.3} m ({:+.3})   d_L2 {:.3} → {:.3} m√s ({:+.3})\n",
-                v["a"]["updates"],
-                v["b"]["updates"],
-                v["delta"]["updates"].as_i64().unwrap_or(0),
-                f("a", "d_rms_m"),
-                f("b", "d_rms_m"),
-                f("delta", "d_rms_m"),
-                f("a", "d_l2_m"),
-                f("b", "d_l2_m"),
-                f("delta", "d_l2_m"),
+                a.updates, b.updates, d.updates, a.d_rms_m, b.d_rms_m, d.d_rms_m, a.d_l2_m, b.d_l2_m, d.d_l2_m,
             )
         };
         for r in &m.robots {
-            out.push_str(&row(format!("R{}", r["id"]), r));
+            out.push_str(&row(r));
         }
-        out.push_str(&row("Formation".into(), &m.formation));
+        out.push_str(&row(&m.formation));
         let w = &m.wireless_messages;
-        out.push_str(&format!(
-            "  wireless messages {} → {} ({:+})\n",
-            w["a"],
-            w["b"],
-            w["delta"].as_i64().unwrap_or(0)
-        ));
+        out.push_str(&format!("  wireless messages {} → {} ({:+})\n", w.a, w.b, w.delta));
     }
     if !r.metadata_differences.is_empty() {
         out.push_str("metadata differences (not part of the verdict):\n");

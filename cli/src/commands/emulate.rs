@@ -120,7 +120,7 @@ impl TruthFile {
         // No Centre runs here: the strategy is the capture's.
         info.strategy = "none".into();
         info.origin_unix_ns = unix_at_start;
-        let recorder = Recorder::new(path, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+        let recorder = Recorder::for_run(path, file, cfg, &info)?;
         Ok(TruthFile { path: path.to_path_buf(), output, recorder, metrics: None })
     }
 

@@ -5,6 +5,7 @@ use crate::exit::Code;
 use crate::{out, outln};
 use formlog_core::analysis::RunMetrics;
 use formlog_core::recording::{inspect, truth_metrics, Inspection};
+use formlog_schemas::end::FieldReport;
 use serde_json::{json, Value};
 
 /// Runs the verb.
@@ -55,9 +56,9 @@ fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
         v["run"] = serde_json::to_value(run).expect("run metadata serializes");
         v["complete"] = i.end.is_some().into();
         v["interrupted"] = i.end.as_ref().is_some_and(|e| e.interrupted).into();
-        if let Some(field) = i.end.as_ref().and_then(|e| e.field.clone()) {
+        if let Some(field) = i.end.as_ref().and_then(|e| e.field.as_ref()) {
             // A capture's report: rejected.total and .by_reason, tick lateness, clocks, …
-            v["field"] = field;
+            v["field"] = serde_json::to_value(field).expect("reports serialize");
         }
         if let Some(live) = i.end.as_ref().and_then(|e| e.live_view) {
             v["live_view"] = serde_json::to_value(live).expect("counts serialize");
@@ -158,55 +159,48 @@ fn to_text(file: &str, i: &Inspection) -> String {
 /// (whose Centre cannot see what was lost on the way) its socket's datagrams.
 fn network_text(i: &Inspection, m: &RunMetrics) -> String {
     match i.end.as_ref().and_then(|e| e.field.as_ref()) {
-        Some(f) => {
-            // Captures before 0.2.0's datagram counts have none: a dash, not "null".
-            let n = |v: &Value| v.as_u64().map_or("–".to_string(), |n| n.to_string());
-            format!(
-                "datagrams sent {}, accepted {}, rejected {}",
-                n(&f["datagrams"]["sent"]),
-                n(&f["datagrams"]["accepted"]),
-                n(&f["rejected"]["total"])
-            )
-        }
+        Some(f) => format!(
+            "datagrams sent {}, accepted {}, rejected {}",
+            f.datagrams.sent, f.datagrams.accepted, f.rejected.total
+        ),
         None => format!("wireless messages {} (lost {})", m.wireless_messages, m.lost_messages),
     }
 }
 
 /// A capture's devices, clocks and network health, from `formlog.end`.
-fn field_text(r: &formlog_core::recording::RunInfo, f: &Value) -> String {
+fn field_text(r: &formlog_core::recording::RunInfo, f: &FieldReport) -> String {
     let mut out = format!("origin:    {} ns Unix time (t = 0 of the run)\n", r.origin_unix_ns);
-    let ms = |v: &Value| v.as_f64().map_or("–".to_string(), |x| format!("{:.3} ms", x / 1e6));
-    let l = &f["tick_lateness_ns"];
+    let ms = |ns: u64| format!("{:.3} ms", ns as f64 / 1e6);
+    let ms_of = |v: Option<i64>| v.map_or("–".to_string(), |x| format!("{:.3} ms", x as f64 / 1e6));
+    let l = &f.tick_lateness_ns;
+    let scheduling = match (f.scheduling.as_str(), f.memory_locked) {
+        ("", _) => "not recorded".to_string(),
+        (s, true) => format!("{s}, memory locked"),
+        (s, false) => s.to_string(),
+    };
     out.push_str(&format!(
-        "ticks:     {} late by p50 {}, p99 {}, max {} (scheduling {}); recorder queue high-water {}\n",
-        l["ticks"],
-        ms(&l["p50"]),
-        ms(&l["p99"]),
-        ms(&l["max"]),
-        match (f["scheduling"].as_str(), f["memory_locked"].as_bool()) {
-            (Some(s), Some(true)) => format!("{s}, memory locked"),
-            (Some(s), _) => s.to_string(),
-            (None, _) => "not recorded".into(),
-        },
-        f["queue_high_water"]
+        "ticks:     {} late by p50 {}, p99 {}, max {} (scheduling {scheduling}); recorder queue high-water {}\n",
+        l.ticks,
+        ms(l.p50),
+        ms(l.p99),
+        ms(l.max),
+        f.queue_high_water
     ));
-    let by_reason = f["rejected"]["by_reason"]
-        .as_object()
-        .map_or(String::new(), |m| m.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
-    let by_reason = if by_reason.is_empty() { by_reason } else { format!(" ({by_reason})") };
-    out.push_str(&format!("rejected:  {} datagrams{by_reason}\n", f["rejected"]["total"]));
-    for c in f["clocks"].as_array().into_iter().flatten() {
+    let by_reason: Vec<String> = f.rejected.by_reason.iter().map(|(k, v)| format!("{k} {v}")).collect();
+    let by_reason = if by_reason.is_empty() { String::new() } else { format!(" ({})", by_reason.join(", ")) };
+    out.push_str(&format!("rejected:  {} datagrams{by_reason}\n", f.rejected.total));
+    for c in &f.clocks {
         out.push_str(&format!(
             "clock:     {:<10} {} from Unix time (round trip {})\n",
-            c["device"].as_str().unwrap_or("?"),
-            ms(&c["offset_from_unix_ns"]),
-            ms(&c["round_trip_ns"])
+            c.device,
+            ms_of(c.offset_from_unix_ns),
+            ms_of(c.round_trip_ns)
         ));
     }
-    for (key, what) in
-        [("silent_robots", "went silent"), ("unstopped_robots", "did not acknowledge the stop")]
+    for (robots, what) in
+        [(&f.silent_robots, "went silent"), (&f.unstopped_robots, "did not acknowledge the stop")]
     {
-        if let Some(robots) = f[key].as_array().filter(|a| !a.is_empty()) {
+        if !robots.is_empty() {
             let ids: Vec<String> = robots.iter().map(|n| format!("robot {n}")).collect();
             out.push_str(&format!("warning:   {} {what}\n", ids.join(", ")));
         }

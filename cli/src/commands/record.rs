@@ -24,7 +24,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let live = a.live_view.as_deref().map(LiveView::start).transpose()?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let info = RunInfo::simulation(&cfg, strategy);
-    let mut recorder = Recorder::new(&a.out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
+    let mut recorder = Recorder::for_run(&a.out, file, &cfg, &info)?;
     if let Some(l) = &live {
         recorder = recorder.with_tap(l.tap());
     }

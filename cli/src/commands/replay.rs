@@ -5,22 +5,13 @@ use crate::cli::ReplayArgs;
 use crate::exit::{Code, InputError};
 use crate::files::{refuse_input_as_output, PartialOutput};
 use crate::{out, outln};
+use formlog_core::recording::Provenance;
 use formlog_core::recording::Recorder;
 use formlog_core::recording::{self, ReplayReport};
-use formlog_core::recording::{Provenance, RunInfo};
 use formlog_core::NullSink;
 use formlog_core::Strategy;
 use serde_json::json;
-use sha2::{Digest, Sha256};
 use std::path::Path;
-
-/// SHA-256 of a file, hex, read in blocks.
-pub fn sha256_file(path: &Path) -> anyhow::Result<String> {
-    let mut f = std::fs::File::open(path)?;
-    let mut h = Sha256::new();
-    std::io::copy(&mut f, &mut h)?;
-    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
-}
 
 /// Runs the verb.
 pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
@@ -29,19 +20,15 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
     }
     let src = recording::source(&a.file)?;
     let report = match &a.out {
-        None => recording::reexecute(&a.file, &mut NullSink)?,
+        None => recording::reexecute(&src, &mut NullSink)?,
         Some(out) => {
             // Replacing the source would destroy what is being verified.
             refuse_input_as_output("--out", out, &a.file)?;
             let (output, file) = PartialOutput::create(out, a.force)?;
             let mut info = src.run.clone();
-            info.provenance = Some(Provenance {
-                source_sha256: sha256_file(&a.file)?,
-                source_strategy: src.run.strategy.clone(),
-                overrides: Vec::new(),
-            });
-            let mut rec = Recorder::new(out, file, &info, &src.config.to_toml(), src.config.robots.len())?;
-            let report = recording::reexecute(&a.file, &mut rec)?;
+            info.provenance = Some(Provenance::of(&a.file, &src.run.strategy, &[])?);
+            let mut rec = Recorder::for_run(out, file, &src.config, &info)?;
+            let report = recording::reexecute(&src, &mut rec)?;
             // The replayed file covers the span the source does (read once, by the replay).
             output.commit(rec.finish(report.covered_until_ns, false, report.metrics.clone())?)?;
             report
@@ -99,16 +86,11 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     };
     refuse_input_as_output("--out", out, &a.file)?;
     let cfg = recording::counterfactual_config(&a.file, &src, &a.overrides)?;
-    let mut info = RunInfo::simulation(&cfg, strategy);
-    info.provenance = Some(Provenance {
-        source_sha256: sha256_file(&a.file)?,
-        source_strategy: src.run.strategy.clone(),
-        overrides: a.overrides.clone(),
-    });
+    let provenance = Provenance::of(&a.file, &src.run.strategy, &a.overrides)?;
     let (output, file) = PartialOutput::create(out, a.force)?;
-    let mut rec = Recorder::new(out, file, &info, &cfg.to_toml(), cfg.robots.len())?;
-    let outcome = recording::resimulate(&cfg, strategy, &mut rec)?;
-    output.commit(rec.finish_run(&outcome)?)?;
+    let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
+        .map_err(recording::ResimulationError::from)?;
+    output.commit(file)?;
     let m = &outcome.metrics;
     if a.json {
         let v = json!({

@@ -86,15 +86,73 @@ pub struct MetadataDifference {
     pub b: Value,
 }
 
+/// One robot's or the formation's figures in one file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Figures {
+    /// Control updates.
+    pub updates: u64,
+    /// d_RMS, m.
+    pub d_rms_m: f64,
+    /// d_L2, m·√s.
+    pub d_l2_m: f64,
+}
+
+/// B − A of [`Figures`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FiguresDelta {
+    /// Updates of B less those of A.
+    pub updates: i64,
+    /// d_RMS, m.
+    pub d_rms_m: f64,
+    /// d_L2, m·√s.
+    pub d_l2_m: f64,
+}
+
+/// One robot's (with its id) or the formation's figures in A and B, and B − A.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FiguresComparison {
+    /// The robot's 1-based id; none for the formation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<u32>,
+    /// In A.
+    pub a: Figures,
+    /// In B.
+    pub b: Figures,
+    /// B − A.
+    pub delta: FiguresDelta,
+}
+
+impl FiguresComparison {
+    fn new(id: Option<u32>, a: Figures, b: Figures) -> Self {
+        let delta = FiguresDelta {
+            updates: b.updates as i64 - a.updates as i64,
+            d_rms_m: b.d_rms_m - a.d_rms_m,
+            d_l2_m: b.d_l2_m - a.d_l2_m,
+        };
+        FiguresComparison { id, a, b, delta }
+    }
+}
+
+/// A count in A and B, and B − A.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CountComparison {
+    /// In A.
+    pub a: u64,
+    /// In B.
+    pub b: u64,
+    /// B − A.
+    pub delta: i64,
+}
+
 /// Metrics of both runs with B − A.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MetricsComparison {
-    /// Per robot: {id, a: {updates, d_rms_m, d_l2_m}, b: {...}, delta: {...}}.
-    pub robots: Vec<Value>,
-    /// The formation, same shape.
-    pub formation: Value,
-    /// Wireless messages: {a, b, delta}.
-    pub wireless_messages: Value,
+    /// Per robot, in id order.
+    pub robots: Vec<FiguresComparison>,
+    /// The formation.
+    pub formation: FiguresComparison,
+    /// Wireless messages.
+    pub wireless_messages: CountComparison,
 }
 
 /// The outcome of a diff.
@@ -171,17 +229,6 @@ fn metadata_differences(a: &RunInfo, b: &RunInfo) -> Vec<MetadataDifference> {
         .collect()
 }
 
-/// One robot's or the formation's figures in a file: (updates, d_RMS, d_L2).
-type Figures = (u64, f64, f64);
-
-fn side((updates_a, d_a, l2_a): Figures, (updates_b, d_b, l2_b): Figures) -> Value {
-    serde_json::json!({
-        "a": {"updates": updates_a, "d_rms_m": d_a, "d_l2_m": l2_a},
-        "b": {"updates": updates_b, "d_rms_m": d_b, "d_l2_m": l2_b},
-        "delta": {"updates": updates_b as i64 - updates_a as i64, "d_rms_m": d_b - d_a, "d_l2_m": l2_b - l2_a},
-    })
-}
-
 /// Metrics of A and B with B − A.
 pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
     let robots = a
@@ -189,20 +236,26 @@ pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
         .iter()
         .zip(&b.robots)
         .map(|(ra, rb)| {
-            let mut v = side((ra.updates, ra.d_rms_m, ra.d_l2_m), (rb.updates, rb.d_rms_m, rb.d_l2_m));
-            v["id"] = ra.id.into();
-            v
+            let figures = |r: &crate::analysis::metrics::RobotMetrics| Figures {
+                updates: r.updates,
+                d_rms_m: r.d_rms_m,
+                d_l2_m: r.d_l2_m,
+            };
+            FiguresComparison::new(Some(ra.id), figures(ra), figures(rb))
         })
         .collect();
+    let formation = |m: &RunMetrics| Figures {
+        updates: m.formation.updates,
+        d_rms_m: m.formation.d_rms_m,
+        d_l2_m: m.formation.d_l2_m,
+    };
     MetricsComparison {
         robots,
-        formation: side(
-            (a.formation.updates, a.formation.d_rms_m, a.formation.d_l2_m),
-            (b.formation.updates, b.formation.d_rms_m, b.formation.d_l2_m),
-        ),
-        wireless_messages: serde_json::json!({
-            "a": a.wireless_messages, "b": b.wireless_messages,
-            "delta": b.wireless_messages as i64 - a.wireless_messages as i64,
-        }),
+        formation: FiguresComparison::new(None, formation(a), formation(b)),
+        wireless_messages: CountComparison {
+            a: a.wireless_messages,
+            b: b.wireless_messages,
+            delta: b.wireless_messages as i64 - a.wireless_messages as i64,
+        },
     }
 }

@@ -12,7 +12,7 @@ pub(crate) mod plotdata;
 pub(crate) mod schemadiff;
 mod spill;
 
-pub use diff::{diff, DiffOptions, DiffReport, MetadataDifference};
+pub use diff::{diff, DiffOptions, DiffReport, FiguresComparison, MetadataDifference};
 pub use explain::why::reason_name;
 pub use explain::{explain, explain_all, Explanation, FoldedMeasurement, Select};
 pub use jsondiff::{first_difference, Tolerance};

@@ -9,6 +9,7 @@ use crate::field::realtime::Scheduling;
 use crate::field::wire::Role;
 use crate::runtime::{Ctx, Horizon, Step, World};
 use crate::sink::{Sink, SinkError};
+use formlog_schemas::end::{DatagramCounts, DeviceClockReport, FieldReport, LatenessSummary, RejectedCounts};
 use formlog_schemas::wire::Body;
 use formlog_schemas::{CameraMeasurement, Message, RobotId, VelocityCommand};
 use std::time::Duration;
@@ -89,40 +90,46 @@ impl LiveWorld {
         unstopped: &[u32],
         scheduling: &Scheduling,
         memory_locked: bool,
-    ) -> serde_json::Value {
+    ) -> FieldReport {
         let rejected = self.link.rejected();
-        let by_reason: serde_json::Map<String, serde_json::Value> =
-            rejected.iter().map(|(r, n)| (r.name().to_string(), (*n).into())).collect();
         let origin = self.link.origin_unix_ns() as i128;
-        let clocks: Vec<serde_json::Value> = self
+        let clocks = self
             .link
             .devices
             .iter()
             .map(|d| {
-                // The device's clock against Unix time at the Centre (≈ 0 when synchronized).
-                let (offset, rtt) = d
-                    .clock
-                    .measured()
-                    .map_or((None, None), |(o, r)| (Some((o - origin) as i64), Some(r as i64)));
-                serde_json::json!({"device": d.name, "offset_from_unix_ns": offset, "round_trip_ns": rtt,
-                                   "disagreement_ns": d.clock.disagreement_ns().map(|x| x as i64)})
+                let measured = d.clock.measured();
+                DeviceClockReport {
+                    device: d.name.clone(),
+                    // The device's clock against Unix time at the Centre (≈ 0 when synchronized).
+                    offset_from_unix_ns: measured.map(|(o, _)| (o - origin) as i64),
+                    round_trip_ns: measured.map(|(_, r)| r as i64),
+                    disagreement_ns: d.clock.disagreement_ns().map(|x| x as i64),
+                }
             })
             .collect();
         let counts = self.link.counts();
-        serde_json::json!({
-            "scheduling": scheduling.name(),
-            "memory_locked": memory_locked,
-            "datagrams": {"sent": counts.sent, "accepted": counts.accepted},
-            "tick_lateness_ns": {"p50": self.lateness.quantile(0.5), "p99": self.lateness.quantile(0.99),
-                                 "max": self.lateness.max(), "ticks": self.lateness.count()},
-            "queue_high_water": queue_high_water,
-            "rejected": {"total": rejected.values().sum::<u64>(), "by_reason": by_reason},
-            "silent_robots": self.silent,
-            "unstopped_robots": unstopped,
-            "acks": self.acks,
-            "measurements_after_end": self.after_end,
-            "clocks": clocks,
-        })
+        FieldReport {
+            scheduling: scheduling.name(),
+            memory_locked,
+            datagrams: DatagramCounts { sent: counts.sent, accepted: counts.accepted },
+            tick_lateness_ns: LatenessSummary {
+                p50: self.lateness.quantile(0.5),
+                p99: self.lateness.quantile(0.99),
+                max: self.lateness.max(),
+                ticks: self.lateness.count() as u64,
+            },
+            queue_high_water: queue_high_water as u64,
+            rejected: RejectedCounts {
+                total: rejected.values().sum(),
+                by_reason: rejected.iter().map(|(r, n)| (r.name().to_string(), *n)).collect(),
+            },
+            silent_robots: self.silent.clone(),
+            unstopped_robots: unstopped.to_vec(),
+            acks: self.acks,
+            measurements_after_end: self.after_end,
+            clocks,
+        }
     }
 
     /// The link (devices, clocks, rejected counts).

@@ -195,15 +195,18 @@ fn verify<'a>(bytes: &'a [u8], key: Option<&Key>) -> Result<&'a [u8], Rejection>
         return Err(reject(Reason::Unsigned, "no HMAC tag, and a key is set"));
     };
     let (payload, hex) = (&bytes[..i], &bytes[i + 1..]);
-    let tag = decode_hex(hex).ok_or_else(|| reject(Reason::BadSignature, "the tag is not 64 hex digits"))?;
+    let tag = decode_hex(hex)
+        .ok_or_else(|| reject(Reason::BadSignature, "the tag is not 64 lowercase hex digits"))?;
     key.tag(payload)
         .verify_slice(&tag)
         .map_err(|_| reject(Reason::BadSignature, "the tag does not match the key"))?;
     Ok(payload)
 }
 
+/// The tag's 32 bytes from exactly 64 lowercase hex digits (the protocol's form; an
+/// upper-case digit is refused, so each tag has one spelling).
 fn decode_hex(hex: &[u8]) -> Option<Vec<u8>> {
-    if hex.len() != 64 {
+    if hex.len() != 64 || !hex.iter().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(b)) {
         return None;
     }
     hex.chunks(2).map(|p| u8::from_str_radix(std::str::from_utf8(p).ok()?, 16).ok()).collect()
@@ -342,13 +345,17 @@ impl Gate {
             let detail = format!("{} may not send {}", peer.name, envelope.body.kind());
             return Err(reject(Reason::ForbiddenKind, detail));
         }
+        // Every check before any change: a refused datagram leaves the peer as it was.
         check_sequence(peer, &envelope)?;
         check_robot_ids(&envelope.body, robots)?;
+        peer.session = Some(envelope.session);
+        peer.last_seq = envelope.seq;
         Ok(Admitted { role: peer.role, envelope })
     }
 }
 
-fn check_sequence(peer: &mut Peer, e: &Envelope) -> Result<(), Rejection> {
+/// Whether `e` may follow what was seen of `peer` (session, rising seq); changes nothing.
+fn check_sequence(peer: &Peer, e: &Envelope) -> Result<(), Rejection> {
     let new_session = peer.session != Some(e.session);
     if new_session && !matches!(e.body, Body::Hello {}) {
         let detail = match peer.session {
@@ -360,8 +367,6 @@ fn check_sequence(peer: &mut Peer, e: &Envelope) -> Result<(), Rejection> {
     if !new_session && e.seq <= peer.last_seq {
         return Err(reject(Reason::Replayed, format!("seq {} after {}", e.seq, peer.last_seq)));
     }
-    peer.session = Some(e.session);
-    peer.last_seq = e.seq;
     Ok(())
 }
 
@@ -381,6 +386,7 @@ fn check_robot_ids(body: &Body, robots: u32) -> Result<(), Rejection> {
 mod tests {
     use super::*;
     use formlog_schemas::RobotId;
+    use proptest::prelude::*;
 
     fn addr(port: u16) -> SocketAddr {
         SocketAddr::from(([127, 0, 0, 1], port))
@@ -489,5 +495,67 @@ mod tests {
         for bad in ["robot_0", "robot_", "drone_1", "camera_x", ""] {
             assert_eq!(Role::of_name(bad), None, "{bad}");
         }
+    }
+
+    /// What a stranger or a broken device could put in a valid stream at any point: each
+    /// must be refused, and refused without a trace.
+    fn hostile(kind: u8, seq: u64) -> (u16, Vec<u8>) {
+        match kind % 7 {
+            // From an address the scenario does not list.
+            0 => (9, encode(&envelope("camera_1", 7, seq, measurement(1, 0.5)), None)),
+            // The camera's address, a robot out of range, a seq far ahead.
+            1 => (1, encode(&envelope("camera_1", 7, seq + 1_000_000, measurement(99, 0.5)), None)),
+            // Another session, not a hello.
+            2 => (1, encode(&envelope("camera_1", 8, seq + 1, measurement(1, 0.5)), None)),
+            // A kind a camera may not send.
+            3 => (1, encode(&envelope("camera_1", 7, seq + 1, Body::Ping {}), None)),
+            // Another sender's name from the camera's address.
+            4 => (1, encode(&envelope("robot_1", 7, seq + 1, measurement(1, 0.5)), None)),
+            // A pose out of range.
+            5 => (1, encode(&envelope("camera_1", 7, seq + 1, measurement(1, 1e9)), None)),
+            // Not JSON.
+            _ => (1, b"{\"v\":1,".to_vec()),
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(22), ..ProptestConfig::default() })]
+        /// Inserting any refused datagram anywhere in a valid stream leaves what the gate
+        /// admits of the stream unchanged: every check runs before any state changes.
+        #[test]
+        fn a_refused_datagram_changes_nothing(n in 1usize..30, at in 0usize..31, kind in 0u8..7) {
+            let stream: Vec<Vec<u8>> = std::iter::once(encode(&envelope("camera_1", 7, 1, Body::Hello {}), None))
+                .chain((2..=n as u64 + 1).map(|seq| encode(&envelope("camera_1", 7, seq, measurement(1, seq as f64)), None)))
+                .collect();
+            let admitted = |g: &mut Gate, items: &[(u16, Vec<u8>)]| -> Vec<Admitted> {
+                items.iter().filter_map(|(from, b)| g.admit(addr(*from), b).ok()).collect()
+            };
+            let clean: Vec<(u16, Vec<u8>)> = stream.iter().map(|b| (1, b.clone())).collect();
+            let want = admitted(&mut gate(None), &clean);
+            prop_assert_eq!(want.len(), clean.len(), "the valid stream is admitted whole");
+            let at = at.min(clean.len());
+            let mut dirty = clean.clone();
+            dirty.insert(at, hostile(kind, at as u64));
+            let mut g = gate(None);
+            let mut got = Vec::new();
+            for (i, (from, b)) in dirty.iter().enumerate() {
+                match g.admit(addr(*from), b) {
+                    Ok(a) => got.push(a),
+                    Err(_) => prop_assert!(i == at, "only the inserted datagram is refused (at {})", i),
+                }
+            }
+            prop_assert_eq!(got, want);
+        }
+    }
+
+    #[test]
+    fn an_upper_case_tag_is_refused() {
+        let key = Key::from_file_bytes(b"secret").unwrap();
+        let good = encode(&envelope("camera_1", 7, 1, Body::Hello {}), Some(&key));
+        let (json, tag) = good.split_at(good.iter().rposition(|b| *b == b'\n').unwrap() + 1);
+        let upper: Vec<u8> = json.iter().copied().chain(tag.to_ascii_uppercase()).collect();
+        assert!(tag.iter().any(u8::is_ascii_lowercase), "the tag has letters to change");
+        assert_eq!(reason(&mut gate(Some(key.clone())), 1, &good), None);
+        assert_eq!(reason(&mut gate(Some(key)), 1, &upper), Some(Reason::BadSignature));
     }
 }

@@ -8,8 +8,7 @@ use crate::analysis::metrics::RunMetrics;
 use crate::config::Config;
 use crate::recording::inspect::inspect;
 use crate::recording::reader::read_run_info;
-use crate::recording::writer::Recorder;
-use crate::recording::RunInfo;
+use crate::recording::writer::{record_simulation, RecordRunError};
 use formlog_schemas::FORMAT_VERSION;
 use std::io::{Seek, Write};
 use std::path::Path;
@@ -54,12 +53,11 @@ pub fn record<W: Write + Seek>(
     path: &Path,
     out: W,
 ) -> Result<(W, RunMetrics), GoldenError> {
-    let info = RunInfo::simulation(cfg, entry.strategy);
-    let mut recorder = Recorder::new(path, out, &info, &cfg.to_toml(), cfg.robots.len())?;
-    let outcome = crate::sim::run(cfg, entry.strategy, &mut recorder)
-        .map_err(|source| GoldenError::Run { entry: entry.name.clone(), source })?;
-    let metrics = outcome.metrics.clone();
-    Ok((recorder.finish_run(&outcome)?, metrics))
+    match record_simulation(path, out, cfg, entry.strategy, None) {
+        Ok((out, outcome)) => Ok((out, outcome.metrics)),
+        Err(RecordRunError::Log(e)) => Err(e.into()),
+        Err(RecordRunError::Run(source)) => Err(GoldenError::Run { entry: entry.name.clone(), source }),
+    }
 }
 
 /// Compares the fresh recording with the golden one.

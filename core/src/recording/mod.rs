@@ -19,11 +19,11 @@ pub use pipelined::{Pipelined, BATCH};
 pub use reader::{formlog_run_info, parse_message, read_summary, ChannelInfo, Item, RecordingReader};
 pub use recover::recover;
 pub use replay::{
-    counterfactual_config, reexecute, resimulate, source, Divergence, ReplayError, ReplayReport,
-    ResimulationError, Source,
+    counterfactual_config, reexecute, source, Divergence, ReplayError, ReplayReport, ResimulationError,
+    Source,
 };
 pub use tap::Tap;
-pub use writer::Recorder;
+pub use writer::{record_simulation, RecordRunError, Recorder};
 
 use formlog_schemas::FORMAT_VERSION;
 use serde::{Deserialize, Serialize};
@@ -161,6 +161,23 @@ pub struct Provenance {
     pub source_strategy: String,
     /// The `--set` overrides applied.
     pub overrides: Vec<String>,
+}
+
+impl Provenance {
+    /// The provenance of a recording derived from `source` (whose strategy was
+    /// `source_strategy`) with `overrides`: the one place a derived recording's origin is
+    /// made, by re-execution with `--out` and by resimulation alike.
+    pub fn of(source: &Path, source_strategy: &str, overrides: &[String]) -> Result<Self, LogError> {
+        use sha2::{Digest, Sha256};
+        let mut file = std::fs::File::open(source).map_err(|e| LogError::io(source, e))?;
+        let mut hash = Sha256::new();
+        std::io::copy(&mut file, &mut hash).map_err(|e| LogError::io(source, e))?;
+        Ok(Provenance {
+            source_sha256: hash.finalize().iter().map(|b| format!("{b:02x}")).collect(),
+            source_strategy: source_strategy.to_string(),
+            overrides: overrides.to_vec(),
+        })
+    }
 }
 
 /// What produced a recording's world.
@@ -332,7 +349,7 @@ pub struct EndInfo {
     pub metrics: crate::analysis::metrics::RunMetrics,
     /// For a live capture: tick lateness, the recorder queue's high-water mark, rejected
     /// datagrams by reason, silent robots, the devices' clock offsets.
-    pub field: Option<serde_json::Value>,
+    pub field: Option<formlog_schemas::end::FieldReport>,
     /// With `--live-view`: viewers seen at most, messages published and dropped (an
     /// optional key: recordings without it read as before).
     pub live_view: Option<formlog_schemas::end::LiveViewStats>,
@@ -346,7 +363,7 @@ impl EndInfo {
         m.insert("interrupted".into(), self.interrupted.to_string());
         m.insert("metrics".into(), serde_json::to_string(&self.metrics).expect("metrics serialize"));
         if let Some(field) = &self.field {
-            m.insert("field".into(), field.to_string());
+            m.insert("field".into(), serde_json::to_string(field).expect("reports serialize"));
         }
         if let Some(live) = &self.live_view {
             m.insert("live_view".into(), serde_json::to_string(live).expect("counts serialize"));

@@ -348,7 +348,12 @@ impl RecordingMeta {
 /// to the end that meets no truncation, corruption or trailing data. For verbs that take
 /// only the metadata, so they give the same answer as the verbs that read everything.
 pub fn require_whole(path: &Path) -> Result<(), LogError> {
-    if read_summary(path)?.is_some() {
+    require_whole_given(path, read_summary(path)?.as_ref())
+}
+
+/// [`require_whole`] with the file's summary already read (`None`: it has none).
+pub(crate) fn require_whole_given(path: &Path, summary: Option<&Summary>) -> Result<(), LogError> {
+    if summary.is_some() {
         return Ok(());
     }
     let mut r = RecordingReader::open(path)?;
@@ -361,8 +366,13 @@ pub fn require_whole(path: &Path) -> Result<(), LogError> {
 /// The run metadata of a formlog recording: from the summary when there is one, otherwise
 /// from the start of the file. Errors for a foreign MCAP or a newer format_version.
 pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
-    if let Some(summary) = read_summary(path)? {
-        let records = read_indexed_metadata(path, &summary)?;
+    read_run_info_given(path, read_summary(path)?.as_ref())
+}
+
+/// [`read_run_info`] with the file's summary already read (`None`: it has none).
+pub(crate) fn read_run_info_given(path: &Path, summary: Option<&Summary>) -> Result<RunInfo, LogError> {
+    if let Some(summary) = summary {
+        let records = read_indexed_metadata(path, summary)?;
         if let Some(run) = RecordingMeta::from_records(path, &records)?.run {
             return Ok(run);
         }

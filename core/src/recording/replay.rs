@@ -15,9 +15,11 @@ use crate::config::{from_table, Config, ConfigError};
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
 use crate::recording::readahead::ReadAhead;
-use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item};
+use crate::recording::reader::{
+    parse_message, read_run_info_given, read_summary, require_whole_given, ChannelInfo, Item,
+};
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
-use crate::runtime::{RunOutcome, RunSink};
+use crate::runtime::RunSink;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message};
 use serde::Serialize;
@@ -94,8 +96,11 @@ const CENTRE_OUTPUTS: [&str; 6] = [
     "formlog.RejectedInput",
 ];
 
-/// The recording's world and strategy, ready to rebuild a Centre or a world.
+/// A recording opened once (its summary read once): its world and strategy, ready to
+/// rebuild a Centre or a world.
 pub struct Source {
+    /// The recording.
+    pub path: std::path::PathBuf,
     /// Run metadata.
     pub run: RunInfo,
     /// The recorded configuration.
@@ -107,14 +112,15 @@ pub struct Source {
 /// Reads the run metadata and configuration of a formlog recording, which must be whole (a
 /// truncated or corrupt file is refused here as by every verb that reads it all).
 pub fn source(path: &Path) -> Result<Source, LogError> {
-    let run = read_run_info(path)?;
-    crate::recording::reader::require_whole(path)?;
+    let summary = read_summary(path)?;
+    let run = read_run_info_given(path, summary.as_ref())?;
+    require_whole_given(path, summary.as_ref())?;
     run.require_current(path)?;
     let config = run.config(path)?;
     let strategy = run.strategy.parse().map_err(|e: crate::controller::trigger::UnknownStrategy| {
         LogError::BadMetadata { path: path.to_path_buf(), detail: e.to_string() }
     })?;
-    Ok(Source { run, config, strategy })
+    Ok(Source { path: path.to_path_buf(), run, config, strategy })
 }
 
 /// A logged camera measurement waiting for the input record that carries its copy.
@@ -277,8 +283,8 @@ fn kind_name(kind: InputKind) -> &'static str {
 /// Re-executes a recording: its recorded inputs, in order, into a fresh Centre; every
 /// output compared with the logged one. `sink` receives the replayed recording (logged
 /// world messages and inputs, replayed Centre outputs).
-pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
-    let src = source(path)?;
+pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
+    let path = src.path.as_path();
     let mut sink = RunSink::new(sink);
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),
@@ -374,9 +380,9 @@ pub enum ResimulationError {
     /// The recording has no world to rebuild.
     #[error("{0}: a field recording has no world configuration to resimulate; only re-execution (formlog replay FILE) is possible")]
     Field(String),
-    /// The new recording could not be written.
-    #[error("{0}")]
-    Sink(#[from] SinkError),
+    /// The new recording could not be made.
+    #[error(transparent)]
+    Record(#[from] crate::recording::writer::RecordRunError),
 }
 
 /// The configuration of a counterfactual: the recorded one with `overrides` applied.
@@ -391,13 +397,4 @@ pub fn counterfactual_config(
     let table: toml::Table = toml::Table::try_from(&src.config).expect("config is TOML");
     let source_name = format!("{} (recorded scenario)", path.display());
     Ok(from_table(&source_name, table, overrides)?)
-}
-
-/// Resimulates the recording's world with `strategy`, feeding `sink`.
-pub fn resimulate(
-    cfg: &Config,
-    strategy: Strategy,
-    sink: &mut dyn Sink,
-) -> Result<RunOutcome, ResimulationError> {
-    Ok(crate::sim::run(cfg, strategy, sink)?)
 }

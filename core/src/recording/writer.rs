@@ -70,7 +70,46 @@ fn schema_json(name: &str) -> Vec<u8> {
     serde_json::to_vec(&schema).expect("schema serializes")
 }
 
+/// Why a recorded run failed: the recording itself (opening, finishing) or the run.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordRunError {
+    /// The recording could not be started or finished.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The run stopped (a write failed, a non-finite number).
+    #[error(transparent)]
+    Run(#[from] SinkError),
+}
+
+/// Records one simulated run of `cfg` with `strategy` into `out` (errors name `path`),
+/// with `provenance` when it is derived from another recording: the one way `golden` and
+/// resimulation record a run. Returns the finished writer and the run's outcome.
+pub fn record_simulation<W: Write + Seek>(
+    path: &std::path::Path,
+    out: W,
+    cfg: &crate::Config,
+    strategy: crate::Strategy,
+    provenance: Option<super::Provenance>,
+) -> Result<(W, crate::RunOutcome), RecordRunError> {
+    let mut info = RunInfo::simulation(cfg, strategy);
+    info.provenance = provenance;
+    let mut recorder = Recorder::for_run(path, out, cfg, &info)?;
+    let outcome = crate::sim::run(cfg, strategy, &mut recorder)?;
+    Ok((recorder.finish_run(&outcome)?, outcome))
+}
+
 impl<W: Write + Seek> Recorder<W> {
+    /// Starts the recording of a run of `cfg` described by `info` (its scenario attached
+    /// as TOML): what every verb that records a run opens.
+    pub fn for_run(
+        path: impl Into<PathBuf>,
+        out: W,
+        cfg: &crate::Config,
+        info: &RunInfo,
+    ) -> Result<Self, LogError> {
+        Recorder::new(path, out, info, &cfg.to_toml(), cfg.robots.len())
+    }
+
     /// Starts a recording: header, run metadata, the scenario attachment.
     pub fn new(
         path: impl Into<PathBuf>,
