@@ -441,22 +441,106 @@ fn nullable_ns(_: &mut schemars::gen::SchemaGenerator) -> schemars::schema::Sche
         .expect("a valid schema")
 }
 
-/// Every message type of the contract with its schema name, for schema generation.
+/// Every message type of the contract with its schema name, for schema generation: the
+/// schema of each [`MessageKind`], then Foxglove's `foxglove.PosesInFrame` (the `/viz/*`
+/// channels).
 pub fn all_schemas() -> Vec<(&'static str, schemars::schema::RootSchema)> {
-    vec![
-        ("foxglove.PosesInFrame", schemars::schema_for!(foxglove::PosesInFrame)),
-        ("formlog.CameraMeasurement", schemars::schema_for!(CameraMeasurement)),
-        ("formlog.MeasurementRequest", schemars::schema_for!(MeasurementRequest)),
-        ("formlog.UkfState", schemars::schema_for!(UkfState)),
-        ("formlog.TriggerDecision", schemars::schema_for!(TriggerDecision)),
-        ("formlog.VelocityCommand", schemars::schema_for!(VelocityCommand)),
-        ("formlog.Reference", schemars::schema_for!(Reference)),
-        ("formlog.TruePose", schemars::schema_for!(TruePose)),
-        ("formlog.NetworkEvent", schemars::schema_for!(NetworkEvent)),
-        ("formlog.CentreInput", schemars::schema_for!(CentreInput)),
-        ("formlog.RejectedInput", schemars::schema_for!(RejectedInput)),
-        ("formlog.RejectedDatagram", schemars::schema_for!(RejectedDatagram)),
-    ]
+    let mut all = vec![("foxglove.PosesInFrame", schemars::schema_for!(foxglove::PosesInFrame))];
+    all.extend(MessageKind::ALL.iter().map(|k| (k.schema_name(), k.json_schema())));
+    all
+}
+
+/// The kind of a formlog message: one variant per `formlog.*` message schema (each a
+/// variant of [`Message`]). Code that picks or compares channels by schema matches on
+/// this, so the schema names are written once, in [`MessageKind::schema_name`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum MessageKind {
+    /// `formlog.CameraMeasurement`.
+    CameraMeasurement,
+    /// `formlog.MeasurementRequest`.
+    MeasurementRequest,
+    /// `formlog.UkfState`.
+    UkfState,
+    /// `formlog.TriggerDecision`.
+    TriggerDecision,
+    /// `formlog.VelocityCommand`.
+    VelocityCommand,
+    /// `formlog.Reference`.
+    Reference,
+    /// `formlog.TruePose`.
+    TruePose,
+    /// `formlog.NetworkEvent`.
+    NetworkEvent,
+    /// `formlog.CentreInput`.
+    CentreInput,
+    /// `formlog.RejectedInput`.
+    RejectedInput,
+    /// `formlog.RejectedDatagram`.
+    RejectedDatagram,
+}
+
+impl MessageKind {
+    /// Every kind, in the order of [`Message`]'s variants.
+    pub const ALL: [MessageKind; 11] = [
+        MessageKind::CameraMeasurement,
+        MessageKind::MeasurementRequest,
+        MessageKind::UkfState,
+        MessageKind::TriggerDecision,
+        MessageKind::VelocityCommand,
+        MessageKind::Reference,
+        MessageKind::TruePose,
+        MessageKind::NetworkEvent,
+        MessageKind::CentreInput,
+        MessageKind::RejectedInput,
+        MessageKind::RejectedDatagram,
+    ];
+
+    /// The schema name a recording's channels carry (`formlog.CameraMeasurement`); also
+    /// the file name of its JSON Schema under `schemas/json/`.
+    pub fn schema_name(self) -> &'static str {
+        match self {
+            MessageKind::CameraMeasurement => "formlog.CameraMeasurement",
+            MessageKind::MeasurementRequest => "formlog.MeasurementRequest",
+            MessageKind::UkfState => "formlog.UkfState",
+            MessageKind::TriggerDecision => "formlog.TriggerDecision",
+            MessageKind::VelocityCommand => "formlog.VelocityCommand",
+            MessageKind::Reference => "formlog.Reference",
+            MessageKind::TruePose => "formlog.TruePose",
+            MessageKind::NetworkEvent => "formlog.NetworkEvent",
+            MessageKind::CentreInput => "formlog.CentreInput",
+            MessageKind::RejectedInput => "formlog.RejectedInput",
+            MessageKind::RejectedDatagram => "formlog.RejectedDatagram",
+        }
+    }
+
+    /// The kind of a channel's schema name; `None` for a schema that is not a formlog
+    /// message (`foxglove.PosesInFrame`, another program's, or none at all).
+    pub fn from_schema_name(name: &str) -> Option<Self> {
+        MessageKind::ALL.into_iter().find(|k| k.schema_name() == name)
+    }
+
+    /// The JSON Schema of this kind's message type, generated from the Rust type.
+    pub fn json_schema(self) -> schemars::schema::RootSchema {
+        match self {
+            MessageKind::CameraMeasurement => schemars::schema_for!(CameraMeasurement),
+            MessageKind::MeasurementRequest => schemars::schema_for!(MeasurementRequest),
+            MessageKind::UkfState => schemars::schema_for!(UkfState),
+            MessageKind::TriggerDecision => schemars::schema_for!(TriggerDecision),
+            MessageKind::VelocityCommand => schemars::schema_for!(VelocityCommand),
+            MessageKind::Reference => schemars::schema_for!(Reference),
+            MessageKind::TruePose => schemars::schema_for!(TruePose),
+            MessageKind::NetworkEvent => schemars::schema_for!(NetworkEvent),
+            MessageKind::CentreInput => schemars::schema_for!(CentreInput),
+            MessageKind::RejectedInput => schemars::schema_for!(RejectedInput),
+            MessageKind::RejectedDatagram => schemars::schema_for!(RejectedDatagram),
+        }
+    }
+}
+
+impl std::fmt::Display for MessageKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.schema_name())
+    }
 }
 
 /// Topic of the multi-robot messages (DESIGN.md §4).
@@ -579,21 +663,26 @@ impl Message {
         r.expect("message types serialize infallibly")
     }
 
-    /// The schema name of this message (`formlog.*`).
-    pub fn schema_name(&self) -> &'static str {
+    /// The kind of this message.
+    pub fn kind(&self) -> MessageKind {
         match self {
-            Message::CameraMeasurement(_) => "formlog.CameraMeasurement",
-            Message::MeasurementRequest(_) => "formlog.MeasurementRequest",
-            Message::UkfState(_) => "formlog.UkfState",
-            Message::TriggerDecision(_) => "formlog.TriggerDecision",
-            Message::VelocityCommand(_) => "formlog.VelocityCommand",
-            Message::Reference(_) => "formlog.Reference",
-            Message::TruePose(_) => "formlog.TruePose",
-            Message::NetworkEvent(_) => "formlog.NetworkEvent",
-            Message::CentreInput(_) => "formlog.CentreInput",
-            Message::RejectedInput(_) => "formlog.RejectedInput",
-            Message::RejectedDatagram(_) => "formlog.RejectedDatagram",
+            Message::CameraMeasurement(_) => MessageKind::CameraMeasurement,
+            Message::MeasurementRequest(_) => MessageKind::MeasurementRequest,
+            Message::UkfState(_) => MessageKind::UkfState,
+            Message::TriggerDecision(_) => MessageKind::TriggerDecision,
+            Message::VelocityCommand(_) => MessageKind::VelocityCommand,
+            Message::Reference(_) => MessageKind::Reference,
+            Message::TruePose(_) => MessageKind::TruePose,
+            Message::NetworkEvent(_) => MessageKind::NetworkEvent,
+            Message::CentreInput(_) => MessageKind::CentreInput,
+            Message::RejectedInput(_) => MessageKind::RejectedInput,
+            Message::RejectedDatagram(_) => MessageKind::RejectedDatagram,
         }
+    }
+
+    /// The schema name of this message (`formlog.*`): its kind's.
+    pub fn schema_name(&self) -> &'static str {
+        self.kind().schema_name()
     }
 
     /// The message as JSON bytes (the `json` message encoding).
@@ -603,23 +692,29 @@ impl Message {
         out
     }
 
-    /// Parses a message of the given schema from JSON bytes.
+    /// Parses a message of the given schema name from JSON bytes; an unknown schema is
+    /// an error.
     pub fn from_json(schema_name: &str, bytes: &[u8]) -> Result<Message, serde_json::Error> {
-        Ok(match schema_name {
-            "formlog.CameraMeasurement" => Message::CameraMeasurement(serde_json::from_slice(bytes)?),
-            "formlog.MeasurementRequest" => Message::MeasurementRequest(serde_json::from_slice(bytes)?),
-            "formlog.UkfState" => Message::UkfState(serde_json::from_slice(bytes)?),
-            "formlog.TriggerDecision" => Message::TriggerDecision(serde_json::from_slice(bytes)?),
-            "formlog.VelocityCommand" => Message::VelocityCommand(serde_json::from_slice(bytes)?),
-            "formlog.Reference" => Message::Reference(serde_json::from_slice(bytes)?),
-            "formlog.TruePose" => Message::TruePose(serde_json::from_slice(bytes)?),
-            "formlog.NetworkEvent" => Message::NetworkEvent(serde_json::from_slice(bytes)?),
-            "formlog.CentreInput" => Message::CentreInput(serde_json::from_slice(bytes)?),
-            "formlog.RejectedInput" => Message::RejectedInput(serde_json::from_slice(bytes)?),
-            "formlog.RejectedDatagram" => Message::RejectedDatagram(serde_json::from_slice(bytes)?),
-            other => {
-                return Err(serde::de::Error::custom(format!("unknown schema {other}")));
-            }
+        match MessageKind::from_schema_name(schema_name) {
+            Some(kind) => Message::parse(kind, bytes),
+            None => Err(serde::de::Error::custom(format!("unknown schema {schema_name}"))),
+        }
+    }
+
+    /// Parses a message of the given kind from JSON bytes.
+    pub fn parse(kind: MessageKind, bytes: &[u8]) -> Result<Message, serde_json::Error> {
+        Ok(match kind {
+            MessageKind::CameraMeasurement => Message::CameraMeasurement(serde_json::from_slice(bytes)?),
+            MessageKind::MeasurementRequest => Message::MeasurementRequest(serde_json::from_slice(bytes)?),
+            MessageKind::UkfState => Message::UkfState(serde_json::from_slice(bytes)?),
+            MessageKind::TriggerDecision => Message::TriggerDecision(serde_json::from_slice(bytes)?),
+            MessageKind::VelocityCommand => Message::VelocityCommand(serde_json::from_slice(bytes)?),
+            MessageKind::Reference => Message::Reference(serde_json::from_slice(bytes)?),
+            MessageKind::TruePose => Message::TruePose(serde_json::from_slice(bytes)?),
+            MessageKind::NetworkEvent => Message::NetworkEvent(serde_json::from_slice(bytes)?),
+            MessageKind::CentreInput => Message::CentreInput(serde_json::from_slice(bytes)?),
+            MessageKind::RejectedInput => Message::RejectedInput(serde_json::from_slice(bytes)?),
+            MessageKind::RejectedDatagram => Message::RejectedDatagram(serde_json::from_slice(bytes)?),
         })
     }
 }

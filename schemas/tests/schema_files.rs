@@ -62,3 +62,43 @@ fn check(v: &serde_json::Value, at: &str, missing: &mut Vec<String>) {
         }
     }
 }
+
+#[test]
+fn every_message_kind_round_trips_through_its_schema_name() {
+    use formlog_schemas::MessageKind;
+    for kind in MessageKind::ALL {
+        assert_eq!(MessageKind::from_schema_name(kind.schema_name()), Some(kind), "{kind:?}");
+        // The name is the type's: `formlog.` and the title schemars gives the Rust type.
+        let title = kind.json_schema().schema.metadata.and_then(|m| m.title).unwrap();
+        assert_eq!(kind.schema_name(), format!("formlog.{title}"), "{kind:?}");
+    }
+    for other in [
+        "",
+        "formlog",
+        "formlog.Other",
+        "foxglove.PosesInFrame",
+        "formlog.end.LiveView",
+        "formlog.camerameasurement",
+    ] {
+        assert_eq!(MessageKind::from_schema_name(other), None, "{other:?}");
+    }
+}
+
+#[test]
+fn the_message_kinds_are_the_message_schemas_checked_in() {
+    // schemas/json holds `formlog.<Message>.json` per recorded message type, besides the
+    // objects of formlog.end (`formlog.end.*`), the wire protocol (`formlog.wire.*`) and
+    // Foxglove's own schema.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("json");
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter_map(|f| f.strip_suffix(".json").map(str::to_string))
+        .filter(|n| n.strip_prefix("formlog.").is_some_and(|rest| !rest.contains('.')))
+        .collect();
+    files.sort();
+    let mut kinds: Vec<String> =
+        formlog_schemas::MessageKind::ALL.iter().map(|k| k.schema_name().to_string()).collect();
+    kinds.sort();
+    assert_eq!(kinds, files);
+}

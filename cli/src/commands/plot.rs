@@ -4,6 +4,7 @@ use crate::cli::PlotArgs;
 use crate::exit::Code;
 use formlog_core::analysis::PlotData;
 use formlog_core::recording::{parse_message, Item, RecordingReader};
+use formlog_core::schemas::MessageKind;
 use std::path::Path;
 
 /// Runs the verb.
@@ -23,8 +24,8 @@ pub fn read(file: &Path) -> anyhow::Result<PlotData> {
     while let Some(item) = reader.next() {
         if let Item::Message { channel, data: bytes, .. } = item? {
             if matches!(
-                channel.schema_name.as_str(),
-                "formlog.TruePose" | "formlog.VelocityCommand" | "formlog.TriggerDecision"
+                channel.kind,
+                Some(MessageKind::TruePose | MessageKind::VelocityCommand | MessageKind::TriggerDecision)
             ) {
                 data.add(&parse_message(file, channel, bytes)?);
             }

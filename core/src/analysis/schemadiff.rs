@@ -209,9 +209,9 @@ mod tests {
         let old = r#"{"properties": {"t_ns": {"type": "integer", "minimum": 0}}}"#;
         let same = r#"{ "properties":{"t_ns":{"minimum":0.0,"type":"integer"}} }"#;
         let new = r#"{"properties": {"t_ns": {"type": ["integer", "null"], "minimum": 0}}}"#;
-        let a = one("/e", schema("formlog.E", old));
-        assert!(schema_differences(&a, &one("/e", schema("formlog.E", same)), &[]).is_empty());
-        let d = schema_differences(&a, &one("/e", schema("formlog.E", new)), &[]);
+        let a = one("/e", schema("test.E", old));
+        assert!(schema_differences(&a, &one("/e", schema("test.E", same)), &[]).is_empty());
+        let d = schema_differences(&a, &one("/e", schema("test.E", new)), &[]);
         assert_eq!(
             d,
             vec![SchemaDifference {
@@ -223,26 +223,26 @@ mod tests {
             }]
         );
         // Only the topics asked for.
-        assert!(schema_differences(&a, &one("/e", schema("formlog.E", new)), &["/f".into()]).is_empty());
+        assert!(schema_differences(&a, &one("/e", schema("test.E", new)), &["/f".into()]).is_empty());
     }
 
     #[test]
     fn names_encodings_and_lone_channels_differ() {
-        let a = one("/e", schema("formlog.E", "{}"));
-        let mut renamed = schema("formlog.F", "{}");
+        let a = one("/e", schema("test.E", "{}"));
+        let mut renamed = schema("test.F", "{}");
         renamed.message_encoding = "cbor".into();
         let d = schema_differences(&a, &one("/e", renamed), &[]);
         let what: Vec<&str> = d.iter().map(|d| d.what.as_str()).collect();
         assert_eq!(what, vec!["message_encoding", "name"]);
         // Not JSON: bytes. "{}" and "{ }" are one JSON schema but two protobuf descriptors.
-        let proto = |d: &str| ChannelSchema { encoding: "protobuf".into(), ..schema("formlog.E", d) };
+        let proto = |d: &str| ChannelSchema { encoding: "protobuf".into(), ..schema("test.E", d) };
         let d = schema_differences(&one("/e", proto("{}")), &one("/e", proto("{ }")), &[]);
         assert_eq!((d.len(), d[0].what.as_str(), &d[0].b), (1, "content", &json!("{ }")));
-        let d = schema_differences(&a, &one("/other", schema("formlog.E", "{}")), &[]);
+        let d = schema_differences(&a, &one("/other", schema("test.E", "{}")), &[]);
         let lone: Vec<(&str, &Value, &Value)> = d.iter().map(|d| (d.topic.as_str(), &d.a, &d.b)).collect();
         assert_eq!(
             lone,
-            vec![("/e", &json!("formlog.E"), &Value::Null), ("/other", &Value::Null, &json!("formlog.E"))]
+            vec![("/e", &json!("test.E"), &Value::Null), ("/other", &Value::Null, &json!("test.E"))]
         );
     }
 
@@ -250,7 +250,7 @@ mod tests {
     fn write(path: &Path, summary: bool) {
         let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
         let mut w = mcap::WriteOptions::new().emit_summary_records(summary).create(file).unwrap();
-        let s = w.add_schema("formlog.E", "jsonschema", br#"{"type":"object"}"#).unwrap();
+        let s = w.add_schema("test.E", "jsonschema", br#"{"type":"object"}"#).unwrap();
         for topic in ["/a", "/b"] {
             let c = w.add_channel(s, topic, "json", &BTreeMap::new()).unwrap();
             let h = mcap::records::MessageHeader { channel_id: c, sequence: 1, log_time: 1, publish_time: 1 };
@@ -266,7 +266,7 @@ mod tests {
         write(&with, true);
         write(&without, false);
         assert!(read_summary(&without).unwrap().is_none_or(|s| s.channels.is_empty()));
-        let expected = BTreeSet::from([schema("formlog.E", r#"{"type":"object"}"#)]);
+        let expected = BTreeSet::from([schema("test.E", r#"{"type":"object"}"#)]);
         let scanned = channel_schemas(&without).unwrap();
         assert_eq!(
             scanned,

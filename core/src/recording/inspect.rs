@@ -6,6 +6,7 @@ use super::reader::{
 };
 use super::{EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA};
 use crate::analysis::metrics::{MetricsAccumulator, RunMetrics};
+use formlog_schemas::MessageKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -47,10 +48,15 @@ pub struct Inspection {
 }
 
 /// True for the messages the metrics are computed from.
-fn counts_for_metrics(schema: &str) -> bool {
+fn counts_for_metrics(kind: Option<MessageKind>) -> bool {
     matches!(
-        schema,
-        "formlog.VelocityCommand" | "formlog.TriggerDecision" | "formlog.TruePose" | "formlog.NetworkEvent"
+        kind,
+        Some(
+            MessageKind::VelocityCommand
+                | MessageKind::TriggerDecision
+                | MessageKind::TruePose
+                | MessageKind::NetworkEvent
+        )
     )
 }
 
@@ -104,7 +110,7 @@ pub fn truth_metrics(path: &Path) -> Result<RunMetrics, LogError> {
     let mut metrics = MetricsAccumulator::new();
     while let Some(item) = reader.next() {
         if let Item::Message { channel, data, .. } = item? {
-            if channel.schema_name == "formlog.TruePose" {
+            if channel.kind == Some(MessageKind::TruePose) {
                 metrics.add(&parse_message(path, channel, data)?);
             }
         }
@@ -127,7 +133,7 @@ pub fn scan(path: &Path) -> Result<Inspection, LogError> {
                 start = Some(start.map_or(header.log_time, |s| s.min(header.log_time)));
                 end = Some(end.map_or(header.log_time, |e| e.max(header.log_time)));
                 *counts.entry((channel.topic.clone(), channel.schema_name.clone())).or_insert(0) += 1;
-                if counts_for_metrics(&channel.schema_name) {
+                if counts_for_metrics(channel.kind) {
                     metrics.add(&parse_message(path, channel, data)?);
                 }
             }

@@ -7,7 +7,7 @@
 
 use super::reader::{parse_message, ChannelInfo, Item, RecordingReader};
 use super::LogError;
-use formlog_schemas::Message;
+use formlog_schemas::{Message, MessageKind};
 use mcap::records::{MessageHeader, Metadata};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -71,15 +71,15 @@ impl ReadAhead {
         Self::parsing(path, &[])
     }
 
-    /// The same, also parsing every message whose schema is in `schemas` on the reading
-    /// thread (see [`ReadAhead::next_parsed`]).
-    pub fn parsing(path: &Path, schemas: &'static [&'static str]) -> Result<Self, LogError> {
+    /// The same, also parsing every message of one of the `kinds` on the reading thread
+    /// (see [`ReadAhead::next_parsed`]).
+    pub fn parsing(path: &Path, kinds: &'static [MessageKind]) -> Result<Self, LogError> {
         let reader = RecordingReader::open(path)?;
         let (tx, rx) = sync_channel(IN_FLIGHT);
         let file = path.to_path_buf();
         // The thread ends at the end of the file, at its first error, or when the caller
         // drops its end (the next hand-over fails).
-        let handle = std::thread::spawn(move || read_all(reader, &file, schemas, tx));
+        let handle = std::thread::spawn(move || read_all(reader, &file, kinds, tx));
         Ok(ReadAhead { rx, batch: Batch::default(), next: 0, reader: Some((handle, path.to_path_buf())) })
     }
 
@@ -136,15 +136,16 @@ impl ReadAhead {
 /// An item, and its message parsed when its schema was asked for.
 pub type ItemParsed<'a> = (Item<'a>, Option<Result<Message, LogError>>);
 
-fn read_all(mut reader: RecordingReader, path: &Path, schemas: &[&str], tx: SyncSender<Batch>) {
+fn read_all(mut reader: RecordingReader, path: &Path, kinds: &[MessageKind], tx: SyncSender<Batch>) {
     let mut channels: std::collections::BTreeMap<u16, Arc<ChannelInfo>> = Default::default();
     let mut batch = Batch::default();
     while let Some(item) = reader.next() {
         let owned = match item {
             Ok(Item::Message { channel, header, data }) => {
                 let channel = channels.entry(channel.id).or_insert_with(|| Arc::new(channel.clone())).clone();
-                let parsed = schemas
-                    .contains(&channel.schema_name.as_str())
+                let parsed = channel
+                    .kind
+                    .is_some_and(|k| kinds.contains(&k))
                     .then(|| parse_message(path, &channel, data));
                 let at = batch.raw.len();
                 batch.raw.extend_from_slice(data);
@@ -268,8 +269,8 @@ mod tests {
         // Two channels of one schema and one of another; one payload that is not the schema.
         let mut w =
             mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(&path).unwrap())).unwrap();
-        let chosen = w.add_schema("formlog.CentreInput", "jsonschema", b"{}").unwrap();
-        let other = w.add_schema("formlog.Other", "jsonschema", b"{}").unwrap();
+        let chosen = w.add_schema(MessageKind::CentreInput.schema_name(), "jsonschema", b"{}").unwrap();
+        let other = w.add_schema(MessageKind::UkfState.schema_name(), "jsonschema", b"{}").unwrap();
         let a = w.add_channel(chosen, "/centre/input", "json", &Default::default()).unwrap();
         let b = w.add_channel(other, "/other", "json", &Default::default()).unwrap();
         let good = br#"{"seq":1,"at_ns":5,"kind":"tick","late_ns":0,"measurement":null}"#;
@@ -283,11 +284,11 @@ mod tests {
         drop(w);
 
         let mut direct = RecordingReader::open(&path).unwrap();
-        let mut ahead = ReadAhead::parsing(&path, &["formlog.CentreInput"]).unwrap();
+        let mut ahead = ReadAhead::parsing(&path, &[MessageKind::CentreInput]).unwrap();
         let mut seen = Vec::new();
         while let Some(item) = direct.next() {
             let Item::Message { channel, data, .. } = item.unwrap() else { continue };
-            let want = (channel.schema_name == "formlog.CentreInput")
+            let want = (channel.kind == Some(MessageKind::CentreInput))
                 .then(|| format!("{:?}", parse_message(&path, channel, data)));
             let (_, parsed) = ahead.next_parsed().unwrap().unwrap();
             let got = parsed.map(|p| format!("{p:?}"));

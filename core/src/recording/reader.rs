@@ -20,6 +20,9 @@ pub struct ChannelInfo {
     pub topic: String,
     /// Schema name ("" when the channel has none).
     pub schema_name: String,
+    /// The formlog message kind of that schema; `None` for any other schema (the
+    /// `/viz/*` channels' `foxglove.PosesInFrame`, another program's, none).
+    pub kind: Option<formlog_schemas::MessageKind>,
     /// Message encoding.
     pub message_encoding: String,
 }
@@ -184,6 +187,7 @@ impl RecordingReader {
                     let info = ChannelInfo {
                         id: c.id,
                         topic: c.topic,
+                        kind: formlog_schemas::MessageKind::from_schema_name(&schema_name),
                         schema_name,
                         message_encoding: c.message_encoding,
                     };
@@ -417,8 +421,14 @@ pub fn parse_message(
     channel: &ChannelInfo,
     data: &[u8],
 ) -> Result<formlog_schemas::Message, LogError> {
-    formlog_schemas::Message::from_json(&channel.schema_name, data).map_err(|e| LogError::Corrupt {
-        path: path.to_path_buf(),
-        detail: format!("message on {} does not match {}: {e}", channel.topic, channel.schema_name),
+    let corrupt = |detail: String| LogError::Corrupt { path: path.to_path_buf(), detail };
+    let Some(kind) = channel.kind else {
+        return Err(corrupt(format!(
+            "{} has schema {:?}, not a formlog message",
+            channel.topic, channel.schema_name
+        )));
+    };
+    formlog_schemas::Message::parse(kind, data).map_err(|e| {
+        corrupt(format!("message on {} does not match {}: {e}", channel.topic, channel.schema_name))
     })
 }

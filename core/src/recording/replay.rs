@@ -19,7 +19,7 @@ use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item};
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
 use crate::runtime::{RunOutcome, RunSink};
 use crate::sink::{Sink, SinkError};
-use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message};
+use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message, MessageKind};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, VecDeque};
@@ -85,13 +85,13 @@ pub enum ReplayError {
 }
 
 /// The schemas of the messages the Centre emits.
-const CENTRE_OUTPUTS: [&str; 6] = [
-    "formlog.MeasurementRequest",
-    "formlog.UkfState",
-    "formlog.TriggerDecision",
-    "formlog.VelocityCommand",
-    "formlog.Reference",
-    "formlog.RejectedInput",
+const CENTRE_OUTPUTS: [MessageKind; 6] = [
+    MessageKind::MeasurementRequest,
+    MessageKind::UkfState,
+    MessageKind::TriggerDecision,
+    MessageKind::VelocityCommand,
+    MessageKind::Reference,
+    MessageKind::RejectedInput,
 ];
 
 /// The recording's world and strategy, ready to rebuild a Centre or a world.
@@ -304,15 +304,15 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
         };
         let log = header.log_time;
         last_log = last_log.max(log);
-        match channel.schema_name.as_str() {
-            CENTRE_INPUT_SCHEMA => {
+        match channel.kind {
+            Some(MessageKind::CentreInput) => {
                 let message = parsed(channel, data)?;
                 if let Message::CentreInput(input) = &message {
                     rx.feed(input, log);
                 }
                 sink.record(log, header.publish_time, &message)?;
             }
-            CAMERA_MEASUREMENT_SCHEMA => {
+            Some(MessageKind::CameraMeasurement) => {
                 let message = parsed(channel, data)?;
                 if let Message::CameraMeasurement(m) = &message {
                     let topic = channel.topic.clone();
@@ -325,15 +325,15 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
                 sink.record(log, header.publish_time, &message)?;
             }
             // A capture's safety stops are the driver's, not the Centre's: passed through.
-            "formlog.VelocityCommand" if is_safety_stop(path, channel, data)? => {
+            Some(MessageKind::VelocityCommand) if is_safety_stop(path, channel, data)? => {
                 sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
             }
-            s if CENTRE_OUTPUTS.contains(&s) => match rx.compare(channel, log, data) {
+            Some(s) if CENTRE_OUTPUTS.contains(&s) => match rx.compare(channel, log, data) {
                 Some((at, replayed)) => sink.record(at, at, &replayed)?,
                 None => sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?,
             },
             // World messages pass through to the replayed recording; viz is derived again.
-            "formlog.TruePose" | "formlog.NetworkEvent" | "formlog.RejectedDatagram"
+            Some(MessageKind::TruePose | MessageKind::NetworkEvent | MessageKind::RejectedDatagram)
                 if sink.wants_world() =>
             {
                 sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
@@ -349,9 +349,7 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
 
 /// The schemas re-execution parses every message of (it feeds them to the Centre), so
 /// their parsing can move to the read-ahead thread.
-const PARSED_AHEAD: &[&str] = &[CENTRE_INPUT_SCHEMA, CAMERA_MEASUREMENT_SCHEMA];
-const CENTRE_INPUT_SCHEMA: &str = "formlog.CentreInput";
-const CAMERA_MEASUREMENT_SCHEMA: &str = "formlog.CameraMeasurement";
+const PARSED_AHEAD: &[MessageKind] = &[MessageKind::CentreInput, MessageKind::CameraMeasurement];
 
 /// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
 /// so ordinary commands stay a byte comparison).

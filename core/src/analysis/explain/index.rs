@@ -6,8 +6,8 @@
 use crate::recording::reader::{parse_message, Item, RecordingReader};
 use crate::recording::LogError;
 use formlog_schemas::{
-    CameraMeasurement, InputKind, MeasurementRequest, Message, NetworkEvent, NetworkMessageKind, RobotId,
-    TriggerDecision, UkfPhase, UkfState, VelocityCommand,
+    CameraMeasurement, InputKind, MeasurementRequest, Message, MessageKind, NetworkEvent, NetworkMessageKind,
+    RobotId, TriggerDecision, UkfPhase, UkfState, VelocityCommand,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -54,9 +54,8 @@ pub fn read_decisions(path: &Path) -> Result<Decisions, LogError> {
     while let Some(item) = reader.next() {
         let Item::Message { channel, header, data } = item? else { continue };
         out.end_ns = out.end_ns.max(header.log_time);
-        match channel.schema_name.as_str() {
-            "formlog.TriggerDecision" | "formlog.CentreInput" => {}
-            _ => continue,
+        if !matches!(channel.kind, Some(MessageKind::TriggerDecision | MessageKind::CentreInput)) {
+            continue;
         }
         match parse_message(path, channel, data)? {
             Message::TriggerDecision(decision) => {
@@ -177,12 +176,14 @@ pub fn read_chain(path: &Path, wants: &[Want]) -> Result<Chain, LogError> {
     while let Some(item) = reader.next() {
         let Item::Message { channel, header, data } = item? else { continue };
         if !matches!(
-            channel.schema_name.as_str(),
-            "formlog.CentreInput"
-                | "formlog.UkfState"
-                | "formlog.VelocityCommand"
-                | "formlog.NetworkEvent"
-                | "formlog.MeasurementRequest"
+            channel.kind,
+            Some(
+                MessageKind::CentreInput
+                    | MessageKind::UkfState
+                    | MessageKind::VelocityCommand
+                    | MessageKind::NetworkEvent
+                    | MessageKind::MeasurementRequest
+            )
         ) {
             continue;
         }
