@@ -157,6 +157,27 @@ fn issue_4_a_file_size_limit_names_the_output_and_the_os_reason_and_leaves_no_pa
 }
 
 #[test]
+fn an_io_error_is_one_line_naming_the_file_with_each_cause_once() {
+    let dir = tempfile::tempdir().unwrap();
+    // Written on the recorder's thread: the file, what failed, the OS reason.
+    let out = dir.path().join("out.mcap");
+    let o = limited(&["record", "--out", s(&out), "--set", "run.duration=5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        stderr(&o),
+        format!("formlog: {}: cannot write: File too large (os error 27)\n", out.display())
+    );
+    // Read: the file and the OS reason.
+    let missing = dir.path().join("missing.mcap");
+    let o = run(&["info", s(&missing)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        stderr(&o),
+        format!("formlog: {}: No such file or directory (os error 2)\n", missing.display())
+    );
+}
+
+#[test]
 fn issue_4_sigterm_and_sighup_during_record_finish_the_file_as_ctrl_c_does() {
     let dir = tempfile::tempdir().unwrap();
     for signal in ["-TERM", "-HUP", "-INT"] {

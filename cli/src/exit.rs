@@ -28,19 +28,20 @@ pub fn is_broken_pipe(e: &std::io::Error) -> bool {
     e.kind() == std::io::ErrorKind::BrokenPipe
 }
 
-/// The error and its causes on one line. mcap's generic I/O wrapper ("I/O error from
-/// writing, or reading a compression stream") is left out: the OS reason after it says more.
+/// The error and its causes on one line: see [`causes_line`].
 pub fn one_line(err: &anyhow::Error) -> String {
-    let parts: Vec<String> = err
-        .chain()
+    causes_line(err.as_ref())
+}
+
+/// An error and each of its sources, joined by `: ` on one line. Every error says only its
+/// own part (a `source` is never repeated in its Display), so each cause appears once.
+/// mcap's generic I/O wrapper ("I/O error from writing, or reading a compression stream")
+/// is left out: the OS reason after it says more.
+pub fn causes_line(err: &(dyn std::error::Error + 'static)) -> String {
+    std::iter::successors(Some(err), |e| e.source())
         .filter(|c| !matches!(c.downcast_ref::<mcap::McapError>(), Some(mcap::McapError::Io(_))))
         .map(|c| c.to_string())
-        .collect();
-    let mut out: Vec<String> = Vec::new();
-    for p in parts {
-        if !out.iter().any(|o| o.contains(&p)) {
-            out.push(p);
-        }
-    }
-    out.join(": ").replace('\n', " ")
+        .collect::<Vec<_>>()
+        .join(": ")
+        .replace('\n', " ")
 }

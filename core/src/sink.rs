@@ -6,23 +6,35 @@
 use formlog_schemas::Message;
 use std::path::PathBuf;
 
-/// A sink could not take a message; names the file and keeps the cause.
-#[derive(Debug, thiserror::Error)]
-#[error("{}", describe(.path, .source.as_ref()))]
+/// A sink could not take a message; names the file and keeps the cause. With a file it
+/// displays as `FILE: cannot write` and the cause is its source; without one (a message
+/// refused before any file) it is transparent: the cause's own text and source.
+#[derive(Debug)]
 pub struct SinkError {
     /// The file being written (the name the user gave, not a temporary one); empty when
     /// the message was refused before any file ([`crate::finite::Guarded`]).
     pub path: PathBuf,
-    /// Why (an I/O error, an MCAP writer error).
-    #[source]
+    /// Why (an I/O error, an MCAP writer error, a [`crate::finite::NonFinite`]).
     pub source: Box<dyn std::error::Error + Send + Sync>,
 }
 
-fn describe(path: &std::path::Path, source: &(dyn std::error::Error + Send + Sync)) -> String {
-    if path.as_os_str().is_empty() {
-        source.to_string()
-    } else {
-        format!("{}: cannot write: {source}", path.display())
+impl std::fmt::Display for SinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.path.as_os_str().is_empty() {
+            self.source.fmt(f)
+        } else {
+            write!(f, "{}: cannot write", self.path.display())
+        }
+    }
+}
+
+impl std::error::Error for SinkError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        if self.path.as_os_str().is_empty() {
+            self.source.source()
+        } else {
+            Some(&*self.source)
+        }
     }
 }
 

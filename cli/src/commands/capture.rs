@@ -134,7 +134,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let recorder = queued.finish()?;
     let (end_ns, interrupted, failure) = match &capture.outcome {
         Ok(o) => (o.end_ns, o.interrupted, None),
-        Err(e) => (capture.world.now_ns(), true, Some(e.to_string())),
+        Err(e) => (capture.world.now_ns(), true, Some(crate::exit::causes_line(e))),
     };
     let live_view = live.map(LiveView::finish);
     let end = EndInfo { end_ns, interrupted, metrics, field: Some(report.clone()), live_view };

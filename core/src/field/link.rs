@@ -131,7 +131,7 @@ pub struct DatagramCounts {
 
 /// The Centre's socket could not be opened.
 #[derive(Debug, thiserror::Error)]
-#[error("field.centre = {addr}: cannot bind: {source}")]
+#[error("field.centre = {addr}: cannot bind")]
 pub struct BindError {
     /// The address.
     pub addr: SocketAddr,

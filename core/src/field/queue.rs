@@ -141,7 +141,8 @@ mod tests {
         q.record(1, 1, &msg()).unwrap();
         q.record(2, 2, &msg()).unwrap();
         let e = q.record(3, 3, &msg()).unwrap_err();
-        assert!(e.to_string().contains("queue is full (2 messages waiting)"), "{e}");
+        assert_eq!(e.to_string(), "run.mcap: cannot write");
+        assert!(e.source.to_string().contains("queue is full (2 messages waiting)"), "{}", e.source);
         assert_eq!(q.high_water(), 2);
         for _ in 0..3 {
             open.send(()).unwrap();
@@ -158,6 +159,6 @@ mod tests {
         }
         let _ = q.record(3, 3, &msg());
         let e = q.finish().err().expect("the writer's error");
-        assert!(e.to_string().contains("disk full"), "{e}");
+        assert_eq!((e.to_string(), e.source.to_string()), ("x: cannot write".into(), "disk full".into()));
     }
 }

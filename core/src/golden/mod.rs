@@ -42,7 +42,7 @@ pub enum GoldenError {
     #[error(transparent)]
     Log(#[from] crate::recording::LogError),
     /// The fresh run stopped (a write failed, a value stopped being finite).
-    #[error("entry `{entry}`: {source}")]
+    #[error("entry `{entry}`")]
     Run {
         /// The entry's name.
         entry: String,

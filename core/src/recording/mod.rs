@@ -43,11 +43,13 @@ pub const VIZ_ESTIMATE: &str = "/viz/estimate";
 /// See [`VIZ_TRUTH`].
 pub const VIZ_REFERENCE: &str = "/viz/reference";
 
-/// A recording cannot be read (or written). Displays as one line naming the file.
+/// A recording cannot be read (or written). Displays as one line naming the file; a
+/// variant with a `source` says only its own part, and the cause follows in the error's
+/// chain (the binary joins the chain into one line).
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
-    /// The file cannot be opened, read or written.
-    #[error("{path}: {source}")]
+    /// The file cannot be opened, read or written; the OS reason is the source.
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -128,22 +130,15 @@ pub enum LogError {
         /// What is wrong.
         detail: String,
     },
-    /// Writing the MCAP failed (for an I/O failure the OS reason is shown, not mcap's
-    /// generic wrapper text).
-    #[error("{path}: cannot write: {}", write_reason(source))]
+    /// Writing the MCAP failed; the writer's error is the source (for an I/O failure,
+    /// mcap's generic wrapper with the OS reason as its own source).
+    #[error("{path}: cannot write")]
     Write {
         /// The file being written.
         path: PathBuf,
         /// Why.
         source: mcap::McapError,
     },
-}
-
-fn write_reason(e: &mcap::McapError) -> String {
-    match e {
-        mcap::McapError::Io(io) => io.to_string(),
-        other => other.to_string(),
-    }
 }
 
 impl LogError {

@@ -32,6 +32,17 @@ struct Encoded {
 /// What the recorder's thread gives back: the recorder and its first error.
 type Finished<W> = (Recorder<W>, Result<(), SinkError>);
 
+/// Why a pipelined recording could not be finished.
+#[derive(Debug, thiserror::Error)]
+pub enum FinishError {
+    /// A message was refused on the recorder's thread: that error, unchanged.
+    #[error(transparent)]
+    Stopped(#[from] SinkError),
+    /// Ending the file (summary, `formlog.end`) failed.
+    #[error(transparent)]
+    End(#[from] LogError),
+}
+
 /// A [`Recorder`] written from another thread. Create with [`Pipelined::start`], hand it
 /// to a run as its sink, then [`Pipelined::finish_run`].
 pub struct Pipelined<W: Write + Seek + Send + 'static> {
@@ -127,22 +138,19 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
 
     /// Waits for every message to be written, then ends the recording as
     /// [`Recorder::finish_run`] does; also returns the messages written (viz topics included).
-    pub fn finish_run(self, outcome: &RunOutcome) -> Result<(W, u64), LogError> {
+    pub fn finish_run(self, outcome: &RunOutcome) -> Result<(W, u64), FinishError> {
         let recorder = self.drain()?;
         let written = recorder.messages_written();
         Ok((recorder.finish_run(outcome)?, written))
     }
 
     /// Waits for every message to be written and gives the recorder back, to be finished
-    /// by the caller (with an [`super::EndInfo`] of its own).
-    pub fn drain(mut self) -> Result<Recorder<W>, LogError> {
+    /// by the caller (with an [`super::EndInfo`] of its own). The error is the one that
+    /// stopped the recorder's thread, as it was raised (its file, its typed cause).
+    pub fn drain(mut self) -> Result<Recorder<W>, SinkError> {
         let last = self.hand_over();
         let (recorder, result) = self.join();
-        let stopped = |e: SinkError| LogError::Write {
-            path: self.path.clone(),
-            source: mcap::McapError::Io(std::io::Error::other(e.source.to_string())),
-        };
-        last.and(result).map_err(stopped)?;
+        last.and(result)?;
         Ok(recorder.expect("joined once"))
     }
 }
@@ -229,6 +237,49 @@ mod tests {
         let rec = Recorder::new("run.mcap", out, &info, &cfg.to_toml(), 3).unwrap();
         let mut piped = Pipelined::start(rec, "run.mcap");
         let err = crate::sim::run(&cfg, Strategy::Periodic, &mut piped).unwrap_err();
-        assert!(err.to_string().contains("no space left on device"), "{err}");
+        // The file, then the OS reason as the typed source: each said once.
+        assert_eq!(err.to_string(), "run.mcap: cannot write");
+        let io = err.source.downcast_ref::<std::io::Error>().expect("the writer's io::Error");
+        assert_eq!(io.to_string(), "no space left on device");
+        assert_eq!(chain(&err), "run.mcap: cannot write: no space left on device");
+        // Draining after the failure reports that the recorder had stopped.
+        let drained = piped.drain().map(|_| ()).unwrap_err();
+        assert_eq!(chain(&drained), "run.mcap: cannot write: the recorder stopped");
+    }
+
+    /// An error and its sources, joined as the binary prints them.
+    fn chain(e: &(dyn std::error::Error + 'static)) -> String {
+        std::iter::successors(Some(e), |e| e.source()).map(|e| e.to_string()).collect::<Vec<_>>().join(": ")
+    }
+
+    fn pose(omega: f64) -> Message {
+        Message::TruePose(formlog_schemas::TruePose {
+            robot_id: formlog_schemas::RobotId::from_index(0),
+            stamp_ns: 0,
+            pose: Default::default(),
+            v: 0.0,
+            omega,
+            reference: Default::default(),
+            distance_error: 0.0,
+        })
+    }
+
+    #[test]
+    fn a_non_finite_stop_before_the_pipelined_recorder_stays_a_non_finite_error() {
+        let cfg = config::load("paper-sim", &[]).unwrap();
+        let mut piped = Pipelined::start(recorder(&cfg, Strategy::Periodic), "run.mcap");
+        let mut stack = crate::runtime::stack::RunSink::new(&mut piped);
+        stack.record(1_000, 1_000, &pose(0.5)).unwrap();
+        let err = stack.record(2_000, 2_000, &pose(f64::NAN)).unwrap_err();
+        let nan = err.source.downcast_ref::<crate::finite::NonFinite>().expect("typed NonFinite");
+        assert_eq!((nan.topic.as_str(), nan.field.as_str(), nan.at_ns), ("/robot_1/truth", "omega", 2_000));
+        assert_eq!(
+            chain(&err),
+            "run stopped at 0.000 s: /robot_1/truth field `omega` is NaN (not a finite number); the scenario's numbers overflow"
+        );
+        // Nothing failed on the recorder's thread: it drains, having written the finite pose
+        // alone (no viz frame: one waits for a pose of each of the 3 robots).
+        let recorder = piped.drain().unwrap();
+        assert_eq!(recorder.messages_written(), 1);
     }
 }

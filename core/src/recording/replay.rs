@@ -373,7 +373,7 @@ pub enum ResimulationError {
     #[error("{0}: a field recording has no world configuration to resimulate; only re-execution (formlog replay FILE) is possible")]
     Field(String),
     /// The new recording could not be written.
-    #[error("{0}")]
+    #[error(transparent)]
     Sink(#[from] SinkError),
 }
 

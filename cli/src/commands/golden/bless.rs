@@ -68,7 +68,7 @@ fn bless_one(manifest: &Manifest, e: &Entry, cfg: &Config) -> anyhow::Result<Cha
         Change::Unchanged
     } else {
         // A corrupt golden recording is blessed all the same: saying why is enough.
-        Change::Rewritten(golden::compare(&target, &fresh.partial).map_err(|e| e.to_string()))
+        Change::Rewritten(golden::compare(&target, &fresh.partial).map_err(|e| crate::exit::causes_line(&e)))
     };
     if !matches!(change, Change::Unchanged) {
         fresh.output.commit(fresh.file)?;

@@ -42,7 +42,7 @@ pub enum EmulatorError {
         addr: SocketAddr,
     },
     /// A device's address cannot be bound.
-    #[error("{device}: cannot bind {addr}: {source}")]
+    #[error("{device}: cannot bind {addr}")]
     Bind {
         /// The device's wire name.
         device: String,
@@ -52,7 +52,7 @@ pub enum EmulatorError {
         source: std::io::Error,
     },
     /// Sending or receiving failed.
-    #[error("{device}: {source}")]
+    #[error("{device}")]
     Socket {
         /// The device's wire name.
         device: String,

@@ -40,7 +40,7 @@ impl Study {
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
     /// A point's configuration is not valid.
-    #[error("sweep point {index}: {source}")]
+    #[error("sweep point {index}")]
     Config {
         /// The point.
         index: u64,
@@ -48,7 +48,7 @@ pub enum SweepError {
         source: ConfigError,
     },
     /// A run of a point stopped (a non-finite value, [`crate::finite`]).
-    #[error("sweep point {index}: {source}")]
+    #[error("sweep point {index}")]
     Run {
         /// The point.
         index: u64,
