@@ -12,9 +12,9 @@ use std::time::Duration;
 
 /// A field section with one camera and one robot on loopback ports the OS picked.
 fn field(camera: &UdpSocket, robot: &UdpSocket) -> FieldConfig {
-    let dev = |id, s: &UdpSocket| FieldDevice { id, addr: s.local_addr().unwrap().to_string() };
+    let dev = |id, s: &UdpSocket| FieldDevice { id, addr: s.local_addr().unwrap() };
     FieldConfig {
-        centre: "127.0.0.1:0".into(),
+        centre: "127.0.0.1:0".parse().unwrap(),
         clock: ClockPolicy::Estimated,
         key_file: String::new(),
         cameras: vec![dev(1, camera)],

@@ -23,16 +23,20 @@ pub enum ClockPolicy {
 pub struct FieldDevice {
     /// The camera's or robot's 1-based id, as in `[[cameras]]` / `[[robots]]` order.
     pub id: u32,
-    /// Its UDP address, "ip:port".
-    pub addr: String,
+    /// Its UDP address, written "ip:port"; parsed when the scenario is read, so a device
+    /// with an unusable address cannot exist.
+    #[serde(with = "addr")]
+    pub addr: SocketAddr,
 }
 
 /// `[field]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldConfig {
-    /// The Centre's UDP address, "ip:port" (it binds it).
-    pub centre: String,
+    /// The Centre's UDP address, written "ip:port" (it binds it); parsed when the
+    /// scenario is read.
+    #[serde(with = "addr")]
+    pub centre: SocketAddr,
     /// Clock policy.
     pub clock: ClockPolicy,
     /// A file holding the pre-shared HMAC-SHA256 key; "" signs nothing.
@@ -188,25 +192,24 @@ pub fn robot_name(id: u32) -> String {
 }
 
 impl FieldConfig {
-    /// The Centre's address (validated).
+    /// The Centre's address.
     pub fn centre_addr(&self) -> SocketAddr {
-        self.centre.parse().expect("validated")
+        self.centre
     }
 
-    /// Every device as (wire name, address), cameras first, each list in id order.
+    /// Every device as (wire name, address), cameras first, each list in the order given.
     pub fn devices(&self) -> Vec<(String, SocketAddr)> {
-        let cameras = self.cameras.iter().map(|d| (camera_name(d.id), d.addr.parse().expect("validated")));
-        let robots = self.robots.iter().map(|d| (robot_name(d.id), d.addr.parse().expect("validated")));
+        let cameras = self.cameras.iter().map(|d| (camera_name(d.id), d.addr));
+        let robots = self.robots.iter().map(|d| (robot_name(d.id), d.addr));
         cameras.chain(robots).collect()
     }
 
-    /// Every address parses, every camera 1..=`cameras` and robot 1..=`robots` is listed
-    /// once, and no two endpoints share an address.
+    /// Every camera 1..=`cameras` and robot 1..=`robots` is listed once, and no two
+    /// endpoints share an address (each address already parsed when it was read).
     pub fn check(&self, cameras: usize, robots: usize) -> Result<(), Invalid> {
-        parse_addr("field.centre", &self.centre)?;
         check_list("field.cameras", &self.cameras, cameras)?;
         check_list("field.robots", &self.robots, robots)?;
-        let mut seen = vec![("field.centre".to_string(), self.centre.parse::<SocketAddr>().expect("parsed"))];
+        let mut seen = vec![("field.centre".to_string(), self.centre)];
         for (name, addr) in self.devices() {
             if let Some((other, _)) = seen.iter().find(|(_, a)| *a == addr) {
                 return Err(bad(&format!("field ({name})"), format!("address {addr} is also {other}'s")));
@@ -217,8 +220,20 @@ impl FieldConfig {
     }
 }
 
-fn parse_addr(key: &str, addr: &str) -> Result<SocketAddr, Invalid> {
-    addr.parse().map_err(|_| bad(key, format!("must be an address \"ip:port\", got {addr:?}")))
+/// A socket address in a scenario: the "ip:port" text, parsed as it is read, so the
+/// error names the key (`field.centre: must be an address "ip:port", got "localhost"`).
+mod addr {
+    use serde::{de, Deserialize, Deserializer, Serializer};
+    use std::net::SocketAddr;
+
+    pub fn serialize<S: Serializer>(addr: &SocketAddr, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(addr)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<SocketAddr, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(|_| de::Error::custom(format!("must be an address \"ip:port\", got {text:?}")))
+    }
 }
 
 fn check_list(key: &str, list: &[FieldDevice], expected: usize) -> Result<(), Invalid> {
@@ -226,9 +241,6 @@ fn check_list(key: &str, list: &[FieldDevice], expected: usize) -> Result<(), In
     ids.sort_unstable();
     if ids != (1..=expected as u32).collect::<Vec<_>>() {
         return Err(bad(key, format!("must list ids 1–{expected} once each (the scenario's), got {ids:?}")));
-    }
-    for (i, d) in list.iter().enumerate() {
-        parse_addr(&format!("{key}.{i}.addr"), &d.addr)?;
     }
     Ok(())
 }
@@ -238,9 +250,9 @@ mod tests {
     use super::*;
 
     fn field() -> FieldConfig {
-        let dev = |id, port| FieldDevice { id, addr: format!("127.0.0.1:{port}") };
+        let dev = |id, port| FieldDevice { id, addr: format!("127.0.0.1:{port}").parse().unwrap() };
         FieldConfig {
-            centre: "127.0.0.1:47800".into(),
+            centre: "127.0.0.1:47800".parse().unwrap(),
             clock: ClockPolicy::Synchronized,
             key_file: String::new(),
             cameras: vec![dev(1, 47811), dev(2, 47812)],
@@ -257,11 +269,27 @@ mod tests {
         assert_eq!(names, ["camera_1", "camera_2", "robot_1"]);
         assert_eq!(f.check(3, 1).unwrap_err().key, "field.cameras");
         let mut twice = field();
-        twice.robots[0].addr = "127.0.0.1:47812".into();
+        twice.robots[0].addr = "127.0.0.1:47812".parse().unwrap();
         assert_eq!(twice.check(2, 1).unwrap_err().problem, "address 127.0.0.1:47812 is also camera_2's");
-        let mut garbled = field();
-        garbled.centre = "localhost".into();
-        assert!(garbled.check(2, 1).unwrap_err().problem.contains("\"ip:port\""));
+    }
+
+    #[test]
+    fn addresses_are_parsed_when_read_and_written_back_as_given() {
+        let json = serde_json::to_value(field()).unwrap();
+        assert_eq!(json["centre"], "127.0.0.1:47800");
+        assert_eq!(json["cameras"][1]["addr"], "127.0.0.1:47812");
+        assert_eq!(serde_json::from_value::<FieldConfig>(json.clone()).unwrap(), field());
+        let mut v6 = json.clone();
+        v6["robots"][0]["addr"] = "[::1]:47821".into();
+        let parsed: FieldConfig = serde_json::from_value(v6).unwrap();
+        assert_eq!(parsed.robots[0].addr, SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, 47821)));
+        assert_eq!(serde_json::to_value(&parsed).unwrap()["robots"][0]["addr"], "[::1]:47821");
+        for bad in ["localhost", "127.0.0.1", "127.0.0.1:99999", ""] {
+            let mut garbled = json.clone();
+            garbled["centre"] = bad.into();
+            let e = serde_json::from_value::<FieldConfig>(garbled).unwrap_err().to_string();
+            assert_eq!(e, format!("must be an address \"ip:port\", got {bad:?}"), "{bad}");
+        }
     }
 
     #[test]

@@ -198,7 +198,7 @@ fn first_null(v: &serde_json::Value, at: &str) -> Option<String> {
 
 /// A value that breaks a constraint: the dotted key and what is allowed. Displays as
 /// `<key>: <problem>` (the problem alone when it concerns the whole scenario).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub struct Invalid {
     /// The dotted key, e.g. `run.duration` or `robots.0.initial`.
     pub key: String,
@@ -293,13 +293,9 @@ fn pose(key: &str, p: &[f64; 3]) -> Result<(), Invalid> {
 
 impl Config {
     /// Checks every constraint a run relies on, and the limits of [`limits`]; the error
-    /// names the key and what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
-        self.check().map_err(|e| e.to_string())
-    }
-
-    /// [`Config::validate`] with the key kept apart from the problem.
-    pub fn check(&self) -> Result<(), Invalid> {
+    /// names the key and says what is allowed. (Values of a type of their own, the
+    /// `[field]` addresses, are parsed when the scenario is read, so they are valid here.)
+    pub fn validate(&self) -> Result<(), Invalid> {
         // Every number must be finite (JSON has no NaN: they serialize as null).
         if let Some(path) = first_null(&serde_json::to_value(self).expect("config serializes"), "") {
             return Err(bad(&path, "must be a finite number"));
@@ -532,5 +528,30 @@ mod seed {
         fn visit_str<E: de::Error>(self, v: &str) -> Result<u64, E> {
             v.trim().parse().map_err(|_| E::invalid_value(de::Unexpected::Str(v), &self))
         }
+    }
+}
+
+#[cfg(all(test, feature = "tools"))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validate_names_the_key_and_the_problem() {
+        let lab = load("paper-lab", &[]).unwrap();
+        assert_eq!(lab.validate(), Ok(()));
+        let invalid = |edit: fn(&mut Config)| {
+            let mut c = lab.clone();
+            edit(&mut c);
+            c.validate().unwrap_err()
+        };
+        let want = |key: &str, problem: &str| Invalid { key: key.into(), problem: problem.into() };
+        assert_eq!(invalid(|c| c.controller.kv = -1.0), want("controller.kv", "must be > 0, got -1"));
+        assert_eq!(
+            invalid(|c| c.delays.tau_c = 0.015),
+            want("delays.tau_c", "0.015 s is off the Δ grid; allowed are multiples of run.delta = 0.01 s")
+        );
+        assert_eq!(invalid(|c| c.world.loss = f64::NAN), want("world.loss", "must be a finite number"));
+        let e = invalid(|c| c.controller.t_min = 6.0);
+        assert_eq!(e.to_string(), "controller.t_min: 6 > controller.t_max (5); t_min must be ≤ t_max");
     }
 }

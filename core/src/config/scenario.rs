@@ -113,7 +113,7 @@ fn build(mut table: toml::Table, overrides: &[String]) -> Result<Result<Config, 
     for o in overrides {
         apply_override(&mut table, o)?;
     }
-    Ok(Config::from_table_unchecked(table).and_then(|c| c.check().map(|()| c)))
+    Ok(Config::from_table_unchecked(table).and_then(|c| c.validate().map(|()| c)))
 }
 
 /// The dotted key of a `KEY=VALUE` override.
@@ -185,14 +185,9 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
 const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, world, estimator, field";
 
 impl Config {
-    /// Deserializes a TOML table (no validation; see [`Config::validate`]). The error names
-    /// the key: `controller.kv: invalid type: string "fast", expected f64`.
-    pub fn deserialize_table(table: toml::Table) -> Result<Config, String> {
-        Config::from_table_unchecked(table).map_err(|e| e.to_string())
-    }
-
-    /// [`Config::deserialize_table`] with the key kept apart from the problem, and
-    /// serde's type names said in words (`expected a number`, not `expected f64`).
+    /// Deserializes a TOML table without validating it (see [`Config::validate`]); the
+    /// error names the key, and says serde's type names in words (`controller.kv: invalid
+    /// type: string "fast", expected a number`, not `expected f64`).
     fn from_table_unchecked(table: toml::Table) -> Result<Config, Invalid> {
         serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let path = e.path().to_string();

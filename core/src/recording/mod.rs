@@ -311,7 +311,8 @@ impl RunInfo {
         let cfg: crate::Config = serde_json::from_value(self.scenario.clone()).map_err(|e| {
             LogError::BadMetadata { path: path.to_path_buf(), detail: format!("scenario: {e}") }
         })?;
-        cfg.validate().map_err(|detail| LogError::BadMetadata { path: path.to_path_buf(), detail })?;
+        cfg.validate()
+            .map_err(|e| LogError::BadMetadata { path: path.to_path_buf(), detail: e.to_string() })?;
         Ok(cfg)
     }
 }

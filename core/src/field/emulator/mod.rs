@@ -114,9 +114,9 @@ fn loopback(addr: &SocketAddr) -> bool {
 /// Refuses a `[field]` whose Centre or any device is not on 127.0.0.1 or ::1.
 pub fn check_loopback(field: &FieldConfig) -> Result<(), EmulatorError> {
     let centre = ("field.centre".to_string(), field.centre_addr());
-    let cameras = field.cameras.iter().enumerate().map(|(i, d)| (format!("field.cameras.{i}.addr"), &d.addr));
-    let robots = field.robots.iter().enumerate().map(|(i, d)| (format!("field.robots.{i}.addr"), &d.addr));
-    let devices = cameras.chain(robots).map(|(k, a)| (k, a.parse().expect("validated")));
+    let cameras = field.cameras.iter().enumerate().map(|(i, d)| (format!("field.cameras.{i}.addr"), d.addr));
+    let robots = field.robots.iter().enumerate().map(|(i, d)| (format!("field.robots.{i}.addr"), d.addr));
+    let devices = cameras.chain(robots);
     match std::iter::once(centre).chain(devices).find(|(_, a)| !loopback(a)) {
         Some((key, addr)) => Err(EmulatorError::NotLoopback { key, addr }),
         None => Ok(()),
@@ -132,7 +132,7 @@ mod tests {
         let cfg = crate::config::load("field-loopback", &[]).unwrap();
         let mut field = cfg.field.unwrap();
         assert!(check_loopback(&field).is_ok());
-        field.robots[2].addr = "[::1]:47823".into();
+        field.robots[2].addr = "[::1]:47823".parse().unwrap();
         assert!(check_loopback(&field).is_ok());
         for (addr, why) in [
             (
@@ -142,7 +142,7 @@ mod tests {
             ("127.0.0.2:47823", "another 127/8"),
             ("0.0.0.0:47823", "any"),
         ] {
-            field.robots[2].addr = addr.into();
+            field.robots[2].addr = addr.parse().unwrap();
             let e = check_loopback(&field).unwrap_err().to_string();
             assert_eq!(
                 e,
