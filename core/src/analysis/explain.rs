@@ -11,10 +11,11 @@ pub mod index;
 pub mod why;
 
 use crate::config::Config;
+use crate::controller::centre::CentreParams;
 use crate::controller::control::{control_law, errors, Gains};
 use crate::controller::time::secs;
 use crate::controller::trajectory::Formation;
-use crate::controller::trigger::{HeldRobot, StcParams};
+use crate::controller::trigger::HeldRobot;
 use crate::recording::LogError;
 use formlog_schemas::{Pose2D, ReferenceState, RobotId, TriggerDecision, UkfState, VelocityCommand};
 use index::{Chain, Decisions, Handed, LoggedCommand, Want};
@@ -223,33 +224,15 @@ pub(crate) fn v_str(v: f64) -> String {
 }
 
 /// What `explain` needs of the run: its configuration and the Centre's parameters.
-pub struct Run<'a> {
-    cfg: &'a Config,
+pub struct Run {
     formation: Formation,
+    params: CentreParams,
 }
 
-impl<'a> Run<'a> {
+impl Run {
     /// The run of a recording's configuration.
-    pub fn new(cfg: &'a Config) -> Self {
-        Run { cfg, formation: Formation::new(&cfg.path, &cfg.robots) }
-    }
-
-    fn gains(&self) -> Gains {
-        Gains { kv: self.cfg.controller.kv, kw: self.cfg.controller.kw }
-    }
-
-    fn stc(&self, threshold: f64) -> StcParams {
-        StcParams {
-            kv: self.cfg.controller.kv,
-            threshold,
-            delta_ns: self.cfg.delta_ns(),
-            t_min_ns: self.cfg.ns(self.cfg.controller.t_min),
-            t_max_ns: self.cfg.ns(self.cfg.controller.t_max),
-        }
-    }
-
-    fn tau_c_ns(&self) -> u64 {
-        self.cfg.ns(self.cfg.delays.tau_c)
+    pub fn new(cfg: &Config) -> Self {
+        Run { formation: Formation::new(&cfg.path, &cfg.robots), params: CentreParams::new(cfg) }
     }
 }
 
@@ -296,23 +279,24 @@ pub fn select(
 }
 
 /// The window of inputs a decision of `robot` folds: since its previous decision's tick.
-pub fn want(decisions: &Decisions, run: &Run<'_>, robot: RobotId, of_robot: &[usize], k: usize) -> Want {
+pub fn want(decisions: &Decisions, run: &Run, robot: RobotId, of_robot: &[usize], k: usize) -> Want {
     let d = &decisions.all[of_robot[k]];
-    let after_seq =
-        k.checked_sub(1).map_or(0, |p| decisions.tick_seq(&decisions.all[of_robot[p]], run.tau_c_ns()));
+    let after_seq = k
+        .checked_sub(1)
+        .map_or(0, |p| decisions.tick_seq(&decisions.all[of_robot[p]], run.params.delays.tau_c));
     Want {
         robot,
         t_ns: d.decision.t_ns,
         group: d.decision.robot_ids.clone(),
         after_seq,
-        until_seq: decisions.tick_seq(d, run.tau_c_ns()),
+        until_seq: decisions.tick_seq(d, run.params.delays.tau_c),
     }
 }
 
 /// Assembles the explanation of decision `k` (of `of` decisions) of `robot` from the chain.
 pub fn assemble(
     path: &Path,
-    run: &Run<'_>,
+    run: &Run,
     chain: &Chain,
     logged: &index::LoggedDecision,
     robot: RobotId,
@@ -333,7 +317,8 @@ pub fn assemble(
             holding.push(r);
         }
     }
-    let inputs = why::Inputs { formation: &run.formation, held: &held, stc: run.stc(d.threshold), holding };
+    let inputs =
+        why::Inputs { formation: &run.formation, held: &held, stc: run.params.stc(d.threshold), holding };
     let handed = chain.measurements.get(&(robot.get(), d.t_ns)).map_or(&[][..], |v| v.as_slice());
     Ok(Explanation {
         robot_id: robot,
@@ -349,7 +334,7 @@ pub fn assemble(
                 acquire_at_ns: r.request.acquire_at_ns,
             }),
         ukf: chain.predictions.get(&(robot.get(), d.t_ns)).cloned(),
-        control: control(&mine.command, run.gains()),
+        control: control(&mine.command, run.params.gains),
         command: command(mine),
         why_next: why::why_next(d, &inputs),
     })

@@ -100,6 +100,48 @@ impl Delays {
     }
 }
 
+/// What the Centre takes from a configuration: the control gains, the trigger's timing and
+/// the delays it compensates, in the units the controller computes in (ns). The one
+/// mapping from a [`Config`]: the Centre is built from it, and `explain`, which runs the
+/// Centre's functions again on a recording, takes the same numbers from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CentreParams {
+    /// K_v and K_ω of the control law.
+    pub gains: Gains,
+    /// τ_s, τ_t, τ_c and τ_r.
+    pub delays: Delays,
+    /// The prediction's K_v, Δ, t_min and t_max; its threshold is the strategy's, given
+    /// to [`CentreParams::stc`].
+    stc: StcParams,
+}
+
+impl CentreParams {
+    /// The parameters of a validated config.
+    pub fn new(cfg: &Config) -> Self {
+        CentreParams {
+            gains: Gains { kv: cfg.controller.kv, kw: cfg.controller.kw },
+            delays: Delays {
+                tau_s: cfg.ns(cfg.delays.tau_s),
+                tau_t: cfg.ns(cfg.delays.tau_t),
+                tau_c: cfg.ns(cfg.delays.tau_c),
+                tau_r: cfg.ns(cfg.delays.tau_r),
+            },
+            stc: StcParams {
+                kv: cfg.controller.kv,
+                threshold: 0.0,
+                delta_ns: cfg.delta_ns(),
+                t_min_ns: cfg.ns(cfg.controller.t_min),
+                t_max_ns: cfg.ns(cfg.controller.t_max),
+            },
+        }
+    }
+
+    /// The self-triggered prediction's parameters for a threshold on V (V0) or V_n (V0/N).
+    pub fn stc(&self, threshold: f64) -> StcParams {
+        StcParams { threshold, ..self.stc }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Group {
     robots: Vec<usize>,
@@ -158,23 +200,13 @@ impl Centre {
                 requested_until: None,
             })
             .collect();
+        let params = CentreParams::new(cfg);
         Centre {
             strategy,
             formation: Formation::new(&cfg.path, &cfg.robots),
-            gains: Gains { kv: cfg.controller.kv, kw: cfg.controller.kw },
-            stc: StcParams {
-                kv: cfg.controller.kv,
-                threshold,
-                delta_ns: delta,
-                t_min_ns: cfg.ns(cfg.controller.t_min),
-                t_max_ns: cfg.ns(cfg.controller.t_max),
-            },
-            delays: Delays {
-                tau_s: cfg.ns(cfg.delays.tau_s),
-                tau_t: cfg.ns(cfg.delays.tau_t),
-                tau_c: cfg.ns(cfg.delays.tau_c),
-                tau_r: cfg.ns(cfg.delays.tau_r),
-            },
+            gains: params.gains,
+            stc: params.stc(threshold),
+            delays: params.delays,
             delta,
             duration: cfg.duration_ns(),
             nominal_initial: cfg
