@@ -1,4 +1,4 @@
-//! The command-line surface (DESIGN.md §6): clap structs only.
+//! The command-line surface (docs/DESIGN.md §6): clap structs only.
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;

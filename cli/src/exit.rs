@@ -1,4 +1,4 @@
-//! Exit codes (DESIGN.md §6). Every failure is [`Code::Error`], whatever its cause
+//! Exit codes (docs/DESIGN.md §6). Every failure is [`Code::Error`], whatever its cause
 //! (usage, input, I/O); 1 is only ever "differences found", which is not an error.
 
 /// Documented exit codes.

@@ -1,6 +1,6 @@
 //! `formlog`: record, replay and compare self-triggered formation-control experiments.
 //!
-//! This file only maps an outcome to an exit code (DESIGN.md §6):
+//! This file only maps an outcome to an exit code (docs/DESIGN.md §6):
 //! 0 success / identical, 1 differences found (nothing else), 2 any error,
 //! 3 finished with data loss, 130 interrupted (Ctrl-C, SIGTERM, SIGHUP).
 

@@ -217,7 +217,7 @@ pub struct LawOutput {
     pub theta_md_dot: f64,
 }
 
-/// The control law (5)–(8), with Θ̇_md in closed form (DESIGN.md §2).
+/// The control law (5)–(8), with Θ̇_md in closed form (docs/MODEL.md, "Control law").
 pub fn control_law(p: Pose2D, r: &ReferenceState, g: Gains) -> LawOutput {
     let e = errors(p, r);
     let (sa, ca) = sin_cos(e.alpha);
@@ -413,7 +413,7 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 2000, rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_f0e1), ..ProptestConfig::default() })]
-        /// Under continuous control, V̇_n = −K_v d² − K_ω v_md² sin²(Θ_md − Θ) ≤ 0 (DESIGN.md §2).
+        /// Under continuous control, V̇_n = −K_v d² − K_ω v_md² sin²(Θ_md − Θ) ≤ 0 (docs/MODEL.md, "Lyapunov functions").
         #[test]
         fn lyapunov_decreases_under_continuous_control(
             x in -3.0..3.0f64, y in -3.0..3.0f64, th in -PI..PI,
