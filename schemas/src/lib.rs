@@ -692,16 +692,8 @@ impl Message {
         out
     }
 
-    /// Parses a message of the given schema name from JSON bytes; an unknown schema is
-    /// an error.
-    pub fn from_json(schema_name: &str, bytes: &[u8]) -> Result<Message, serde_json::Error> {
-        match MessageKind::from_schema_name(schema_name) {
-            Some(kind) => Message::parse(kind, bytes),
-            None => Err(serde::de::Error::custom(format!("unknown schema {schema_name}"))),
-        }
-    }
-
-    /// Parses a message of the given kind from JSON bytes.
+    /// Parses a message of the given kind from JSON bytes (the kind of a channel's schema
+    /// name is [`MessageKind::from_schema_name`]).
     pub fn parse(kind: MessageKind, bytes: &[u8]) -> Result<Message, serde_json::Error> {
         Ok(match kind {
             MessageKind::CameraMeasurement => Message::CameraMeasurement(serde_json::from_slice(bytes)?),
