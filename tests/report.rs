@@ -165,8 +165,14 @@ fn figures_read_like_the_papers() {
     let delta_ms = scenario["run"]["delta"].as_f64().unwrap() * 1e3;
     let updates = decisions(&golden("lab-periodic.mcap")).len();
     let lyap = svg("lab-periodic.mcap", "lyapunov.svg");
-    assert!(lyap.contains(&format!("V₀ = {v0:.0e} (26)")), "V0 line");
-    assert!(lyap.contains(&format!("V₀/N = {:.1e} (27)", v0 / 3.0)), "V0/N line");
+    // The golden logs' V0 is the paper's 10⁻⁴: powers of ten as superscripts, V0/3 to 2 digits.
+    assert_eq!(v0, 1e-4);
+    assert!(lyap.contains("\nV₀ = 10⁻⁴ (26)\n"), "V0 line");
+    assert!(lyap.contains("\nV₀/N = 3.3×10⁻⁵ (27)\n"), "V0/N line");
+    // A legend in each Lyapunov panel (the whole run and the zoom), log ticks as 10⁻ⁿ.
+    assert_eq!(lyap.matches("\nV formation (10)\n").count(), 2);
+    let ticks: Vec<String> = common::svg::texts(&lyap).into_iter().map(|t| t.text).collect();
+    assert!(ticks.iter().any(|t| t.starts_with("10⁻")), "{ticks:?}");
     assert!(lyap.contains("zoom: first 2 s"));
     assert!(lyap.contains("of the true pose"));
     assert!(lyap.contains("[m²]"));
@@ -179,10 +185,60 @@ fn figures_read_like_the_papers() {
         for name in ["trajectories.svg", "velocities.svg", "lyapunov.svg"] {
             let s = svg(log, name);
             assert!(!s.contains("_{") && !s.contains("dimensionless"), "{log} {name}");
+            common::svg::assert_legible(&s, &format!("{log} {name}"));
         }
     }
     // Decentralized is red, the reference green; no robot colour (R1 blue) in Fig. 5.
     let vel = svg("lab-decentralized.mcap", "velocities.svg");
     assert!(vel.contains("stroke=\"#FF0000\"") && vel.contains("stroke=\"#009600\""));
     assert!(!vel.contains("stroke=\"#0000FF\""));
+}
+
+/// The figures of `compare --plot` (three strategies side by side) pass the same checks:
+/// text of 11 px or more, no negative zero, no `1e-4`, a legend in every Lyapunov panel.
+#[test]
+fn compared_figures_are_legible_with_a_legend_in_every_lyapunov_panel() {
+    let dir = tempfile::tempdir().unwrap();
+    let figs = dir.path().join("cmp");
+    let o = run(&[
+        "compare",
+        "--scenario",
+        "paper-sim",
+        "--set",
+        "run.duration=4",
+        "--plot",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for name in ["trajectories.svg", "velocities.svg", "lyapunov.svg"] {
+        let s = std::fs::read_to_string(figs.join(name)).unwrap();
+        common::svg::assert_legible(&s, name);
+        if name == "lyapunov.svg" {
+            // Three strategies, two Lyapunov panels each.
+            assert_eq!(s.matches("\nV formation (10)\n").count(), 6);
+        }
+    }
+}
+
+/// The report's figures and timelines scale to the page: each SVG keeps a viewBox, and the
+/// style lets none be wider than its column, so a 1280 px window needs no horizontal
+/// scroll (bench/report_browser.sh measures it in Chromium).
+#[test]
+fn report_figures_scale_to_the_page() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (golden("lab-centralized.mcap"), golden("lab-decentralized.mcap"));
+    let html = report(&[&a, &b], &dir.path().join("report.html"));
+    let svgs = between(&html, "<svg", ">");
+    assert_eq!(svgs.len(), 3 + 2, "three figures and two timelines");
+    for tag in &svgs {
+        assert!(tag.contains(" viewBox=\"0 0 "), "<svg{tag}> has no viewBox");
+    }
+    let style = between(&html, "<style>", "</style>")[0];
+    assert!(style.contains("figure svg,svg.timeline{display:block;max-width:100%;height:auto}"), "{style}");
+    for (name, fig) in ["trajectories.svg", "velocities.svg", "lyapunov.svg"]
+        .iter()
+        .map(|n| (n, between(&html, &format!("<figure id=\"fig-{n}\">"), "</figure>")[0]))
+    {
+        common::svg::assert_legible(fig, name);
+    }
 }

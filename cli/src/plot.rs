@@ -10,6 +10,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::CoordTranslate;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 
 const ROBOT_COLORS: [RGBColor; 3] = [BLUE, RED, BLACK];
@@ -24,6 +25,11 @@ const DASH: (u32, u32) = (6, 4);
 const MARK_EVERY_S: f64 = 13.0;
 /// At most this many points per drawn series (the SVG stays small; shape is kept).
 const MAX_POINTS: usize = 4000;
+/// Font size of tick labels and legend entries in plotters' units: plotters writes
+/// `size / 1.24` into the SVG, so 14 is 11.3 px at the figure's native size.
+pub(crate) const LABEL: u32 = 14;
+/// Font size of axis titles, plotters' units (12.1 px).
+pub(crate) const AXIS_TITLE: u32 = 15;
 
 fn robot_color(i: usize) -> RGBColor {
     ROBOT_COLORS[i % ROBOT_COLORS.len()]
@@ -137,8 +143,14 @@ fn write_all(dir: &Path, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// The mesh every chart uses: axis labels, a light major grid and no minor grid.
-fn mesh<'a, DB: DrawingBackend + 'a>(
+/// Labels on the x axis of a linear chart (plotters' upper bound).
+const X_LABELS: usize = 8;
+/// Labels on the y axis of a linear chart.
+const Y_LABELS: usize = 6;
+
+/// The mesh every linear chart uses: axis titles, tick labels of [`LABEL`] size formatted
+/// by [`tick`], a light major grid and no minor grid.
+pub(crate) fn mesh<'a, DB: DrawingBackend + 'a>(
     chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
     x: &str,
     y: &str,
@@ -146,16 +158,86 @@ fn mesh<'a, DB: DrawingBackend + 'a>(
 where
     DB::ErrorType: 'static,
 {
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let x_fmt = move |v: &f64| tick(*v, xr.end - xr.start, X_LABELS);
+    let y_fmt = move |v: &f64| tick(*v, yr.end - yr.start, Y_LABELS);
     chart
         .configure_mesh()
         .x_desc(x)
         .y_desc(y)
+        .label_style(("sans-serif", LABEL))
+        .axis_desc_style(("sans-serif", AXIS_TITLE))
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
         .bold_line_style(GRID)
         .light_line_style(TRANSPARENT)
-        .x_labels(8)
-        .y_labels(6)
+        .x_labels(X_LABELS)
+        .y_labels(Y_LABELS)
         .draw()
         .map_err(err)
+}
+
+/// The step plotters puts between at most `labels` ticks over `span`, or one 1-2-5 step
+/// finer (so [`tick`] may show a decimal more than needed, never one fewer).
+fn tick_step(span: f64, labels: usize) -> f64 {
+    if !(span.is_finite() && span > 0.0) {
+        return 1.0;
+    }
+    let mut step = 10f64.powf(span.log10().floor() + 1.0);
+    // Finer 1-2-5 steps while the next still fits in `labels + 3` ticks: plotters, aligning
+    // its ends inward, fits a step whenever span / step + 1 ≤ labels + 2.5.
+    for k in 0.. {
+        let next = step / [2.0, 2.5, 2.0][k % 3];
+        if span / next + 1.0 > (labels + 3) as f64 {
+            break;
+        }
+        step = next;
+    }
+    step
+}
+
+/// A linear axis's tick label: as many decimals as the tick step over `span` with at most
+/// `labels` ticks needs, and 0 for a tick that rounds to zero from below (never "-0.0").
+pub(crate) fn tick(v: f64, span: f64, labels: usize) -> String {
+    let decimals = (-tick_step(span, labels).log10().floor()).max(0.0) as usize;
+    let text = format!("{v:.decimals$}");
+    match text.strip_prefix('-') {
+        Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+        _ => text,
+    }
+}
+
+/// `v` in powers of ten with superscript exponents, `digits` significant digits:
+/// 10⁻⁴, 3.3×10⁻⁵, −2×10³; 0 as "0". Axis ticks and legends write these, not `1e-4`.
+pub(crate) fn power_of_ten(v: f64, digits: usize) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return if v == 0.0 { "0".into() } else { format!("{v}") };
+    }
+    let s = format!("{:.*e}", digits.saturating_sub(1), v.abs());
+    let (mantissa, exp) = s.split_once('e').unwrap_or((&s, "0"));
+    let mantissa =
+        if mantissa.contains('.') { mantissa.trim_end_matches('0').trim_end_matches('.') } else { mantissa };
+    let sign = if v < 0.0 { "−" } else { "" };
+    let power = format!("10{}", superscript(exp));
+    if mantissa == "1" {
+        format!("{sign}{power}")
+    } else {
+        format!("{sign}{mantissa}×{power}")
+    }
+}
+
+/// Unicode superscripts of an integer's text (`-4` → `⁻⁴`).
+fn superscript(n: &str) -> String {
+    n.chars()
+        .map(|c| match c {
+            '-' => '⁻',
+            '0' => '⁰',
+            '1' => '¹',
+            '2' => '²',
+            '3' => '³',
+            d => char::from_u32(0x2070 + d.to_digit(10).unwrap_or(0)).unwrap_or(d),
+        })
+        .collect()
 }
 
 /// Fig. 4: per strategy, every robot's path (solid) and reference (dashed), with a circle
@@ -213,7 +295,9 @@ fn trajectories(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
             .map_err(err)?
             .label(format!("reference every {MARK_EVERY_S} s"))
             .legend(move |(x, y)| Cross::new((x + 9, y), 5, grey.stroke_width(2)));
-        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        // Lower right: the figure-eight of the built-in scenarios leaves that corner empty,
+        // while the robots start upper left.
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight)?;
     }
     root.present().map_err(err)?;
     Ok(())
@@ -237,7 +321,7 @@ where
         .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
-        .label_font(("sans-serif", 11))
+        .label_font(("sans-serif", LABEL))
         .draw()
         .map_err(err)
 }
@@ -278,7 +362,7 @@ fn value_range(data: &[PlotData], i: usize, pick: impl Fn(&RobotSeries) -> [&[f6
 }
 
 /// Fig. 5: per robot, v and ω commands of every strategy (colour = strategy) against the
-/// reference (green).
+/// reference (green); the legend in the v panel of each row.
 fn velocities(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
     let robots = data.first().map_or(0, |d| d.robots.len());
     let root = SVGBackend::with_string(svg, (1200, 280 * robots as u32)).into_drawing_area();
@@ -335,7 +419,11 @@ fn velocities(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
                 .map_err(err)?
                 .label("reference")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], REFERENCE.stroke_width(2)));
-            draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+            // The legend in each v panel only, upper right, where v has settled low; the ω
+            // panel beside it has the same colours, and its curves fill its corners.
+            if col == 0 {
+                draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+            }
         }
     }
     root.present().map_err(err)?;
@@ -346,14 +434,16 @@ fn velocities(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
 const FLOOR: f64 = 1e-8;
 
 /// One Lyapunov panel of Fig. 6 over [0, t_end]: every V_n, the formation's V and the
-/// thresholds V0 (26) and V0/N (27), with or without the legend.
+/// thresholds V0 (26) and V0/N (27), with the legend inside at `legend` (or none: it is
+/// drawn beside the panel by [`side_legend`]).
 fn lyapunov_panel(
     area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
     d: &PlotData,
     t_end: f64,
     title: &str,
-    legend: bool,
+    legend: Option<SeriesLabelPosition>,
 ) -> anyhow::Result<()> {
+    let entries = lyapunov_entries(d);
     let t = d.robots.first().map(|r| r.t.as_slice()).unwrap_or_default();
     let formation = d.formation_lyapunov();
     let within = |k: usize| t.get(k).is_some_and(|t| *t <= t_end);
@@ -384,10 +474,13 @@ fn lyapunov_panel(
         .configure_mesh()
         .x_desc("t [s]")
         .y_desc("V = ½d² + 1 − cos φ  [m²]")
-        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", LABEL))
+        .axis_desc_style(("sans-serif", AXIS_TITLE))
+        .x_label_formatter(&|v| tick(*v, t_end, X_LABELS))
+        .y_label_formatter(&|v| power_of_ten(*v, 2))
         .bold_line_style(GRID)
         .light_line_style(TRANSPARENT)
-        .x_labels(8)
+        .x_labels(X_LABELS)
         .draw()
         .map_err(err)?;
     let until =
@@ -398,34 +491,94 @@ fn lyapunov_panel(
         chart
             .draw_series(LineSeries::new(clip.series(&pts), c.stroke_width(1)))
             .map_err(err)?
-            .label(format!("V{} (9)", subscript(i + 1)))
+            .label(&entries[i].label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c));
     }
     let pts = until(t.iter().zip(&formation).map(|(t, v)| (*t, v.max(floor))).collect());
     chart
         .draw_series(LineSeries::new(clip.series(&pts), REFERENCE.stroke_width(2)))
         .map_err(err)?
-        .label("V formation (10)")
+        .label(&entries[d.robots.len()].label)
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], REFERENCE.stroke_width(2)));
+    for e in entries.iter().filter(|e| e.level.is_some()) {
+        let (level, style) = (e.level.unwrap_or_default(), e.color.stroke_width(e.width));
+        chart
+            .draw_series(DashedLineSeries::new(vec![(0.0, level), (t_end, level)], 3, 3, style))
+            .map_err(err)?
+            .label(&e.label)
+            .legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 3u32, 3u32, style));
+    }
+    match legend {
+        Some(position) => draw_legend(&mut chart, position),
+        None => Ok(()),
+    }
+}
+
+/// One line of a Lyapunov panel's legend.
+struct Entry {
+    label: String,
+    color: RGBColor,
+    width: u32,
+    /// A threshold's level (drawn dashed), or `None` for a curve.
+    level: Option<f64>,
+}
+
+/// What a Lyapunov panel draws, in order: V_n (9) per robot, the formation's V (10), and
+/// the thresholds V0 (26) and V0/N (27) when the run has them.
+fn lyapunov_entries(d: &PlotData) -> Vec<Entry> {
+    let mut out: Vec<Entry> = (0..d.robots.len())
+        .map(|i| Entry {
+            label: format!("V{} (9)", subscript(i + 1)),
+            color: robot_color(i),
+            width: 1,
+            level: None,
+        })
+        .collect();
+    out.push(Entry { label: "V formation (10)".into(), color: REFERENCE, width: 2, level: None });
     if let Some(v0) = d.v0() {
         let n = d.robots.len().max(1) as f64;
-        for (level, label, color) in [
-            (v0, format!("V₀ = {v0:.0e} (26)"), REFERENCE),
-            (v0 / n, format!("V₀/N = {:.1e} (27)", v0 / n), RGBColor(120, 120, 120)),
-        ] {
-            let style = color.stroke_width(1);
-            chart
-                .draw_series(DashedLineSeries::new(vec![(0.0, level), (t_end, level)], 3, 3, style))
-                .map_err(err)?
-                .label(label)
-                .legend(move |(x, y)| DashedPathElement::new(vec![(x, y), (x + 20, y)], 3u32, 3u32, style));
+        out.push(Entry {
+            label: format!("V₀ = {} (26)", power_of_ten(v0, 3)),
+            color: REFERENCE,
+            width: 1,
+            level: Some(v0),
+        });
+        out.push(Entry {
+            label: format!("V₀/N = {} (27)", power_of_ten(v0 / n, 2)),
+            color: RGBColor(120, 120, 120),
+            width: 1,
+            level: Some(v0 / n),
+        });
+    }
+    out
+}
+
+/// Width of the legend beside the whole-run Lyapunov panel, px.
+const SIDE_LEGEND_W: u32 = 175;
+
+/// The legend of the whole-run Lyapunov panel, in a column of its own beside it, so it
+/// hides none of the curves (they fill the whole run).
+fn side_legend(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    d: &PlotData,
+) -> anyhow::Result<()> {
+    let entries = lyapunov_entries(d);
+    let (line, top) = (18, 40);
+    let bottom = top + 8 + line * entries.len() as i32;
+    area.draw(&Rectangle::new([(2, top), (SIDE_LEGEND_W as i32 - 6, bottom)], BLACK.stroke_width(1)))
+        .map_err(err)?;
+    let font = ("sans-serif", LABEL).into_font().color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center));
+    for (k, e) in entries.iter().enumerate() {
+        let y = top + 4 + line / 2 + line * k as i32;
+        let style = e.color.stroke_width(e.width);
+        if e.level.is_some() {
+            area.draw(&DashedPathElement::new(vec![(10, y), (32, y)], 3u32, 3u32, style)).map_err(err)?;
+        } else {
+            area.draw(&PathElement::new(vec![(10, y), (32, y)], style)).map_err(err)?;
         }
+        area.draw(&Text::new(e.label.clone(), (38, y), font.clone())).map_err(err)?;
     }
-    if !legend {
-        return Ok(());
-    }
-    // Lower left: in the first seconds V is still far above the thresholds.
-    draw_legend(&mut chart, SeriesLabelPosition::LowerLeft)
+    Ok(())
 }
 
 /// A number in Unicode subscript digits (V₁, V₂, …): the figures show no raw TeX.
@@ -484,16 +637,50 @@ fn lyapunov(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
     root.fill(&WHITE).map_err(err)?;
     for (row, d) in data.iter().enumerate() {
         let row_area = root.split_evenly((data.len(), 1)).swap_remove(row);
-        let (left, right) = row_area.split_horizontally(1000);
-        let (full, zoom) = left.split_horizontally(600);
+        let (left, right) = row_area.split_horizontally(1010);
+        let (full, zoom) = left.split_horizontally(640);
+        let (full, beside) = full.split_horizontally(640 - SIDE_LEGEND_W);
         let t_end =
             d.robots.first().and_then(|r| r.t.last().copied()).filter(|t| sane(*t)).unwrap_or(1.0).max(1e-3);
         let title = format!("Lyapunov functions of the true pose — {}", d.strategy);
-        lyapunov_panel(&full, d, t_end, &title, false)?;
-        // The legend goes in the zoom, where it hides nothing; the colours are the same.
-        lyapunov_panel(&zoom, d, t_end.min(ZOOM_S), &format!("zoom: first {ZOOM_S} s"), true)?;
+        // Each panel has its legend where it hides no curve: beside the whole run (its curves
+        // fill it), lower left in the zoom (V is still far above the thresholds there).
+        lyapunov_panel(&full, d, t_end, &title, None)?;
+        side_legend(&beside, d)?;
+        let zoom_title = format!("zoom: first {ZOOM_S} s");
+        lyapunov_panel(&zoom, d, t_end.min(ZOOM_S), &zoom_title, Some(SeriesLabelPosition::LowerLeft))?;
         inter_event_panel(&right, d, t_end)?;
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_have_the_decimals_of_their_step_and_no_negative_zero() {
+        // Span 1 with at most 6 labels: plotters steps by 0.2, one decimal.
+        assert_eq!(tick(0.4, 1.0, 6), "0.4");
+        assert_eq!(tick(-1e-12, 1.0, 6), "0.0");
+        assert_eq!(tick(-0.6, 1.0, 6), "-0.6");
+        // 65 s with at most 8: steps of 10 s.
+        assert_eq!(tick(20.0, 65.0, 8), "20");
+        // 2 mm with at most 6: steps of 0.5 mm, four decimals.
+        assert_eq!(tick(0.6345, 0.002, 6), "0.6345");
+        assert_eq!(tick(-1e-9, 0.002, 6), "0.0000");
+        assert_eq!(tick(0.0, 0.0, 6), "0");
+    }
+
+    #[test]
+    fn powers_of_ten_are_written_with_superscripts() {
+        assert_eq!(power_of_ten(1e-4, 3), "10⁻⁴");
+        assert_eq!(power_of_ten(1e-4 / 3.0, 2), "3.3×10⁻⁵");
+        assert_eq!(power_of_ten(2.154_434_690_031_884e-6, 3), "2.15×10⁻⁶");
+        assert_eq!(power_of_ten(-2000.0, 1), "−2×10³");
+        assert_eq!(power_of_ten(1.0, 2), "10⁰");
+        assert_eq!(power_of_ten(1e10, 2), "10¹⁰");
+        assert_eq!(power_of_ten(0.0, 2), "0");
+    }
 }

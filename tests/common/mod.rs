@@ -1,6 +1,8 @@
 //! Helpers shared by the end-to-end tests: run the binary, record, rewrite a recording.
 #![allow(dead_code)] // each test file uses a part
 
+pub mod svg;
+
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -76,10 +76,12 @@ fn inline_svg(svg: &str) -> String {
     svg.replace(" xmlns=\"http://www.w3.org/2000/svg\"", "")
 }
 
-const STYLE: &str = "body{font:14px/1.4 sans-serif;margin:24px auto;max-width:1540px;color:#222}\
+/// The page's styles. Figures and timelines keep their viewBox and scale down to the
+/// column (never wider than drawn), so the page has no horizontal scroll at 1280 px.
+const STYLE: &str = "body{font:14px/1.4 sans-serif;margin:24px auto;padding:0 16px;max-width:1540px;color:#222}\
 h1{font-size:22px}h2{font-size:18px;border-bottom:1px solid #ccc;margin-top:32px}\
 table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
-th{background:#f2f2f2}td.l,th.l{text-align:left}figure{margin:12px 0;overflow-x:auto}\
+th{background:#f2f2f2}td.l,th.l{text-align:left}figure{margin:12px 0}figure svg,svg.timeline{display:block;max-width:100%;height:auto}\
 figcaption{color:#555;font-size:13px}pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:12px}\
 .timeline rect{cursor:pointer}.timeline rect:hover{stroke:#000;stroke-width:1}\
 .detail{min-height:120px;white-space:pre-wrap}.legend span{display:inline-block;margin-right:14px}\
@@ -304,11 +306,16 @@ fn timeline(i: usize, r: &Run) -> String {
     let json = serde_json::to_string(&data).expect("timeline serializes").replace("</", "<\\/");
     format!(
         "<h3>{name}</h3>\n<svg class=\"timeline\" id=\"timeline-{i}\" data-source=\"timeline-data-{i}\" \
-         data-detail=\"detail-{i}\" width=\"{TIMELINE_W}\" height=\"{height}\" role=\"img\">{axis}{marks}</svg>\n\
+         data-detail=\"detail-{i}\" width=\"{TIMELINE_W}\" height=\"{height}\" \
+         viewBox=\"0 0 {TIMELINE_W} {height}\" role=\"img\">{axis}{marks}</svg>\n\
          <pre class=\"detail\" id=\"detail-{i}\">{first}</pre>\n\
          <script type=\"application/json\" id=\"timeline-data-{i}\">{json}</script>\n",
         name = esc(&file_name(&r.file)),
-        first = r.decisions.first().and_then(|g| g.first()).map_or(String::new(), |e| esc(&super::explain::text(e)))
+        first = r
+            .decisions
+            .first()
+            .and_then(|g| g.first())
+            .map_or(String::new(), |e| esc(&super::explain::text(e)))
     )
 }
 
