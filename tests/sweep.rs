@@ -137,6 +137,109 @@ fn results_hold_a_row_per_point_and_strategy_with_consistent_pareto_marks() {
     let json: serde_json::Value = serde_json::from_slice(&read(tmp.path().join("results.json"))).unwrap();
     assert_eq!(json["rows"].as_array().unwrap().len(), 16);
     assert_eq!(json["plan"]["runs"], 2);
+    // Each row keeps its two runs, whose mean is the row's average.
+    for r in json["rows"].as_array().unwrap() {
+        let d: Vec<f64> =
+            r["d_rms_m_by_run"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let u: Vec<u64> =
+            r["updates_by_run"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+        assert_eq!((d.len(), u.len()), (2, 2));
+        assert!(((d[0] + d[1]) / 2.0 - r["d_rms_m"]["avg"].as_f64().unwrap()).abs() < 1e-12);
+        assert_eq!((u[0] + u[1]) as f64 / 2.0, r["updates"]["avg"].as_f64().unwrap());
+    }
+}
+
+/// The labels of GRID's points, in grid order, as the console writes them.
+const LABELS: [&str; 8] = [
+    "v0=1e-5, t_max=1",
+    "v0=1e-5, t_max=2",
+    "v0=1e-4, t_max=1",
+    "v0=1e-4, t_max=2",
+    "v0=1e-3, t_max=1",
+    "v0=1e-3, t_max=2",
+    "v0=0.01, t_max=1",
+    "v0=0.01, t_max=2",
+];
+
+#[test]
+fn the_console_names_the_front_only_and_the_figure_numbers_every_point_apart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = sweep(tmp.path(), &[]);
+    ok(&o);
+    let csv = String::from_utf8(read(tmp.path().join("results.csv"))).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let text = stdout(&o);
+    let mut sizes = Vec::new();
+    for s in ["decentralized", "centralized"] {
+        // (point, updates, d_RMS) of the strategy's front, from the CSV's marks.
+        let mut front: Vec<(usize, f64, f64)> = rows
+            .iter()
+            .filter(|r| r[3] == s && r.last() == Some(&"true"))
+            .map(|r| (r[0].parse().unwrap(), r[5].parse().unwrap(), r[7].parse().unwrap()))
+            .collect();
+        front.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        let mut named: Vec<String> = Vec::new();
+        let mut seen: Vec<(f64, f64, usize)> = Vec::new();
+        for (i, u, d) in &front {
+            match seen.iter_mut().find(|x| x.0 == *u && x.1 == *d) {
+                Some(x) => x.2 += 1,
+                None => {
+                    seen.push((*u, *d, 0));
+                    named.push(LABELS[*i].to_string());
+                }
+            }
+        }
+        for (n, x) in named.iter_mut().zip(&seen) {
+            if x.2 > 0 {
+                *n = format!("{n} (+{} alike)", x.2);
+            }
+        }
+        let want = format!(
+            "{s:<14} Pareto front at {} of 8 points, fewest updates first: {}\n",
+            front.len(),
+            named.join("; ")
+        );
+        assert!(text.contains(&want), "want {want:?} in {text}");
+        sizes.push(front.len());
+    }
+    // A dominated point left out (the test would be weak if every point were on both fronts).
+    assert!(sizes.iter().any(|n| *n < 8), "{sizes:?}");
+    let svg = String::from_utf8(read(tmp.path().join("pareto.svg"))).unwrap();
+    common::svg::assert_legible(&svg, "pareto.svg");
+    let texts = common::svg::texts(&svg);
+    // Bold: the grid numbers, 8 in the key (right of both panels) and each panel's.
+    let numbers: Vec<&common::svg::Text> = texts.iter().filter(|t| t.bold).collect();
+    let key_x = numbers.iter().map(|t| t.x).fold(f64::MIN, f64::max);
+    let (key, panels): (Vec<&common::svg::Text>, Vec<&common::svg::Text>) =
+        numbers.iter().partition(|t| t.x == key_x);
+    assert_eq!(
+        key.iter().map(|t| t.text.as_str()).collect::<Vec<_>>(),
+        ["1", "2", "3", "4", "5", "6", "7", "8"]
+    );
+    for (i, a) in panels.iter().enumerate() {
+        for b in &panels[i + 1..] {
+            assert!(!common::svg::overlap(a.top_box(), b.top_box()), "{a:?} overlaps {b:?}");
+        }
+        for (cx, cy, r) in common::svg::circles(&svg) {
+            let bx = a.top_box();
+            let near = (cx.clamp(bx.0, bx.2), cy.clamp(bx.1, bx.3));
+            assert!((near.0 - cx).hypot(near.1 - cy) >= r, "{a:?} covers the marker at ({cx}, {cy})");
+        }
+    }
+    // Every point of each panel is numbered once (coinciding markers as `1–4` or `2,5`).
+    let mut listed: Vec<u32> = Vec::new();
+    for t in &panels {
+        for part in t.text.split(',') {
+            match part.split_once('–') {
+                Some((a, b)) => listed.extend(a.parse::<u32>().unwrap()..=b.parse().unwrap()),
+                None => listed.push(part.parse().unwrap()),
+            }
+        }
+    }
+    listed.sort();
+    let both: Vec<u32> = (1..=8).flat_map(|k| [k, k]).collect();
+    assert_eq!(listed, both);
+    assert!(svg.contains("Bars: 95 % interval (Student t) of the mean difference from the reference"));
 }
 
 #[test]
@@ -156,7 +259,15 @@ fn periodic_control_is_the_same_at_every_threshold_and_every_copy_is_optimal() {
         "controller.v0=1e-5,1e-3,1e-1",
     ]);
     ok(&o);
-    assert!(stdout(&o).contains("periodic       Pareto-optimal at 3 of 3 points"), "{}", stdout(&o));
+    // One line, no list of 3 "optimal" copies; the figure has a note in the panel's place.
+    assert!(
+        stdout(&o).contains("periodic       the same at all 3 points (100 updates, d_RMS "),
+        "{}",
+        stdout(&o)
+    );
+    assert!(stdout(&o).contains(" m): no trade-off\n"), "{}", stdout(&o));
+    let svg = String::from_utf8(read(tmp.path().join("pareto.svg"))).unwrap();
+    assert!(svg.contains("\nthe same at all 3 points:\n") && !svg.contains("<circle"), "{svg}");
     let csv = String::from_utf8(read(tmp.path().join("results.csv"))).unwrap();
     let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
     // 1 s at Δ = 10 ms: 100 updates, whatever V0; equal points do not dominate each other.

@@ -13,8 +13,9 @@ use formlog_core::{Config, Strategy};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
-/// Version of the sweep files' layout (point files, shards, results).
-const SWEEP_FORMAT: u64 = 1;
+/// Version of the sweep files' layout (point files, shards, results). 2: each row keeps
+/// its runs' formation updates and d_RMS (for the paired intervals of `pareto.svg`).
+const SWEEP_FORMAT: u64 = 2;
 
 /// A sweep: its grid and study, the JSON that describes it and that JSON's SHA-256.
 pub struct Sweep {

@@ -3,7 +3,7 @@
 //! function of the sweep and its points only, so a single run and any merge of shards
 //! write the same bytes.
 
-use super::figure::{self, Mark, Series};
+use super::figure::{self, Figure, Mark, Series};
 use super::plan::Sweep;
 use crate::exit::InputError;
 use crate::files::write_via_partial;
@@ -50,7 +50,17 @@ pub fn write(dir: &Path, sweep: &Sweep, points: &[PointResult]) -> anyhow::Resul
     let paths = [dir.join("results.csv"), dir.join("results.json"), dir.join("pareto.svg")];
     write_via_partial(&paths[0], |p| Ok(std::fs::write(p, &csv)?))?;
     write_via_partial(&paths[1], |p| Ok(std::fs::write(p, &json)?))?;
-    figure::write(&paths[2], &figure_title(sweep), &series(sweep, points, &marks))?;
+    let series = series(points, &marks);
+    let keys: Vec<String> = points.iter().map(|p| key_label(sweep, &p.values)).collect();
+    let max_std_m = points.iter().flat_map(|p| p.rows.iter().map(|r| r.d_rms_m.std)).fold(0.0, f64::max);
+    let fig = Figure {
+        title: &figure_title(sweep),
+        keys,
+        runs: sweep.study.runs.unwrap_or(1),
+        max_std_m,
+        series: &series,
+    };
+    figure::write(&paths[2], &fig)?;
     Ok(paths.to_vec())
 }
 
@@ -122,11 +132,28 @@ fn json_value(sweep: &Sweep, points: &[PointResult], marks: &[Vec<bool>]) -> Val
 /// `v0=1e-4, t_max=2`: the last part of each key (the whole key if two share it) and the
 /// value to 3 significant digits.
 pub fn label(sweep: &Sweep, values: &[f64]) -> String {
+    labelled(sweep, values, short_number)
+}
+
+/// [`label`] as the figure's key writes it: powers of ten with superscripts (`v0=10⁻⁴`).
+fn key_label(sweep: &Sweep, values: &[f64]) -> String {
+    labelled(sweep, values, |v| {
+        let s = short_number(v);
+        if s.contains('e') {
+            crate::plot::power_of_ten(v, 3)
+        } else {
+            s
+        }
+    })
+}
+
+/// `key=value, …` with the keys shortened as [`label`] says and each value by `value`.
+fn labelled(sweep: &Sweep, values: &[f64], value: impl Fn(f64) -> String) -> String {
     let keys = sweep.keys();
     let short: Vec<&str> = keys.iter().map(|k| k.rsplit('.').next().unwrap_or(k)).collect();
     let unique = (0..short.len()).all(|i| !short[..i].contains(&short[i]));
     let names = if unique { short } else { keys };
-    names.iter().zip(values).map(|(k, v)| format!("{k}={}", short_number(*v))).collect::<Vec<_>>().join(", ")
+    names.iter().zip(values).map(|(k, v)| format!("{k}={}", value(*v))).collect::<Vec<_>>().join(", ")
 }
 
 /// 3 significant digits (whole numbers below 10⁴ in full): `1e-4`, `2.15e-6`, `0.25`, `6476`.
@@ -155,29 +182,86 @@ fn figure_title(sweep: &Sweep) -> String {
     format!("Pareto front — {} · {} · {runs}", sweep.scenario_name(), sweep.keys().join(" × "))
 }
 
-fn series(sweep: &Sweep, points: &[PointResult], marks: &[Vec<bool>]) -> Vec<Series> {
-    sweep
-        .study
-        .strategies
-        .iter()
-        .enumerate()
-        .map(|(s, st)| Series {
-            strategy: st.name().to_string(),
-            marks: points
-                .iter()
-                .zip(&marks[s])
-                .map(|(p, &optimal)| {
-                    let r = &p.rows[s];
-                    Mark {
-                        x: r.updates.avg,
-                        x_std: r.updates.std,
-                        y: r.d_rms_m.avg,
-                        y_std: r.d_rms_m.std,
-                        label: label(sweep, &p.values),
-                        optimal,
-                    }
-                })
-                .collect(),
+/// The 97.5 % quantile of Student's t with `df` degrees of freedom: the table to 30, the
+/// Cornish–Fisher expansion beyond (within 10⁻⁴ of the exact value there).
+pub fn t975(df: u64) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060, 2.2622, 2.2281, 2.2010, 2.1788,
+        2.1604, 2.1448, 2.1314, 2.1199, 2.1098, 2.1009, 2.0930, 2.0860, 2.0796, 2.0739, 2.0687, 2.0639,
+        2.0595, 2.0555, 2.0518, 2.0484, 2.0452, 2.0423,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => TABLE[df as usize - 1],
+        _ => {
+            let (z, n) = (1.959_963_984_540_054_f64, df as f64);
+            let (z3, z5, z7) = (z.powi(3), z.powi(5), z.powi(7));
+            z + (z3 + z) / (4.0 * n)
+                + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
+                + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n * n * n)
+        }
+    }
+}
+
+/// The mean of the paired differences `a[k] − b[k]` and the half-width of its 95 %
+/// interval (Student t, n − 1 degrees of freedom); `None` for fewer than two pairs or
+/// lists of different lengths.
+pub fn paired_interval(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
+    if a.len() != b.len() || a.len() < 2 {
+        return None;
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(a, b)| a - b).collect();
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some((mean, t975(d.len() as u64 - 1) * (var / n).sqrt()))
+}
+
+/// The point strategy `s`'s intervals are taken against: its Pareto-optimal point of
+/// lowest d_RMS (the earliest of equals), the accurate end of the front.
+fn reference(points: &[PointResult], s: usize, optimal: &[bool]) -> usize {
+    (0..points.len())
+        .filter(|&i| optimal[i])
+        .min_by(|&a, &b| {
+            points[a].rows[s].d_rms_m.avg.total_cmp(&points[b].rows[s].d_rms_m.avg).then(a.cmp(&b))
+        })
+        .unwrap_or(0)
+}
+
+fn series(points: &[PointResult], marks: &[Vec<bool>]) -> Vec<Series> {
+    let strategies = points.first().map_or(0, |p| p.rows.len());
+    (0..strategies)
+        .map(|s| {
+            let reference = reference(points, s, &marks[s]);
+            let base = &points[reference].rows[s];
+            let base_updates: Vec<f64> = base.updates_by_run.iter().map(|&u| u as f64).collect();
+            Series {
+                strategy: base.strategy.clone(),
+                reference,
+                marks: points
+                    .iter()
+                    .zip(&marks[s])
+                    .enumerate()
+                    .map(|(i, (p, &optimal))| {
+                        let r = &p.rows[s];
+                        let updates: Vec<f64> = r.updates_by_run.iter().map(|&u| u as f64).collect();
+                        let half = |a: &[f64], b: &[f64]| {
+                            if i == reference {
+                                None
+                            } else {
+                                paired_interval(a, b).map(|(_, h)| h)
+                            }
+                        };
+                        Mark {
+                            x: r.updates.avg,
+                            y: r.d_rms_m.avg,
+                            x_half: half(&updates, &base_updates),
+                            y_half: half(&r.d_rms_m_by_run, &base.d_rms_m_by_run),
+                            optimal,
+                        }
+                    })
+                    .collect(),
+            }
         })
         .collect()
 }
@@ -195,22 +279,50 @@ fn describe(sweep: &Sweep, values: &[f64], r: &Row) -> String {
     )
 }
 
-/// Per strategy, its Pareto-optimal points; with `max_d_rms`, also the point with the
-/// fewest updates within the bound (or that none is).
+/// Per strategy, the points of its Pareto front only, fewest updates first, copies of one
+/// point named once (`v0=1e-6 (+3 alike)`), or that all points are the same; with
+/// `max_d_rms`, also the point with the fewest updates within the bound (or that none is).
 pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) -> String {
     let marks = marks(sweep, points);
     let mut out = String::new();
     for (s, st) in sweep.study.strategies.iter().enumerate() {
-        let optimal: Vec<&PointResult> =
-            points.iter().zip(&marks[s]).filter(|(_, m)| **m).map(|(p, _)| p).collect();
-        let labels: Vec<String> = optimal.iter().map(|p| label(sweep, &p.values)).collect();
-        out.push_str(&format!(
-            "{:<14} Pareto-optimal at {} of {} points: {}\n",
-            st.name(),
-            optimal.len(),
-            points.len(),
-            labels.join("; ")
-        ));
+        let xy = xy(points, s);
+        let line = if xy.iter().all(|p| *p == xy[0]) {
+            let what = if points.len() == 1 {
+                "one point".to_string()
+            } else {
+                format!("the same at all {} points", points.len())
+            };
+            format!("{what} ({} updates, d_RMS {:.3} m): no trade-off", short_number(xy[0].0), xy[0].1)
+        } else {
+            // The front's distinct points, fewest updates first, each with its copies.
+            let mut front: Vec<(usize, usize)> = Vec::new();
+            for i in (0..points.len()).filter(|&i| marks[s][i]) {
+                match front.iter_mut().find(|(j, _)| xy[*j] == xy[i]) {
+                    Some(f) => f.1 += 1,
+                    None => front.push((i, 0)),
+                }
+            }
+            front.sort_by(|a, b| xy[a.0].0.total_cmp(&xy[b.0].0).then(a.0.cmp(&b.0)));
+            let named: Vec<String> = front
+                .iter()
+                .map(|&(i, alike)| {
+                    let l = label(sweep, &points[i].values);
+                    if alike > 0 {
+                        format!("{l} (+{alike} alike)")
+                    } else {
+                        l
+                    }
+                })
+                .collect();
+            let n: usize = front.iter().map(|f| f.1 + 1).sum();
+            format!(
+                "Pareto front at {n} of {} points, fewest updates first: {}",
+                points.len(),
+                named.join("; ")
+            )
+        };
+        out.push_str(&format!("{:<14} {line}\n", st.name()));
     }
     if let Some(bound) = max_d_rms {
         for (s, st) in sweep.study.strategies.iter().enumerate() {
@@ -237,6 +349,102 @@ pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use formlog_core::sim::sweep::Spread;
+
+    #[test]
+    fn paired_intervals_by_hand() {
+        // Differences 1 and 3: mean 2, sample std √2, standard error √2/√2 = 1, t(1) = 12.7062.
+        let (m, h) = paired_interval(&[1.0, 4.0], &[0.0, 1.0]).unwrap();
+        assert!((m - 2.0).abs() < 1e-12 && (h - 12.7062).abs() < 1e-12, "{m} {h}");
+        // Differences 1..5: mean 3, std √2.5, error √(2.5/5) = 0.70711, t(4) = 2.7764: 1.96322.
+        let (m, h) = paired_interval(&[11.0, 12.0, 13.0, 14.0, 15.0], &[10.0; 5]).unwrap();
+        assert!((m - 3.0).abs() < 1e-12 && (h - 2.7764 * 0.5f64.sqrt()).abs() < 1e-12, "{m} {h}");
+        assert!((h - 1.96322).abs() < 1e-5);
+        // A constant shift has no spread: the interval is the shift alone.
+        assert_eq!(
+            paired_interval(&[0.7, 0.5, 0.9], &[0.6, 0.4, 0.8])
+                .map(|(m, h)| ((m * 1e9).round(), (h * 1e9).round())),
+            Some((1e8, 0.0))
+        );
+        assert_eq!(paired_interval(&[1.0], &[0.0]), None);
+        assert_eq!(paired_interval(&[1.0, 2.0], &[0.0]), None);
+    }
+
+    #[test]
+    fn t_quantiles_match_the_tables() {
+        // Student t, 97.5 %, to 6 digits (standard tables): the expansion beyond 30 and the
+        // table at 30 agree with them.
+        for (df, t) in [
+            (1, 12.7062),
+            (20, 2.0860),
+            (30, 2.042272),
+            (31, 2.039513),
+            (40, 2.021075),
+            (60, 2.000298),
+            (120, 1.979930),
+        ] {
+            assert!((t975(df) - t).abs() < 1e-4, "t({df}) = {} not {t}", t975(df));
+        }
+        // Towards the normal 1.959964 from above: z + (z³ + z)/(4ν) = 1.959988 at ν = 10⁵.
+        assert!((t975(100_000) - 1.959988).abs() < 1e-6);
+        assert!(t975(0).is_infinite());
+    }
+
+    fn row(strategy: &str, updates: &[u64], d_rms: &[f64]) -> Row {
+        let spread = |v: &[f64]| {
+            let n = v.len() as f64;
+            let avg = v.iter().sum::<f64>() / n;
+            Spread { avg, std: 0.0 }
+        };
+        let u: Vec<f64> = updates.iter().map(|&u| u as f64).collect();
+        let zero = Spread { avg: 0.0, std: 0.0 };
+        Row {
+            strategy: strategy.into(),
+            runs: updates.len() as u64,
+            updates: spread(&u),
+            d_rms_m: spread(d_rms),
+            d_l2_m: zero,
+            wireless_messages: zero,
+            lost_messages: zero,
+            unmeasured_updates: zero,
+            hold_updates: zero,
+            updates_by_run: updates.to_vec(),
+            d_rms_m_by_run: d_rms.to_vec(),
+        }
+    }
+
+    #[test]
+    fn bars_are_paired_intervals_against_the_front_point_of_lowest_error() {
+        // Point 0: few updates, high error; point 1: the front's most accurate; point 2:
+        // dominated by point 1 (more updates, more error).
+        let points: Vec<PointResult> = [
+            (vec![10, 12, 14], vec![0.70, 0.80, 0.90]),
+            (vec![20, 20, 23], vec![0.60, 0.70, 0.80]),
+            (vec![30, 31, 32], vec![0.61, 0.72, 0.83]),
+        ]
+        .into_iter()
+        .enumerate()
+        .map(|(i, (u, d))| PointResult {
+            index: i as u64,
+            values: vec![i as f64],
+            rows: vec![row("centralized", &u, &d)],
+        })
+        .collect();
+        let optimal = pareto_optimal(&xy(&points, 0));
+        assert_eq!(optimal, [true, true, false]);
+        let s = series(&points, &[optimal]).remove(0);
+        assert_eq!(s.reference, 1);
+        assert!(s.marks[1].x_half.is_none() && s.marks[1].y_half.is_none());
+        // Point 0 − point 1: updates −10, −8, −9 (mean −9, std 1, error 1/√3), d_RMS +0.1
+        // each run (no spread). t(2) = 4.3027.
+        let h = 4.3027 / 3f64.sqrt();
+        assert!((s.marks[0].x_half.unwrap() - h).abs() < 1e-12);
+        assert!(s.marks[0].y_half.unwrap().abs() < 1e-12);
+        // Point 2 − point 1: updates 10, 11, 9 (std 1); d_RMS 0.01, 0.02, 0.03 (std 0.01).
+        assert!((s.marks[2].x_half.unwrap() - h).abs() < 1e-12);
+        assert!((s.marks[2].y_half.unwrap() - 0.01 * h).abs() < 1e-12);
+        assert!(s.marks[2].x == 31.0 && (s.marks[2].y - 0.72).abs() < 1e-12);
+    }
 
     #[test]
     fn short_numbers_keep_three_significant_digits() {

@@ -1,5 +1,6 @@
 //! What a sweep keeps of each point: per strategy, the mean and spread of the run metrics
-//! over the point's runs (Table 2's statistics).
+//! over the point's runs (Table 2's statistics), and each run's formation updates and
+//! d_RMS, so two points can be compared run by run (their runs share seeds).
 
 use crate::analysis::metrics::RunMetrics;
 use crate::sim::study::Stats;
@@ -43,6 +44,12 @@ pub struct Row {
     pub unmeasured_updates: Spread,
     /// Commands that held a never-measured robot still, summed over robots.
     pub hold_updates: Spread,
+    /// Each run's formation updates, in run order. Run k of every point and strategy starts
+    /// from the same poses and noise, so these pair across points: differences between
+    /// two points' runs are free of the run-to-run spread that `updates.std` carries.
+    pub updates_by_run: Vec<u64>,
+    /// Each run's formation d_RMS, m, in run order (paired as `updates_by_run`).
+    pub d_rms_m_by_run: Vec<f64>,
 }
 
 impl Row {
@@ -59,6 +66,8 @@ impl Row {
             lost_messages: s(|m| m.lost_messages as f64),
             unmeasured_updates: s(|m| m.unmeasured_updates as f64),
             hold_updates: s(|m| m.robots.iter().map(|r| r.hold_updates).sum::<u64>() as f64),
+            updates_by_run: runs.iter().map(|m| m.formation.updates).collect(),
+            d_rms_m_by_run: runs.iter().map(|m| m.formation.d_rms_m).collect(),
         }
     }
 }
@@ -111,6 +120,8 @@ mod tests {
         assert_eq!(r.wireless_messages.avg, 350.0);
         // Holds summed over robots: 1 and 5.
         assert_eq!(r.hold_updates.avg, 3.0);
+        // Each run's own values, in the order given.
+        assert_eq!((r.updates_by_run, r.d_rms_m_by_run), (vec![40, 60], vec![0.2, 0.4]));
         let one = Row::of("periodic", &[metrics(6500, 0.3, [0, 0])]);
         assert_eq!((one.updates.avg, one.updates.std), (6500.0, 0.0));
     }
