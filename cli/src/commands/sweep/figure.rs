@@ -71,8 +71,15 @@ fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
 const PANEL: (u32, u32) = (560, 560);
 /// Width of the note that stands for a degenerate panel, px.
 const NOTE_W: u32 = 280;
-/// One column of the key, px.
+/// The narrowest column of the key, px.
 const KEY_COLUMN_W: u32 = 190;
+
+/// Width of a key column: its number, then the longest key (0.62 em a character, the widest
+/// regular digits of common sans-serif fonts being 0.64 em), never below [`KEY_COLUMN_W`].
+fn key_column_w(keys: &[String]) -> u32 {
+    let chars = keys.iter().map(|k| k.chars().count()).max().unwrap_or(0);
+    KEY_COLUMN_W.max(44 + (chars as f64 * 0.62 * label_px()).ceil() as u32)
+}
 /// Height of a key or caption line, px.
 const LINE_H: i32 = 19;
 /// Title and caption heights, px.
@@ -103,7 +110,7 @@ fn draw(path: &Path, fig: &Figure<'_>) -> anyhow::Result<()> {
     let widths: Vec<u32> = fig.series.iter().map(|s| if degenerate(s) { NOTE_W } else { PANEL.0 }).collect();
     let numbered = fig.keys.len() <= MAX_NUMBERED;
     let key_columns = if numbered { fig.keys.len().div_ceil(key_rows()).max(1) } else { 1 } as u32;
-    let key_w = key_columns * KEY_COLUMN_W;
+    let key_w = key_columns * key_column_w(&fig.keys);
     let width = widths.iter().sum::<u32>().max(PANEL.0) + key_w;
     let root = SVGBackend::new(path, (width, TITLE_H + PANEL.1 + CAPTION_H)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
@@ -426,7 +433,7 @@ fn draw_key(
     let rows = key_rows();
     for (k, key) in fig.keys.iter().enumerate() {
         let (col, row) = ((k / rows) as i32, (k % rows) as i32);
-        let (x, y) = (8 + col * KEY_COLUMN_W as i32, 40 + (row + 1) * LINE_H);
+        let (x, y) = (8 + col * key_column_w(&fig.keys) as i32, 40 + (row + 1) * LINE_H);
         area.draw(&Text::new(format!("{}", k + 1), (x, y), bold(LABEL, grey))).map_err(err)?;
         area.draw(&Text::new(key.clone(), (x + 28, y), text_style(LABEL, grey))).map_err(err)?;
     }
