@@ -349,7 +349,6 @@ pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use formlog_core::sim::sweep::Spread;
 
     #[test]
     fn paired_intervals_by_hand() {
@@ -390,27 +389,25 @@ mod tests {
         assert!(t975(0).is_infinite());
     }
 
+    /// A row of the given runs (their means; the other metrics 0), as a point file holds it.
     fn row(strategy: &str, updates: &[u64], d_rms: &[f64]) -> Row {
-        let spread = |v: &[f64]| {
-            let n = v.len() as f64;
-            let avg = v.iter().sum::<f64>() / n;
-            Spread { avg, std: 0.0 }
-        };
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let u: Vec<f64> = updates.iter().map(|&u| u as f64).collect();
-        let zero = Spread { avg: 0.0, std: 0.0 };
-        Row {
-            strategy: strategy.into(),
-            runs: updates.len() as u64,
-            updates: spread(&u),
-            d_rms_m: spread(d_rms),
-            d_l2_m: zero,
-            wireless_messages: zero,
-            lost_messages: zero,
-            unmeasured_updates: zero,
-            hold_updates: zero,
-            updates_by_run: updates.to_vec(),
-            d_rms_m_by_run: d_rms.to_vec(),
-        }
+        let zero = json!({"avg": 0.0, "std": 0.0});
+        serde_json::from_value(json!({
+            "strategy": strategy,
+            "runs": updates.len(),
+            "updates": {"avg": mean(&u), "std": 0.0},
+            "d_rms_m": {"avg": mean(d_rms), "std": 0.0},
+            "d_l2_m": zero,
+            "wireless_messages": zero,
+            "lost_messages": zero,
+            "unmeasured_updates": zero,
+            "hold_updates": zero,
+            "updates_by_run": updates,
+            "d_rms_m_by_run": d_rms,
+        }))
+        .expect("a row")
     }
 
     #[test]
