@@ -187,3 +187,60 @@ fn a_strangers_datagram_is_recorded_as_rejected_and_changes_nothing() {
     assert!(without(&log) == without(&clean_log), "the Centre saw exactly what it saw without the stranger");
     assert_eq!(dirty.outcome.unwrap().metrics, clean.outcome.unwrap().metrics);
 }
+
+/// The last log time of each topic never exceeds the next one's (issue: log times are
+/// observations and never go backwards).
+fn assert_monotone_per_topic(log: &[(u64, u64, Message)]) {
+    let mut last: std::collections::BTreeMap<String, u64> = Default::default();
+    for (t, _, m) in log {
+        let previous = last.insert(m.topic(), *t).unwrap_or(0);
+        assert!(*t >= previous, "{} goes back from {previous} to {t}", m.topic());
+    }
+}
+
+#[test]
+fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
+    use formlog_core::recording::{reexecute, source, Recorder, RunInfo};
+    use formlog_core::NullSink;
+    for strategy in [Strategy::Periodic, Strategy::Centralized, Strategy::Decentralized] {
+        let cfg = scenario(&["run.duration=3"]);
+        let (c, log) = capture(&cfg, strategy, |_, _| {});
+        assert_monotone_per_topic(&log);
+        // Every command is logged when it left, so after the input that made it; the
+        // modelled instants are in its fields, ahead of the log time.
+        let input_times: Vec<u64> =
+            log.iter().filter(|(_, _, m)| matches!(m, Message::CentreInput(_))).map(|(t, _, _)| *t).collect();
+        for (t, _, m) in &log {
+            if let Message::VelocityCommand(v) = m {
+                if !v.stop {
+                    assert!(v.apply_at_ns > *t, "{strategy}: applied after it left ({v:?} at {t})");
+                    assert!(input_times.iter().any(|i| i <= t), "{strategy}: a command before any input");
+                }
+            }
+        }
+        // The same messages as a file re-execute exactly.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("capture.mcap");
+        let info = RunInfo::field(&cfg, strategy, UNIX);
+        let mut rec = Recorder::for_run(&path, std::fs::File::create(&path).unwrap(), &cfg, &info).unwrap();
+        for (t, p, m) in &log {
+            rec.record(*t, *p, m).unwrap();
+        }
+        let outcome = c.outcome.unwrap();
+        rec.finish(outcome.end_ns, false, outcome.metrics).unwrap();
+        let report = reexecute(&source(&path).unwrap(), &mut NullSink).unwrap();
+        assert!(report.identical(), "{strategy}: {:?}", report.first_divergence);
+        // Every output of the Centre was compared (the safety stops are the driver's).
+        let outputs = log
+            .iter()
+            .filter(|(_, _, m)| match m {
+                Message::VelocityCommand(v) => !v.stop,
+                Message::UkfState(_) | Message::TriggerDecision(_) | Message::Reference(_) => true,
+                Message::MeasurementRequest(_) | Message::RejectedInput(_) => true,
+                _ => false,
+            })
+            .count() as u64;
+        assert_eq!(report.compared.values().sum::<u64>(), outputs, "{strategy}: {:?}", report.compared);
+        assert!(outputs >= 30, "{strategy}: the run made decisions ({outputs} outputs)");
+    }
+}

@@ -190,7 +190,8 @@ impl LiveWorld {
                             acquired_at_ns: acquired,
                             pose,
                         };
-                        let sent = admitted.envelope.sent_at_ns;
+                        // Published when the camera sent it, converted to the Centre's clock.
+                        let sent = clock.to_centre(admitted.envelope.sent_at_ns).unwrap_or(at_ns);
                         sink.record(at_ns, sent, &Message::CameraMeasurement(m.clone()))?;
                         Ok(Some(Step::Arrival { at_ns, measurement: m }))
                     }
@@ -257,11 +258,12 @@ impl LiveWorld {
         let deadline = self.now_ns() + 1_000_000_000;
         while !unacked.is_empty() && self.now_ns() < deadline {
             for &(_, n) in &unacked {
-                let now = self.now_ns();
-                let stop = stop_command(n, now);
-                // Recording may fail (that may be why we stop): the robots stop regardless.
-                let _ = sink.record(now, now, &Message::VelocityCommand(stop.clone()));
+                let stop = stop_command(n, self.now_ns());
                 self.command(&stop);
+                // Logged when it left. Recording may fail (that may be why we stop): the
+                // robots stop regardless.
+                let left = self.now_ns();
+                let _ = sink.record(left, left, &Message::VelocityCommand(stop));
             }
             let until = self.now_ns() + 100_000_000;
             while self.now_ns() < until {
@@ -318,11 +320,15 @@ impl World for LiveWorld {
         }
     }
 
+    /// Each output goes out at once and is logged when it left: after its datagrams were
+    /// handed to the socket, on the Centre's clock (its modelled instants are in its fields).
     fn send(&mut self, outputs: Vec<Emitted>, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
-        for e in &outputs {
-            self.send_one(e);
+        for e in outputs {
+            self.send_one(&e);
+            let left = self.now_ns();
+            ctx.output_left(left, e.output)?;
         }
-        outputs.into_iter().try_for_each(|e| ctx.output_left(e.at_ns, e.output))
+        Ok(())
     }
 }
 

@@ -5,8 +5,7 @@
 //! same JSON, in the same order, so the file is byte-for-byte the single-threaded one
 //! (docs/DESIGN.md §3; tested below).
 
-use super::writer::Recorder;
-use super::LogError;
+use super::writer::{RecordRunError, Recorder};
 use crate::runtime::RunOutcome;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::Message;
@@ -31,17 +30,6 @@ struct Encoded {
 }
 /// What the recorder's thread gives back: the recorder and its first error.
 type Finished<W> = (Recorder<W>, Result<(), SinkError>);
-
-/// Why a pipelined recording could not be finished.
-#[derive(Debug, thiserror::Error)]
-pub enum FinishError {
-    /// A message was refused on the recorder's thread: that error, unchanged.
-    #[error(transparent)]
-    Stopped(#[from] SinkError),
-    /// Ending the file (summary, `formlog.end`) failed.
-    #[error(transparent)]
-    End(#[from] LogError),
-}
 
 /// A [`Recorder`] written from another thread. Create with [`Pipelined::start`], hand it
 /// to a run as its sink, then [`Pipelined::finish_run`].
@@ -138,7 +126,9 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
 
     /// Waits for every message to be written, then ends the recording as
     /// [`Recorder::finish_run`] does; also returns the messages written (viz topics included).
-    pub fn finish_run(self, outcome: &RunOutcome) -> Result<(W, u64), FinishError> {
+    /// A message refused on the recorder's thread comes back as it was raised
+    /// ([`RecordRunError::Run`]), a failure to end the file as [`RecordRunError::Log`].
+    pub fn finish_run(self, outcome: &RunOutcome) -> Result<(W, u64), RecordRunError> {
         let recorder = self.drain()?;
         let written = recorder.messages_written();
         Ok((recorder.finish_run(outcome)?, written))

@@ -140,6 +140,10 @@ struct Reexecution {
     /// The logged camera measurement whose input record should come next: the recorder
     /// writes each record just after its message, so at most one waits.
     measurement: Option<LoggedMeasurement>,
+    /// A field recording logs each output when it left (observed), not at its modelled
+    /// emission instant: its outputs are matched per topic in order and by content, and
+    /// the modelled instants are compared inside the messages (their `_ns` fields).
+    observed_times: bool,
     report: ReplayReport,
 }
 
@@ -229,16 +233,20 @@ impl Reexecution {
             self.pending.insert(topic.to_string(), VecDeque::new());
         }
         let queue = self.pending.get_mut(topic).expect("inserted above");
-        let index = queue
-            .iter()
-            .position(|(at, _, bytes)| *at == log && bytes == data)
-            .or_else(|| queue.iter().position(|(at, _, _)| *at == log))
-            .unwrap_or(0);
+        let index = match self.observed_times {
+            true => queue.iter().position(|(_, _, bytes)| bytes == data),
+            false => queue
+                .iter()
+                .position(|(at, _, bytes)| *at == log && bytes == data)
+                .or_else(|| queue.iter().position(|(at, _, _)| *at == log)),
+        }
+        .unwrap_or(0);
         let Some((at, replayed, bytes)) = queue.remove(index) else {
             let logged: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
             self.diverge(topic, log, String::new(), logged, Value::Null);
             return None;
         };
+        let at = if self.observed_times { log } else { at };
         if at != log {
             self.diverge(topic, log, "log_time_ns".into(), log.into(), at.into());
         } else if bytes != data {
@@ -290,6 +298,7 @@ pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, Repl
         centre: Centre::new(&src.config, src.strategy),
         pending: BTreeMap::new(),
         measurement: None,
+        observed_times: src.run.world == WorldKind::Field,
         report: ReplayReport::default(),
     };
     let mut last_log = 0;
