@@ -244,3 +244,64 @@ fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
         assert!(outputs >= 30, "{strategy}: the run made decisions ({outputs} outputs)");
     }
 }
+
+#[test]
+fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_nothing() {
+    use formlog_core::field::encode;
+    use formlog_core::schemas::wire::{Body, Envelope, WIRE_VERSION};
+    use formlog_core::schemas::{Pose2D, RobotId};
+    let cfg = scenario(&["run.duration=2"]);
+    let camera_1 = cfg.field.as_ref().unwrap().devices()[0].1;
+    // camera_1's own session (the emulator's 100 + its index), a sequence number far ahead:
+    // were it remembered, every genuine datagram of camera_1 after it would be refused.
+    let stamped = |seq: u64, acquired_at_ns: u64| {
+        let body = Body::Measurement {
+            robot_id: RobotId::from_index(0),
+            request_id: 1,
+            acquired_at_ns,
+            pose: Pose2D { x: -2.7, y: -0.21, theta: 0.0 },
+        };
+        let e = Envelope {
+            v: WIRE_VERSION,
+            sender: "camera_1".into(),
+            session: 100,
+            seq,
+            sent_at_ns: UNIX,
+            body,
+        };
+        encode(&e, None)
+    };
+    let (_, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    let (c, log) = capture(&cfg, Strategy::Periodic, |t, _| {
+        t.inject(1_000 * MS, camera_1, stamped(1 << 40, 0)); // before the capture's origin
+        t.inject(1_100 * MS, camera_1, stamped(1 << 41, UNIX + 1)); // before the run's start
+        t.inject(1_200 * MS, camera_1, stamped(1 << 42, u64::MAX)); // 527 years ahead
+    });
+    let refused: Vec<(u64, String)> = log
+        .iter()
+        .filter_map(|(t, _, m)| match m {
+            Message::RejectedDatagram(r) => Some((*t, r.reason.clone())),
+            _ => None,
+        })
+        .collect();
+    let out_of_range = "out_of_range".to_string();
+    assert_eq!(
+        refused,
+        vec![
+            (1_000 * MS, out_of_range.clone()),
+            (1_100 * MS, out_of_range.clone()),
+            (1_200 * MS, out_of_range)
+        ]
+    );
+    let without = |log: &[(u64, u64, Message)]| -> Vec<(u64, u64, Message)> {
+        log.iter().filter(|(_, _, m)| !matches!(m, Message::RejectedDatagram(_))).cloned().collect()
+    };
+    assert!(without(&log) == without(&clean), "the Centre and the gate saw nothing of them");
+    assert_eq!(
+        c.world
+            .report(0, &[], &formlog_core::field::realtime::Scheduling::Normal(None), false)
+            .rejected
+            .total,
+        3
+    );
+}

@@ -93,7 +93,7 @@ pub fn run(
         return Capture { outcome: Err(e), world, unstopped };
     }
     let mut centre = Centre::new(cfg, strategy);
-    let start = world.now_ns();
+    let start = world.start_run();
     let outcome = drive(&mut centre, &mut world, start, rt, out);
     let unstopped = world.stop_robots(out);
     Capture { outcome, world, unstopped }

@@ -9,7 +9,7 @@
 
 use crate::config::field::FieldConfig;
 use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
-use crate::field::wire::{encode, Admitted, Gate, Key, Reason, Rejection, Role};
+use crate::field::wire::{encode, reject, Admitted, Gate, Key, Reason, Rejection, Role};
 use crate::runtime::Clock;
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::RejectedDatagram;
@@ -115,6 +115,9 @@ pub struct Link {
     early: Vec<RejectedDatagram>,
     /// Ping seq → (device index, sent at).
     pings: BTreeMap<u64, (usize, u64)>,
+    /// The Centre's start on its clock, once the run began (measurements before it are
+    /// refused); 0 before.
+    run_start_ns: u64,
     buffer: Vec<u8>,
     counts: DatagramCounts,
 }
@@ -186,6 +189,7 @@ impl Link {
             rejected: BTreeMap::new(),
             early: Vec::new(),
             pings: BTreeMap::new(),
+            run_start_ns: 0,
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
         }
@@ -263,6 +267,12 @@ impl Link {
         std::mem::take(&mut self.early)
     }
 
+    /// The run starts now: measurements acquired before it are refused from here on.
+    pub fn start_run(&mut self) -> u64 {
+        self.run_start_ns = self.clock.now_ns();
+        self.run_start_ns
+    }
+
     /// Pings device `i` (a clock probe; for robots also the keep-alive).
     pub fn ping(&mut self, i: usize) {
         let sent = self.clock.now_ns();
@@ -283,7 +293,9 @@ impl Link {
         };
         let at_ns = self.clock.now_ns();
         let bytes = self.buffer[..len].to_vec();
-        match self.gate.admit(from, &bytes) {
+        let (devices, earliest) = (&self.devices, self.run_start_ns);
+        let in_the_run = |e: &Envelope| acquired_in_the_run(devices, from, e, earliest, at_ns);
+        match self.gate.admit_checked(from, &bytes, in_the_run) {
             Ok(admitted) => self.accepted(from, admitted, at_ns),
             Err(rejection) => self.refused(from, &bytes, rejection, at_ns),
         }
@@ -329,6 +341,35 @@ impl Link {
             first_bytes: first,
             length: bytes.len() as u64,
         })
+    }
+}
+
+/// How far ahead of the Centre's clock a measurement may say it was acquired, ns: more
+/// than any clock error a capture tolerates (the clocks are checked to Δ/2), far less than
+/// a corrupt or hostile stamp.
+pub const MAX_ACQUIRED_AHEAD_NS: u64 = 1_000_000_000;
+
+/// A measurement's acquisition must fall in the run: not before the origin or the run's
+/// start, not beyond now plus [`MAX_ACQUIRED_AHEAD_NS`] (on the sender's clock, converted).
+fn acquired_in_the_run(
+    devices: &[Device],
+    from: SocketAddr,
+    e: &Envelope,
+    earliest_ns: u64,
+    now_ns: u64,
+) -> Result<(), Rejection> {
+    let Body::Measurement { acquired_at_ns, .. } = e.body else { return Ok(()) };
+    let Some(device) = devices.iter().find(|d| d.addr == from) else { return Ok(()) };
+    match device.clock.to_centre(acquired_at_ns) {
+        Some(t) if t >= earliest_ns && t <= now_ns.saturating_add(MAX_ACQUIRED_AHEAD_NS) => Ok(()),
+        converted => Err(reject(
+            Reason::OutOfRange,
+            format!(
+                "acquired_at_ns {acquired_at_ns} is {}; allowed from the run's start ({earliest_ns} ns) to {} s after now",
+                converted.map_or("before the capture's origin".to_string(), |t| format!("{t} ns on the Centre's clock")),
+                MAX_ACQUIRED_AHEAD_NS / 1_000_000_000
+            ),
+        )),
     }
 }
 

@@ -92,7 +92,8 @@ impl fmt::Display for Rejection {
     }
 }
 
-fn reject(reason: Reason, detail: impl Into<String>) -> Rejection {
+/// A refusal of `reason` that says `detail`.
+pub fn reject(reason: Reason, detail: impl Into<String>) -> Rejection {
     Rejection { reason, detail: detail.into() }
 }
 
@@ -330,6 +331,17 @@ impl Gate {
     /// Checks one datagram from `from`. A hello (re)starts the sender's session; any
     /// other kind must come in the current session with a sequence number above the last.
     pub fn admit(&mut self, from: SocketAddr, bytes: &[u8]) -> Result<Admitted, Rejection> {
+        self.admit_checked(from, bytes, |_| Ok(()))
+    }
+
+    /// [`Gate::admit`] with the receiver's own check of the envelope (its times against
+    /// the run, say), run with the others before anything is remembered of the datagram.
+    pub fn admit_checked(
+        &mut self,
+        from: SocketAddr,
+        bytes: &[u8],
+        check: impl FnOnce(&Envelope) -> Result<(), Rejection>,
+    ) -> Result<Admitted, Rejection> {
         // A stranger is refused before its bytes are even parsed.
         if !self.peers.contains_key(&from) {
             return Err(reject(Reason::UnknownSender, format!("{from} is not a device of the scenario")));
@@ -348,6 +360,7 @@ impl Gate {
         // Every check before any change: a refused datagram leaves the peer as it was.
         check_sequence(peer, &envelope)?;
         check_robot_ids(&envelope.body, robots)?;
+        check(&envelope)?;
         peer.session = Some(envelope.session);
         peer.last_seq = envelope.seq;
         Ok(Admitted { role: peer.role, envelope })
