@@ -183,8 +183,18 @@ fn faults_from_the_network_are_rejected_counted_and_recorded_while_the_run_goes_
     let by_reason = &info["field"]["rejected"]["by_reason"];
     assert!(by_reason["replayed"].as_u64().unwrap_or(0) > 0, "duplicates are replays: {by_reason}");
     let total = info["field"]["rejected"]["total"].as_u64().unwrap();
-    let on_topic = stdout(&run(&["cat", s(&out), "--topic", "/network/rejected"])).lines().count() as u64;
-    assert_eq!(on_topic, total, "every rejected datagram is on /network/rejected");
+    // Every one counted; the first of each reason in each second kept, with its bytes.
+    let kept = logged_messages(&out, "/network/rejected");
+    let mut seen = std::collections::BTreeSet::new();
+    for (at, r) in &kept {
+        let reason = r["reason"].as_str().unwrap().to_string();
+        assert!(seen.insert((reason, at / 1_000_000_000)), "two of one reason in one second: {r}");
+        assert!(!r["first_bytes"].as_str().unwrap().is_empty());
+    }
+    let reasons: std::collections::BTreeSet<String> = seen.iter().map(|(r, _)| r.clone()).collect();
+    let counted: std::collections::BTreeSet<String> = by_reason.as_object().unwrap().keys().cloned().collect();
+    assert_eq!(reasons, counted, "each reason counted is also kept");
+    assert!((kept.len() as u64) < total, "{} kept of {total}", kept.len());
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
 }
 

@@ -152,6 +152,7 @@ fn ten_thousand_bad_datagrams_are_each_refused_and_counted() {
                 assert!(r.first_bytes.len() <= 128 && r.length <= 1600);
                 refused += 1;
             }
+            Incoming::Counted => refused += 1,
             Incoming::Accepted { .. } => accepted += 1,
             Incoming::Idle => panic!("datagram {i} vanished"),
         }

@@ -273,9 +273,10 @@ fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_n
     };
     let (_, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
     let (c, log) = capture(&cfg, Strategy::Periodic, |t, _| {
-        t.inject(1_000 * MS, camera_1, stamped(1 << 40, 0)); // before the capture's origin
-        t.inject(1_100 * MS, camera_1, stamped(1 << 41, UNIX + 1)); // before the run's start
-        t.inject(1_200 * MS, camera_1, stamped(1 << 42, u64::MAX)); // 527 years ahead
+        // One a second: refusals of one reason are recorded once a second (all counted).
+        t.inject(500 * MS, camera_1, stamped(1 << 40, 0)); // before the capture's origin
+        t.inject(1_000 * MS, camera_1, stamped(1 << 41, UNIX + 1)); // before the run's start
+        t.inject(2_000 * MS, camera_1, stamped(1 << 42, u64::MAX)); // 527 years ahead
     });
     let refused: Vec<(u64, String)> = log
         .iter()
@@ -288,9 +289,9 @@ fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_n
     assert_eq!(
         refused,
         vec![
+            (500 * MS, out_of_range.clone()),
             (1_000 * MS, out_of_range.clone()),
-            (1_100 * MS, out_of_range.clone()),
-            (1_200 * MS, out_of_range)
+            (2_000 * MS, out_of_range)
         ]
     );
     let without = |log: &[(u64, u64, Message)]| -> Vec<(u64, u64, Message)> {
@@ -304,4 +305,41 @@ fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_n
             .total,
         3
     );
+}
+
+#[test]
+fn a_flood_before_and_during_the_run_is_counted_whole_recorded_at_a_bounded_rate_and_stops_nothing() {
+    let cfg = scenario(&["run.duration=2"]);
+    let stranger: SocketAddr = "127.0.0.1:9".parse().unwrap();
+    let (_, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    // 15 000 datagrams over the first 2 s: while the hellos are awaited and the clocks
+    // probed (the first 0.1 s), and during the run.
+    let (c, log) = capture(&cfg, Strategy::Periodic, |t, _| {
+        for i in 0..15_000u64 {
+            t.inject(i * 2_000 * MS / 15_000, stranger, b"{\"v\":1}".to_vec());
+        }
+    });
+    let outcome = c.outcome.expect("the run goes on");
+    assert!(!outcome.interrupted);
+    let recorded: Vec<u64> =
+        log.iter().filter_map(|(t, _, m)| matches!(m, Message::RejectedDatagram(_)).then_some(*t)).collect();
+    // One unknown_sender kept per second of the Centre's clock: seconds 0 and 1.
+    assert_eq!(recorded.iter().map(|t| t / 1_000_000_000).collect::<Vec<_>>(), vec![0, 1], "{recorded:?}");
+    let report = c.world.report(0, &[], &formlog_core::field::realtime::Scheduling::Normal(None), false);
+    assert_eq!(report.rejected.total, 15_000, "every one counted");
+    // The flood moves the start a little (the clock probe ends at another instant: timing
+    // is input in a capture), not what the run does.
+    let measurements = |log: &[(u64, u64, Message)]| {
+        log.iter()
+            .filter(|(_, _, m)| matches!(m, Message::CentreInput(i) if i.kind == InputKind::Measurement))
+            .count()
+    };
+    assert_eq!(outcome.metrics.formation.updates, 200);
+    assert!(
+        measurements(&log).abs_diff(measurements(&clean)) <= 6,
+        "{} vs {}",
+        measurements(&log),
+        measurements(&clean)
+    );
+    assert!(c.unstopped.is_empty(), "every robot acknowledged its stop");
 }

@@ -94,6 +94,9 @@ pub enum Incoming {
     },
     /// Refused before the Centre: to be recorded on `/network/rejected`.
     Rejected(RejectedDatagram),
+    /// Refused and counted, not to be recorded: another of its reason was recorded in the
+    /// same second of the Centre's clock (a flood cannot fill the recorder's queue).
+    Counted,
     /// Nothing arrived in time.
     Idle,
 }
@@ -115,6 +118,8 @@ pub struct Link {
     early: Vec<RejectedDatagram>,
     /// Ping seq → (device index, sent at).
     pings: BTreeMap<u64, (usize, u64)>,
+    /// The second of the Centre's clock in which a refusal of each reason was last kept.
+    kept_in_second: BTreeMap<Reason, u64>,
     /// The Centre's start on its clock, once the run began (measurements before it are
     /// refused); 0 before.
     run_start_ns: u64,
@@ -189,6 +194,7 @@ impl Link {
             rejected: BTreeMap::new(),
             early: Vec::new(),
             pings: BTreeMap::new(),
+            kept_in_second: BTreeMap::new(),
             run_start_ns: 0,
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
@@ -330,8 +336,14 @@ impl Link {
         }
     }
 
+    /// Counts a refusal; keeps it, with its first bytes, when it is the first of its
+    /// reason in this second.
     fn refused(&mut self, from: SocketAddr, bytes: &[u8], r: Rejection, at_ns: u64) -> Incoming {
         *self.rejected.entry(r.reason).or_insert(0) += 1;
+        let second = at_ns / 1_000_000_000;
+        if self.kept_in_second.insert(r.reason, second) == Some(second) {
+            return Incoming::Counted;
+        }
         let first: String = bytes.iter().take(64).map(|b| format!("{b:02x}")).collect();
         Incoming::Rejected(RejectedDatagram {
             at_ns,

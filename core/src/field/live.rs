@@ -171,7 +171,7 @@ impl LiveWorld {
     /// Receives one datagram (or times out); a measurement comes back as the Centre's input.
     fn poll(&mut self, wait: Duration, sink: &mut dyn Sink) -> Result<Option<Step>, SinkError> {
         match self.link.receive(wait) {
-            Incoming::Idle => Ok(None),
+            Incoming::Idle | Incoming::Counted => Ok(None),
             Incoming::Rejected(r) => {
                 sink.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r))?;
                 Ok(None)
