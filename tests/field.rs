@@ -192,7 +192,8 @@ fn faults_from_the_network_are_rejected_counted_and_recorded_while_the_run_goes_
         assert!(!r["first_bytes"].as_str().unwrap().is_empty());
     }
     let reasons: std::collections::BTreeSet<String> = seen.iter().map(|(r, _)| r.clone()).collect();
-    let counted: std::collections::BTreeSet<String> = by_reason.as_object().unwrap().keys().cloned().collect();
+    let counted: std::collections::BTreeSet<String> =
+        by_reason.as_object().unwrap().keys().cloned().collect();
     assert_eq!(reasons, counted, "each reason counted is also kept");
     assert!((kept.len() as u64) < total, "{} kept of {total}", kept.len());
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
