@@ -147,6 +147,23 @@ fn a_killed_capture_is_recovered_and_its_recovered_span_re_executes() {
 }
 
 #[test]
+fn a_capture_whose_wait_fails_says_goodbye_to_the_devices_already_welcomed() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = free_ports();
+    // Every device but robot_3 plays; the capture waits 1 s for it in vain.
+    let emulator = spawn(&field_args("emulate", &sets, &["--without", "robot_3"]));
+    let out = dir.path().join("none.mcap");
+    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--wait", "1"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no hello from robot_3"), "{}", stderr(&o));
+    let ended = std::time::Instant::now();
+    let e = emulator.wait_with_output().unwrap();
+    // Told goodbye, the emulator ends within its 1 s grace, not at run.duration + 15 s.
+    assert!(ended.elapsed() < std::time::Duration::from_secs(5), "{:?}", ended.elapsed());
+    assert_eq!(e.status.code(), Some(0), "{}", String::from_utf8_lossy(&e.stderr));
+}
+
+#[test]
 fn a_capture_without_its_devices_names_the_missing_ones_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let sets = free_ports();

@@ -39,6 +39,7 @@ pub fn await_devices(link: &mut Link, wait: Duration, stop: &StopToken) -> Resul
         }
         let now = link.clock().now_ns();
         if now >= deadline {
+            link.goodbye();
             return Err(CaptureError::Missing {
                 wait_s: wait.as_secs_f64(),
                 missing: missing(&link.devices),

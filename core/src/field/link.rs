@@ -273,6 +273,17 @@ impl Link {
         std::mem::take(&mut self.early)
     }
 
+    /// Says goodbye to every device, three times (a lost goodbye costs a device only its
+    /// own time limit): at the end of a capture, and when the devices' hellos were awaited
+    /// in vain, so the ones already welcomed do not wait on.
+    pub fn goodbye(&mut self) {
+        for _ in 0..3 {
+            for i in 0..self.devices.len() {
+                self.send(i, Body::Goodbye {});
+            }
+        }
+    }
+
     /// The run starts now: measurements acquired before it are refused from here on.
     pub fn start_run(&mut self) -> u64 {
         self.run_start_ns = self.clock.now_ns();

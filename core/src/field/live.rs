@@ -278,11 +278,7 @@ impl LiveWorld {
             unacked.retain(|(i, _)| pending.contains(i));
             self.sent_commands.clear();
         }
-        for _ in 0..3 {
-            for i in 0..self.link.devices.len() {
-                self.link.send(i, Body::Goodbye {});
-            }
-        }
+        self.link.goodbye();
         unacked.into_iter().map(|(_, n)| n).collect()
     }
 }
