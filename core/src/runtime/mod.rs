@@ -94,11 +94,6 @@ impl<'r> Runtime<'r> {
         self
     }
 
-    /// Run time now on the run's clock, ns.
-    pub fn now_ns(&self) -> u64 {
-        self.clock.now_ns()
-    }
-
     /// Waits until run time `t_ns` is due on the run's clock; false when a stop came first.
     pub fn wait_until(&self, t_ns: u64) -> bool {
         self.clock.wait_until(t_ns, &self.stop)
@@ -107,11 +102,6 @@ impl<'r> Runtime<'r> {
     /// True once the run was asked to stop.
     pub fn stop_requested(&self) -> bool {
         self.stop.is_requested()
-    }
-
-    /// The stop token, for work outside the loop that must end with it (a capture's wait).
-    pub fn stop_token(&self) -> &StopToken {
-        &self.stop
     }
 
     /// Tells the observer the run reached `now_ns`.
