@@ -160,6 +160,23 @@ fn a_killed_capture_is_recovered_and_its_recovered_span_re_executes() {
 }
 
 #[test]
+fn a_capture_whose_wait_fails_says_goodbye_to_the_devices_already_welcomed() {
+    let dir = tempfile::tempdir().unwrap();
+    let sets = free_ports();
+    // Every device but robot_3 plays; the capture waits 1 s for it in vain.
+    let emulator = spawn(&field_args("emulate", &sets, &["--without", "robot_3"]));
+    let out = dir.path().join("none.mcap");
+    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--wait", "1"]));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no hello from robot_3"), "{}", stderr(&o));
+    let ended = std::time::Instant::now();
+    let e = emulator.wait_with_output().unwrap();
+    // Told goodbye, the emulator ends within its 1 s grace, not at run.duration + 15 s.
+    assert!(ended.elapsed() < std::time::Duration::from_secs(5), "{:?}", ended.elapsed());
+    assert_eq!(e.status.code(), Some(0), "{}", String::from_utf8_lossy(&e.stderr));
+}
+
+#[test]
 fn a_capture_without_its_devices_names_the_missing_ones_and_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let sets = free_ports();
@@ -196,8 +213,19 @@ fn faults_from_the_network_are_rejected_counted_and_recorded_while_the_run_goes_
     let by_reason = &info["field"]["rejected"]["by_reason"];
     assert!(by_reason["replayed"].as_u64().unwrap_or(0) > 0, "duplicates are replays: {by_reason}");
     let total = info["field"]["rejected"]["total"].as_u64().unwrap();
-    let on_topic = stdout(&run(&["cat", s(&out), "--topic", "/network/rejected"])).lines().count() as u64;
-    assert_eq!(on_topic, total, "every rejected datagram is on /network/rejected");
+    // Every one counted; the first of each reason in each second kept, with its bytes.
+    let kept = logged_messages(&out, "/network/rejected");
+    let mut seen = std::collections::BTreeSet::new();
+    for (at, r) in &kept {
+        let reason = r["reason"].as_str().unwrap().to_string();
+        assert!(seen.insert((reason, at / 1_000_000_000)), "two of one reason in one second: {r}");
+        assert!(!r["first_bytes"].as_str().unwrap().is_empty());
+    }
+    let reasons: std::collections::BTreeSet<String> = seen.iter().map(|(r, _)| r.clone()).collect();
+    let counted: std::collections::BTreeSet<String> =
+        by_reason.as_object().unwrap().keys().cloned().collect();
+    assert_eq!(reasons, counted, "each reason counted is also kept");
+    assert!((kept.len() as u64) < total, "{} kept of {total}", kept.len());
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
 }
 

@@ -12,9 +12,9 @@ use std::time::Duration;
 
 /// A field section with one camera and one robot on loopback ports the OS picked.
 fn field(camera: &UdpSocket, robot: &UdpSocket) -> FieldConfig {
-    let dev = |id, s: &UdpSocket| FieldDevice { id, addr: s.local_addr().unwrap().to_string() };
+    let dev = |id, s: &UdpSocket| FieldDevice { id, addr: s.local_addr().unwrap() };
     FieldConfig {
-        centre: "127.0.0.1:0".into(),
+        centre: "127.0.0.1:0".parse().unwrap(),
         clock: ClockPolicy::Estimated,
         key_file: String::new(),
         cameras: vec![dev(1, camera)],
@@ -152,6 +152,7 @@ fn ten_thousand_bad_datagrams_are_each_refused_and_counted() {
                 assert!(r.first_bytes.len() <= 128 && r.length <= 1600);
                 refused += 1;
             }
+            Incoming::Counted => refused += 1,
             Incoming::Accepted { .. } => accepted += 1,
             Incoming::Idle => panic!("datagram {i} vanished"),
         }

@@ -187,3 +187,159 @@ fn a_strangers_datagram_is_recorded_as_rejected_and_changes_nothing() {
     assert!(without(&log) == without(&clean_log), "the Centre saw exactly what it saw without the stranger");
     assert_eq!(dirty.outcome.unwrap().metrics, clean.outcome.unwrap().metrics);
 }
+
+/// The last log time of each topic never exceeds the next one's (issue: log times are
+/// observations and never go backwards).
+fn assert_monotone_per_topic(log: &[(u64, u64, Message)]) {
+    let mut last: std::collections::BTreeMap<String, u64> = Default::default();
+    for (t, _, m) in log {
+        let previous = last.insert(m.topic(), *t).unwrap_or(0);
+        assert!(*t >= previous, "{} goes back from {previous} to {t}", m.topic());
+    }
+}
+
+#[test]
+fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
+    use formlog_core::recording::{reexecute, source, Recorder, RunInfo};
+    use formlog_core::NullSink;
+    for strategy in [Strategy::Periodic, Strategy::Centralized, Strategy::Decentralized] {
+        let cfg = scenario(&["run.duration=3"]);
+        let (c, log) = capture(&cfg, strategy, |_, _| {});
+        assert_monotone_per_topic(&log);
+        // Every command is logged when it left, so after the input that made it; the
+        // modelled instants are in its fields, ahead of the log time.
+        let input_times: Vec<u64> =
+            log.iter().filter(|(_, _, m)| matches!(m, Message::CentreInput(_))).map(|(t, _, _)| *t).collect();
+        for (t, _, m) in &log {
+            if let Message::VelocityCommand(v) = m {
+                if !v.stop {
+                    assert!(v.apply_at_ns > *t, "{strategy}: applied after it left ({v:?} at {t})");
+                    assert!(input_times.iter().any(|i| i <= t), "{strategy}: a command before any input");
+                }
+            }
+        }
+        // The same messages as a file re-execute exactly.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("capture.mcap");
+        let info = RunInfo::field(&cfg, strategy, UNIX);
+        let mut rec = Recorder::for_run(&path, std::fs::File::create(&path).unwrap(), &cfg, &info).unwrap();
+        for (t, p, m) in &log {
+            rec.record(*t, *p, m).unwrap();
+        }
+        let outcome = c.outcome.unwrap();
+        rec.finish(outcome.end_ns, false, outcome.metrics).unwrap();
+        let report = reexecute(&source(&path).unwrap(), &mut NullSink).unwrap();
+        assert!(report.identical(), "{strategy}: {:?}", report.first_divergence);
+        // Every output of the Centre was compared (the safety stops are the driver's).
+        let outputs = log
+            .iter()
+            .filter(|(_, _, m)| match m {
+                Message::VelocityCommand(v) => !v.stop,
+                Message::UkfState(_) | Message::TriggerDecision(_) | Message::Reference(_) => true,
+                Message::MeasurementRequest(_) | Message::RejectedInput(_) => true,
+                _ => false,
+            })
+            .count() as u64;
+        assert_eq!(report.compared.values().sum::<u64>(), outputs, "{strategy}: {:?}", report.compared);
+        assert!(outputs >= 30, "{strategy}: the run made decisions ({outputs} outputs)");
+    }
+}
+
+#[test]
+fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_nothing() {
+    use formlog_core::field::encode;
+    use formlog_core::schemas::wire::{Body, Envelope, WIRE_VERSION};
+    use formlog_core::schemas::{Pose2D, RobotId};
+    let cfg = scenario(&["run.duration=2"]);
+    let camera_1 = cfg.field.as_ref().unwrap().devices()[0].1;
+    // camera_1's own session (the emulator's 100 + its index), a sequence number far ahead:
+    // were it remembered, every genuine datagram of camera_1 after it would be refused.
+    let stamped = |seq: u64, acquired_at_ns: u64| {
+        let body = Body::Measurement {
+            robot_id: RobotId::from_index(0),
+            request_id: 1,
+            acquired_at_ns,
+            pose: Pose2D { x: -2.7, y: -0.21, theta: 0.0 },
+        };
+        let e = Envelope {
+            v: WIRE_VERSION,
+            sender: "camera_1".into(),
+            session: 100,
+            seq,
+            sent_at_ns: UNIX,
+            body,
+        };
+        encode(&e, None)
+    };
+    let (_, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    let (c, log) = capture(&cfg, Strategy::Periodic, |t, _| {
+        // One a second: refusals of one reason are recorded once a second (all counted).
+        t.inject(500 * MS, camera_1, stamped(1 << 40, 0)); // before the capture's origin
+        t.inject(1_000 * MS, camera_1, stamped(1 << 41, UNIX + 1)); // before the run's start
+        t.inject(2_000 * MS, camera_1, stamped(1 << 42, u64::MAX)); // 527 years ahead
+    });
+    let refused: Vec<(u64, String)> = log
+        .iter()
+        .filter_map(|(t, _, m)| match m {
+            Message::RejectedDatagram(r) => Some((*t, r.reason.clone())),
+            _ => None,
+        })
+        .collect();
+    let out_of_range = "out_of_range".to_string();
+    assert_eq!(
+        refused,
+        vec![
+            (500 * MS, out_of_range.clone()),
+            (1_000 * MS, out_of_range.clone()),
+            (2_000 * MS, out_of_range)
+        ]
+    );
+    let without = |log: &[(u64, u64, Message)]| -> Vec<(u64, u64, Message)> {
+        log.iter().filter(|(_, _, m)| !matches!(m, Message::RejectedDatagram(_))).cloned().collect()
+    };
+    assert!(without(&log) == without(&clean), "the Centre and the gate saw nothing of them");
+    assert_eq!(
+        c.world
+            .report(0, &[], &formlog_core::field::realtime::Scheduling::Normal(None), false)
+            .rejected
+            .total,
+        3
+    );
+}
+
+#[test]
+fn a_flood_before_and_during_the_run_is_counted_whole_recorded_at_a_bounded_rate_and_stops_nothing() {
+    let cfg = scenario(&["run.duration=2"]);
+    let stranger: SocketAddr = "127.0.0.1:9".parse().unwrap();
+    let (_, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    // 15 000 datagrams over the first 2 s: while the hellos are awaited and the clocks
+    // probed (the first 0.1 s), and during the run.
+    let (c, log) = capture(&cfg, Strategy::Periodic, |t, _| {
+        for i in 0..15_000u64 {
+            t.inject(i * 2_000 * MS / 15_000, stranger, b"{\"v\":1}".to_vec());
+        }
+    });
+    let outcome = c.outcome.expect("the run goes on");
+    assert!(!outcome.interrupted);
+    let recorded: Vec<u64> =
+        log.iter().filter_map(|(t, _, m)| matches!(m, Message::RejectedDatagram(_)).then_some(*t)).collect();
+    // One unknown_sender kept per second of the Centre's clock: seconds 0 and 1.
+    assert_eq!(recorded.iter().map(|t| t / 1_000_000_000).collect::<Vec<_>>(), vec![0, 1], "{recorded:?}");
+    let report = c.world.report(0, &[], &formlog_core::field::realtime::Scheduling::Normal(None), false);
+    assert_eq!(report.rejected.total, 15_000, "every one counted");
+    // The flood moves the start a little (the clock probe ends at another instant: timing
+    // is input in a capture), not what the run does.
+    let measurements = |log: &[(u64, u64, Message)]| {
+        log.iter()
+            .filter(|(_, _, m)| matches!(m, Message::CentreInput(i) if i.kind == InputKind::Measurement))
+            .count()
+    };
+    assert_eq!(outcome.metrics.formation.updates, 200);
+    assert!(
+        measurements(&log).abs_diff(measurements(&clean)) <= 6,
+        "{} vs {}",
+        measurements(&log),
+        measurements(&clean)
+    );
+    assert!(c.unstopped.is_empty(), "every robot acknowledged its stop");
+}

@@ -39,6 +39,7 @@ pub fn await_devices(link: &mut Link, wait: Duration, stop: &StopToken) -> Resul
         }
         let now = link.clock().now_ns();
         if now >= deadline {
+            link.goodbye();
             return Err(CaptureError::Missing {
                 wait_s: wait.as_secs_f64(),
                 missing: missing(&link.devices),
@@ -93,7 +94,7 @@ pub fn run(
         return Capture { outcome: Err(e), world, unstopped };
     }
     let mut centre = Centre::new(cfg, strategy);
-    let start = world.now_ns();
+    let start = world.start_run();
     let outcome = drive(&mut centre, &mut world, start, rt, out);
     let unstopped = world.stop_robots(out);
     Capture { outcome, world, unstopped }

@@ -9,7 +9,7 @@
 
 use crate::config::field::FieldConfig;
 use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
-use crate::field::wire::{encode, Admitted, Gate, Key, Reason, Rejection, Role};
+use crate::field::wire::{encode, reject, Admitted, Gate, Key, Reason, Rejection, Role};
 use crate::runtime::Clock;
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::RejectedDatagram;
@@ -94,6 +94,9 @@ pub enum Incoming {
     },
     /// Refused before the Centre: to be recorded on `/network/rejected`.
     Rejected(RejectedDatagram),
+    /// Refused and counted, not to be recorded: another of its reason was recorded in the
+    /// same second of the Centre's clock (a flood cannot fill the recorder's queue).
+    Counted,
     /// Nothing arrived in time.
     Idle,
 }
@@ -115,6 +118,11 @@ pub struct Link {
     early: Vec<RejectedDatagram>,
     /// Ping seq → (device index, sent at).
     pings: BTreeMap<u64, (usize, u64)>,
+    /// The second of the Centre's clock in which a refusal of each reason was last kept.
+    kept_in_second: BTreeMap<Reason, u64>,
+    /// The Centre's start on its clock, once the run began (measurements before it are
+    /// refused); 0 before.
+    run_start_ns: u64,
     buffer: Vec<u8>,
     counts: DatagramCounts,
 }
@@ -131,7 +139,7 @@ pub struct DatagramCounts {
 
 /// The Centre's socket could not be opened.
 #[derive(Debug, thiserror::Error)]
-#[error("field.centre = {addr}: cannot bind: {source}")]
+#[error("field.centre = {addr}: cannot bind")]
 pub struct BindError {
     /// The address.
     pub addr: SocketAddr,
@@ -186,6 +194,8 @@ impl Link {
             rejected: BTreeMap::new(),
             early: Vec::new(),
             pings: BTreeMap::new(),
+            kept_in_second: BTreeMap::new(),
+            run_start_ns: 0,
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
         }
@@ -263,6 +273,23 @@ impl Link {
         std::mem::take(&mut self.early)
     }
 
+    /// Says goodbye to every device, three times (a lost goodbye costs a device only its
+    /// own time limit): at the end of a capture, and when the devices' hellos were awaited
+    /// in vain, so the ones already welcomed do not wait on.
+    pub fn goodbye(&mut self) {
+        for _ in 0..3 {
+            for i in 0..self.devices.len() {
+                self.send(i, Body::Goodbye {});
+            }
+        }
+    }
+
+    /// The run starts now: measurements acquired before it are refused from here on.
+    pub fn start_run(&mut self) -> u64 {
+        self.run_start_ns = self.clock.now_ns();
+        self.run_start_ns
+    }
+
     /// Pings device `i` (a clock probe; for robots also the keep-alive).
     pub fn ping(&mut self, i: usize) {
         let sent = self.clock.now_ns();
@@ -283,7 +310,9 @@ impl Link {
         };
         let at_ns = self.clock.now_ns();
         let bytes = self.buffer[..len].to_vec();
-        match self.gate.admit(from, &bytes) {
+        let (devices, earliest) = (&self.devices, self.run_start_ns);
+        let in_the_run = |e: &Envelope| acquired_in_the_run(devices, from, e, earliest, at_ns);
+        match self.gate.admit_checked(from, &bytes, in_the_run) {
             Ok(admitted) => self.accepted(from, admitted, at_ns),
             Err(rejection) => self.refused(from, &bytes, rejection, at_ns),
         }
@@ -318,8 +347,14 @@ impl Link {
         }
     }
 
+    /// Counts a refusal; keeps it, with its first bytes, when it is the first of its
+    /// reason in this second.
     fn refused(&mut self, from: SocketAddr, bytes: &[u8], r: Rejection, at_ns: u64) -> Incoming {
         *self.rejected.entry(r.reason).or_insert(0) += 1;
+        let second = at_ns / 1_000_000_000;
+        if self.kept_in_second.insert(r.reason, second) == Some(second) {
+            return Incoming::Counted;
+        }
         let first: String = bytes.iter().take(64).map(|b| format!("{b:02x}")).collect();
         Incoming::Rejected(RejectedDatagram {
             at_ns,
@@ -329,6 +364,35 @@ impl Link {
             first_bytes: first,
             length: bytes.len() as u64,
         })
+    }
+}
+
+/// How far ahead of the Centre's clock a measurement may say it was acquired, ns: more
+/// than any clock error a capture tolerates (the clocks are checked to Δ/2), far less than
+/// a corrupt or hostile stamp.
+pub const MAX_ACQUIRED_AHEAD_NS: u64 = 1_000_000_000;
+
+/// A measurement's acquisition must fall in the run: not before the origin or the run's
+/// start, not beyond now plus [`MAX_ACQUIRED_AHEAD_NS`] (on the sender's clock, converted).
+fn acquired_in_the_run(
+    devices: &[Device],
+    from: SocketAddr,
+    e: &Envelope,
+    earliest_ns: u64,
+    now_ns: u64,
+) -> Result<(), Rejection> {
+    let Body::Measurement { acquired_at_ns, .. } = e.body else { return Ok(()) };
+    let Some(device) = devices.iter().find(|d| d.addr == from) else { return Ok(()) };
+    match device.clock.to_centre(acquired_at_ns) {
+        Some(t) if t >= earliest_ns && t <= now_ns.saturating_add(MAX_ACQUIRED_AHEAD_NS) => Ok(()),
+        converted => Err(reject(
+            Reason::OutOfRange,
+            format!(
+                "acquired_at_ns {acquired_at_ns} is {}; allowed from the run's start ({earliest_ns} ns) to {} s after now",
+                converted.map_or("before the capture's origin".to_string(), |t| format!("{t} ns on the Centre's clock")),
+                MAX_ACQUIRED_AHEAD_NS / 1_000_000_000
+            ),
+        )),
     }
 }
 

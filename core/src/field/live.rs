@@ -9,6 +9,7 @@ use crate::field::realtime::Scheduling;
 use crate::field::wire::Role;
 use crate::runtime::{Ctx, Horizon, Step, World};
 use crate::sink::{Sink, SinkError};
+use formlog_schemas::end::{DatagramCounts, DeviceClockReport, FieldReport, LatenessSummary, RejectedCounts};
 use formlog_schemas::wire::Body;
 use formlog_schemas::{CameraMeasurement, Message, RobotId, VelocityCommand};
 use std::time::Duration;
@@ -89,45 +90,56 @@ impl LiveWorld {
         unstopped: &[u32],
         scheduling: &Scheduling,
         memory_locked: bool,
-    ) -> serde_json::Value {
+    ) -> FieldReport {
         let rejected = self.link.rejected();
-        let by_reason: serde_json::Map<String, serde_json::Value> =
-            rejected.iter().map(|(r, n)| (r.name().to_string(), (*n).into())).collect();
         let origin = self.link.origin_unix_ns() as i128;
-        let clocks: Vec<serde_json::Value> = self
+        let clocks = self
             .link
             .devices
             .iter()
             .map(|d| {
-                // The device's clock against Unix time at the Centre (≈ 0 when synchronized).
-                let (offset, rtt) = d
-                    .clock
-                    .measured()
-                    .map_or((None, None), |(o, r)| (Some((o - origin) as i64), Some(r as i64)));
-                serde_json::json!({"device": d.name, "offset_from_unix_ns": offset, "round_trip_ns": rtt,
-                                   "disagreement_ns": d.clock.disagreement_ns().map(|x| x as i64)})
+                let measured = d.clock.measured();
+                DeviceClockReport {
+                    device: d.name.clone(),
+                    // The device's clock against Unix time at the Centre (≈ 0 when synchronized).
+                    offset_from_unix_ns: measured.map(|(o, _)| (o - origin) as i64),
+                    round_trip_ns: measured.map(|(_, r)| r as i64),
+                    disagreement_ns: d.clock.disagreement_ns().map(|x| x as i64),
+                }
             })
             .collect();
         let counts = self.link.counts();
-        serde_json::json!({
-            "scheduling": scheduling.name(),
-            "memory_locked": memory_locked,
-            "datagrams": {"sent": counts.sent, "accepted": counts.accepted},
-            "tick_lateness_ns": {"p50": self.lateness.quantile(0.5), "p99": self.lateness.quantile(0.99),
-                                 "max": self.lateness.max(), "ticks": self.lateness.count()},
-            "queue_high_water": queue_high_water,
-            "rejected": {"total": rejected.values().sum::<u64>(), "by_reason": by_reason},
-            "silent_robots": self.silent,
-            "unstopped_robots": unstopped,
-            "acks": self.acks,
-            "measurements_after_end": self.after_end,
-            "clocks": clocks,
-        })
+        FieldReport {
+            scheduling: scheduling.name(),
+            memory_locked,
+            datagrams: DatagramCounts { sent: counts.sent, accepted: counts.accepted },
+            tick_lateness_ns: LatenessSummary {
+                p50: self.lateness.quantile(0.5),
+                p99: self.lateness.quantile(0.99),
+                max: self.lateness.max(),
+                ticks: self.lateness.count() as u64,
+            },
+            queue_high_water: queue_high_water as u64,
+            rejected: RejectedCounts {
+                total: rejected.values().sum(),
+                by_reason: rejected.iter().map(|(r, n)| (r.name().to_string(), *n)).collect(),
+            },
+            silent_robots: self.silent.clone(),
+            unstopped_robots: unstopped.to_vec(),
+            acks: self.acks,
+            measurements_after_end: self.after_end,
+            clocks,
+        }
     }
 
     /// The link (devices, clocks, rejected counts).
     pub fn link(&self) -> &Link {
         &self.link
+    }
+
+    /// The run starts now (its start input's instant): see [`Link::start_run`].
+    pub fn start_run(&mut self) -> u64 {
+        self.link.start_run()
     }
 
     /// The run's clock now, ns.
@@ -159,7 +171,7 @@ impl LiveWorld {
     /// Receives one datagram (or times out); a measurement comes back as the Centre's input.
     fn poll(&mut self, wait: Duration, sink: &mut dyn Sink) -> Result<Option<Step>, SinkError> {
         match self.link.receive(wait) {
-            Incoming::Idle => Ok(None),
+            Incoming::Idle | Incoming::Counted => Ok(None),
             Incoming::Rejected(r) => {
                 sink.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r))?;
                 Ok(None)
@@ -183,7 +195,8 @@ impl LiveWorld {
                             acquired_at_ns: acquired,
                             pose,
                         };
-                        let sent = admitted.envelope.sent_at_ns;
+                        // Published when the camera sent it, converted to the Centre's clock.
+                        let sent = clock.to_centre(admitted.envelope.sent_at_ns).unwrap_or(at_ns);
                         sink.record(at_ns, sent, &Message::CameraMeasurement(m.clone()))?;
                         Ok(Some(Step::Arrival { at_ns, measurement: m }))
                     }
@@ -250,11 +263,12 @@ impl LiveWorld {
         let deadline = self.now_ns() + 1_000_000_000;
         while !unacked.is_empty() && self.now_ns() < deadline {
             for &(_, n) in &unacked {
-                let now = self.now_ns();
-                let stop = stop_command(n, now);
-                // Recording may fail (that may be why we stop): the robots stop regardless.
-                let _ = sink.record(now, now, &Message::VelocityCommand(stop.clone()));
+                let stop = stop_command(n, self.now_ns());
                 self.command(&stop);
+                // Logged when it left. Recording may fail (that may be why we stop): the
+                // robots stop regardless.
+                let left = self.now_ns();
+                let _ = sink.record(left, left, &Message::VelocityCommand(stop));
             }
             let until = self.now_ns() + 100_000_000;
             while self.now_ns() < until {
@@ -264,11 +278,7 @@ impl LiveWorld {
             unacked.retain(|(i, _)| pending.contains(i));
             self.sent_commands.clear();
         }
-        for _ in 0..3 {
-            for i in 0..self.link.devices.len() {
-                self.link.send(i, Body::Goodbye {});
-            }
-        }
+        self.link.goodbye();
         unacked.into_iter().map(|(_, n)| n).collect()
     }
 }
@@ -311,11 +321,15 @@ impl World for LiveWorld {
         }
     }
 
+    /// Each output goes out at once and is logged when it left: after its datagrams were
+    /// handed to the socket, on the Centre's clock (its modelled instants are in its fields).
     fn send(&mut self, outputs: Vec<Emitted>, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
-        for e in &outputs {
-            self.send_one(e);
+        for e in outputs {
+            self.send_one(&e);
+            let left = self.now_ns();
+            ctx.output_left(left, e.output)?;
         }
-        outputs.into_iter().try_for_each(|e| ctx.output_left(e.at_ns, e.output))
+        Ok(())
     }
 }
 

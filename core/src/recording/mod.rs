@@ -1,4 +1,4 @@
-//! Recordings (DESIGN.md §4): the MCAP writer, the streaming reader and recovery.
+//! Recordings (docs/DESIGN.md §4): the MCAP writer, the streaming reader and recovery.
 //!
 //! A recording is MCAP with `json` messages, `jsonschema` schemas generated from the
 //! types in `formlog-schemas`, zstd chunks closed at least every second of log time, and
@@ -19,11 +19,11 @@ pub use pipelined::{Pipelined, BATCH};
 pub use reader::{formlog_run_info, parse_message, read_summary, ChannelInfo, Item, RecordingReader};
 pub use recover::recover;
 pub use replay::{
-    counterfactual_config, reexecute, resimulate, source, Divergence, ReplayError, ReplayReport,
-    ResimulationError, Source,
+    counterfactual_config, reexecute, source, Divergence, ReplayError, ReplayReport, ResimulationError,
+    Source,
 };
 pub use tap::Tap;
-pub use writer::Recorder;
+pub use writer::{record_simulation, RecordRunError, Recorder};
 
 use formlog_schemas::FORMAT_VERSION;
 use serde::{Deserialize, Serialize};
@@ -43,11 +43,13 @@ pub const VIZ_ESTIMATE: &str = "/viz/estimate";
 /// See [`VIZ_TRUTH`].
 pub const VIZ_REFERENCE: &str = "/viz/reference";
 
-/// A recording cannot be read (or written). Displays as one line naming the file.
+/// A recording cannot be read (or written). Displays as one line naming the file; a
+/// variant with a `source` says only its own part, and the cause follows in the error's
+/// chain (the binary joins the chain into one line).
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
-    /// The file cannot be opened, read or written.
-    #[error("{path}: {source}")]
+    /// The file cannot be opened, read or written; the OS reason is the source.
+    #[error("{path}")]
     Io {
         /// The file.
         path: PathBuf,
@@ -128,22 +130,15 @@ pub enum LogError {
         /// What is wrong.
         detail: String,
     },
-    /// Writing the MCAP failed (for an I/O failure the OS reason is shown, not mcap's
-    /// generic wrapper text).
-    #[error("{path}: cannot write: {}", write_reason(source))]
+    /// Writing the MCAP failed; the writer's error is the source (for an I/O failure,
+    /// mcap's generic wrapper with the OS reason as its own source).
+    #[error("{path}: cannot write")]
     Write {
         /// The file being written.
         path: PathBuf,
         /// Why.
         source: mcap::McapError,
     },
-}
-
-fn write_reason(e: &mcap::McapError) -> String {
-    match e {
-        mcap::McapError::Io(io) => io.to_string(),
-        other => other.to_string(),
-    }
 }
 
 impl LogError {
@@ -161,6 +156,23 @@ pub struct Provenance {
     pub source_strategy: String,
     /// The `--set` overrides applied.
     pub overrides: Vec<String>,
+}
+
+impl Provenance {
+    /// The provenance of a recording derived from `source` (whose strategy was
+    /// `source_strategy`) with `overrides`: the one place a derived recording's origin is
+    /// made, by re-execution with `--out` and by resimulation alike.
+    pub fn of(source: &Path, source_strategy: &str, overrides: &[String]) -> Result<Self, LogError> {
+        use sha2::{Digest, Sha256};
+        let mut file = std::fs::File::open(source).map_err(|e| LogError::io(source, e))?;
+        let mut hash = Sha256::new();
+        std::io::copy(&mut file, &mut hash).map_err(|e| LogError::io(source, e))?;
+        Ok(Provenance {
+            source_sha256: hash.finalize().iter().map(|b| format!("{b:02x}")).collect(),
+            source_strategy: source_strategy.to_string(),
+            overrides: overrides.to_vec(),
+        })
+    }
 }
 
 /// What produced a recording's world.
@@ -316,7 +328,8 @@ impl RunInfo {
         let cfg: crate::Config = serde_json::from_value(self.scenario.clone()).map_err(|e| {
             LogError::BadMetadata { path: path.to_path_buf(), detail: format!("scenario: {e}") }
         })?;
-        cfg.validate().map_err(|detail| LogError::BadMetadata { path: path.to_path_buf(), detail })?;
+        cfg.validate()
+            .map_err(|e| LogError::BadMetadata { path: path.to_path_buf(), detail: e.to_string() })?;
         Ok(cfg)
     }
 }
@@ -332,7 +345,7 @@ pub struct EndInfo {
     pub metrics: crate::analysis::metrics::RunMetrics,
     /// For a live capture: tick lateness, the recorder queue's high-water mark, rejected
     /// datagrams by reason, silent robots, the devices' clock offsets.
-    pub field: Option<serde_json::Value>,
+    pub field: Option<formlog_schemas::end::FieldReport>,
     /// With `--live-view`: viewers seen at most, messages published and dropped (an
     /// optional key: recordings without it read as before).
     pub live_view: Option<formlog_schemas::end::LiveViewStats>,
@@ -346,7 +359,7 @@ impl EndInfo {
         m.insert("interrupted".into(), self.interrupted.to_string());
         m.insert("metrics".into(), serde_json::to_string(&self.metrics).expect("metrics serialize"));
         if let Some(field) = &self.field {
-            m.insert("field".into(), field.to_string());
+            m.insert("field".into(), serde_json::to_string(field).expect("reports serialize"));
         }
         if let Some(live) = &self.live_view {
             m.insert("live_view".into(), serde_json::to_string(live).expect("counts serialize"));

@@ -20,6 +20,9 @@ pub struct ChannelInfo {
     pub topic: String,
     /// Schema name ("" when the channel has none).
     pub schema_name: String,
+    /// The formlog message kind of that schema; `None` for any other schema (the
+    /// `/viz/*` channels' `foxglove.PosesInFrame`, another program's, none).
+    pub kind: Option<formlog_schemas::MessageKind>,
     /// Message encoding.
     pub message_encoding: String,
 }
@@ -184,6 +187,7 @@ impl RecordingReader {
                     let info = ChannelInfo {
                         id: c.id,
                         topic: c.topic,
+                        kind: formlog_schemas::MessageKind::from_schema_name(&schema_name),
                         schema_name,
                         message_encoding: c.message_encoding,
                     };
@@ -348,7 +352,12 @@ impl RecordingMeta {
 /// to the end that meets no truncation, corruption or trailing data. For verbs that take
 /// only the metadata, so they give the same answer as the verbs that read everything.
 pub fn require_whole(path: &Path) -> Result<(), LogError> {
-    if read_summary(path)?.is_some() {
+    require_whole_given(path, read_summary(path)?.as_ref())
+}
+
+/// [`require_whole`] with the file's summary already read (`None`: it has none).
+pub(crate) fn require_whole_given(path: &Path, summary: Option<&Summary>) -> Result<(), LogError> {
+    if summary.is_some() {
         return Ok(());
     }
     let mut r = RecordingReader::open(path)?;
@@ -361,8 +370,13 @@ pub fn require_whole(path: &Path) -> Result<(), LogError> {
 /// The run metadata of a formlog recording: from the summary when there is one, otherwise
 /// from the start of the file. Errors for a foreign MCAP or a newer format_version.
 pub fn read_run_info(path: &Path) -> Result<RunInfo, LogError> {
-    if let Some(summary) = read_summary(path)? {
-        let records = read_indexed_metadata(path, &summary)?;
+    read_run_info_given(path, read_summary(path)?.as_ref())
+}
+
+/// [`read_run_info`] with the file's summary already read (`None`: it has none).
+pub(crate) fn read_run_info_given(path: &Path, summary: Option<&Summary>) -> Result<RunInfo, LogError> {
+    if let Some(summary) = summary {
+        let records = read_indexed_metadata(path, summary)?;
         if let Some(run) = RecordingMeta::from_records(path, &records)?.run {
             return Ok(run);
         }
@@ -417,8 +431,14 @@ pub fn parse_message(
     channel: &ChannelInfo,
     data: &[u8],
 ) -> Result<formlog_schemas::Message, LogError> {
-    formlog_schemas::Message::from_json(&channel.schema_name, data).map_err(|e| LogError::Corrupt {
-        path: path.to_path_buf(),
-        detail: format!("message on {} does not match {}: {e}", channel.topic, channel.schema_name),
+    let corrupt = |detail: String| LogError::Corrupt { path: path.to_path_buf(), detail };
+    let Some(kind) = channel.kind else {
+        return Err(corrupt(format!(
+            "{} has schema {:?}, not a formlog message",
+            channel.topic, channel.schema_name
+        )));
+    };
+    formlog_schemas::Message::parse(kind, data).map_err(|e| {
+        corrupt(format!("message on {} does not match {}: {e}", channel.topic, channel.schema_name))
     })
 }

@@ -15,11 +15,13 @@ use crate::config::{from_table, Config, ConfigError};
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
 use crate::recording::readahead::ReadAhead;
-use crate::recording::reader::{parse_message, read_run_info, ChannelInfo, Item};
+use crate::recording::reader::{
+    parse_message, read_run_info_given, read_summary, require_whole_given, ChannelInfo, Item,
+};
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
-use crate::runtime::{RunOutcome, RunSink};
+use crate::runtime::RunSink;
 use crate::sink::{Sink, SinkError};
-use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message};
+use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message, MessageKind};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, VecDeque};
@@ -85,17 +87,20 @@ pub enum ReplayError {
 }
 
 /// The schemas of the messages the Centre emits.
-const CENTRE_OUTPUTS: [&str; 6] = [
-    "formlog.MeasurementRequest",
-    "formlog.UkfState",
-    "formlog.TriggerDecision",
-    "formlog.VelocityCommand",
-    "formlog.Reference",
-    "formlog.RejectedInput",
+const CENTRE_OUTPUTS: [MessageKind; 6] = [
+    MessageKind::MeasurementRequest,
+    MessageKind::UkfState,
+    MessageKind::TriggerDecision,
+    MessageKind::VelocityCommand,
+    MessageKind::Reference,
+    MessageKind::RejectedInput,
 ];
 
-/// The recording's world and strategy, ready to rebuild a Centre or a world.
+/// A recording opened once (its summary read once): its world and strategy, ready to
+/// rebuild a Centre or a world.
 pub struct Source {
+    /// The recording.
+    pub path: std::path::PathBuf,
     /// Run metadata.
     pub run: RunInfo,
     /// The recorded configuration.
@@ -107,14 +112,15 @@ pub struct Source {
 /// Reads the run metadata and configuration of a formlog recording, which must be whole (a
 /// truncated or corrupt file is refused here as by every verb that reads it all).
 pub fn source(path: &Path) -> Result<Source, LogError> {
-    let run = read_run_info(path)?;
-    crate::recording::reader::require_whole(path)?;
+    let summary = read_summary(path)?;
+    let run = read_run_info_given(path, summary.as_ref())?;
+    require_whole_given(path, summary.as_ref())?;
     run.require_current(path)?;
     let config = run.config(path)?;
     let strategy = run.strategy.parse().map_err(|e: crate::controller::trigger::UnknownStrategy| {
         LogError::BadMetadata { path: path.to_path_buf(), detail: e.to_string() }
     })?;
-    Ok(Source { run, config, strategy })
+    Ok(Source { path: path.to_path_buf(), run, config, strategy })
 }
 
 /// A logged camera measurement waiting for the input record that carries its copy.
@@ -134,6 +140,10 @@ struct Reexecution {
     /// The logged camera measurement whose input record should come next: the recorder
     /// writes each record just after its message, so at most one waits.
     measurement: Option<LoggedMeasurement>,
+    /// A field recording logs each output when it left (observed), not at its modelled
+    /// emission instant: its outputs are matched per topic in order and by content, and
+    /// the modelled instants are compared inside the messages (their `_ns` fields).
+    observed_times: bool,
     report: ReplayReport,
 }
 
@@ -223,16 +233,20 @@ impl Reexecution {
             self.pending.insert(topic.to_string(), VecDeque::new());
         }
         let queue = self.pending.get_mut(topic).expect("inserted above");
-        let index = queue
-            .iter()
-            .position(|(at, _, bytes)| *at == log && bytes == data)
-            .or_else(|| queue.iter().position(|(at, _, _)| *at == log))
-            .unwrap_or(0);
+        let index = match self.observed_times {
+            true => queue.iter().position(|(_, _, bytes)| bytes == data),
+            false => queue
+                .iter()
+                .position(|(at, _, bytes)| *at == log && bytes == data)
+                .or_else(|| queue.iter().position(|(at, _, _)| *at == log)),
+        }
+        .unwrap_or(0);
         let Some((at, replayed, bytes)) = queue.remove(index) else {
             let logged: Value = serde_json::from_slice(data).unwrap_or(Value::Null);
             self.diverge(topic, log, String::new(), logged, Value::Null);
             return None;
         };
+        let at = if self.observed_times { log } else { at };
         if at != log {
             self.diverge(topic, log, "log_time_ns".into(), log.into(), at.into());
         } else if bytes != data {
@@ -277,13 +291,14 @@ fn kind_name(kind: InputKind) -> &'static str {
 /// Re-executes a recording: its recorded inputs, in order, into a fresh Centre; every
 /// output compared with the logged one. `sink` receives the replayed recording (logged
 /// world messages and inputs, replayed Centre outputs).
-pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
-    let src = source(path)?;
+pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
+    let path = src.path.as_path();
     let mut sink = RunSink::new(sink);
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),
         pending: BTreeMap::new(),
         measurement: None,
+        observed_times: src.run.world == WorldKind::Field,
         report: ReplayReport::default(),
     };
     let mut last_log = 0;
@@ -304,15 +319,15 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
         };
         let log = header.log_time;
         last_log = last_log.max(log);
-        match channel.schema_name.as_str() {
-            CENTRE_INPUT_SCHEMA => {
+        match channel.kind {
+            Some(MessageKind::CentreInput) => {
                 let message = parsed(channel, data)?;
                 if let Message::CentreInput(input) = &message {
                     rx.feed(input, log);
                 }
                 sink.record(log, header.publish_time, &message)?;
             }
-            CAMERA_MEASUREMENT_SCHEMA => {
+            Some(MessageKind::CameraMeasurement) => {
                 let message = parsed(channel, data)?;
                 if let Message::CameraMeasurement(m) = &message {
                     let topic = channel.topic.clone();
@@ -325,15 +340,15 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
                 sink.record(log, header.publish_time, &message)?;
             }
             // A capture's safety stops are the driver's, not the Centre's: passed through.
-            "formlog.VelocityCommand" if is_safety_stop(path, channel, data)? => {
+            Some(MessageKind::VelocityCommand) if is_safety_stop(path, channel, data)? => {
                 sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
             }
-            s if CENTRE_OUTPUTS.contains(&s) => match rx.compare(channel, log, data) {
+            Some(s) if CENTRE_OUTPUTS.contains(&s) => match rx.compare(channel, log, data) {
                 Some((at, replayed)) => sink.record(at, at, &replayed)?,
                 None => sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?,
             },
             // World messages pass through to the replayed recording; viz is derived again.
-            "formlog.TruePose" | "formlog.NetworkEvent" | "formlog.RejectedDatagram"
+            Some(MessageKind::TruePose | MessageKind::NetworkEvent | MessageKind::RejectedDatagram)
                 if sink.wants_world() =>
             {
                 sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
@@ -349,9 +364,7 @@ pub fn reexecute(path: &Path, sink: &mut dyn Sink) -> Result<ReplayReport, Repla
 
 /// The schemas re-execution parses every message of (it feeds them to the Centre), so
 /// their parsing can move to the read-ahead thread.
-const PARSED_AHEAD: &[&str] = &[CENTRE_INPUT_SCHEMA, CAMERA_MEASUREMENT_SCHEMA];
-const CENTRE_INPUT_SCHEMA: &str = "formlog.CentreInput";
-const CAMERA_MEASUREMENT_SCHEMA: &str = "formlog.CameraMeasurement";
+const PARSED_AHEAD: &[MessageKind] = &[MessageKind::CentreInput, MessageKind::CameraMeasurement];
 
 /// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
 /// so ordinary commands stay a byte comparison).
@@ -374,9 +387,9 @@ pub enum ResimulationError {
     /// The recording has no world to rebuild.
     #[error("{0}: a field recording has no world configuration to resimulate; only re-execution (formlog replay FILE) is possible")]
     Field(String),
-    /// The new recording could not be written.
-    #[error("{0}")]
-    Sink(#[from] SinkError),
+    /// The new recording could not be made.
+    #[error(transparent)]
+    Record(#[from] crate::recording::writer::RecordRunError),
 }
 
 /// The configuration of a counterfactual: the recorded one with `overrides` applied.
@@ -391,13 +404,4 @@ pub fn counterfactual_config(
     let table: toml::Table = toml::Table::try_from(&src.config).expect("config is TOML");
     let source_name = format!("{} (recorded scenario)", path.display());
     Ok(from_table(&source_name, table, overrides)?)
-}
-
-/// Resimulates the recording's world with `strategy`, feeding `sink`.
-pub fn resimulate(
-    cfg: &Config,
-    strategy: Strategy,
-    sink: &mut dyn Sink,
-) -> Result<RunOutcome, ResimulationError> {
-    Ok(crate::sim::run(cfg, strategy, sink)?)
 }

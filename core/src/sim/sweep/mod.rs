@@ -40,7 +40,7 @@ impl Study {
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
     /// A point's configuration is not valid.
-    #[error("sweep point {index}: {source}")]
+    #[error("sweep point {index}")]
     Config {
         /// The point.
         index: u64,
@@ -48,7 +48,7 @@ pub enum SweepError {
         source: ConfigError,
     },
     /// A run of a point stopped (a non-finite value, [`crate::finite`]).
-    #[error("sweep point {index}: {source}")]
+    #[error("sweep point {index}")]
     Run {
         /// The point.
         index: u64,
@@ -107,7 +107,7 @@ pub struct PointJobs<'a> {
 
 /// Computes the points of `jobs.indices` in parallel (across points, and across runs
 /// inside each) and returns them in the order of the indices. Each point's result
-/// depends only on its configuration, never on the schedule (DESIGN.md §3).
+/// depends only on its configuration, never on the schedule (docs/DESIGN.md §3).
 pub fn run_points(jobs: &PointJobs<'_>) -> Result<Vec<PointResult>, SweepError> {
     jobs.indices
         .par_iter()
