@@ -145,7 +145,13 @@ fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
-    rewrite_schemas(&a, &b, "formlog.NetworkEvent", old_network_event, None);
+    rewrite_schemas(
+        &a,
+        &b,
+        formlog_schemas::MessageKind::NetworkEvent.schema_name(),
+        old_network_event,
+        None,
+    );
     let (a, b) = (a.to_str().unwrap(), b.to_str().unwrap());
     let o = run(&["diff", a, b, "--json"]);
     assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));

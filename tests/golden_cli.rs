@@ -172,7 +172,7 @@ fn a_changed_schema_fails_though_every_message_matches() {
     let dir = two_entries(tmp.path());
     let (a, drifted) = (dir.join("a.mcap"), tmp.path().join("a.mcap"));
     let edit = |v: &mut Value| v["properties"]["threshold"]["type"] = "string".into();
-    rewrite_schemas(&a, &drifted, "formlog.TriggerDecision", edit, None);
+    rewrite_schemas(&a, &drifted, formlog_schemas::MessageKind::TriggerDecision.schema_name(), edit, None);
     std::fs::rename(&drifted, &a).unwrap();
     let o = golden(&["check", s(&dir), "--name", "a"]);
     assert_eq!(code(&o), Some(1), "{}{}", stdout(&o), stderr(&o));

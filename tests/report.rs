@@ -124,7 +124,9 @@ fn report_refuses_more_marks_than_its_limit() {
     // Centralized: every decision updates the three robots, so this many decisions is one
     // mark over the limit.
     let decisions = MAX_REPORT_MARKS / 3 + 1;
-    let schema = w.add_schema("formlog.TriggerDecision", "jsonschema", b"{}").unwrap();
+    let schema = w
+        .add_schema(formlog_schemas::MessageKind::TriggerDecision.schema_name(), "jsonschema", b"{}")
+        .unwrap();
     let ch = w.add_channel(schema, "/centre/trigger", "json", &Default::default()).unwrap();
     for k in 0..decisions {
         let h =

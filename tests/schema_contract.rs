@@ -84,7 +84,7 @@ fn a_message_that_breaks_its_embedded_schema_is_found() {
     let src = golden_dir().join("lab-loss.mcap");
     let dst = dir.path().join("old-schema.mcap");
     let old = |s: &mut Value| s["properties"]["delivered_at_ns"]["type"] = "integer".into();
-    rewrite_schemas(&src, &dst, "formlog.NetworkEvent", old, None);
+    rewrite_schemas(&src, &dst, formlog_schemas::MessageKind::NetworkEvent.schema_name(), old, None);
     let (found, _) = violations(&dst);
     assert!(!found.is_empty());
     assert!(found.iter().all(|f| f.starts_with("/network/events") && f.contains("null")), "{found:?}");
