@@ -43,9 +43,10 @@ fi
 
 ip link set lo up
 # With 127.0.0.1 alone, slurmctld cannot look up its listening address and exits
-# ("slurm_set_addr: Unable to resolve "(null)""); a second address on lo, which leads
-# nowhere (the namespace has no other interface), lets it start.
-ip addr add 10.254.0.1/32 dev lo
+# ("slurm_set_addr: Unable to resolve "(null)""): glibc's AI_ADDRCONFIG counts no address
+# but 127.0.0.1 as configured. A second loopback address on lo (127.0.0.2, still 127/8,
+# which nothing is sent to: every daemon and job uses 127.0.0.1) lets it start.
+ip addr add 127.0.0.2/32 dev lo
 F=${FORMLOG:-$repo/target/release/formlog}
 [ -x "$F" ] || { echo "bench/slurm.sh: $F not found; build it with cargo build --release" >&2; exit 2; }
 echo "== $(slurmctld -V), $(munged -V 2>&1 | head -1), $("$F" --version), $(nproc) CPUs"
