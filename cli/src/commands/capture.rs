@@ -42,7 +42,6 @@ pub(super) fn wait_of(wait: f64) -> Result<Duration, InputError> {
 #[derive(Default)]
 struct Shown {
     messages: Cell<u64>,
-    rejected: Cell<u64>,
     updates: Cell<u64>,
 }
 
@@ -56,10 +55,9 @@ impl Sink for Counting<'_> {
     fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
         let bump = |c: &Cell<u64>| c.set(c.get() + 1);
         bump(&self.shown.messages);
-        match m {
-            Message::RejectedDatagram(_) => bump(&self.shown.rejected),
-            Message::VelocityCommand(c) if !c.stop => bump(&self.shown.updates),
-            _ => {}
+        // A decision is one formation update (the metrics' convention).
+        if let Message::TriggerDecision(_) = m {
+            bump(&self.shown.updates);
         }
         self.inner.record(log, publish, m)
     }
@@ -122,11 +120,10 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
             last_shown_ns = now_ns;
             let viewers = live.as_ref().map_or(String::new(), |l| format!(", {}", viewers_text(l.viewers())));
             bar.set_message(format!(
-                "capturing: {:.0} s, {} updates, {} messages, {} rejected datagrams{viewers}",
+                "capturing: {:.0} s, {} updates, {} messages{viewers}",
                 now_ns as f64 / 1e9,
                 shown.updates.get(),
-                shown.messages.get(),
-                shown.rejected.get()
+                shown.messages.get()
             ));
         }
     };

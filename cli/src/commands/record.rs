@@ -43,10 +43,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
             }
         }
     };
-    let rt = match a.realtime {
-        true => Runtime::new(PacedClock::new(0, rate)),
-        false => Runtime::simulated(),
-    };
+    let rt = if a.realtime { Runtime::new(PacedClock::new(0, rate)) } else { Runtime::simulated() };
     let mut rt = rt.stopped_by(crate::interrupt::stop_token()).observed_by(&mut show);
     let outcome = formlog_core::sim::run_on(&cfg, strategy, &mut rt, &mut RunSink::new(&mut recorder))?;
     drop(rt);

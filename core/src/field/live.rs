@@ -186,7 +186,8 @@ impl LiveWorld {
                     Body::Measurement { robot_id, request_id, acquired_at_ns, pose } => {
                         let Role::Camera(camera_id) = admitted.role else { return Ok(None) };
                         let clock = self.link.devices[device].clock;
-                        // A measurement stamped before the run's origin cannot answer a request of it.
+                        // The gate refused a stamp outside the run (link.rs, acquired_in_the_run),
+                        // so this converts; were it not to, the measurement is not the run's.
                         let Some(acquired) = clock.to_centre(acquired_at_ns) else { return Ok(None) };
                         let m = CameraMeasurement {
                             camera_id,

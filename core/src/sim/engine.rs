@@ -6,8 +6,8 @@
 //! [`Engine::acquire`] and [`Engine::sample`], so the emulator and a resimulation run the
 //! same physics at the same instants.
 
-use super::devices::{Devices, SimRobot};
-use formlog_schemas::Pose2D;
+use super::devices::{Devices, SimRobot, Transmission};
+use formlog_schemas::{NetworkMessageKind, Pose2D, RobotId};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -133,9 +133,16 @@ impl<E: Event> Engine<E> {
         &self.devices
     }
 
-    /// The channel and the camera model (their draws are counter-based and move nothing).
-    pub fn devices_mut(&mut self) -> &mut Devices {
-        &mut self.devices
+    /// Puts a message on the simulated channel (its draw is counter-based and moves no
+    /// robot): see [`Devices::transmit`].
+    pub fn transmit(
+        &mut self,
+        kind: NetworkMessageKind,
+        robot: RobotId,
+        sent_ns: u64,
+        about_ns: u64,
+    ) -> Transmission {
+        self.devices.transmit(kind, robot, sent_ns, about_ns)
     }
 
     /// Robot `index` starts tracking (v, ω) at `now_ns`.

@@ -123,7 +123,7 @@ impl SimWorld {
                     continue;
                 }
             };
-            let tx = self.engine.devices_mut().transmit(kind, robot_id, now, about_ns);
+            let tx = self.engine.transmit(kind, robot_id, now, about_ns);
             if let Some(at) = tx.delivered_at_ns {
                 self.push(at.max(not_before), delivered);
             }
@@ -179,12 +179,7 @@ impl SimWorld {
             }
             Event::CameraReady { measurement } => {
                 let kind = NetworkMessageKind::Measurement;
-                let tx = self.engine.devices_mut().transmit(
-                    kind,
-                    measurement.robot_id,
-                    now,
-                    measurement.acquired_at_ns,
-                );
+                let tx = self.engine.transmit(kind, measurement.robot_id, now, measurement.acquired_at_ns);
                 let event = NetworkEvent {
                     kind,
                     message_id: tx.message_id,

@@ -75,11 +75,6 @@ impl InMemory {
         self.stop_at = Some((at_ns, token));
     }
 
-    /// The emulator (its stats, what it did).
-    pub fn emulator(&self) -> &Emulator {
-        &self.emulator
-    }
-
     fn run_to(&mut self, t_ns: u64) {
         self.clock.wait_until(t_ns, &self.never);
         if let Some((at, token)) = &self.stop_at {
@@ -132,12 +127,11 @@ impl Transport for InMemory {
                 return Some((n, from));
             }
             let next = self.next_event_ns().max(self.clock.now_ns());
-            if let Some(for_ns) =
-                self.stalls.first_entry().filter(|e| *e.key() <= deadline.min(next)).map(|e| e.remove())
-            {
-                // The Centre sleeps through: whatever was due meanwhile waits for it.
-                let at = self.clock.now_ns() + for_ns;
-                self.run_to(at);
+            let stall = self.stalls.first_entry().filter(|e| *e.key() <= deadline.min(next));
+            if let Some((at, for_ns)) = stall.map(|e| e.remove_entry()) {
+                // The Centre sleeps from `at` to `at + for_ns`: whatever was due meanwhile
+                // waits for it.
+                self.run_to(at.max(self.clock.now_ns()) + for_ns);
                 return None;
             }
             if next > deadline {

@@ -346,8 +346,7 @@ impl Emulator {
         let bytes = encode(&envelope, self.key.as_ref());
         let previous = e.previous.replace(bytes.clone());
         self.stats.sent += 1;
-        let Some(delivered) =
-            self.engine.devices_mut().transmit(about.0, about.1, self.now, about.2).delivered_at_ns
+        let Some(delivered) = self.engine.transmit(about.0, about.1, self.now, about.2).delivered_at_ns
         else {
             self.stats.lost += 1;
             return;
