@@ -52,6 +52,9 @@ pub fn check(log_time_ns: u64, m: &Message) -> Result<(), NonFinite> {
         Message::CentreInput(x) => first_non_finite(x),
         Message::RejectedInput(x) => first_non_finite(x),
         Message::RejectedDatagram(x) => first_non_finite(x),
+        Message::CommandAck(x) => first_non_finite(x),
+        Message::ClockSample(x) => first_non_finite(x),
+        Message::LinkCounts(x) => first_non_finite(x),
     };
     match found {
         None => Ok(()),

@@ -6,8 +6,9 @@
 //! against serde's walk.
 
 use formlog_schemas::{
-    CameraMeasurement, CentreInput, MeasurementRequest, Message, NetworkEvent, Pose2D, Reference,
-    ReferenceState, RejectedDatagram, RejectedInput, TriggerDecision, TruePose, UkfState, VelocityCommand,
+    CameraMeasurement, CentreInput, ClockSample, CommandAck, LinkCounts, MeasurementRequest, Message,
+    NetworkEvent, Pose2D, Reference, ReferenceState, RejectedDatagram, RejectedInput, TriggerDecision,
+    TruePose, UkfState, VelocityCommand,
 };
 
 /// A type whose floats can be visited.
@@ -131,13 +132,50 @@ impl Floats for NetworkEvent {
 
 impl Floats for RejectedInput {
     fn floats(&self, _: &mut impl FnMut(f64)) {
-        let RejectedInput { at_ns: _, kind: _, reason: _ } = self;
+        let RejectedInput { at_ns: _, kind: _, reason: _, implausible: _ } = self;
     }
 }
 
 impl Floats for RejectedDatagram {
     fn floats(&self, _: &mut impl FnMut(f64)) {
         let RejectedDatagram { at_ns: _, sender: _, reason: _, detail: _, first_bytes: _, length: _ } = self;
+    }
+}
+
+impl Floats for CommandAck {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let CommandAck {
+            robot_id: _,
+            command_seq: _,
+            stop: _,
+            sent_at_ns: _,
+            apply_at_ns: _,
+            received_at_ns: _,
+            applied_at_ns: _,
+            acked_at_ns: _,
+        } = self;
+    }
+}
+
+impl Floats for ClockSample {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let ClockSample {
+            device: _,
+            ping_seq: _,
+            sent_ns: _,
+            device_received_ns: _,
+            device_sent_ns: _,
+            received_ns: _,
+            round_trip_ns: _,
+            offset_ns: _,
+        } = self;
+    }
+}
+
+impl Floats for LinkCounts {
+    fn floats(&self, _: &mut impl FnMut(f64)) {
+        let LinkCounts { at_ns: _, received: _, accepted: _, refused: _, kernel_dropped: _, devices: _ } =
+            self;
     }
 }
 
@@ -155,6 +193,9 @@ impl Floats for Message {
             Message::CentreInput(x) => x.floats(f),
             Message::RejectedInput(x) => x.floats(f),
             Message::RejectedDatagram(x) => x.floats(f),
+            Message::CommandAck(x) => x.floats(f),
+            Message::ClockSample(x) => x.floats(f),
+            Message::LinkCounts(x) => x.floats(f),
         }
     }
 }
@@ -164,7 +205,7 @@ mod tests {
     use super::*;
     use crate::sink::{Sink, SinkError};
     use crate::{config, Strategy};
-    use formlog_schemas::{InputKind, RobotId};
+    use formlog_schemas::{InputKind, MessageKind, RobotId};
     use serde_json::Value;
     use std::collections::BTreeSet;
 
@@ -210,6 +251,7 @@ mod tests {
             at_ns: 1,
             kind: InputKind::Tick,
             reason: "tick before start".into(),
+            implausible: false,
         }));
         messages.push(Message::RejectedDatagram(RejectedDatagram {
             at_ns: 1,
@@ -219,6 +261,7 @@ mod tests {
             first_bytes: "00".into(),
             length: 1,
         }));
+        messages.extend(link_messages());
         let mut kinds = BTreeSet::new();
         for m in &messages {
             let json: Value = serde_json::from_slice(&m.to_json()).unwrap();
@@ -228,7 +271,49 @@ mod tests {
             assert_eq!(visited(m), sorted(written), "{json}");
             kinds.insert(m.topic_key().0);
         }
-        assert_eq!(kinds.len(), 11, "every kind of message is in the sample: {kinds:?}");
+        assert_eq!(kinds.len(), MessageKind::ALL.len(), "every kind of message is in the sample: {kinds:?}");
+    }
+
+    /// One of each message a capture's link records.
+    fn link_messages() -> Vec<Message> {
+        let robot_id = RobotId::from_index(0);
+        let ack = CommandAck {
+            robot_id,
+            command_seq: 9,
+            stop: false,
+            sent_at_ns: 1,
+            apply_at_ns: 2,
+            received_at_ns: Some(3),
+            applied_at_ns: None,
+            acked_at_ns: Some(4),
+        };
+        let clock = ClockSample {
+            device: "robot_1".into(),
+            ping_seq: 3,
+            sent_ns: 1,
+            device_received_ns: 5,
+            device_sent_ns: 6,
+            received_ns: 2,
+            round_trip_ns: 0,
+            offset_ns: 4,
+        };
+        let counts = LinkCounts {
+            at_ns: 1,
+            received: 2,
+            accepted: 1,
+            refused: 1,
+            kernel_dropped: None,
+            devices: vec![formlog_schemas::DeviceCounts {
+                device: "robot_1".into(),
+                sent: 1,
+                accepted: 1,
+                pings: 1,
+                pongs: 0,
+                orders: 0,
+                answers: 1,
+            }],
+        };
+        vec![Message::CommandAck(ack), Message::ClockSample(clock), Message::LinkCounts(counts)]
     }
 
     #[test]

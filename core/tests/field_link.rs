@@ -154,6 +154,7 @@ fn ten_thousand_bad_datagrams_are_each_refused_and_counted() {
             }
             Incoming::Counted => refused += 1,
             Incoming::Accepted { .. } => accepted += 1,
+            Incoming::Clock(c) => panic!("no ping was sent, yet a clock sample: {c:?}"),
             Incoming::Idle => panic!("datagram {i} vanished"),
         }
     }
@@ -163,7 +164,55 @@ fn ten_thousand_bad_datagrams_are_each_refused_and_counted() {
     assert!(accepted < 100, "{accepted} accepted");
     let counted: u64 = link.rejected().values().sum();
     assert_eq!(counted, refused);
+    let counts = link.link_counts();
+    assert_eq!((counts.received, counts.accepted, counts.refused), (10_000, accepted, refused));
     assert!(link.rejected()[&Reason::UnknownSender] >= 2_000, "the stranger's fifth, at least");
     assert!(link.rejected().contains_key(&Reason::Malformed));
     assert!(link.rejected().contains_key(&Reason::Oversized));
+}
+
+#[test]
+fn the_largest_udp_datagram_is_refused_as_oversized_with_its_true_length() {
+    let (camera, robot) = (loopback(), loopback());
+    let mut link = Link::open(&field(&camera, &robot), 1, None).unwrap();
+    // 65 507 bytes: the most an IPv4 UDP datagram carries; the Centre reads at most 1473.
+    camera.send_to(&vec![b' '; 65_507], link.local_addr()).unwrap();
+    match link.receive(Duration::from_secs(2)) {
+        Incoming::Rejected(r) => {
+            assert_eq!((r.reason.as_str(), r.length), ("oversized", 65_507));
+            assert!(r.detail.starts_with("65507 bytes"), "{}", r.detail);
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn datagrams_the_kernel_dropped_are_counted() {
+    let (camera, robot) = (loopback(), loopback());
+    let mut link = Link::open(&field(&camera, &robot), 1, None).unwrap();
+    assert_eq!(link.link_counts().kernel_dropped, Some(0));
+    // Far more than the socket's receive buffer holds (≈ 200 KiB by default, each
+    // datagram costing ≥ 1 KiB of it), sent while nobody reads.
+    let centre = link.local_addr();
+    let sent = 20_000u64;
+    for _ in 0..sent {
+        camera.send_to(&[b'x'; 1000], centre).unwrap();
+    }
+    let mut read = 0u64;
+    let mut drain = |link: &mut Link| {
+        while let Incoming::Rejected(_) | Incoming::Counted = link.receive(Duration::from_millis(200)) {
+            read += 1;
+        }
+    };
+    drain(&mut link);
+    // The kernel stamps its count on a datagram queued after the drops: the next one.
+    camera.send_to(b"after the flood", centre).unwrap();
+    drain(&mut link);
+    let counts = link.link_counts();
+    let dropped = counts.kernel_dropped.unwrap();
+    assert!(dropped > 0, "the buffer overflowed: read {read} of {sent}");
+    assert_eq!(read, counts.received);
+    // Loopback loses nothing on the way: every datagram sent was read or dropped.
+    assert_eq!(read + dropped, sent + 1, "read {read}, dropped {dropped}");
 }

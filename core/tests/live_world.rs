@@ -166,6 +166,24 @@ fn a_stop_ends_the_run_where_it_came_and_the_robots_are_stopped() {
     }
 }
 
+/// The log less what records the gate's refusals (their samples, and the counts that
+/// count them): what the Centre and the devices' traffic made of the run.
+fn beyond_the_gate(log: &[(u64, u64, Message)]) -> Vec<(u64, u64, Message)> {
+    log.iter()
+        .filter(|(_, _, m)| !matches!(m, Message::RejectedDatagram(_) | Message::LinkCounts(_)))
+        .cloned()
+        .collect()
+}
+
+/// The refusals the last `/network/counts` of the log counts.
+fn refused_in_the_end(log: &[(u64, u64, Message)]) -> u64 {
+    let last = log.iter().rev().find_map(|(_, _, m)| match m {
+        Message::LinkCounts(c) => Some(c.refused),
+        _ => None,
+    });
+    last.expect("a capture records its link's counts at the end")
+}
+
 #[test]
 fn a_strangers_datagram_is_recorded_as_rejected_and_changes_nothing() {
     let cfg = scenario(&["run.duration=2"]);
@@ -181,10 +199,11 @@ fn a_strangers_datagram_is_recorded_as_rejected_and_changes_nothing() {
         })
         .collect();
     assert_eq!(rejected, vec![(1_000 * MS, "unknown_sender".to_string(), stranger.to_string())]);
-    let without = |log: &[(u64, u64, Message)]| -> Vec<(u64, u64, Message)> {
-        log.iter().filter(|(_, _, m)| !matches!(m, Message::RejectedDatagram(_))).cloned().collect()
-    };
-    assert!(without(&log) == without(&clean_log), "the Centre saw exactly what it saw without the stranger");
+    assert!(
+        beyond_the_gate(&log) == beyond_the_gate(&clean_log),
+        "the Centre saw exactly what it saw without the stranger"
+    );
+    assert_eq!(refused_in_the_end(&log), refused_in_the_end(&clean_log) + 1);
     assert_eq!(dirty.outcome.unwrap().metrics, clean.outcome.unwrap().metrics);
 }
 
@@ -294,10 +313,8 @@ fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_n
             (2_000 * MS, out_of_range)
         ]
     );
-    let without = |log: &[(u64, u64, Message)]| -> Vec<(u64, u64, Message)> {
-        log.iter().filter(|(_, _, m)| !matches!(m, Message::RejectedDatagram(_))).cloned().collect()
-    };
-    assert!(without(&log) == without(&clean), "the Centre and the gate saw nothing of them");
+    assert!(beyond_the_gate(&log) == beyond_the_gate(&clean), "the Centre and the gate saw nothing of them");
+    assert_eq!(refused_in_the_end(&log), refused_in_the_end(&clean) + 3);
     assert_eq!(
         c.world
             .report(0, &[], &formlog_core::field::realtime::Scheduling::Normal(None), false)
@@ -342,4 +359,69 @@ fn a_flood_before_and_during_the_run_is_counted_whole_recorded_at_a_bounded_rate
         measurements(&clean)
     );
     assert!(c.unstopped.is_empty(), "every robot acknowledged its stop");
+}
+
+/// The robot's `/robot_N/ack` records: (log time, the ack).
+fn acks(log: &[(u64, u64, Message)], robot: u32) -> Vec<(u64, formlog_schemas::CommandAck)> {
+    log.iter()
+        .filter_map(|(t, _, m)| match m {
+            Message::CommandAck(a) if a.robot_id.get() == robot => Some((*t, a.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn every_command_s_fate_and_every_clock_probe_are_recorded() {
+    // Robot 2 falls silent at 1 s: it still moves on what it receives, but acks nothing.
+    let cfg = scenario(&["run.duration=2", "field.faults.silent_robot=2", "field.faults.silent_at=1.0"]);
+    let (_, log) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    for robot in 1..=3 {
+        let (sent, acks) = (commands(&log, robot), acks(&log, robot));
+        assert_eq!(acks.len(), sent.len(), "robot {robot}: one record per command sent");
+        let stops = acks.iter().filter(|(_, a)| a.stop).count();
+        assert_eq!(stops, sent.iter().filter(|c| c.1).count(), "robot {robot}: the stops too");
+        for (t, a) in &acks {
+            match (a.received_at_ns, a.applied_at_ns, a.acked_at_ns) {
+                (Some(r), Some(p), Some(at)) => {
+                    assert_eq!(*t, at, "logged when the ack arrived");
+                    assert!(a.sent_at_ns <= r && r <= at, "sent ≤ received ≤ acked: {a:?}");
+                    assert!(p >= r, "applied after it was received: {a:?}");
+                }
+                (None, None, None) => assert!(*t >= a.sent_at_ns + 1_000 * MS || a.stop || *t >= 2_000 * MS),
+                _ => panic!("acked or not, never half: {a:?}"),
+            }
+        }
+        let unacked = acks.iter().filter(|(_, a)| a.acked_at_ns.is_none()).count();
+        if robot == 2 {
+            // Silent from 1 s on: every later command, the stops included, unacknowledged.
+            let late = sent.iter().filter(|c| c.0 > 1_010 * MS).count();
+            assert!(unacked >= late && late > 50, "{unacked} unacknowledged, {late} sent after 1 s");
+        } else {
+            assert_eq!(unacked, 0, "robot {robot} acked everything");
+        }
+    }
+    let probes: Vec<_> = log
+        .iter()
+        .filter_map(|(_, _, m)| match m {
+            Message::ClockSample(c) => Some(c.clone()),
+            _ => None,
+        })
+        .collect();
+    let counts: Vec<_> = log
+        .iter()
+        .filter_map(|(_, _, m)| match m {
+            Message::LinkCounts(c) => Some(c.clone()),
+            _ => None,
+        })
+        .collect();
+    // Once a second from t = 0 of the run, and at the end.
+    assert!(counts.len() >= 3, "{} counts", counts.len());
+    let last = counts.last().unwrap();
+    let pongs: u64 = last.devices.iter().map(|d| d.pongs).sum();
+    assert_eq!(probes.len() as u64, pongs, "every answered ping, the five rounds before the run included");
+    assert!(probes.iter().all(|p| p.round_trip_ns >= 0 && p.received_ns >= p.sent_ns));
+    let robot_2 = last.devices.iter().find(|d| d.device == "robot_2").unwrap();
+    assert!(robot_2.pongs < robot_2.pings, "the silent robot's pings went unanswered: {robot_2:?}");
+    assert_eq!(last.received, last.accepted + last.refused);
 }

@@ -60,6 +60,9 @@ pub struct DatagramCounts {
     pub sent: u64,
     /// Datagrams the gate admitted.
     pub accepted: u64,
+    /// Datagrams the kernel dropped, its socket buffer full, before the Centre read them
+    /// (`SO_RXQ_OVFL`); null where the platform cannot tell.
+    pub kernel_dropped: Option<u64>,
 }
 
 /// Quantiles of the tick lateness, ns.

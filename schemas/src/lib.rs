@@ -9,11 +9,14 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 pub mod end;
+mod link;
 pub mod wire;
+
+pub use link::{ClockSample, CommandAck, DeviceCounts, LinkCounts};
 
 /// Version of the log contract. Bump it on any change to a message type, a topic name or
 /// the run metadata; readers refuse recordings with a newer version.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 
 /// A robot's id: 1-based, R1..R3 as in the paper, written as a plain integer. The one
 /// conversion to and from a 0-based index lives here, so no code adds or subtracts 1;
@@ -355,6 +358,10 @@ pub struct RejectedInput {
     pub kind: InputKind,
     /// Why it was refused, in words ("measurement of robot 7; the run has robots 1–3").
     pub reason: String,
+    /// True for a well-formed measurement the Centre did not believe: outside the arena,
+    /// or beyond the UKF's innovation gate (the scenario's `[safety]`); its filter was left
+    /// untouched.
+    pub implausible: bool,
 }
 
 /// Foxglove's well-known `foxglove.PosesInFrame` (JSON encoding), published alongside our
@@ -441,6 +448,12 @@ fn nullable_ns(_: &mut schemars::gen::SchemaGenerator) -> schemars::schema::Sche
         .expect("a valid schema")
 }
 
+/// A count that may be null (the field itself is required).
+fn nullable_u64(_: &mut schemars::gen::SchemaGenerator) -> schemars::schema::Schema {
+    serde_json::from_value(serde_json::json!({"type": ["integer", "null"], "format": "uint64", "minimum": 0}))
+        .expect("a valid schema")
+}
+
 /// Every message type of the contract with its schema name, for schema generation: the
 /// schema of each [`MessageKind`], then Foxglove's `foxglove.PosesInFrame` (the `/viz/*`
 /// channels).
@@ -477,11 +490,17 @@ pub enum MessageKind {
     RejectedInput,
     /// `formlog.RejectedDatagram`.
     RejectedDatagram,
+    /// `formlog.CommandAck`.
+    CommandAck,
+    /// `formlog.ClockSample`.
+    ClockSample,
+    /// `formlog.LinkCounts`.
+    LinkCounts,
 }
 
 impl MessageKind {
     /// Every kind, in the order of [`Message`]'s variants.
-    pub const ALL: [MessageKind; 11] = [
+    pub const ALL: [MessageKind; 14] = [
         MessageKind::CameraMeasurement,
         MessageKind::MeasurementRequest,
         MessageKind::UkfState,
@@ -493,6 +512,9 @@ impl MessageKind {
         MessageKind::CentreInput,
         MessageKind::RejectedInput,
         MessageKind::RejectedDatagram,
+        MessageKind::CommandAck,
+        MessageKind::ClockSample,
+        MessageKind::LinkCounts,
     ];
 
     /// The schema name a recording's channels carry (`formlog.CameraMeasurement`); also
@@ -510,6 +532,9 @@ impl MessageKind {
             MessageKind::CentreInput => "formlog.CentreInput",
             MessageKind::RejectedInput => "formlog.RejectedInput",
             MessageKind::RejectedDatagram => "formlog.RejectedDatagram",
+            MessageKind::CommandAck => "formlog.CommandAck",
+            MessageKind::ClockSample => "formlog.ClockSample",
+            MessageKind::LinkCounts => "formlog.LinkCounts",
         }
     }
 
@@ -533,6 +558,9 @@ impl MessageKind {
             MessageKind::CentreInput => schemars::schema_for!(CentreInput),
             MessageKind::RejectedInput => schemars::schema_for!(RejectedInput),
             MessageKind::RejectedDatagram => schemars::schema_for!(RejectedDatagram),
+            MessageKind::CommandAck => schemars::schema_for!(CommandAck),
+            MessageKind::ClockSample => schemars::schema_for!(ClockSample),
+            MessageKind::LinkCounts => schemars::schema_for!(LinkCounts),
         }
     }
 }
@@ -564,6 +592,15 @@ pub mod topics {
     pub const CENTRE_REJECTED: &str = "/centre/rejected";
     /// Datagrams refused before the Centre (field runs).
     pub const NETWORK_REJECTED: &str = "/network/rejected";
+    /// Answered clock probes (field runs).
+    pub const NETWORK_CLOCK: &str = "/network/clock";
+    /// The link's datagram counts, once a second (field runs).
+    pub const NETWORK_COUNTS: &str = "/network/counts";
+
+    /// `/robot_{n}/ack`: what became of each command sent to robot n (field runs).
+    pub fn ack(robot_id: RobotId) -> String {
+        format!("/robot_{robot_id}/ack")
+    }
 
     /// `/robot_{n}/ukf`.
     pub fn ukf(robot_id: RobotId) -> String {
@@ -608,6 +645,12 @@ pub enum Message {
     RejectedInput(RejectedInput),
     /// See [`RejectedDatagram`].
     RejectedDatagram(RejectedDatagram),
+    /// See [`CommandAck`].
+    CommandAck(CommandAck),
+    /// See [`ClockSample`].
+    ClockSample(ClockSample),
+    /// See [`LinkCounts`].
+    LinkCounts(LinkCounts),
 }
 
 impl Message {
@@ -625,6 +668,9 @@ impl Message {
             Message::CentreInput(_) => topics::CENTRE_INPUT.to_string(),
             Message::RejectedInput(_) => topics::CENTRE_REJECTED.to_string(),
             Message::RejectedDatagram(_) => topics::NETWORK_REJECTED.to_string(),
+            Message::CommandAck(m) => topics::ack(m.robot_id),
+            Message::ClockSample(_) => topics::NETWORK_CLOCK.to_string(),
+            Message::LinkCounts(_) => topics::NETWORK_COUNTS.to_string(),
         }
     }
 
@@ -642,6 +688,9 @@ impl Message {
             Message::CentreInput(_) => (8, 0),
             Message::RejectedInput(_) => (9, 0),
             Message::RejectedDatagram(_) => (10, 0),
+            Message::CommandAck(m) => (11, m.robot_id.get()),
+            Message::ClockSample(_) => (12, 0),
+            Message::LinkCounts(_) => (13, 0),
         }
     }
 
@@ -659,6 +708,9 @@ impl Message {
             Message::CentreInput(m) => serde_json::to_writer(&mut *out, m),
             Message::RejectedInput(m) => serde_json::to_writer(&mut *out, m),
             Message::RejectedDatagram(m) => serde_json::to_writer(&mut *out, m),
+            Message::CommandAck(m) => serde_json::to_writer(&mut *out, m),
+            Message::ClockSample(m) => serde_json::to_writer(&mut *out, m),
+            Message::LinkCounts(m) => serde_json::to_writer(&mut *out, m),
         };
         r.expect("message types serialize infallibly")
     }
@@ -677,6 +729,9 @@ impl Message {
             Message::CentreInput(_) => MessageKind::CentreInput,
             Message::RejectedInput(_) => MessageKind::RejectedInput,
             Message::RejectedDatagram(_) => MessageKind::RejectedDatagram,
+            Message::CommandAck(_) => MessageKind::CommandAck,
+            Message::ClockSample(_) => MessageKind::ClockSample,
+            Message::LinkCounts(_) => MessageKind::LinkCounts,
         }
     }
 
@@ -707,6 +762,9 @@ impl Message {
             MessageKind::CentreInput => Message::CentreInput(serde_json::from_slice(bytes)?),
             MessageKind::RejectedInput => Message::RejectedInput(serde_json::from_slice(bytes)?),
             MessageKind::RejectedDatagram => Message::RejectedDatagram(serde_json::from_slice(bytes)?),
+            MessageKind::CommandAck => Message::CommandAck(serde_json::from_slice(bytes)?),
+            MessageKind::ClockSample => Message::ClockSample(serde_json::from_slice(bytes)?),
+            MessageKind::LinkCounts => Message::LinkCounts(serde_json::from_slice(bytes)?),
         })
     }
 }

@@ -211,12 +211,13 @@ fn summarize(
     let lateness = &report.tick_lateness_ns;
     let ms = |ns: u64| ns as f64 / 1e6;
     eprintln!(
-        "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
+        "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}, dropped by the kernel {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
         a.out.display(),
         world.now_ns() / 1_000_000_000,
         report.datagrams.sent,
         report.datagrams.accepted,
         report.rejected.total,
+        report.datagrams.kernel_dropped.map_or("unknown".to_string(), |n| n.to_string()),
         ms(lateness.p50),
         ms(lateness.p99),
         ms(lateness.max),

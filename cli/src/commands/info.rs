@@ -160,8 +160,11 @@ fn to_text(file: &str, i: &Inspection) -> String {
 fn network_text(i: &Inspection, m: &RunMetrics) -> String {
     match i.end.as_ref().and_then(|e| e.field.as_ref()) {
         Some(f) => format!(
-            "datagrams sent {}, accepted {}, rejected {}",
-            f.datagrams.sent, f.datagrams.accepted, f.rejected.total
+            "datagrams sent {}, accepted {}, rejected {}, dropped by the kernel {}",
+            f.datagrams.sent,
+            f.datagrams.accepted,
+            f.rejected.total,
+            f.datagrams.kernel_dropped.map_or("unknown".to_string(), |n| n.to_string())
         ),
         None => format!("wireless messages {} (lost {})", m.wireless_messages, m.lost_messages),
     }

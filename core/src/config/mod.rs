@@ -5,6 +5,8 @@
 pub(crate) mod field;
 pub use field::{camera_name, robot_name, ClockPolicy, FieldConfig, FieldDevice};
 pub mod limits;
+mod safety;
+pub use safety::{SafetyConfig, ARENA_MARGIN_M, DEFAULT_INNOVATION_GATE, P3DX_OMEGA_MAX, P3DX_V_MAX};
 #[cfg(feature = "tools")]
 mod scenario;
 #[cfg(feature = "tools")]
@@ -47,6 +49,9 @@ pub struct Config {
     pub world: WorldConfig,
     /// The UKF's noise model.
     pub estimator: EstimatorConfig,
+    /// The robots' limits, the arena and the innovation gate (defaults: the paper's lab).
+    #[serde(default)]
+    pub safety: SafetyConfig,
     /// The devices of a live capture; absent in a simulation-only scenario.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub field: Option<field::FieldConfig>,
@@ -305,6 +310,7 @@ impl Config {
         self.check_path()?;
         self.check_robots()?;
         self.check_world()?;
+        self.safety.check()?;
         match &self.field {
             Some(f) => f.check(self.cameras.len(), self.robots.len()),
             None => Ok(()),

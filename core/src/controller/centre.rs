@@ -8,6 +8,7 @@
 use crate::config::Config;
 use crate::controller::control::{control_law, Gains};
 use crate::controller::estimation::{row_major, Folded, Ukf};
+use crate::controller::safety::{Safety, Verdict, RESTART_AFTER};
 use crate::controller::trajectory::Formation;
 use crate::controller::trigger::{
     lyapunov_held, lyapunov_now, predict_next, HeldRobot, Prediction, StcParams, Strategy,
@@ -73,7 +74,14 @@ impl Emitted {
 }
 
 fn rejected(at_ns: u64, kind: InputKind, reason: String) -> Vec<Emitted> {
-    vec![Emitted::telemetry(at_ns, Telemetry::Rejected(RejectedInput { at_ns, kind, reason }))]
+    let r = RejectedInput { at_ns, kind, reason, implausible: false };
+    vec![Emitted::telemetry(at_ns, Telemetry::Rejected(r))]
+}
+
+/// A well-formed measurement the Centre does not believe (see [`Safety::implausible`]).
+fn rejected_implausible(at_ns: u64, reason: String) -> Vec<Emitted> {
+    let r = RejectedInput { at_ns, kind: InputKind::Measurement, reason, implausible: true };
+    vec![Emitted::telemetry(at_ns, Telemetry::Rejected(r))]
 }
 
 /// The delays the Centre compensates (§5.1), ns.
@@ -177,6 +185,10 @@ pub struct Centre {
     /// The end of the run on the Centre's clock (t_0 + duration) once started.
     end: Option<u64>,
     next_request_id: u64,
+    /// The robots' limits and the plausibility tests.
+    safety: Safety,
+    /// Per robot: measurements refused by the innovation gate since the last believed one.
+    gated_in_a_row: Vec<u32>,
     /// request_id → the update instant it is for and the group that asked.
     open_requests: BTreeMap<u64, OpenRequest>,
     /// Per robot: the update instants whose requested measurement has arrived.
@@ -215,6 +227,8 @@ impl Centre {
                 .map(|r| Pose2D { x: r.initial[0], y: r.initial[1], theta: r.initial[2] })
                 .collect(),
             ukfs: (0..n).map(|_| Ukf::new(&cfg.estimator)).collect(),
+            safety: Safety::new(cfg),
+            gated_in_a_row: vec![0; n],
             groups,
             end: None,
             next_request_id: 1,
@@ -245,6 +259,9 @@ impl Centre {
                 format!("measurement of robot {}; the run has robots 1–{}", m.robot_id, self.ukfs.len());
             return rejected(now_ns, InputKind::Measurement, reason);
         }
+        if let Some(reason) = self.refuses(index, m) {
+            return rejected_implausible(now_ns, reason);
+        }
         if let Some(open) = self.open_requests.get(&m.request_id) {
             self.measured_for[index].insert(open.for_update);
         }
@@ -262,6 +279,24 @@ impl Centre {
             )],
             Folded::Stale => Vec::new(),
         }
+    }
+
+    /// Why the Centre does not believe measurement `m` of robot `index`, if it does not;
+    /// the [`RESTART_AFTER`]-th gate refusal in a row restarts the filter instead.
+    fn refuses(&mut self, index: usize, m: &CameraMeasurement) -> Option<String> {
+        match self.safety.judge(&self.ukfs[index], m) {
+            Verdict::Plausible => self.gated_in_a_row[index] = 0,
+            Verdict::OutsideArena(reason) => return Some(reason),
+            Verdict::BeyondGate(reason) => {
+                self.gated_in_a_row[index] += 1;
+                if self.gated_in_a_row[index] < RESTART_AFTER {
+                    return Some(reason);
+                }
+                self.gated_in_a_row[index] = 0;
+                self.ukfs[index].restart();
+            }
+        }
+        None
     }
 
     /// Input: the run starts at `now_ns` (any instant: the Centre keeps its schedule
@@ -474,7 +509,8 @@ impl Centre {
                     }),
                 ));
                 let u = control_law(e.mean, &reference, self.gains);
-                (e.mean, u.v, u.omega, false)
+                let (v, omega) = self.safety.saturate(u.v, u.omega);
+                (e.mean, v, omega, false)
             }
             // Never measured (its first measurement was lost): hold the robot still until a
             // measurement arrives (one is always asked for, see `keep_measurement_coming`).

@@ -333,6 +333,29 @@ impl Ukf {
         post
     }
 
+    /// Forgets every correction: the next measurement starts the filter again, as the
+    /// first did (the scheduled commands are kept: the robot still follows them).
+    pub fn restart(&mut self) {
+        self.history.clear();
+    }
+
+    /// The normalized innovation squared νᵀ(P + R)⁻¹ν of a measurement `z` acquired at
+    /// `acquired_ns`, against the prior there (the last correction before it, predicted):
+    /// χ²-distributed with 3 degrees of freedom when the filter's model holds. `None` before
+    /// the first measurement, for a measurement older than every kept correction, and for
+    /// exact measurements (no noise to normalize by).
+    pub fn innovation_nis(&self, acquired_ns: u64, z: Pose2D) -> Option<f64> {
+        if self.exact {
+            return None;
+        }
+        let at = self.history.partition_point(|(e, _)| e.t_ns <= acquired_ns);
+        let base = self.history.get(at.checked_sub(1)?)?.0;
+        let prior = self.predict(&base, acquired_ns);
+        let s_inv = (prior.cov + self.r).try_inverse()?;
+        let nu = residual(&to_vec(z), &to_vec(prior.mean));
+        Some(nu.dot(&(s_inv * nu)))
+    }
+
     /// The estimate at `t_ns` (≥ the last correction) predicted through the scheduled
     /// commands. `None` before the first measurement.
     pub fn estimate_at(&self, t_ns: u64) -> Option<Estimate> {

@@ -8,7 +8,6 @@ use crate::field::link::{missing, Link};
 use crate::field::live::LiveWorld;
 use crate::runtime::{drive, RunOutcome, RunSink, Runtime, StopToken};
 use crate::sink::{Sink, SinkError};
-use formlog_schemas::Message;
 use std::time::Duration;
 
 /// Why a capture could not run or stopped.
@@ -85,11 +84,9 @@ pub fn run(
     rt: &mut Runtime<'_>,
     out: &mut RunSink<'_>,
 ) -> Capture {
-    let early = link.take_early_rejections();
+    let early = link.take_early_records();
     let mut world = LiveWorld::new(link);
-    if let Err(e) =
-        early.into_iter().try_for_each(|r| out.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r)))
-    {
+    if let Err(e) = early.into_iter().try_for_each(|(at, m)| out.record(at, at, &m)) {
         let unstopped = world.stop_robots(out);
         return Capture { outcome: Err(e), world, unstopped };
     }

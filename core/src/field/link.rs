@@ -12,7 +12,7 @@ use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
 use crate::field::wire::{encode, reject, Admitted, Gate, Key, Reason, Rejection, Role};
 use crate::runtime::Clock;
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
-use formlog_schemas::RejectedDatagram;
+use formlog_schemas::{ClockSample, DeviceCounts, LinkCounts, Message, RejectedDatagram};
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -23,15 +23,25 @@ pub trait Transport: Send {
     /// Sends one datagram to `to`; false when it could not be handed over (the datagram is
     /// then lost, as on any network).
     fn send_to(&mut self, bytes: &[u8], to: SocketAddr) -> bool;
-    /// Waits up to `timeout` for one datagram, copied into `buf`: its length and sender.
+    /// Waits up to `timeout` for one datagram, copied into `buf`: its full length and its
+    /// sender. A datagram longer than `buf` is cut to fit, its length still the full one.
     fn receive(&mut self, buf: &mut [u8], timeout: Duration) -> Option<(usize, SocketAddr)>;
     /// The address the Centre is reached at.
     fn local_addr(&self) -> SocketAddr;
+    /// Datagrams dropped before they could be read (a full socket buffer), so far; `None`
+    /// where the transport cannot tell.
+    fn dropped(&self) -> Option<u64> {
+        None
+    }
 }
 
-/// The Centre's UDP socket (non-blocking, waited on with `ppoll`).
+/// The Centre's UDP socket (non-blocking, waited on with `ppoll`). On Linux it reads with
+/// `recvmsg`, which gives each datagram's full length and the kernel's count of datagrams
+/// dropped for want of buffer space (`SO_RXQ_OVFL`).
 pub struct UdpTransport {
     socket: UdpSocket,
+    /// The kernel's drop counter as last read; `None` where it cannot be read.
+    dropped: Option<u64>,
 }
 
 impl UdpTransport {
@@ -39,7 +49,8 @@ impl UdpTransport {
     pub fn bind(addr: SocketAddr) -> Result<Self, BindError> {
         let socket = UdpSocket::bind(addr).map_err(|source| BindError { addr, source })?;
         socket.set_nonblocking(true).map_err(|source| BindError { addr, source })?;
-        Ok(UdpTransport { socket })
+        let dropped = counting_drops(&socket).then_some(0);
+        Ok(UdpTransport { socket, dropped })
     }
 }
 
@@ -53,15 +64,63 @@ impl Transport for UdpTransport {
         }
         // Readable: the (non-blocking) read returns at once; an error is an ICMP
         // port-unreachable from a device not up yet, and the like.
-        self.socket.recv_from(buf).ok()
+        read_datagram(&self.socket, buf, &mut self.dropped)
     }
     fn local_addr(&self) -> SocketAddr {
         self.socket.local_addr().expect("a bound socket has an address")
     }
+    fn dropped(&self) -> Option<u64> {
+        self.dropped
+    }
 }
 
-/// The most refused datagrams kept from before the recording began.
-pub const MAX_EARLY_REJECTIONS: usize = 10_000;
+/// Asks the kernel to report its drop counter with every datagram; false when it cannot.
+#[cfg(target_os = "linux")]
+fn counting_drops(socket: &UdpSocket) -> bool {
+    nix::sys::socket::setsockopt(socket, nix::sys::socket::sockopt::RxqOvfl, &1).is_ok()
+}
+
+#[cfg(not(target_os = "linux"))]
+fn counting_drops(_: &UdpSocket) -> bool {
+    false
+}
+
+/// One datagram: its full length (`MSG_TRUNC`), its sender, and the drop counter that
+/// came with it.
+#[cfg(target_os = "linux")]
+fn read_datagram(
+    socket: &UdpSocket,
+    buf: &mut [u8],
+    dropped: &mut Option<u64>,
+) -> Option<(usize, SocketAddr)> {
+    use nix::sys::socket::{recvmsg, ControlMessageOwned, MsgFlags, SockaddrStorage};
+    use std::os::fd::AsRawFd;
+    let mut control = nix::cmsg_space!(u32);
+    let mut iov = [std::io::IoSliceMut::new(buf)];
+    let msg =
+        recvmsg::<SockaddrStorage>(socket.as_raw_fd(), &mut iov, Some(&mut control), MsgFlags::MSG_TRUNC)
+            .ok()?;
+    for c in msg.cmsgs().into_iter().flatten() {
+        if let ControlMessageOwned::RxqOvfl(n) = c {
+            *dropped = Some(u64::from(n));
+        }
+    }
+    let from = msg.address?;
+    let from = match (from.as_sockaddr_in(), from.as_sockaddr_in6()) {
+        (Some(v4), _) => SocketAddr::V4((*v4).into()),
+        (_, Some(v6)) => SocketAddr::V6((*v6).into()),
+        _ => return None,
+    };
+    Some((msg.bytes, from))
+}
+
+#[cfg(not(target_os = "linux"))]
+fn read_datagram(socket: &UdpSocket, buf: &mut [u8], _: &mut Option<u64>) -> Option<(usize, SocketAddr)> {
+    socket.recv_from(buf).ok()
+}
+
+/// The most refusals and clock probes kept from before the recording began.
+pub const MAX_EARLY_RECORDS: usize = 10_000;
 
 /// A device the Centre talks to.
 #[derive(Debug, Clone)]
@@ -92,6 +151,8 @@ pub enum Incoming {
         /// Arrival, Centre clock, ns.
         at_ns: u64,
     },
+    /// A pong that answered a ping: a clock probe, to be recorded on `/network/clock`.
+    Clock(ClockSample),
     /// Refused before the Centre: to be recorded on `/network/rejected`.
     Rejected(RejectedDatagram),
     /// Refused and counted, not to be recorded: another of its reason was recorded in the
@@ -113,9 +174,9 @@ pub struct Link {
     /// The devices, cameras first, in id order.
     pub devices: Vec<Device>,
     rejected: BTreeMap<Reason, u64>,
-    /// Datagrams refused before the recording began (the handshake), kept to record them
-    /// once it has; at most [`MAX_EARLY_REJECTIONS`], the rest only counted.
-    early: Vec<RejectedDatagram>,
+    /// What the link saw before the recording began (refusals, clock probes), kept to
+    /// record once it has; at most [`MAX_EARLY_RECORDS`], the rest only counted.
+    early: Vec<(u64, Message)>,
     /// Ping seq → (device index, sent at).
     pings: BTreeMap<u64, (usize, u64)>,
     /// The second of the Centre's clock in which a refusal of each reason was last kept.
@@ -125,6 +186,8 @@ pub struct Link {
     run_start_ns: u64,
     buffer: Vec<u8>,
     counts: DatagramCounts,
+    /// Per device, in the order of [`Link::devices`].
+    per_device: Vec<DeviceCounts>,
 }
 
 /// Datagrams through the Centre's socket since it was bound: what a field run can say of
@@ -135,6 +198,8 @@ pub struct DatagramCounts {
     pub sent: u64,
     /// Datagrams the gate admitted.
     pub accepted: u64,
+    /// Datagrams the gate refused.
+    pub refused: u64,
 }
 
 /// The Centre's socket could not be opened.
@@ -182,6 +247,7 @@ impl Link {
             })
             .collect::<Vec<_>>();
         let peers: Vec<(String, SocketAddr)> = devices.iter().map(|d| (d.name.clone(), d.addr)).collect();
+        let per_device = devices.iter().map(|d| zero_counts(&d.name)).collect();
         Link {
             transport,
             gate: Gate::new(&peers, robots, key.clone()),
@@ -198,6 +264,7 @@ impl Link {
             run_start_ns: 0,
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
+            per_device,
         }
     }
 
@@ -219,6 +286,18 @@ impl Link {
     /// Datagrams sent and accepted so far.
     pub fn counts(&self) -> DatagramCounts {
         self.counts
+    }
+
+    /// The link's cumulative counts now, as recorded on `/network/counts`.
+    pub fn link_counts(&self) -> LinkCounts {
+        LinkCounts {
+            at_ns: self.clock.now_ns(),
+            received: self.counts.accepted + self.counts.refused,
+            accepted: self.counts.accepted,
+            refused: self.counts.refused,
+            kernel_dropped: self.transport.dropped(),
+            devices: self.per_device.clone(),
+        }
     }
 
     /// Refused datagrams so far, by reason.
@@ -253,23 +332,35 @@ impl Link {
             sent_at_ns: self.devices[i].clock.to_device(self.clock.now_ns()),
             body,
         };
+        let kind = (
+            matches!(envelope.body, Body::Ping {}),
+            matches!(envelope.body, Body::Request { .. } | Body::Command { .. }),
+        );
         if self.transport.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr) {
             self.counts.sent += 1;
+            let c = &mut self.per_device[i];
+            c.sent += 1;
+            c.pings += u64::from(kind.0);
+            c.orders += u64::from(kind.1);
         }
         self.seq
     }
 
-    /// Waits for one datagram before the recording exists: a rejection is kept for later.
+    /// Waits for one datagram before the recording exists: a rejection or a clock probe is
+    /// kept for later.
     pub fn receive_early(&mut self, timeout: Duration) {
-        if let Incoming::Rejected(r) = self.receive(timeout) {
-            if self.early.len() < MAX_EARLY_REJECTIONS {
-                self.early.push(r);
-            }
+        let kept = match self.receive(timeout) {
+            Incoming::Rejected(r) => (r.at_ns, Message::RejectedDatagram(r)),
+            Incoming::Clock(c) => (c.received_ns, Message::ClockSample(c)),
+            _ => return,
+        };
+        if self.early.len() < MAX_EARLY_RECORDS {
+            self.early.push(kept);
         }
     }
 
-    /// The rejections kept from before the recording began.
-    pub fn take_early_rejections(&mut self) -> Vec<RejectedDatagram> {
+    /// What was kept from before the recording began, with its instants, in arrival order.
+    pub fn take_early_records(&mut self) -> Vec<(u64, Message)> {
         std::mem::take(&mut self.early)
     }
 
@@ -309,12 +400,18 @@ impl Link {
             return Incoming::Idle;
         };
         let at_ns = self.clock.now_ns();
-        let bytes = self.buffer[..len].to_vec();
+        // A datagram longer than the buffer was cut to it: refused as oversized, its record
+        // with the full length.
+        let bytes = self.buffer[..len.min(self.buffer.len())].to_vec();
+        if len > MAX_DATAGRAM_BYTES {
+            let r = reject(Reason::Oversized, format!("{len} bytes; at most {MAX_DATAGRAM_BYTES}"));
+            return self.refused(from, (&bytes, len), r, at_ns);
+        }
         let (devices, earliest) = (&self.devices, self.run_start_ns);
         let in_the_run = |e: &Envelope| acquired_in_the_run(devices, from, e, earliest, at_ns);
         match self.gate.admit_checked(from, &bytes, in_the_run) {
             Ok(admitted) => self.accepted(from, admitted, at_ns),
-            Err(rejection) => self.refused(from, &bytes, rejection, at_ns),
+            Err(rejection) => self.refused(from, (&bytes, len), rejection, at_ns),
         }
     }
 
@@ -322,35 +419,65 @@ impl Link {
         let device = self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these");
         self.devices[device].last_heard_ns = Some(at_ns);
         self.counts.accepted += 1;
+        self.per_device[device].accepted += 1;
         match admitted.envelope.body {
             Body::Hello {} => {
                 self.devices[device].greeted = true;
                 self.send(device, Body::Hello {});
             }
             Body::Pong { ping_seq, received_at_ns } => {
-                self.pong(device, ping_seq, received_at_ns, &admitted, at_ns)
+                if let Some(sample) = self.pong(device, ping_seq, received_at_ns, &admitted, at_ns) {
+                    return Incoming::Clock(sample);
+                }
             }
+            Body::Measurement { .. } | Body::Ack { .. } => self.per_device[device].answers += 1,
             _ => {}
         }
         Incoming::Accepted { device, admitted, at_ns }
     }
 
-    fn pong(&mut self, device: usize, ping_seq: u64, received_at_ns: u64, a: &Admitted, at_ns: u64) {
-        if let Some((i, sent_ns)) = self.pings.remove(&ping_seq).filter(|(i, _)| *i == device) {
-            let sample = PingSample {
-                sent_ns,
-                device_received_ns: received_at_ns,
-                device_sent_ns: a.envelope.sent_at_ns,
-                received_ns: at_ns,
-            };
-            self.devices[i].clock.observe(sample);
-        }
+    /// A pong that answers an outstanding ping of the same device updates its clock and
+    /// is the probe to record; any other (late, repeated, another's) changes nothing.
+    fn pong(
+        &mut self,
+        device: usize,
+        ping_seq: u64,
+        received_at_ns: u64,
+        a: &Admitted,
+        at_ns: u64,
+    ) -> Option<ClockSample> {
+        let (i, sent_ns) = self.pings.remove(&ping_seq).filter(|(i, _)| *i == device)?;
+        let sample = PingSample {
+            sent_ns,
+            device_received_ns: received_at_ns,
+            device_sent_ns: a.envelope.sent_at_ns,
+            received_ns: at_ns,
+        };
+        self.devices[i].clock.observe(sample);
+        self.per_device[i].pongs += 1;
+        Some(ClockSample {
+            device: self.devices[i].name.clone(),
+            ping_seq,
+            sent_ns,
+            device_received_ns: received_at_ns,
+            device_sent_ns: a.envelope.sent_at_ns,
+            received_ns: at_ns,
+            round_trip_ns: saturate_i64(sample.round_trip_ns()),
+            offset_ns: saturate_i64(sample.offset_ns()),
+        })
     }
 
     /// Counts a refusal; keeps it, with its first bytes, when it is the first of its
     /// reason in this second.
-    fn refused(&mut self, from: SocketAddr, bytes: &[u8], r: Rejection, at_ns: u64) -> Incoming {
+    fn refused(
+        &mut self,
+        from: SocketAddr,
+        (bytes, length): (&[u8], usize),
+        r: Rejection,
+        at_ns: u64,
+    ) -> Incoming {
         *self.rejected.entry(r.reason).or_insert(0) += 1;
+        self.counts.refused += 1;
         let second = at_ns / 1_000_000_000;
         if self.kept_in_second.insert(r.reason, second) == Some(second) {
             return Incoming::Counted;
@@ -362,7 +489,7 @@ impl Link {
             reason: r.reason.name().into(),
             detail: r.detail,
             first_bytes: first,
-            length: bytes.len() as u64,
+            length: length as u64,
         })
     }
 }
@@ -394,6 +521,17 @@ fn acquired_in_the_run(
             ),
         )),
     }
+}
+
+/// A device's counts before anything was sent or received.
+fn zero_counts(name: &str) -> DeviceCounts {
+    DeviceCounts { device: name.to_string(), sent: 0, accepted: 0, pings: 0, pongs: 0, orders: 0, answers: 0 }
+}
+
+/// An i128 difference of u64 stamps, as the i64 a message carries (clamped: a device's
+/// hostile stamps cannot overflow it).
+fn saturate_i64(x: i128) -> i64 {
+    x.clamp(i64::MIN as i128, i64::MAX as i128) as i64
 }
 
 /// The names of devices that have not said hello.

@@ -11,7 +11,8 @@ use crate::runtime::{Ctx, Horizon, Step, World};
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::end::{DatagramCounts, DeviceClockReport, FieldReport, LatenessSummary, RejectedCounts};
 use formlog_schemas::wire::Body;
-use formlog_schemas::{CameraMeasurement, Message, RobotId, VelocityCommand};
+use formlog_schemas::{CameraMeasurement, CommandAck, Message, RobotId, VelocityCommand};
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
 /// How often every device is pinged (clock probe, and the robots' keep-alive: their
@@ -21,6 +22,18 @@ pub const PING_INTERVAL_NS: u64 = 250_000_000;
 const POLL: Duration = Duration::from_millis(20);
 /// A robot not heard from for this long is reported silent.
 pub const SILENT_AFTER_NS: u64 = 2_000_000_000;
+/// How often the link's counts are recorded on `/network/counts`.
+pub const COUNTS_INTERVAL_NS: u64 = 1_000_000_000;
+
+/// A command sent and not yet acknowledged: what its `formlog.CommandAck` will say.
+#[derive(Debug, Clone, Copy)]
+struct Unacked {
+    device: usize,
+    robot_id: RobotId,
+    stop: bool,
+    sent_at_ns: u64,
+    apply_at_ns: u64,
+}
 
 /// Tick lateness: how late the world woke for each due decision, ns.
 #[derive(Debug, Clone, Default)]
@@ -62,8 +75,12 @@ pub struct LiveWorld {
     ended: bool,
     /// Measurements that arrived after the run, not fed to the Centre.
     pub after_end: u64,
-    /// Command envelope seq → robot device index, for the stop's acks.
-    sent_commands: std::collections::BTreeMap<u64, usize>,
+    /// Command envelope seq → the command, until its ack arrives or it is given up
+    /// (seqs rise, so the oldest is first).
+    unacked: BTreeMap<u64, Unacked>,
+    /// Robots (device indices) that acknowledged a stop.
+    stopped: BTreeSet<usize>,
+    next_counts_ns: u64,
 }
 
 impl LiveWorld {
@@ -77,7 +94,9 @@ impl LiveWorld {
             silent: Vec::new(),
             ended: false,
             after_end: 0,
-            sent_commands: Default::default(),
+            unacked: BTreeMap::new(),
+            stopped: BTreeSet::new(),
+            next_counts_ns: 0,
         }
     }
 
@@ -112,7 +131,11 @@ impl LiveWorld {
         FieldReport {
             scheduling: scheduling.name(),
             memory_locked,
-            datagrams: DatagramCounts { sent: counts.sent, accepted: counts.accepted },
+            datagrams: DatagramCounts {
+                sent: counts.sent,
+                accepted: counts.accepted,
+                kernel_dropped: self.link.link_counts().kernel_dropped,
+            },
             tick_lateness_ns: LatenessSummary {
                 p50: self.lateness.quantile(0.5),
                 p99: self.lateness.quantile(0.99),
@@ -172,6 +195,10 @@ impl LiveWorld {
     fn poll(&mut self, wait: Duration, sink: &mut dyn Sink) -> Result<Option<Step>, SinkError> {
         match self.link.receive(wait) {
             Incoming::Idle | Incoming::Counted => Ok(None),
+            Incoming::Clock(c) => {
+                sink.record(c.received_ns, c.received_ns, &Message::ClockSample(c))?;
+                Ok(None)
+            }
             Incoming::Rejected(r) => {
                 sink.record(r.at_ns, r.at_ns, &Message::RejectedDatagram(r))?;
                 Ok(None)
@@ -201,15 +228,65 @@ impl LiveWorld {
                         sink.record(at_ns, sent, &Message::CameraMeasurement(m.clone()))?;
                         Ok(Some(Step::Arrival { at_ns, measurement: m }))
                     }
-                    Body::Ack { command_seq, .. } => {
-                        self.acks += 1;
-                        self.sent_commands.remove(&command_seq);
+                    Body::Ack { command_seq, received_at_ns, applied_at_ns } => {
+                        let clock = self.link.devices[device].clock;
+                        let acked = (clock.to_centre(received_at_ns), clock.to_centre(applied_at_ns), at_ns);
+                        self.acked(device, command_seq, acked, sink)?;
                         Ok(None)
                     }
                     _ => Ok(None),
                 }
             }
         }
+    }
+
+    /// Records what became of command `seq` of robot device `device`: acknowledged with
+    /// (received, applied, ack arrival). An ack for no command of that robot is counted
+    /// only (a repeat, or one for a command already given up).
+    fn acked(
+        &mut self,
+        device: usize,
+        seq: u64,
+        (received, applied, at_ns): (Option<u64>, Option<u64>, u64),
+        sink: &mut dyn Sink,
+    ) -> Result<(), SinkError> {
+        self.acks += 1;
+        let Some(c) = self.unacked.get(&seq).copied().filter(|c| c.device == device) else { return Ok(()) };
+        self.unacked.remove(&seq);
+        if c.stop {
+            self.stopped.insert(device);
+        }
+        let ack = command_ack(seq, &c, received, applied, Some(at_ns));
+        sink.record(at_ns, at_ns, &Message::CommandAck(ack))
+    }
+
+    /// Records as unacknowledged every command sent before `before_ns` still without an ack.
+    fn give_up(&mut self, before_ns: u64, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        while let Some((&seq, &c)) = self.unacked.first_key_value() {
+            if c.sent_at_ns >= before_ns {
+                break;
+            }
+            self.unacked.remove(&seq);
+            let now = self.now_ns();
+            sink.record(now, now, &Message::CommandAck(command_ack(seq, &c, None, None, None)))?;
+        }
+        Ok(())
+    }
+
+    /// The link's periodic records: commands whose ack is overdue, and the counts once a
+    /// second.
+    fn link_due(&mut self, now: u64, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        self.give_up(now.saturating_sub(CommandAck::GIVE_UP_NS), sink)?;
+        if now >= self.next_counts_ns {
+            self.record_counts(sink)?;
+            self.next_counts_ns = now + COUNTS_INTERVAL_NS;
+        }
+        Ok(())
+    }
+
+    fn record_counts(&mut self, sink: &mut dyn Sink) -> Result<(), SinkError> {
+        let counts = self.link.link_counts();
+        sink.record(counts.at_ns, counts.at_ns, &Message::LinkCounts(counts))
     }
 
     fn send_one(&mut self, e: &Emitted) {
@@ -242,14 +319,18 @@ impl LiveWorld {
             stop: c.stop,
         };
         let seq = self.link.send(i, body);
-        if c.stop {
-            self.sent_commands.insert(seq, i);
-        }
+        let sent_at_ns = self.now_ns();
+        let unacked =
+            Unacked { device: i, robot_id: c.robot_id, stop: c.stop, sent_at_ns, apply_at_ns: c.apply_at_ns };
+        self.unacked.insert(seq, unacked);
     }
 
     /// Sends every robot a stop (v = 0, ω = 0) and repeats it every 100 ms until each robot
-    /// acknowledged one, for at most 1 s; each stop is recorded like any command. Then says
-    /// goodbye to every device (three times: a lost goodbye costs only the emulator's margin).
+    /// acknowledged one, for at most 1 s; each stop is recorded like any command. Then
+    /// records every command still unacknowledged as such and says goodbye to every device
+    /// (three times: a lost goodbye costs only the emulator's margin), and records the
+    /// link's final counts. Recording may fail (that may be why we stop): the robots stop
+    /// regardless.
     pub fn stop_robots(&mut self, sink: &mut dyn Sink) -> Vec<u32> {
         self.ended = true;
         let robots: Vec<(usize, u32)> = self
@@ -275,12 +356,32 @@ impl LiveWorld {
             while self.now_ns() < until {
                 let _ = self.poll(Duration::from_millis(10), sink);
             }
-            let pending: Vec<usize> = self.sent_commands.values().copied().collect();
-            unacked.retain(|(i, _)| pending.contains(i));
-            self.sent_commands.clear();
+            unacked.retain(|(i, _)| !self.stopped.contains(i));
         }
+        let _ = self.give_up(u64::MAX, sink);
         self.link.goodbye();
+        let _ = self.record_counts(sink);
         unacked.into_iter().map(|(_, n)| n).collect()
+    }
+}
+
+/// The record of command `seq`: acknowledged when `acked_at` is given.
+fn command_ack(
+    seq: u64,
+    c: &Unacked,
+    received_at_ns: Option<u64>,
+    applied_at_ns: Option<u64>,
+    acked_at_ns: Option<u64>,
+) -> CommandAck {
+    CommandAck {
+        robot_id: c.robot_id,
+        command_seq: seq,
+        stop: c.stop,
+        sent_at_ns: c.sent_at_ns,
+        apply_at_ns: c.apply_at_ns,
+        received_at_ns,
+        applied_at_ns,
+        acked_at_ns,
     }
 }
 
@@ -308,6 +409,7 @@ impl World for LiveWorld {
             }
             self.ping_due(now);
             self.note_silent(now);
+            self.link_due(now, ctx.out)?;
             if now >= horizon.at_ns() {
                 if let Horizon::Tick(due) = horizon {
                     self.lateness.samples.push(now - due);

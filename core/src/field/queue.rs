@@ -116,7 +116,12 @@ mod tests {
     }
 
     fn msg() -> Message {
-        Message::RejectedInput(RejectedInput { at_ns: 0, kind: InputKind::Tick, reason: String::new() })
+        Message::RejectedInput(RejectedInput {
+            at_ns: 0,
+            kind: InputKind::Tick,
+            reason: String::new(),
+            implausible: false,
+        })
     }
 
     #[test]

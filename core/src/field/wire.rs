@@ -5,7 +5,7 @@
 //! panic, and never reaches the Centre.
 
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
-use formlog_schemas::Pose2D;
+use formlog_schemas::{Pose2D, ZeroRobotId};
 use hmac::{Hmac, Mac};
 use sha2::Sha256;
 use std::collections::BTreeMap;
@@ -175,8 +175,15 @@ pub fn decode(bytes: &[u8], key: Option<&Key>) -> Result<Envelope, Rejection> {
         ));
     }
     let payload = verify(bytes, key)?;
-    let envelope: Envelope =
-        serde_json::from_slice(payload).map_err(|e| reject(Reason::Malformed, e.to_string()))?;
+    let envelope: Envelope = serde_json::from_slice(payload).map_err(|e| {
+        // A robot id of 0 is well-formed JSON with a value out of range.
+        let reason = if e.to_string().contains(&ZeroRobotId.to_string()) {
+            Reason::OutOfRange
+        } else {
+            Reason::Malformed
+        };
+        reject(reason, e.to_string())
+    })?;
     if envelope.v != WIRE_VERSION {
         return Err(reject(
             Reason::Version,
@@ -458,6 +465,10 @@ mod tests {
         assert_eq!(reason(&mut g, 1, &robot_4), Some(Reason::OutOfRange), "the run has 3 robots");
         let far = encode(&envelope("camera_1", 1, 4, measurement(1, 2e6)), None);
         assert_eq!(reason(&mut g, 1, &far), Some(Reason::OutOfRange));
+        let text = String::from_utf8(encode(&envelope("camera_1", 1, 5, measurement(1, 0.0)), None)).unwrap();
+        let robot_0 = text.replacen("\"robot_id\":1", "\"robot_id\":0", 1);
+        assert_ne!(robot_0, text);
+        assert_eq!(reason(&mut g, 1, robot_0.as_bytes()), Some(Reason::OutOfRange), "ids start at 1");
         assert_eq!(reason(&mut g, 1, b"{\"v\":1"), Some(Reason::Malformed));
         assert_eq!(reason(&mut g, 1, &[b' '; MAX_DATAGRAM_BYTES + 1]), Some(Reason::Oversized));
         let v2 = String::from_utf8(hello("camera_1")).unwrap().replacen("\"v\":1", "\"v\":2", 1);

@@ -319,7 +319,7 @@ impl RunInfo {
             path: path.to_path_buf(),
             found: self.format_version,
             supported: FORMAT_VERSION,
-            reader: "0.1",
+            reader: reader_of(self.format_version),
         })
     }
 
@@ -376,5 +376,14 @@ impl EndInfo {
             field: m.get("field").and_then(|f| serde_json::from_str(f).ok()),
             live_view: m.get("live_view").and_then(|l| serde_json::from_str(l).ok()),
         })
+    }
+}
+
+/// The formlog release that reads a recording of an older format: format 1 was 0.1's;
+/// formats 2 and 3 were written by 0.2 before the link topics and `[safety]` of format 4.
+fn reader_of(format_version: u32) -> &'static str {
+    match format_version {
+        0 | 1 => "0.1",
+        _ => "0.2.0 as of commit b8f4f2f",
     }
 }

@@ -348,9 +348,14 @@ pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, Repl
                 None => sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?,
             },
             // World messages pass through to the replayed recording; viz is derived again.
-            Some(MessageKind::TruePose | MessageKind::NetworkEvent | MessageKind::RejectedDatagram)
-                if sink.wants_world() =>
-            {
+            Some(
+                MessageKind::TruePose
+                | MessageKind::NetworkEvent
+                | MessageKind::RejectedDatagram
+                | MessageKind::CommandAck
+                | MessageKind::ClockSample
+                | MessageKind::LinkCounts,
+            ) if sink.wants_world() => {
                 sink.record(log, header.publish_time, &parse_message(path, channel, data)?)?;
             }
             _ => {}
