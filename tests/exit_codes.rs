@@ -23,7 +23,7 @@ struct Row {
 
 /// Every verb a row may single out, longest first (so `golden check` is not read as a
 /// shorter name).
-const VERBS: [&str; 5] = ["golden check", "recover", "replay", "record", "diff"];
+const VERBS: [&str; 6] = ["golden check", "recover", "replay", "record", "diff", "capture"];
 
 /// The rows of the table under the README's "Exit codes" line.
 fn readme_table() -> Vec<Row> {
@@ -86,7 +86,7 @@ fn the_readme_table_and_help_state_the_same_codes_for_the_same_verbs() {
     let rows = readme_table();
     let codes: Vec<i32> = rows.iter().map(|r| r.code).collect();
     // The codes of cli/src/exit.rs's `Code`, in its order.
-    assert_eq!(codes, [0, 1, 2, 3, 130], "README.md's table");
+    assert_eq!(codes, [0, 1, 2, 3, 4, 130], "README.md's table");
     let help = help_parts();
     assert_eq!(help.iter().map(|h| h.0).collect::<Vec<_>>(), codes, "--help against README.md: {help:?}");
     for (row, (_, text)) in rows.iter().zip(&help) {
@@ -196,6 +196,47 @@ fn check(code: i32, verb: Option<&str>, dir: &Path, same: &Path, other: &Path) {
             let o = run(&["recover", s(&cut), "--out", s(&dir.join("part.mcap"))]);
             expect(&o, 3, &case);
             assert!(stdout(&o).contains("lost: the file is cut at byte"), "{case}: {}", stdout(&o));
+        }
+        (4, Some("capture")) => {
+            // A capture whose devices all die: the emulator killed a second into the run.
+            let mut sets = free_ports();
+            sets.push("run.duration=60".into());
+            let mut emulator = formlog()
+                .args(field_args("emulate", &sets, &[]))
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            let out = dir.join("lost.mcap");
+            let mut child = formlog()
+                .args(field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            let partial = dir.join("lost.mcap.partial");
+            let start = Instant::now();
+            while !partial.exists() {
+                assert!(
+                    start.elapsed() < Duration::from_secs(30),
+                    "{case}: no {} after 30 s",
+                    partial.display()
+                );
+                if child.try_wait().unwrap().is_some() {
+                    panic!(
+                        "{case}: capture ended before its run: {}",
+                        stderr(&child.wait_with_output().unwrap())
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            std::thread::sleep(Duration::from_secs(1));
+            emulator.kill().unwrap();
+            let _ = emulator.wait();
+            let o = child.wait_with_output().unwrap();
+            expect(&o, 4, &case);
+            let info = json(&run(&["info", s(&out), "--json"]));
+            assert_eq!(info["complete"], true, "{case}: the recording is valid");
         }
         (130, Some("record")) => {
             // A real-time record of 60 s, stopped by SIGINT as Ctrl-C stops it.

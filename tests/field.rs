@@ -111,6 +111,38 @@ fn signal(child: &Child, sig: &str) {
 }
 
 #[test]
+fn a_dead_emulator_is_said_at_once_and_ends_the_capture_with_exit_4() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.push("run.duration=60".into());
+    let mut emulator = spawn(&field_args("emulate", &sets, &[]));
+    let out = dir.path().join("dead.mcap");
+    let mut capture = spawn(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    wait_for_start(&mut capture, &dir.path().join("dead.mcap.partial"));
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    emulator.kill().unwrap();
+    let _ = emulator.wait();
+    let killed = std::time::Instant::now();
+    let o = capture.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(4), "{err}");
+    // Every device is said silent after 1 s of silence, the capture stops after 3 s.
+    let waited = killed.elapsed().as_secs_f64();
+    assert!((3.0..8.0).contains(&waited), "ended {waited:.1} s after the kill: {err}");
+    for d in ["camera_1", "camera_4", "robot_1", "robot_3"] {
+        assert!(err.contains(&format!("warning: {d} silent: nothing heard for 1.")), "{d}: {err}");
+    }
+    assert!(err.contains("capture stopped: every camera silent for over 3 s"), "{err}");
+    let info = json(&run(&["info", s(&out), "--json"]));
+    assert_eq!(info["complete"].as_bool(), Some(true), "{info}");
+    assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
+    // The silences are in the file: a count at the moment each device fell silent.
+    let counts = logged_messages(&out, "/network/counts");
+    let silent_at_end = &counts.last().unwrap().1["devices"];
+    assert!(silent_at_end.as_array().unwrap().iter().all(|d| d["silent"] == true), "{silent_at_end}");
+}
+
+#[test]
 fn ctrl_c_stops_every_robot_and_leaves_a_valid_file() {
     let dir = tempfile::tempdir().unwrap();
     let mut sets = free_ports();

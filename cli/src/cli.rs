@@ -12,7 +12,8 @@ use std::path::PathBuf;
     long_about = None,
     after_help = "Exit codes (README.md): 0 success (replay, diff, golden check: identical; recover: nothing lost); \
                   1 differences found (replay, diff, golden check), nothing else; 2 any error (usage, input, I/O; \
-                  recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 130 interrupted \
+                  recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 4 devices lost \
+                  (capture: every camera or every robot silent for over 3 s; robots stopped, file valid); 130 interrupted \
                   (Ctrl-C, SIGTERM, SIGHUP; record: the file is valid but ends early).\n\
                   Start with `formlog compare`; docs/ARCHITECTURE.md explains the rest."
 )]

@@ -16,6 +16,9 @@ pub enum Code {
     Error = 2,
     /// Finished with data loss: recover salvaged only part of the recording.
     Lossy = 3,
+    /// A capture ended early because every camera or every robot fell silent for over 3 s:
+    /// the robots were sent stops and the recording is valid up to there.
+    DevicesLost = 4,
     /// Stopped by Ctrl-C, SIGTERM or SIGHUP (`record`: the output is valid but ends early;
     /// other verbs remove their unfinished outputs).
     Interrupted = 130,

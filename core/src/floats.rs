@@ -311,6 +311,7 @@ mod tests {
                 pongs: 0,
                 orders: 0,
                 answers: 1,
+                silent: false,
             }],
         };
         vec![Message::CommandAck(ack), Message::ClockSample(clock), Message::LinkCounts(counts)]

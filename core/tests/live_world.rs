@@ -425,3 +425,45 @@ fn every_command_s_fate_and_every_clock_probe_are_recorded() {
     assert!(robot_2.pongs < robot_2.pings, "the silent robot's pings went unanswered: {robot_2:?}");
     assert_eq!(last.received, last.accepted + last.refused);
 }
+
+#[test]
+fn devices_falling_silent_are_said_at_once_and_all_cameras_silent_ends_the_capture() {
+    let cfg = scenario(&["run.duration=10"]);
+    let clock = Arc::new(VirtualClock::new());
+    let mut transport = devices(&cfg, &clock);
+    transport.kill_devices_at(1_000 * MS);
+    let field = cfg.field.as_ref().unwrap();
+    let mut link = Link::over(Box::new(transport), clock.clone(), UNIX, field, 3, None, 42);
+    let stop = StopToken::new();
+    await_devices(&mut link, Duration::from_secs(2), &stop).unwrap();
+    let mut log = Log::default();
+    let mut notices: Vec<(u64, String)> = Vec::new();
+    let notice_clock = clock.clone();
+    let mut tell =
+        |text: &str| notices.push((formlog_core::runtime::Clock::now_ns(&*notice_clock), text.into()));
+    let mut rt = Runtime::new(clock.clone()).stopped_by(stop).noticed_by(&mut tell);
+    let c = run_capture(&cfg, Strategy::Periodic, link, &mut rt, &mut RunSink::new(&mut log));
+    drop(rt);
+    // Seven devices, each said silent once, just past 1 s of silence: each was last heard
+    // within a ping period (250 ms) before the kill at 1 s, and the loop looks every 20 ms.
+    assert_eq!(notices.len(), 7, "{notices:?}");
+    for (t, text) in &notices {
+        assert!(text.contains("silent: nothing heard for 1.0 s"), "{text}");
+        assert!((1_750 * MS..2_030 * MS).contains(t), "said at {t}: {text}");
+    }
+    let why = c.world.lost_devices.clone().expect("the capture gave up");
+    assert!(why.starts_with("every camera silent for over 3 s"), "{why}");
+    let end = c.outcome.unwrap();
+    // Every camera unheard for 3 s: the last heard at most 250 ms before the kill.
+    assert!(end.interrupted && (3_750 * MS..4_030 * MS).contains(&end.end_ns), "ends at {}", end.end_ns);
+    for robot in 1..=3 {
+        let cmds = commands(&log.0, robot);
+        assert!(cmds.last().unwrap().1, "robot {robot}: its last command is a stop");
+    }
+    let silent_counts = log
+        .0
+        .iter()
+        .filter(|(_, _, m)| matches!(m, Message::LinkCounts(l) if l.devices.iter().any(|d| d.silent)))
+        .count();
+    assert!(silent_counts >= 7, "a count at each device's fall, and the rest: {silent_counts}");
+}

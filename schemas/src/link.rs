@@ -82,9 +82,13 @@ pub struct DeviceCounts {
     pub orders: u64,
     /// Measurements (cameras) or acks (robots) from it.
     pub answers: u64,
+    /// True while nothing has been heard from it for longer than the capture's silence
+    /// bound (1 s): a count is also recorded at the moment it falls silent or is heard again.
+    pub silent: bool,
 }
 
-/// `formlog.LinkCounts` on `/network/counts`, once a second and at the end: the link's
+/// `formlog.LinkCounts` on `/network/counts`, once a second, whenever a device falls silent
+/// or is heard again, and at the end: the link's
 /// cumulative counts. `received = accepted + refused`; the datagrams the kernel dropped
 /// before the Centre could read them are counted apart.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]

@@ -127,7 +127,9 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
             ));
         }
     };
-    let mut rt = Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show);
+    let mut tell = |text: &str| bar.suspend(|| eprintln!("formlog: warning: {text}"));
+    let mut rt =
+        Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show).noticed_by(&mut tell);
     let mut counting = Counting { inner: &mut queued, shown: &shown };
     let mut out = RunSink::new(&mut counting);
     let capture = formlog_core::field::capture(&cfg, strategy, link, &mut rt, &mut out);
@@ -151,6 +153,14 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     }
     match failure {
         Some(e) => Err(anyhow::anyhow!("{e} (robots stopped; {} is valid up to there)", a.out.display())),
+        None if capture.world.lost_devices.is_some() => {
+            let why = capture.world.lost_devices.as_deref().unwrap_or_default();
+            eprintln!(
+                "formlog: capture stopped: {why} (robots stopped; {} is valid up to there)",
+                a.out.display()
+            );
+            Ok(Code::DevicesLost)
+        }
         None if interrupted => Ok(Code::Interrupted),
         None => Ok(Code::Ok),
     }
@@ -224,7 +234,7 @@ fn summarize(
         report.queue_high_water,
     );
     for n in &world.silent {
-        eprintln!("formlog: warning: robot {n} went silent (nothing heard for over 2 s)");
+        eprintln!("formlog: warning: robot {n} went silent (nothing heard for over 1 s)");
     }
     for n in unstopped {
         eprintln!("formlog: warning: robot {n} did not acknowledge the stop within 1 s");

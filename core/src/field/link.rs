@@ -288,6 +288,11 @@ impl Link {
         self.counts
     }
 
+    /// Marks device `i` silent or heard again, for the counts.
+    pub fn set_silent(&mut self, i: usize, silent: bool) {
+        self.per_device[i].silent = silent;
+    }
+
     /// The link's cumulative counts now, as recorded on `/network/counts`.
     pub fn link_counts(&self) -> LinkCounts {
         LinkCounts {
@@ -525,7 +530,16 @@ fn acquired_in_the_run(
 
 /// A device's counts before anything was sent or received.
 fn zero_counts(name: &str) -> DeviceCounts {
-    DeviceCounts { device: name.to_string(), sent: 0, accepted: 0, pings: 0, pongs: 0, orders: 0, answers: 0 }
+    DeviceCounts {
+        device: name.to_string(),
+        sent: 0,
+        accepted: 0,
+        pings: 0,
+        pongs: 0,
+        orders: 0,
+        answers: 0,
+        silent: false,
+    }
 }
 
 /// An i128 difference of u64 stamps, as the i64 a message carries (clamped: a device's

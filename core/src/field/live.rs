@@ -20,8 +20,12 @@ use std::time::Duration;
 pub const PING_INTERVAL_NS: u64 = 250_000_000;
 /// The longest a receive waits, so a stop request is seen promptly.
 const POLL: Duration = Duration::from_millis(20);
-/// A robot not heard from for this long is reported silent.
-pub const SILENT_AFTER_NS: u64 = 2_000_000_000;
+/// A device not heard from for this long is silent: said at once (the runtime's notice)
+/// and recorded (`/network/counts`). Four ping rounds: a healthy device answers each.
+pub const SILENT_AFTER_NS: u64 = 1_000_000_000;
+/// Every camera, or every robot, silent for this long ends the capture: the robots are
+/// stopped and the capture says why (`formlog capture` exits 4).
+pub const ALL_SILENT_STOP_NS: u64 = 3_000_000_000;
 /// How often the link's counts are recorded on `/network/counts`.
 pub const COUNTS_INTERVAL_NS: u64 = 1_000_000_000;
 
@@ -69,8 +73,12 @@ pub struct LiveWorld {
     pub lateness: Lateness,
     /// Commands acknowledged by their robots.
     pub acks: u64,
-    /// Robots reported silent (once each).
+    /// Robots that were silent at some time (once each, in the order they fell silent).
     pub silent: Vec<u32>,
+    /// Per device (index into the link's): silent now.
+    quiet: Vec<bool>,
+    /// Why the capture ended before its time, when every camera or every robot fell silent.
+    pub lost_devices: Option<String>,
     /// True once the run is over (stopping the robots).
     ended: bool,
     /// Measurements that arrived after the run, not fed to the Centre.
@@ -86,12 +94,15 @@ pub struct LiveWorld {
 impl LiveWorld {
     /// A world on an open link whose devices have said hello.
     pub fn new(link: Link) -> Self {
+        let devices = link.devices.len();
         LiveWorld {
             link,
             next_ping_ns: 0,
             lateness: Lateness::default(),
             acks: 0,
             silent: Vec::new(),
+            quiet: vec![false; devices],
+            lost_devices: None,
             ended: false,
             after_end: 0,
             unacked: BTreeMap::new(),
@@ -180,15 +191,54 @@ impl LiveWorld {
         self.next_ping_ns = now + PING_INTERVAL_NS;
     }
 
-    fn note_silent(&mut self, now: u64) {
-        // Runs at every turn of the control loop: no allocation.
-        for d in &self.link.devices {
-            let Role::Robot(n) = d.role else { continue };
-            let quiet = d.last_heard_ns.is_none_or(|t| now.saturating_sub(t) > SILENT_AFTER_NS);
-            if quiet && !self.silent.contains(&n) {
-                self.silent.push(n);
+    /// Notices devices falling silent or heard again (said and recorded at once), and
+    /// whether every camera or every robot has been silent for [`ALL_SILENT_STOP_NS`].
+    /// Runs at every turn of the control loop: no allocation unless something changed.
+    fn note_silent(&mut self, now: u64, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
+        for i in 0..self.link.devices.len() {
+            let d = &self.link.devices[i];
+            let unheard_ns = d.last_heard_ns.map_or(now, |t| now.saturating_sub(t));
+            let quiet = unheard_ns > SILENT_AFTER_NS;
+            if quiet == self.quiet[i] {
+                continue;
             }
+            self.quiet[i] = quiet;
+            let text = if quiet {
+                format!("{} silent: nothing heard for {:.1} s", d.name, unheard_ns as f64 / 1e9)
+            } else {
+                format!("{} heard again", d.name)
+            };
+            if let (true, Role::Robot(n)) = (quiet, d.role) {
+                if !self.silent.contains(&n) {
+                    self.silent.push(n);
+                }
+            }
+            self.link.set_silent(i, quiet);
+            ctx.rt.notice(&text);
+            self.record_counts(ctx.out)?;
         }
+        self.lost_devices = self.all_silent(now);
+        Ok(())
+    }
+
+    /// "every camera" or "every robot" when all of them have been unheard for
+    /// [`ALL_SILENT_STOP_NS`], as a sentence.
+    fn all_silent(&self, now: u64) -> Option<String> {
+        let lost = |i: usize| {
+            let t = self.link.devices[i].last_heard_ns;
+            t.map_or(now, |t| now.saturating_sub(t)) > ALL_SILENT_STOP_NS
+        };
+        let which = if self.link.cameras().count() > 0 && self.link.cameras().all(lost) {
+            "camera"
+        } else if self.link.robots().count() > 0 && self.link.robots().all(lost) {
+            "robot"
+        } else {
+            return None;
+        };
+        Some(format!(
+            "every {which} silent for over {} s: the devices or the network are down",
+            ALL_SILENT_STOP_NS / 1_000_000_000
+        ))
     }
 
     /// Receives one datagram (or times out); a measurement comes back as the Centre's input.
@@ -408,7 +458,10 @@ impl World for LiveWorld {
                 return Ok(Step::Stopped { at_ns: now });
             }
             self.ping_due(now);
-            self.note_silent(now);
+            self.note_silent(now, ctx)?;
+            if self.lost_devices.is_some() {
+                return Ok(Step::Stopped { at_ns: now });
+            }
             self.link_due(now, ctx.out)?;
             if now >= horizon.at_ns() {
                 if let Horizon::Tick(due) = horizon {

@@ -68,6 +68,7 @@ pub struct Runtime<'r> {
     clock: Box<dyn Clock + 'r>,
     stop: StopToken,
     progress: Option<&'r mut dyn FnMut(u64)>,
+    notices: Option<&'r mut dyn FnMut(&str)>,
 }
 
 impl<'r> Runtime<'r> {
@@ -78,7 +79,7 @@ impl<'r> Runtime<'r> {
 
     /// A runtime on `clock`, with a stop token nobody sets and no observer yet.
     pub fn new(clock: impl Clock + 'r) -> Self {
-        Runtime { clock: Box::new(clock), stop: StopToken::new(), progress: None }
+        Runtime { clock: Box::new(clock), stop: StopToken::new(), progress: None, notices: None }
     }
 
     /// The run ends early when `stop` is requested.
@@ -92,6 +93,20 @@ impl<'r> Runtime<'r> {
     pub fn observed_by(mut self, observer: &'r mut dyn FnMut(u64)) -> Self {
         self.progress = Some(observer);
         self
+    }
+
+    /// `listener` is told, in one line, what the user must know at once while the run goes
+    /// on (a capture's device falling silent); the recording has it too.
+    pub fn noticed_by(mut self, listener: &'r mut dyn FnMut(&str)) -> Self {
+        self.notices = Some(listener);
+        self
+    }
+
+    /// Tells the listener `text` (nothing happens without one).
+    pub fn notice(&mut self, text: &str) {
+        if let Some(tell) = self.notices.as_mut() {
+            tell(text);
+        }
     }
 
     /// Waits until run time `t_ns` is due on the run's clock; false when a stop came first.

@@ -32,6 +32,8 @@ pub struct InMemory {
     stalls: BTreeMap<u64, u64>,
     /// Scripted stop: the token set when the clock reaches the instant.
     stop_at: Option<(u64, StopToken)>,
+    /// From this instant on, nothing the devices send reaches the Centre (they died).
+    dead_from: u64,
 }
 
 impl InMemory {
@@ -56,7 +58,13 @@ impl InMemory {
             injected: BTreeMap::new(),
             stalls: BTreeMap::new(),
             stop_at: None,
+            dead_from: u64::MAX,
         }
+    }
+
+    /// From `at_ns` on every device is dead: what it sends never arrives (injections still do).
+    pub fn kill_devices_at(&mut self, at_ns: u64) {
+        self.dead_from = at_ns;
     }
 
     /// `bytes` reach the Centre from `from` at `at_ns`.
@@ -84,6 +92,9 @@ impl InMemory {
         }
         let out = self.emulator.poll(t_ns, &mut NullSink).expect("a null sink takes everything");
         for Datagram { socket, bytes } in out {
+            if t_ns >= self.dead_from {
+                continue;
+            }
             let from = match socket {
                 Socket::Device(i) => self.devices[i],
                 Socket::Stranger => self.stranger,
@@ -124,7 +135,7 @@ impl Transport for InMemory {
             if let Some((from, bytes)) = self.inbox.pop_front() {
                 let n = bytes.len().min(buf.len());
                 buf[..n].copy_from_slice(&bytes[..n]);
-                return Some((n, from));
+                return Some((bytes.len(), from));
             }
             let next = self.next_event_ns().max(self.clock.now_ns());
             let stall = self.stalls.first_entry().filter(|e| *e.key() <= deadline.min(next));
