@@ -118,6 +118,18 @@ fn expect_input_error(o: &Output, input: &Path, case: &str) {
     assert!(err.contains(s(input)), "{case}: names {}: {err}", input.display());
 }
 
+/// Waits (at most 30 s) until `child` has begun writing `partial`; fails if it ends first.
+fn wait_for_partial(child: &mut std::process::Child, partial: &Path, case: &str) {
+    let start = Instant::now();
+    while !partial.exists() {
+        assert!(start.elapsed() < Duration::from_secs(30), "{case}: no {} after 30 s", partial.display());
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("{case}: ended ({status}) before it began writing {}", partial.display());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// A golden directory `dir` of one short entry.
 fn golden_dir(dir: &Path) {
     let o = formlog()
@@ -214,22 +226,7 @@ fn check(code: i32, verb: Option<&str>, dir: &Path, same: &Path, other: &Path) {
                 .stderr(Stdio::piped())
                 .spawn()
                 .unwrap();
-            let partial = dir.join("lost.mcap.partial");
-            let start = Instant::now();
-            while !partial.exists() {
-                assert!(
-                    start.elapsed() < Duration::from_secs(30),
-                    "{case}: no {} after 30 s",
-                    partial.display()
-                );
-                if child.try_wait().unwrap().is_some() {
-                    panic!(
-                        "{case}: capture ended before its run: {}",
-                        stderr(&child.wait_with_output().unwrap())
-                    );
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
+            wait_for_partial(&mut child, &dir.join("lost.mcap.partial"), &case);
             std::thread::sleep(Duration::from_secs(1));
             emulator.kill().unwrap();
             let _ = emulator.wait();
@@ -241,22 +238,13 @@ fn check(code: i32, verb: Option<&str>, dir: &Path, same: &Path, other: &Path) {
         (130, Some("record")) => {
             // A real-time record of 60 s, stopped by SIGINT as Ctrl-C stops it.
             let out = dir.join("stopped.mcap");
-            let child = formlog()
+            let mut child = formlog()
                 .args(["record", "--realtime", "--set", "run.duration=60", "--out", s(&out)])
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped())
                 .spawn()
                 .unwrap();
-            let partial = dir.join("stopped.mcap.partial");
-            let start = Instant::now();
-            while !partial.exists() {
-                assert!(
-                    start.elapsed() < Duration::from_secs(30),
-                    "{case}: no {} after 30 s",
-                    partial.display()
-                );
-                std::thread::sleep(Duration::from_millis(20));
-            }
+            wait_for_partial(&mut child, &dir.join("stopped.mcap.partial"), &case);
             std::thread::sleep(Duration::from_millis(500));
             let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
             assert!(killed.success());
