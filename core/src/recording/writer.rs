@@ -16,12 +16,26 @@ use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 use std::path::PathBuf;
 
-/// Log time between forced chunk closes: a killed recorder loses at most this much.
+/// Log time between forced chunk closes: a killed recorder loses at most this much (and
+/// the gap to the next message, which closes the chunk).
 pub const CHUNK_PERIOD_NS: u64 = 1_000_000_000;
+
+/// A capture's chunk period: half a second, so that with the link's records on the Centre's
+/// clock (a clock probe per device every 250 ms, the counts every second), which close the
+/// chunk even when the Centre itself is quiet, a SIGKILL loses under a second.
+pub const FIELD_CHUNK_PERIOD_NS: u64 = 500_000_000;
 
 /// Period of the Foxglove pose topics, ns: 10 Hz is plenty for the 3D panel (the
 /// formlog topics keep every sample).
 pub const VIZ_PERIOD_NS: u64 = 100_000_000;
+
+/// How often a recording of `world` closes its chunk, in log time.
+fn chunk_period_ns(world: super::WorldKind) -> u64 {
+    match world {
+        super::WorldKind::Field => FIELD_CHUNK_PERIOD_NS,
+        _ => CHUNK_PERIOD_NS,
+    }
+}
 
 /// The MCAP options of every formlog recording.
 pub fn write_options() -> WriteOptions {
@@ -47,6 +61,8 @@ pub struct Recorder<W: Write + Seek> {
     buf: Vec<u8>,
     written: u64,
     next_chunk_close_ns: u64,
+    /// [`CHUNK_PERIOD_NS`], or [`FIELD_CHUNK_PERIOD_NS`] for a capture.
+    chunk_period_ns: u64,
     robots: usize,
     estimates: Vec<Option<Pose2D>>,
     truth_batch: Vec<Pose>,
@@ -142,7 +158,8 @@ impl<W: Write + Seek> Recorder<W> {
             by_key: BTreeMap::new(),
             buf: Vec::with_capacity(1024),
             written: 0,
-            next_chunk_close_ns: CHUNK_PERIOD_NS,
+            next_chunk_close_ns: chunk_period_ns(info.world),
+            chunk_period_ns: chunk_period_ns(info.world),
             robots,
             estimates: vec![None; robots],
             truth_batch: Vec::with_capacity(robots),
@@ -216,7 +233,8 @@ impl<W: Write + Seek> Recorder<W> {
         if log_time_ns >= self.next_chunk_close_ns {
             // Close the chunk: everything before this second is on disk if we die now.
             self.writer.flush().map_err(|e| self.err(e))?;
-            self.next_chunk_close_ns = (log_time_ns / CHUNK_PERIOD_NS + 1) * CHUNK_PERIOD_NS;
+            let period = self.chunk_period_ns;
+            self.next_chunk_close_ns = (log_time_ns / period + 1) * period;
         }
         self.written += 1;
         let seq = self.sequences.get_mut(&channel_id).expect("channel added");
