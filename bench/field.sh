@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # bench/field.sh — tick lateness (p50/p99/max) and the recorder queue's high-water mark of a
 # live capture: `formlog emulate` and `formlog capture` on loopback, periodic control (the
-# busiest strategy: a decision every 10 ms), field-loopback for DURATION s (default 65).
+# busiest strategy: a decision every 10 ms; STRATEGY=centralized|decentralized for the
+# others), field-loopback for DURATION s (default 65). Then what makes the capture
+# evidence: log times monotone on every topic, every acknowledged command received by its
+# robot at or after its logged send, and an exact re-execution.
 # Targets on a 2-core machine: p99 ≤ 1 ms, max ≤ 5 ms, no queue overflow.
 #
 # Usage: bench/field.sh            (DURATION=10 for a short run, NO_BUILD=1 to skip the build,
@@ -40,10 +43,11 @@ if [ -n "${SLOW_VIEWER:-}" ]; then
   viewer=$!
   trap 'kill "$viewer" 2>/dev/null; rm -rf "$dir"' EXIT
 fi
-"$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --strategy periodic --set run.duration="$DURATION" \
+STRATEGY=${STRATEGY:-periodic}
+"$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --strategy "$STRATEGY" --set run.duration="$DURATION" \
   "${live[@]}" --out "$dir/run.mcap" 2>"$dir/capture.log"
 wait "$emulator"
-echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s periodic field-loopback capture, each device datagram sent $(( ${REPEAT:-0} + 1 ))x${SLOW_VIEWER:+, with a viewer that never reads}"
+echo "commit $(git rev-parse --short HEAD), $(nproc) cores, ${DURATION} s $STRATEGY field-loopback capture, each device datagram sent $(( ${REPEAT:-0} + 1 ))x${SLOW_VIEWER:+, with a viewer that never reads}"
 "$F" info "$dir/run.mcap" --json >"$dir/info.json"
 python3 - "$dir/info.json" <<'PY'
 import json, sys
@@ -59,3 +63,23 @@ print("targets: p99 <= 1 ms", "met" if l["p99"] <= 1e6 else "MISSED", "| max <= 
 PY
 [ -z "${SLOW_VIEWER:-}" ] || cat "$dir/viewer.log"
 "$F" replay "$dir/run.mcap" | tail -1
+# Observed times: per topic, log times never go backwards; a command's receipt by its robot
+# (its ack's stamp, on the Centre's clock) is never before the logged send.
+"$F" cat "$dir/run.mcap" | python3 -c '
+import json, sys
+last, backwards, acked, early, unacked = {}, 0, 0, 0, 0
+for line in sys.stdin:
+    r = json.loads(line)
+    t, topic = r["log_time_ns"], r["topic"]
+    backwards += t < last.get(topic, 0)
+    last[topic] = t
+    if topic.endswith("/ack"):
+        m = r["message"]
+        if m["received_at_ns"] is None:
+            unacked += 1
+        else:
+            acked += 1
+            early += m["received_at_ns"] < m["sent_at_ns"]
+print(f"log times backwards on {backwards} of {len(last)} topics'"'"' messages; commands acked {acked}, "
+      f"received before their logged send {early}, unacknowledged {unacked}")
+'

@@ -33,7 +33,7 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
         assert!(!dir.path().join(format!("{strategy}.mcap.partial")).exists());
         let info = json(&run(&["info", f.to_str().unwrap(), "--json"]));
         assert_eq!(info["run"]["strategy"], strategy);
-        assert_eq!(info["run"]["format_version"], 3);
+        assert_eq!(info["run"]["format_version"], formlog_schemas::FORMAT_VERSION);
         // A simulated run's clock is its own (origin 0), and our Centre refuses nothing.
         assert_eq!(
             (&info["run"]["world"], &info["run"]["origin_unix_ns"]),
@@ -266,11 +266,13 @@ fn bad_inputs_get_one_line_and_exit_2() {
     let mut newer: BTreeMap<String, String> = BTreeMap::new();
     newer.insert("format_version".into(), "99".into());
     write_mcap(&p("newer.mcap"), Some(newer));
+    let newer_than_this =
+        format!("format_version 99 is newer than this build supports ({})", formlog_schemas::FORMAT_VERSION);
     let cases: &[(&str, &str)] = &[
         ("text.mcap", "not an MCAP file"),
         ("empty.mcap", "empty file"),
         ("cut.mcap", "truncated MCAP"),
-        ("newer.mcap", "format_version 99 is newer than this build supports (3)"),
+        ("newer.mcap", &newer_than_this as &str),
         ("missing.mcap", "No such file"),
     ];
     for (name, want) in cases {

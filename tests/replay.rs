@@ -186,7 +186,13 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
     let foreign = dir.path().join("foreign.mcap");
     rewrite(&f, &foreign, |_, _, _| {}, |_, _| false);
     for (file, want) in [
-        (&newer, "format_version 7 is newer than this build supports (3)"),
+        (
+            &newer,
+            &format!(
+                "format_version 7 is newer than this build supports ({})",
+                formlog_schemas::FORMAT_VERSION
+            ) as &str,
+        ),
         (&emptied, "bad formlog.run metadata: missing key `format_version`"),
         (&foreign, "not a formlog recording (no formlog.run metadata)"),
     ] {

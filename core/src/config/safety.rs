@@ -10,10 +10,14 @@ use serde::{Deserialize, Serialize};
 pub const P3DX_V_MAX: f64 = 1.2;
 /// A P3DX's top turn rate, rad/s (300°/s, its manufacturer's figure).
 pub const P3DX_OMEGA_MAX: f64 = 5.235987755982989;
-/// The default innovation gate: χ² with 3 degrees of freedom exceeds 50 with probability
-/// 8·10⁻¹¹ when the filter's model holds (the largest of 19 496 genuine innovations in a
-/// 65 s periodic paper-lab run was 30.8), while a pose 7σ off is refused.
-pub const DEFAULT_INNOVATION_GATE: f64 = 50.0;
+/// The default innovation gate: loose on purpose. The UKF assumes every command was
+/// applied; after a lost command the robot's true pose is far from the filter's, and the
+/// genuine measurement's normalized innovation is 10³ or more (1151 in the `lab-loss` golden
+/// run). At a gate of 50 (χ² with 3 degrees of freedom: p = 8·10⁻¹¹ when the model holds)
+/// or even 1000, refusing those measurements made a 5 %-loss run's formation error 2.3× the
+/// loss-free run's (core/tests/loss.rs allows 2×). At 10⁶ only a pose metres off the
+/// filter's belief is refused; tighten it where commands are never lost.
+pub const DEFAULT_INNOVATION_GATE: f64 = 1e6;
 /// How far beyond the cameras' views the default arena reaches, m: a pose just outside a
 /// view, as noise puts it, is still plausible.
 pub const ARENA_MARGIN_M: f64 = 1.0;

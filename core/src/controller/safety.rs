@@ -86,8 +86,9 @@ mod tests {
     use crate::config::{load, EstimatorConfig};
     use formlog_schemas::{Pose2D, RobotId};
 
+    /// paper-lab with the tight gate of a lab whose commands are never lost.
     fn lab() -> Safety {
-        Safety::new(&load("paper-lab", &[]).unwrap())
+        Safety::new(&load("paper-lab", &["safety.innovation_gate=50".into()]).unwrap())
     }
 
     #[test]
