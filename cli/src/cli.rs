@@ -61,6 +61,39 @@ pub enum Command {
     Emulate(EmulateArgs),
     /// Serve a recording live to Foxglove (WebSocket), paced by its log time.
     Play(PlayArgs),
+    /// Write a recording in another tool's format: a ROS 2 bag (docs/ROS2.md).
+    Export(ExportArgs),
+}
+
+/// Formats `export` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// A rosbag2 bag directory as ROS 2 Jazzy writes it: metadata.yaml and one MCAP file
+    /// (profile ros2, ros2msg schemas, CDR messages).
+    Ros2,
+}
+
+/// `formlog export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The recording.
+    pub file: PathBuf,
+    /// The format to write.
+    #[arg(long, value_enum)]
+    pub format: ExportFormat,
+    /// The bag directory to write (created; its MCAP file is DIR/NAME_0.mcap).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Replace an existing bag directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Velocity commands as geometry_msgs/msg/TwistStamped (Jazzy's nav stack) instead of
+    /// geometry_msgs/msg/Twist.
+    #[arg(long)]
+    pub stamped: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `formlog play`.

@@ -67,7 +67,8 @@ fn unfinished() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
 pub fn abandon_all_and_exit(code: i32) -> ! {
     let list = unfinished();
     for p in list.iter() {
-        let _ = std::fs::remove_file(p);
+        // A bag is a directory (`export`); every other output is a file.
+        let _ = if p.is_dir() { std::fs::remove_dir_all(p) } else { std::fs::remove_file(p) };
     }
     let names: Vec<String> = list.iter().map(|p| p.display().to_string()).collect();
     if names.is_empty() {
@@ -268,6 +269,11 @@ fn rename_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
 
 #[cfg(target_os = "linux")]
 fn renameat2_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
+    renameat2(from, to, libc::RENAME_NOREPLACE)
+}
+
+#[cfg(target_os = "linux")]
+fn renameat2(from: &Path, to: &Path, flags: libc::c_uint) -> std::io::Result<()> {
     use std::ffi::CString;
     use std::os::unix::ffi::OsStrExt;
     let c = |p: &Path| {
@@ -276,9 +282,7 @@ fn renameat2_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
     };
     let (from, to) = (c(from)?, c(to)?);
     // SAFETY: both paths are NUL-terminated strings that outlive the call.
-    let rc = unsafe {
-        libc::renameat2(libc::AT_FDCWD, from.as_ptr(), libc::AT_FDCWD, to.as_ptr(), libc::RENAME_NOREPLACE)
-    };
+    let rc = unsafe { libc::renameat2(libc::AT_FDCWD, from.as_ptr(), libc::AT_FDCWD, to.as_ptr(), flags) };
     match rc {
         0 => Ok(()),
         _ => Err(std::io::Error::last_os_error()),
@@ -304,4 +308,198 @@ pub fn write_via_partial(
         let _ = std::fs::remove_file(&partial);
         anyhow::anyhow!("{}: cannot write: {}", target.display(), crate::exit::one_line(&e))
     })
+}
+
+/// An output directory being written under `DIR.partial` (a rosbag2 bag): renamed to its
+/// name when complete, removed on failure or signal. Without `--force` an existing `DIR`
+/// is refused and never replaced; with it, only a directory that holds a bag (its
+/// `metadata.yaml` and storage files, nothing else) is replaced, so a mistyped `--out` can
+/// never remove unrelated files.
+pub struct PartialDir {
+    target: PathBuf,
+    partial: PathBuf,
+    force: bool,
+    /// The partial directory, opened and locked (`flock`) against a second writer.
+    lock: File,
+    committed: bool,
+}
+
+impl PartialDir {
+    /// Checks `target`, then creates and locks `target.partial` (empty).
+    pub fn create(target: &Path, force: bool) -> anyhow::Result<Self> {
+        if target.is_file() {
+            return Err(InputError(format!(
+                "{}: is a file; give a directory name for the bag",
+                target.display()
+            ))
+            .into());
+        }
+        if target.exists() {
+            if !force {
+                return Err(InputError(format!(
+                    "{}: already exists; pass --force to replace it",
+                    target.display()
+                ))
+                .into());
+            }
+            refuse_unless_bag(target)?;
+        }
+        let partial = partial_path(target);
+        if partial.exists() {
+            take_stale_partial(&partial, force)?;
+        }
+        std::fs::create_dir(&partial)
+            .map_err(|e| InputError(format!("{}: cannot create: {e}", partial.display())))?;
+        let lock = match File::open(&partial) {
+            Ok(f) => f,
+            Err(e) => {
+                let _ = std::fs::remove_dir(&partial);
+                return Err(anyhow::anyhow!("{}: cannot open: {e}", partial.display()));
+            }
+        };
+        // Ours from here on: removed on failure or signal.
+        unfinished().push(partial.clone());
+        let output = PartialDir { target: target.to_path_buf(), partial, force, lock, committed: false };
+        take_partial(&output.lock, &output.partial)?;
+        Ok(output)
+    }
+
+    /// The directory to write into.
+    pub fn path(&self) -> &Path {
+        &self.partial
+    }
+
+    /// Syncs the directory and gives it its name: atomically, never over a `DIR` that
+    /// appeared meanwhile (without `--force`), and with `--force` by exchanging it with the
+    /// bag it replaces, which is then removed.
+    pub fn commit(mut self) -> anyhow::Result<()> {
+        let named = |e: std::io::Error| anyhow::anyhow!("{}: cannot write: {e}", self.target.display());
+        self.lock.sync_all().map_err(named)?;
+        let mut list = unfinished();
+        let replaced = self.force && self.target.exists();
+        let renamed = if replaced {
+            exchange(&self.partial, &self.target)
+        } else {
+            rename_dir_noreplace(&self.partial, &self.target)
+        };
+        match renamed {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                list.retain(|p| p != &self.partial);
+                self.committed = true; // complete: kept under its partial name
+                return Err(InputError(format!(
+                    "{}: appeared while formlog was writing it and is left untouched; the new bag is kept as {} (pass --force to replace it)",
+                    self.target.display(),
+                    self.partial.display()
+                ))
+                .into());
+            }
+            Err(e) => return Err(named(e)),
+        }
+        self.committed = true;
+        if replaced {
+            // The partial name now holds the old bag.
+            std::fs::remove_dir_all(&self.partial).map_err(named)?;
+        }
+        list.retain(|p| p != &self.partial);
+        Ok(())
+    }
+}
+
+impl Drop for PartialDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let mut list = unfinished();
+            let _ = std::fs::remove_dir_all(&self.partial);
+            list.retain(|p| p != &self.partial);
+        }
+    }
+}
+
+/// True for the files a rosbag2 directory holds: `metadata.yaml` and its storage files.
+fn is_bag_file(name: &str) -> bool {
+    name == "metadata.yaml"
+        || [".mcap", ".db3", ".mcap.zstd", ".db3.zstd"].iter().any(|ext| name.ends_with(ext))
+}
+
+/// Refuses to replace `dir` unless it is a bag: a `metadata.yaml` and bag files only.
+fn refuse_unless_bag(dir: &Path) -> Result<(), InputError> {
+    let not_bag = |why: String| {
+        InputError(format!(
+            "{}: {why}; not a rosbag2 directory, so it is not replaced, even with --force",
+            dir.display()
+        ))
+    };
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| InputError(format!("{}: cannot read: {e}", dir.display())))?;
+    let mut has_metadata = false;
+    for entry in entries {
+        let entry = entry.map_err(|e| InputError(format!("{}: cannot read: {e}", dir.display())))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let is_file = entry.file_type().is_ok_and(|t| t.is_file());
+        if !is_file || !is_bag_file(&name) {
+            return Err(not_bag(format!("it holds {name}")));
+        }
+        has_metadata |= name == "metadata.yaml";
+    }
+    if !has_metadata {
+        return Err(not_bag("it has no metadata.yaml".into()));
+    }
+    Ok(())
+}
+
+/// A `DIR.partial` left by a killed export: refused without `--force`; with it removed,
+/// unless another process holds it or it holds anything but bag files.
+fn take_stale_partial(partial: &Path, force: bool) -> Result<(), InputError> {
+    if !force {
+        return Err(InputError(format!(
+            "{}: already exists (a killed export?); remove it or pass --force",
+            partial.display()
+        )));
+    }
+    let dir =
+        File::open(partial).map_err(|e| InputError(format!("{}: cannot open: {e}", partial.display())))?;
+    take_partial(&dir, partial)?;
+    for entry in std::fs::read_dir(partial)
+        .map_err(|e| InputError(format!("{}: cannot read: {e}", partial.display())))?
+    {
+        let entry = entry.map_err(|e| InputError(format!("{}: cannot read: {e}", partial.display())))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !entry.file_type().is_ok_and(|t| t.is_file()) || !is_bag_file(&name) {
+            return Err(InputError(format!(
+                "{}: holds {name}, not an unfinished bag; not removed, even with --force",
+                partial.display()
+            )));
+        }
+    }
+    std::fs::remove_dir_all(partial)
+        .map_err(|e| InputError(format!("{}: cannot remove: {e}", partial.display())))
+}
+
+/// Renames the directory `from` to `to` unless `to` exists (then `AlreadyExists`):
+/// atomically on Linux; elsewhere checked just before the rename.
+fn rename_dir_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    match renameat2_noreplace(from, to) {
+        Err(e) if matches!(e.raw_os_error(), Some(libc::EINVAL | libc::ENOSYS)) => {}
+        other => return other,
+    }
+    if to.exists() {
+        return Err(std::io::ErrorKind::AlreadyExists.into());
+    }
+    std::fs::rename(from, to)
+}
+
+/// Swaps two directories atomically (`renameat2(RENAME_EXCHANGE)` on Linux; elsewhere the
+/// old one is moved aside first).
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    #[cfg(target_os = "linux")]
+    match renameat2(a, b, libc::RENAME_EXCHANGE) {
+        Err(e) if matches!(e.raw_os_error(), Some(libc::EINVAL | libc::ENOSYS)) => {}
+        other => return other,
+    }
+    let aside = partial_path(a);
+    std::fs::rename(b, &aside)?;
+    std::fs::rename(a, b)?;
+    std::fs::rename(&aside, a)
 }

@@ -5,7 +5,8 @@
 //! - [`sim`]: the simulated world (a discrete-event [`runtime::World`]) and the multi-run studies;
 //! - [`recording`]: MCAP writing, reading, recovery and replay;
 //! - [`analysis`]: metrics, diffs and figure series computed from messages;
-//! - [`golden`]: golden-log regression (a manifest of entries, each re-recorded and diffed).
+//! - [`golden`]: golden-log regression (a manifest of entries, each re-recorded and diffed);
+//! - [`ros2`]: a recording exported as a ROS 2 bag (rosbag2, MCAP storage, CDR).
 //!
 //! [`config`] (the scenario) is shared by all of them.
 #![warn(missing_docs)]
@@ -27,6 +28,8 @@ mod floats;
 pub mod golden;
 #[cfg(feature = "tools")]
 pub mod recording;
+#[cfg(feature = "tools")]
+pub mod ros2;
 #[cfg(feature = "tools")]
 pub mod runtime;
 #[cfg(feature = "tools")]

@@ -6,6 +6,7 @@ mod compare;
 mod diff;
 mod emulate;
 pub(crate) mod explain;
+mod export;
 mod golden;
 mod info;
 mod play;
@@ -41,6 +42,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Sweep(a) => sweep::run(a),
         Command::Emulate(a) => emulate::run(a),
         Command::Play(a) => play::run(a),
+        Command::Export(a) => export::run(a),
     }
 }
 

@@ -1,0 +1,109 @@
+//! ROS 2 (docs/ROS2.md): a formlog recording exported as a rosbag2 bag that ROS 2 Jazzy's
+//! tools read — `metadata.yaml` and one MCAP file with the `ros2` profile, `ros2msg`
+//! schemas and `cdr` messages.
+//!
+//! The standard types and formlog's own package `formlog_msgs` are one table
+//! (`interfaces`), from which come the `.msg` files checked in under
+//! `ros2/formlog_msgs/msg/`, each schema's complete definition (`definition`) and each
+//! type's hash. `msgs` holds the messages' CDR layouts, `mapping` says what each formlog
+//! message becomes, `bag` writes the MCAP file and `metadata` the YAML.
+
+pub(crate) mod bag;
+pub(crate) mod definition;
+pub(crate) mod export;
+pub(crate) mod interfaces;
+pub(crate) mod mapping;
+pub(crate) mod metadata;
+pub(crate) mod msgs;
+
+pub use export::{export, mcap_file_name, ExportOptions, ExportReport, ExportedTopic};
+
+use crate::recording::LogError;
+use std::path::{Path, PathBuf};
+
+/// The ROS 2 package of formlog's own message types.
+pub const FORMLOG_MSGS: &str = interfaces::FORMLOG_MSGS;
+
+/// The `.msg` files of `formlog_msgs`, by file name (`TriggerDecision.msg`), as they are
+/// checked in under `ros2/formlog_msgs/msg/` and as a bag's schemas hold them.
+pub fn formlog_msgs_files() -> Vec<(String, String)> {
+    interfaces::FORMLOG_TYPES.iter().map(|t| (format!("{}.msg", t.name), interfaces::msg_text(t))).collect()
+}
+
+/// Every type a bag's topics may carry, with its complete `ros2msg` definition (the schema
+/// record's data) and its RIHS01 hash: for tests and documentation.
+pub fn topic_types() -> Vec<(String, String, String)> {
+    interfaces::TOPIC_TYPES
+        .iter()
+        .map(|t| (t.full_name(), definition::full_text(t), definition::rihs01(t)))
+        .collect()
+}
+
+/// An export failed. Displays as one line naming the file; a variant with a `source`
+/// says only its own part (the binary joins the chain).
+#[derive(Debug, thiserror::Error)]
+pub enum Ros2Error {
+    /// The recording cannot be read (or is not a current formlog recording).
+    #[error(transparent)]
+    Log(LogError),
+    /// A file of the bag cannot be written; the OS reason is the source.
+    #[error("{path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The bag's MCAP file cannot be written.
+    #[error("{path}: cannot write")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// A message's time does not fit a ROS 2 stamp.
+    #[error(
+        "{input}: {topic} at {:.9} s: {what} is {} s after the Unix epoch, past 2038-01-19 03:14:07 UTC, the last second builtin_interfaces/msg/Time holds",
+        *log_time_ns as f64 / 1e9,
+        unix_ns / 1_000_000_000
+    )]
+    Stamp {
+        /// The recording.
+        input: PathBuf,
+        /// The source message's topic.
+        topic: String,
+        /// Its log time, ns from the run's origin.
+        log_time_ns: u64,
+        /// Which of its times (`acquired_at_ns`, `the log time`, …).
+        what: &'static str,
+        /// That time, ns since the Unix epoch.
+        unix_ns: u64,
+    },
+    /// The recording's last message (its origin plus its log time) is past what a ROS 2
+    /// stamp holds: refused before any work.
+    #[error(
+        "{input}: the recording ends {} s after the Unix epoch, past 2038-01-19 03:14:07 UTC, the last second builtin_interfaces/msg/Time holds",
+        unix_ns / 1_000_000_000
+    )]
+    EndsTooLate {
+        /// The recording.
+        input: PathBuf,
+        /// Its end, ns since the Unix epoch.
+        unix_ns: u64,
+    },
+    /// A message could not be CDR-encoded (a sequence longer than CDR's `uint32` count).
+    #[error("{topic}: cannot encode as CDR")]
+    Encode {
+        /// The bag's topic.
+        topic: String,
+        /// Why.
+        source: cdr_encoding::Error,
+    },
+}
+
+impl Ros2Error {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        Ros2Error::Io { path: path.to_path_buf(), source }
+    }
+}
