@@ -5,8 +5,10 @@ use super::bag::BagWriter;
 use super::mapping::{Mapper, Source, LAST_STAMP_S};
 use super::metadata::BagMetadata;
 use super::Ros2Error;
+use crate::recording::readahead::ReadAhead;
 use crate::recording::reader::{read_run_info_given, read_summary};
-use crate::recording::{parse_message, Item, LogError, RecordingReader, RunInfo};
+use crate::recording::{parse_message, Item, LogError, RunInfo};
+use formlog_schemas::MessageKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -77,7 +79,7 @@ pub fn export(
     let file_name = mcap_file_name(bag_name);
     let path = dir.join(&file_name);
     let file = File::create_new(&path).map_err(|e| Ros2Error::io(&path, e))?;
-    let mut bag = BagWriter::new(path.clone(), BufWriter::with_capacity(1 << 20, file))?;
+    let mut bag = BagWriter::new(path.clone(), BufWriter::with_capacity(64 << 10, file))?;
     let (read_messages, left_out) = copy_messages(input, &run, options, &mut bag)?;
     let (meta, out) = bag.finish(&file_name, custom_data(&run))?;
     let file = out.into_inner().map_err(|e| Ros2Error::io(&path, e.into_error()))?;
@@ -96,6 +98,21 @@ fn check_time_limit(input: &Path, origin_unix_ns: u64, last_log_ns: u64) -> Resu
     Ok(())
 }
 
+/// The kinds parsed on the reading thread; the UKF states are parsed on the writing one,
+/// which balances the two cores (measured: bench/ros2_export.sh).
+const PARSED_AHEAD: &[MessageKind] = &[
+    MessageKind::CameraMeasurement,
+    MessageKind::MeasurementRequest,
+    MessageKind::TriggerDecision,
+    MessageKind::VelocityCommand,
+    MessageKind::Reference,
+    MessageKind::TruePose,
+    MessageKind::NetworkEvent,
+    MessageKind::CentreInput,
+    MessageKind::RejectedInput,
+    MessageKind::RejectedDatagram,
+];
+
 /// Reads every message of `input` into the bag; returns how many were read and the
 /// topics left out.
 fn copy_messages<W: Write + std::io::Seek>(
@@ -105,17 +122,17 @@ fn copy_messages<W: Write + std::io::Seek>(
     bag: &mut BagWriter<W>,
 ) -> Result<(u64, BTreeMap<String, u64>), Ros2Error> {
     let mapper = Mapper::new(run.origin_unix_ns, options.stamped);
-    let mut reader = RecordingReader::open(input)?;
+    let mut reader = ReadAhead::parsing(input, PARSED_AHEAD)?;
     let mut read = 0;
     let mut left_out = BTreeMap::new();
-    while let Some(item) = reader.next() {
-        let Item::Message { channel, header, data } = item? else { continue };
+    while let Some(item) = reader.next_parsed() {
+        let (Item::Message { channel, header, data }, parsed) = item? else { continue };
         read += 1;
         if channel.kind.is_none() {
             *left_out.entry(channel.topic.clone()).or_insert(0) += 1;
             continue;
         }
-        let message = parse_message(input, channel, data)?;
+        let message = parsed.unwrap_or_else(|| parse_message(input, channel, data))?;
         let src = Source { input, topic: &channel.topic, log_time_ns: header.log_time };
         let times = mapper.times(src, header.publish_time)?;
         mapper.export(bag, src, times, &message)?;

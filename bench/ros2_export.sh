@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# bench/ros2_export.sh — `formlog export --format ros2` against the `rosbags` Python package
+# writing the same messages (issue 24's target: export >= 10x as fast), on a 65 s periodic
+# paper-lab recording (the most messages of the built-in runs), as a markdown row with the
+# commit.
+#
+# formlog's figure is the whole verb: reading the recording (zstd, JSON), mapping, CDR and
+# the bag's files. rosbags' figure is only its writing: its message objects are decoded
+# from formlog's bag into memory first, untimed (bench/rosbags_write.py), then serialized
+# and written. Both are medians of REPS runs (hyperfine for formlog).
+#
+# Usage: bench/ros2_export.sh    (REPS=N, default 7; NO_BUILD=1 skips the build)
+# Requires hyperfine (apt-get install hyperfine) and python3 with `pip install rosbags`.
+set -euo pipefail
+shopt -s inherit_errexit
+cd "$(dirname "$0")/.."
+REPS=${REPS:-7}
+[ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q -p formlog
+F=target/release/formlog
+W=target/bench/ros2
+mkdir -p "$W"
+commit=$(git rev-parse --short HEAD)
+[ -z "$(git status --porcelain -- core cli schemas Cargo.lock)" ] || commit="$commit + uncommitted changes"
+load_before=$(cut -d' ' -f1 /proc/loadavg)
+
+"$F" record --strategy periodic --out "$W/periodic.mcap" --force >/dev/null 2>&1
+json=$(mktemp)
+hyperfine -N --style none --warmup 1 --runs "$REPS" --export-json "$json" \
+  "$F export $W/periodic.mcap --format ros2 --out $W/bag --force" >/dev/null
+t_formlog=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["results"][0]["median"])' "$json")
+rm -f "$json"
+read -r t_rosbags messages < <(python3 bench/rosbags_write.py "$W/bag" ros2/formlog_msgs/msg "$W/rosbags-bag" "$REPS")
+load_after=$(cut -d' ' -f1 /proc/loadavg)
+
+python3 - "$commit" "$messages" "$t_formlog" "$t_rosbags" "$load_before" "$load_after" <<'PY'
+import sys
+commit, n, ours, theirs, lb, la = sys.argv[1], int(sys.argv[2]), *map(float, sys.argv[3:7])
+ratio = theirs / ours
+print(f"| commit | messages | formlog export | rosbags write | ratio | target | load |")
+print(f"|---|---|---|---|---|---|---|")
+print(f"| {commit} | {n} | {ours:.3f} s ({n / ours / 1e6:.2f} M msg/s) | {theirs:.3f} s ({n / theirs / 1e3:.0f} k msg/s) "
+      f"| {ratio:.1f}x | >= 10x: {'met' if ratio >= 10 else '**missed**'} | {lb} -> {la} |")
+PY
