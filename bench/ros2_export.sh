@@ -7,7 +7,9 @@
 # formlog's figure is the whole verb: reading the recording (zstd, JSON), mapping, CDR and
 # the bag's files. rosbags' figure is only its writing: its message objects are decoded
 # from formlog's bag into memory first, untimed (bench/rosbags_write.py), then serialized
-# and written. Both are medians of REPS runs (hyperfine for formlog).
+# and written. Both are medians of REPS runs (hyperfine for formlog), wall time and CPU time
+# (user + system; formlog reads ahead on a second thread). On a shared machine the wall
+# figures depend on the load, printed with them; the CPU ratio much less.
 #
 # Usage: bench/ros2_export.sh    (REPS=N, default 7; NO_BUILD=1 skips the build)
 # Requires hyperfine (apt-get install hyperfine) and python3 with `pip install rosbags`.
@@ -27,17 +29,19 @@ load_before=$(cut -d' ' -f1 /proc/loadavg)
 json=$(mktemp)
 hyperfine -N --style none --warmup 1 --runs "$REPS" --export-json "$json" \
   "$F export $W/periodic.mcap --format ros2 --out $W/bag --force" >/dev/null
-t_formlog=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["results"][0]["median"])' "$json")
+read -r t_formlog cpu_formlog < <(python3 -c 'import json,sys; r=json.load(open(sys.argv[1]))["results"][0]; print(r["median"], r["user"] + r["system"])' "$json")
 rm -f "$json"
-read -r t_rosbags messages < <(python3 bench/rosbags_write.py "$W/bag" ros2/formlog_msgs/msg "$W/rosbags-bag" "$REPS")
+read -r t_rosbags cpu_rosbags messages < <(python3 bench/rosbags_write.py "$W/bag" ros2/formlog_msgs/msg "$W/rosbags-bag" "$REPS")
 load_after=$(cut -d' ' -f1 /proc/loadavg)
 
-python3 - "$commit" "$messages" "$t_formlog" "$t_rosbags" "$load_before" "$load_after" <<'PY'
+python3 - "$commit" "$messages" "$t_formlog" "$t_rosbags" "$cpu_formlog" "$cpu_rosbags" "$load_before" "$load_after" <<'PY'
 import sys
-commit, n, ours, theirs, lb, la = sys.argv[1], int(sys.argv[2]), *map(float, sys.argv[3:7])
+commit, n = sys.argv[1], int(sys.argv[2])
+ours, theirs, cpu_ours, cpu_theirs = map(float, sys.argv[3:7])
+lb, la = sys.argv[7:9]
 ratio = theirs / ours
-print(f"| commit | messages | formlog export | rosbags write | ratio | target | load |")
-print(f"|---|---|---|---|---|---|---|")
-print(f"| {commit} | {n} | {ours:.3f} s ({n / ours / 1e6:.2f} M msg/s) | {theirs:.3f} s ({n / theirs / 1e3:.0f} k msg/s) "
-      f"| {ratio:.1f}x | >= 10x: {'met' if ratio >= 10 else '**missed**'} | {lb} -> {la} |")
+print("| commit | messages | formlog export: wall (CPU) | rosbags write: wall (CPU) | wall ratio | CPU ratio | target (wall) | load |")
+print("|---|---|---|---|---|---|---|---|")
+print(f"| {commit} | {n} | {ours:.3f} s ({cpu_ours:.3f} s) | {theirs:.3f} s ({cpu_theirs:.3f} s) "
+      f"| {ratio:.1f}x | {cpu_theirs / cpu_ours:.1f}x | >= 10x: {'met' if ratio >= 10 else '**missed**'} | {lb} -> {la} |")
 PY

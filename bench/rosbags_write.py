@@ -6,8 +6,8 @@ Every message of BAG_DIR (a bag `formlog export` wrote) is first decoded into ro
 message objects, in memory, untimed. Then, REPS times, rosbags writes them all as a new bag
 (version 9, MCAP storage, the connections' definitions and hashes from its Jazzy type store
 with formlog_msgs registered from our .msg files): each message serialized to CDR and
-written at its receive time. Prints the median wall time of a write, in seconds, and the
-message count.
+written at its receive time. Prints the median wall time and the median CPU time of a
+write, in seconds, and the message count.
 """
 
 import shutil
@@ -31,11 +31,11 @@ def main():
         topics = [(c.topic, c.msgtype, c.ext.offered_qos_profiles) for c in reader.connections]
         index = {c.id: i for i, c in enumerate(reader.connections)}
         messages = [(index[c.id], t, ts.deserialize_cdr(raw, c.msgtype)) for c, t, raw in reader.messages()]
-    times = []
+    times, cpu = [], []
     for _ in range(reps):
         if out.exists():
             shutil.rmtree(out)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
             conns = [
                 writer.add_connection(topic, msgtype, typestore=ts, offered_qos_profiles=qos)
@@ -44,7 +44,8 @@ def main():
             for i, t, msg in messages:
                 writer.write(conns[i], t, ts.serialize_cdr(msg, topics[i][1]))
         times.append(time.perf_counter() - start)
-    print(statistics.median(times), len(messages))
+        cpu.append(time.process_time() - start_cpu)
+    print(statistics.median(times), statistics.median(cpu), len(messages))
 
 
 if __name__ == '__main__':
