@@ -749,6 +749,13 @@ fn an_existing_output_is_replaced_only_with_force_and_only_when_it_is_a_bag() {
     let err = refused(&["export", s(&rec), "--format", "ros2", "--out", s(&home), "--force"]);
     assert!(err.contains("thesis.tex") && err.contains("not a rosbag2 directory"), "{err}");
     assert_eq!(std::fs::read(home.join("thesis.tex")).unwrap(), b"years of work");
+    // A bag directory that holds the input is not replaced by a bag of it.
+    let inside = out.join("run.mcap");
+    std::fs::copy(&rec, &inside).unwrap();
+    let err = refused(&["export", s(&inside), "--format", "ros2", "--out", s(&out), "--force"]);
+    assert!(err.contains("holds the input"), "{err}");
+    assert!(inside.exists());
+    std::fs::remove_file(&inside).unwrap();
     // A file is no bag directory.
     let err = refused(&["export", s(&rec), "--format", "ros2", "--out", s(&rec), "--force"]);
     assert!(err.contains("is a file"), "{err}");

@@ -3,7 +3,7 @@
 
 use crate::cli::{ExportArgs, ExportFormat};
 use crate::exit::{Code, InputError};
-use crate::files::PartialDir;
+use crate::files::{partial_path, PartialDir};
 use crate::outln;
 use formlog_core::ros2::{export, ExportOptions, ExportReport};
 use std::path::Path;
@@ -12,6 +12,7 @@ use std::path::Path;
 pub fn run(a: ExportArgs) -> anyhow::Result<Code> {
     let ExportFormat::Ros2 = a.format;
     let name = bag_name(&a.out)?;
+    refuse_input_inside(&a.out, &a.file)?;
     let dir = PartialDir::create(&a.out, a.force)?;
     let report = export(&a.file, dir.path(), &name, ExportOptions { stamped: a.stamped })?;
     dir.commit()?;
@@ -34,6 +35,22 @@ fn bag_name(out: &Path) -> Result<String, InputError> {
             out.display()
         ))),
     }
+}
+
+/// Refuses an output directory (or its partial one) that holds the input: replacing it
+/// would remove the recording being read.
+fn refuse_input_inside(out: &Path, input: &Path) -> Result<(), InputError> {
+    let Ok(input_at) = std::fs::canonicalize(input) else { return Ok(()) };
+    for dir in [out.to_path_buf(), partial_path(out)] {
+        if std::fs::canonicalize(&dir).is_ok_and(|d| input_at.starts_with(d)) {
+            return Err(InputError(format!(
+                "--out {}: holds the input {}; write the bag elsewhere",
+                out.display(),
+                input.display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn text(input: &Path, out: &Path, r: &ExportReport) -> String {

@@ -7,7 +7,7 @@ use super::metadata::BagMetadata;
 use super::Ros2Error;
 use crate::recording::readahead::ReadAhead;
 use crate::recording::reader::{read_run_info_given, read_summary};
-use crate::recording::{parse_message, Item, LogError, RunInfo};
+use crate::recording::{parse_message, Item, RunInfo};
 use formlog_schemas::MessageKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -171,11 +171,5 @@ fn report(meta: BagMetadata, read_messages: u64, left_out: BTreeMap<String, u64>
         left_out,
         start_ns: meta.start_ns,
         duration_ns: meta.duration_ns,
-    }
-}
-
-impl From<LogError> for Ros2Error {
-    fn from(e: LogError) -> Self {
-        Ros2Error::Log(e)
     }
 }

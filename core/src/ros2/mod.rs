@@ -45,7 +45,7 @@ pub fn topic_types() -> Vec<(String, String, String)> {
 pub enum Ros2Error {
     /// The recording cannot be read (or is not a current formlog recording).
     #[error(transparent)]
-    Log(LogError),
+    Log(#[from] LogError),
     /// A file of the bag cannot be written; the OS reason is the source.
     #[error("{path}")]
     Io {
