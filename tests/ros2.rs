@@ -769,3 +769,32 @@ fn an_existing_output_is_replaced_only_with_force_and_only_when_it_is_a_bag() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(other.join("metadata.yaml").exists() && !d.join("other.partial").exists());
 }
+
+#[test]
+fn an_interrupted_export_leaves_no_bag() {
+    let dir = tempfile::tempdir().unwrap();
+    // 65 s periodic: about a second of exporting, time to catch it mid-write.
+    let rec = record(dir.path(), "run.mcap", &["--strategy", "periodic"]);
+    let out = dir.path().join("bag");
+    let mut child = formlog()
+        .args(["export", s(&rec), "--format", "ros2", "--out", s(&out)])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Mid-write: the MCAP file is growing and metadata.yaml (written last) is not there yet.
+    let partial = dir.path().join("bag.partial");
+    let started = std::time::Instant::now();
+    while !(partial.join("bag_0.mcap").metadata().is_ok_and(|m| m.len() > 0)
+        && !partial.join("metadata.yaml").exists())
+    {
+        assert!(started.elapsed() < std::time::Duration::from_secs(30), "the export never got under way");
+        assert!(child.try_wait().unwrap().is_none(), "the export ended before it could be interrupted");
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(stderr(&o).contains("removed the unfinished"), "{}", stderr(&o));
+    nothing_left(&out);
+}

@@ -42,7 +42,7 @@ fn bag_name(out: &Path) -> Result<String, InputError> {
 fn refuse_input_inside(out: &Path, input: &Path) -> Result<(), InputError> {
     let Ok(input_at) = std::fs::canonicalize(input) else { return Ok(()) };
     for dir in [out.to_path_buf(), partial_path(out)] {
-        if std::fs::canonicalize(&dir).is_ok_and(|d| input_at.starts_with(d)) {
+        if dir.is_dir() && std::fs::canonicalize(&dir).is_ok_and(|d| input_at.starts_with(d)) {
             return Err(InputError(format!(
                 "--out {}: holds the input {}; write the bag elsewhere",
                 out.display(),
