@@ -784,9 +784,11 @@ fn an_interrupted_export_leaves_no_bag() {
     // Mid-write: the MCAP file is growing and metadata.yaml (written last) is not there yet.
     let partial = dir.path().join("bag.partial");
     let started = std::time::Instant::now();
-    while !(partial.join("bag_0.mcap").metadata().is_ok_and(|m| m.len() > 0)
-        && !partial.join("metadata.yaml").exists())
-    {
+    let mid_write = || {
+        partial.join("bag_0.mcap").metadata().is_ok_and(|m| m.len() > 0)
+            && !partial.join("metadata.yaml").exists()
+    };
+    while !mid_write() {
         assert!(started.elapsed() < std::time::Duration::from_secs(30), "the export never got under way");
         assert!(child.try_wait().unwrap().is_none(), "the export ended before it could be interrupted");
         std::thread::sleep(std::time::Duration::from_millis(1));
