@@ -76,9 +76,15 @@ fn each_formlog_msgs_type_has_the_fields_of_its_json_schema_and_a_header() {
         let schema: Value = serde_json::from_str(
             &std::fs::read_to_string(schemas.join(format!("formlog.{name}.json"))).unwrap_or_else(|_| {
                 // A nested type: a definition inside another type's schema.
-                let owner = std::fs::read_to_string(schemas.join("formlog.CentreInput.json")).unwrap();
-                let v: Value = serde_json::from_str(&owner).unwrap();
-                v["definitions"][name].to_string()
+                let file = |e: std::io::Result<std::fs::DirEntry>| {
+                    std::fs::read_to_string(e.unwrap().path()).unwrap()
+                };
+                std::fs::read_dir(&schemas)
+                    .unwrap()
+                    .map(|e| serde_json::from_str::<Value>(&file(e)).unwrap())
+                    .find_map(|v| v["definitions"].get(name).cloned())
+                    .unwrap_or_else(|| panic!("{name}: no JSON schema defines it"))
+                    .to_string()
             }),
         )
         .unwrap();
@@ -94,7 +100,7 @@ fn each_formlog_msgs_type_has_the_fields_of_its_json_schema_and_a_header() {
             assert!(text.contains("std_msgs/Header header"), "{name}");
         } else {
             assert!(
-                ["CameraMeasurement", "Pose2D"].contains(&name),
+                ["CameraMeasurement", "DeviceCounts", "Pose2D"].contains(&name),
                 "{name}: a topic's type starts with a header"
             );
         }
@@ -316,7 +322,8 @@ fn expected(recording: &Path, origin: u64, stamped: bool, constants: &BTreeMap<S
             ("centre", "rejected") => put(
                 topic.clone(),
                 json!({"header": header(origin, &m["at_ns"], ""), "at_ns": m["at_ns"],
-                       "kind": code(&c("RejectedInput"), "KIND", &m["kind"]), "reason": m["reason"]}),
+                       "kind": code(&c("RejectedInput"), "KIND", &m["kind"]),
+                       "reason": m["reason"], "implausible": m["implausible"]}),
             ),
             ("network", "events") => put(
                 topic.clone(),
@@ -330,6 +337,25 @@ fn expected(recording: &Path, origin: u64, stamped: bool, constants: &BTreeMap<S
                 json!({"header": header(origin, &m["at_ns"], ""), "at_ns": m["at_ns"], "sender": m["sender"],
                        "reason": m["reason"], "detail": m["detail"], "first_bytes": m["first_bytes"],
                        "length": m["length"]}),
+            ),
+            (_, "ack") => put(
+                topic.clone(),
+                json!({"header": header(origin, &m["sent_at_ns"], ""), "robot_id": m["robot_id"],
+                       "command_seq": m["command_seq"], "stop": m["stop"], "sent_at_ns": m["sent_at_ns"],
+                       "apply_at_ns": m["apply_at_ns"], "received_at_ns": at_most_one(&m["received_at_ns"]),
+                       "applied_at_ns": at_most_one(&m["applied_at_ns"]),
+                       "acked_at_ns": at_most_one(&m["acked_at_ns"])}),
+            ),
+            ("network", "clock") => {
+                let mut v = m.clone();
+                v.as_object_mut().unwrap().insert("header".into(), header(origin, &m["sent_ns"], ""));
+                put(topic.clone(), v)
+            }
+            ("network", "counts") => put(
+                topic.clone(),
+                json!({"header": header(origin, &m["at_ns"], ""), "at_ns": m["at_ns"], "received": m["received"],
+                       "accepted": m["accepted"], "refused": m["refused"],
+                       "kernel_dropped": at_most_one(&m["kernel_dropped"]), "devices": m["devices"]}),
             ),
             _ => panic!("the test does not know {topic}"),
         }
@@ -447,7 +473,7 @@ fn with_rejected_input(src: &Path, dst: &Path) {
     let schema = std::fs::read(repo().join("schemas/json/formlog.RejectedInput.json")).unwrap();
     let sid = w.add_schema("formlog.RejectedInput", "jsonschema", &schema).unwrap();
     let cid = w.add_channel(sid, "/centre/rejected", "json", &BTreeMap::new()).unwrap();
-    let msg = json!({"at_ns": 1_250_000_000u64, "kind": "measurement", "reason": "measurement of robot 7; the run has robots 1–3 \"quoted\""});
+    let msg = json!({"at_ns": 1_250_000_000u64, "kind": "measurement", "reason": "measurement of robot 7; the run has robots 1–3 \"quoted\"", "implausible": true});
     let h = mcap::records::MessageHeader {
         channel_id: cid,
         sequence: 1,
@@ -514,6 +540,9 @@ fn a_capture_with_refused_datagrams_and_its_truth_export_and_decode() {
         read["connections"].as_array().unwrap().iter().map(|c| c["topic"].as_str().unwrap()).collect();
     assert!(topics.contains(&"/network/rejected"), "the stranger's datagrams: {topics:?}");
     assert!(!topics.iter().any(|t| t.ends_with("/truth")), "a capture has no true poses: {topics:?}");
+    for link in ["/robot_1/ack", "/network/clock", "/network/counts"] {
+        assert!(topics.contains(&link), "the link's {link}: {topics:?}");
+    }
     // The emulator's truth (world `emulation`) exports too.
     let info = json(&run(&["info", s(&truth), "--json"]));
     let origin = info["run"]["origin_unix_ns"].as_u64().unwrap();

@@ -10,6 +10,10 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CameraMeasurement.msg"
   "msg/CentreInput.msg"
+  "msg/ClockSample.msg"
+  "msg/CommandAck.msg"
+  "msg/DeviceCounts.msg"
+  "msg/LinkCounts.msg"
   "msg/MeasurementRequest.msg"
   "msg/NetworkEvent.msg"
   "msg/Pose2D.msg"

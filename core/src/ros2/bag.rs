@@ -35,6 +35,8 @@ pub(crate) enum Route {
     Ukf(RobotId),
     /// `/robot_{n}/cmd_vel`.
     CmdVel(RobotId),
+    /// `/robot_{n}/ack`.
+    Ack(RobotId),
     /// `/tf`.
     Tf,
     /// A formlog_msgs type on its formlog topic (`/centre/trigger`, …).
@@ -50,6 +52,7 @@ impl Route {
             Route::Reference(n) => topics::reference(n),
             Route::Ukf(n) => topics::ukf(n),
             Route::CmdVel(n) => topics::cmd_vel(n),
+            Route::Ack(n) => topics::ack(n),
             Route::Tf => "/tf".to_string(),
             Route::Formlog(_, topic) => topic.to_string(),
         }

@@ -111,6 +111,9 @@ const PARSED_AHEAD: &[MessageKind] = &[
     MessageKind::CentreInput,
     MessageKind::RejectedInput,
     MessageKind::RejectedDatagram,
+    MessageKind::CommandAck,
+    MessageKind::ClockSample,
+    MessageKind::LinkCounts,
 ];
 
 /// Reads every message of `input` into the bag; returns how many were read and the

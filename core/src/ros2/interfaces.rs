@@ -15,6 +15,7 @@ pub(crate) enum Prim {
     Int32,
     Uint32,
     Uint64,
+    Int64,
     Float64,
     String,
 }
@@ -28,6 +29,7 @@ impl Prim {
             Prim::Int32 => "int32",
             Prim::Uint32 => "uint32",
             Prim::Uint64 => "uint64",
+            Prim::Int64 => "int64",
             Prim::Float64 => "float64",
             Prim::String => "string",
         }
@@ -40,6 +42,7 @@ impl Prim {
             Prim::Uint8 => 3,
             Prim::Int32 => 6,
             Prim::Uint32 => 7,
+            Prim::Int64 => 8,
             Prim::Uint64 => 9,
             Prim::Float64 => 11,
             Prim::Bool => 15,
@@ -360,6 +363,11 @@ pub(crate) static REJECTED_INPUT: MsgDef = MsgDef {
         prim(Prim::Uint64, "at_ns", "When it was handed over, ns from the run's origin."),
         prim(Prim::Uint8, "kind", "What kind of input it was (KIND_*)."),
         prim(Prim::String, "reason", "Why it was refused, in words."),
+        prim(
+            Prim::Bool,
+            "implausible",
+            "True for a well-formed measurement the Centre did not believe (outside the arena, or beyond the innovation gate).",
+        ),
     ],
 };
 
@@ -387,10 +395,143 @@ pub(crate) static REJECTED_DATAGRAM: MsgDef = MsgDef {
     ],
 };
 
+pub(crate) static COMMAND_ACK: MsgDef = MsgDef {
+    package: FORMLOG_MSGS,
+    name: "CommandAck",
+    doc: &[
+        "formlog.CommandAck on /robot_N/ack (field runs): what became of one velocity command sent",
+        "to a robot. header.stamp: sent_at_ns.",
+    ],
+    constants_doc: "",
+    constants: &[],
+    fields: &[
+        msg(&HEADER, "header", HEADER_DOC),
+        prim(Prim::Uint32, "robot_id", "The robot (1-based)."),
+        prim(
+            Prim::Uint64,
+            "command_seq",
+            "The seq of the command's envelope: the key the robot's ack names.",
+        ),
+        prim(Prim::Bool, "stop", "True for a stop the Centre sent on its way out."),
+        prim(
+            Prim::Uint64,
+            "sent_at_ns",
+            "When the command left the Centre's socket, ns from the run's origin.",
+        ),
+        prim(Prim::Uint64, "apply_at_ns", "When the Centre asked the robot to apply it, ns."),
+        shaped(
+            prim(
+                Prim::Uint64,
+                "received_at_ns",
+                "When the robot received it, ns; empty when unacknowledged.",
+            ),
+            Shape::Bounded(1),
+        ),
+        shaped(
+            prim(
+                Prim::Uint64,
+                "applied_at_ns",
+                "When the robot applied it, or will, ns; empty when unacknowledged.",
+            ),
+            Shape::Bounded(1),
+        ),
+        shaped(
+            prim(
+                Prim::Uint64,
+                "acked_at_ns",
+                "When the ack reached the Centre, ns; empty when unacknowledged.",
+            ),
+            Shape::Bounded(1),
+        ),
+    ],
+};
+
+pub(crate) static CLOCK_SAMPLE: MsgDef = MsgDef {
+    package: FORMLOG_MSGS,
+    name: "ClockSample",
+    doc: &[
+        "formlog.ClockSample on /network/clock (field runs): one answered ping, the four instants of",
+        "an NTP-style exchange. header.stamp: sent_ns.",
+    ],
+    constants_doc: "",
+    constants: &[],
+    fields: &[
+        msg(&HEADER, "header", HEADER_DOC),
+        prim(Prim::String, "device", "The device's wire name (\"camera_2\", \"robot_1\")."),
+        prim(Prim::Uint64, "ping_seq", "The seq of the ping's envelope."),
+        prim(Prim::Uint64, "sent_ns", "T1: the ping left the Centre, ns from the run's origin."),
+        prim(Prim::Uint64, "device_received_ns", "T2: the device received it, device clock, ns."),
+        prim(Prim::Uint64, "device_sent_ns", "T3: the device sent the pong, device clock, ns."),
+        prim(Prim::Uint64, "received_ns", "T4: the pong reached the Centre, ns."),
+        prim(Prim::Int64, "round_trip_ns", "(T4 - T1) - (T3 - T2): the time on the wire both ways, ns."),
+        prim(
+            Prim::Int64,
+            "offset_ns",
+            "((T2 - T1) + (T3 - T4)) / 2: the device's clock minus the Centre's, ns.",
+        ),
+    ],
+};
+
+pub(crate) static DEVICE_COUNTS: MsgDef = MsgDef {
+    package: FORMLOG_MSGS,
+    name: "DeviceCounts",
+    doc: &["One device's datagrams since the capture began (cumulative); nested in LinkCounts."],
+    constants_doc: "",
+    constants: &[],
+    fields: &[
+        prim(Prim::String, "device", "The device's wire name."),
+        prim(Prim::Uint64, "sent", "Datagrams the Centre sent it (every kind)."),
+        prim(Prim::Uint64, "accepted", "Datagrams from it the gate admitted."),
+        prim(Prim::Uint64, "pings", "Pings sent to it."),
+        prim(Prim::Uint64, "pongs", "Pongs from it that answered a ping."),
+        prim(Prim::Uint64, "orders", "Requests (cameras) or commands (robots) sent to it."),
+        prim(Prim::Uint64, "answers", "Measurements (cameras) or acks (robots) from it."),
+        prim(
+            Prim::Bool,
+            "silent",
+            "True while nothing has been heard from it for longer than the silence bound (1 s).",
+        ),
+    ],
+};
+
+pub(crate) static LINK_COUNTS: MsgDef = MsgDef {
+    package: FORMLOG_MSGS,
+    name: "LinkCounts",
+    doc: &[
+        "formlog.LinkCounts on /network/counts (field runs): the link's cumulative datagram counts.",
+        "header.stamp: at_ns.",
+    ],
+    constants_doc: "",
+    constants: &[],
+    fields: &[
+        msg(&HEADER, "header", HEADER_DOC),
+        prim(Prim::Uint64, "at_ns", "When the counts were taken, ns from the run's origin."),
+        prim(Prim::Uint64, "received", "Datagrams read from the socket."),
+        prim(Prim::Uint64, "accepted", "Of those, admitted by the gate."),
+        prim(Prim::Uint64, "refused", "Of those, refused by the gate."),
+        shaped(
+            prim(
+                Prim::Uint64,
+                "kernel_dropped",
+                "Datagrams the kernel dropped (full socket buffer); empty where unknown.",
+            ),
+            Shape::Bounded(1),
+        ),
+        shaped(
+            msg(&DEVICE_COUNTS, "devices", "Per device of the scenario, cameras first."),
+            Shape::Unbounded,
+        ),
+    ],
+};
+
 /// Every type of `formlog_msgs`, in file-name order (their `.msg` files).
-pub(crate) static FORMLOG_TYPES: [&MsgDef; 8] = [
+pub(crate) static FORMLOG_TYPES: [&MsgDef; 12] = [
     &CAMERA_MEASUREMENT,
     &CENTRE_INPUT,
+    &CLOCK_SAMPLE,
+    &COMMAND_ACK,
+    &DEVICE_COUNTS,
+    &LINK_COUNTS,
     &MEASUREMENT_REQUEST,
     &NETWORK_EVENT,
     &POSE_2D,
@@ -400,7 +541,7 @@ pub(crate) static FORMLOG_TYPES: [&MsgDef; 8] = [
 ];
 
 /// The types a bag's topics carry (each with its dependencies).
-pub(crate) static TOPIC_TYPES: [&MsgDef; 11] = [
+pub(crate) static TOPIC_TYPES: [&MsgDef; 14] = [
     &POSE_STAMPED,
     &POSE_WITH_COVARIANCE_STAMPED,
     &TWIST,
@@ -412,6 +553,9 @@ pub(crate) static TOPIC_TYPES: [&MsgDef; 11] = [
     &CENTRE_INPUT,
     &REJECTED_INPUT,
     &REJECTED_DATAGRAM,
+    &COMMAND_ACK,
+    &CLOCK_SAMPLE,
+    &LINK_COUNTS,
 ];
 
 /// How a field's type is written in `def`'s `.msg` file: a bare name for a type of the

@@ -163,12 +163,13 @@ impl Mapper {
                 bag.write(formlog(m), &ty::CENTRE_INPUT, times, &msg)
             }
             Message::RejectedInput(r) => {
-                let fs::RejectedInput { at_ns, kind, reason } = r;
+                let fs::RejectedInput { at_ns, kind, reason, implausible } = r;
                 let msg = RejectedInput {
                     header: self.header(src, "at_ns", *at_ns, "")?,
                     at_ns: *at_ns,
                     kind: input_kind(*kind),
                     reason,
+                    implausible: *implausible,
                 };
                 bag.write(formlog(m), &ty::REJECTED_INPUT, times, &msg)
             }
@@ -184,6 +185,67 @@ impl Mapper {
                     length: *length,
                 };
                 bag.write(formlog(m), &ty::REJECTED_DATAGRAM, times, &msg)
+            }
+            Message::CommandAck(a) => {
+                let fs::CommandAck {
+                    robot_id,
+                    command_seq,
+                    stop,
+                    sent_at_ns,
+                    apply_at_ns,
+                    received_at_ns,
+                    applied_at_ns,
+                    acked_at_ns,
+                } = a;
+                let msg = CommandAck {
+                    header: self.header(src, "sent_at_ns", *sent_at_ns, "")?,
+                    robot_id: robot_id.get(),
+                    command_seq: *command_seq,
+                    stop: *stop,
+                    sent_at_ns: *sent_at_ns,
+                    apply_at_ns: *apply_at_ns,
+                    received_at_ns: AtMostOne(*received_at_ns),
+                    applied_at_ns: AtMostOne(*applied_at_ns),
+                    acked_at_ns: AtMostOne(*acked_at_ns),
+                };
+                bag.write(Route::Ack(*robot_id), &ty::COMMAND_ACK, times, &msg)
+            }
+            Message::ClockSample(c) => {
+                let fs::ClockSample {
+                    device,
+                    ping_seq,
+                    sent_ns,
+                    device_received_ns,
+                    device_sent_ns,
+                    received_ns,
+                    round_trip_ns,
+                    offset_ns,
+                } = c;
+                let msg = ClockSample {
+                    header: self.header(src, "sent_ns", *sent_ns, "")?,
+                    device,
+                    ping_seq: *ping_seq,
+                    sent_ns: *sent_ns,
+                    device_received_ns: *device_received_ns,
+                    device_sent_ns: *device_sent_ns,
+                    received_ns: *received_ns,
+                    round_trip_ns: *round_trip_ns,
+                    offset_ns: *offset_ns,
+                };
+                bag.write(formlog(m), &ty::CLOCK_SAMPLE, times, &msg)
+            }
+            Message::LinkCounts(l) => {
+                let fs::LinkCounts { at_ns, received, accepted, refused, kernel_dropped, devices } = l;
+                let msg = LinkCounts {
+                    header: self.header(src, "at_ns", *at_ns, "")?,
+                    at_ns: *at_ns,
+                    received: *received,
+                    accepted: *accepted,
+                    refused: *refused,
+                    kernel_dropped: AtMostOne(*kernel_dropped),
+                    devices: devices.iter().map(device_counts).collect(),
+                };
+                bag.write(formlog(m), &ty::LINK_COUNTS, times, &msg)
             }
         }
     }
@@ -279,6 +341,8 @@ fn formlog(m: &Message) -> Route {
         MessageKind::CentreInput => topics::CENTRE_INPUT,
         MessageKind::RejectedInput => topics::CENTRE_REJECTED,
         MessageKind::RejectedDatagram => topics::NETWORK_REJECTED,
+        MessageKind::ClockSample => topics::NETWORK_CLOCK,
+        MessageKind::LinkCounts => topics::NETWORK_COUNTS,
         other => unreachable!("{other} maps to a standard type"),
     };
     Route::Formlog(m.kind(), topic)
@@ -348,6 +412,20 @@ fn camera_measurement(m: &fs::CameraMeasurement) -> CameraMeasurement {
         request_id: *request_id,
         acquired_at_ns: *acquired_at_ns,
         pose: Pose2D { x: pose.x, y: pose.y, theta: pose.theta },
+    }
+}
+
+fn device_counts(d: &fs::DeviceCounts) -> DeviceCounts<'_> {
+    let fs::DeviceCounts { device, sent, accepted, pings, pongs, orders, answers, silent } = d;
+    DeviceCounts {
+        device,
+        sent: *sent,
+        accepted: *accepted,
+        pings: *pings,
+        pongs: *pongs,
+        orders: *orders,
+        answers: *answers,
+        silent: *silent,
     }
 }
 

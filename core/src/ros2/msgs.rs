@@ -201,6 +201,7 @@ pub(crate) struct RejectedInput<'a> {
     pub(crate) at_ns: u64,
     pub(crate) kind: u8,
     pub(crate) reason: &'a str,
+    pub(crate) implausible: bool,
 }
 
 /// `formlog_msgs/msg/RejectedDatagram`.
@@ -213,4 +214,57 @@ pub(crate) struct RejectedDatagram<'a> {
     pub(crate) detail: &'a str,
     pub(crate) first_bytes: &'a str,
     pub(crate) length: u64,
+}
+
+/// `formlog_msgs/msg/CommandAck`.
+#[derive(Debug, Serialize)]
+pub(crate) struct CommandAck<'a> {
+    pub(crate) header: Header<'a>,
+    pub(crate) robot_id: u32,
+    pub(crate) command_seq: u64,
+    pub(crate) stop: bool,
+    pub(crate) sent_at_ns: u64,
+    pub(crate) apply_at_ns: u64,
+    pub(crate) received_at_ns: AtMostOne<u64>,
+    pub(crate) applied_at_ns: AtMostOne<u64>,
+    pub(crate) acked_at_ns: AtMostOne<u64>,
+}
+
+/// `formlog_msgs/msg/ClockSample`.
+#[derive(Debug, Serialize)]
+pub(crate) struct ClockSample<'a> {
+    pub(crate) header: Header<'a>,
+    pub(crate) device: &'a str,
+    pub(crate) ping_seq: u64,
+    pub(crate) sent_ns: u64,
+    pub(crate) device_received_ns: u64,
+    pub(crate) device_sent_ns: u64,
+    pub(crate) received_ns: u64,
+    pub(crate) round_trip_ns: i64,
+    pub(crate) offset_ns: i64,
+}
+
+/// `formlog_msgs/msg/DeviceCounts`.
+#[derive(Debug, Serialize)]
+pub(crate) struct DeviceCounts<'a> {
+    pub(crate) device: &'a str,
+    pub(crate) sent: u64,
+    pub(crate) accepted: u64,
+    pub(crate) pings: u64,
+    pub(crate) pongs: u64,
+    pub(crate) orders: u64,
+    pub(crate) answers: u64,
+    pub(crate) silent: bool,
+}
+
+/// `formlog_msgs/msg/LinkCounts`.
+#[derive(Debug, Serialize)]
+pub(crate) struct LinkCounts<'a> {
+    pub(crate) header: Header<'a>,
+    pub(crate) at_ns: u64,
+    pub(crate) received: u64,
+    pub(crate) accepted: u64,
+    pub(crate) refused: u64,
+    pub(crate) kernel_dropped: AtMostOne<u64>,
+    pub(crate) devices: Vec<DeviceCounts<'a>>,
 }

@@ -13,3 +13,5 @@ uint64 at_ns
 uint8 kind
 # Why it was refused, in words.
 string reason
+# True for a well-formed measurement the Centre did not believe (outside the arena, or beyond the innovation gate).
+bool implausible
