@@ -55,7 +55,7 @@ impl Centre {
         args.extend(extra.iter().map(|s| s.to_string()));
         let child =
             common::formlog().args(&args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-        let gate = Gate::new(&devices, ROBOTS as u32, None);
+        let gate = Gate::new(&devices, ROBOTS as u32, None, 99);
         Centre { socket, gate, devices, seq: 0, child }
     }
 

@@ -82,6 +82,9 @@ pub struct DeviceCounts {
     pub orders: u64,
     /// Measurements (cameras) or acks (robots) from it.
     pub answers: u64,
+    /// Times a datagram began a new session of it: a restart of the device, or (without a
+    /// key) someone saying hello in its name; a count is also recorded at each.
+    pub restarts: u64,
     /// True while nothing has been heard from it for longer than the capture's silence
     /// bound (1 s): a count is also recorded at the moment it falls silent or is heard again.
     pub silent: bool,

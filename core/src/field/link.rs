@@ -9,7 +9,8 @@
 
 use crate::config::field::FieldConfig;
 use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
-use crate::field::wire::{encode, reject, Admitted, Gate, Key, Reason, Rejection, Role};
+use crate::field::gate::{Admitted, Gate, SessionEvent};
+use crate::field::wire::{encode_to, reject, Key, Reason, Rejection, Role, UNBOUND};
 use crate::runtime::Clock;
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::{ClockSample, DeviceCounts, LinkCounts, Message, RejectedDatagram};
@@ -188,6 +189,29 @@ pub struct Link {
     counts: DatagramCounts,
     /// Per device, in the order of [`Link::devices`].
     per_device: Vec<DeviceCounts>,
+    /// Restarts not yet taken by [`Link::take_restarts`] (at most one per device kept).
+    restarts: Vec<Restart>,
+}
+
+/// A known device began a new session: restarted, or someone said hello in its name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Restart {
+    /// Its index in [`Link::devices`].
+    pub device: usize,
+    /// The session it replaced (still admitted, so a spoofed restart cannot blind it).
+    pub previous: u64,
+    /// The new session.
+    pub session: u64,
+}
+
+/// A datagram handed to the socket: its envelope's sequence number, and the Centre's
+/// clock just before it was handed over (its earliest possible receipt).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sent {
+    /// The envelope's sequence number, which the device's ack or pong names.
+    pub seq: u64,
+    /// The run's clock, ns, read before the send call.
+    pub at_ns: u64,
 }
 
 /// Datagrams through the Centre's socket since it was bound: what a field run can say of
@@ -250,7 +274,7 @@ impl Link {
         let per_device = devices.iter().map(|d| zero_counts(&d.name)).collect();
         Link {
             transport,
-            gate: Gate::new(&peers, robots, key.clone()),
+            gate: Gate::new(&peers, robots, key.clone(), session),
             key,
             session,
             seq: 0,
@@ -265,6 +289,7 @@ impl Link {
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
             per_device,
+            restarts: Vec::new(),
         }
     }
 
@@ -325,30 +350,40 @@ impl Link {
         (0..self.devices.len()).filter(|&i| matches!(self.devices[i].role, Role::Robot(_)))
     }
 
-    /// Sends `body` to device `i`; returns the envelope's sequence number. A send error
-    /// (the device's port closed) is not fatal: the datagram counts as lost.
-    pub fn send(&mut self, i: usize, body: Body) -> u64 {
+    /// Sends `body` to device `i`, signed (with a key) for the session its gate knows. A
+    /// send error (the device's port closed) is not fatal: the datagram counts as lost.
+    pub fn send(&mut self, i: usize, body: Body) -> Sent {
+        let to_session = self.gate.session_of(&self.devices[i].addr).unwrap_or(UNBOUND);
+        self.send_to_session(i, body, to_session)
+    }
+
+    fn send_to_session(&mut self, i: usize, body: Body, to_session: u64) -> Sent {
         self.seq += 1;
+        // Read before the datagram is handed to the socket, so that no receiver can see it
+        // earlier than this instant (read after, a preempted sender logs receipts "before"
+        // their send).
+        let at_ns = self.clock.now_ns();
         let envelope = Envelope {
             v: WIRE_VERSION,
             sender: CENTRE.into(),
             session: self.session,
             seq: self.seq,
-            sent_at_ns: self.devices[i].clock.to_device(self.clock.now_ns()),
+            sent_at_ns: self.devices[i].clock.to_device(at_ns),
             body,
         };
         let kind = (
             matches!(envelope.body, Body::Ping {}),
             matches!(envelope.body, Body::Request { .. } | Body::Command { .. }),
         );
-        if self.transport.send_to(&encode(&envelope, self.key.as_ref()), self.devices[i].addr) {
+        if self.transport.send_to(&encode_to(&envelope, self.key.as_ref(), to_session), self.devices[i].addr)
+        {
             self.counts.sent += 1;
             let c = &mut self.per_device[i];
             c.sent += 1;
             c.pings += u64::from(kind.0);
             c.orders += u64::from(kind.1);
         }
-        self.seq
+        Sent { seq: self.seq, at_ns }
     }
 
     /// Waits for one datagram before the recording exists: a rejection or a clock probe is
@@ -388,9 +423,8 @@ impl Link {
 
     /// Pings device `i` (a clock probe; for robots also the keep-alive).
     pub fn ping(&mut self, i: usize) {
-        let sent = self.clock.now_ns();
-        let seq = self.send(i, Body::Ping {});
-        self.pings.insert(seq, (i, sent));
+        let Sent { seq, at_ns } = self.send(i, Body::Ping {});
+        self.pings.insert(seq, (i, at_ns));
         // Unanswered pings are forgotten after 64 newer ones: memory stays bounded.
         while self.pings.len() > 64 * self.devices.len().max(1) {
             self.pings.pop_first();
@@ -425,10 +459,15 @@ impl Link {
         self.devices[device].last_heard_ns = Some(at_ns);
         self.counts.accepted += 1;
         self.per_device[device].accepted += 1;
+        match admitted.session {
+            SessionEvent::First => self.devices[device].greeted = true,
+            SessionEvent::Restart { previous } => self.restarted(device, previous, admitted.envelope.session),
+            SessionEvent::Continues | SessionEvent::Unbound => {}
+        }
         match admitted.envelope.body {
+            // The welcome, signed for the session the hello came in (an unbound hello's too).
             Body::Hello {} => {
-                self.devices[device].greeted = true;
-                self.send(device, Body::Hello {});
+                self.send_to_session(device, Body::Hello {}, admitted.envelope.session);
             }
             Body::Pong { ping_seq, received_at_ns } => {
                 if let Some(sample) = self.pong(device, ping_seq, received_at_ns, &admitted, at_ns) {
@@ -439,6 +478,19 @@ impl Link {
             _ => {}
         }
         Incoming::Accepted { device, admitted, at_ns }
+    }
+
+    /// Counts a restart of `device` and keeps it for the caller to say and record; a flood
+    /// of restarts keeps only the latest per device.
+    fn restarted(&mut self, device: usize, previous: u64, session: u64) {
+        self.per_device[device].restarts += 1;
+        self.restarts.retain(|r| r.device != device);
+        self.restarts.push(Restart { device, previous, session });
+    }
+
+    /// The restarts since the last call.
+    pub fn take_restarts(&mut self) -> Vec<Restart> {
+        std::mem::take(&mut self.restarts)
     }
 
     /// A pong that answers an outstanding ping of the same device updates its clock and
@@ -538,6 +590,7 @@ fn zero_counts(name: &str) -> DeviceCounts {
         pongs: 0,
         orders: 0,
         answers: 0,
+        restarts: 0,
         silent: false,
     }
 }

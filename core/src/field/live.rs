@@ -4,7 +4,7 @@
 //! whatever the network did.
 
 use crate::controller::centre::{Emitted, Output};
-use crate::field::link::{Incoming, Link};
+use crate::field::link::{Incoming, Link, Sent};
 use crate::field::realtime::Scheduling;
 use crate::field::wire::Role;
 use crate::runtime::{Ctx, Horizon, Step, World};
@@ -221,6 +221,23 @@ impl LiveWorld {
         Ok(())
     }
 
+    /// Says each device that began a new session since the last turn, and records the
+    /// counts (whose `restarts` rose) at once.
+    fn note_restarts(&mut self, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
+        let restarts = self.link.take_restarts();
+        for r in &restarts {
+            let name = &self.link.devices[r.device].name;
+            ctx.rt.notice(&format!(
+                "{name} restarted: session {} replaced {} (a device restart, or a hello in its name)",
+                r.session, r.previous
+            ));
+        }
+        if !restarts.is_empty() {
+            self.record_counts(ctx.out)?;
+        }
+        Ok(())
+    }
+
     /// "every camera" or "every robot" when all of them have been unheard for
     /// [`ALL_SILENT_STOP_NS`], as a sentence.
     fn all_silent(&self, now: u64) -> Option<String> {
@@ -339,7 +356,10 @@ impl LiveWorld {
         sink.record(counts.at_ns, counts.at_ns, &Message::LinkCounts(counts))
     }
 
-    fn send_one(&mut self, e: &Emitted) {
+    /// Sends one output's datagrams; returns the instant the first was handed to the socket
+    /// (now, when there is nothing to send).
+    fn send_one(&mut self, e: &Emitted) -> u64 {
+        let mut first = None;
         match &e.output {
             Output::Request(r) => {
                 for i in self.link.cameras().collect::<Vec<_>>() {
@@ -350,16 +370,20 @@ impl LiveWorld {
                         acquire_at_ns: clock.to_device(r.acquire_at_ns),
                         for_update_at_ns: clock.to_device(r.for_update_at_ns),
                     };
-                    self.link.send(i, body);
+                    let sent = self.link.send(i, body);
+                    first = first.or(Some(sent.at_ns));
                 }
             }
-            Output::Command(c) => self.command(c),
+            Output::Command(c) => first = self.command(c),
             Output::Telemetry(_) => {}
         }
+        first.unwrap_or_else(|| self.now_ns())
     }
 
-    fn command(&mut self, c: &VelocityCommand) {
-        let Some(i) = self.link.device_of(Role::Robot(c.robot_id.get())) else { return };
+    /// Sends command `c` and tracks it until acknowledged; returns when it was handed to
+    /// the socket (None without a robot for it).
+    fn command(&mut self, c: &VelocityCommand) -> Option<u64> {
+        let i = self.link.device_of(Role::Robot(c.robot_id.get()))?;
         let clock = self.link.devices[i].clock;
         let body = Body::Command {
             v: c.v,
@@ -368,11 +392,11 @@ impl LiveWorld {
             effective_at_ns: clock.to_device(c.effective_at_ns),
             stop: c.stop,
         };
-        let seq = self.link.send(i, body);
-        let sent_at_ns = self.now_ns();
+        let Sent { seq, at_ns: sent_at_ns } = self.link.send(i, body);
         let unacked =
             Unacked { device: i, robot_id: c.robot_id, stop: c.stop, sent_at_ns, apply_at_ns: c.apply_at_ns };
         self.unacked.insert(seq, unacked);
+        Some(sent_at_ns)
     }
 
     /// Sends every robot a stop (v = 0, ω = 0) and repeats it every 100 ms until each robot
@@ -396,10 +420,9 @@ impl LiveWorld {
         while !unacked.is_empty() && self.now_ns() < deadline {
             for &(_, n) in &unacked {
                 let stop = stop_command(n, self.now_ns());
-                self.command(&stop);
                 // Logged when it left. Recording may fail (that may be why we stop): the
                 // robots stop regardless.
-                let left = self.now_ns();
+                let left = self.command(&stop).unwrap_or_else(|| self.now_ns());
                 let _ = sink.record(left, left, &Message::VelocityCommand(stop));
             }
             let until = self.now_ns() + 100_000_000;
@@ -459,6 +482,7 @@ impl World for LiveWorld {
             }
             self.ping_due(now);
             self.note_silent(now, ctx)?;
+            self.note_restarts(ctx)?;
             if self.lost_devices.is_some() {
                 return Ok(Step::Stopped { at_ns: now });
             }
@@ -477,12 +501,12 @@ impl World for LiveWorld {
         }
     }
 
-    /// Each output goes out at once and is logged when it left: after its datagrams were
-    /// handed to the socket, on the Centre's clock (its modelled instants are in its fields).
+    /// Each output goes out at once and is logged when it left: the instant its first
+    /// datagram was handed to the socket, on the Centre's clock (its modelled instants are
+    /// in its fields).
     fn send(&mut self, outputs: Vec<Emitted>, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
         for e in outputs {
-            self.send_one(&e);
-            let left = self.now_ns();
+            let left = self.send_one(&e);
             ctx.output_left(left, e.output)?;
         }
         Ok(())

@@ -1,12 +1,13 @@
 //! Live capture: the Centre against real (or emulated) cameras and robots over UDP, wire
-//! protocol v1 (docs/PROTOCOL.md). [`wire`] turns datagrams into checked envelopes and back;
-//! [`link`] is the Centre's socket and devices; [`clock`] their clocks; [`live`] the
+//! protocol v1 (docs/PROTOCOL.md). [`wire`] turns datagrams into checked envelopes and back,
+//! [`gate`] admits them; [`link`] is the Centre's socket and devices; [`clock`] their clocks; [`live`] the
 //! [`crate::driver::World`] of a capture; [`capture`] the whole procedure; [`emulator`]
 //! plays the devices; [`realtime`] schedules the control loop ahead of other work.
 
 pub(crate) mod capture;
 pub(crate) mod clock;
 pub(crate) mod emulator;
+pub(crate) mod gate;
 pub(crate) mod link;
 pub(crate) mod live;
 pub(crate) mod queue;
@@ -19,7 +20,8 @@ pub use emulator::{
     emulate, Emulator, EmulatorError, Ending, InMemory, Sockets, Stats as EmulatorStats, WireClock,
     END_MARGIN_NS,
 };
+pub use gate::{Admitted, Gate, SessionEvent};
 pub use link::{Incoming, Link};
 pub use live::LiveWorld;
 pub use queue::{QueuedSink, QUEUE_CAPACITY};
-pub use wire::{encode, read_key, Gate, Reason};
+pub use wire::{encode, encode_to, read_key, Key, Reason};

@@ -487,6 +487,11 @@ pub(crate) static DEVICE_COUNTS: MsgDef = MsgDef {
         prim(Prim::Uint64, "orders", "Requests (cameras) or commands (robots) sent to it."),
         prim(Prim::Uint64, "answers", "Measurements (cameras) or acks (robots) from it."),
         prim(
+            Prim::Uint64,
+            "restarts",
+            "Times a datagram began a new session of it (a restart, or a hello in its name).",
+        ),
+        prim(
             Prim::Bool,
             "silent",
             "True while nothing has been heard from it for longer than the silence bound (1 s).",

@@ -416,7 +416,7 @@ fn camera_measurement(m: &fs::CameraMeasurement) -> CameraMeasurement {
 }
 
 fn device_counts(d: &fs::DeviceCounts) -> DeviceCounts<'_> {
-    let fs::DeviceCounts { device, sent, accepted, pings, pongs, orders, answers, silent } = d;
+    let fs::DeviceCounts { device, sent, accepted, pings, pongs, orders, answers, restarts, silent } = d;
     DeviceCounts {
         device,
         sent: *sent,
@@ -425,6 +425,7 @@ fn device_counts(d: &fs::DeviceCounts) -> DeviceCounts<'_> {
         pongs: *pongs,
         orders: *orders,
         answers: *answers,
+        restarts: *restarts,
         silent: *silent,
     }
 }

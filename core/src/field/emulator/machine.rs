@@ -10,7 +10,8 @@ use super::faults::{Departure, Faults};
 use super::truth::Truth;
 use super::{EmulatorError, Stats};
 use crate::config::Config;
-use crate::field::wire::{encode, Gate, Key, Role};
+use crate::field::gate::{Gate, SessionEvent};
+use crate::field::wire::{encode_to, Key, Role, UNBOUND};
 use crate::sim::devices::Devices;
 use crate::sim::engine::{self, Engine, Kind};
 use crate::sink::{Sink, SinkError};
@@ -55,7 +56,11 @@ struct Endpoint {
     gate: Gate,
     session: u64,
     seq: u64,
+    /// The Centre's welcome arrived: it knows the Centre's session.
     welcomed: bool,
+    /// The Centre has this device's session, so the hellos can stop: welcomed without a
+    /// key; with one, once the Centre sent something besides a welcome (a ping).
+    joined: bool,
     goodbye: bool,
     /// A robot that received a safety stop ignores every later-applying ordinary command
     /// (one scheduled before the stop must not start it again).
@@ -107,6 +112,8 @@ pub struct Emulator {
     engine: Engine<Event>,
     endpoints: Vec<Endpoint>,
     key: Option<Key>,
+    /// The Centre's address, which each device's gate knows it by.
+    centre: SocketAddr,
     clock: WireClock,
     faults: Faults,
     truth: Truth,
@@ -136,10 +143,11 @@ impl Emulator {
             .map(|(i, (name, _))| Endpoint {
                 role: Role::of_name(&name).expect("scenario names"),
                 name,
-                gate: Gate::new(&centre, robots, key.clone()),
+                gate: Gate::new(&centre, robots, key.clone(), session.wrapping_add(i as u64)),
                 session: session.wrapping_add(i as u64),
                 seq: 0,
                 welcomed: false,
+                joined: false,
                 goodbye: false,
                 halted: false,
                 last_heard_ns: None,
@@ -151,6 +159,7 @@ impl Emulator {
             engine: Engine::new(Devices::new(cfg)),
             endpoints,
             key,
+            centre: field.centre_addr(),
             clock,
             faults: Faults::new(&field.faults, cfg.run.seed),
             truth: Truth::new(cfg),
@@ -238,8 +247,10 @@ impl Emulator {
         Ok(None)
     }
 
+    /// Hellos every [`HELLO_PERIOD_NS`] until the Centre has the session: unbound before
+    /// the welcome, then signed for the Centre's session (with a key, only those count).
     fn hello(&mut self, i: usize) {
-        if self.endpoints[i].welcomed || self.now >= self.end_ns {
+        if self.endpoints[i].joined || self.now >= self.end_ns {
             return;
         }
         let about = self.now + i as u64; // every hello its own channel draw
@@ -310,7 +321,7 @@ impl Emulator {
             body: Body::Hello {},
         };
         self.faults.counts.stranger += 1;
-        let bytes = encode(&envelope, self.key.as_ref());
+        let bytes = encode_to(&envelope, self.key.as_ref(), UNBOUND);
         self.push(self.now, Event::Depart(Datagram { socket: Socket::Stranger, bytes }));
         if let Some(period) = self.faults.stranger_period_ns() {
             self.push(self.now + period, Event::Stranger);
@@ -343,7 +354,8 @@ impl Emulator {
             sent_at_ns,
             body,
         };
-        let bytes = encode(&envelope, self.key.as_ref());
+        let to_session = e.gate.session_of(&self.centre).unwrap_or(UNBOUND);
+        let bytes = encode_to(&envelope, self.key.as_ref(), to_session);
         let previous = e.previous.replace(bytes.clone());
         self.stats.sent += 1;
         let Some(delivered) = self.engine.transmit(about.0, about.1, self.now, about.2).delivered_at_ns
@@ -376,10 +388,16 @@ impl Emulator {
             }
         };
         self.heard(i);
+        let welcome = admitted.session != SessionEvent::Unbound;
         let Envelope { seq, body, .. } = admitted.envelope;
         let role = self.endpoints[i].role;
+        // Without a key the welcomed hello gave the Centre this session; with one, only a
+        // datagram signed for the Centre's session does, which the Centre's next non-hello
+        // datagram (a ping, at the latest) confirms.
+        let keyless = self.key.is_none();
+        self.endpoints[i].joined |= !matches!(body, Body::Hello {}) || (welcome && keyless);
         match body {
-            Body::Hello {} => self.endpoints[i].welcomed = true,
+            Body::Hello {} => self.endpoints[i].welcomed |= welcome,
             Body::Goodbye {} => self.goodbye(i),
             Body::Ping {} => self.pong(i, seq),
             Body::Request { request_id, robot_ids, acquire_at_ns, for_update_at_ns }
