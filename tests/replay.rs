@@ -208,7 +208,9 @@ fn replay_refuses_foreign_newer_and_field_recordings() {
         run(&["replay", field.to_str().unwrap(), "--strategy", "periodic", "--out", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        stderr(&o).contains("a field recording has no world configuration to resimulate"),
+        // A field recording is resimulated on the world calibrated from it: this one,
+        // a simulation relabelled, has no link records to calibrate from.
+        stderr(&o).contains("no /network/counts (a recording older than format 4); calibration needs"),
         "{}",
         stderr(&o)
     );

@@ -64,6 +64,26 @@ pub enum Command {
     Play(PlayArgs),
     /// Write a recording in another tool's format: a ROS 2 bag (docs/ROS2.md).
     Export(ExportArgs),
+    /// Estimate the world a field recording ran in (delays, loss, noise, initial poses,
+    /// servo), each with a 95 % interval; --out writes it as a scenario (docs/CALIBRATION.md).
+    Calibrate(CalibrateArgs),
+}
+
+/// `formlog calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// The field recording (from `formlog capture`).
+    pub file: PathBuf,
+    /// Write the calibrated scenario (the capture's own with the fitted world and initial
+    /// poses, the evidence in comments), usable by every verb that takes --scenario.
+    #[arg(long, value_name = "WORLD.toml")]
+    pub out: Option<PathBuf>,
+    /// Replace an existing --out file.
+    #[arg(long)]
+    pub force: bool,
+    /// Print the calibration as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Formats `export` writes.
@@ -138,6 +158,11 @@ pub struct EmulateArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Run the devices under SCHED_FIFO at this priority (1–99; below the capture's 10
+    /// when both share a machine), so that they keep their world's times on a busy one;
+    /// 0, the default, leaves them to the ordinary scheduler.
+    #[arg(long, default_value_t = 0)]
+    pub rt_priority: u8,
 }
 
 /// `formlog record`.

@@ -311,6 +311,7 @@ mod tests {
                 pongs: 0,
                 orders: 0,
                 answers: 1,
+                missing: 0,
                 restarts: 0,
                 silent: false,
             }],

@@ -16,6 +16,8 @@
 
 #[cfg(feature = "tools")]
 pub mod analysis;
+#[cfg(feature = "tools")]
+pub mod calibrate;
 pub mod config;
 pub mod controller;
 #[cfg(feature = "tools")]

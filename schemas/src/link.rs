@@ -82,6 +82,9 @@ pub struct DeviceCounts {
     pub orders: u64,
     /// Measurements (cameras) or acks (robots) from it.
     pub answers: u64,
+    /// Datagrams of it that never arrived: the gaps in the sequence numbers of its admitted
+    /// datagrams, within a session (what it sent and the network lost, or the gate refused).
+    pub missing: u64,
     /// Times a datagram began a new session of it: a restart of the device, or (without a
     /// key) someone saying hello in its name; a count is also recorded at each.
     pub restarts: u64,

@@ -19,7 +19,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             // A/B from a recording: its world (config and seed), so the noise is paired.
             super::refuse_own_world(file, &a.scenario)?;
             let src = formlog_core::recording::source(file)?;
-            let cfg = formlog_core::recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
+            let (cfg, _) = formlog_core::recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
             (cfg, Some((file.display().to_string(), src.strategy)))
         }
         None => (load_scenario(&a.scenario)?, None),

@@ -11,6 +11,7 @@ use crate::output::progress_bar;
 use formlog_core::analysis::RunMetrics;
 use formlog_core::config::{camera_name, robot_name};
 use formlog_core::field::read_key;
+use formlog_core::field::realtime::{self, Scheduling};
 use formlog_core::field::CentreClock;
 use formlog_core::field::WireClock;
 use formlog_core::field::{self, Ending, Sockets};
@@ -25,6 +26,10 @@ use std::path::{Path, PathBuf};
 
 /// Runs the verb.
 pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
+    if a.rt_priority > realtime::MAX_PRIORITY {
+        let allowed = format!("1–{} (0: the ordinary scheduler)", realtime::MAX_PRIORITY);
+        return Err(InputError(format!("--rt-priority {}: allowed {allowed}", a.rt_priority)).into());
+    }
     let cfg = load_scenario(&a.scenario)?;
     let wait_ns = super::capture::wait_of(a.wait)?.as_nanos() as u64;
     let played = without(&cfg, &a.without)?;
@@ -44,6 +49,12 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let wire = WireClock::new(unix_at_start, faults.clock_offset, faults.clock_drift_ppm);
     // Sessions differ between runs: they start from the Unix time of the start.
     let mut emulator = Emulator::new(&played, wire, unix_at_start, key)?;
+    if let Scheduling::Normal(Some(why)) = realtime::raise(a.rt_priority) {
+        eprintln!(
+            "formlog: warning: --rt-priority {}: not raised ({why}); the devices run ordinarily",
+            a.rt_priority
+        );
+    }
     let (ending, stats) = match truth.as_mut() {
         Some(t) => {
             let mut metered = RunSink::new(&mut t.recorder);

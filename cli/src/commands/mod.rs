@@ -1,5 +1,6 @@
 //! One file per verb; [`dispatch`] runs the verb and returns its exit code.
 
+mod calibrate;
 mod capture;
 mod cat;
 mod compare;
@@ -43,6 +44,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Emulate(a) => emulate::run(a),
         Command::Play(a) => play::run(a),
         Command::Export(a) => export::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
     }
 }
 

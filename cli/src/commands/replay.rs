@@ -85,8 +85,8 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         None => src.strategy,
     };
     refuse_input_as_output("--out", out, &a.file)?;
-    let cfg = recording::counterfactual_config(&a.file, &src, &a.overrides)?;
-    let provenance = Provenance::of(&a.file, &src.run.strategy, &a.overrides)?;
+    let (cfg, calibration) = recording::counterfactual_config(&a.file, &src, &a.overrides)?;
+    let provenance = Provenance { calibration, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
     let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
         .map_err(recording::ResimulationError::from)?;

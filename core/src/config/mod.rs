@@ -162,10 +162,17 @@ impl CameraConfig {
 pub struct WorldConfig {
     /// Time constant of the robots' first-order velocity servo, s (0: kinematic robots).
     pub servo_tau: f64,
-    /// Minimum camera acquisition + processing time, s; actual is uniform in [min, τ_s].
+    /// Minimum camera acquisition + processing time, s; actual is uniform in [min, max].
     pub sensor_delay_min: f64,
-    /// Minimum wireless delay, s; actual is uniform in [min, τ_t].
+    /// Maximum camera acquisition + processing time, s; absent: τ_s, the Centre's bound
+    /// (a calibrated world says what the lab's cameras did, which may exceed it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_delay_max: Option<f64>,
+    /// Minimum wireless delay, s; actual is uniform in [min, max].
     pub network_delay_min: f64,
+    /// Maximum wireless delay, s; absent: τ_t.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub network_delay_max: Option<f64>,
     /// Probability that a wireless message is lost, in [0, 1).
     pub loss: f64,
     /// Standard deviation of camera position noise, m.
@@ -264,6 +271,26 @@ fn non_negative(key: &str, v: f64, max: f64, limit: &str) -> Result<(), Invalid>
         return Err(bad(key, format!("must be ≥ 0, got {}", num(v))));
     }
     at_most(key, v, max, limit)
+}
+
+/// A delay range `{prefix}_min` ≤ `{prefix}_max` (default: the Centre's bound `tau`), both
+/// within [0, MAX_DELAY_S]; without a max the min must not exceed the bound.
+fn delay_range(prefix: &str, min: f64, max: Option<f64>, (tau_key, tau): (&str, f64)) -> Result<(), Invalid> {
+    let (min_key, max_key) = (format!("{prefix}_min"), format!("{prefix}_max"));
+    non_negative(&min_key, min, MAX_DELAY_S, "s (the delay limit)")?;
+    match max {
+        Some(max) => {
+            non_negative(&max_key, max, MAX_DELAY_S, "s (the delay limit)")?;
+            if min > max {
+                return Err(bad(&min_key, format!("must be ≤ {max_key} = {}, got {}", num(max), num(min))));
+            }
+        }
+        None if min > tau => {
+            return Err(bad(&min_key, format!("must be in [0, {tau_key} = {}], got {}", num(tau), num(min))));
+        }
+        None => {}
+    }
+    Ok(())
 }
 
 /// |v| ≤ max.
@@ -455,18 +482,13 @@ impl Config {
         non_negative("world.servo_tau", w.servo_tau, MAX_DELAY_S, "s (the delay limit)")?;
         non_negative("world.noise_xy", w.noise_xy, MAX_NOISE_XY_M, "m (the noise limit)")?;
         non_negative("world.noise_theta", w.noise_theta, MAX_NOISE_THETA_RAD, "rad (the noise limit)")?;
-        if !(w.sensor_delay_min >= 0.0 && w.sensor_delay_min <= d.tau_s) {
-            return Err(bad(
-                "world.sensor_delay_min",
-                format!("must be in [0, delays.tau_s = {}], got {}", d.tau_s, w.sensor_delay_min),
-            ));
-        }
-        if !(w.network_delay_min >= 0.0 && w.network_delay_min <= d.tau_t) {
-            return Err(bad(
-                "world.network_delay_min",
-                format!("must be in [0, delays.tau_t = {}], got {}", d.tau_t, w.network_delay_min),
-            ));
-        }
+        delay_range("world.sensor_delay", w.sensor_delay_min, w.sensor_delay_max, ("delays.tau_s", d.tau_s))?;
+        delay_range(
+            "world.network_delay",
+            w.network_delay_min,
+            w.network_delay_max,
+            ("delays.tau_t", d.tau_t),
+        )?;
         if !(w.loss >= 0.0 && w.loss < 1.0) {
             return Err(bad("world.loss", format!("must be a probability in [0, 1), got {}", w.loss)));
         }

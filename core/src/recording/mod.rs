@@ -156,6 +156,10 @@ pub struct Provenance {
     pub source_strategy: String,
     /// The `--set` overrides applied.
     pub overrides: Vec<String>,
+    /// For a field source: the world it was resimulated on, calibrated from it (the fit
+    /// check's verdict and the methods, docs/CALIBRATION.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<String>,
 }
 
 impl Provenance {
@@ -171,6 +175,7 @@ impl Provenance {
             source_sha256: hash.finalize().iter().map(|b| format!("{b:02x}")).collect(),
             source_strategy: source_strategy.to_string(),
             overrides: overrides.to_vec(),
+            calibration: None,
         })
     }
 }

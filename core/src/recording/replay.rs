@@ -389,24 +389,30 @@ pub enum ResimulationError {
     /// An override does not apply.
     #[error(transparent)]
     Config(#[from] ConfigError),
-    /// The recording has no world to rebuild.
-    #[error("{0}: a field recording has no world configuration to resimulate; only re-execution (formlog replay FILE) is possible")]
-    Field(String),
+    /// A field recording's world could not be calibrated.
+    #[error(transparent)]
+    Calibration(#[from] crate::calibrate::CalibrationError),
     /// The new recording could not be made.
     #[error(transparent)]
     Record(#[from] crate::recording::writer::RecordRunError),
 }
 
-/// The configuration of a counterfactual: the recorded one with `overrides` applied.
+/// The configuration of a counterfactual: the recorded one with `overrides` applied; for
+/// a field recording, the recorded one with the world calibrated from it (the
+/// calibration's one-line summary comes back too, for the provenance).
 pub fn counterfactual_config(
     path: &Path,
     src: &Source,
     overrides: &[String],
-) -> Result<Config, ResimulationError> {
-    if src.run.world != WorldKind::Simulation {
-        return Err(ResimulationError::Field(path.display().to_string()));
-    }
-    let table: toml::Table = toml::Table::try_from(&src.config).expect("config is TOML");
+) -> Result<(Config, Option<String>), ResimulationError> {
+    let (base, calibration) = match src.run.world {
+        WorldKind::Simulation => (src.config.clone(), None),
+        _ => {
+            let c = crate::calibrate::calibrate(path)?;
+            (c.config.clone(), Some(c.summary()))
+        }
+    };
+    let table: toml::Table = toml::Table::try_from(&base).expect("config is TOML");
     let source_name = format!("{} (recorded scenario)", path.display());
-    Ok(from_table(&source_name, table, overrides)?)
+    Ok((from_table(&source_name, table, overrides)?, calibration))
 }

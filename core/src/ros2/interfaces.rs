@@ -488,6 +488,11 @@ pub(crate) static DEVICE_COUNTS: MsgDef = MsgDef {
         prim(Prim::Uint64, "answers", "Measurements (cameras) or acks (robots) from it."),
         prim(
             Prim::Uint64,
+            "missing",
+            "Datagrams of it that never arrived: gaps in its admitted sequence numbers.",
+        ),
+        prim(
+            Prim::Uint64,
             "restarts",
             "Times a datagram began a new session of it (a restart, or a hello in its name).",
         ),

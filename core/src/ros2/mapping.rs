@@ -416,7 +416,8 @@ fn camera_measurement(m: &fs::CameraMeasurement) -> CameraMeasurement {
 }
 
 fn device_counts(d: &fs::DeviceCounts) -> DeviceCounts<'_> {
-    let fs::DeviceCounts { device, sent, accepted, pings, pongs, orders, answers, restarts, silent } = d;
+    let fs::DeviceCounts { device, sent, accepted, pings, pongs, orders, answers, missing, restarts, silent } =
+        d;
     DeviceCounts {
         device,
         sent: *sent,
@@ -425,6 +426,7 @@ fn device_counts(d: &fs::DeviceCounts) -> DeviceCounts<'_> {
         pongs: *pongs,
         orders: *orders,
         answers: *answers,
+        missing: *missing,
         restarts: *restarts,
         silent: *silent,
     }

@@ -254,6 +254,7 @@ pub(crate) struct DeviceCounts<'a> {
     pub(crate) pongs: u64,
     pub(crate) orders: u64,
     pub(crate) answers: u64,
+    pub(crate) missing: u64,
     pub(crate) restarts: u64,
     pub(crate) silent: bool,
 }

@@ -114,8 +114,14 @@ impl Devices {
             noise: Noise::new(cfg.run.seed),
             noise_xy: cfg.world.noise_xy,
             noise_theta: cfg.world.noise_theta,
-            sensor_delay: (cfg.ns(cfg.world.sensor_delay_min), cfg.ns(cfg.delays.tau_s)),
-            network_delay: (cfg.ns(cfg.world.network_delay_min), cfg.ns(cfg.delays.tau_t)),
+            sensor_delay: (
+                cfg.ns(cfg.world.sensor_delay_min),
+                cfg.ns(cfg.world.sensor_delay_max.unwrap_or(cfg.delays.tau_s)),
+            ),
+            network_delay: (
+                cfg.ns(cfg.world.network_delay_min),
+                cfg.ns(cfg.world.network_delay_max.unwrap_or(cfg.delays.tau_t)),
+            ),
             loss: cfg.world.loss,
             next_message_id: 1,
         }

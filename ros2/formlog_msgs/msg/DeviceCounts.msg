@@ -14,6 +14,8 @@ uint64 pongs
 uint64 orders
 # Measurements (cameras) or acks (robots) from it.
 uint64 answers
+# Datagrams of it that never arrived: gaps in its admitted sequence numbers.
+uint64 missing
 # Times a datagram began a new session of it (a restart, or a hello in its name).
 uint64 restarts
 # True while nothing has been heard from it for longer than the silence bound (1 s).

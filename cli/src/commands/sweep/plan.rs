@@ -117,7 +117,7 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
         ))
         .into());
     }
-    let config = recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
+    let (config, _) = recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
     let source = format!("{} (recorded scenario)", file.display());
     Ok(Base { config, source, recording: Some((file.display().to_string(), src.strategy)) })
 }

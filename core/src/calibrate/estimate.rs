@@ -1,0 +1,287 @@
+//! The estimators of a calibration, each from samples alone (no knowledge of the truth):
+//! the ends of a uniform distribution, a proportion, the camera noise from local fits, a
+//! robot's resting pose. Each gives its value with a 95 % interval (docs/CALIBRATION.md).
+
+use nalgebra::{Matrix3, Vector3};
+
+/// The 97.5 % quantile of the standard normal: two-sided 95 % intervals.
+const Z95: f64 = 1.959_963_984_540_054;
+
+/// The ends of a uniform distribution fitted to samples (s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UniformFit {
+    /// The lower end.
+    pub min: f64,
+    /// 95 % interval of the lower end.
+    pub min_interval: (f64, f64),
+    /// The upper end.
+    pub max: f64,
+    /// 95 % interval of the upper end.
+    pub max_interval: (f64, f64),
+    /// The 99th percentile of the samples (for advice on the Centre's bounds).
+    pub p99: f64,
+    /// The share of samples more than 5 % of the width outside [min, max]: about 0 for a
+    /// uniform distribution, more for a heavy tail the model does not have.
+    pub outside: f64,
+    /// The largest sample.
+    pub largest: f64,
+    /// Samples.
+    pub n: usize,
+}
+
+/// Samples from which the ends come from the 1st and 99th percentiles rather than the
+/// extremes: robust to a few outliers (a process descheduled once), at some cost in
+/// precision.
+const ROBUST_FROM: usize = 200;
+
+/// Fits U[a, b] to `samples` (at least 2).
+///
+/// Under [`ROBUST_FROM`] samples, the extremes: with n samples of range r, the smallest
+/// lies above a by more than t with probability (1 − t/(b − a))ⁿ, so a lies in
+/// [x₍₁₎ − r(0.05^(−1/n) − 1), x₍₁₎] with 95 % confidence (b likewise), and
+/// x₍₁₎ − r/(n − 1), x₍ₙ₎ + r/(n − 1) are unbiased. From then on, the percentiles: for
+/// U[a, b], q₀.₀₁ = a + 0.01w and q₀.₉₉ = a + 0.99w with w = b − a, each percentile's
+/// interval from the binomial ranks n·p ± 1.96√(n·p(1 − p)).
+pub fn uniform(samples: &[f64]) -> Option<UniformFit> {
+    let n = samples.len();
+    if n < 2 {
+        return None;
+    }
+    let mut sorted = samples.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let at = |p: f64| sorted[((n - 1) as f64 * p).round().clamp(0.0, (n - 1) as f64) as usize];
+    let (mut fit, width) = if n < ROBUST_FROM {
+        let (lo, hi) = (sorted[0], sorted[n - 1]);
+        let range = hi - lo;
+        let (gap, reach) = (range / (n - 1) as f64, range * (0.05f64.powf(-1.0 / n as f64) - 1.0));
+        let fit = (lo - gap, (lo - reach, lo), hi + gap, (hi, hi + reach));
+        (fit, range + 2.0 * gap)
+    } else {
+        let rank = |p: f64, side: f64| {
+            let k = n as f64 * p + side * Z95 * (n as f64 * p * (1.0 - p)).sqrt();
+            at((k / n as f64).clamp(0.0, 1.0))
+        };
+        let ends = |q01: f64, q99: f64| {
+            let w = (q99 - q01) / 0.98;
+            (q01 - 0.01 * w, q99 + 0.01 * w)
+        };
+        let (a, b) = ends(at(0.01), at(0.99));
+        let (q01, q99) = ((rank(0.01, -1.0), rank(0.01, 1.0)), (rank(0.99, -1.0), rank(0.99, 1.0)));
+        let fit = (
+            a,
+            (ends(q01.0, q99.1).0, ends(q01.1, q99.0).0),
+            b,
+            (ends(q01.1, q99.0).1, ends(q01.0, q99.1).1),
+        );
+        (fit, b - a)
+    };
+    fit.0 = fit.0.max(0.0);
+    fit.1 .0 = fit.1 .0.max(0.0);
+    let margin = 0.05 * width;
+    let outside =
+        sorted.iter().filter(|&&x| x < fit.0 - margin || x > fit.2 + margin).count() as f64 / n as f64;
+    Some(UniformFit {
+        min: fit.0,
+        min_interval: fit.1,
+        max: fit.2,
+        max_interval: fit.3,
+        p99: at(0.99),
+        outside,
+        largest: sorted[n - 1],
+        n,
+    })
+}
+
+/// A proportion k/n with its Wilson 95 % interval (sound near 0, where losses are).
+pub fn proportion(k: u64, n: u64) -> Option<(f64, f64, f64)> {
+    if n == 0 {
+        return None;
+    }
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = Z95 * Z95;
+    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
+    let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    Some((p, (centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+/// A standard deviation with its 95 % interval, from a pooled residual sum of squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// The estimate.
+    pub sigma: f64,
+    /// Its 95 % interval (normal approximation of χ² on `dof` degrees of freedom).
+    pub interval: (f64, f64),
+    /// Degrees of freedom it rests on.
+    pub dof: usize,
+}
+
+fn spread(rss: f64, dof: usize) -> Option<Spread> {
+    if dof == 0 {
+        return None;
+    }
+    let sigma = (rss / dof as f64).sqrt();
+    let rel = Z95 / (2.0 * dof as f64).sqrt();
+    Some(Spread { sigma, interval: (sigma * (1.0 - rel).max(0.0), sigma * (1.0 + rel)), dof })
+}
+
+/// Samples per local fit, and the longest span one may cover (s): over 80 ms a robot's
+/// path is a parabola to well under a millimetre, so what the fit leaves is the noise.
+pub const WINDOW: usize = 9;
+const WINDOW_SPAN_S: f64 = 0.2;
+
+/// The camera noise of position and heading from measurements `(t, x, y, θ)` of one robot
+/// in time order: disjoint windows of [`WINDOW`] consecutive samples within 0.2 s, a
+/// quadratic in time fitted to each coordinate, the residuals pooled (W − 3 degrees of
+/// freedom per coordinate and window). `None` for a coordinate without a window: sparse
+/// measurements (self-triggered control) say nothing of the noise this way.
+pub fn noise(samples: &[(f64, f64, f64, f64)]) -> (Option<Spread>, Option<Spread>) {
+    let (mut rss_xy, mut rss_theta, mut windows) = (0.0, 0.0, 0usize);
+    let mut i = 0;
+    while i + WINDOW <= samples.len() {
+        let w = &samples[i..i + WINDOW];
+        if w[WINDOW - 1].0 - w[0].0 > WINDOW_SPAN_S {
+            i += 1;
+            continue;
+        }
+        let t: Vec<f64> = w.iter().map(|s| s.0 - w[0].0).collect();
+        let unwrapped = unwrap(&w.iter().map(|s| s.3).collect::<Vec<_>>());
+        rss_xy += residual_ss(&t, &w.iter().map(|s| s.1).collect::<Vec<_>>());
+        rss_xy += residual_ss(&t, &w.iter().map(|s| s.2).collect::<Vec<_>>());
+        rss_theta += residual_ss(&t, &unwrapped);
+        windows += 1;
+        i += WINDOW;
+    }
+    let dof = windows * (WINDOW - 3);
+    (spread(rss_xy, 2 * dof), spread(rss_theta, dof))
+}
+
+/// Angles made continuous (no jump of more than π between neighbours).
+fn unwrap(angles: &[f64]) -> Vec<f64> {
+    let mut out: Vec<f64> = Vec::with_capacity(angles.len());
+    for &a in angles {
+        let next = match out.last() {
+            Some(&prev) => prev + crate::controller::angle::wrap(a - prev),
+            None => a,
+        };
+        out.push(next);
+    }
+    out
+}
+
+/// The residual sum of squares of the least-squares quadratic through (t, y).
+fn residual_ss(t: &[f64], y: &[f64]) -> f64 {
+    let mut normal = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    for (&ti, &yi) in t.iter().zip(y) {
+        let basis = Vector3::new(1.0, ti, ti * ti);
+        normal += basis * basis.transpose();
+        rhs += basis * yi;
+    }
+    let Some(c) = normal.lu().solve(&rhs) else { return 0.0 };
+    t.iter().zip(y).map(|(&ti, &yi)| (yi - (c[0] + c[1] * ti + c[2] * ti * ti)).powi(2)).sum()
+}
+
+/// A robot's pose at rest from measurements `(x, y, θ)` taken before it first moved: the
+/// mean (circular for θ), with the half-width of its 95 % interval per coordinate given
+/// the noise `sigma_xy`, `sigma_theta`.
+pub fn resting_pose(
+    samples: &[(f64, f64, f64)],
+    sigma_xy: f64,
+    sigma_theta: f64,
+) -> Option<([f64; 3], [f64; 3])> {
+    if samples.is_empty() {
+        return None;
+    }
+    let n = samples.len() as f64;
+    let x = samples.iter().map(|s| s.0).sum::<f64>() / n;
+    let y = samples.iter().map(|s| s.1).sum::<f64>() / n;
+    let (s, c) = samples.iter().fold((0.0, 0.0), |(s, c), p| (s + p.2.sin(), c + p.2.cos()));
+    let half_xy = Z95 * sigma_xy / n.sqrt();
+    Some(([x, y, s.atan2(c)], [half_xy, half_xy, Z95 * sigma_theta / n.sqrt()]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_ends_bracket_the_truth_from_evenly_spread_samples() {
+        // 101 samples evenly over [0.04, 0.07]: range 0.03, gap 0.0003.
+        let samples: Vec<f64> = (0..=100).map(|i| 0.04 + 0.0003 * i as f64).collect();
+        let f = uniform(&samples).unwrap();
+        assert!((f.min - 0.0397).abs() < 1e-12 && (f.max - 0.0703).abs() < 1e-12, "{f:?}");
+        // 0.05^(−1/101) − 1 = e^(2.995732/101) − 1 = 0.0301050: the interval reaches
+        // 0.03 × that beyond each end.
+        assert!((f.max_interval.1 - (0.07 + 0.03 * 0.030_105_0)).abs() < 1e-8, "{f:?}");
+        assert!(uniform(&[1.0]).is_none());
+    }
+
+    #[test]
+    fn many_uniform_samples_and_a_few_outliers_give_the_ends_and_the_tail_s_share() {
+        // 2000 samples evenly over [0.005, 0.02] and 10 outliers at 0.1 (0.5 %).
+        let mut samples: Vec<f64> = (0..2000).map(|i| 0.005 + 0.015 * i as f64 / 1999.0).collect();
+        samples.extend([0.1; 10]);
+        let f = uniform(&samples).unwrap();
+        assert!((f.min - 0.005).abs() < 3e-4 && (f.max - 0.02).abs() < 3e-4, "{f:?}");
+        assert!(f.min_interval.0 <= f.min && f.min <= f.min_interval.1, "{f:?}");
+        assert!(f.max_interval.0 <= f.max && f.max <= f.max_interval.1, "{f:?}");
+        assert!((f.outside - 10.0 / 2010.0).abs() < 1e-12 && f.largest == 0.1, "{f:?}");
+    }
+
+    #[test]
+    fn a_proportion_s_interval_is_wilson_s() {
+        // 5 of 100: Wilson's 95 % interval is 0.0215–0.1118 (worked by hand).
+        let (p, lo, hi) = proportion(5, 100).unwrap();
+        assert_eq!(p, 0.05);
+        assert!((lo - 0.02154).abs() < 1e-4 && (hi - 0.11175).abs() < 1e-4, "{lo} {hi}");
+        let (_, lo0, hi0) = proportion(0, 1000).unwrap();
+        // None of 1000: the upper end is z²/(n + z²) = 3.8415/1003.84 = 0.003827.
+        assert!(lo0 < 1e-12 && (hi0 - 0.003_827).abs() < 1e-6, "{lo0} {hi0}");
+    }
+
+    /// Standard normal draws (Box–Muller on ChaCha8 from a fixed seed).
+    fn normals(seed: u64) -> impl FnMut() -> f64 {
+        use rand_core::{RngCore, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        move || {
+            let u = |r: &mut rand_chacha::ChaCha8Rng| (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
+            let (u1, u2) = (u(&mut rng).max(1e-300), u(&mut rng));
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        }
+    }
+
+    #[test]
+    fn the_noise_of_a_curving_path_is_what_the_local_fits_leave() {
+        // A robot on a circle of radius 1 m at 0.2 m/s, measured every 10 ms with white
+        // noise of 1 cm on x, y and 2 cm on θ: 100 windows, 1200 and 600 degrees of
+        // freedom, so the estimates are within a few % (the interval says how many).
+        let mut z = normals(7);
+        let samples: Vec<(f64, f64, f64, f64)> = (0..900)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                let theta =
+                    crate::controller::angle::wrap(0.2 * t + std::f64::consts::FRAC_PI_2 + 0.02 * z());
+                ((t), (0.2 * t).cos() + 0.01 * z(), (0.2 * t).sin() + 0.01 * z(), theta)
+            })
+            .collect();
+        let (xy, theta) = noise(&samples);
+        let (xy, theta) = (xy.unwrap(), theta.unwrap());
+        assert_eq!((xy.dof, theta.dof), (2 * 100 * 6, 100 * 6));
+        assert!(xy.interval.0 < 0.01 && 0.01 < xy.interval.1, "{xy:?}");
+        assert!(theta.interval.0 < 0.02 && 0.02 < theta.interval.1, "{theta:?}");
+        assert!((xy.sigma / 0.01 - 1.0).abs() < 0.08 && (theta.sigma / 0.02 - 1.0).abs() < 0.1);
+        // Measurements a second apart make no window.
+        let sparse: Vec<_> = samples.iter().step_by(100).copied().collect();
+        assert_eq!(noise(&sparse), (None, None));
+    }
+
+    #[test]
+    fn a_resting_pose_is_the_mean_and_its_heading_is_circular() {
+        let samples = [(1.0, 2.0, 3.1), (1.2, 2.2, -3.1)];
+        let (pose, half) = resting_pose(&samples, 0.01, 0.02).unwrap();
+        assert!((pose[0] - 1.1).abs() < 1e-12 && (pose[1] - 2.1).abs() < 1e-12);
+        assert!((pose[2].abs() - std::f64::consts::PI).abs() < 1e-9, "across ±π: {}", pose[2]);
+        assert!((half[0] - Z95 * 0.01 / 2f64.sqrt()).abs() < 1e-15);
+    }
+}

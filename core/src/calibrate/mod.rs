@@ -1,0 +1,456 @@
+//! Calibration: the world a field experiment ran in, estimated from its recording alone
+//! (docs/CALIBRATION.md). [`evidence`] gathers what the recording says, [`estimate`] and
+//! [`servo`] fit each part of the world, and [`calibrate`] puts them into a [`Calibration`]:
+//! every value with its interval, sample count and method, what could not be identified,
+//! a check of the fit, advice on the Centre's settings, and the scenario with the fitted
+//! world that resimulation runs on.
+
+pub mod estimate;
+pub mod evidence;
+pub mod servo;
+
+use crate::config::Config;
+use crate::recording::replay::Source;
+use crate::recording::LogError;
+use crate::recording::WorldKind;
+use evidence::{Evidence, Seen};
+use serde::Serialize;
+use std::path::Path;
+
+/// One fitted part of the world.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Parameter {
+    /// The scenario key it sets (`world.noise_xy`, `robots.0.initial.x`, …), or for what
+    /// the world holds only combined, the link's own name (`link.uplink_loss`).
+    pub key: String,
+    /// The value used in the calibrated scenario: the fit, or the scenario's own when
+    /// the data cannot identify it.
+    pub value: f64,
+    /// The 95 % interval of the fit; `None` when not identified.
+    pub interval: Option<(f64, f64)>,
+    /// Samples it rests on.
+    pub samples: usize,
+    /// How it was estimated, or why it could not be.
+    pub method: String,
+    /// True when fitted from the recording; false when the scenario's value was kept.
+    pub identified: bool,
+    /// Its unit.
+    pub unit: &'static str,
+}
+
+/// The calibration of one field recording.
+#[derive(Debug, Clone, Serialize)]
+pub struct Calibration {
+    /// The recording.
+    pub source: String,
+    /// Every parameter, fitted or kept.
+    pub parameters: Vec<Parameter>,
+    /// Whether the world model fits the recording, in one sentence.
+    pub fit_check: FitCheck,
+    /// Where the evidence contradicts the Centre's own settings.
+    pub advice: Vec<String>,
+    /// The recorded scenario with the fitted world and initial poses.
+    #[serde(skip)]
+    pub config: Config,
+}
+
+/// The model's fit to the recording.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FitCheck {
+    /// Mean squared position residual of the replayed paths over the noise variance
+    /// (about 1 when the model fits); `None` when no path could be replayed.
+    pub residual_ratio: Option<f64>,
+    /// True when the ratio is below [`FitCheck::TRUSTED_BELOW`] and no distribution
+    /// misses its samples.
+    pub fits: bool,
+    /// What it means for a prediction.
+    pub verdict: String,
+    /// Each part of the model the samples contradict, in a sentence.
+    pub misfits: Vec<String>,
+}
+
+impl FitCheck {
+    /// A share of delay samples beyond the fitted uniform's ends (by 5 % of its width)
+    /// above this is a tail the model does not have: a uniform has none.
+    pub const TAIL_SHARE: f64 = 0.005;
+
+    /// A residual ratio above this says the motion model (unicycle, first-order servo,
+    /// commands applied as acknowledged) misses something the robots did.
+    pub const TRUSTED_BELOW: f64 = 2.0;
+}
+
+impl Calibration {
+    /// One line for a derived recording's provenance: what was fitted and how it fits.
+    pub fn summary(&self) -> String {
+        let fitted: Vec<String> = self
+            .parameters
+            .iter()
+            .filter(|p| p.identified && p.key.starts_with("world."))
+            .map(|p| format!("{} = {:.6}", p.key, p.value))
+            .collect();
+        format!("calibrated from the source: {}; fit: {}", fitted.join(", "), self.fit_check.verdict)
+    }
+}
+
+/// Why a recording cannot be calibrated.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// It cannot be read.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// A simulated recording knows its world already.
+    #[error("{0}: a simulated recording needs no calibration: its world is in its scenario (formlog info shows it)")]
+    Simulated(String),
+    /// Nothing to fit from.
+    #[error("{path}: {missing}; calibration needs a field recording of format 4 or later with measurements of every robot")]
+    Missing {
+        /// The recording.
+        path: String,
+        /// What it lacks.
+        missing: String,
+    },
+}
+
+/// Calibrates the field recording at `path`.
+pub fn calibrate(path: &Path) -> Result<Calibration, CalibrationError> {
+    let src = crate::recording::replay::source(path)?;
+    if src.run.world == WorldKind::Simulation {
+        return Err(CalibrationError::Simulated(path.display().to_string()));
+    }
+    let e = Evidence::read(&src)?;
+    let missing = |missing: String| CalibrationError::Missing { path: path.display().to_string(), missing };
+    if !e.has_link_records() {
+        return Err(missing("no /network/counts (a recording older than format 4)".into()));
+    }
+    if let Some(i) = e.measurements.iter().position(Vec::is_empty) {
+        return Err(missing(format!("no measurement of robot {}", i + 1)));
+    }
+    Ok(fit(&src, &e))
+}
+
+/// Fits every part of the world of `src` from `e`.
+fn fit(src: &Source, e: &Evidence) -> Calibration {
+    let mut cfg = src.config.clone();
+    let ns = |t: u64| t as f64 * 1e-9;
+    // Delays: a measurement's readiness after acquisition (both on the camera's clock),
+    // and its travel to the Centre.
+    let all: Vec<&Seen> = e.measurements.iter().flatten().collect();
+    let sensor: Vec<f64> =
+        all.iter().map(|s| ns(s.sent_ns.saturating_sub(s.measurement.acquired_at_ns))).collect();
+    let network: Vec<f64> = all.iter().map(|s| ns(s.received_ns.saturating_sub(s.sent_ns))).collect();
+    let mut f = Findings::default();
+    let what = ("sensor delays", "acquisition to sending, U[min, max]", "measurements were ready");
+    if let Some((min, max)) = f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
+    {
+        (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (min, Some(max));
+    }
+    let what =
+        ("network delays", "camera's send to the Centre's read, U[min, max]", "measurements travelled");
+    if let Some((min, max)) =
+        f.delay("world.network_delay", ("delays.tau_t", cfg.delays.tau_t), &network, what)
+    {
+        (cfg.world.network_delay_min, cfg.world.network_delay_max) = (min, Some(max));
+    }
+    let Findings { mut parameters, misfits, mut advice } = f;
+    let loss = losses(e);
+    cfg.world.loss = loss.last().expect("world.loss comes last").value;
+    parameters.extend(loss);
+    let (noise_xy, noise_theta) = noise(e, &cfg);
+    cfg.world.noise_xy = noise_xy.value;
+    cfg.world.noise_theta = noise_theta.value;
+    let poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
+    parameters.extend([noise_xy.clone(), noise_theta]);
+    parameters.extend(poses);
+    let servo = servo::fit(&cfg, e, noise_xy.value);
+    let (servo_parameter, mut fit_check) = servo_parameter(servo, &cfg);
+    if !misfits.is_empty() {
+        fit_check.fits = false;
+        fit_check.verdict += "; but the delays do not fit their uniform model (below): predictions of late measurements should not be trusted";
+    }
+    fit_check.misfits = misfits;
+    cfg.world.servo_tau = servo_parameter.value;
+    if servo_parameter.identified {
+        advice.extend(servo_advice(cfg.delays.tau_r, &servo_parameter));
+    }
+    parameters.push(servo_parameter);
+    Calibration { source: src.path.display().to_string(), parameters, fit_check, advice, config: cfg }
+}
+
+/// What the fits found so far: parameters, misfits, advice.
+#[derive(Default)]
+struct Findings {
+    parameters: Vec<Parameter>,
+    misfits: Vec<String>,
+    advice: Vec<String>,
+}
+
+impl Findings {
+    /// Fits the delay `prefix`_{min,max} to `samples` against the Centre's `bound`; the
+    /// fitted ends. `what`: (the samples' name, the method, what the advice says they did).
+    fn delay(
+        &mut self,
+        prefix: &str,
+        (bound_key, bound): (&str, f64),
+        samples: &[f64],
+        (name, method, did): (&str, &str, &str),
+    ) -> Option<(f64, f64)> {
+        let f = estimate::uniform(samples)?;
+        self.misfits.extend(tail(name, &f));
+        self.parameters.extend(uniform_parameters(prefix, &f, method));
+        self.advice.extend(bound_advice(bound_key, bound, &f, did));
+        Some((f.min, f.max))
+    }
+}
+
+/// A sentence when the samples have a tail the fitted uniform does not.
+fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
+    (f.outside > FitCheck::TAIL_SHARE).then(|| {
+        format!(
+            "{what}: {:.2} % of {} samples lie beyond the fitted {:.1}–{:.1} ms, up to {:.1} ms (a heavy tail)",
+            f.outside * 100.0,
+            f.n,
+            f.min * 1e3,
+            f.max * 1e3,
+            f.largest * 1e3
+        )
+    })
+}
+
+fn uniform_parameters(prefix: &str, f: &estimate::UniformFit, method: &str) -> [Parameter; 2] {
+    let p = |end: &str, value, interval| Parameter {
+        key: format!("{prefix}_{end}"),
+        value,
+        interval: Some(interval),
+        samples: f.n,
+        method: method.to_string(),
+        identified: true,
+        unit: "s",
+    };
+    [p("min", f.min, f.min_interval), p("max", f.max, f.max_interval)]
+}
+
+/// Advice when the Centre's bound `key` = `bound` is below what was observed, or far above.
+fn bound_advice(key: &str, bound: f64, f: &estimate::UniformFit, what: &str) -> Option<String> {
+    let ms = |s: f64| s * 1e3;
+    if f.max_interval.0 > 1.05 * bound {
+        Some(format!(
+            "{key} = {} ms but {what} up to {:.1} ms: the Centre compensates too little (late measurements count as unmeasured)",
+            ms(bound),
+            ms(f.max_interval.0)
+        ))
+    } else if f.max_interval.1 < 0.75 * bound {
+        Some(format!(
+            "{key} = {} ms but 99 % of {what} within {:.1} ms (all within {:.1} ms): a smaller {key} updates sooner",
+            ms(bound),
+            ms(f.p99),
+            ms(f.max_interval.0)
+        ))
+    } else {
+        None
+    }
+}
+
+/// The link's losses: the uplink's (devices → Centre) from the gaps in the devices'
+/// sequence numbers; the downlink's from the commands without acks given it, since
+/// 1 − unacked = (1 − down)(1 − up); and the world's one per-message `loss`, whose round
+/// trip survives as the link's did: 1 − loss = √((1 − up)(1 − down)).
+fn losses(e: &Evidence) -> Vec<Parameter> {
+    let counts = e.counts.as_ref().expect("checked by calibrate");
+    let missing: u64 = counts.devices.iter().map(|d| d.missing).sum();
+    let accepted: u64 = counts.devices.iter().map(|d| d.accepted).sum();
+    let up = estimate::proportion(missing, missing + accepted).unwrap_or((0.0, 0.0, 1.0));
+    let tracked: Vec<_> = e.commands.iter().flatten().filter_map(|c| c.ack.as_ref()).collect();
+    let unacked = tracked.iter().filter(|a| a.acked_at_ns.is_none()).count() as u64;
+    let f = estimate::proportion(unacked, tracked.len() as u64).unwrap_or((0.0, 0.0, 1.0));
+    let down = |f: f64, up: f64| (1.0 - (1.0 - f) / (1.0 - up)).clamp(0.0, 1.0);
+    let world = |up: f64, down: f64| 1.0 - ((1.0 - up) * (1.0 - down)).sqrt();
+    let d = (down(f.0, up.0), down(f.1, up.2), down(f.2, up.1));
+    let fraction = |key: &str, (v, lo, hi): (f64, f64, f64), n: usize, method: &str| Parameter {
+        key: key.into(),
+        value: v,
+        interval: Some((lo, hi)),
+        samples: n,
+        method: method.into(),
+        identified: n > 0,
+        unit: "",
+    };
+    let n_up = (missing + accepted) as usize;
+    vec![
+        fraction("link.uplink_loss", up, n_up, "devices' datagrams missing from their sequence numbers"),
+        fraction("link.downlink_loss", d, tracked.len(), "commands without acks, less the uplink's share"),
+        fraction(
+            "world.loss",
+            (world(up.0, d.0), world(up.1, d.1), world(up.2, d.2)),
+            n_up.min(tracked.len()),
+            "per message, so that a round trip survives as the link's did",
+        ),
+    ]
+}
+
+/// The camera noise from local fits of every robot's measurements, or the scenario's
+/// values when they are too sparse.
+fn noise(e: &Evidence, cfg: &Config) -> (Parameter, Parameter) {
+    let (mut rss, mut dof) = ([0.0; 2], [0usize; 2]);
+    for seen in &e.measurements {
+        let samples: Vec<(f64, f64, f64, f64)> = seen
+            .iter()
+            .map(|s| {
+                let p = &s.measurement.pose;
+                (s.measurement.acquired_at_ns as f64 * 1e-9, p.x, p.y, p.theta)
+            })
+            .collect();
+        let (xy, theta) = estimate::noise(&samples);
+        for (k, s) in [xy, theta].into_iter().enumerate() {
+            if let Some(s) = s {
+                rss[k] += s.sigma * s.sigma * s.dof as f64;
+                dof[k] += s.dof;
+            }
+        }
+    }
+    let method =
+        format!("residuals of quadratics through {} consecutive measurements within 0.2 s", estimate::WINDOW);
+    let param = |k: usize, key: &str, kept: f64, unit| {
+        let pooled = (dof[k] > 0).then(|| (rss[k] / dof[k] as f64).sqrt());
+        match pooled {
+            Some(sigma) => {
+                let rel = 1.96 / (2.0 * dof[k] as f64).sqrt();
+                Parameter {
+                    key: key.into(),
+                    value: sigma,
+                    interval: Some((sigma * (1.0 - rel), sigma * (1.0 + rel))),
+                    samples: dof[k],
+                    method: method.clone(),
+                    identified: true,
+                    unit,
+                }
+            }
+            None => not_identified(
+                key,
+                kept,
+                unit,
+                "measurements too sparse for local fits (self-triggered control)",
+            ),
+        }
+    };
+    (
+        param(0, "world.noise_xy", cfg.world.noise_xy, "m"),
+        param(1, "world.noise_theta", cfg.world.noise_theta, "rad"),
+    )
+}
+
+fn not_identified(key: &str, kept: f64, unit: &'static str, why: &str) -> Parameter {
+    Parameter {
+        key: key.into(),
+        value: kept,
+        interval: None,
+        samples: 0,
+        method: format!("not identified: {why}; the scenario's value is kept"),
+        identified: false,
+        unit,
+    }
+}
+
+/// Each robot's initial pose: the mean of its measurements acquired before its first
+/// command applied (it stood still), written into `cfg`.
+fn initial_poses(e: &Evidence, cfg: &mut Config, sigma_xy: f64, sigma_theta: f64) -> Vec<Parameter> {
+    let mut out = Vec::new();
+    for (i, seen) in e.measurements.iter().enumerate() {
+        let first_move = e.commands[i]
+            .iter()
+            .filter(|c| c.command.v != 0.0 || c.command.omega != 0.0)
+            .map(|c| c.ack.as_ref().and_then(|a| a.applied_at_ns).unwrap_or(c.command.apply_at_ns))
+            .min()
+            .unwrap_or(u64::MAX);
+        let still: Vec<(f64, f64, f64)> = seen
+            .iter()
+            .filter(|s| s.measurement.acquired_at_ns < first_move)
+            .map(|s| (s.measurement.pose.x, s.measurement.pose.y, s.measurement.pose.theta))
+            .collect();
+        let Some((pose, half)) = estimate::resting_pose(&still, sigma_xy, sigma_theta) else {
+            for (k, name) in ["x", "y", "theta"].iter().enumerate() {
+                let key = format!("robots.{i}.initial.{name}");
+                let unit = if k == 2 { "rad" } else { "m" };
+                out.push(not_identified(
+                    &key,
+                    cfg.robots[i].initial[k],
+                    unit,
+                    "no measurement before it first moved",
+                ));
+            }
+            continue;
+        };
+        cfg.robots[i].initial = pose;
+        for (k, name) in ["x", "y", "theta"].iter().enumerate() {
+            out.push(Parameter {
+                key: format!("robots.{i}.initial.{name}"),
+                value: pose[k],
+                interval: Some((pose[k] - half[k], pose[k] + half[k])),
+                samples: still.len(),
+                method: "mean of its measurements before it first moved".into(),
+                identified: true,
+                unit: if k == 2 { "rad" } else { "m" },
+            });
+        }
+    }
+    out
+}
+
+fn servo_parameter(servo: Option<servo::ServoFit>, cfg: &Config) -> (Parameter, FitCheck) {
+    let kept = cfg.world.servo_tau;
+    let Some(s) = servo else {
+        let p = not_identified("world.servo_tau", kept, "s", "no command followed by a measurement");
+        let check = FitCheck {
+            residual_ratio: None,
+            fits: false,
+            verdict: "no path could be replayed".into(),
+            misfits: Vec::new(),
+        };
+        return (p, check);
+    };
+    let fits = s.residual_ratio < FitCheck::TRUSTED_BELOW;
+    let verdict = if fits {
+        format!(
+            "the replayed paths fit the measurements (residual {:.2}× the noise variance)",
+            s.residual_ratio
+        )
+    } else {
+        format!(
+            "the replayed paths miss the measurements by {:.1}× the noise variance: the world model does not fit this run, so predictions from it should not be trusted",
+            s.residual_ratio
+        )
+    };
+    let check = FitCheck { residual_ratio: Some(s.residual_ratio), fits, verdict, misfits: Vec::new() };
+    let bounded = s.interval.0 > 0.002 * 1.01 && s.interval.1 < 2.0 * 0.99;
+    let p = if bounded {
+        Parameter {
+            key: "world.servo_tau".into(),
+            value: s.tau,
+            interval: Some(s.interval),
+            samples: s.samples,
+            method: "least squares of the paths replayed through every command, as acknowledged".into(),
+            identified: true,
+            unit: "s",
+        }
+    } else {
+        not_identified(
+            "world.servo_tau",
+            kept,
+            "s",
+            "the paths do not bound it (few commands, or little motion)",
+        )
+    };
+    (p, check)
+}
+
+fn servo_advice(tau_r: f64, p: &Parameter) -> Option<String> {
+    let (lo, hi) = p.interval?;
+    (tau_r < lo || tau_r > hi).then(|| {
+        format!(
+            "delays.tau_r = {} ms but the robots' servo time constant is {:.0} ms (95 %: {:.0}–{:.0} ms)",
+            tau_r * 1e3,
+            p.value * 1e3,
+            lo * 1e3,
+            hi * 1e3
+        )
+    })
+}

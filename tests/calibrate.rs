@@ -1,0 +1,129 @@
+//! `formlog calibrate` against known truth: `formlog emulate` plays a world we choose, a
+//! short periodic capture records it, and the calibration must recover that world within
+//! its intervals and the bounds; the calibrated scenario runs; a resimulation of
+//! the capture runs on it; bad inputs get one line. Short captures and loose bounds, fit
+//! for a 2-core CI machine (the full recovery grid is bench/calibration.sh).
+
+mod common;
+use common::*;
+use serde_json::Value;
+use std::path::Path;
+use std::process::Stdio;
+
+/// The world the emulator plays: noise, servo, delays and uplink loss off the scenario's.
+const TRUTH: [(&str, f64); 6] = [
+    ("world.noise_xy", 0.02),
+    ("world.noise_theta", 0.03),
+    ("world.servo_tau", 0.2),
+    ("world.sensor_delay_min", 0.05),
+    ("world.network_delay_min", 0.005),
+    ("world.loss", 0.05),
+];
+
+/// Captures `seconds` of periodic control of field-loopback against the emulated TRUTH.
+fn capture(dir: &Path, seconds: u32) -> std::path::PathBuf {
+    let mut sets = free_ports();
+    sets.push(format!("run.duration={seconds}"));
+    let mut world = sets.clone();
+    world.extend(TRUTH.iter().map(|(k, v)| format!("{k}={v}")));
+    let emulator = formlog()
+        .args(field_args("emulate", &world, &[]))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = dir.join("captured.mcap");
+    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", out.to_str().unwrap()]));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(emulator.wait_with_output().unwrap().status.success());
+    out
+}
+
+fn parameter<'a>(cal: &'a Value, key: &str) -> &'a Value {
+    cal["parameters"].as_array().unwrap().iter().find(|p| p["key"] == key).unwrap_or_else(|| panic!("{key}"))
+}
+
+#[test]
+fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let captured = capture(dir.path(), 12);
+    let world = dir.path().join("world.toml");
+    let o = run(&["calibrate", captured.to_str().unwrap(), "--out", world.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let cal = json(&o);
+    let value = |key: &str| parameter(&cal, key)["value"].as_f64().unwrap();
+    let within = |key: &str, truth: f64, tolerance: f64| {
+        let p = parameter(&cal, key);
+        assert_eq!(p["identified"], true, "{p}");
+        assert!(
+            (value(key) - truth).abs() <= tolerance,
+            "{key}: {} against the truth {truth} ± {tolerance}",
+            p
+        );
+    };
+    // The bounds: noise ±15 %, delays ±2 ms, loss ±2 points, servo ±15 %.
+    within("world.noise_xy", 0.02, 0.003);
+    within("world.noise_theta", 0.03, 0.0045);
+    within("world.sensor_delay_min", 0.05, 0.002);
+    within("world.sensor_delay_max", 0.07, 0.002);
+    within("world.network_delay_min", 0.005, 0.002);
+    within("world.network_delay_max", 0.02, 0.002);
+    within("link.uplink_loss", 0.05, 0.02);
+    within("link.downlink_loss", 0.0, 0.02);
+    within("world.servo_tau", 0.2, 0.03);
+    // The emulator's robots start where the scenario says: every initial pose recovered.
+    let scenario = [[-2.7, -0.21, 0.0], [-1.84, 0.34, 0.0], [-1.71, -0.78, 0.0]];
+    for (i, pose) in scenario.iter().enumerate() {
+        for (k, name) in ["x", "y", "theta"].iter().enumerate() {
+            within(&format!("robots.{i}.initial.{name}"), pose[k], 0.03);
+        }
+    }
+    assert!(cal["fit_check"]["residual_ratio"].as_f64().unwrap() < 2.0, "{}", cal["fit_check"]);
+    // The world file is a scenario with the fitted values, the evidence in its comments.
+    let text = std::fs::read_to_string(&world).unwrap();
+    assert!(text.starts_with("# formlog scenario calibrated from"), "{text}");
+    let table: toml::Table = text.parse().unwrap();
+    let fitted = table["world"]["noise_xy"].as_float().unwrap();
+    assert_eq!(fitted, value("world.noise_xy"));
+    let o = run(&["compare", "--scenario", world.to_str().unwrap(), "--set", "run.duration=4", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "the calibrated scenario runs: {}", stderr(&o));
+    // A resimulation of the capture runs on the calibrated world and says so.
+    let cf = dir.path().join("cf.mcap");
+    let o = run(&[
+        "replay",
+        captured.to_str().unwrap(),
+        "--strategy",
+        "centralized",
+        "--out",
+        cf.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let info = json(&run(&["info", cf.to_str().unwrap(), "--json"]));
+    let provenance = info["run"]["provenance"]["calibration"].as_str().unwrap_or_default().to_string();
+    assert!(provenance.starts_with("calibrated from the source: world.sensor_delay_min"), "{info}");
+    assert_eq!(info["run"]["scenario"]["world"]["noise_xy"].as_f64(), Some(value("world.noise_xy")));
+}
+
+#[test]
+fn recordings_that_cannot_be_calibrated_get_one_line_and_nothing_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = record(dir.path(), "sim.mcap", &["--set", "run.duration=2"]);
+    let world = dir.path().join("world.toml");
+    let o = run(&["calibrate", sim.to_str().unwrap(), "--out", world.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("a simulated recording needs no calibration"), "{}", stderr(&o));
+    assert_eq!(stderr(&o).lines().count(), 1, "{}", stderr(&o));
+    assert!(!world.exists());
+    // A simulation relabelled as a field run has no link records: said, named.
+    let field = dir.path().join("field.mcap");
+    with_run_keys(&sim, &field, &[("world", "field")]);
+    let o = run(&["calibrate", field.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("no /network/counts (a recording older than format 4)"), "{}", stderr(&o));
+    // An existing --out is kept without --force.
+    std::fs::write(&world, "mine").unwrap();
+    let o = run(&["calibrate", field.to_str().unwrap(), "--out", world.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("already exists; pass --force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&world).unwrap(), "mine");
+}
