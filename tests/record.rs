@@ -15,13 +15,13 @@ fn schema_dir() -> PathBuf {
 #[test]
 fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
     let dir = tempfile::tempdir().unwrap();
-    let schemas: BTreeMap<String, jsonschema::Validator> = std::fs::read_dir(schema_dir())
+    let schemas: BTreeMap<String, schema::Validator> = std::fs::read_dir(schema_dir())
         .unwrap()
         .map(|e| {
             let p = e.unwrap().path();
             let name = p.file_stem().unwrap().to_str().unwrap().to_string();
             let schema: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
-            (name, jsonschema::validator_for(&schema).unwrap())
+            (name, schema::Validator::new(&schema).unwrap())
         })
         .collect();
     for strategy in ["periodic", "centralized", "decentralized"] {
@@ -88,7 +88,7 @@ fn every_strategy_records_valid_messages_consistent_with_its_metrics() {
 /// Validates every message of a recording against its checked-in schema; returns the count.
 fn validate_every_message(
     f: &Path,
-    schemas: &BTreeMap<String, jsonschema::Validator>,
+    schemas: &BTreeMap<String, schema::Validator>,
     schema_of: &BTreeMap<String, String>,
 ) -> u64 {
     let cat = run(&["cat", f.to_str().unwrap()]);

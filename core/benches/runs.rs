@@ -26,57 +26,112 @@
 //!
 //! `bench/montecarlo.sh` measures the same study end to end through the CLI, with one
 //! thread and with all cores, and prints the parallel speed-up.
+//!
+//! The harness is this file's own (no criterion: see docs/ARCHITECTURE.md, "Dependencies"):
+//! a warm-up, then a fixed number of samples of equal iteration counts (criterion's "flat"
+//! sampling), each timed with [`Instant`]; it prints the fastest, median and slowest
+//! sample's time per iteration, and the mean ± standard deviation. An argument that is no
+//! flag selects the benchmarks whose name contains it.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use formlog_core::config::{self, Config};
 use formlog_core::run;
 use formlog_core::sim::monte_carlo;
 use formlog_core::NullSink;
 use formlog_core::Strategy;
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Loads a built-in scenario with no overrides.
 fn scenario(name: &str) -> Config {
     config::load(name, &[]).unwrap_or_else(|e| panic!("built-in scenario {name}: {e}"))
 }
 
-/// One full run per strategy, for each built-in scenario.
-fn single_runs(c: &mut Criterion) {
-    let mut group = c.benchmark_group("run");
-    // A run takes 5–100 ms (periodic is the slow one): linear sampling with 100 samples
-    // would take minutes, so take 20 samples of equal iteration counts.
-    group.sample_size(20);
-    group.sampling_mode(SamplingMode::Flat);
-    group.measurement_time(Duration::from_secs(10));
+/// How one benchmark is sampled.
+struct Sampling {
+    /// Timed samples, each of the same number of iterations.
+    samples: usize,
+    /// About how long all samples take together (sets the iterations per sample).
+    measurement: Duration,
+    /// How long the benchmark runs untimed first (at least one iteration).
+    warm_up: Duration,
+}
+
+/// A duration in the unit that suits it.
+fn show(seconds: f64) -> String {
+    match seconds {
+        s if s >= 1.0 => format!("{s:.3} s"),
+        s if s >= 1e-3 => format!("{:.3} ms", s * 1e3),
+        s => format!("{:.3} µs", s * 1e6),
+    }
+}
+
+/// Runs `f` as `sampling` says, when `name` passes the filter, and prints one line.
+fn bench(filter: Option<&str>, name: &str, sampling: &Sampling, mut f: impl FnMut()) {
+    if filter.is_some_and(|f| !name.contains(f)) {
+        return;
+    }
+    let start = Instant::now();
+    let mut warm = 0u32;
+    while warm == 0 || start.elapsed() < sampling.warm_up {
+        f();
+        warm += 1;
+    }
+    let estimate = start.elapsed().as_secs_f64() / f64::from(warm);
+    let per_sample = sampling.measurement.as_secs_f64() / sampling.samples as f64;
+    let iterations = ((per_sample / estimate).floor() as u32).max(1);
+    let mut times: Vec<f64> = (0..sampling.samples)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..iterations {
+                f();
+            }
+            t.elapsed().as_secs_f64() / f64::from(iterations)
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let n = times.len() as f64;
+    let mean = times.iter().sum::<f64>() / n;
+    let sd = (times.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let median = times[times.len() / 2];
+    println!(
+        "{name:<30}time:   [{} {} {}]   mean {} ± {} ({} samples × {iterations})",
+        show(times[0]),
+        show(median),
+        show(times[times.len() - 1]),
+        show(mean),
+        show(sd),
+        times.len()
+    );
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; the first argument that is no flag is the filter.
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let filter = args.iter().find(|a| !a.starts_with('-')).map(String::as_str);
+
+    // One full run per strategy, for each built-in scenario. A run takes 5–100 ms
+    // (periodic is the slow one): 20 samples of equal iteration counts, about 10 s.
+    let single =
+        Sampling { samples: 20, measurement: Duration::from_secs(10), warm_up: Duration::from_secs(3) };
     for name in ["paper-lab", "paper-sim"] {
         let cfg = scenario(name);
         for strategy in Strategy::ALL {
-            group.bench_with_input(BenchmarkId::new(name, strategy.name()), &strategy, |b, &s| {
-                b.iter(|| {
-                    let out = run(black_box(&cfg), s, &mut NullSink).expect("a null sink never fails");
-                    black_box(out.metrics)
-                })
+            bench(filter, &format!("run/{name}/{}", strategy.name()), &single, || {
+                let out = run(black_box(&cfg), strategy, &mut NullSink).expect("a null sink never fails");
+                black_box(out.metrics);
             });
         }
     }
-    group.finish();
-}
 
-/// The 100-run × 3-strategy Monte Carlo study of paper-lab (Table 2), in parallel.
-fn study(c: &mut Criterion) {
+    // The 100-run × 3-strategy Monte Carlo study of paper-lab (Table 2), in parallel:
+    // seconds per iteration, so 10 samples of one iteration each.
     let cfg = scenario("paper-lab");
-    let mut group = c.benchmark_group("monte_carlo");
-    // Seconds per iteration: criterion's minimum of 10 samples, one iteration each.
-    group.sample_size(10);
-    group.sampling_mode(SamplingMode::Flat);
-    group.measurement_time(Duration::from_secs(60));
-    group.warm_up_time(Duration::from_secs(1));
-    group.bench_function("paper-lab/100x3", |b| {
-        b.iter(|| black_box(monte_carlo(black_box(&cfg), &Strategy::ALL, 100, 2.0, &|| {})))
+    let study =
+        Sampling { samples: 10, measurement: Duration::from_secs(60), warm_up: Duration::from_secs(1) };
+    bench(filter, "monte_carlo/paper-lab/100x3", &study, || {
+        black_box(
+            monte_carlo(black_box(&cfg), &Strategy::ALL, 100, 2.0, &|| {})
+                .expect("a study of the built-in scenario runs"),
+        );
     });
-    group.finish();
 }
-
-criterion_group!(benches, single_runs, study);
-criterion_main!(benches);

@@ -1,6 +1,7 @@
 //! Helpers shared by the end-to-end tests: run the binary, record, rewrite a recording.
 #![allow(dead_code)] // each test file uses a part
 
+pub mod schema;
 pub mod svg;
 
 use serde_json::Value;
@@ -218,10 +219,19 @@ pub fn field_args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> V
     a
 }
 
-/// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports.
+/// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports,
+/// none of them one of field-loopback's own (47800–47823, which the README's capture uses,
+/// in tests/readme.rs, maybe at the same time: the tests share one binary).
 pub fn free_ports() -> Vec<String> {
-    let sockets: Vec<std::net::UdpSocket> =
-        (0..8).map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap()).collect();
+    let mut sockets: Vec<std::net::UdpSocket> = Vec::new();
+    let mut passed_over = Vec::new();
+    while sockets.len() < 8 {
+        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        match s.local_addr().unwrap().port() {
+            47800..=47823 => passed_over.push(s),
+            _ => sockets.push(s),
+        }
+    }
     let port = |i: usize| sockets[i].local_addr().unwrap().port();
     let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
     sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));

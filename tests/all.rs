@@ -1,0 +1,67 @@
+//! The cli crate's integration tests, as one test binary: each file of tests/ is a module
+//! of it (the files stay where they are, each as written for a binary of its own). One
+//! binary is linked once instead of twenty times, and its tests share the two cores: a long
+//! one (the README's commands) runs beside the others instead of after them (docs/
+//! ARCHITECTURE.md, "Build and test time").
+//!
+//! Select tests by module: `cargo test --release --test all field::` runs tests/field.rs.
+//! A new test file joins here (`every_test_file_is_a_module_of_this_binary` checks it).
+
+// Each file declares `mod common;` for itself, as it did in its own binary: tests/common
+// is compiled once per file that uses it.
+#![allow(clippy::duplicate_mod)]
+
+#[path = "cli.rs"]
+mod cli;
+#[path = "diff.rs"]
+mod diff;
+#[path = "emulate.rs"]
+mod emulate;
+#[path = "exit_codes.rs"]
+mod exit_codes;
+#[path = "explain.rs"]
+mod explain;
+#[path = "field.rs"]
+mod field;
+#[path = "files.rs"]
+mod files;
+#[path = "golden.rs"]
+mod golden;
+#[path = "golden_cli.rs"]
+mod golden_cli;
+#[path = "layout.rs"]
+mod layout;
+#[path = "limits.rs"]
+mod limits;
+#[path = "live_view.rs"]
+mod live_view;
+#[path = "readers.rs"]
+mod readers;
+#[path = "readme.rs"]
+mod readme;
+#[path = "record.rs"]
+mod record;
+#[path = "replay.rs"]
+mod replay;
+#[path = "report.rs"]
+mod report;
+#[path = "schema_contract.rs"]
+mod schema_contract;
+#[path = "sweep.rs"]
+mod sweep;
+#[path = "table.rs"]
+mod table;
+
+#[test]
+fn every_test_file_is_a_module_of_this_binary() {
+    let here = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests");
+    let this = std::fs::read_to_string(format!("{here}/all.rs")).unwrap();
+    let mut missing = Vec::new();
+    for entry in std::fs::read_dir(here).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        if name.ends_with(".rs") && name != "all.rs" && !this.contains(&format!("#[path = \"{name}\"]")) {
+            missing.push(name);
+        }
+    }
+    assert!(missing.is_empty(), "tests/all.rs does not include {missing:?}: add `#[path = …] mod …;`");
+}
