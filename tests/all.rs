@@ -11,6 +11,12 @@
 // is compiled once per file that uses it.
 #![allow(clippy::duplicate_mod)]
 
+// libtest starts tests in the order of their names, and the README's commands are the
+// longest test by far (about a third of the whole run): its module sorts first (upper case
+// before lower case), so the others run beside it rather than before it.
+#[allow(non_snake_case)]
+#[path = "readme.rs"]
+mod README;
 #[path = "cli.rs"]
 mod cli;
 #[path = "diff.rs"]
@@ -37,8 +43,6 @@ mod limits;
 mod live_view;
 #[path = "readers.rs"]
 mod readers;
-#[path = "readme.rs"]
-mod readme;
 #[path = "record.rs"]
 mod record;
 #[path = "replay.rs"]

@@ -128,10 +128,15 @@ impl PartialOutput {
             .into());
         }
         let partial = partial_path(target);
+        // The list stays locked from before the file exists until it is listed: a signal
+        // meanwhile waits, so it never finds the file on disk but not in the list (and
+        // leaves it behind).
+        let mut list = unfinished();
         let file = open_partial(&partial, force)?;
         take_partial(&file, &partial)?;
         // Ours from here on: removed on failure.
-        unfinished().push(partial.clone());
+        list.push(partial.clone());
+        drop(list);
         let output = PartialOutput { target: target.to_path_buf(), partial, force, committed: false };
         file.set_len(0).map_err(|e| output.named(e))?;
         Ok((output, SyncingFile::new(file)))
