@@ -49,6 +49,8 @@ mod record;
 mod replay;
 #[path = "report.rs"]
 mod report;
+#[path = "ros2.rs"]
+mod ros2;
 #[path = "schema_contract.rs"]
 mod schema_contract;
 #[path = "sweep.rs"]

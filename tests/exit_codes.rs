@@ -23,7 +23,7 @@ struct Row {
 
 /// Every verb a row may single out, longest first (so `golden check` is not read as a
 /// shorter name).
-const VERBS: [&str; 5] = ["golden check", "recover", "replay", "record", "diff"];
+const VERBS: [&str; 6] = ["golden check", "recover", "replay", "record", "diff", "capture"];
 
 /// The rows of the table under the README's "Exit codes" line.
 fn readme_table() -> Vec<Row> {
@@ -86,7 +86,7 @@ fn the_readme_table_and_help_state_the_same_codes_for_the_same_verbs() {
     let rows = readme_table();
     let codes: Vec<i32> = rows.iter().map(|r| r.code).collect();
     // The codes of cli/src/exit.rs's `Code`, in its order.
-    assert_eq!(codes, [0, 1, 2, 3, 130], "README.md's table");
+    assert_eq!(codes, [0, 1, 2, 3, 4, 130], "README.md's table");
     let help = help_parts();
     assert_eq!(help.iter().map(|h| h.0).collect::<Vec<_>>(), codes, "--help against README.md: {help:?}");
     for (row, (_, text)) in rows.iter().zip(&help) {
@@ -116,6 +116,18 @@ fn expect_input_error(o: &Output, input: &Path, case: &str) {
     let err = stderr(o);
     assert!(err.starts_with("formlog: ") && err.lines().count() == 1, "{case}: {err:?}");
     assert!(err.contains(s(input)), "{case}: names {}: {err}", input.display());
+}
+
+/// Waits (at most 30 s) until `child` has begun writing `partial`; fails if it ends first.
+fn wait_for_partial(child: &mut std::process::Child, partial: &Path, case: &str) {
+    let start = Instant::now();
+    while !partial.exists() {
+        assert!(start.elapsed() < Duration::from_secs(30), "{case}: no {} after 30 s", partial.display());
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("{case}: ended ({status}) before it began writing {}", partial.display());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// A golden directory `dir` of one short entry.
@@ -197,25 +209,42 @@ fn check(code: i32, verb: Option<&str>, dir: &Path, same: &Path, other: &Path) {
             expect(&o, 3, &case);
             assert!(stdout(&o).contains("lost: the file is cut at byte"), "{case}: {}", stdout(&o));
         }
+        (4, Some("capture")) => {
+            // A capture whose devices all die: the emulator killed a second into the run.
+            let mut sets = free_ports();
+            sets.push("run.duration=60".into());
+            let mut emulator = formlog()
+                .args(field_args("emulate", &sets, &[]))
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            let out = dir.join("lost.mcap");
+            let mut child = formlog()
+                .args(field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            wait_for_partial(&mut child, &dir.join("lost.mcap.partial"), &case);
+            std::thread::sleep(Duration::from_secs(1));
+            emulator.kill().unwrap();
+            let _ = emulator.wait();
+            let o = child.wait_with_output().unwrap();
+            expect(&o, 4, &case);
+            let info = json(&run(&["info", s(&out), "--json"]));
+            assert_eq!(info["complete"], true, "{case}: the recording is valid");
+        }
         (130, Some("record")) => {
             // A real-time record of 60 s, stopped by SIGINT as Ctrl-C stops it.
             let out = dir.join("stopped.mcap");
-            let child = formlog()
+            let mut child = formlog()
                 .args(["record", "--realtime", "--set", "run.duration=60", "--out", s(&out)])
                 .stdout(Stdio::null())
                 .stderr(Stdio::piped())
                 .spawn()
                 .unwrap();
-            let partial = dir.join("stopped.mcap.partial");
-            let start = Instant::now();
-            while !partial.exists() {
-                assert!(
-                    start.elapsed() < Duration::from_secs(30),
-                    "{case}: no {} after 30 s",
-                    partial.display()
-                );
-                std::thread::sleep(Duration::from_millis(20));
-            }
+            wait_for_partial(&mut child, &dir.join("stopped.mcap.partial"), &case);
             std::thread::sleep(Duration::from_millis(500));
             let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
             assert!(killed.success());
