@@ -132,7 +132,14 @@ fn a_dead_emulator_is_said_at_once_and_ends_the_capture_with_exit_4() {
     for d in ["camera_1", "camera_4", "robot_1", "robot_3"] {
         assert!(err.contains(&format!("warning: {d} silent: nothing heard for 1.")), "{d}: {err}");
     }
-    assert!(err.contains("capture stopped: every camera silent for over 3 s"), "{err}");
+    // The emulator played every device, so cameras and robots fell silent together: which
+    // side is found unheard for 3 s first depends on whose last ping answer came later.
+    assert!(
+        ["camera", "robot"]
+            .iter()
+            .any(|w| err.contains(&format!("capture stopped: every {w} silent for over 3 s"))),
+        "{err}"
+    );
     let info = json(&run(&["info", s(&out), "--json"]));
     assert_eq!(info["complete"].as_bool(), Some(true), "{info}");
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
