@@ -70,4 +70,7 @@ fn every_test_file_is_a_module_of_this_binary() {
         }
     }
     assert!(missing.is_empty(), "tests/all.rs does not include {missing:?}: add `#[path = …] mod …;`");
+    // And no file is a test binary of its own besides (it would be built and run twice).
+    let manifest = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml")).unwrap();
+    assert_eq!(manifest.matches("[[test]]").count(), 1, "cli/Cargo.toml: one [[test]], tests/all.rs");
 }

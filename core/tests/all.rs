@@ -29,4 +29,7 @@ fn every_test_file_is_a_module_of_this_binary() {
         }
     }
     assert!(missing.is_empty(), "core/tests/all.rs does not include {missing:?}: add `mod …;`");
+    // And no file is a test binary of its own besides (it would be built and run twice).
+    let manifest = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/Cargo.toml")).unwrap();
+    assert_eq!(manifest.matches("[[test]]").count(), 1, "core/Cargo.toml: one [[test]], tests/all.rs");
 }
