@@ -13,27 +13,36 @@
 # the release build (docs/ARCHITECTURE.md, "Build and test time"), so that list should say
 # "none".
 #
-# Target (issue 25): both commands together ≤ 6 min on this 2-core machine. The script
-# measures; it exits non-zero only when a command fails.
+# Target: both commands together ≤ 6 min on a 2-core machine. The script measures; it
+# exits non-zero only when a command fails. "Cold" means no compiled crate: the clone has a
+# target directory of its own, empty; cargo's download cache (~/.cargo/registry) is left as
+# it is, so a crate not downloaded yet is downloaded during the first command.
 #
 # Usage:
-#     bench/two_commands.sh                # clones HEAD of this repository into a temp dir
+#     bench/two_commands.sh                # the commit checked out here (committed files only)
 #     REV=abc1234 bench/two_commands.sh    # another commit
-#     KEEP=1 bench/two_commands.sh         # keep the clone (its logs are in it)
+#     KEEP=1 bench/two_commands.sh         # keep the clone, its target directory and logs
 #
-# Requires: git, cargo, /usr/bin/time. Takes the two commands' time (minutes).
+# Requires: git, cargo, /usr/bin/time; about 3 GB free under $TMPDIR (default /tmp), all
+# removed at the end (on success and on failure) unless KEEP is set. Takes the two
+# commands' time (minutes).
 set -euo pipefail
 
 repo=$(cd "$(dirname "$0")/.." && pwd)
-rev=${REV:-HEAD}
+commit=$(git -C "$repo" rev-parse --verify "${REV:-HEAD}^{commit}")
 work=$(mktemp -d "${TMPDIR:-/tmp}/formlog-two-commands.XXXXXX")
-cleanup() { [ -n "${KEEP:-}" ] || rm -rf "$work"; }
+cleanup() {
+  if [ -n "${KEEP:-}" ]; then echo "kept: $work"; else rm -rf "$work"; fi
+}
 trap cleanup EXIT
 
-git clone -q "$repo" "$work/formlog"
+git clone -q --no-checkout "$repo" "$work/formlog"
 cd "$work/formlog"
-git checkout -q "$rev"
-unset CARGO_TARGET_DIR CARGO_BUILD_TARGET_DIR
+git checkout -q --detach "$commit"
+# Nothing compiled may come from elsewhere: the clone's own, empty target directory, no
+# compiler cache wrapper, no extra flags that would make the build another one.
+unset CARGO_TARGET_DIR CARGO_BUILD_TARGET_DIR RUSTC_WRAPPER CARGO_BUILD_RUSTC_WRAPPER RUSTFLAGS CARGO_ENCODED_RUSTFLAGS
+[ ! -e target ] || { echo "the clone has a target directory already" >&2; exit 1; }
 commit=$(git rev-parse --short HEAD)
 
 ticks=$(getconf CLK_TCK)
@@ -50,7 +59,6 @@ run() {
   if ! /usr/bin/time -f "%e %U %S" -o "$name.time" "$@" > "$name.log" 2>&1; then
     echo "$name: \`$*\` failed; the end of $name.log:" >&2
     tail -30 "$name.log" >&2
-    KEEP=1
     exit 1
   fi
   after_ticks=$(machine_ticks)
@@ -73,7 +81,7 @@ wall2=$wall
 build2=$(grep -E 'Finished .release. profile' second.log | head -1 | sed -E 's/.* in //')
 tests=$(grep -E '^test result:' second.log | awk '{n += $4} END {print n}')
 echo "first:  $(compiled first.log | wc -l) crates compiled"
-echo "second: $(compiled second.log | wc -l) compiled (formlog's own test targets among them), build ${build2}, then ${tests} tests"
+echo "second: $(compiled second.log | wc -l) compiled (formlog's own test targets among them), build ${build2}, then ${tests} tests passed"
 both=$(comm -12 <(compiled first.log) <(compiled second.log) | grep -vE '^formlog(-core|-schemas)? ' || true)
 echo "compiled by both commands (besides formlog's own): ${both:-none}"
 echo "together: $(mmss "$(awk -v a="$wall1" -v b="$wall2" 'BEGIN { print a + b }')") (target: 6 min)"
