@@ -1,7 +1,7 @@
 //! One simulated run through the library, timed (bench/all.sh's "library" row): the
 //! built-in scenario run REPS times with one strategy into a [`NullSink`], the median
-//! wall time printed in milliseconds. `core/benches/runs.rs` measures the same with
-//! criterion's statistics; this is the quick form a script can parse.
+//! wall time printed in milliseconds. `core/benches/runs.rs` measures the same with a
+//! warm-up and the spread of its samples; this is the quick form a script can parse.
 //!
 //! ```sh
 //! cargo run --release -p formlog-core --example single_run -- [SCENARIO] [STRATEGY] [REPS]
