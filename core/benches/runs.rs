@@ -93,7 +93,8 @@ fn bench(filter: Option<&str>, name: &str, sampling: &Sampling, mut f: impl FnMu
     let mean = times.iter().sum::<f64>() / n;
     let sd = (times.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
     let half = times.len() / 2;
-    let median = if times.len() % 2 == 0 { (times[half - 1] + times[half]) / 2.0 } else { times[half] };
+    let median =
+        if times.len().is_multiple_of(2) { (times[half - 1] + times[half]) / 2.0 } else { times[half] };
     println!(
         "{name:<30}time:   [{} {} {}]   mean {} ± {} ({} samples × {iterations})",
         show(times[0]),
