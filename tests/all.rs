@@ -35,6 +35,8 @@ mod files;
 mod golden;
 #[path = "golden_cli.rs"]
 mod golden_cli;
+#[path = "hostile.rs"]
+mod hostile;
 #[path = "layout.rs"]
 mod layout;
 #[path = "limits.rs"]
