@@ -1,5 +1,5 @@
 //! End-to-end tests of the `formlog` binary, at the process boundary: arguments in;
-//! stdout, stderr and the exit code out (docs/DESIGN.md §6: exit 2 and one line naming the
+//! stdout, stderr and the exit code out (docs/RULES.md §6: exit 2 and one line naming the
 //! input for every usage or input error).
 //!
 //! Runs are kept short with `--set run.duration=5` unless a test needs the full 65 s.
@@ -129,7 +129,7 @@ fn compare_json_has_the_documented_keys() {
         }
         assert_eq!(obj_keys(&st["formation"]), ["d_l2_m", "d_rms_m", "updates"], "{s}");
         assert!(u64_at(&st["formation"], "updates") >= 1);
-        // Formation d_RMS is the sum over robots (docs/DESIGN.md §7).
+        // Formation d_RMS is the sum over robots (docs/RULES.md §7).
         for key in ["d_rms_m", "d_l2_m"] {
             let sum: f64 = robots.iter().map(|r| f64_at(r, key)).sum();
             assert!((f64_at(&st["formation"], key) - sum).abs() <= 1e-9 * sum.max(1.0), "{s}: {key}");

@@ -1,5 +1,5 @@
 //! The Centre driven directly, without any engine or world: the driver contract
-//! (docs/DESIGN.md §1, §3). paper-lab's delays: τ_s = 70 ms, τ_t = 20 ms, τ_c = 10 ms,
+//! (docs/RULES.md §1, §3). paper-lab's delays: τ_s = 70 ms, τ_t = 20 ms, τ_c = 10 ms,
 //! τ_r = 100 ms, so a measurement is acquired 220 ms before its update, the Centre decides
 //! 130 ms before it, and a run started at t = 0 has its first update at t_0 = 240 ms
 //! (decided at 110 ms, leaving at 120 ms).

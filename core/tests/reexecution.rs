@@ -1,6 +1,6 @@
 //! The contract live capture relies on: whatever order and timing the world hands the
 //! Centre its inputs in — measurements late, lost or reordered, ticks that wake up late —
-//! a recording of the run re-executes identically (docs/DESIGN.md §1, §5).
+//! a recording of the run re-executes identically (docs/RULES.md §1, §5).
 //!
 //! A scripted [`World`] stands in for a real one: it answers requests after seeded random
 //! delays (some after their decision, some never), swaps arrivals that are close in time,

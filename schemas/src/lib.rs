@@ -1,4 +1,4 @@
-//! formlog's log contract (docs/DESIGN.md §4): the message types every recording carries.
+//! formlog's log contract (docs/RULES.md §4): the message types every recording carries.
 //!
 //! Each type derives `JsonSchema`; the generated schemas are checked in under
 //! `schemas/json/` and a test fails when the files and the types drift. All units are
@@ -571,7 +571,7 @@ impl std::fmt::Display for MessageKind {
     }
 }
 
-/// Topic of the multi-robot messages (docs/DESIGN.md §4).
+/// Topic of the multi-robot messages (docs/RULES.md §4).
 pub mod topics {
     /// Measurement requests from the Centre.
     pub const MEASUREMENT_REQUEST: &str = "/centre/measurement_request";

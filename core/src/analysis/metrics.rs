@@ -1,4 +1,4 @@
-//! Run metrics (docs/DESIGN.md §7), computed from the message stream: the same code runs on a
+//! Run metrics (docs/RULES.md §7), computed from the message stream: the same code runs on a
 //! live run and on a recording.
 
 use formlog_schemas::{Message, RobotId};

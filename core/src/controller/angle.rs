@@ -1,5 +1,5 @@
 //! Angle helpers. Every transcendental call in formlog goes through `libm`, so results are
-//! bit-identical on every machine (docs/DESIGN.md §3).
+//! bit-identical on every machine (docs/RULES.md §3).
 
 use std::f64::consts::PI;
 

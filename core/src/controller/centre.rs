@@ -1,7 +1,7 @@
 //! The remote centre (§5): trajectory generation, one UKF per robot, the trigger policy
 //! and the delay-compensated scheduling of measurements and commands.
 //!
-//! A sans-IO state machine (docs/DESIGN.md §1): it is driven only by timestamped inputs (a
+//! A sans-IO state machine (docs/RULES.md §1): it is driven only by timestamped inputs (a
 //! measurement arrived; the clock reached a grid tick) and returns timestamped outputs.
 //! It reads no clock, file or socket; simulation, replay and a live driver run this code.
 

@@ -1,4 +1,4 @@
-//! Integer-nanosecond time (docs/DESIGN.md §3): seconds appear only at the edges.
+//! Integer-nanosecond time (docs/RULES.md §3): seconds appear only at the edges.
 
 /// Nanoseconds per second.
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! Recordings (docs/DESIGN.md §4): the MCAP writer, the streaming reader and recovery.
+//! Recordings (docs/RULES.md §4): the MCAP writer, the streaming reader and recovery.
 //!
 //! A recording is MCAP with `json` messages, `jsonschema` schemas generated from the
 //! types in `formlog-schemas`, zstd chunks closed at least every second of log time, and

@@ -3,7 +3,7 @@
 //! compresses (the two halves of the recorder's work, so three threads share two cores
 //! evenly). The recorder sees exactly the calls it would see on the run's thread, with the
 //! same JSON, in the same order, so the file is byte-for-byte the single-threaded one
-//! (docs/DESIGN.md §3; tested below).
+//! (docs/RULES.md §3; tested below).
 
 use super::writer::{RecordRunError, Recorder};
 use crate::runtime::RunOutcome;

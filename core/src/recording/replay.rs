@@ -1,11 +1,11 @@
-//! Replay (DESIGN.md §5). Re-execution feeds a recording's logged inputs to a fresh
+//! Replay (RULES.md §5). Re-execution feeds a recording's logged inputs to a fresh
 //! [`Centre`] built from its metadata and compares every output with the logged one;
 //! resimulation rebuilds the world from the recording and closes the loop again with
 //! another strategy or overrides (a counterfactual).
 //!
 //! Re-execution knows nothing of how the inputs were produced: no engine rule, no tick
 //! grid, no guess from the outputs' timing. The recording's `/centre/input` records are
-//! the whole of what the Centre saw, in the order it saw them (DESIGN.md §1), so the same
+//! the whole of what the Centre saw, in the order it saw them (RULES.md §1), so the same
 //! code verifies a simulated run and a field capture. Both stream the recording: memory
 //! stays flat whatever its length.
 

@@ -5,7 +5,7 @@
 //! and an optional progress observer — and every message goes through one [`RunSink`].
 //! Simulation ([`crate::sim::world::SimWorld`]) and a live capture
 //! ([`crate::field::live::LiveWorld`]) implement [`World`]; re-execution needs no world,
-//! since it feeds the recorded inputs back (docs/DESIGN.md, "Replay").
+//! since it feeds the recorded inputs back (docs/RULES.md, "Replay").
 
 pub(crate) mod clock;
 pub(crate) mod stack;

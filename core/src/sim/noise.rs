@@ -1,4 +1,4 @@
-//! Counter-based seeded randomness (docs/DESIGN.md §3). A draw is addressed by
+//! Counter-based seeded randomness (docs/RULES.md §3). A draw is addressed by
 //! (seed, stream, robot, camera, instant) and does not depend on how many other draws
 //! happened, so two strategies run on one seed see the same noise for the same
 //! (robot, camera, instant): A/B comparisons are paired (common random numbers).

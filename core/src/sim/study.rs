@@ -1,5 +1,5 @@
 //! Comparisons and the statistical study (Table 1 and Table 2 of the paper): independent
-//! runs in parallel over the cores (parallelism only across runs, docs/DESIGN.md §3).
+//! runs in parallel over the cores (parallelism only across runs, docs/RULES.md §3).
 
 use crate::analysis::metrics::RunMetrics;
 use crate::analysis::plotdata::PlotData;

@@ -107,7 +107,7 @@ pub struct PointJobs<'a> {
 
 /// Computes the points of `jobs.indices` in parallel (across points, and across runs
 /// inside each) and returns them in the order of the indices. Each point's result
-/// depends only on its configuration, never on the schedule (docs/DESIGN.md §3).
+/// depends only on its configuration, never on the schedule (docs/RULES.md §3).
 pub fn run_points(jobs: &PointJobs<'_>) -> Result<Vec<PointResult>, SweepError> {
     jobs.indices
         .par_iter()

@@ -30,7 +30,7 @@ pub struct Row {
     pub strategy: String,
     /// Runs behind the statistics.
     pub runs: u64,
-    /// Formation update events (the paper's convention, docs/DESIGN.md §7).
+    /// Formation update events (the paper's convention, docs/RULES.md §7).
     pub updates: Spread,
     /// Formation d_RMS (sum over robots), m.
     pub d_rms_m: Spread,
