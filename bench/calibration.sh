@@ -10,7 +10,8 @@
 # captured means of updates and formation d_RMS. Prints markdown tables (docs/RESULTS.md).
 #
 # Usage: bench/calibration.sh        (GRID=full for 3 noises × 2 losses × 3 servos = 18
-#                                     worlds, default GRID=small: 4; DURATION=30; SEEDS=3;
+#                                     worlds, default GRID=small: 4, GRID=one: the
+#                                     prediction's world only; DURATION=30; SEEDS=3;
 #                                     NO_BUILD=1 to skip the build)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +22,9 @@ SEEDS=${SEEDS:-3}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 
-if [ "${GRID:-small}" = full ]; then
+if [ "${GRID:-small}" = one ]; then
+  worlds=("0.01 0 0.1")
+elif [ "${GRID:-small}" = full ]; then
   worlds=()
   for n in 0.005 0.01 0.02; do for l in 0 0.05; do for s in 0.05 0.1 0.2; do worlds+=("$n $l $s"); done; done; done
 else
@@ -36,7 +39,7 @@ capture() {
                --set "world.loss=$loss" --set "world.servo_tau=$servo" --set "run.seed=$seed"
                --set world.sensor_delay_min=0.05 --set world.network_delay_min=0.005)
   "$F" emulate --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" "${world[@]}" \
-    --rt-priority 9 >/dev/null 2>&1 &
+    --rt-priority 9 --truth "$out.truth.mcap" >/dev/null 2>&1 &
   local emulator=$!
   "$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" \
     --strategy "$strategy" --out "$out" 2>/dev/null >/dev/null
@@ -80,27 +83,33 @@ done
 
 echo
 read -r noise loss servo <<<"${worlds[0]}"
-echo "Prediction on the world noise $noise, loss $loss, servo $servo: from the captured periodic run,"
-echo "each strategy resimulated over 20 seeds (its initial poses), against $SEEDS captures of each."
+echo "Prediction on the world noise $noise, loss $loss, servo $servo: from its captured periodic run,"
+echo "calibrated, each strategy resimulated over 20 seeds from the same initial poses"
+echo "(compare --scenario WORLD.toml --seed k), against $SEEDS captures of each on the emulated world."
 echo
-echo "| strategy | predicted updates | captured updates | ratio | predicted d_RMS | captured d_RMS | ratio |"
+echo "| strategy | predicted updates | captured updates | ratio | predicted d_RMS | captured d_RMS (true poses) | ratio |"
 echo "|---|---|---|---|---|---|---|"
 source_run="$dir/w-$noise-$loss-$servo.mcap"
-"$F" compare "$source_run" --runs 20 --radius 0 --json > "$dir/predicted.json"
+"$F" calibrate "$source_run" --out "$dir/world.toml" >/dev/null
+for k in $(seq 1 20); do
+  "$F" compare --scenario "$dir/world.toml" --seed "$k" --json > "$dir/predicted-$k.json"
+done
 for strategy in periodic centralized decentralized; do
   for seed in $(seq 1 "$SEEDS"); do
     capture "$dir/$strategy-$seed.mcap" "$strategy" "$seed" "$noise" "$loss" "$servo"
-    "$F" info "$dir/$strategy-$seed.mcap" --json > "$dir/$strategy-$seed.json"
+    # The emulator's truth: the captured run's formation error on the true poses, as the
+    # resimulation's is (the capture's own is of the Centre's estimates).
+    "$F" info "$dir/$strategy-$seed.mcap.truth.mcap" --json > "$dir/$strategy-$seed.json"
+    "$F" info "$dir/$strategy-$seed.mcap" --json > "$dir/$strategy-$seed.capture.json"
   done
-  python3 - "$dir/predicted.json" "$strategy" "$dir" "$SEEDS" <<'PY'
+  python3 - "$dir" "$strategy" "$SEEDS" <<'PY'
 import json, sys, statistics as st
-pred = json.load(open(sys.argv[1]))
-strategy, d, seeds = sys.argv[2], sys.argv[3], int(sys.argv[4])
-s = pred["strategies"][strategy]["formation"]
-pu, pd = s["updates_avg"], s["d_rms_avg"]
-caps = [json.load(open(f"{d}/{strategy}-{k}.json")) for k in range(1, seeds + 1)]
-cu = st.mean(c["formation"]["updates"] for c in caps)
-cd = st.mean(c["formation"]["d_rms_m"] for c in caps)
+d, strategy, seeds = sys.argv[1], sys.argv[2], int(sys.argv[3])
+pred = [json.load(open(f"{d}/predicted-{k}.json"))["strategies"][strategy]["formation"] for k in range(1, 21)]
+pu, pd = st.mean(p["updates"] for p in pred), st.mean(p["d_rms_m"] for p in pred)
+truth = [json.load(open(f"{d}/{strategy}-{k}.json"))["formation"] for k in range(1, seeds + 1)]
+caps = [json.load(open(f"{d}/{strategy}-{k}.capture.json"))["formation"] for k in range(1, seeds + 1)]
+cu, cd = st.mean(c["updates"] for c in caps), st.mean(t["d_rms_m"] for t in truth)
 print(f"| {strategy} | {pu:.1f} | {cu:.1f} | {pu / cu:.2f} | {pd:.3f} | {cd:.3f} | {pd / cd:.2f} |")
 PY
 done

@@ -102,6 +102,16 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     let provenance = info["run"]["provenance"]["calibration"].as_str().unwrap_or_default().to_string();
     assert!(provenance.starts_with("calibrated from the source: world.sensor_delay_min"), "{info}");
     assert_eq!(info["run"]["scenario"]["world"]["noise_xy"].as_f64(), Some(value("world.noise_xy")));
+    // compare: every strategy on the calibrated world, the captured run beside its twin.
+    let o = run(&["compare", captured.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v = json(&o);
+    let own = json(&run(&["info", captured.to_str().unwrap(), "--json"]));
+    assert_eq!(v["captured"]["formation"], own["formation"], "the captured row is the run's own");
+    // Periodic control updates every 10 ms in the capture and in its twin alike.
+    assert_eq!(v["sim_to_real"]["updates"].as_f64(), Some(1.0), "{v}");
+    let d_rms = v["sim_to_real"]["d_rms_m"].as_f64().unwrap();
+    assert!((0.7..1.4).contains(&d_rms), "the twin tracks like the run: {d_rms}");
 }
 
 #[test]

@@ -62,11 +62,12 @@ fn parameter_line(p: &Parameter) -> String {
     let value = format!("{:.4}{unit}", p.value * scale);
     match p.interval {
         Some((lo, hi)) => format!(
-            "{:<28} {value:>14}  ({:.4}–{:.4}{unit}, {} samples: {})",
+            "{:<28} {value:>14}  ({:.4}–{:.4}{unit}, {} sample{}: {})",
             p.key,
             lo * scale,
             hi * scale,
             p.samples,
+            if p.samples == 1 { "" } else { "s" },
             p.method
         ),
         None => format!("{:<28} {value:>14}  ({})", p.key, p.method),

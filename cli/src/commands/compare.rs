@@ -14,15 +14,21 @@ use serde_json::{json, Map, Value};
 
 /// Runs the verb.
 pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
-    let (cfg, recorded) = match &a.recording {
+    let (cfg, recorded, captured) = match &a.recording {
         Some(file) => {
-            // A/B from a recording: its world (config and seed), so the noise is paired.
+            // A/B from a recording: its world (config and seed), so the noise is paired;
+            // a field recording's world is calibrated from it.
             super::refuse_own_world(file, &a.scenario)?;
             let src = formlog_core::recording::source(file)?;
-            let (cfg, _) = formlog_core::recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
-            (cfg, Some((file.display().to_string(), src.strategy)))
+            let (cfg, calibration) =
+                formlog_core::recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
+            let captured = match calibration {
+                Some(_) => formlog_core::recording::inspect(file)?.metrics,
+                None => None,
+            };
+            (cfg, Some((file.display().to_string(), src.strategy)), captured)
         }
-        None => (load_scenario(&a.scenario)?, None),
+        None => (load_scenario(&a.scenario)?, None, None),
     };
     let shown = shown_scenario(&cfg, a.scenario.scenario.as_deref());
     let strategies = parse_strategies(&a.strategies)?;
@@ -48,9 +54,16 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     results
                 }
             };
+            let gap = recorded.as_ref().zip(captured.as_ref()).and_then(|((_, s), c)| {
+                results.iter().find(|(r, _)| r == s).map(|(_, resimulated)| (c, resimulated))
+            });
             if a.json {
                 let mut v = single_json(&cfg, &results);
                 mark_recording(&mut v, &recorded);
+                if let Some((c, resimulated)) = gap {
+                    v["captured"] = serde_json::to_value(c)?;
+                    v["sim_to_real"] = sim_to_real(c, resimulated);
+                }
                 crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
                 if let Some((file, s)) = &recorded {
@@ -59,9 +72,13 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     } else {
                         format!(" with {}", a.scenario.overrides.join(" "))
                     };
-                    crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on its world{with}")?;
+                    let on = if captured.is_some() { "the world calibrated from it" } else { "its world" };
+                    crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}")?;
                 }
                 crate::out!("{}", single_table(&cfg, &shown, &results, recorded.as_ref().map(|r| r.1)))?;
+                if let (Some((c, resimulated)), Some((_, s))) = (gap, &recorded) {
+                    crate::outln!("{}", captured_lines(*s, c, resimulated))?;
+                }
             }
             if let Some(dir) = &a.plot {
                 eprintln!("figures written to {}", dir.display());
@@ -90,6 +107,32 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         }
     }
     Ok(Code::Ok)
+}
+
+/// How far the resimulation of a captured run's own strategy is from the run: the ratios
+/// resimulated / captured of updates and formation d_RMS (1 is a perfect twin).
+fn sim_to_real(captured: &RunMetrics, resimulated: &RunMetrics) -> Value {
+    let ratio = |r: f64, c: f64| if c > 0.0 { json!(r / c) } else { Value::Null };
+    json!({
+        "updates": ratio(resimulated.formation.updates as f64, captured.formation.updates as f64),
+        "d_rms_m": ratio(resimulated.formation.d_rms_m, captured.formation.d_rms_m),
+    })
+}
+
+/// The captured run's own row, and the sim-to-real gap of its strategy.
+fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> String {
+    let v = sim_to_real(c, resimulated);
+    let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("{r:.2}"));
+    format!(
+        "captured   {}: updates {} · d_RMS {:.3} m (of the Centre's estimates: a field run has no true poses)\n\
+         sim-to-real ({} resimulated / captured): updates {} · d_RMS {}",
+        s.name(),
+        c.formation.updates,
+        c.formation.d_rms_m,
+        s.name(),
+        shown(&v["updates"]),
+        shown(&v["d_rms_m"])
+    )
 }
 
 /// Refuses a study beyond the documented limits before anything is allocated or run.

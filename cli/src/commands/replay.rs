@@ -86,6 +86,7 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     };
     refuse_input_as_output("--out", out, &a.file)?;
     let (cfg, calibration) = recording::counterfactual_config(&a.file, &src, &a.overrides)?;
+    let world = if calibration.is_some() { "the world calibrated from it" } else { "the recorded world" };
     let provenance = Provenance { calibration, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
     let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
@@ -101,7 +102,7 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
         outln!(
-            "resimulation (counterfactual): {} → {strategy} on the recorded world (seed {}){}; wrote {}",
+            "resimulation (counterfactual): {} → {strategy} on {world} (seed {}){}; wrote {}",
             src.run.strategy,
             cfg.run.seed,
             if a.overrides.is_empty() {
