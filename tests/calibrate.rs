@@ -112,6 +112,16 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     assert_eq!(v["sim_to_real"]["updates"].as_f64(), Some(1.0), "{v}");
     let d_rms = v["sim_to_real"]["d_rms_m"].as_f64().unwrap();
     assert!((0.7..1.4).contains(&d_rms), "the twin tracks like the run: {d_rms}");
+    // A study of a captured run varies the seed from its poses, and puts the run beside it.
+    let o = run(&["compare", captured.to_str().unwrap(), "--runs", "3", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!((v["varies"].as_str(), v["runs"].as_u64()), (Some("seed"), Some(3)), "{v}");
+    assert_eq!(v["sim_to_real"]["updates"].as_f64(), Some(1.0), "{v}");
+    assert_eq!(v["captured"]["formation"], own["formation"]);
+    let o = run(&["compare", captured.to_str().unwrap(), "--runs", "3", "--radius", "1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("keeps its calibrated initial poses"), "{}", stderr(&o));
 }
 
 #[test]

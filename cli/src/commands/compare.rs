@@ -85,24 +85,56 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             }
         }
         Some(runs) => {
-            let radius = super::study_radius(a.radius)?;
+            if captured.is_some() && a.radius.is_some() {
+                return Err(InputError(
+                    "--radius: a captured run's study keeps its calibrated initial poses and varies the seed"
+                        .into(),
+                )
+                .into());
+            }
+            let radius = if captured.is_some() { 0.0 } else { super::study_radius(a.radius)? };
             let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
-            let results = sim::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1));
+            // A captured run is one experiment: its prediction varies the noise, not the poses.
+            let results = match captured {
+                Some(_) => sim::seed_study(&cfg, &strategies, runs, &|| bar.inc(1)),
+                None => sim::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1)),
+            };
             bar.finish_and_clear();
             let results = results?;
             let summary: Vec<(Strategy, Summary)> =
                 results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
+            let predicted = recorded.as_ref().zip(captured.as_ref()).and_then(|((_, s), c)| {
+                summary.iter().find(|(r, _)| r == s).map(|(_, sum)| (*s, c, sum.formation))
+            });
             if a.json {
                 let mut v = study_json(&cfg, runs, radius, &summary);
                 mark_recording(&mut v, &recorded);
+                if let Some((_, c, (u, d))) = predicted {
+                    v["radius_m"] = Value::Null;
+                    v["varies"] = "seed".into();
+                    v["captured"] = serde_json::to_value(c)?;
+                    v["sim_to_real"] = json!({
+                        "updates": u.avg / c.formation.updates as f64,
+                        "d_rms_m": d.avg / c.formation.d_rms_m,
+                        "runs": runs,
+                    });
+                }
                 crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
-                if let Some((file, s)) = &recorded {
-                    crate::outln!(
+                match (&recorded, captured.is_some()) {
+                    (Some((file, s)), true) => crate::outln!(
+                        "study on the world calibrated from {file} (recorded with {s}): {runs} seeds from its initial poses"
+                    )?,
+                    (Some((file, s)), false) => crate::outln!(
                         "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"
-                    )?;
+                    )?,
+                    (None, _) => {}
                 }
-                crate::out!("{}", study_table(&cfg, &shown, runs, radius, &summary))?;
+                let spread = captured.is_none().then_some(radius);
+                crate::out!("{}", study_table(&cfg, &shown, runs, spread, &summary))?;
+                if let Some((s, c, (u, d))) = predicted {
+                    crate::outln!("{}", predicted_lines(s, c, (u, d), runs))?;
+                }
             }
         }
     }
@@ -117,6 +149,23 @@ fn sim_to_real(captured: &RunMetrics, resimulated: &RunMetrics) -> Value {
         "updates": ratio(resimulated.formation.updates as f64, captured.formation.updates as f64),
         "d_rms_m": ratio(resimulated.formation.d_rms_m, captured.formation.d_rms_m),
     })
+}
+
+/// The captured run beside the study's mean of its strategy, with the mean's 95 % interval.
+fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u64) -> String {
+    let half = |st: Stats| 1.96 * st.std / (runs as f64).sqrt();
+    format!(
+        "captured   {}: updates {} · d_RMS {:.3} m (of the Centre's estimates: a field run has no true poses)\n\
+         predicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m",
+        s.name(),
+        c.formation.updates,
+        c.formation.d_rms_m,
+        s.name(),
+        u.avg,
+        half(u),
+        d.avg,
+        half(d)
+    )
 }
 
 /// The captured run's own row, and the sim-to-real gap of its strategy.
@@ -411,11 +460,13 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 }
 
 /// The human-readable Table 2.
+/// `radius`: the disc the initial positions were drawn in; `None` for a study over seeds
+/// from the same initial poses (a captured run's).
 pub fn study_table(
     cfg: &Config,
     shown: &str,
     runs: u64,
-    radius: f64,
+    radius: Option<f64>,
     results: &[(Strategy, Summary)],
 ) -> String {
     let strategies: Vec<Strategy> = results.iter().map(|(s, _)| *s).collect();
@@ -442,10 +493,17 @@ pub fn study_table(
         );
     }
     let mut out = header(cfg, shown);
-    out.push_str(&format!(
-        "{runs} runs, initial positions within {radius} m of F1..F{}, headings uniform in (−π, π]\n",
-        cfg.robots.len()
-    ));
+    out.push_str(&match radius {
+        Some(radius) => format!(
+            "{runs} runs, initial positions within {radius} m of F1..F{}, headings uniform in (−π, π]\n",
+            cfg.robots.len()
+        ),
+        None => format!(
+            "{runs} runs from the same initial poses, seeds {}–{}\n",
+            cfg.run.seed,
+            cfg.run.seed.wrapping_add(runs - 1)
+        ),
+    });
     out.push_str(&t.render());
     out
 }

@@ -67,6 +67,15 @@ pub fn monte_carlo_config(cfg: &Config, index: u64, radius: f64) -> Config {
     out
 }
 
+/// The config of seed-study run `index`: the same initial poses, the seed moved on by
+/// `index` (run 0 is the configured seed itself), so the runs differ in their noise,
+/// delays and losses only: what a prediction for one captured experiment varies.
+pub fn seeded_config(cfg: &Config, index: u64) -> Config {
+    let mut out = cfg.clone();
+    out.run.seed = cfg.run.seed.wrapping_add(index);
+    out
+}
+
 /// Runs `runs` Monte Carlo runs of every strategy, in parallel. `on_done` is called after
 /// each (run, strategy) pair, from any thread. Results are ordered by strategy, then run.
 pub fn monte_carlo(
@@ -76,6 +85,26 @@ pub fn monte_carlo(
     radius: f64,
     on_done: &(dyn Fn() + Sync),
 ) -> Result<Vec<(Strategy, Vec<RunMetrics>)>, SinkError> {
+    study_of(strategies, runs, &|r| monte_carlo_config(cfg, r, radius), on_done)
+}
+
+/// [`monte_carlo`] over seeds instead of poses: run `r` is [`seeded_config`]`(cfg, r)`.
+pub fn seed_study(
+    cfg: &Config,
+    strategies: &[Strategy],
+    runs: u64,
+    on_done: &(dyn Fn() + Sync),
+) -> Result<Vec<(Strategy, Vec<RunMetrics>)>, SinkError> {
+    study_of(strategies, runs, &|r| seeded_config(cfg, r), on_done)
+}
+
+/// Every strategy over the runs `config_of(0..runs)`, in parallel.
+fn study_of(
+    strategies: &[Strategy],
+    runs: u64,
+    config_of: &(dyn Fn(u64) -> Config + Sync),
+    on_done: &(dyn Fn() + Sync),
+) -> Result<Vec<(Strategy, Vec<RunMetrics>)>, SinkError> {
     let jobs: Vec<(usize, u64)> =
         (0..strategies.len()).flat_map(|s| (0..runs).map(move |r| (s, r))).collect();
     // One task per run, so an idle thread steals single runs (periodic ones are ~8× longer).
@@ -83,8 +112,7 @@ pub fn monte_carlo(
         .par_iter()
         .with_max_len(1)
         .map(|&(s, r)| {
-            let c = monte_carlo_config(cfg, r, radius);
-            let m = run(&c, strategies[s], &mut NullSink)?.metrics;
+            let m = run(&config_of(r), strategies[s], &mut NullSink)?.metrics;
             on_done();
             Ok(m)
         })
