@@ -66,8 +66,12 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     within("world.noise_theta", 0.03, 0.0045);
     within("world.sensor_delay_min", 0.05, 0.002);
     within("world.sensor_delay_max", 0.07, 0.002);
-    within("world.network_delay_min", 0.005, 0.002);
-    within("world.network_delay_max", 0.02, 0.002);
+    // The network's ends are what the Centre observed, so they carry the machine: loopback
+    // adds ~0.5 ms, and a CI machine without real-time scheduling for the emulator (it then
+    // runs ordinarily, and says so) makes its devices late. Looser here than the bench's
+    // ±2 ms; every other value is on the devices' own clocks and unaffected.
+    within("world.network_delay_min", 0.005, 0.004);
+    within("world.network_delay_max", 0.02, 0.004);
     within("link.uplink_loss", 0.05, 0.02);
     within("link.downlink_loss", 0.0, 0.02);
     within("world.servo_tau", 0.2, 0.03);
