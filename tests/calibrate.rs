@@ -10,8 +10,10 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::Stdio;
 
-/// The world the emulator plays: noise, servo, delays and uplink loss off the scenario's.
-const TRUTH: [(&str, f64); 6] = [
+/// The world the emulator plays: noise, servo, gain, delays and uplink loss off the
+/// scenario's.
+const TRUTH: [(&str, f64); 7] = [
+    ("world.gain", 0.9),
     ("world.noise_xy", 0.02),
     ("world.noise_theta", 0.03),
     ("world.servo_tau", 0.2),
@@ -67,14 +69,20 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     within("world.sensor_delay_min", 0.05, 0.002);
     within("world.sensor_delay_max", 0.07, 0.002);
     // The network's ends are what the Centre observed, so they carry the machine: loopback
-    // adds ~0.5 ms, and a CI machine without real-time scheduling for the emulator (it then
-    // runs ordinarily, and says so) makes its devices late. Looser here than the bench's
-    // ±2 ms; every other value is on the devices' own clocks and unaffected.
+    // adds ~0.5 ms, and other tests' real-time captures beside this one can make the
+    // emulator's devices late, which only lengthens delays. So here the minimum is held
+    // to ±4 ms and the maximum must cover the truth; bench/calibration.sh, alone on the
+    // machine, holds both to ±2 ms. Every other value is on the devices' own clocks.
     within("world.network_delay_min", 0.005, 0.004);
-    within("world.network_delay_max", 0.02, 0.004);
+    assert!(
+        value("world.network_delay_max") >= 0.02 - 0.002,
+        "{}",
+        parameter(&cal, "world.network_delay_max")
+    );
     within("link.uplink_loss", 0.05, 0.02);
     within("link.downlink_loss", 0.0, 0.02);
     within("world.servo_tau", 0.2, 0.03);
+    within("world.gain", 0.9, 0.05);
     // The emulator's robots start where the scenario says: every initial pose recovered.
     let scenario = [[-2.7, -0.21, 0.0], [-1.84, 0.34, 0.0], [-1.71, -0.78, 0.0]];
     for (i, pose) in scenario.iter().enumerate() {

@@ -162,17 +162,20 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     parameters.extend([noise_xy.clone(), noise_theta]);
     parameters.extend(poses);
     let servo = servo::fit(&cfg, e, noise_xy.value);
-    let (servo_parameter, mut fit_check) = servo_parameter(servo, &cfg);
+    let ([servo_parameter, gain], mut fit_check) = servo_parameters(servo, &cfg);
     if !misfits.is_empty() {
         fit_check.fits = false;
         fit_check.verdict += "; but the delays do not fit their uniform model (below): predictions of late measurements should not be trusted";
     }
     fit_check.misfits = misfits;
     cfg.world.servo_tau = servo_parameter.value;
+    if gain.identified {
+        cfg.world.gain = Some(gain.value);
+    }
     if servo_parameter.identified {
         advice.extend(servo_advice(cfg.delays.tau_r, &servo_parameter));
     }
-    parameters.push(servo_parameter);
+    parameters.extend([servo_parameter, gain]);
     Calibration { source: src.path.display().to_string(), parameters, fit_check, advice, config: cfg }
 }
 
@@ -395,10 +398,16 @@ fn initial_poses(e: &Evidence, cfg: &mut Config, sigma_xy: f64, sigma_theta: f64
     out
 }
 
-fn servo_parameter(servo: Option<servo::ServoFit>, cfg: &Config) -> (Parameter, FitCheck) {
+/// The servo's τ and the actuator gain, and the fit check of the replayed paths.
+fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter; 2], FitCheck) {
     let kept = cfg.world.servo_tau;
+    let kept_gain = cfg.world.gain.unwrap_or(1.0);
     let Some(s) = servo else {
-        let p = not_identified("world.servo_tau", kept, "s", "no command followed by a measurement");
+        let why = "no command followed by a measurement";
+        let p = [
+            not_identified("world.servo_tau", kept, "s", why),
+            not_identified("world.gain", kept_gain, "×", why),
+        ];
         let check = FitCheck {
             residual_ratio: None,
             fits: false,
@@ -420,14 +429,28 @@ fn servo_parameter(servo: Option<servo::ServoFit>, cfg: &Config) -> (Parameter, 
         )
     };
     let check = FitCheck { residual_ratio: Some(s.residual_ratio), fits, verdict, misfits: Vec::new() };
-    let bounded = s.interval.0 > 0.002 * 1.01 && s.interval.1 < 2.0 * 0.99;
-    let p = if bounded {
+    let method = "least squares of the paths replayed through every command, as acknowledged";
+    let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| lo > a * 1.01 && hi < b * 0.99;
+    let gain = if inside(s.gain_interval, servo::GAIN_RANGE) {
+        Parameter {
+            key: "world.gain".into(),
+            value: s.gain,
+            interval: Some(s.gain_interval),
+            samples: s.samples,
+            method: method.into(),
+            identified: true,
+            unit: "×",
+        }
+    } else {
+        not_identified("world.gain", kept_gain, "×", "the paths do not bound it")
+    };
+    let p = if inside(s.interval, (0.002, 2.0)) {
         Parameter {
             key: "world.servo_tau".into(),
             value: s.tau,
             interval: Some(s.interval),
             samples: s.samples,
-            method: "least squares of the paths replayed through every command, as acknowledged".into(),
+            method: method.into(),
             identified: true,
             unit: "s",
         }
@@ -439,7 +462,7 @@ fn servo_parameter(servo: Option<servo::ServoFit>, cfg: &Config) -> (Parameter, 
             "the paths do not bound it (few commands, or little motion)",
         )
     };
-    (p, check)
+    ([p, gain], check)
 }
 
 fn servo_advice(tau_r: f64, p: &Parameter) -> Option<String> {

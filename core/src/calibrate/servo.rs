@@ -1,7 +1,8 @@
-//! The robots' velocity servo from their motion: the world's own robot model
-//! ([`Devices`]) driven by every recorded command at the instant the robot says it applied
-//! it, its time constant chosen to bring the paths nearest the measured positions (least
-//! squares after a rigid alignment per robot; interval by profile likelihood).
+//! The robots' velocity servo and actuator gain from their motion: the world's own robot
+//! model ([`Devices`]) driven by every recorded command at the instant the robot says it
+//! applied it, the time constant and the gain chosen to bring the paths nearest the
+//! measured positions (least squares after a rigid alignment per robot, the two searched
+//! in turn; each interval by the profile of the sum of squares with the other held).
 
 use super::evidence::Evidence;
 use crate::config::Config;
@@ -11,6 +12,12 @@ use crate::sim::devices::Devices;
 /// than any wheel-speed loop.
 const TAU_RANGE: (f64, f64) = (0.002, 2.0);
 
+/// The gains searched: half to one and a half times the command.
+pub const GAIN_RANGE: (f64, f64) = (0.5, 1.5);
+
+/// Rounds of the search in turn (τ, then the gain), before a last search of τ.
+const ROUNDS: usize = 3;
+
 /// The servo fit: τ with its 95 % interval, and how well the path fits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ServoFit {
@@ -19,6 +26,10 @@ pub struct ServoFit {
     /// Its 95 % interval (χ²₁ profile of the sum of squares): an end at the search range's
     /// edge means the data do not bound it.
     pub interval: (f64, f64),
+    /// The actuator gain.
+    pub gain: f64,
+    /// Its 95 % interval, τ held at its fit.
+    pub gain_interval: (f64, f64),
     /// Mean squared position residual per coordinate over the noise variance: about 1
     /// when the model fits, far above when it does not (3 of each robot's degrees of
     /// freedom go to the alignment, a negligible share of hundreds of samples).
@@ -42,17 +53,28 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
     if samples == 0 || !events.iter().any(|(_, ev)| matches!(ev, Event::Apply { .. })) {
         return None;
     }
-    let cost = |log_tau: f64| path_cost(cfg, &events, log_tau.exp());
     let (lo, hi) = (TAU_RANGE.0.ln(), TAU_RANGE.1.ln());
-    let best = golden_minimum(&cost, lo, hi);
-    let c_best = cost(best);
+    let mut gain = 1.0;
+    let mut log_tau: f64;
+    for _ in 0..ROUNDS {
+        log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), lo, hi);
+        gain = golden_minimum(&|g| path_cost(cfg, &events, log_tau.exp(), g), GAIN_RANGE.0, GAIN_RANGE.1);
+    }
+    // τ last, at the final gain: each value then minimizes with the other held.
+    log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), lo, hi);
+    let c_best = path_cost(cfg, &events, log_tau.exp(), gain);
     // Δ(cost)/σ² is χ²₁ near the optimum: 3.84 bounds the 95 % interval.
     let limit = c_best + 3.84 * sigma_xy * sigma_xy;
-    let lower = crossing(&cost, best, lo, limit);
-    let upper = crossing(&cost, best, hi, limit);
+    let by_tau = |t: f64| path_cost(cfg, &events, t.exp(), gain);
+    let by_gain = |g: f64| path_cost(cfg, &events, log_tau.exp(), g);
     Some(ServoFit {
-        tau: best.exp(),
-        interval: (lower.exp(), upper.exp()),
+        tau: log_tau.exp(),
+        interval: (crossing(&by_tau, log_tau, lo, limit).exp(), crossing(&by_tau, log_tau, hi, limit).exp()),
+        gain,
+        gain_interval: (
+            crossing(&by_gain, gain, GAIN_RANGE.0, limit),
+            crossing(&by_gain, gain, GAIN_RANGE.1, limit),
+        ),
         residual_ratio: c_best / (2.0 * samples as f64) / (sigma_xy * sigma_xy).max(f64::MIN_POSITIVE),
         samples,
     })
@@ -79,13 +101,15 @@ fn events(e: &Evidence) -> Vec<(u64, Event)> {
     out
 }
 
-/// The sum of squared position residuals of the paths driven with servo constant `tau`,
+/// The sum of squared position residuals of the paths driven with servo constant `tau`
+/// and actuator gain `gain`,
 /// each robot's path first moved rigidly onto its measurements. A unicycle's path from a
 /// pose off by a rigid motion is the same path moved by it, so an error in the initial pose
 /// (a heading off by 0.01 rad moves a 4 m path by 4 cm) costs nothing and cannot bend τ.
-fn path_cost(cfg: &Config, events: &[(u64, Event)], tau: f64) -> f64 {
+fn path_cost(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> f64 {
     let mut world = cfg.clone();
     world.world.servo_tau = tau;
+    world.world.gain = Some(gain);
     let mut devices = Devices::new(&world);
     let mut pairs: Vec<Vec<([f64; 2], [f64; 2])>> = vec![Vec::new(); cfg.robots.len()];
     for &(t, ev) in events {
@@ -128,12 +152,13 @@ fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
         .sum()
 }
 
-/// The minimum of a unimodal `f` on [a, b] by golden-section search, to 10⁻⁴ in its unit.
+/// The minimum of a unimodal `f` on [a, b] by golden-section search, to 10⁻³ in its unit
+/// (0.1 % of τ on its log scale, 0.001 of the gain).
 fn golden_minimum(f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
     let r = (5f64.sqrt() - 1.0) / 2.0;
     let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
     let (mut fc, mut fd) = (f(c), f(d));
-    while (b - a).abs() > 1e-4 {
+    while (b - a).abs() > 1e-3 {
         if fc < fd {
             (b, d, fd) = (d, c, fc);
             c = b - r * (b - a);
@@ -154,7 +179,7 @@ fn crossing(f: &dyn Fn(f64) -> f64, from: f64, edge: f64, limit: f64) -> f64 {
         return edge;
     }
     let (mut inside, mut outside) = (from, edge);
-    for _ in 0..30 {
+    for _ in 0..16 {
         let mid = (inside + outside) / 2.0;
         if f(mid) <= limit {
             inside = mid;

@@ -65,6 +65,9 @@ pub const MAX_ANGLE_RAD: f64 = 1e3;
 /// Largest gain K_v, 1/s, and K_ω (paper: 0.8 and 0.05). Larger gains only saturate
 /// the Δ-sampled loop, and 1e160 overflows V̇ to NaN.
 pub const MAX_GAIN: f64 = 1e3;
+/// The largest actuator gain a world may have (`world.gain`): twice the command is far past
+/// any robot.
+pub const MAX_ACTUATOR_GAIN: f64 = 2.0;
 
 /// Largest Lyapunov threshold V0 (paper: 1e-4); above it every update is a t_max one.
 pub const MAX_V0: f64 = 1e6;

@@ -162,6 +162,10 @@ impl CameraConfig {
 pub struct WorldConfig {
     /// Time constant of the robots' first-order velocity servo, s (0: kinematic robots).
     pub servo_tau: f64,
+    /// What the robots drive at per unit of command (both v and ω): 0.9 for worn wheels
+    /// or a wrong wheel radius; absent: 1, the command exactly.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain: Option<f64>,
     /// Minimum camera acquisition + processing time, s; actual is uniform in [min, max].
     pub sensor_delay_min: f64,
     /// Maximum camera acquisition + processing time, s; absent: τ_s, the Centre's bound
@@ -480,6 +484,12 @@ impl Config {
     fn check_world(&self) -> Result<(), Invalid> {
         let (w, d) = (&self.world, &self.delays);
         non_negative("world.servo_tau", w.servo_tau, MAX_DELAY_S, "s (the delay limit)")?;
+        if let Some(g) = w.gain {
+            if !(g.is_finite() && g > 0.0 && g <= MAX_ACTUATOR_GAIN) {
+                let limit = format!("must be in (0, {MAX_ACTUATOR_GAIN}], got {}", num(g));
+                return Err(bad("world.gain", limit));
+            }
+        }
         non_negative("world.noise_xy", w.noise_xy, MAX_NOISE_XY_M, "m (the noise limit)")?;
         non_negative("world.noise_theta", w.noise_theta, MAX_NOISE_THETA_RAD, "rad (the noise limit)")?;
         delay_range("world.sensor_delay", w.sensor_delay_min, w.sensor_delay_max, ("delays.tau_s", d.tau_s))?;

@@ -159,8 +159,17 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
         let path = parts[..i].join(".");
         node = match node {
             toml::Value::Table(t) => {
+                let optional =
+                    OPTIONAL_KEYS.iter().find(|(section, _)| *section == path).map_or(&[][..], |o| o.1);
+                // A key whose absence means its default is written when set.
+                if !t.contains_key(*part) && i + 1 == parts.len() && optional.contains(part) {
+                    t.insert(part.to_string(), value);
+                    return Ok(());
+                }
                 if !t.contains_key(*part) {
-                    let known: Vec<&str> = t.keys().map(String::as_str).collect();
+                    let mut known: Vec<&str> = t.keys().map(String::as_str).collect();
+                    known.extend(optional.iter().filter(|k| !t.contains_key(**k)));
+                    known.sort_unstable();
                     return Err(ConfigError::new(
                         &src,
                         format!("unknown key `{part}` in `{path}`; keys are {}", known.join(", ")),
@@ -181,6 +190,11 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
     *node = value;
     Ok(())
 }
+
+/// Keys a section may lack (its default then applies), so a table made from a config
+/// does not list them: `--set` may still give them.
+const OPTIONAL_KEYS: &[(&str, &[&str])] =
+    &[("world", &["gain", "sensor_delay_max", "network_delay_max"]), ("safety", &["arena"])];
 
 const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, world, estimator, field";
 

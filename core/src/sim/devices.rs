@@ -56,6 +56,8 @@ pub struct Devices {
     robots: Vec<SimRobot>,
     t_ns: u64,
     servo_tau: f64,
+    /// The robots' actuator gain: they track gain × the command.
+    gain: f64,
     /// The servo's response over one full step (see [`ServoStep`]), computed once.
     full_step: ServoStep,
     cameras: Vec<CameraConfig>,
@@ -109,6 +111,7 @@ impl Devices {
                 .collect(),
             t_ns: 0,
             servo_tau: cfg.world.servo_tau,
+            gain: cfg.world.gain.unwrap_or(1.0),
             full_step: ServoStep::new(secs(SERVO_STEP_NS), cfg.world.servo_tau),
             cameras: cfg.cameras.clone(),
             noise: Noise::new(cfg.run.seed),
@@ -165,9 +168,9 @@ impl Devices {
         self.t_ns = t_ns;
     }
 
-    /// The robot (0-based) starts tracking a new command now.
+    /// The robot (0-based) starts tracking a new command now (times the world's gain).
     pub fn apply_command(&mut self, index: usize, v: f64, omega: f64) {
-        self.robots[index].cmd = (v, omega);
+        self.robots[index].cmd = (self.gain * v, self.gain * omega);
     }
 
     /// The camera (1-based id) that answers for a robot at this position: among those that
