@@ -16,7 +16,7 @@ const TAU_RANGE: (f64, f64) = (0.002, 2.0);
 pub const GAIN_RANGE: (f64, f64) = (0.5, 1.5);
 
 /// Rounds of the search in turn (τ, then the gain), before a last search of τ.
-const ROUNDS: usize = 3;
+const ROUNDS: usize = 2;
 
 /// The servo fit: τ with its 95 % interval, and how well the path fits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,11 +57,12 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
     let mut gain = 1.0;
     let mut log_tau: f64;
     for _ in 0..ROUNDS {
-        log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), lo, hi);
-        gain = golden_minimum(&|g| path_cost(cfg, &events, log_tau.exp(), g), GAIN_RANGE.0, GAIN_RANGE.1);
+        log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), (lo, hi), TAU_TOLERANCE);
+        let by_gain = |g| path_cost(cfg, &events, log_tau.exp(), g);
+        gain = golden_minimum(&by_gain, GAIN_RANGE, GAIN_TOLERANCE);
     }
     // τ last, at the final gain: each value then minimizes with the other held.
-    log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), lo, hi);
+    log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), (lo, hi), TAU_TOLERANCE);
     let c_best = path_cost(cfg, &events, log_tau.exp(), gain);
     // Δ(cost)/σ² is χ²₁ near the optimum: 3.84 bounds the 95 % interval.
     let limit = c_best + 3.84 * sigma_xy * sigma_xy;
@@ -152,13 +153,17 @@ fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
         .sum()
 }
 
-/// The minimum of a unimodal `f` on [a, b] by golden-section search, to 10⁻³ in its unit
-/// (0.1 % of τ on its log scale, 0.001 of the gain).
-fn golden_minimum(f: &dyn Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+/// How finely τ (on its log scale: 0.1 %) and the gain are searched: well inside their
+/// intervals (a few % of τ, a few 10⁻⁴ of the gain from a minute of periodic control).
+const TAU_TOLERANCE: f64 = 1e-3;
+const GAIN_TOLERANCE: f64 = 1e-5;
+
+/// The minimum of a unimodal `f` on [a, b] by golden-section search, to `tolerance`.
+fn golden_minimum(f: &dyn Fn(f64) -> f64, (mut a, mut b): (f64, f64), tolerance: f64) -> f64 {
     let r = (5f64.sqrt() - 1.0) / 2.0;
     let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
     let (mut fc, mut fd) = (f(c), f(d));
-    while (b - a).abs() > 1e-3 {
+    while (b - a).abs() > tolerance {
         if fc < fd {
             (b, d, fd) = (d, c, fc);
             c = b - r * (b - a);
