@@ -29,7 +29,7 @@ fn s(p: &Path) -> &str {
 }
 
 /// The checked-in `.msg` files of formlog_msgs are those the bag's schemas hold.
-/// Regenerate them after a deliberate change with `FORMLOG_BLESS=1 cargo test --test ros2`.
+/// Regenerate them after a deliberate change with `FORMLOG_BLESS=1 cargo test --release --test all ros2::`.
 #[test]
 fn the_formlog_msgs_files_are_the_definitions_the_bag_carries() {
     let dir = msg_dir();
