@@ -103,6 +103,17 @@ pub fn refuse_input_as_output(flag: &str, out: &Path, input: &Path) -> Result<()
     Ok(())
 }
 
+/// The refusal when `target` appeared while its `partial` (a `what`) was being written:
+/// the target is left untouched and the new output kept under its partial name.
+fn appeared_meanwhile(target: &Path, partial: &Path, what: &str, force_does: &str) -> anyhow::Error {
+    InputError(format!(
+        "{}: appeared while formlog was writing it and is left untouched; the new {what} is kept as {} (pass --force to {force_does})",
+        target.display(),
+        partial.display()
+    ))
+    .into()
+}
+
 /// An output being written under a temporary name.
 pub struct PartialOutput {
     target: PathBuf,
@@ -162,12 +173,7 @@ impl PartialOutput {
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                 list.retain(|p| p != &self.partial);
                 self.committed = true; // complete: kept under its partial name
-                return Err(InputError(format!(
-                    "{}: appeared while formlog was writing it and is left untouched; the new output is kept as {} (pass --force to overwrite)",
-                    self.target.display(),
-                    self.partial.display()
-                ))
-                .into());
+                return Err(appeared_meanwhile(&self.target, &self.partial, "output", "overwrite"));
             }
             Err(e) => return Err(self.named(e)),
         }
@@ -392,12 +398,7 @@ impl PartialDir {
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
                 list.retain(|p| p != &self.partial);
                 self.committed = true; // complete: kept under its partial name
-                return Err(InputError(format!(
-                    "{}: appeared while formlog was writing it and is left untouched; the new bag is kept as {} (pass --force to replace it)",
-                    self.target.display(),
-                    self.partial.display()
-                ))
-                .into());
+                return Err(appeared_meanwhile(&self.target, &self.partial, "bag", "replace it"));
             }
             Err(e) => return Err(named(e)),
         }

@@ -2,27 +2,26 @@
 //! `--out`, the calibrated scenario as TOML, written through a partial file.
 
 use crate::cli::CalibrateArgs;
-use crate::exit::{Code, InputError};
-use crate::files::{refuse_input_as_output, write_via_partial};
+use crate::exit::Code;
+use crate::files::{refuse_input_as_output, PartialOutput};
 use crate::outln;
 use formlog_core::calibrate::{calibrate, Calibration, Parameter};
+use std::io::Write;
 
 /// Runs the verb.
 pub fn run(a: CalibrateArgs) -> anyhow::Result<Code> {
-    if let Some(out) = &a.out {
-        refuse_input_as_output("--out", out, &a.file)?;
-        if out.exists() && !a.force {
-            return Err(InputError(format!(
-                "--out {}: already exists; pass --force to replace it",
-                out.display()
-            ))
-            .into());
+    // The output is claimed before the work: an existing file is refused at once.
+    let output = match &a.out {
+        Some(out) => {
+            refuse_input_as_output("--out", out, &a.file)?;
+            Some(PartialOutput::create(out, a.force)?)
         }
-    }
+        None => None,
+    };
     let cal = calibrate(&a.file)?;
-    if let Some(out) = &a.out {
-        let text = world_toml(&cal);
-        write_via_partial(out, |partial| Ok(std::fs::write(partial, &text)?))?;
+    if let Some((output, mut file)) = output {
+        file.write_all(world_toml(&cal).as_bytes())?;
+        output.commit(file)?;
     }
     if a.json {
         let mut v = serde_json::to_value(&cal)?;

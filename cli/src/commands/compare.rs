@@ -62,7 +62,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 mark_recording(&mut v, &recorded);
                 if let Some((c, resimulated)) = gap {
                     v["captured"] = serde_json::to_value(c)?;
-                    v["sim_to_real"] = sim_to_real(c, resimulated);
+                    v["sim_to_real"] = sim_to_real(c, formation_of(resimulated));
                 }
                 crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
@@ -113,11 +113,8 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     v["radius_m"] = Value::Null;
                     v["varies"] = "seed".into();
                     v["captured"] = serde_json::to_value(c)?;
-                    v["sim_to_real"] = json!({
-                        "updates": u.avg / c.formation.updates as f64,
-                        "d_rms_m": d.avg / c.formation.d_rms_m,
-                        "runs": runs,
-                    });
+                    v["sim_to_real"] = sim_to_real(c, (u.avg, d.avg));
+                    v["sim_to_real"]["runs"] = runs.into();
                 }
                 crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
             } else {
@@ -143,23 +140,35 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
 
 /// How far the resimulation of a captured run's own strategy is from the run: the ratios
 /// resimulated / captured of updates and formation d_RMS (1 is a perfect twin).
-fn sim_to_real(captured: &RunMetrics, resimulated: &RunMetrics) -> Value {
+fn sim_to_real(captured: &RunMetrics, (updates, d_rms_m): (f64, f64)) -> Value {
     let ratio = |r: f64, c: f64| if c > 0.0 { json!(r / c) } else { Value::Null };
     json!({
-        "updates": ratio(resimulated.formation.updates as f64, captured.formation.updates as f64),
-        "d_rms_m": ratio(resimulated.formation.d_rms_m, captured.formation.d_rms_m),
+        "updates": ratio(updates, captured.formation.updates as f64),
+        "d_rms_m": ratio(d_rms_m, captured.formation.d_rms_m),
     })
+}
+
+/// The resimulated formation's updates and d_RMS, for [`sim_to_real`].
+fn formation_of(m: &RunMetrics) -> (f64, f64) {
+    (m.formation.updates as f64, m.formation.d_rms_m)
+}
+
+/// The captured run's own row.
+fn captured_line(s: Strategy, c: &RunMetrics) -> String {
+    format!(
+        "captured   {}: updates {} · d_RMS {:.3} m (of the Centre's estimates: a field run has no true poses)",
+        s.name(),
+        c.formation.updates,
+        c.formation.d_rms_m
+    )
 }
 
 /// The captured run beside the study's mean of its strategy, with the mean's 95 % interval.
 fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u64) -> String {
     let half = |st: Stats| 1.96 * st.std / (runs as f64).sqrt();
     format!(
-        "captured   {}: updates {} · d_RMS {:.3} m (of the Centre's estimates: a field run has no true poses)\n\
-         predicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m",
-        s.name(),
-        c.formation.updates,
-        c.formation.d_rms_m,
+        "{}\npredicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m",
+        captured_line(s, c),
         s.name(),
         u.avg,
         half(u),
@@ -170,14 +179,11 @@ fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u6
 
 /// The captured run's own row, and the sim-to-real gap of its strategy.
 fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> String {
-    let v = sim_to_real(c, resimulated);
+    let v = sim_to_real(c, formation_of(resimulated));
     let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("{r:.2}"));
     format!(
-        "captured   {}: updates {} · d_RMS {:.3} m (of the Centre's estimates: a field run has no true poses)\n\
-         sim-to-real ({} resimulated / captured): updates {} · d_RMS {}",
-        s.name(),
-        c.formation.updates,
-        c.formation.d_rms_m,
+        "{}\nsim-to-real ({} resimulated / captured): updates {} · d_RMS {}",
+        captured_line(s, c),
         s.name(),
         shown(&v["updates"]),
         shown(&v["d_rms_m"])

@@ -6,7 +6,6 @@ use crate::recording::replay::Source;
 use crate::recording::LogError;
 use formlog_schemas::{CameraMeasurement, CommandAck, LinkCounts, Message, VelocityCommand};
 use std::collections::BTreeMap;
-use std::path::Path;
 
 /// A measurement as the Centre saw it, every instant on its clock.
 #[derive(Debug, Clone, PartialEq)]
@@ -55,7 +54,7 @@ impl Evidence {
             if !wanted(&channel.topic) {
                 continue;
             }
-            match parse_message(Path::new(&src.path), channel, data)? {
+            match parse_message(&src.path, channel, data)? {
                 Message::CameraMeasurement(m) if m.robot_id.index() < robots => {
                     let seen = Seen {
                         measurement: m.clone(),

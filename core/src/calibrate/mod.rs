@@ -113,11 +113,16 @@ pub enum CalibrationError {
 
 /// Calibrates the field recording at `path`.
 pub fn calibrate(path: &Path) -> Result<Calibration, CalibrationError> {
-    let src = crate::recording::replay::source(path)?;
+    calibrate_source(&crate::recording::replay::source(path)?)
+}
+
+/// Calibrates a recording already opened as `src` (its metadata read once).
+pub fn calibrate_source(src: &Source) -> Result<Calibration, CalibrationError> {
+    let path = src.path.as_path();
     if src.run.world == WorldKind::Simulation {
         return Err(CalibrationError::Simulated(path.display().to_string()));
     }
-    let e = Evidence::read(&src)?;
+    let e = Evidence::read(src)?;
     let missing = |missing: String| CalibrationError::Missing { path: path.display().to_string(), missing };
     if !e.has_link_records() {
         return Err(missing("no /network/counts (a recording older than format 4)".into()));
@@ -125,7 +130,7 @@ pub fn calibrate(path: &Path) -> Result<Calibration, CalibrationError> {
     if let Some(i) = e.measurements.iter().position(Vec::is_empty) {
         return Err(missing(format!("no measurement of robot {}", i + 1)));
     }
-    Ok(fit(&src, &e))
+    Ok(fit(src, &e))
 }
 
 /// Fits every part of the world of `src` from `e`.

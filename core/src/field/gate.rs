@@ -52,6 +52,9 @@ pub struct Admitted {
     pub envelope: Envelope,
     /// Its effect on the sender's session.
     pub session: SessionEvent,
+    /// Sequence numbers of its session it skipped past: datagrams the sender sent that
+    /// never arrived (or were refused), 0 when it starts a session.
+    pub skipped: u64,
 }
 
 /// The receiving end's check of every datagram, with what it has seen of each peer.
@@ -115,8 +118,8 @@ impl Gate {
             return Err(reject(Reason::ForbiddenKind, detail));
         }
         // Every check before any change: a refused datagram leaves the peer as it was.
-        let event = match binding {
-            Binding::Unbound if matches!(envelope.body, Body::Hello {}) => SessionEvent::Unbound,
+        let (event, skipped) = match binding {
+            Binding::Unbound if matches!(envelope.body, Body::Hello {}) => (SessionEvent::Unbound, 0),
             Binding::Unbound => {
                 let detail = format!("a {} signed for no session: only a hello may be", envelope.body.kind());
                 return Err(reject(Reason::BadSignature, detail));
@@ -126,19 +129,25 @@ impl Gate {
         check_robot_ids(&envelope.body, robots)?;
         check(&envelope)?;
         remember(peer, &envelope, event);
-        Ok(Admitted { role: peer.role, envelope, session: event })
+        Ok(Admitted { role: peer.role, envelope, session: event, skipped })
     }
 }
 
-/// Whether `e` may follow what was seen of `peer`, and what it would do to the session;
-/// changes nothing. `fresh`: signed for this receiver's session.
-fn check_sequence(peer: &Peer, e: &Envelope, fresh: bool) -> Result<SessionEvent, Rejection> {
+/// Whether `e` may follow what was seen of `peer`: what it would do to the session, and
+/// the sequence numbers it skips; changes nothing. `fresh`: signed for this receiver's
+/// session.
+fn check_sequence(peer: &Peer, e: &Envelope, fresh: bool) -> Result<(SessionEvent, u64), Rejection> {
     if let Some(s) = [peer.current, peer.previous].into_iter().flatten().find(|s| s.id == e.session) {
         if e.seq <= s.last_seq {
             return Err(reject(Reason::Replayed, format!("seq {} after {}", e.seq, s.last_seq)));
         }
-        return Ok(SessionEvent::Continues);
+        return Ok((SessionEvent::Continues, e.seq - s.last_seq - 1));
     }
+    new_session(peer, e, fresh).map(|event| (event, 0))
+}
+
+/// Whether `e`, in a session `peer` has not had, may start one.
+fn new_session(peer: &Peer, e: &Envelope, fresh: bool) -> Result<SessionEvent, Rejection> {
     let Some(current) = peer.current else {
         return match (fresh, &e.body) {
             (true, _) | (false, Body::Hello {}) => Ok(SessionEvent::First),
@@ -237,7 +246,8 @@ mod tests {
         assert_eq!(reason(&mut g, 1, &encode(&envelope("camera_1", 7, 1, Body::Hello {}), None)), None);
         assert_eq!(reason(&mut g, 1, &m(2)), None);
         assert_eq!(reason(&mut g, 1, &m(2)), Some(Reason::Replayed), "the same datagram again");
-        assert_eq!(reason(&mut g, 1, &m(1)), Some(Reason::Replayed), "an older one");
+        assert_eq!(g.admit(addr(1), &m(5)).unwrap().skipped, 2, "3 and 4 never came");
+        assert_eq!(reason(&mut g, 1, &m(4)), Some(Reason::Replayed), "a late one");
         let other_session = encode(&envelope("camera_1", 8, 9, measurement(1, 0.5)), None);
         assert_eq!(reason(&mut g, 1, &other_session), Some(Reason::Session));
         // A restarted device says hello in a new session, and its numbers start again.

@@ -191,9 +191,6 @@ pub struct Link {
     per_device: Vec<DeviceCounts>,
     /// Restarts not yet taken by [`Link::take_restarts`] (at most one per device kept).
     restarts: Vec<Restart>,
-    /// Per device, the (session, seq) of its latest admitted datagram: the gaps after it
-    /// are its `missing` datagrams.
-    latest_seq: Vec<Option<(u64, u64)>>,
 }
 
 /// A known device began a new session: restarted, or someone said hello in its name.
@@ -293,7 +290,6 @@ impl Link {
             counts: DatagramCounts::default(),
             per_device,
             restarts: Vec::new(),
-            latest_seq: vec![None; field.devices().len()],
         }
     }
 
@@ -463,7 +459,8 @@ impl Link {
         self.devices[device].last_heard_ns = Some(at_ns);
         self.counts.accepted += 1;
         self.per_device[device].accepted += 1;
-        self.count_gap(device, &admitted);
+        // The gate saw which sequence numbers this one skipped: datagrams that never came.
+        self.per_device[device].missing += admitted.skipped;
         match admitted.session {
             SessionEvent::First => self.devices[device].greeted = true,
             SessionEvent::Restart { previous } => self.restarted(device, previous, admitted.envelope.session),
@@ -483,21 +480,6 @@ impl Link {
             _ => {}
         }
         Incoming::Accepted { device, admitted, at_ns }
-    }
-
-    /// Counts the datagrams of `device` that a gap in its sequence numbers says never came.
-    /// A datagram of another session (a restart, or the one before it) starts afresh.
-    fn count_gap(&mut self, device: usize, admitted: &Admitted) {
-        let e = &admitted.envelope;
-        if admitted.session == SessionEvent::Unbound {
-            return;
-        }
-        if let Some((session, seq)) = self.latest_seq[device] {
-            if session == e.session && e.seq > seq {
-                self.per_device[device].missing += e.seq - seq - 1;
-            }
-        }
-        self.latest_seq[device] = Some((e.session, e.seq));
     }
 
     /// Counts a restart of `device` and keeps it for the caller to say and record; a flood

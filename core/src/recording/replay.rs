@@ -408,7 +408,7 @@ pub fn counterfactual_config(
     let (base, calibration) = match src.run.world {
         WorldKind::Simulation => (src.config.clone(), None),
         _ => {
-            let c = crate::calibrate::calibrate(path)?;
+            let c = crate::calibrate::calibrate_source(src)?;
             (c.config.clone(), Some(c.summary()))
         }
     };
