@@ -1,44 +1,56 @@
 #!/usr/bin/env bash
-# bench/calibration.sh — calibration against known truth (docs/CALIBRATION.md): for each
-# emulated world of a grid, `formlog emulate` plays it (SCHED_FIFO 9) while `formlog
-# capture` records DURATION s of periodic control of field-loopback; `formlog calibrate`
-# then fits the world from the capture alone, and each fitted value is checked against the
-# truth: inside its 95 % interval, and within the bounds (noise ±15 %, delay ends ±2 ms,
-# uplink loss ±2 points, servo ±15 %). Then the prediction: from the first world's
-# captured periodic run, every strategy resimulated over 20 seeds (same initial poses);
-# each strategy captured on the same emulated world SEEDS times; predicted against
-# captured means of updates and formation d_RMS. Prints markdown tables (docs/RESULTS.md).
+# bench/calibration.sh — calibration against known truth (docs/CALIBRATION.md). The
+# emulator (`formlog emulate`, SCHED_FIFO 9) plays worlds whose values we choose while
+# `formlog capture` records DURATION s of control of field-loopback; `formlog calibrate`
+# fits the world from each capture alone. Four tables (docs/RESULTS.md):
+#  0. transport: a capture with no emulated network delay measures what loopback and the
+#     Centre's read add (a narrow spread); the network delay's truth below is the emulated
+#     U[5, 20] ms shifted by its middle, as the uniform's fitted ends are;
+#  1. recovery: per world of the grid, each fitted value against the truth: inside its 95 %
+#     interval, and within the bounds (noise ±15 %, delay ends ±2 ms, uplink loss ±2 points,
+#     servo τ and gain ±15 %);
+#  2. prediction: from one captured periodic and one captured centralized run of the first
+#     world, `compare RUN --runs 20` predicts every strategy; each strategy is captured
+#     SEEDS times on the same world; predicted against captured means of updates and d_RMS
+#     (the captures' d_RMS on the emulator's true poses, as the resimulation's is);
+#  3. model mismatch: the first world with a heavy delay tail (2 % of datagrams wait a
+#     50 ms retry burst, those after them queued behind): the fit check's verdict, and the
+#     prediction error it brings.
 #
-# Usage: bench/calibration.sh        (GRID=full for 3 noises × 2 losses × 3 servos = 18
-#                                     worlds, default GRID=small: 4, GRID=one: the
-#                                     prediction's world only; DURATION=30; SEEDS=3;
-#                                     NO_BUILD=1 to skip the build)
+# Usage: bench/calibration.sh   GRID=full: 3 noises × 2 losses × 3 servos × 2 gains = 36
+#                               worlds; GRID=small (default): 4; GRID=one: the first only.
+#                               DURATION=30, SEEDS=3, NO_BUILD=1 to skip the build.
+# The binary is copied first, so a build meanwhile cannot change it under the bench.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -n "${NO_BUILD:-}" ] || cargo build --release --locked -q
-F=$PWD/target/release/formlog
 DURATION=${DURATION:-30}
 SEEDS=${SEEDS:-3}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
+cp target/release/formlog "$dir/formlog"
+F=$dir/formlog
 
-if [ "${GRID:-small}" = one ]; then
-  worlds=("0.01 0 0.1")
-elif [ "${GRID:-small}" = full ]; then
-  worlds=()
-  for n in 0.005 0.01 0.02; do for l in 0 0.05; do for s in 0.05 0.1 0.2; do worlds+=("$n $l $s"); done; done; done
-else
-  worlds=("0.01 0 0.1" "0.005 0.05 0.05" "0.02 0.05 0.2" "0.01 0.05 0.1")
-fi
+case "${GRID:-small}" in
+  one) worlds=("0.01 0 0.1 1") ;;
+  full)
+    worlds=()
+    for n in 0.005 0.01 0.02; do for l in 0 0.05; do for s in 0.05 0.1 0.2; do for g in 1 0.9; do
+      worlds+=("$n $l $s $g"); done; done; done; done ;;
+  *) worlds=("0.01 0 0.1 1" "0.005 0.05 0.05 0.9" "0.02 0.05 0.2 1" "0.01 0.05 0.1 0.9") ;;
+esac
 
-# capture OUT STRATEGY SEED NOISE LOSS SERVO: one capture against the emulated world.
+# capture OUT STRATEGY SEED "NOISE LOSS SERVO GAIN" [EMULATOR SETS...]: one capture of the
+# emulated world, its truth beside it (OUT.truth.mcap).
 capture() {
-  local out=$1 strategy=$2 seed=$3 noise=$4 loss=$5 servo=$6
+  local out=$1 strategy=$2 seed=$3 noise loss servo gain
+  read -r noise loss servo gain <<<"$4"
+  shift 4
   source bench/field_ports.sh
   local world=(--set "world.noise_xy=$noise" --set "world.noise_theta=$(python3 -c "print($noise * 2)")"
-               --set "world.loss=$loss" --set "world.servo_tau=$servo" --set "run.seed=$seed"
-               --set world.sensor_delay_min=0.05 --set world.network_delay_min=0.005)
-  "$F" emulate --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" "${world[@]}" \
+               --set "world.loss=$loss" --set "world.servo_tau=$servo" --set "world.gain=$gain"
+               --set "run.seed=$seed" --set world.sensor_delay_min=0.05 --set world.network_delay_min=0.005)
+  "$F" emulate --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" "${world[@]}" "$@" \
     --rt-priority 9 --truth "$out.truth.mcap" >/dev/null 2>&1 &
   local emulator=$!
   "$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" \
@@ -46,26 +58,37 @@ capture() {
   wait "$emulator"
 }
 
-echo "commit $(git rev-parse --short HEAD), $(nproc) cores, $DURATION s periodic captures of field-loopback"
+echo "commit $(git rev-parse --short HEAD), $(nproc) cores, $DURATION s captures of field-loopback, $(date -u +%F)"
 echo
-echo "| noise | loss | servo | fitted noise xy | θ | sensor delay | network delay | uplink loss | servo τ | in interval | within bounds | fit |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|---|"
-total_in=0; total=0
+echo "Transport: a periodic capture with the emulated network delay at 0 (U[0, 0])."
+capture "$dir/transport.mcap" periodic 1 "${worlds[0]}" --set world.network_delay_min=0 --set world.network_delay_max=0
+"$F" calibrate "$dir/transport.mcap" --json > "$dir/transport.json"
+read -r transport_min transport_max < <(python3 - "$dir/transport.json" <<'PY'
+import json, sys
+p = {q["key"]: q["value"] for q in json.load(open(sys.argv[1]))["parameters"]}
+print(p["world.network_delay_min"], p["world.network_delay_max"])
+PY
+)
+transport=$(python3 -c "print(($transport_min + $transport_max) / 2)")
+python3 -c "print(f'loopback and the Centre add {float($transport_min)*1e3:.2f}–{float($transport_max)*1e3:.2f} ms to every datagram: the network truth below is U[5, 20] ms + {float($transport)*1e3:.2f} ms')"
+
+echo
+echo "| noise | loss | servo | gain | fitted noise xy | θ | sensor delay | network delay | uplink loss | servo τ | gain | in interval | within bounds | fit |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for w in "${worlds[@]}"; do
-  read -r noise loss servo <<<"$w"
-  f="$dir/w-$noise-$loss-$servo.mcap"
-  capture "$f" periodic 1 "$noise" "$loss" "$servo"
+  f="$dir/w-${w// /-}.mcap"
+  capture "$f" periodic 1 "$w"
   "$F" calibrate "$f" --json > "$f.json"
-  python3 - "$f.json" "$noise" "$loss" "$servo" <<'PY'
+  python3 - "$f.json" $w "$transport" <<'PY'
 import json, sys
 cal = json.load(open(sys.argv[1]))
-noise, loss, servo = map(float, sys.argv[2:5])
+noise, loss, servo, gain, transport = map(float, sys.argv[2:7])
 p = {q["key"]: q for q in cal["parameters"]}
 truth = {  # key: (truth, bound)
     "world.noise_xy": (noise, 0.15 * noise), "world.noise_theta": (2 * noise, 0.3 * noise),
     "world.sensor_delay_min": (0.05, 0.002), "world.sensor_delay_max": (0.07, 0.002),
-    "world.network_delay_min": (0.005, 0.002), "world.network_delay_max": (0.02, 0.002),
-    "link.uplink_loss": (loss, 0.02), "world.servo_tau": (servo, 0.15 * servo),
+    "world.network_delay_min": (0.005 + transport, 0.002), "world.network_delay_max": (0.02 + transport, 0.002),
+    "link.uplink_loss": (loss, 0.02), "world.servo_tau": (servo, 0.15 * servo), "world.gain": (gain, 0.15 * gain),
 }
 inside = within = 0
 for k, (t, b) in truth.items():
@@ -73,43 +96,66 @@ for k, (t, b) in truth.items():
     inside += lo <= t <= hi
     within += abs(p[k]["value"] - t) <= b
 v = lambda k, s=1: p[k]["value"] * s
-print(f"| {noise} | {loss} | {servo} | {v('world.noise_xy'):.4f} | {v('world.noise_theta'):.4f} "
+print(f"| {noise} | {loss} | {servo} | {gain} | {v('world.noise_xy'):.4f} | {v('world.noise_theta'):.4f} "
       f"| {v('world.sensor_delay_min', 1e3):.1f}–{v('world.sensor_delay_max', 1e3):.1f} ms "
       f"| {v('world.network_delay_min', 1e3):.1f}–{v('world.network_delay_max', 1e3):.1f} ms "
-      f"| {v('link.uplink_loss', 100):.2f} % | {v('world.servo_tau', 1e3):.0f} ms "
+      f"| {v('link.uplink_loss', 100):.2f} % | {v('world.servo_tau', 1e3):.0f} ms | {v('world.gain'):.3f} "
       f"| {inside}/{len(truth)} | {within}/{len(truth)} | {cal['fit_check']['residual_ratio']:.2f} |")
 PY
 done
 
-echo
-read -r noise loss servo <<<"${worlds[0]}"
-echo "Prediction on the world noise $noise, loss $loss, servo $servo: from its captured periodic run,"
-echo "calibrated, each strategy resimulated over 20 seeds from the same initial poses"
-echo "(compare --scenario WORLD.toml --seed k), against $SEEDS captures of each on the emulated world."
-echo
-echo "| strategy | predicted updates | captured updates | ratio | predicted d_RMS | captured d_RMS (true poses) | ratio |"
-echo "|---|---|---|---|---|---|---|"
-source_run="$dir/w-$noise-$loss-$servo.mcap"
-"$F" calibrate "$source_run" --out "$dir/world.toml" >/dev/null
-for k in $(seq 1 20); do
-  "$F" compare --scenario "$dir/world.toml" --seed "$k" --json > "$dir/predicted-$k.json"
-done
-for strategy in periodic centralized decentralized; do
-  for seed in $(seq 1 "$SEEDS"); do
-    capture "$dir/$strategy-$seed.mcap" "$strategy" "$seed" "$noise" "$loss" "$servo"
-    # The emulator's truth: the captured run's formation error on the true poses, as the
-    # resimulation's is (the capture's own is of the Centre's estimates).
-    "$F" info "$dir/$strategy-$seed.mcap.truth.mcap" --json > "$dir/$strategy-$seed.json"
-    "$F" info "$dir/$strategy-$seed.mcap" --json > "$dir/$strategy-$seed.capture.json"
-  done
-  python3 - "$dir" "$strategy" "$SEEDS" <<'PY'
+# predict TITLE SOURCE PREFIX: `compare SOURCE --runs 20` against the captures PREFIX-STRATEGY-SEED.
+predict() {
+  local title=$1 source_run=$2 prefix=$3
+  "$F" calibrate "$source_run" --json > "$source_run.json"
+  "$F" compare "$source_run" --runs 20 --json > "$source_run.predicted.json"
+  echo
+  echo "$title"
+  python3 - "$source_run.json" <<'PY'
+import json, sys
+fit = json.load(open(sys.argv[1]))["fit_check"]
+print(f"fit check: {fit['verdict']}" + "".join(f"; {m}" for m in fit["misfits"]))
+PY
+  echo
+  echo "| strategy | predicted updates | captured updates | ratio | predicted d_RMS | captured d_RMS (true poses) | ratio |"
+  echo "|---|---|---|---|---|---|---|"
+  for strategy in periodic centralized decentralized; do
+    python3 - "$source_run.predicted.json" "$prefix" "$strategy" "$SEEDS" <<'PY'
 import json, sys, statistics as st
-d, strategy, seeds = sys.argv[1], sys.argv[2], int(sys.argv[3])
-pred = [json.load(open(f"{d}/predicted-{k}.json"))["strategies"][strategy]["formation"] for k in range(1, 21)]
-pu, pd = st.mean(p["updates"] for p in pred), st.mean(p["d_rms_m"] for p in pred)
-truth = [json.load(open(f"{d}/{strategy}-{k}.json"))["formation"] for k in range(1, seeds + 1)]
-caps = [json.load(open(f"{d}/{strategy}-{k}.capture.json"))["formation"] for k in range(1, seeds + 1)]
+pred, prefix, strategy, seeds = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+p = json.load(open(pred))["strategies"][strategy]["formation"]
+pu, pd = p["updates_avg"], p["d_rms_avg"]
+truth = [json.load(open(f"{prefix}-{strategy}-{k}.truth.json"))["formation"] for k in range(1, seeds + 1)]
+caps = [json.load(open(f"{prefix}-{strategy}-{k}.json"))["formation"] for k in range(1, seeds + 1)]
 cu, cd = st.mean(c["updates"] for c in caps), st.mean(t["d_rms_m"] for t in truth)
 print(f"| {strategy} | {pu:.1f} | {cu:.1f} | {pu / cu:.2f} | {pd:.3f} | {cd:.3f} | {pd / cd:.2f} |")
 PY
-done
+  done
+}
+
+# captures PREFIX "WORLD" [EMULATOR SETS...]: SEEDS captures of each strategy, with their info.
+captures() {
+  local prefix=$1 w=$2
+  shift 2
+  for strategy in periodic centralized decentralized; do
+    for seed in $(seq 1 "$SEEDS"); do
+      capture "$prefix-$strategy-$seed.mcap" "$strategy" "$seed" "$w" "$@"
+      "$F" info "$prefix-$strategy-$seed.mcap" --json > "$prefix-$strategy-$seed.json"
+      "$F" info "$prefix-$strategy-$seed.mcap.truth.mcap" --json > "$prefix-$strategy-$seed.truth.json"
+    done
+  done
+}
+
+w=${worlds[0]}
+capture "$dir/source-periodic.mcap" periodic 100 "$w"
+capture "$dir/source-centralized.mcap" centralized 100 "$w"
+captures "$dir/p" "$w"
+predict "Prediction on the world \"$w\" (noise, loss, servo, gain) from its captured periodic run (seed 100), against $SEEDS captures of each strategy:" \
+  "$dir/source-periodic.mcap" "$dir/p"
+predict "The same from its captured centralized run (seed 100):" "$dir/source-centralized.mcap" "$dir/p"
+
+tail=(--set field.faults.burst=0.02 --set field.faults.burst_delay=0.05)
+capture "$dir/source-tail.mcap" periodic 100 "$w" "${tail[@]}"
+captures "$dir/t" "$w" "${tail[@]}"
+predict "Model mismatch: the same world, 2 % of datagrams in a 50 ms retry burst (a heavy delay tail), from its captured periodic run:" \
+  "$dir/source-tail.mcap" "$dir/t"

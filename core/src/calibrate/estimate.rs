@@ -23,10 +23,35 @@ pub struct UniformFit {
     /// The share of samples more than 5 % of the width outside [min, max]: about 0 for a
     /// uniform distribution, more for a heavy tail the model does not have.
     pub outside: f64,
+    /// The Kolmogorov–Smirnov distance of the samples from U[min, max]: the largest gap
+    /// between their cumulative share and the uniform's. A tail inside the fitted ends
+    /// (the 99th percentile pulled out by a few percent of late samples) shows here, where
+    /// [`UniformFit::outside`] cannot see it.
+    pub ks: f64,
     /// The largest sample.
     pub largest: f64,
     /// Samples.
     pub n: usize,
+}
+
+impl UniformFit {
+    /// The distance above which the samples are not uniform: the Kolmogorov–Smirnov 1 %
+    /// critical value 1.63/√n, but never below 0.02, so that with many samples a shape
+    /// too close to uniform to change a prediction (the edges a transport's own spread
+    /// rounds) is not called a misfit.
+    pub fn ks_limit(&self) -> f64 {
+        (1.63 / (self.n as f64).sqrt()).max(0.02)
+    }
+}
+
+/// The Kolmogorov–Smirnov distance of `sorted` samples from U[a, b].
+fn ks_uniform(sorted: &[f64], a: f64, b: f64) -> f64 {
+    let n = sorted.len() as f64;
+    let cdf = |x: f64| if b > a { ((x - a) / (b - a)).clamp(0.0, 1.0) } else { f64::from(x >= a) };
+    sorted.iter().enumerate().fold(0.0, |d: f64, (i, &x)| {
+        let f = cdf(x);
+        d.max(f - i as f64 / n).max((i + 1) as f64 / n - f)
+    })
 }
 
 /// Samples from which the ends come from the 1st and 99th percentiles rather than the
@@ -88,6 +113,7 @@ pub fn uniform(samples: &[f64]) -> Option<UniformFit> {
         p99: at(0.99),
         outside,
         largest: sorted[n - 1],
+        ks: ks_uniform(&sorted, fit.0, fit.2),
         n,
     })
 }
@@ -227,6 +253,24 @@ mod tests {
         assert!(f.min_interval.0 <= f.min && f.min <= f.min_interval.1, "{f:?}");
         assert!(f.max_interval.0 <= f.max && f.max <= f.max_interval.1, "{f:?}");
         assert!((f.outside - 10.0 / 2010.0).abs() < 1e-12 && f.largest == 0.1, "{f:?}");
+    }
+
+    #[test]
+    fn a_tail_inside_the_fitted_ends_is_seen_by_the_kolmogorov_smirnov_distance() {
+        // Evenly spread: the largest CDF gap is about one sample's share (1/2000).
+        let even: Vec<f64> = (0..2000).map(|i| 0.005 + 0.015 * i as f64 / 1999.0).collect();
+        let f = uniform(&even).unwrap();
+        assert!(f.ks < 0.002, "{f:?}");
+        assert!((f.ks_limit() - 1.63 / 2000f64.sqrt()).abs() < 1e-12, "0.0364, above the 0.02 floor");
+        // 4 % late, evenly over [40, 50] ms (a retry burst's cluster): the 99th percentile
+        // lies in it, so the fitted ends (4.72–47.90 ms by hand) take the tail in and
+        // nothing lies beyond them and their margin, but at 20 ms 96 % of the samples are
+        // in against the uniform's 35.4 %.
+        let mut tailed: Vec<f64> = (0..1920).map(|i| 0.005 + 0.015 * i as f64 / 1919.0).collect();
+        tailed.extend((0..80).map(|i| 0.04 + 0.01 * i as f64 / 79.0));
+        let f = uniform(&tailed).unwrap();
+        assert!((f.max - 0.047_900).abs() < 1e-6 && f.outside == 0.0, "{f:?}");
+        assert!((f.ks - 0.606_20).abs() < 1e-4 && f.ks > f.ks_limit(), "{f:?}");
     }
 
     #[test]

@@ -210,18 +210,31 @@ impl Findings {
     }
 }
 
-/// A sentence when the samples have a tail the fitted uniform does not.
+/// A sentence when the samples have a tail the fitted uniform does not: beyond its ends,
+/// or inside them (a Kolmogorov–Smirnov distance above its limit).
 fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
-    (f.outside > FitCheck::TAIL_SHARE).then(|| {
-        format!(
+    let ms = |s: f64| s * 1e3;
+    if f.outside > FitCheck::TAIL_SHARE {
+        Some(format!(
             "{what}: {:.2} % of {} samples lie beyond the fitted {:.1}–{:.1} ms, up to {:.1} ms (a heavy tail)",
             f.outside * 100.0,
             f.n,
-            f.min * 1e3,
-            f.max * 1e3,
-            f.largest * 1e3
-        )
-    })
+            ms(f.min),
+            ms(f.max),
+            ms(f.largest)
+        ))
+    } else if f.ks > f.ks_limit() {
+        Some(format!(
+            "{what}: {} samples are not spread evenly over the fitted {:.1}–{:.1} ms (Kolmogorov–Smirnov distance {:.3}, limit {:.3}; a tail or a peak the uniform model lacks)",
+            f.n,
+            ms(f.min),
+            ms(f.max),
+            f.ks,
+            f.ks_limit()
+        ))
+    } else {
+        None
+    }
 }
 
 fn uniform_parameters(prefix: &str, f: &estimate::UniformFit, method: &str) -> [Parameter; 2] {

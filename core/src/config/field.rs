@@ -65,6 +65,12 @@ pub struct FaultsConfig {
     pub reorder: f64,
     /// How long a reordered datagram is held back, s.
     pub reorder_hold: f64,
+    /// Probability that a datagram waits `burst_delay` in order: a retry burst of the
+    /// link (Wi-Fi retransmits), which the device's later datagrams queue behind. The
+    /// delay it gives has a heavy tail, which the world model's uniform does not.
+    pub burst: f64,
+    /// How long a burst holds a datagram, s.
+    pub burst_delay: f64,
     /// Probability that a datagram is sent twice.
     pub duplicate: f64,
     /// Probability that one byte of a datagram is flipped.
@@ -115,6 +121,7 @@ impl FaultsConfig {
     pub fn check(&self, cameras: usize, robots: usize) -> Result<(), Invalid> {
         for (key, p) in [
             ("reorder", self.reorder),
+            ("burst", self.burst),
             ("duplicate", self.duplicate),
             ("corrupt", self.corrupt),
             ("replay", self.replay),
@@ -130,6 +137,7 @@ impl FaultsConfig {
             ("delay", self.delay),
             ("jitter", self.jitter),
             ("reorder_hold", self.reorder_hold),
+            ("burst_delay", self.burst_delay),
             ("stranger_period", self.stranger_period),
             ("silent_at", self.silent_at),
             ("stall_from", self.stall_from),

@@ -21,6 +21,8 @@ pub struct Departure {
 pub struct FaultCounts {
     /// Datagrams held back to be overtaken.
     pub reordered: u64,
+    /// Datagrams held up by a burst (with the ones queued behind them, not counted).
+    pub bursts: u64,
     /// Datagrams sent twice.
     pub duplicated: u64,
     /// Datagrams with a flipped byte.
@@ -70,10 +72,18 @@ impl Faults {
         // same faults whatever the others met.
         self.drawn += 1;
         let key = DrawKey { stream: Stream::Faults, robot: 0, channel: 0, instant: self.drawn };
-        let [u_jitter, u_reorder, u_corrupt, u_byte, u_duplicate, u_replay] = self.noise.uniforms::<6>(key);
+        // The seventh draw (bursts) came later: the first six are the same with it or without.
+        let [u_jitter, u_reorder, u_corrupt, u_byte, u_duplicate, u_replay, u_burst] =
+            self.noise.uniforms::<7>(key);
         let c = &self.cfg;
-        let in_order = (delivered_ns + ns(c.delay) + libm::floor(u_jitter * ns(c.jitter) as f64) as u64)
-            .max(in_order_ns);
+        let burst = if u_burst < c.burst {
+            self.counts.bursts += 1;
+            ns(c.burst_delay)
+        } else {
+            0
+        };
+        let jitter = libm::floor(u_jitter * ns(c.jitter) as f64) as u64;
+        let in_order = (delivered_ns + ns(c.delay) + jitter + burst).max(in_order_ns);
         let mut at = in_order;
         if u_reorder < c.reorder {
             at += ns(c.reorder_hold);
@@ -162,8 +172,15 @@ mod tests {
         assert_eq!(out[0].bytes[flipped[0]], sent[flipped[0]] ^ 0xff);
         assert!(std::str::from_utf8(&out[0].bytes).is_err(), "never valid text again");
         assert_eq!(out[2].bytes, b"old");
-        let want =
-            FaultCounts { reordered: 1, duplicated: 1, corrupted: 1, replayed: 1, repeated: 0, stranger: 0 };
+        let want = FaultCounts {
+            reordered: 1,
+            bursts: 0,
+            duplicated: 1,
+            corrupted: 1,
+            replayed: 1,
+            repeated: 0,
+            stranger: 0,
+        };
         assert_eq!(f.counts, want);
     }
 
@@ -185,6 +202,18 @@ mod tests {
         let mut again = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
         let mut first = faults(FaultsConfig { jitter: 0.005, duplicate: 0.25, ..Default::default() });
         assert_eq!(first.shape(0, 0, b"x".to_vec(), None), again.shape(0, 0, b"x".to_vec(), None));
+    }
+
+    #[test]
+    fn a_burst_holds_its_datagram_in_order_and_the_next_queues_behind_it() {
+        let mut f = faults(FaultsConfig { burst: 1.0, burst_delay: 0.05, ..Default::default() });
+        let (out, in_order) = f.shape(1_000, 0, b"x".to_vec(), None);
+        assert_eq!(out[0].at_ns, 1_000 + 50_000_000);
+        assert_eq!(in_order, out[0].at_ns, "unlike a reorder, the next datagram cannot overtake it");
+        let mut f = faults(FaultsConfig { burst: 0.1, burst_delay: 0.05, ..Default::default() });
+        let held = (0..4000).filter(|_| f.shape(0, 0, b"x".to_vec(), None).0[0].at_ns > 0).count();
+        assert_eq!(held as u64, f.counts.bursts);
+        assert!((held as f64 / 4000.0 - 0.1).abs() < 0.015, "{held}");
     }
 
     #[test]
