@@ -40,6 +40,12 @@ case "${GRID:-small}" in
   *) worlds=("0.01 0 0.1 1" "0.005 0.05 0.05 0.9" "0.02 0.05 0.2 1" "0.01 0.05 0.1 0.9") ;;
 esac
 
+# The Centre runs at SCHED_FIFO 8 where the bench may (root, chrt): a lab's Centre has its
+# machine to itself, and on a shared one other work makes its reads late, which the
+# network delay then shows (up to 80 ms beside a compiler, against 20 ms alone).
+centre=""
+if chrt -f 8 true 2>/dev/null; then centre="chrt -f 8"; fi
+
 # capture OUT STRATEGY SEED "NOISE LOSS SERVO GAIN" [EMULATOR SETS...]: one capture of the
 # emulated world, its truth beside it (OUT.truth.mcap).
 capture() {
@@ -53,12 +59,12 @@ capture() {
   "$F" emulate --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" "${world[@]}" "$@" \
     --rt-priority 9 --truth "$out.truth.mcap" >/dev/null 2>&1 &
   local emulator=$!
-  "$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" \
+  $centre "$F" capture --scenario field-loopback "${FIELD_SETS[@]}" --set "run.duration=$DURATION" \
     --strategy "$strategy" --out "$out" 2>/dev/null >/dev/null
   wait "$emulator"
 }
 
-echo "commit $(git rev-parse --short HEAD), $(nproc) cores, $DURATION s captures of field-loopback, $(date -u +%F)"
+echo "commit $(git rev-parse --short HEAD), $(nproc) cores, $DURATION s captures of field-loopback, $(date -u +%F); Centre ${centre:-at normal priority}"
 echo
 echo "Transport: a periodic capture with the emulated network delay at 0 (U[0, 0])."
 capture "$dir/transport.mcap" periodic 1 "${worlds[0]}" --set world.network_delay_min=0 --set world.network_delay_max=0

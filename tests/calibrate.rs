@@ -134,6 +134,91 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     let o = run(&["compare", captured.to_str().unwrap(), "--runs", "3", "--radius", "1"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("keeps its calibrated initial poses"), "{}", stderr(&o));
+    empirical_resimulation_draws_only_what_the_capture_showed(dir.path(), &captured);
+}
+
+/// `--noise empirical`: every delay of the resimulation is one the capture's measurements
+/// showed (read from the capture's MCAP records, not by formlog).
+fn empirical_resimulation_draws_only_what_the_capture_showed(dir: &Path, captured: &Path) {
+    let mut sensor = std::collections::BTreeSet::new();
+    let mut network = std::collections::BTreeSet::new();
+    let mut samples = 0;
+    let bytes = std::fs::read(captured).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic.ends_with("/measurement") && m.channel.topic.starts_with("/camera_") {
+            let v: Value = serde_json::from_slice(&m.data).unwrap();
+            sensor.insert(m.publish_time - v["acquired_at_ns"].as_u64().unwrap());
+            network.insert(m.log_time - m.publish_time);
+            samples += 1;
+        }
+    }
+    let cf = dir.join("empirical.mcap");
+    let c = captured.to_str().unwrap();
+    let o = run(&[
+        "replay",
+        c,
+        "--strategy",
+        "decentralized",
+        "--noise",
+        "empirical",
+        "--out",
+        cf.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(json(&o)["noise"], "empirical");
+    let info = json(&run(&["info", cf.to_str().unwrap(), "--json"]));
+    let provenance = info["run"]["provenance"]["calibration"].as_str().unwrap_or_default().to_string();
+    let resampled = format!("noise: empirical, resampling {samples} sensor delays, {samples} network delays");
+    assert!(provenance.contains(&resampled), "{provenance}");
+    // Each measurement's network event: sent when the camera was ready, delivered later.
+    let acquired: std::collections::BTreeMap<(u64, u64), u64> = (1..=4)
+        .flat_map(|k| logged_messages(&cf, &format!("/camera_{k}/measurement")))
+        .map(|(t, m)| ((m["robot_id"].as_u64().unwrap(), t), m["acquired_at_ns"].as_u64().unwrap()))
+        .collect();
+    let events = logged_messages(&cf, "/network/events");
+    let mut measured = 0;
+    for (_, e) in &events {
+        let (Some(sent), Some(delivered)) = (e["sent_at_ns"].as_u64(), e["delivered_at_ns"].as_u64()) else {
+            continue;
+        };
+        assert!(
+            network.contains(&(delivered - sent)),
+            "a network delay of {} ns the capture never showed: {e}",
+            delivered - sent
+        );
+        if e["kind"] == "measurement" {
+            let at = acquired[&(e["robot_id"].as_u64().unwrap(), delivered)];
+            assert!(
+                sensor.contains(&(sent - at)),
+                "a sensor delay of {} ns the capture never showed: {e}",
+                sent - at
+            );
+            measured += 1;
+        }
+    }
+    assert!(measured > 10, "{measured} measurements");
+    // A simulated recording has nothing to resample: said, nothing written.
+    let sim = record(dir, "sim.mcap", &["--set", "run.duration=2"]);
+    let out = dir.join("never.mcap");
+    let o = run(&[
+        "replay",
+        sim.to_str().unwrap(),
+        "--strategy",
+        "periodic",
+        "--noise",
+        "empirical",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--noise empirical resamples what a field recording showed"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
 }
 
 #[test]

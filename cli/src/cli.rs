@@ -275,12 +275,34 @@ pub struct ReplayArgs {
     /// Write the replayed (re-execution) or new (resimulation) recording here.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// A field recording's resimulation draws camera noise and delays from the fitted
+    /// distributions (parametric) or resamples the recorded ones (empirical).
+    #[arg(long, value_enum, default_value_t = Noise::Parametric)]
+    pub noise: Noise,
     /// Overwrite an existing --out file.
     #[arg(long)]
     pub force: bool,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--noise`: how a field recording's resimulation draws its camera errors and delays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Noise {
+    /// Gaussian camera noise and uniform delays, as fitted.
+    Parametric,
+    /// The recording's own delays and camera errors, resampled (seeded).
+    Empirical,
+}
+
+impl From<Noise> for formlog_core::sim::NoiseModel {
+    fn from(n: Noise) -> Self {
+        match n {
+            Noise::Parametric => formlog_core::sim::NoiseModel::Parametric,
+            Noise::Empirical => formlog_core::sim::NoiseModel::Empirical,
+        }
+    }
 }
 
 /// `formlog diff`.
@@ -406,6 +428,10 @@ pub struct CompareArgs {
     /// [default: 2].
     #[arg(long, allow_hyphen_values = true)]
     pub radius: Option<f64>,
+    /// A field recording's resimulations draw camera noise and delays from the fitted
+    /// distributions (parametric) or resample the recorded ones (empirical).
+    #[arg(long, value_enum, default_value_t = Noise::Parametric)]
+    pub noise: Noise,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,

@@ -21,12 +21,23 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             super::refuse_own_world(file, &a.scenario)?;
             let src = formlog_core::recording::source(file)?;
             let (cfg, calibration) =
-                formlog_core::recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
+                formlog_core::recording::counterfactual_config(
+                file,
+                &src,
+                &a.scenario.overrides,
+                a.noise.into(),
+            )?;
             let captured = match calibration {
                 Some(_) => formlog_core::recording::inspect(file)?.metrics,
                 None => None,
             };
             (cfg, Some((file.display().to_string(), src.strategy)), captured)
+        }
+        None if a.noise == crate::cli::Noise::Empirical => {
+            return Err(InputError(
+                "--noise empirical resamples what a field recording showed: give one (formlog compare FIELD.mcap --noise empirical)".into(),
+            )
+            .into())
         }
         None => (load_scenario(&a.scenario)?, None, None),
     };
@@ -72,7 +83,13 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     } else {
                         format!(" with {}", a.scenario.overrides.join(" "))
                     };
-                    let on = if captured.is_some() { "the world calibrated from it" } else { "its world" };
+                    let on = match (captured.is_some(), a.noise) {
+                        (true, crate::cli::Noise::Empirical) => {
+                            "the world calibrated from it, its delays and camera errors resampled"
+                        }
+                        (true, crate::cli::Noise::Parametric) => "the world calibrated from it",
+                        (false, _) => "its world",
+                    };
                     crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}")?;
                 }
                 crate::out!("{}", single_table(&cfg, &shown, &results, recorded.as_ref().map(|r| r.1)))?;
@@ -120,7 +137,8 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             } else {
                 match (&recorded, captured.is_some()) {
                     (Some((file, s)), true) => crate::outln!(
-                        "study on the world calibrated from {file} (recorded with {s}): {runs} seeds from its initial poses"
+                        "study on the world calibrated from {file} (recorded with {s}): {runs} seeds from its initial poses{}",
+                        if a.noise == crate::cli::Noise::Empirical { ", its delays and camera errors resampled" } else { "" }
                     )?,
                     (Some((file, s)), false) => crate::outln!(
                         "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"

@@ -85,8 +85,14 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         None => src.strategy,
     };
     refuse_input_as_output("--out", out, &a.file)?;
-    let (cfg, calibration) = recording::counterfactual_config(&a.file, &src, &a.overrides)?;
-    let world = if calibration.is_some() { "the world calibrated from it" } else { "the recorded world" };
+    let (cfg, calibration) = recording::counterfactual_config(&a.file, &src, &a.overrides, a.noise.into())?;
+    let world = match (calibration.is_some(), a.noise) {
+        (true, crate::cli::Noise::Empirical) => {
+            "the world calibrated from it, its delays and camera errors resampled"
+        }
+        (true, crate::cli::Noise::Parametric) => "the world calibrated from it",
+        (false, _) => "the recorded world",
+    };
     let provenance = Provenance { calibration, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
     let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
@@ -96,7 +102,8 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     if a.json {
         let v = json!({
             "kind": "resimulation", "source": a.file.display().to_string(), "source_strategy": src.run.strategy,
-            "strategy": strategy.name(), "overrides": a.overrides, "seed": cfg.run.seed, "out": out.display().to_string(),
+            "strategy": strategy.name(), "overrides": a.overrides, "seed": cfg.run.seed,
+            "noise": formlog_core::sim::NoiseModel::from(a.noise).name(), "out": out.display().to_string(),
             "robots": m.robots, "formation": m.formation, "wireless_messages": m.wireless_messages,
         });
         outln!("{}", serde_json::to_string_pretty(&v)?)?;

@@ -163,23 +163,42 @@ const WINDOW_SPAN_S: f64 = 0.2;
 /// measurements (self-triggered control) say nothing of the noise this way.
 pub fn noise(samples: &[(f64, f64, f64, f64)]) -> (Option<Spread>, Option<Spread>) {
     let (mut rss_xy, mut rss_theta, mut windows) = (0.0, 0.0, 0usize);
-    let mut i = 0;
-    while i + WINDOW <= samples.len() {
-        let w = &samples[i..i + WINDOW];
-        if w[WINDOW - 1].0 - w[0].0 > WINDOW_SPAN_S {
-            i += 1;
-            continue;
-        }
-        let t: Vec<f64> = w.iter().map(|s| s.0 - w[0].0).collect();
-        let unwrapped = unwrap(&w.iter().map(|s| s.3).collect::<Vec<_>>());
-        rss_xy += residual_ss(&t, &w.iter().map(|s| s.1).collect::<Vec<_>>());
-        rss_xy += residual_ss(&t, &w.iter().map(|s| s.2).collect::<Vec<_>>());
-        rss_theta += residual_ss(&t, &unwrapped);
+    for r in window_residuals(samples) {
+        rss_xy += r.iter().map(|e| e[0] * e[0] + e[1] * e[1]).sum::<f64>();
+        rss_theta += r.iter().map(|e| e[2] * e[2]).sum::<f64>();
         windows += 1;
-        i += WINDOW;
     }
     let dof = windows * (WINDOW - 3);
     (spread(rss_xy, 2 * dof), spread(rss_theta, dof))
+}
+
+/// The camera errors (x, y, θ) the windows of [`noise`] leave, each scaled by
+/// √(W / (W − 3)) so that their variance is the noise's (a fit of 3 coefficients takes 3
+/// of a window's W degrees of freedom): what `--noise empirical` resamples.
+pub fn camera_errors(samples: &[(f64, f64, f64, f64)]) -> Vec<[f64; 3]> {
+    let scale = (WINDOW as f64 / (WINDOW - 3) as f64).sqrt();
+    window_residuals(samples).flatten().map(|e| e.map(|c| c * scale)).collect()
+}
+
+/// The residuals (x, y, θ) of the quadratics fitted to each window of [`noise`].
+fn window_residuals(samples: &[(f64, f64, f64, f64)]) -> impl Iterator<Item = Vec<[f64; 3]>> + '_ {
+    let mut i = 0;
+    std::iter::from_fn(move || {
+        while i + WINDOW <= samples.len() {
+            let w = &samples[i..i + WINDOW];
+            if w[WINDOW - 1].0 - w[0].0 > WINDOW_SPAN_S {
+                i += 1;
+                continue;
+            }
+            i += WINDOW;
+            let t: Vec<f64> = w.iter().map(|s| s.0 - w[0].0).collect();
+            let x = residuals(&t, &w.iter().map(|s| s.1).collect::<Vec<_>>());
+            let y = residuals(&t, &w.iter().map(|s| s.2).collect::<Vec<_>>());
+            let theta = residuals(&t, &unwrap(&w.iter().map(|s| s.3).collect::<Vec<_>>()));
+            return Some((0..WINDOW).map(|k| [x[k], y[k], theta[k]]).collect());
+        }
+        None
+    })
 }
 
 /// Angles made continuous (no jump of more than π between neighbours).
@@ -195,8 +214,9 @@ fn unwrap(angles: &[f64]) -> Vec<f64> {
     out
 }
 
-/// The residual sum of squares of the least-squares quadratic through (t, y).
-fn residual_ss(t: &[f64], y: &[f64]) -> f64 {
+/// The residuals of the least-squares quadratic through (t, y) (zeros when the times
+/// cannot fix one).
+fn residuals(t: &[f64], y: &[f64]) -> Vec<f64> {
     let mut normal = Matrix3::zeros();
     let mut rhs = Vector3::zeros();
     for (&ti, &yi) in t.iter().zip(y) {
@@ -204,8 +224,8 @@ fn residual_ss(t: &[f64], y: &[f64]) -> f64 {
         normal += basis * basis.transpose();
         rhs += basis * yi;
     }
-    let Some(c) = normal.lu().solve(&rhs) else { return 0.0 };
-    t.iter().zip(y).map(|(&ti, &yi)| (yi - (c[0] + c[1] * ti + c[2] * ti * ti)).powi(2)).sum()
+    let Some(c) = normal.lu().solve(&rhs) else { return vec![0.0; y.len()] };
+    t.iter().zip(y).map(|(&ti, &yi)| yi - (c[0] + c[1] * ti + c[2] * ti * ti)).collect()
 }
 
 /// A robot's pose at rest from measurements `(x, y, θ)` taken before it first moved: the

@@ -13,6 +13,7 @@ use crate::config::Config;
 use crate::recording::replay::Source;
 use crate::recording::LogError;
 use crate::recording::WorldKind;
+use crate::sim::Empirical;
 use evidence::{Evidence, Seen};
 use serde::Serialize;
 use std::path::Path;
@@ -52,6 +53,10 @@ pub struct Calibration {
     /// The recorded scenario with the fitted world and initial poses.
     #[serde(skip)]
     pub config: Config,
+    /// The samples the fits rest on, for a resimulation that resamples them
+    /// (`--noise empirical`).
+    #[serde(skip)]
+    pub samples: Empirical,
 }
 
 /// The model's fit to the recording.
@@ -181,7 +186,40 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         advice.extend(servo_advice(cfg.delays.tau_r, &servo_parameter));
     }
     parameters.extend([servo_parameter, gain]);
-    Calibration { source: src.path.display().to_string(), parameters, fit_check, advice, config: cfg }
+    let samples = samples(e);
+    Calibration {
+        source: src.path.display().to_string(),
+        parameters,
+        fit_check,
+        advice,
+        config: cfg,
+        samples,
+    }
+}
+
+/// Every delay the recording's measurements showed, and the camera errors their local
+/// fits leave.
+fn samples(e: &Evidence) -> Empirical {
+    let all = || e.measurements.iter().flatten();
+    Empirical {
+        sensor_delay_ns: all().map(|s| s.sent_ns.saturating_sub(s.measurement.acquired_at_ns)).collect(),
+        network_delay_ns: all().map(|s| s.received_ns.saturating_sub(s.sent_ns)).collect(),
+        pose_noise: e
+            .measurements
+            .iter()
+            .flat_map(|seen| estimate::camera_errors(&pose_samples(seen)))
+            .collect(),
+    }
+}
+
+/// A robot's measurements as (acquired s, x, y, θ), what the noise estimators take.
+fn pose_samples(seen: &[Seen]) -> Vec<(f64, f64, f64, f64)> {
+    seen.iter()
+        .map(|s| {
+            let p = &s.measurement.pose;
+            (s.measurement.acquired_at_ns as f64 * 1e-9, p.x, p.y, p.theta)
+        })
+        .collect()
 }
 
 /// What the fits found so far: parameters, misfits, advice.
@@ -313,14 +351,7 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
 fn noise(e: &Evidence, cfg: &Config) -> (Parameter, Parameter) {
     let (mut rss, mut dof) = ([0.0; 2], [0usize; 2]);
     for seen in &e.measurements {
-        let samples: Vec<(f64, f64, f64, f64)> = seen
-            .iter()
-            .map(|s| {
-                let p = &s.measurement.pose;
-                (s.measurement.acquired_at_ns as f64 * 1e-9, p.x, p.y, p.theta)
-            })
-            .collect();
-        let (xy, theta) = estimate::noise(&samples);
+        let (xy, theta) = estimate::noise(&pose_samples(seen));
         for (k, s) in [xy, theta].into_iter().enumerate() {
             if let Some(s) = s {
                 rss[k] += s.sigma * s.sigma * s.dof as f64;

@@ -4,6 +4,7 @@
 
 pub(crate) mod field;
 pub use field::{camera_name, robot_name, ClockPolicy, FieldConfig, FieldDevice};
+pub mod empirical;
 pub mod limits;
 mod safety;
 pub use safety::{SafetyConfig, ARENA_MARGIN_M, DEFAULT_INNOVATION_GATE, P3DX_OMEGA_MAX, P3DX_V_MAX};
@@ -183,6 +184,11 @@ pub struct WorldConfig {
     pub noise_xy: f64,
     /// Standard deviation of camera heading noise, rad.
     pub noise_theta: f64,
+    /// Samples a field recording showed, drawn instead of the noise and delay
+    /// distributions above (`--noise empirical`). Never in a scenario file: a resimulation
+    /// sets it from the calibrated recording, whose provenance names it.
+    #[serde(skip)]
+    pub empirical: Option<std::sync::Arc<empirical::Empirical>>,
 }
 
 /// `[estimator]`: the UKF's model of the noise.

@@ -20,6 +20,7 @@ use crate::recording::reader::{
 };
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
 use crate::runtime::RunSink;
+use crate::sim::NoiseModel;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message, MessageKind};
 use serde::Serialize;
@@ -395,24 +396,39 @@ pub enum ResimulationError {
     /// The new recording could not be made.
     #[error(transparent)]
     Record(#[from] crate::recording::writer::RecordRunError),
+    /// `--noise empirical` of a simulated recording.
+    #[error("{0}: --noise empirical resamples what a field recording showed; a simulated recording's world is its scenario (use --noise parametric)")]
+    NothingToResample(String),
 }
 
 /// The configuration of a counterfactual: the recorded one with `overrides` applied; for
-/// a field recording, the recorded one with the world calibrated from it (the
-/// calibration's one-line summary comes back too, for the provenance).
+/// a field recording, the recorded one with the world calibrated from it, its noise and
+/// delays drawn as `noise` says (the calibration's one-line summary comes back too, for
+/// the provenance).
 pub fn counterfactual_config(
     path: &Path,
     src: &Source,
     overrides: &[String],
+    noise: NoiseModel,
 ) -> Result<(Config, Option<String>), ResimulationError> {
-    let (base, calibration) = match src.run.world {
-        WorldKind::Simulation => (src.config.clone(), None),
+    let (base, calibration, empirical) = match src.run.world {
+        WorldKind::Simulation if noise == NoiseModel::Empirical => {
+            return Err(ResimulationError::NothingToResample(path.display().to_string()))
+        }
+        WorldKind::Simulation => (src.config.clone(), None, None),
         _ => {
             let c = crate::calibrate::calibrate_source(src)?;
-            (c.config.clone(), Some(c.summary()))
+            let empirical = (noise == NoiseModel::Empirical).then(|| std::sync::Arc::new(c.samples.clone()));
+            let summary = match &empirical {
+                Some(e) => format!("{}; {}", c.summary(), e.summary()),
+                None => c.summary(),
+            };
+            (c.config.clone(), Some(summary), empirical)
         }
     };
     let table: toml::Table = toml::Table::try_from(&base).expect("config is TOML");
     let source_name = format!("{} (recorded scenario)", path.display());
-    Ok((from_table(&source_name, table, overrides)?, calibration))
+    let mut cfg = from_table(&source_name, table, overrides)?;
+    cfg.world.empirical = empirical;
+    Ok((cfg, calibration))
 }

@@ -2,6 +2,7 @@
 //! camera network (fields of view, noise, acquisition + processing delay) and the wireless
 //! channel (bounded delay, optional loss). Every random draw is counter-based ([`crate::sim::noise`]).
 
+use super::Empirical;
 use crate::config::{CameraConfig, Config};
 use crate::controller::control::{integrate_arc, ArcState};
 use crate::controller::time::secs;
@@ -67,6 +68,8 @@ pub struct Devices {
     sensor_delay: (u64, u64),
     network_delay: (u64, u64),
     loss: f64,
+    /// What a field recording showed, resampled instead of the distributions above.
+    empirical: Option<std::sync::Arc<super::Empirical>>,
     next_message_id: u64,
 }
 
@@ -126,6 +129,7 @@ impl Devices {
                 cfg.ns(cfg.world.network_delay_max.unwrap_or(cfg.delays.tau_t)),
             ),
             loss: cfg.world.loss,
+            empirical: cfg.world.empirical.clone(),
             next_message_id: 1,
         }
     }
@@ -198,13 +202,35 @@ impl Devices {
         let camera = self.camera_for(truth.x, truth.y)?;
         let robot = RobotId::from_index(index).get();
         let key = DrawKey { stream: Stream::CameraNoise, robot, channel: camera, instant: self.t_ns };
-        let [n0, n1, n2, u] = self.noise.normals3_and_uniform(key);
+        let (error, delay_ns) = self.camera_error(key);
         let pose = Pose2D {
-            x: truth.x + self.noise_xy * n0,
-            y: truth.y + self.noise_xy * n1,
-            theta: crate::controller::angle::wrap(truth.theta + self.noise_theta * n2),
+            x: truth.x + error[0],
+            y: truth.y + error[1],
+            theta: crate::controller::angle::wrap(truth.theta + error[2]),
         };
-        Some((camera, pose, self.t_ns + uniform_ns(self.sensor_delay, u)))
+        Some((camera, pose, self.t_ns + delay_ns))
+    }
+
+    /// A camera's pose error and its delay (acquisition to ready, ns) for the draw `key`:
+    /// Gaussian and uniform, or resampled from a recording's.
+    fn camera_error(&self, key: DrawKey) -> ([f64; 3], u64) {
+        if let Some(e) = self.empirical.as_deref() {
+            let [u_pose, u_delay] = self.noise.uniforms::<2>(key);
+            let delay = Empirical::pick(&e.sensor_delay_ns, u_delay);
+            if let (Some(error), Some(delay)) = (Empirical::pick(&e.pose_noise, u_pose), delay) {
+                return (error, delay);
+            }
+            let ([n0, n1, n2], u) = self.gaussian(key);
+            return ([n0, n1, n2], delay.unwrap_or_else(|| uniform_ns(self.sensor_delay, u)));
+        }
+        let (error, u) = self.gaussian(key);
+        (error, uniform_ns(self.sensor_delay, u))
+    }
+
+    /// The fitted Gaussian camera error for `key`, and the draw's spare uniform.
+    fn gaussian(&self, key: DrawKey) -> ([f64; 3], f64) {
+        let [n0, n1, n2, u] = self.noise.normals3_and_uniform(key);
+        ([self.noise_xy * n0, self.noise_xy * n1, self.noise_theta * n2], u)
     }
 
     /// Puts a message on the wireless channel at `sent_ns`. Its delay and loss are drawn for
@@ -228,10 +254,9 @@ impl Devices {
         let key = DrawKey { stream: Stream::Network, robot: robot_id.get(), channel, instant: about_ns };
         let [u, u_loss] = self.noise.uniforms::<2>(key);
         let lost = u_loss < self.loss;
-        Transmission {
-            message_id,
-            delivered_at_ns: (!lost).then(|| sent_ns + uniform_ns(self.network_delay, u)),
-        }
+        let resampled = self.empirical.as_deref().and_then(|e| Empirical::pick(&e.network_delay_ns, u));
+        let delay = resampled.unwrap_or_else(|| uniform_ns(self.network_delay, u));
+        Transmission { message_id, delivered_at_ns: (!lost).then(|| sent_ns + delay) }
     }
 }
 
@@ -289,5 +314,30 @@ mod tests {
             }
         }
         assert!((lost as f64 / 5000.0 - 0.2).abs() < 0.02, "{lost}");
+    }
+
+    #[test]
+    fn an_empirical_world_draws_only_its_samples_each_about_equally_often() {
+        let mut c = config::load("paper-lab", &[]).unwrap();
+        c.world.empirical = Some(std::sync::Arc::new(Empirical {
+            sensor_delay_ns: vec![41_000_000, 43_000_000],
+            network_delay_ns: vec![3_000_000, 7_000_000, 11_000_000],
+            pose_noise: vec![[0.01, -0.02, 0.003]],
+        }));
+        let mut w = Devices::new(&c);
+        let mut seen = std::collections::BTreeMap::new();
+        for k in 0..3000u64 {
+            let t = k * 10_000_000;
+            let d = w.transmit(NetworkMessageKind::Measurement, RobotId::from_index(0), t, t).delivered_at_ns;
+            *seen.entry(d.unwrap() - t).or_insert(0) += 1;
+        }
+        assert_eq!(seen.keys().copied().collect::<Vec<u64>>(), vec![3_000_000, 7_000_000, 11_000_000]);
+        assert!(seen.values().all(|&n| (n as f64 / 3000.0 - 1.0 / 3.0).abs() < 0.03), "{seen:?}");
+        // Robot 1 starts at the scenario's pose; its measurement is that pose plus the one error.
+        let truth = w.robots()[0].pose;
+        let (_, pose, ready) = w.measure(0).unwrap();
+        assert_eq!((pose.x, pose.y), (truth.x + 0.01, truth.y - 0.02));
+        assert!((pose.theta - (truth.theta + 0.003)).abs() < 1e-15);
+        assert!(ready == 41_000_000 || ready == 43_000_000, "{ready}");
     }
 }

@@ -9,6 +9,7 @@ pub(crate) mod study;
 pub(crate) mod sweep;
 pub(crate) mod world;
 
+pub use crate::config::empirical::{Empirical, NoiseModel};
 pub use study::{compare, compare_with_plot_data, monte_carlo, seed_study, Stats};
 pub use sweep::{point_config, run_points, Axis, Grid, PointJobs, PointResult, Row, Shard, Study};
 pub use world::SimWorld;

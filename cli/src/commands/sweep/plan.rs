@@ -8,7 +8,7 @@ use crate::exit::InputError;
 use formlog_core::config::limits::{MAX_RUNS, MAX_SWEEP_ROBOT_TICKS, MAX_SWEEP_RUNS};
 use formlog_core::recording;
 use formlog_core::recording::WorldKind;
-use formlog_core::sim::{point_config, Axis, Grid, Shard, Study};
+use formlog_core::sim::{point_config, Axis, Grid, NoiseModel, Shard, Study};
 use formlog_core::{Config, Strategy};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
@@ -117,7 +117,8 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
         ))
         .into());
     }
-    let (config, _) = recording::counterfactual_config(file, &src, &a.scenario.overrides)?;
+    let (config, _) =
+        recording::counterfactual_config(file, &src, &a.scenario.overrides, NoiseModel::Parametric)?;
     let source = format!("{} (recorded scenario)", file.display());
     Ok(Base { config, source, recording: Some((file.display().to_string(), src.strategy)) })
 }
