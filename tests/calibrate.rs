@@ -134,6 +134,23 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     let o = run(&["compare", captured.to_str().unwrap(), "--runs", "3", "--radius", "1"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("keeps its calibrated initial poses"), "{}", stderr(&o));
+    // The report has the calibration, and the captured run beside its resimulated twin.
+    let page = dir.path().join("report.html");
+    let o = run(&["report", captured.to_str().unwrap(), "--out", page.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let html = std::fs::read_to_string(&page).unwrap();
+    let servo = format!(
+        "<td class=\"l\"><code>world.servo_tau</code></td><td>{:.4} ms</td>",
+        value("world.servo_tau") * 1e3
+    );
+    assert!(
+        html.contains("<h3>Calibration: the world it was captured in</h3>") && html.contains(&servo),
+        "{html}"
+    );
+    let updates = own["formation"]["updates"].as_u64().unwrap();
+    assert!(html.contains(&format!("<th class=\"l\">captured (periodic)</th><td>{updates}</td>")));
+    let twin = html.split("<th class=\"l\">periodic resimulated</th>").nth(1).unwrap();
+    assert!(twin.starts_with(&format!("<td>{updates}</td>")) && twin.contains("<td>1.00</td>"), "{twin}");
     empirical_resimulation_draws_only_what_the_capture_showed(dir.path(), &captured);
 }
 

@@ -74,7 +74,7 @@ fn parameter_line(p: &Parameter) -> String {
 }
 
 /// Delays in ms, loss in %, the rest as they are.
-fn display_unit(p: &Parameter) -> (f64, &'static str) {
+pub(crate) fn display_unit(p: &Parameter) -> (f64, &'static str) {
     match p.unit {
         "s" => (1e3, " ms"),
         "" => (100.0, " %"),

@@ -3,6 +3,8 @@
 //! as a timeline whose marks show their `explain` summary on hover and in full on click.
 //! The page loads nothing: styles, figures (inline SVG), data (JSON) and script are in it.
 
+mod calibration;
+
 use crate::cli::ReportArgs;
 use crate::exit::{Code, InputError};
 use formlog_core::analysis::reason_name;
@@ -10,7 +12,7 @@ use formlog_core::analysis::RunMetrics;
 use formlog_core::analysis::{self, Explanation};
 use formlog_core::config::limits::MAX_REPORT_MARKS;
 use formlog_core::recording::{inspect, Inspection};
-use formlog_core::recording::{source, Source};
+use formlog_core::recording::{source, Source, WorldKind};
 use serde_json::json;
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -22,6 +24,8 @@ struct Run {
     src: Source,
     inspection: Inspection,
     decisions: Vec<Vec<Explanation>>,
+    /// A field recording's calibration section; `None` for a simulation.
+    calibration: Option<String>,
 }
 
 /// Runs the verb.
@@ -62,11 +66,15 @@ fn read(file: &Path) -> anyhow::Result<Run> {
         .into());
     }
     let decisions = analysis::explain_all(file, &src.config)?;
-    Ok(Run { file: file.to_path_buf(), src, inspection, decisions })
+    let calibration = match src.run.world {
+        WorldKind::Simulation => None,
+        _ => Some(calibration::section(&src, inspection.metrics.as_ref())?),
+    };
+    Ok(Run { file: file.to_path_buf(), src, inspection, decisions, calibration })
 }
 
 /// Escapes text for HTML.
-fn esc(s: &str) -> String {
+pub(super) fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
@@ -189,6 +197,9 @@ fn run_section(i: usize, r: &Run) -> String {
     h += "</table>\n";
     if let Some(m) = &r.inspection.metrics {
         h += &metrics_table(m);
+    }
+    if let Some(c) = &r.calibration {
+        h += c;
     }
     let scenario = serde_json::to_string_pretty(&run.scenario).unwrap_or_default();
     let _ = writeln!(
