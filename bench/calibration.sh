@@ -7,7 +7,8 @@
 #     Centre's read add (a narrow spread); the network delay's truth below is the emulated
 #     U[5, 20] ms shifted by its middle, as the uniform's fitted ends are;
 #  1. recovery: per world of the grid, each fitted value against the truth: inside its 95 %
-#     interval, and within the bounds (noise ±15 %, delay ends ±2 ms, uplink loss ±2 points,
+#     interval (the 7 values whose truth the emulator knows exactly: all but the network
+#     ends), and within the bounds (noise ±15 %, delay ends ±2 ms, uplink loss ±2 points,
 #     servo τ and gain ±15 %);
 #  2. prediction: from one captured periodic and one captured centralized run of the first
 #     world, `compare RUN --runs 20` predicts every strategy; each strategy is captured
@@ -79,7 +80,7 @@ transport=$(python3 -c "print(($transport_min + $transport_max) / 2)")
 python3 -c "print(f'loopback and the Centre add {float($transport_min)*1e3:.2f}–{float($transport_max)*1e3:.2f} ms to every datagram: the network truth below is U[5, 20] ms + {float($transport)*1e3:.2f} ms')"
 
 echo
-echo "| noise | loss | servo | gain | fitted noise xy | θ | sensor delay | network delay | uplink loss | servo τ | gain | in interval | within bounds | fit |"
+echo "| noise | loss | servo | gain | fitted noise xy | θ | sensor delay | network delay | uplink loss | servo τ | gain | in interval (misses) | within bounds | fit |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 for w in "${worlds[@]}"; do
   f="$dir/w-${w// /-}.mcap"
@@ -96,17 +97,25 @@ truth = {  # key: (truth, bound)
     "world.network_delay_min": (0.005 + transport, 0.002), "world.network_delay_max": (0.02 + transport, 0.002),
     "link.uplink_loss": (loss, 0.02), "world.servo_tau": (servo, 0.15 * servo), "world.gain": (gain, 0.15 * gain),
 }
+# The network ends are of the delays the Centre saw: the emulated draw, queued behind the
+# device's previous datagram (a first-in-first-out link), plus the transport. Their truth
+# is known only to about ±0.5 ms, so they are held to the bounds, not to their intervals.
+exact = [k for k in truth if not k.startswith("world.network_delay")]
 inside = within = 0
+misses = []
 for k, (t, b) in truth.items():
     lo, hi = p[k]["interval"] or (float("nan"), float("nan"))
-    inside += lo <= t <= hi
+    if k in exact:
+        inside += lo <= t <= hi
+        if not lo <= t <= hi:
+            misses.append(k.split(".")[-1])
     within += abs(p[k]["value"] - t) <= b
 v = lambda k, s=1: p[k]["value"] * s
 print(f"| {noise} | {loss} | {servo} | {gain} | {v('world.noise_xy'):.4f} | {v('world.noise_theta'):.4f} "
       f"| {v('world.sensor_delay_min', 1e3):.1f}–{v('world.sensor_delay_max', 1e3):.1f} ms "
       f"| {v('world.network_delay_min', 1e3):.1f}–{v('world.network_delay_max', 1e3):.1f} ms "
       f"| {v('link.uplink_loss', 100):.2f} % | {v('world.servo_tau', 1e3):.0f} ms | {v('world.gain'):.3f} "
-      f"| {inside}/{len(truth)} | {within}/{len(truth)} | {cal['fit_check']['residual_ratio']:.2f} |")
+      f"| {inside}/{len(exact)} {', '.join(misses)} | {within}/{len(truth)} | {cal['fit_check']['residual_ratio']:.2f} |")
 PY
 done
 

@@ -23,35 +23,17 @@ pub struct UniformFit {
     /// The share of samples more than 5 % of the width outside [min, max]: about 0 for a
     /// uniform distribution, more for a heavy tail the model does not have.
     pub outside: f64,
-    /// The Kolmogorov–Smirnov distance of the samples from U[min, max]: the largest gap
-    /// between their cumulative share and the uniform's. A tail inside the fitted ends
-    /// (the 99th percentile pulled out by a few percent of late samples) shows here, where
-    /// [`UniformFit::outside`] cannot see it.
-    pub ks: f64,
+    /// How far the top percent lies beyond the median, in units of the 90th percentile's
+    /// distance: (q₀.₉₉ − q₀.₅) / (q₀.₉ − q₀.₅), 49/40 = 1.225 for any uniform. A tail of a
+    /// few percent pulls the 99th percentile, and with it the fitted maximum, out into the
+    /// tail, so nothing lies beyond the fitted ends and [`UniformFit::outside`] cannot see
+    /// it; this ratio does. A bulk that is merely not flat (a first-in-first-out link
+    /// queues datagrams, which skews their delays) leaves it near 1.2.
+    pub tail_ratio: f64,
     /// The largest sample.
     pub largest: f64,
     /// Samples.
     pub n: usize,
-}
-
-impl UniformFit {
-    /// The distance above which the samples are not uniform: the Kolmogorov–Smirnov 1 %
-    /// critical value 1.63/√n, but never below 0.02, so that with many samples a shape
-    /// too close to uniform to change a prediction (the edges a transport's own spread
-    /// rounds) is not called a misfit.
-    pub fn ks_limit(&self) -> f64 {
-        (1.63 / (self.n as f64).sqrt()).max(0.02)
-    }
-}
-
-/// The Kolmogorov–Smirnov distance of `sorted` samples from U[a, b].
-fn ks_uniform(sorted: &[f64], a: f64, b: f64) -> f64 {
-    let n = sorted.len() as f64;
-    let cdf = |x: f64| if b > a { ((x - a) / (b - a)).clamp(0.0, 1.0) } else { f64::from(x >= a) };
-    sorted.iter().enumerate().fold(0.0, |d: f64, (i, &x)| {
-        let f = cdf(x);
-        d.max(f - i as f64 / n).max((i + 1) as f64 / n - f)
-    })
 }
 
 /// Samples from which the ends come from the 1st and 99th percentiles rather than the
@@ -113,7 +95,7 @@ pub fn uniform(samples: &[f64]) -> Option<UniformFit> {
         p99: at(0.99),
         outside,
         largest: sorted[n - 1],
-        ks: ks_uniform(&sorted, fit.0, fit.2),
+        tail_ratio: (at(0.99) - at(0.5)) / (at(0.9) - at(0.5)).max(f64::MIN_POSITIVE),
         n,
     })
 }
@@ -276,21 +258,19 @@ mod tests {
     }
 
     #[test]
-    fn a_tail_inside_the_fitted_ends_is_seen_by_the_kolmogorov_smirnov_distance() {
-        // Evenly spread: the largest CDF gap is about one sample's share (1/2000).
+    fn a_tail_inside_the_fitted_ends_is_seen_by_the_tail_ratio() {
+        // Evenly spread: (0.99 − 0.5) / (0.9 − 0.5) of the width, 1.225.
         let even: Vec<f64> = (0..2000).map(|i| 0.005 + 0.015 * i as f64 / 1999.0).collect();
-        let f = uniform(&even).unwrap();
-        assert!(f.ks < 0.002, "{f:?}");
-        assert!((f.ks_limit() - 1.63 / 2000f64.sqrt()).abs() < 1e-12, "0.0364, above the 0.02 floor");
+        assert!((uniform(&even).unwrap().tail_ratio - 1.225).abs() < 1e-3);
         // 4 % late, evenly over [40, 50] ms (a retry burst's cluster): the 99th percentile
         // lies in it, so the fitted ends (4.72–47.90 ms by hand) take the tail in and
-        // nothing lies beyond them and their margin, but at 20 ms 96 % of the samples are
-        // in against the uniform's 35.4 %.
+        // nothing lies beyond them and their margin; but the 99th percentile (47.47 ms)
+        // lies 5.55 times as far beyond the median (12.82 ms) as the 90th (19.07 ms).
         let mut tailed: Vec<f64> = (0..1920).map(|i| 0.005 + 0.015 * i as f64 / 1919.0).collect();
         tailed.extend((0..80).map(|i| 0.04 + 0.01 * i as f64 / 79.0));
         let f = uniform(&tailed).unwrap();
         assert!((f.max - 0.047_900).abs() < 1e-6 && f.outside == 0.0, "{f:?}");
-        assert!((f.ks - 0.606_20).abs() < 1e-4 && f.ks > f.ks_limit(), "{f:?}");
+        assert!((f.tail_ratio - 5.548).abs() < 1e-3, "{f:?}");
     }
 
     #[test]

@@ -79,6 +79,11 @@ impl FitCheck {
     /// above this is a tail the model does not have: a uniform has none.
     pub const TAIL_SHARE: f64 = 0.005;
 
+    /// A delay's tail ratio ([`estimate::UniformFit::tail_ratio`]) above this says its top
+    /// percent is a tail the model does not have: a uniform's is 1.225, a retry burst of
+    /// 2 % at 50 ms made it 3.3 in a 6 s capture.
+    pub const TAIL_RATIO: f64 = 2.0;
+
     /// A residual ratio above this says the motion model (unicycle, first-order servo,
     /// commands applied as acknowledged) misses something the robots did.
     pub const TRUSTED_BELOW: f64 = 2.0;
@@ -249,7 +254,7 @@ impl Findings {
 }
 
 /// A sentence when the samples have a tail the fitted uniform does not: beyond its ends,
-/// or inside them (a Kolmogorov–Smirnov distance above its limit).
+/// or inside them (a tail ratio above [`FitCheck::TAIL_RATIO`]).
 fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
     let ms = |s: f64| s * 1e3;
     if f.outside > FitCheck::TAIL_SHARE {
@@ -261,14 +266,14 @@ fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
             ms(f.max),
             ms(f.largest)
         ))
-    } else if f.ks > f.ks_limit() {
+    } else if f.tail_ratio > FitCheck::TAIL_RATIO {
         Some(format!(
-            "{what}: {} samples are not spread evenly over the fitted {:.1}–{:.1} ms (Kolmogorov–Smirnov distance {:.3}, limit {:.3}; a tail or a peak the uniform model lacks)",
+            "{what}: the top 1 % of {} samples lies {:.1}× as far beyond the median as the 90th percentile (a uniform: 1.2×), up to {:.1} ms (a heavy tail inside the fitted {:.1}–{:.1} ms)",
             f.n,
+            f.tail_ratio,
+            ms(f.largest),
             ms(f.min),
-            ms(f.max),
-            f.ks,
-            f.ks_limit()
+            ms(f.max)
         ))
     } else {
         None
