@@ -55,6 +55,8 @@ mod replay;
 mod report;
 #[path = "ros2.rs"]
 mod ros2;
+#[path = "ros2_import.rs"]
+mod ros2_import;
 #[path = "schema_contract.rs"]
 mod schema_contract;
 #[path = "sweep.rs"]

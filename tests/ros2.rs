@@ -680,14 +680,6 @@ fn an_export_is_the_same_bytes_every_time() {
 
 // ---- Bad input: one line naming it, exit 2, no bag left looking valid.
 
-fn refused(args: &[&str]) -> String {
-    let o = run(args);
-    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
-    let err = stderr(&o);
-    assert_eq!(err.lines().count(), 1, "one line: {err}");
-    err
-}
-
 /// Nothing is left at `out` nor at `out.partial`.
 fn nothing_left(out: &Path) {
     assert!(!out.exists(), "{} was left", out.display());

@@ -64,6 +64,9 @@ pub enum Command {
     Play(PlayArgs),
     /// Write a recording in another tool's format: a ROS 2 bag (docs/ROS2.md).
     Export(ExportArgs),
+    /// Make a lab's ROS 2 bag (MCAP storage) a formlog recording: its poses and cmd_vel,
+    /// mapped by MAP.toml, against a scenario's formation (docs/ROS2.md).
+    Import(ImportArgs),
     /// Estimate the world a field recording ran in (delays, loss, noise, initial poses,
     /// servo), each with a 95 % interval; --out writes it as a scenario (docs/CALIBRATION.md).
     Calibrate(CalibrateArgs),
@@ -113,6 +116,28 @@ pub struct ExportArgs {
     #[arg(long)]
     pub stamped: bool,
     /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `formlog import`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The bag directory (metadata.yaml and its .mcap files).
+    pub bag: PathBuf,
+    /// The experiment's scenario: leader, formation, robots (their poses at rest), limits.
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Which topic is each robot's pose and cmd_vel, and when the experiment started.
+    #[arg(long, value_name = "MAP.toml")]
+    pub map: PathBuf,
+    /// The recording to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite an existing --out file.
+    #[arg(long)]
+    pub force: bool,
+    /// Print JSON.
     #[arg(long)]
     pub json: bool,
 }

@@ -238,3 +238,12 @@ pub fn free_ports() -> Vec<String> {
     sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", port(5 + r))));
     sets
 }
+
+/// Runs formlog with `args`, which must be refused: exit 2 and one line on stderr, returned.
+pub fn refused(args: &[&str]) -> String {
+    let o = run(args);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "one line: {err}");
+    err
+}

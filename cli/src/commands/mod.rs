@@ -9,6 +9,7 @@ mod emulate;
 pub(crate) mod explain;
 mod export;
 mod golden;
+mod import;
 mod info;
 mod play;
 mod plot;
@@ -44,6 +45,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
         Command::Emulate(a) => emulate::run(a),
         Command::Play(a) => play::run(a),
         Command::Export(a) => export::run(a),
+        Command::Import(a) => import::run(a),
         Command::Calibrate(a) => calibrate::run(a),
     }
 }

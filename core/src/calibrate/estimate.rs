@@ -110,7 +110,11 @@ pub fn proportion(k: u64, n: u64) -> Option<(f64, f64, f64)> {
     let z2 = Z95 * Z95;
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
     let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
-    Some((p, (centre - half).max(0.0), (centre + half).min(1.0)))
+    // At k = 0 (k = n) the lower (upper) end is 0 (1) exactly; computed, it comes out a
+    // rounding error away, which would exclude a true loss of 0.
+    let lo = if k == 0.0 { 0.0 } else { (centre - half).max(0.0) };
+    let hi = if k == n { 1.0 } else { (centre + half).min(1.0) };
+    Some((p, lo, hi))
 }
 
 /// A standard deviation with its 95 % interval, from a pooled residual sum of squares.
@@ -281,7 +285,7 @@ mod tests {
         assert!((lo - 0.02154).abs() < 1e-4 && (hi - 0.11175).abs() < 1e-4, "{lo} {hi}");
         let (_, lo0, hi0) = proportion(0, 1000).unwrap();
         // None of 1000: the upper end is z²/(n + z²) = 3.8415/1003.84 = 0.003827.
-        assert!(lo0 < 1e-12 && (hi0 - 0.003_827).abs() < 1e-6, "{lo0} {hi0}");
+        assert!(lo0 == 0.0 && (hi0 - 0.003_827).abs() < 1e-6, "{lo0} {hi0}");
     }
 
     /// Standard normal draws (Box–Muller on ChaCha8 from a fixed seed).

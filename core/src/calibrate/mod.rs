@@ -134,7 +134,7 @@ pub fn calibrate_source(src: &Source) -> Result<Calibration, CalibrationError> {
     }
     let e = Evidence::read(src)?;
     let missing = |missing: String| CalibrationError::Missing { path: path.display().to_string(), missing };
-    if !e.has_link_records() {
+    if !e.has_link_records() && src.run.world != WorldKind::Imported {
         return Err(missing("no /network/counts (a recording older than format 4)".into()));
     }
     if let Some(i) = e.measurements.iter().position(Vec::is_empty) {
@@ -154,22 +154,40 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         all.iter().map(|s| ns(s.sent_ns.saturating_sub(s.measurement.acquired_at_ns))).collect();
     let network: Vec<f64> = all.iter().map(|s| ns(s.received_ns.saturating_sub(s.sent_ns))).collect();
     let mut f = Findings::default();
+    // A bag's pose has one stamp: its acquisition and its sending are one instant, and its
+    // transport (stamp to the bag's receive time) is the whole delay.
+    let imported = src.run.world == WorldKind::Imported;
     let what = ("sensor delays", "acquisition to sending, U[min, max]", "measurements were ready");
-    if let Some((min, max)) = f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
+    if imported {
+        let why = "a bag's pose has one stamp, so acquisition and sending are one instant";
+        f.parameters.push(not_identified("world.sensor_delay_min", cfg.world.sensor_delay_min, "s", why));
+    } else if let Some((min, max)) =
+        f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
     {
         (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (min, Some(max));
     }
-    let what =
-        ("network delays", "camera's send to the Centre's read, U[min, max]", "measurements travelled");
+    let what = match imported {
+        true => {
+            ("transport delays", "header.stamp to the bag's receive time, U[min, max]", "poses travelled")
+        }
+        false => {
+            ("network delays", "camera's send to the Centre's read, U[min, max]", "measurements travelled")
+        }
+    };
     if let Some((min, max)) =
         f.delay("world.network_delay", ("delays.tau_t", cfg.delays.tau_t), &network, what)
     {
         (cfg.world.network_delay_min, cfg.world.network_delay_max) = (min, Some(max));
     }
     let Findings { mut parameters, misfits, mut advice } = f;
-    let loss = losses(e);
-    cfg.world.loss = loss.last().expect("world.loss comes last").value;
-    parameters.extend(loss);
+    if imported {
+        let why = "a bag has no sequence numbers or acks";
+        parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
+    } else {
+        let loss = losses(e);
+        cfg.world.loss = loss.last().expect("world.loss comes last").value;
+        parameters.extend(loss);
+    }
     let (noise_xy, noise_theta) = noise(e, &cfg);
     cfg.world.noise_xy = noise_xy.value;
     cfg.world.noise_theta = noise_theta.value;

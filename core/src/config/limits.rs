@@ -133,3 +133,11 @@ pub const MAX_LIVE_RATE: f64 = 1000.0;
 /// (see `analysis/align.rs`). A 600 s periodic against a 600 s centralized paper-lab
 /// recording holds 2.8 MB at its peak.
 pub const MAX_DIFF_HELD_BYTES: usize = 8 << 20;
+
+/// The largest bag `formlog import` reads, bytes (all its MCAP files together): a bag is
+/// read into memory whole, and an hour of three robots' 100 Hz poses and commands is
+/// tens of MB.
+pub const MAX_IMPORT_BYTES: u64 = 1 << 30;
+
+/// The largest mapping file of `formlog import`, bytes.
+pub const MAX_MAP_BYTES: u64 = 1 << 20;

@@ -191,6 +191,9 @@ pub enum WorldKind {
     /// The true world of `formlog emulate` (`--truth`): true poses and commands as applied,
     /// no Centre.
     Emulation,
+    /// A lab's ROS 2 bag made a recording by `formlog import`: its poses as measurements,
+    /// its `cmd_vel` as commands, the scenario's formation as references; no Centre.
+    Imported,
 }
 
 impl WorldKind {
@@ -200,6 +203,7 @@ impl WorldKind {
             WorldKind::Simulation => "simulation",
             WorldKind::Field => "field",
             WorldKind::Emulation => "emulation",
+            WorldKind::Imported => "imported",
         }
     }
 }
@@ -211,7 +215,10 @@ impl std::str::FromStr for WorldKind {
             "simulation" => Ok(WorldKind::Simulation),
             "field" => Ok(WorldKind::Field),
             "emulation" => Ok(WorldKind::Emulation),
-            other => Err(format!("unknown world `{other}`; allowed are simulation, field, emulation")),
+            "imported" => Ok(WorldKind::Imported),
+            other => {
+                Err(format!("unknown world `{other}`; allowed are simulation, field, emulation, imported"))
+            }
         }
     }
 }

@@ -85,6 +85,14 @@ pub enum ReplayError {
     /// The replayed copy could not be written.
     #[error(transparent)]
     Sink(#[from] SinkError),
+    /// A recording that no Centre made: nothing to re-execute.
+    #[error("{path}: an {world} recording has no Centre inputs to re-execute (it holds poses and commands only); formlog replay --strategy S --out CF.mcap resimulates it on its calibrated world")]
+    NoCentre {
+        /// The recording.
+        path: String,
+        /// Its world kind.
+        world: &'static str,
+    },
 }
 
 /// The schemas of the messages the Centre emits.
@@ -294,6 +302,9 @@ fn kind_name(kind: InputKind) -> &'static str {
 /// world messages and inputs, replayed Centre outputs).
 pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
     let path = src.path.as_path();
+    if matches!(src.run.world, WorldKind::Imported | WorldKind::Emulation) {
+        return Err(ReplayError::NoCentre { path: path.display().to_string(), world: src.run.world.name() });
+    }
     let mut sink = RunSink::new(sink);
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),

@@ -9,14 +9,17 @@
 //! message becomes, `bag` writes the MCAP file and `metadata` the YAML.
 
 pub(crate) mod bag;
+pub(crate) mod decode;
 pub(crate) mod definition;
 pub(crate) mod export;
+pub mod import;
 pub(crate) mod interfaces;
 pub(crate) mod mapping;
 pub(crate) mod metadata;
 pub(crate) mod msgs;
 
 pub use export::{export, mcap_file_name, ExportOptions, ExportReport, ExportedTopic};
+pub use import::{import, ImportError, ImportMap, ImportReport, RobotTopics};
 
 use crate::recording::LogError;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,507 @@
+//! `formlog import`: a lab's ROS 2 bag (MCAP storage) made a formlog recording of world
+//! kind `imported` (docs/ROS2.md, "Import"). A mapping says which topic is each robot's
+//! pose and each robot's `cmd_vel`, and when the experiment started; every pose becomes a
+//! measurement, every change of command a command, and the scenario's formation gives
+//! the references the metrics are measured against.
+
+use super::decode::{self, Pose, Twist};
+use crate::analysis::metrics::{MetricsAccumulator, RunMetrics};
+use crate::config::limits::{MAX_IMPORT_BYTES, MAX_MAP_BYTES};
+use crate::config::Config;
+use crate::controller::trajectory::Formation;
+use crate::recording::{LogError, Provenance, Recorder, RunInfo, WorldKind};
+use crate::sink::Sink;
+use formlog_schemas::{CameraMeasurement, Message, Pose2D, RobotId, TruePose, VelocityCommand};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::io::{Seek, Write};
+use std::path::{Path, PathBuf};
+
+/// `MAP.toml`: what each of the bag's topics is.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImportMap {
+    /// When the experiment started (the recording's t = 0), s since the Unix epoch; absent:
+    /// the receive time of the bag's first mapped message.
+    #[serde(default)]
+    pub start_unix_s: Option<f64>,
+    /// The strategy the lab's controller ran, as formlog names them: the captured row of
+    /// `compare` (default periodic).
+    #[serde(default = "periodic")]
+    pub strategy: String,
+    /// One entry per robot of the scenario, in its order.
+    pub robots: Vec<RobotTopics>,
+}
+
+fn periodic() -> String {
+    "periodic".into()
+}
+
+/// One robot's topics.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotTopics {
+    /// Its pose: a `PoseStamped`, `PoseWithCovarianceStamped` or `Odometry` topic, or a
+    /// `TFMessage` topic (`/tf`) with `frame`.
+    pub pose: String,
+    /// With a `/tf` pose topic: the child frame that is this robot.
+    #[serde(default)]
+    pub frame: Option<String>,
+    /// Its velocity commands: a `Twist` or `TwistStamped` topic.
+    pub cmd_vel: String,
+}
+
+impl ImportMap {
+    /// Reads and checks `MAP.toml` for a scenario of `robots` robots.
+    pub fn load(path: &Path, robots: usize) -> Result<ImportMap, ImportError> {
+        let len = std::fs::metadata(path).map_err(|e| ImportError::io(path, e))?.len();
+        if len > MAX_MAP_BYTES {
+            return Err(ImportError::Map(format!(
+                "{}: {len} bytes; a mapping file is at most {MAX_MAP_BYTES} bytes",
+                path.display()
+            )));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| ImportError::io(path, e))?;
+        let map: ImportMap = toml::from_str(&text)
+            .map_err(|e| ImportError::Map(format!("{}: {}", path.display(), e.message())))?;
+        if map.robots.len() != robots {
+            return Err(ImportError::Map(format!(
+                "{}: {} [[robots]] entries, but the scenario has {robots} robots: give one per robot, in its order",
+                path.display(),
+                map.robots.len()
+            )));
+        }
+        if let Some(s) = map.start_unix_s.filter(|s| !(s.is_finite() && *s >= 0.0)) {
+            return Err(ImportError::Map(format!(
+                "{}: start_unix_s = {s}: must be a time after the Unix epoch, in s",
+                path.display()
+            )));
+        }
+        map.strategy
+            .parse::<crate::Strategy>()
+            .map_err(|e| ImportError::Map(format!("{}: strategy: {e}", path.display())))?;
+        Ok(map)
+    }
+}
+
+/// Why a bag cannot be imported. Each displays as one line naming the input.
+#[derive(Debug, thiserror::Error)]
+pub enum ImportError {
+    /// A file cannot be read.
+    #[error("{path}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A sqlite3 bag.
+    #[error("{0}: a sqlite3 bag; formlog reads MCAP bags: convert it with `ros2 bag convert` (output storage_id: mcap)")]
+    Sqlite(String),
+    /// No bag there.
+    #[error("{0}: no .mcap file: not a ROS 2 bag directory of MCAP storage")]
+    NoBag(String),
+    /// Too large to read.
+    #[error(
+        "{path}: {bytes} bytes; import reads at most {MAX_IMPORT_BYTES} bytes of bag (the import size limit)"
+    )]
+    TooLarge {
+        /// The bag.
+        path: String,
+        /// Its MCAP files' size.
+        bytes: u64,
+    },
+    /// The bag's MCAP cannot be read.
+    #[error("{path}: not a readable MCAP file")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// The mapping does not fit the bag or the scenario.
+    #[error("{0}")]
+    Map(String),
+    /// A message that cannot be taken.
+    #[error("{topic} at {:.9} s (receive time): {what}", *receive_ns as f64 / 1e9)]
+    Message {
+        /// Its topic.
+        topic: String,
+        /// Its receive time, ns since the Unix epoch.
+        receive_ns: u64,
+        /// What is wrong.
+        what: String,
+    },
+    /// Nothing to import.
+    #[error("{0}")]
+    Empty(String),
+    /// The recording cannot be written.
+    #[error(transparent)]
+    Log(#[from] LogError),
+}
+
+impl ImportError {
+    fn io(path: &Path, source: std::io::Error) -> Self {
+        ImportError::Io { path: path.to_path_buf(), source }
+    }
+}
+
+/// What an import took from the bag.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ImportReport {
+    /// Poses taken, per robot.
+    pub poses: Vec<u64>,
+    /// Commands taken (changes of command), per robot.
+    pub commands: Vec<u64>,
+    /// The recording's t = 0, ns since the Unix epoch.
+    pub start_unix_ns: u64,
+    /// Its last message's time, ns after the start.
+    pub end_ns: u64,
+    /// Its metrics, against the scenario's formation.
+    pub metrics: RunMetrics,
+}
+
+/// The bag's MCAP files, sorted by name, refusing a sqlite3 bag and one past the size limit.
+fn bag_files(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| ImportError::io(dir, e))?;
+    let mut files = Vec::new();
+    let mut sqlite = false;
+    for e in entries {
+        let path = e.map_err(|e| ImportError::io(dir, e))?.path();
+        match path.extension().and_then(|x| x.to_str()) {
+            Some("mcap") => files.push(path),
+            Some("db3") => sqlite = true,
+            _ => {}
+        }
+    }
+    let name = dir.display().to_string();
+    if files.is_empty() {
+        return Err(if sqlite { ImportError::Sqlite(name) } else { ImportError::NoBag(name) });
+    }
+    files.sort();
+    let mut bytes = 0;
+    for f in &files {
+        bytes += std::fs::metadata(f).map_err(|e| ImportError::io(f, e))?.len();
+    }
+    if bytes > MAX_IMPORT_BYTES {
+        return Err(ImportError::TooLarge { path: name, bytes });
+    }
+    Ok(files)
+}
+
+/// What a mapped message is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    Pose(usize),
+    Command(usize),
+}
+
+/// One mapped message of the bag.
+struct Taken {
+    receive_ns: u64,
+    role: Role,
+    topic: String,
+    /// The pose's stamp (ns since the Unix epoch), when it has one after the epoch.
+    stamp_ns: Option<u64>,
+    value: [f64; 3],
+}
+
+/// The decoders of the mapped topics: the type each topic's schema names.
+fn decoder(map: &ImportMap, topic: &str, schema: &str) -> Result<Vec<Role>, ImportError> {
+    let mut roles = Vec::new();
+    for (i, r) in map.robots.iter().enumerate() {
+        if r.pose == topic {
+            let ok = matches!(
+                schema,
+                "geometry_msgs/msg/PoseStamped"
+                    | "geometry_msgs/msg/PoseWithCovarianceStamped"
+                    | "nav_msgs/msg/Odometry"
+                    | "tf2_msgs/msg/TFMessage"
+            );
+            if !ok {
+                return Err(ImportError::Map(format!(
+                    "{topic}: robot {}'s pose topic carries {schema}; allowed are geometry_msgs/msg/PoseStamped, PoseWithCovarianceStamped, nav_msgs/msg/Odometry and tf2_msgs/msg/TFMessage (with frame)",
+                    i + 1
+                )));
+            }
+            if schema == "tf2_msgs/msg/TFMessage" && r.frame.is_none() {
+                return Err(ImportError::Map(format!(
+                    "{topic}: robot {}'s pose is a /tf topic: give its child frame (frame = \"...\")",
+                    i + 1
+                )));
+            }
+            roles.push(Role::Pose(i));
+        }
+        if r.cmd_vel == topic {
+            if !matches!(schema, "geometry_msgs/msg/Twist" | "geometry_msgs/msg/TwistStamped") {
+                return Err(ImportError::Map(format!(
+                    "{topic}: robot {}'s cmd_vel carries {schema}; allowed are geometry_msgs/msg/Twist and TwistStamped",
+                    i + 1
+                )));
+            }
+            roles.push(Role::Command(i));
+        }
+    }
+    Ok(roles)
+}
+
+/// Every mapped message of `files`, in receive-time order.
+fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<Vec<Taken>, ImportError> {
+    let mut taken = Vec::new();
+    let mut seen_topics: BTreeMap<String, String> = BTreeMap::new();
+    for file in files {
+        let bytes = std::fs::read(file).map_err(|e| ImportError::io(file, e))?;
+        let merr = |source| ImportError::Mcap { path: file.clone(), source };
+        let mut roles: BTreeMap<u16, (Vec<Role>, String)> = BTreeMap::new();
+        for m in mcap::MessageStream::new(&bytes).map_err(merr)? {
+            let m = m.map_err(merr)?;
+            if let std::collections::btree_map::Entry::Vacant(e) = roles.entry(m.channel.id) {
+                let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+                seen_topics.insert(m.channel.topic.clone(), schema.clone());
+                e.insert((decoder(map, &m.channel.topic, &schema)?, schema));
+            }
+            let (roles, schema) = &roles[&m.channel.id];
+            for &role in roles {
+                if let Some(t) = take(map, role, &m.channel.topic, schema, m.log_time, &m.data)? {
+                    taken.push(t);
+                }
+            }
+        }
+    }
+    for r in &map.robots {
+        for topic in [&r.pose, &r.cmd_vel] {
+            if !seen_topics.contains_key(topic) {
+                let known: Vec<&str> = seen_topics.keys().map(String::as_str).collect();
+                return Err(ImportError::Map(format!(
+                    "{topic}: no such topic in the bag (or it has no messages); its topics are {}",
+                    known.join(", ")
+                )));
+            }
+        }
+    }
+    taken.sort_by_key(|t| t.receive_ns);
+    Ok(taken)
+}
+
+/// Decodes one message of a mapped topic; `None` for a `/tf` message without its frame.
+fn take(
+    map: &ImportMap,
+    role: Role,
+    topic: &str,
+    schema: &str,
+    receive_ns: u64,
+    data: &[u8],
+) -> Result<Option<Taken>, ImportError> {
+    let bad = |what: &str| ImportError::Message { topic: topic.into(), receive_ns, what: what.into() };
+    let undecodable = || bad(&format!("does not decode as {schema} (CDR)"));
+    let (stamp, value) = match role {
+        Role::Command(_) => {
+            let t: Twist = if schema.ends_with("TwistStamped") {
+                decode::cdr::<decode::TwistStamped>(data).ok_or_else(undecodable)?.twist
+            } else {
+                decode::cdr::<Twist>(data).ok_or_else(undecodable)?
+            };
+            (None, [t.linear.x, t.angular.z, 0.0])
+        }
+        Role::Pose(i) => {
+            let (stamp, pose): (decode::Time, Pose) = match schema {
+                "geometry_msgs/msg/PoseStamped" => {
+                    let m = decode::cdr::<decode::PoseStamped>(data).ok_or_else(undecodable)?;
+                    (m.header.stamp, m.pose)
+                }
+                "geometry_msgs/msg/PoseWithCovarianceStamped" => {
+                    let m = decode::cdr::<decode::PoseWithCovarianceStamped>(data).ok_or_else(undecodable)?;
+                    (m.header.stamp, m.pose.pose)
+                }
+                "nav_msgs/msg/Odometry" => {
+                    let m = decode::cdr::<decode::Odometry>(data).ok_or_else(undecodable)?;
+                    (m.header.stamp, m.pose.pose)
+                }
+                _ => {
+                    let m = decode::cdr::<decode::TfMessage>(data).ok_or_else(undecodable)?;
+                    let frame = map.robots[i].frame.as_deref();
+                    let Some(t) = m.transforms.into_iter().find(|t| Some(t.child_frame_id.as_str()) == frame)
+                    else {
+                        return Ok(None);
+                    };
+                    let pose = Pose { position: t.transform.translation, orientation: t.transform.rotation };
+                    (t.header.stamp, pose)
+                }
+            };
+            (stamp.unix_ns(), pose.planar())
+        }
+    };
+    if value.iter().any(|v| !v.is_finite()) {
+        return Err(bad(&format!("a non-finite value ({value:?}): a pose or command must be finite")));
+    }
+    Ok(Some(Taken { receive_ns, role, topic: topic.into(), stamp_ns: stamp, value }))
+}
+
+/// Imports the bag in `dir`, mapped by `map`, onto the scenario `cfg`, into the recording
+/// `out` (errors name `out_path`). Returns the finished writer and what was taken.
+pub fn import<W: Write + Seek>(
+    dir: &Path,
+    cfg: &Config,
+    map: &ImportMap,
+    out_path: &Path,
+    out: W,
+) -> Result<(W, ImportReport), ImportError> {
+    let files = bag_files(dir)?;
+    let taken = read_bag(&files, map)?;
+    let start = match map.start_unix_s {
+        Some(s) => (s * 1e9).round() as u64,
+        None => taken.first().map_or(0, |t| t.receive_ns),
+    };
+    let window: Vec<&Taken> = taken.iter().filter(|t| t.receive_ns >= start).collect();
+    if window.is_empty() {
+        return Err(ImportError::Empty(format!(
+            "{}: no message of a mapped topic at or after the start ({start} ns Unix time): check start_unix_s",
+            dir.display()
+        )));
+    }
+    let strategy: crate::Strategy = map.strategy.parse().expect("checked by ImportMap::load");
+    let mut info = RunInfo::field(cfg, strategy, start);
+    info.world = WorldKind::Imported;
+    info.provenance = Some(Provenance::of(&files[0], &map.strategy, &[])?);
+    let mut rec = Recorder::for_run(out_path, out, cfg, &info)?;
+    let mut run = ImportRun::new(cfg, strategy, start);
+    for t in window {
+        run.take(t, &mut rec)?;
+    }
+    let metrics = run.metrics();
+    let report = ImportReport {
+        poses: run.poses.clone(),
+        commands: run.commands.clone(),
+        start_unix_ns: start,
+        end_ns: run.end_ns,
+        metrics: metrics.clone(),
+    };
+    Ok((rec.finish(run.end_ns, false, metrics)?, report))
+}
+
+/// The recording being made: each robot's last pose and command, the metrics so far.
+struct ImportRun {
+    formation: Formation,
+    start: u64,
+    last_pose: Vec<Pose2D>,
+    last_command: Vec<Option<(f64, f64)>>,
+    /// The trigger group (of the mapped strategy) of each robot.
+    group_of: Vec<usize>,
+    /// The (group, instant) pairs at which some command of the group changed: the
+    /// formation's updates, one per decision of the strategy.
+    updates: std::collections::BTreeSet<(usize, u64)>,
+    accumulator: MetricsAccumulator,
+    poses: Vec<u64>,
+    commands: Vec<u64>,
+    end_ns: u64,
+}
+
+impl ImportRun {
+    fn new(cfg: &Config, strategy: crate::Strategy, start: u64) -> Self {
+        let n = cfg.robots.len();
+        let mut group_of = vec![0; n];
+        for (g, robots) in strategy.groups(n).iter().enumerate() {
+            for &i in robots {
+                group_of[i] = g;
+            }
+        }
+        ImportRun {
+            formation: Formation::new(&cfg.path, &cfg.robots),
+            start,
+            last_pose: cfg
+                .robots
+                .iter()
+                .map(|r| Pose2D { x: r.initial[0], y: r.initial[1], theta: r.initial[2] })
+                .collect(),
+            last_command: vec![None; n],
+            group_of,
+            updates: Default::default(),
+            accumulator: MetricsAccumulator::new(),
+            poses: vec![0; n],
+            commands: vec![0; n],
+            end_ns: 0,
+        }
+    }
+
+    /// Records one message: a pose as robot i's measurement (camera i's: the pose source
+    /// of robot i), a changed command as a command.
+    fn take(&mut self, t: &Taken, rec: &mut dyn Sink) -> Result<(), ImportError> {
+        let at = t.receive_ns - self.start;
+        self.end_ns = self.end_ns.max(at);
+        let werr = |e: crate::sink::SinkError| ImportError::Message {
+            topic: t.topic.clone(),
+            receive_ns: t.receive_ns,
+            what: e.to_string(),
+        };
+        match t.role {
+            Role::Pose(i) => {
+                // A stamp before the start (or none) cannot be the acquisition: the receive
+                // time stands in.
+                let acquired = t
+                    .stamp_ns
+                    .filter(|&s| s >= self.start && s <= t.receive_ns)
+                    .map_or(at, |s| s - self.start);
+                let pose = Pose2D {
+                    x: t.value[0],
+                    y: t.value[1],
+                    theta: crate::controller::angle::wrap(t.value[2]),
+                };
+                let robot_id = RobotId::from_index(i);
+                let m = CameraMeasurement {
+                    camera_id: robot_id.get(),
+                    robot_id,
+                    request_id: 0,
+                    acquired_at_ns: acquired,
+                    pose,
+                };
+                rec.record(at, acquired, &Message::CameraMeasurement(m)).map_err(werr)?;
+                let reference = self.formation.reference(i, acquired);
+                let distance_error = crate::controller::control::errors(pose, &reference).d;
+                let sample = TruePose {
+                    robot_id,
+                    stamp_ns: acquired,
+                    pose,
+                    v: 0.0,
+                    omega: 0.0,
+                    reference,
+                    distance_error,
+                };
+                self.accumulator.add(&Message::TruePose(sample));
+                self.last_pose[i] = pose;
+                self.poses[i] += 1;
+            }
+            Role::Command(i) => {
+                let command = (t.value[0], t.value[1]);
+                if self.last_command[i] == Some(command) {
+                    return Ok(());
+                }
+                self.last_command[i] = Some(command);
+                let m = VelocityCommand {
+                    robot_id: RobotId::from_index(i),
+                    v: command.0,
+                    omega: command.1,
+                    effective_at_ns: at,
+                    apply_at_ns: at,
+                    state: self.last_pose[i],
+                    reference: self.formation.reference(i, at),
+                    hold: false,
+                    stop: false,
+                };
+                let m = Message::VelocityCommand(m);
+                rec.record(at, at, &m).map_err(werr)?;
+                self.accumulator.add(&m);
+                self.updates.insert((self.group_of[i], at));
+                self.commands[i] += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// The metrics: distances from the poses; the formation's updates, the decisions the
+    /// strategy took: per trigger group, the instants at which some command of it changed.
+    fn metrics(&self) -> RunMetrics {
+        let mut m = self.accumulator.finish();
+        m.formation.updates = self.updates.len() as u64;
+        m
+    }
+}

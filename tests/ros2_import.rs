@@ -1,0 +1,183 @@
+//! `formlog import` against a bag nobody here wrote: the `rosbags` Python package writes a
+//! lab-like bag (tests/rosbags_write.py: PoseStamped, Odometry and /tf poses, Twist and
+//! TwistStamped commands, with its own CDR) from a simulated run's true poses and
+//! commands; imported onto the run's scenario, its metrics must be the run's (`formlog
+//! info`) within 1 %. Bad bags and mappings get one line naming what is wrong, and leave
+//! nothing. The rosbags cases need `python3` with `pip install rosbags` (`.ci/run`
+//! installs it; FORMLOG_NO_PYTHON=1 skips them, saying so).
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The Unix second the bag's experiment starts at.
+const START_S: u64 = 1_797_000_000;
+
+const MAP: &str = r#"start_unix_s = 1797000000
+strategy = "STRATEGY"
+[[robots]]
+pose = "/mocap/robot_1/pose"
+cmd_vel = "/robot_1/cmd_vel"
+[[robots]]
+pose = "/robot_2/odom"
+cmd_vel = "/robot_2/cmd_vel"
+[[robots]]
+pose = "/tf"
+frame = "robot_3"
+cmd_vel = "/robot_3/cmd_vel"
+"#;
+
+fn python_available() -> bool {
+    if std::env::var_os("FORMLOG_NO_PYTHON").is_some() {
+        eprintln!("FORMLOG_NO_PYTHON is set: the rosbags import checks are not run");
+        return false;
+    }
+    true
+}
+
+/// A bag rosbags writes from a simulated `strategy` run of 20 s, with its map; the run.
+fn lab_bag(dir: &Path, strategy: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let run_file =
+        record(dir, &format!("{strategy}.mcap"), &["--strategy", strategy, "--set", "run.duration=20"]);
+    let ndjson = dir.join(format!("{strategy}.ndjson"));
+    let o = run(&["cat", run_file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(&ndjson, &o.stdout).unwrap();
+    let bag = dir.join(format!("{strategy}_bag"));
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/rosbags_write.py");
+    let o =
+        Command::new("python3").arg(script).arg(&ndjson).arg(&bag).arg(START_S.to_string()).output().unwrap();
+    assert!(o.status.success(), "rosbags could not write the bag: {}", String::from_utf8_lossy(&o.stderr));
+    let map = dir.join(format!("{strategy}_map.toml"));
+    std::fs::write(&map, MAP.replace("STRATEGY", strategy)).unwrap();
+    (run_file, bag, map)
+}
+
+fn close(a: f64, b: f64, what: &str) {
+    assert!((a - b).abs() <= 0.01 * b.abs().max(1e-12), "{what}: imported {a} against the run's {b}");
+}
+
+#[test]
+fn a_bag_rosbags_wrote_from_a_run_imports_to_the_run_s_metrics() {
+    if !python_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for strategy in ["decentralized", "centralized"] {
+        let (original, bag, map) = lab_bag(dir.path(), strategy);
+        let out = dir.path().join(format!("{strategy}_imported.mcap"));
+        let args = [
+            "import",
+            bag.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ];
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+        assert_eq!(json(&o)["start_unix_ns"].as_u64(), Some(START_S * 1_000_000_000));
+        let want = json(&run(&["info", original.to_str().unwrap(), "--json"]));
+        let got = json(&run(&["info", out.to_str().unwrap(), "--json"]));
+        assert_eq!(got["run"]["world"], "imported", "{got}");
+        let (w, g) = (&want["formation"], &got["formation"]);
+        close(g["updates"].as_f64().unwrap(), w["updates"].as_f64().unwrap(), "formation updates");
+        close(g["d_rms_m"].as_f64().unwrap(), w["d_rms_m"].as_f64().unwrap(), "formation d_RMS");
+        close(g["d_l2_m"].as_f64().unwrap(), w["d_l2_m"].as_f64().unwrap(), "formation d_L2");
+        for (rw, rg) in want["robots"].as_array().unwrap().iter().zip(got["robots"].as_array().unwrap()) {
+            assert_eq!(rg["updates"], rw["updates"], "{strategy}: every command is a change of command");
+            close(rg["d_rms_m"].as_f64().unwrap(), rw["d_rms_m"].as_f64().unwrap(), "a robot's d_RMS");
+        }
+        // Every pose a measurement of its robot, every command a command.
+        let poses = logged_messages(&out, "/camera_3/measurement");
+        let truths = logged_messages(&original, "/robot_3/truth");
+        assert_eq!(poses.len(), truths.len(), "robot 3's /tf frame, every sample");
+        assert_eq!(poses[5].1["pose"]["x"], truths[5].1["pose"]["x"]);
+    }
+    // No Centre made it: re-execution is refused, in one line.
+    let imported = dir.path().join("centralized_imported.mcap");
+    let err = refused(&["replay", imported.to_str().unwrap()]);
+    assert!(err.contains("an imported recording has no Centre inputs"), "{err}");
+}
+
+#[test]
+fn bad_bags_and_mappings_get_one_line_naming_what_is_wrong_and_leave_nothing() {
+    if !python_available() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (_, bag, map) = lab_bag(dir.path(), "periodic");
+    let out = dir.path().join("never.mcap");
+    let import = |map: &Path, bag: &Path| {
+        let err = refused(&[
+            "import",
+            bag.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!out.exists() && !dir.path().join("never.mcap.partial").exists());
+        err
+    };
+    let text = std::fs::read_to_string(&map).unwrap();
+    let edited = |from: &str, to: &str| {
+        let p = dir.path().join("edited.toml");
+        std::fs::write(&p, text.replace(from, to)).unwrap();
+        p
+    };
+    let err = import(&edited("/robot_2/odom", "/robot_2/pose"), &bag);
+    assert!(
+        err.contains("/robot_2/pose: no such topic in the bag") && err.contains("/robot_2/odom"),
+        "{err}"
+    );
+    let err = import(&edited("cmd_vel = \"/robot_3/cmd_vel\"", "cmd_vel = \"/tf\""), &bag);
+    assert!(err.contains("/tf: robot 3's cmd_vel carries tf2_msgs/msg/TFMessage"), "{err}");
+    let err = import(&edited("frame = \"robot_3\"\n", ""), &bag);
+    assert!(err.contains("/tf: robot 3's pose is a /tf topic: give its child frame"), "{err}");
+    let err = import(&edited("start_unix_s = 1797000000", "start_unix_s = 1797000100"), &bag);
+    assert!(err.contains("no message of a mapped topic at or after the start"), "{err}");
+    let err = import(&edited("[[robots]]\npose = \"/tf\"", "[[nobots]]\npose = \"/tf\""), &bag);
+    assert!(err.contains("unknown field") || err.contains("2 [[robots]] entries"), "{err}");
+    // A sqlite3 bag is named, with the conversion to make.
+    let sqlite = dir.path().join("sqlite_bag");
+    std::fs::create_dir(&sqlite).unwrap();
+    std::fs::write(sqlite.join("sqlite_bag_0.db3"), b"SQLite format 3\0").unwrap();
+    let err = import(&map, &sqlite);
+    assert!(err.contains("a sqlite3 bag") && err.contains("ros2 bag convert"), "{err}");
+    // A pose that is not finite is named by its topic and time.
+    let nan_bag = dir.path().join("nan_bag");
+    corrupt_first_pose(&bag, &nan_bag);
+    let err = import(&map, &nan_bag);
+    assert!(err.contains("/mocap/robot_1/pose at ") && err.contains("non-finite"), "{err}");
+}
+
+/// A copy of `bag` whose first PoseStamped has x = NaN (its 8 bytes after the header,
+/// the stamp and the frame id "map"), written with the mcap crate.
+fn corrupt_first_pose(bag: &Path, out: &Path) {
+    std::fs::create_dir(out).unwrap();
+    let file = std::fs::read_dir(bag)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"));
+    let bytes = std::fs::read(file.expect("the bag's MCAP file")).unwrap();
+    let mut w =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(out.join("nan_0.mcap")).unwrap()))
+            .unwrap();
+    let mut done = false;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let mut m = m.unwrap();
+        if !done && m.channel.topic == "/mocap/robot_1/pose" {
+            // CDR: 4 header bytes, stamp (8), frame_id "map" (4 + 4 with its NUL), then x.
+            let mut data = m.data.into_owned();
+            data[20..28].copy_from_slice(&f64::NAN.to_le_bytes());
+            m.data = data.into();
+            done = true;
+        }
+        w.write(&m).unwrap();
+    }
+    w.finish().unwrap();
+    assert!(done);
+}
