@@ -174,7 +174,7 @@ fn formation_of(m: &RunMetrics) -> (f64, f64) {
 /// The captured run's own row.
 fn captured_line(s: Strategy, c: &RunMetrics) -> String {
     format!(
-        "captured   {}: updates {} · d_RMS {:.3} m (of the Centre's estimates: a field run has no true poses)",
+        "captured   {}: updates {} · d_RMS {:.3} m (of the measured poses or the Centre's estimates: a field run has no true poses)",
         s.name(),
         c.formation.updates,
         c.formation.d_rms_m

@@ -154,33 +154,25 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         all.iter().map(|s| ns(s.sent_ns.saturating_sub(s.measurement.acquired_at_ns))).collect();
     let network: Vec<f64> = all.iter().map(|s| ns(s.received_ns.saturating_sub(s.sent_ns))).collect();
     let mut f = Findings::default();
-    // A bag's pose has one stamp: its acquisition and its sending are one instant, and its
-    // transport (stamp to the bag's receive time) is the whole delay.
-    let imported = src.run.world == WorldKind::Imported;
-    let what = ("sensor delays", "acquisition to sending, U[min, max]", "measurements were ready");
-    if imported {
-        let why = "a bag's pose has one stamp, so acquisition and sending are one instant";
-        f.parameters.push(not_identified("world.sensor_delay_min", cfg.world.sensor_delay_min, "s", why));
-    } else if let Some((min, max)) =
-        f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
-    {
-        (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (min, Some(max));
-    }
-    let what = match imported {
-        true => {
-            ("transport delays", "header.stamp to the bag's receive time, U[min, max]", "poses travelled")
+    if src.run.world == WorldKind::Imported {
+        imported_delays(&mut f, &mut cfg, &network);
+    } else {
+        let what = ("sensor delays", "acquisition to sending, U[min, max]", "measurements were ready");
+        if let Some((min, max)) =
+            f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
+        {
+            (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (min, Some(max));
         }
-        false => {
-            ("network delays", "camera's send to the Centre's read, U[min, max]", "measurements travelled")
+        let what =
+            ("network delays", "camera's send to the Centre's read, U[min, max]", "measurements travelled");
+        if let Some((min, max)) =
+            f.delay("world.network_delay", ("delays.tau_t", cfg.delays.tau_t), &network, what)
+        {
+            (cfg.world.network_delay_min, cfg.world.network_delay_max) = (min, Some(max));
         }
-    };
-    if let Some((min, max)) =
-        f.delay("world.network_delay", ("delays.tau_t", cfg.delays.tau_t), &network, what)
-    {
-        (cfg.world.network_delay_min, cfg.world.network_delay_max) = (min, Some(max));
     }
     let Findings { mut parameters, misfits, mut advice } = f;
-    if imported {
+    if src.run.world == WorldKind::Imported {
         let why = "a bag has no sequence numbers or acks";
         parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
     } else {
@@ -269,6 +261,29 @@ impl Findings {
         self.advice.extend(bound_advice(bound_key, bound, &f, did));
         Some((f.min, f.max))
     }
+}
+
+/// The delays of an imported bag: a pose has one stamp (its acquisition), so what a bag
+/// shows is the whole age at arrival, `transport` (stamp to the bag's receive time). The
+/// world splits it as sensor + network delay, and the network delay also carries requests
+/// and commands, which a bag does not time: the scenario's network delay is kept, and the
+/// sensor delay fitted to the transport less the network delay's middle, so that a
+/// measurement's age at arrival is the bag's.
+fn imported_delays(f: &mut Findings, cfg: &mut Config, transport: &[f64]) {
+    let (lo, hi) = (cfg.world.network_delay_min, cfg.world.network_delay_max.unwrap_or(cfg.delays.tau_t));
+    let middle = 0.5 * (lo + hi);
+    let sensor: Vec<f64> = transport.iter().map(|t| (t - middle).max(0.0)).collect();
+    let what = (
+        "stamp-to-receive delays",
+        "header.stamp to the bag's receive time, less the scenario's mean network delay, U[min, max]",
+        "poses were ready",
+    );
+    if let Some((min, max)) = f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
+    {
+        (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (min, Some(max));
+    }
+    let why = "a bag times no requests or commands, and a pose's stamp-to-receive delay is one sum (the sensor delay takes it)";
+    f.parameters.push(not_identified("world.network_delay_min", lo, "s", why));
 }
 
 /// A sentence when the samples have a tail the fitted uniform does not: beyond its ends,

@@ -33,6 +33,20 @@ pub struct ImportMap {
     pub robots: Vec<RobotTopics>,
 }
 
+/// A topic, or a list of topics.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(String),
+        Many(Vec<String>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(t) => vec![t],
+        OneOrMany::Many(ts) => ts,
+    })
+}
+
 fn periodic() -> String {
     "periodic".into()
 }
@@ -42,8 +56,10 @@ fn periodic() -> String {
 #[serde(deny_unknown_fields)]
 pub struct RobotTopics {
     /// Its pose: a `PoseStamped`, `PoseWithCovarianceStamped` or `Odometry` topic, or a
-    /// `TFMessage` topic (`/tf`) with `frame`.
-    pub pose: String,
+    /// `TFMessage` topic (`/tf`) with `frame`; or a list of such topics (one per camera
+    /// that sees it), of which at least one must be in the bag.
+    #[serde(deserialize_with = "one_or_many")]
+    pub pose: Vec<String>,
     /// With a `/tf` pose topic: the child frame that is this robot.
     #[serde(default)]
     pub frame: Option<String>,
@@ -210,7 +226,7 @@ struct Taken {
 fn decoder(map: &ImportMap, topic: &str, schema: &str) -> Result<Vec<Role>, ImportError> {
     let mut roles = Vec::new();
     for (i, r) in map.robots.iter().enumerate() {
-        if r.pose == topic {
+        if r.pose.iter().any(|p| p == topic) {
             let ok = matches!(
                 schema,
                 "geometry_msgs/msg/PoseStamped"
@@ -269,14 +285,16 @@ fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<Vec<Taken>, ImportErro
         }
     }
     for r in &map.robots {
-        for topic in [&r.pose, &r.cmd_vel] {
-            if !seen_topics.contains_key(topic) {
-                let known: Vec<&str> = seen_topics.keys().map(String::as_str).collect();
-                return Err(ImportError::Map(format!(
-                    "{topic}: no such topic in the bag (or it has no messages); its topics are {}",
-                    known.join(", ")
-                )));
-            }
+        let wanted = [r.pose.join(" or "), r.cmd_vel.clone()];
+        let found =
+            [r.pose.iter().any(|p| seen_topics.contains_key(p)), seen_topics.contains_key(&r.cmd_vel)];
+        if let Some(k) = found.iter().position(|f| !f) {
+            let known: Vec<&str> = seen_topics.keys().map(String::as_str).collect();
+            return Err(ImportError::Map(format!(
+                "{}: no such topic in the bag (or it has no messages); its topics are {}",
+                wanted[k],
+                known.join(", ")
+            )));
         }
     }
     taken.sort_by_key(|t| t.receive_ns);
@@ -359,6 +377,19 @@ pub fn import<W: Write + Seek>(
             dir.display()
         )));
     }
+    // The recording's scenario lasts what the bag does (to the next grid instant), so that
+    // a resimulation of it covers the same span.
+    let span_ns = window.last().map_or(0, |t| t.receive_ns - start);
+    let mut cfg = cfg.clone();
+    cfg.run.duration = (span_ns.div_ceil(cfg.delta_ns()) * cfg.delta_ns()) as f64 * 1e-9;
+    if let Err(e) = cfg.validate() {
+        return Err(ImportError::Map(format!(
+            "{}: the bag spans {:.3} s: {e}",
+            dir.display(),
+            span_ns as f64 * 1e-9
+        )));
+    }
+    let cfg = &cfg;
     let strategy: crate::Strategy = map.strategy.parse().expect("checked by ImportMap::load");
     let mut info = RunInfo::field(cfg, strategy, start);
     info.world = WorldKind::Imported;
@@ -387,9 +418,11 @@ struct ImportRun {
     last_command: Vec<Option<(f64, f64)>>,
     /// The trigger group (of the mapped strategy) of each robot.
     group_of: Vec<usize>,
-    /// The (group, instant) pairs at which some command of the group changed: the
-    /// formation's updates, one per decision of the strategy.
-    updates: std::collections::BTreeSet<(usize, u64)>,
+    /// Per trigger group, the instant of its last decision and how many it took: a
+    /// change of command more than Δ/2 after the group's last decision is a new one (a
+    /// Centre sends one decision's commands to its robots microseconds apart).
+    decisions: Vec<(Option<u64>, u64)>,
+    delta_ns: u64,
     accumulator: MetricsAccumulator,
     poses: Vec<u64>,
     commands: Vec<u64>,
@@ -414,8 +447,9 @@ impl ImportRun {
                 .map(|r| Pose2D { x: r.initial[0], y: r.initial[1], theta: r.initial[2] })
                 .collect(),
             last_command: vec![None; n],
+            decisions: vec![(None, 0); strategy.groups(n).len()],
             group_of,
-            updates: Default::default(),
+            delta_ns: cfg.delta_ns(),
             accumulator: MetricsAccumulator::new(),
             poses: vec![0; n],
             commands: vec![0; n],
@@ -490,7 +524,11 @@ impl ImportRun {
                 let m = Message::VelocityCommand(m);
                 rec.record(at, at, &m).map_err(werr)?;
                 self.accumulator.add(&m);
-                self.updates.insert((self.group_of[i], at));
+                let (last, count) = &mut self.decisions[self.group_of[i]];
+                if last.is_none_or(|l| at > l + self.delta_ns / 2) {
+                    *last = Some(at);
+                    *count += 1;
+                }
                 self.commands[i] += 1;
             }
         }
@@ -498,10 +536,10 @@ impl ImportRun {
     }
 
     /// The metrics: distances from the poses; the formation's updates, the decisions the
-    /// strategy took: per trigger group, the instants at which some command of it changed.
+    /// strategy took (per trigger group, its changes of command more than Δ/2 apart).
     fn metrics(&self) -> RunMetrics {
         let mut m = self.accumulator.finish();
-        m.formation.updates = self.updates.len() as u64;
+        m.formation.updates = self.decisions.iter().map(|d| d.1).sum();
         m
     }
 }
