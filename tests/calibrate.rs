@@ -152,6 +152,42 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     let twin = html.split("<th class=\"l\">periodic resimulated</th>").nth(1).unwrap();
     assert!(twin.starts_with(&format!("<td>{updates}</td>")) && twin.contains("<td>1.00</td>"), "{twin}");
     empirical_resimulation_draws_only_what_the_capture_showed(dir.path(), &captured);
+    exported_and_imported_back_it_calibrates_to_the_same_world(dir.path(), &captured);
+}
+
+/// The capture as a ROS 2 bag (`formlog export`), imported back (`formlog import`, every
+/// camera's pose topic of each robot): calibrated from the bag alone, the noise and the
+/// gain are the emulated ones, and the bag's run predicts its own strategy's d_RMS.
+fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captured: &Path) {
+    let bag = dir.join("captured_bag");
+    let o = run(&["export", captured.to_str().unwrap(), "--format", "ros2", "--out", bag.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let mut map = String::from("strategy = \"periodic\"\n");
+    for r in 1..=3 {
+        let poses: Vec<String> = (1..=4).map(|c| format!("\"/camera_{c}/robot_{r}/pose\"")).collect();
+        map += &format!("[[robots]]\npose = [{}]\ncmd_vel = \"/robot_{r}/cmd_vel\"\n", poses.join(", "));
+    }
+    let map_file = dir.join("map.toml");
+    std::fs::write(&map_file, map).unwrap();
+    let imported = dir.join("imported.mcap");
+    let args = ["import", bag.to_str().unwrap(), "--scenario", "field-loopback", "--map"];
+    let o = run(&[&args[..], &[map_file.to_str().unwrap(), "--out", imported.to_str().unwrap()]].concat());
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = run(&["calibrate", imported.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let cal = json(&o);
+    let value = |key: &str| parameter(&cal, key)["value"].as_f64().unwrap();
+    assert!((value("world.noise_xy") - 0.02).abs() <= 0.003, "{}", parameter(&cal, "world.noise_xy"));
+    assert!((value("world.gain") - 0.9).abs() <= 0.05, "{}", parameter(&cal, "world.gain"));
+    assert_eq!(parameter(&cal, "world.loss")["identified"], false, "a bag has no sequence numbers");
+    // The age of a pose at arrival (sensor 50–70 ms + network 5–20 ms) is the fitted
+    // sensor delay plus the scenario's mean network delay.
+    let min = value("world.sensor_delay_min");
+    assert!(min > 0.03 && value("world.sensor_delay_max") > min, "{cal}");
+    let o = run(&["compare", imported.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let d_rms = json(&o)["sim_to_real"]["d_rms_m"].as_f64().unwrap();
+    assert!((0.7..1.4).contains(&d_rms), "the bag's twin tracks like the run: {d_rms}");
 }
 
 /// `--noise empirical`: every delay of the resimulation is one the capture's measurements
