@@ -95,6 +95,17 @@ fn a_bag_rosbags_wrote_from_a_run_imports_to_the_run_s_metrics() {
         let truths = logged_messages(&original, "/robot_3/truth");
         assert_eq!(poses.len(), truths.len(), "robot 3's /tf frame, every sample");
         assert_eq!(poses[5].1["pose"]["x"], truths[5].1["pose"]["x"]);
+        // Its figures draw the measured poses against the references: the run's paths and
+        // commands exactly.
+        for (file, figures) in [(&original, "original"), (&out, "imported")] {
+            let o =
+                run(&["plot", file.to_str().unwrap(), "--out", dir.path().join(figures).to_str().unwrap()]);
+            assert!(o.status.success(), "{}", stderr(&o));
+        }
+        for figure in ["trajectories.svg", "velocities.svg"] {
+            let svg = |d: &str| std::fs::read_to_string(dir.path().join(d).join(figure)).unwrap();
+            assert!(svg("imported") == svg("original"), "{strategy}: {figure} differs");
+        }
     }
     // No Centre made it: re-execution is refused, in one line.
     let imported = dir.path().join("centralized_imported.mcap");

@@ -3,7 +3,9 @@
 use crate::cli::PlotArgs;
 use crate::exit::Code;
 use formlog_core::analysis::PlotData;
-use formlog_core::recording::{parse_message, Item, RecordingReader};
+use formlog_core::recording::{parse_message, Item, RecordingReader, WorldKind};
+use formlog_core::ros2::References;
+use formlog_core::schemas::Message;
 use formlog_core::schemas::MessageKind;
 use std::path::Path;
 
@@ -17,17 +19,27 @@ pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
 }
 
 /// The series of a recording's figures.
+///
+/// An imported recording has no true poses: its measured poses, each with the scenario's
+/// reference at its instant, draw its paths instead.
 pub fn read(file: &Path) -> anyhow::Result<PlotData> {
     let src = formlog_core::recording::source(file)?;
     let mut data = PlotData::new(&src.run.strategy, src.config.controller.kv, src.config.robots.len());
+    let measured = (src.run.world == WorldKind::Imported).then(|| References::new(&src.config));
     let mut reader = RecordingReader::open(file)?;
     while let Some(item) = reader.next() {
         if let Item::Message { channel, data: bytes, .. } = item? {
-            if matches!(
-                channel.kind,
-                Some(MessageKind::TruePose | MessageKind::VelocityCommand | MessageKind::TriggerDecision)
-            ) {
-                data.add(&parse_message(file, channel, bytes)?);
+            match (channel.kind, &measured) {
+                (
+                    Some(MessageKind::TruePose | MessageKind::VelocityCommand | MessageKind::TriggerDecision),
+                    _,
+                ) => data.add(&parse_message(file, channel, bytes)?),
+                (Some(MessageKind::CameraMeasurement), Some(references)) => {
+                    if let Message::CameraMeasurement(m) = parse_message(file, channel, bytes)? {
+                        data.add(&Message::TruePose(references.sample(&m)));
+                    }
+                }
+                _ => {}
             }
         }
     }

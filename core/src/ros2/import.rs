@@ -410,9 +410,36 @@ pub fn import<W: Write + Seek>(
     Ok((rec.finish(run.end_ns, false, metrics)?, report))
 }
 
+/// The scenario's formation as the references of an imported recording's poses: what its
+/// metrics and its figures measure a pose against.
+pub struct References(Formation);
+
+impl References {
+    /// The references of the scenario `cfg`.
+    pub fn new(cfg: &Config) -> Self {
+        References(Formation::new(&cfg.path, &cfg.robots))
+    }
+
+    /// A measured pose as a sample of its robot's path: the pose at its acquisition, with
+    /// the reference then and the distance error (2) to it.
+    pub fn sample(&self, m: &CameraMeasurement) -> TruePose {
+        let reference = self.0.reference(m.robot_id.index(), m.acquired_at_ns);
+        let distance_error = crate::controller::control::errors(m.pose, &reference).d;
+        TruePose {
+            robot_id: m.robot_id,
+            stamp_ns: m.acquired_at_ns,
+            pose: m.pose,
+            v: 0.0,
+            omega: 0.0,
+            reference,
+            distance_error,
+        }
+    }
+}
+
 /// The recording being made: each robot's last pose and command, the metrics so far.
 struct ImportRun {
-    formation: Formation,
+    references: References,
     start: u64,
     last_pose: Vec<Pose2D>,
     last_command: Vec<Option<(f64, f64)>>,
@@ -439,7 +466,7 @@ impl ImportRun {
             }
         }
         ImportRun {
-            formation: Formation::new(&cfg.path, &cfg.robots),
+            references: References::new(cfg),
             start,
             last_pose: cfg
                 .robots
@@ -488,19 +515,8 @@ impl ImportRun {
                     acquired_at_ns: acquired,
                     pose,
                 };
+                self.accumulator.add(&Message::TruePose(self.references.sample(&m)));
                 rec.record(at, acquired, &Message::CameraMeasurement(m)).map_err(werr)?;
-                let reference = self.formation.reference(i, acquired);
-                let distance_error = crate::controller::control::errors(pose, &reference).d;
-                let sample = TruePose {
-                    robot_id,
-                    stamp_ns: acquired,
-                    pose,
-                    v: 0.0,
-                    omega: 0.0,
-                    reference,
-                    distance_error,
-                };
-                self.accumulator.add(&Message::TruePose(sample));
                 self.last_pose[i] = pose;
                 self.poses[i] += 1;
             }
@@ -517,7 +533,7 @@ impl ImportRun {
                     effective_at_ns: at,
                     apply_at_ns: at,
                     state: self.last_pose[i],
-                    reference: self.formation.reference(i, at),
+                    reference: self.references.0.reference(i, at),
                     hold: false,
                     stop: false,
                 };

@@ -19,7 +19,7 @@ pub(crate) mod metadata;
 pub(crate) mod msgs;
 
 pub use export::{export, mcap_file_name, ExportOptions, ExportReport, ExportedTopic};
-pub use import::{import, ImportError, ImportMap, ImportReport, RobotTopics};
+pub use import::{import, ImportError, ImportMap, ImportReport, References, RobotTopics};
 
 use crate::recording::LogError;
 use std::path::{Path, PathBuf};
