@@ -1,16 +1,12 @@
 //! The ROS 2 messages `formlog import` reads, as Rust values whose serde shape is their
 //! CDR layout, decoded by `cdr-encoding`: poses (`PoseStamped`, `PoseWithCovarianceStamped`,
-//! `Odometry`, `/tf`'s `TFMessage`) and velocity commands (`Twist`, `TwistStamped`).
+//! `Odometry`, `/tf`'s `TFMessage`) and velocity commands (`Twist`, `TwistStamped`). The
+//! plain geometry types are the exporter's own (msgs.rs); these own their strings.
 
 use serde::de::{Deserializer, SeqAccess, Visitor};
 use serde::Deserialize;
 
-/// `builtin_interfaces/msg/Time`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-pub(crate) struct Time {
-    pub(crate) sec: i32,
-    pub(crate) nanosec: u32,
-}
+pub(crate) use super::msgs::{Pose, Quaternion, Time, Xyz};
 
 impl Time {
     /// Nanoseconds since the Unix epoch; `None` before it.
@@ -25,30 +21,6 @@ pub(crate) struct Header {
     pub(crate) stamp: Time,
     #[allow(dead_code)] // in the layout; formlog keeps no frames
     pub(crate) frame_id: String,
-}
-
-/// `geometry_msgs/msg/Point` and `Vector3`.
-#[derive(Debug, Clone, Copy, Deserialize)]
-pub(crate) struct Xyz {
-    pub(crate) x: f64,
-    pub(crate) y: f64,
-    pub(crate) z: f64,
-}
-
-/// `geometry_msgs/msg/Quaternion`.
-#[derive(Debug, Clone, Copy, Deserialize)]
-pub(crate) struct Quaternion {
-    pub(crate) x: f64,
-    pub(crate) y: f64,
-    pub(crate) z: f64,
-    pub(crate) w: f64,
-}
-
-/// `geometry_msgs/msg/Pose`.
-#[derive(Debug, Clone, Copy, Deserialize)]
-pub(crate) struct Pose {
-    pub(crate) position: Xyz,
-    pub(crate) orientation: Quaternion,
 }
 
 impl Pose {

@@ -1,13 +1,14 @@
-//! The messages of a bag as Rust values whose serde shape is their CDR layout: fields in
+//! The messages of a bag as Rust values whose serde shape is their CDR layout (the plain
+//! geometry ones, `Time` to `Pose`, read back too by `import`: decode.rs): fields in
 //! the order of `interfaces.rs`, a `T[N]` as a tuple (no length), a `T[]` or `T[<=N]` as a
 //! sequence (a `uint32` count first). `cdr-encoding` turns them into bytes; the tests
 //! decode every one with the `rosbags` package's own CDR and type store.
 
 use serde::ser::{SerializeSeq, SerializeTuple};
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Serialize, Serializer};
 
 /// `builtin_interfaces/msg/Time`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub(crate) struct Time {
     pub(crate) sec: i32,
     pub(crate) nanosec: u32,
@@ -21,7 +22,7 @@ pub(crate) struct Header<'a> {
 }
 
 /// `geometry_msgs/msg/Point` and `geometry_msgs/msg/Vector3` (the same layout).
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub(crate) struct Xyz {
     pub(crate) x: f64,
     pub(crate) y: f64,
@@ -29,7 +30,7 @@ pub(crate) struct Xyz {
 }
 
 /// `geometry_msgs/msg/Quaternion`.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub(crate) struct Quaternion {
     pub(crate) x: f64,
     pub(crate) y: f64,
@@ -38,7 +39,7 @@ pub(crate) struct Quaternion {
 }
 
 /// `geometry_msgs/msg/Pose`.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub(crate) struct Pose {
     pub(crate) position: Xyz,
     pub(crate) orientation: Quaternion,
