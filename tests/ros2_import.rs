@@ -151,7 +151,10 @@ fn bad_bags_and_mappings_get_one_line_naming_what_is_wrong_and_leave_nothing() {
     let err = import(&edited("start_unix_s = 1797000000", "start_unix_s = 1797000100"), &bag);
     assert!(err.contains("no message of a mapped topic at or after the start"), "{err}");
     let err = import(&edited("[[robots]]\npose = \"/tf\"", "[[nobots]]\npose = \"/tf\""), &bag);
-    assert!(err.contains("unknown field") || err.contains("2 [[robots]] entries"), "{err}");
+    assert!(err.contains("unknown field `nobots`, expected one of"), "{err}");
+    let third = text.rfind("[[robots]]").unwrap();
+    let err = import(&edited(&text[third..], ""), &bag);
+    assert!(err.contains("2 [[robots]] entries, but the scenario has 3 robots"), "{err}");
     // A sqlite3 bag is named, with the conversion to make.
     let sqlite = dir.path().join("sqlite_bag");
     std::fs::create_dir(&sqlite).unwrap();

@@ -321,6 +321,16 @@ pub enum Noise {
     Empirical,
 }
 
+impl Noise {
+    /// What a field recording's resimulation runs on, said after "resimulated on".
+    pub fn calibrated_world(self) -> &'static str {
+        match self {
+            Noise::Parametric => "the world calibrated from it",
+            Noise::Empirical => "the world calibrated from it, its delays and camera errors resampled",
+        }
+    }
+}
+
 impl From<Noise> for formlog_core::sim::NoiseModel {
     fn from(n: Noise) -> Self {
         match n {

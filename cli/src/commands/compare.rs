@@ -83,13 +83,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                     } else {
                         format!(" with {}", a.scenario.overrides.join(" "))
                     };
-                    let on = match (captured.is_some(), a.noise) {
-                        (true, crate::cli::Noise::Empirical) => {
-                            "the world calibrated from it, its delays and camera errors resampled"
-                        }
-                        (true, crate::cli::Noise::Parametric) => "the world calibrated from it",
-                        (false, _) => "its world",
-                    };
+                    let on = if captured.is_some() { a.noise.calibrated_world() } else { "its world" };
                     crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}")?;
                 }
                 crate::out!("{}", single_table(&cfg, &shown, &results, recorded.as_ref().map(|r| r.1)))?;
@@ -137,8 +131,8 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             } else {
                 match (&recorded, captured.is_some()) {
                     (Some((file, s)), true) => crate::outln!(
-                        "study on the world calibrated from {file} (recorded with {s}): {runs} seeds from its initial poses{}",
-                        if a.noise == crate::cli::Noise::Empirical { ", its delays and camera errors resampled" } else { "" }
+                        "study of {file} (recorded with {s}) on {}: {runs} seeds from its initial poses",
+                        a.noise.calibrated_world()
                     )?,
                     (Some((file, s)), false) => crate::outln!(
                         "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"

@@ -86,13 +86,7 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     };
     refuse_input_as_output("--out", out, &a.file)?;
     let (cfg, calibration) = recording::counterfactual_config(&a.file, &src, &a.overrides, a.noise.into())?;
-    let world = match (calibration.is_some(), a.noise) {
-        (true, crate::cli::Noise::Empirical) => {
-            "the world calibrated from it, its delays and camera errors resampled"
-        }
-        (true, crate::cli::Noise::Parametric) => "the world calibrated from it",
-        (false, _) => "the recorded world",
-    };
+    let world = if calibration.is_some() { a.noise.calibrated_world() } else { "the recorded world" };
     let provenance = Provenance { calibration, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
     let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))

@@ -142,49 +142,51 @@ fn spread(rss: f64, dof: usize) -> Option<Spread> {
 pub const WINDOW: usize = 9;
 const WINDOW_SPAN_S: f64 = 0.2;
 
-/// The camera noise of position and heading from measurements `(t, x, y, θ)` of one robot
-/// in time order: disjoint windows of [`WINDOW`] consecutive samples within 0.2 s, a
-/// quadratic in time fitted to each coordinate, the residuals pooled (W − 3 degrees of
-/// freedom per coordinate and window). `None` for a coordinate without a window: sparse
-/// measurements (self-triggered control) say nothing of the noise this way.
-pub fn noise(samples: &[(f64, f64, f64, f64)]) -> (Option<Spread>, Option<Spread>) {
-    let (mut rss_xy, mut rss_theta, mut windows) = (0.0, 0.0, 0usize);
-    for r in window_residuals(samples) {
-        rss_xy += r.iter().map(|e| e[0] * e[0] + e[1] * e[1]).sum::<f64>();
-        rss_theta += r.iter().map(|e| e[2] * e[2]).sum::<f64>();
-        windows += 1;
+/// One window's residuals (x, y, θ), one per sample of the window.
+pub type Residuals = Vec<[f64; 3]>;
+
+/// The camera noise of position and heading from one robot's [`window_residuals`]: the
+/// residuals pooled (W − 3 degrees of freedom per coordinate and window). `None` for a
+/// coordinate without a window: sparse measurements (self-triggered control) say nothing
+/// of the noise this way.
+pub fn noise(windows: &[Residuals]) -> (Option<Spread>, Option<Spread>) {
+    let (mut rss_xy, mut rss_theta) = (0.0, 0.0);
+    for e in windows.iter().flatten() {
+        rss_xy += e[0] * e[0] + e[1] * e[1];
+        rss_theta += e[2] * e[2];
     }
-    let dof = windows * (WINDOW - 3);
+    let dof = windows.len() * (WINDOW - 3);
     (spread(rss_xy, 2 * dof), spread(rss_theta, dof))
 }
 
-/// The camera errors (x, y, θ) the windows of [`noise`] leave, each scaled by
-/// √(W / (W − 3)) so that their variance is the noise's (a fit of 3 coefficients takes 3
-/// of a window's W degrees of freedom): what `--noise empirical` resamples.
-pub fn camera_errors(samples: &[(f64, f64, f64, f64)]) -> Vec<[f64; 3]> {
+/// The camera errors (x, y, θ) the windows leave, each scaled by √(W / (W − 3)) so that
+/// their variance is the noise's (a fit of 3 coefficients takes 3 of a window's W degrees
+/// of freedom): what `--noise empirical` resamples.
+pub fn camera_errors(windows: &[Residuals]) -> impl Iterator<Item = [f64; 3]> + '_ {
     let scale = (WINDOW as f64 / (WINDOW - 3) as f64).sqrt();
-    window_residuals(samples).flatten().map(|e| e.map(|c| c * scale)).collect()
+    windows.iter().flatten().map(move |e| e.map(|c| c * scale))
 }
 
-/// The residuals (x, y, θ) of the quadratics fitted to each window of [`noise`].
-fn window_residuals(samples: &[(f64, f64, f64, f64)]) -> impl Iterator<Item = Vec<[f64; 3]>> + '_ {
+/// The residuals of local fits to measurements `(t, x, y, θ)` of one robot in time order:
+/// disjoint windows of [`WINDOW`] consecutive samples within 0.2 s, a quadratic in time
+/// fitted to each coordinate of each.
+pub fn window_residuals(samples: &[(f64, f64, f64, f64)]) -> Vec<Residuals> {
+    let mut out = Vec::new();
     let mut i = 0;
-    std::iter::from_fn(move || {
-        while i + WINDOW <= samples.len() {
-            let w = &samples[i..i + WINDOW];
-            if w[WINDOW - 1].0 - w[0].0 > WINDOW_SPAN_S {
-                i += 1;
-                continue;
-            }
-            i += WINDOW;
-            let t: Vec<f64> = w.iter().map(|s| s.0 - w[0].0).collect();
-            let x = residuals(&t, &w.iter().map(|s| s.1).collect::<Vec<_>>());
-            let y = residuals(&t, &w.iter().map(|s| s.2).collect::<Vec<_>>());
-            let theta = residuals(&t, &unwrap(&w.iter().map(|s| s.3).collect::<Vec<_>>()));
-            return Some((0..WINDOW).map(|k| [x[k], y[k], theta[k]]).collect());
+    while i + WINDOW <= samples.len() {
+        let w = &samples[i..i + WINDOW];
+        if w[WINDOW - 1].0 - w[0].0 > WINDOW_SPAN_S {
+            i += 1;
+            continue;
         }
-        None
-    })
+        i += WINDOW;
+        let t: Vec<f64> = w.iter().map(|s| s.0 - w[0].0).collect();
+        let x = residuals(&t, &w.iter().map(|s| s.1).collect::<Vec<_>>());
+        let y = residuals(&t, &w.iter().map(|s| s.2).collect::<Vec<_>>());
+        let theta = residuals(&t, &unwrap(&w.iter().map(|s| s.3).collect::<Vec<_>>()));
+        out.push((0..WINDOW).map(|k| [x[k], y[k], theta[k]]).collect());
+    }
+    out
 }
 
 /// Angles made continuous (no jump of more than π between neighbours).
@@ -313,7 +315,7 @@ mod tests {
                 ((t), (0.2 * t).cos() + 0.01 * z(), (0.2 * t).sin() + 0.01 * z(), theta)
             })
             .collect();
-        let (xy, theta) = noise(&samples);
+        let (xy, theta) = noise(&window_residuals(&samples));
         let (xy, theta) = (xy.unwrap(), theta.unwrap());
         assert_eq!((xy.dof, theta.dof), (2 * 100 * 6, 100 * 6));
         assert!(xy.interval.0 < 0.01 && 0.01 < xy.interval.1, "{xy:?}");
@@ -321,7 +323,7 @@ mod tests {
         assert!((xy.sigma / 0.01 - 1.0).abs() < 0.08 && (theta.sigma / 0.02 - 1.0).abs() < 0.1);
         // Measurements a second apart make no window.
         let sparse: Vec<_> = samples.iter().step_by(100).copied().collect();
-        assert_eq!(noise(&sparse), (None, None));
+        assert_eq!(noise(&window_residuals(&sparse)), (None, None));
     }
 
     #[test]

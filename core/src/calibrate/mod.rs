@@ -39,6 +39,27 @@ pub struct Parameter {
     pub unit: &'static str,
 }
 
+impl Parameter {
+    /// A value fitted from the recording, with its 95 % interval.
+    fn fitted(
+        key: impl Into<String>,
+        (value, interval): (f64, (f64, f64)),
+        samples: usize,
+        method: &str,
+        unit: &'static str,
+    ) -> Self {
+        Parameter {
+            key: key.into(),
+            value,
+            interval: Some(interval),
+            samples,
+            method: method.into(),
+            identified: true,
+            unit,
+        }
+    }
+}
+
 /// The calibration of one field recording.
 #[derive(Debug, Clone, Serialize)]
 pub struct Calibration {
@@ -146,15 +167,12 @@ pub fn calibrate_source(src: &Source) -> Result<Calibration, CalibrationError> {
 /// Fits every part of the world of `src` from `e`.
 fn fit(src: &Source, e: &Evidence) -> Calibration {
     let mut cfg = src.config.clone();
-    let ns = |t: u64| t as f64 * 1e-9;
-    // Delays: a measurement's readiness after acquisition (both on the camera's clock),
-    // and its travel to the Centre.
-    let all: Vec<&Seen> = e.measurements.iter().flatten().collect();
-    let sensor: Vec<f64> =
-        all.iter().map(|s| ns(s.sent_ns.saturating_sub(s.measurement.acquired_at_ns))).collect();
-    let network: Vec<f64> = all.iter().map(|s| ns(s.received_ns.saturating_sub(s.sent_ns))).collect();
+    let samples = samples(e);
+    let secs = |v: &[u64]| -> Vec<f64> { v.iter().map(|&t| t as f64 * 1e-9).collect() };
+    let (sensor, network) = (secs(&samples.sensor_delay_ns), secs(&samples.network_delay_ns));
+    let imported = src.run.world == WorldKind::Imported;
     let mut f = Findings::default();
-    if src.run.world == WorldKind::Imported {
+    if imported {
         imported_delays(&mut f, &mut cfg, &network);
     } else {
         let what = ("sensor delays", "acquisition to sending, U[min, max]", "measurements were ready");
@@ -172,7 +190,7 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         }
     }
     let Findings { mut parameters, misfits, mut advice } = f;
-    if src.run.world == WorldKind::Imported {
+    if imported {
         let why = "a bag has no sequence numbers or acks";
         parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
     } else {
@@ -180,7 +198,7 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         cfg.world.loss = loss.last().expect("world.loss comes last").value;
         parameters.extend(loss);
     }
-    let (noise_xy, noise_theta) = noise(e, &cfg);
+    let (noise_xy, noise_theta) = noise(&samples.windows, &cfg);
     cfg.world.noise_xy = noise_xy.value;
     cfg.world.noise_theta = noise_theta.value;
     let poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
@@ -201,29 +219,43 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         advice.extend(servo_advice(cfg.delays.tau_r, &servo_parameter));
     }
     parameters.extend([servo_parameter, gain]);
-    let samples = samples(e);
     Calibration {
         source: src.path.display().to_string(),
         parameters,
         fit_check,
         advice,
         config: cfg,
-        samples,
+        samples: samples.empirical(),
     }
 }
 
-/// Every delay the recording's measurements showed, and the camera errors their local
-/// fits leave.
-fn samples(e: &Evidence) -> Empirical {
+/// What the fits rest on, computed once: every measurement's two delays, and per robot
+/// the residuals of its local fits (the noise's evidence, and what empirical noise
+/// resamples).
+struct Samples {
+    sensor_delay_ns: Vec<u64>,
+    network_delay_ns: Vec<u64>,
+    windows: Vec<Vec<estimate::Residuals>>,
+}
+
+fn samples(e: &Evidence) -> Samples {
     let all = || e.measurements.iter().flatten();
-    Empirical {
+    Samples {
         sensor_delay_ns: all().map(|s| s.sent_ns.saturating_sub(s.measurement.acquired_at_ns)).collect(),
         network_delay_ns: all().map(|s| s.received_ns.saturating_sub(s.sent_ns)).collect(),
-        pose_noise: e
-            .measurements
-            .iter()
-            .flat_map(|seen| estimate::camera_errors(&pose_samples(seen)))
-            .collect(),
+        windows: e.measurements.iter().map(|seen| estimate::window_residuals(&pose_samples(seen))).collect(),
+    }
+}
+
+impl Samples {
+    /// The recorded delays and camera errors, for `--noise empirical`.
+    fn empirical(self) -> Empirical {
+        let pose_noise = self.windows.iter().flat_map(|w| estimate::camera_errors(w)).collect();
+        Empirical {
+            sensor_delay_ns: self.sensor_delay_ns,
+            network_delay_ns: self.network_delay_ns,
+            pose_noise,
+        }
     }
 }
 
@@ -314,16 +346,8 @@ fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
 }
 
 fn uniform_parameters(prefix: &str, f: &estimate::UniformFit, method: &str) -> [Parameter; 2] {
-    let p = |end: &str, value, interval| Parameter {
-        key: format!("{prefix}_{end}"),
-        value,
-        interval: Some(interval),
-        samples: f.n,
-        method: method.to_string(),
-        identified: true,
-        unit: "s",
-    };
-    [p("min", f.min, f.min_interval), p("max", f.max, f.max_interval)]
+    let p = |end: &str, fit| Parameter::fitted(format!("{prefix}_{end}"), fit, f.n, method, "s");
+    [p("min", (f.min, f.min_interval)), p("max", (f.max, f.max_interval))]
 }
 
 /// Advice when the Centre's bound `key` = `bound` is below what was observed, or far above.
@@ -384,12 +408,12 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
     ]
 }
 
-/// The camera noise from local fits of every robot's measurements, or the scenario's
-/// values when they are too sparse.
-fn noise(e: &Evidence, cfg: &Config) -> (Parameter, Parameter) {
+/// The camera noise from the local fits of every robot's measurements (`windows`, per
+/// robot), or the scenario's values when they are too sparse.
+fn noise(windows: &[Vec<estimate::Residuals>], cfg: &Config) -> (Parameter, Parameter) {
     let (mut rss, mut dof) = ([0.0; 2], [0usize; 2]);
-    for seen in &e.measurements {
-        let (xy, theta) = estimate::noise(&pose_samples(seen));
+    for robot in windows {
+        let (xy, theta) = estimate::noise(robot);
         for (k, s) in [xy, theta].into_iter().enumerate() {
             if let Some(s) = s {
                 rss[k] += s.sigma * s.sigma * s.dof as f64;
@@ -404,15 +428,8 @@ fn noise(e: &Evidence, cfg: &Config) -> (Parameter, Parameter) {
         match pooled {
             Some(sigma) => {
                 let rel = 1.96 / (2.0 * dof[k] as f64).sqrt();
-                Parameter {
-                    key: key.into(),
-                    value: sigma,
-                    interval: Some((sigma * (1.0 - rel), sigma * (1.0 + rel))),
-                    samples: dof[k],
-                    method: method.clone(),
-                    identified: true,
-                    unit,
-                }
+                let interval = (sigma * (1.0 - rel), sigma * (1.0 + rel));
+                Parameter::fitted(key, (sigma, interval), dof[k], &method, unit)
             }
             None => not_identified(
                 key,
@@ -471,15 +488,10 @@ fn initial_poses(e: &Evidence, cfg: &mut Config, sigma_xy: f64, sigma_theta: f64
         };
         cfg.robots[i].initial = pose;
         for (k, name) in ["x", "y", "theta"].iter().enumerate() {
-            out.push(Parameter {
-                key: format!("robots.{i}.initial.{name}"),
-                value: pose[k],
-                interval: Some((pose[k] - half[k], pose[k] + half[k])),
-                samples: still.len(),
-                method: "mean of its measurements before it first moved".into(),
-                identified: true,
-                unit: if k == 2 { "rad" } else { "m" },
-            });
+            let fit = (pose[k], (pose[k] - half[k], pose[k] + half[k]));
+            let method = "mean of its measurements before it first moved";
+            let unit = if k == 2 { "rad" } else { "m" };
+            out.push(Parameter::fitted(format!("robots.{i}.initial.{name}"), fit, still.len(), method, unit));
         }
     }
     out
@@ -519,28 +531,12 @@ fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter
     let method = "least squares of the paths replayed through every command, as acknowledged";
     let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| lo > a * 1.01 && hi < b * 0.99;
     let gain = if inside(s.gain_interval, servo::GAIN_RANGE) {
-        Parameter {
-            key: "world.gain".into(),
-            value: s.gain,
-            interval: Some(s.gain_interval),
-            samples: s.samples,
-            method: method.into(),
-            identified: true,
-            unit: "×",
-        }
+        Parameter::fitted("world.gain", (s.gain, s.gain_interval), s.samples, method, "×")
     } else {
         not_identified("world.gain", kept_gain, "×", "the paths do not bound it")
     };
     let p = if inside(s.interval, (0.002, 2.0)) {
-        Parameter {
-            key: "world.servo_tau".into(),
-            value: s.tau,
-            interval: Some(s.interval),
-            samples: s.samples,
-            method: method.into(),
-            identified: true,
-            unit: "s",
-        }
+        Parameter::fitted("world.servo_tau", (s.tau, s.interval), s.samples, method, "s")
     } else {
         not_identified(
             "world.servo_tau",

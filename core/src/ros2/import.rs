@@ -378,7 +378,7 @@ pub fn import<W: Write + Seek>(
         )));
     }
     // The recording's scenario lasts what the bag does (to the next grid instant), so that
-    // a resimulation of it covers the same span.
+    // a resimulation of it covers the same span (the window is in receive-time order).
     let span_ns = window.last().map_or(0, |t| t.receive_ns - start);
     let mut cfg = cfg.clone();
     cfg.run.duration = (span_ns.div_ceil(cfg.delta_ns()) * cfg.delta_ns()) as f64 * 1e-9;
@@ -401,13 +401,13 @@ pub fn import<W: Write + Seek>(
     }
     let metrics = run.metrics();
     let report = ImportReport {
-        poses: run.poses.clone(),
-        commands: run.commands.clone(),
+        poses: run.poses,
+        commands: metrics.robots.iter().map(|r| r.updates).collect(),
         start_unix_ns: start,
-        end_ns: run.end_ns,
+        end_ns: span_ns,
         metrics: metrics.clone(),
     };
-    Ok((rec.finish(run.end_ns, false, metrics)?, report))
+    Ok((rec.finish(span_ns, false, metrics)?, report))
 }
 
 /// The scenario's formation as the references of an imported recording's poses: what its
@@ -420,10 +420,15 @@ impl References {
         References(Formation::new(&cfg.path, &cfg.robots))
     }
 
+    /// Robot `index`'s reference at `t_ns` (from the start).
+    fn reference(&self, index: usize, t_ns: u64) -> formlog_schemas::ReferenceState {
+        self.0.reference(index, t_ns)
+    }
+
     /// A measured pose as a sample of its robot's path: the pose at its acquisition, with
     /// the reference then and the distance error (2) to it.
     pub fn sample(&self, m: &CameraMeasurement) -> TruePose {
-        let reference = self.0.reference(m.robot_id.index(), m.acquired_at_ns);
+        let reference = self.reference(m.robot_id.index(), m.acquired_at_ns);
         let distance_error = crate::controller::control::errors(m.pose, &reference).d;
         TruePose {
             robot_id: m.robot_id,
@@ -452,15 +457,14 @@ struct ImportRun {
     delta_ns: u64,
     accumulator: MetricsAccumulator,
     poses: Vec<u64>,
-    commands: Vec<u64>,
-    end_ns: u64,
 }
 
 impl ImportRun {
     fn new(cfg: &Config, strategy: crate::Strategy, start: u64) -> Self {
         let n = cfg.robots.len();
+        let groups = strategy.groups(n);
         let mut group_of = vec![0; n];
-        for (g, robots) in strategy.groups(n).iter().enumerate() {
+        for (g, robots) in groups.iter().enumerate() {
             for &i in robots {
                 group_of[i] = g;
             }
@@ -474,13 +478,11 @@ impl ImportRun {
                 .map(|r| Pose2D { x: r.initial[0], y: r.initial[1], theta: r.initial[2] })
                 .collect(),
             last_command: vec![None; n],
-            decisions: vec![(None, 0); strategy.groups(n).len()],
+            decisions: vec![(None, 0); groups.len()],
             group_of,
             delta_ns: cfg.delta_ns(),
             accumulator: MetricsAccumulator::new(),
             poses: vec![0; n],
-            commands: vec![0; n],
-            end_ns: 0,
         }
     }
 
@@ -488,7 +490,6 @@ impl ImportRun {
     /// of robot i), a changed command as a command.
     fn take(&mut self, t: &Taken, rec: &mut dyn Sink) -> Result<(), ImportError> {
         let at = t.receive_ns - self.start;
-        self.end_ns = self.end_ns.max(at);
         let werr = |e: crate::sink::SinkError| ImportError::Message {
             topic: t.topic.clone(),
             receive_ns: t.receive_ns,
@@ -533,7 +534,7 @@ impl ImportRun {
                     effective_at_ns: at,
                     apply_at_ns: at,
                     state: self.last_pose[i],
-                    reference: self.references.0.reference(i, at),
+                    reference: self.references.reference(i, at),
                     hold: false,
                     stop: false,
                 };
@@ -545,7 +546,6 @@ impl ImportRun {
                     *last = Some(at);
                     *count += 1;
                 }
-                self.commands[i] += 1;
             }
         }
         Ok(())

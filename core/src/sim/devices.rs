@@ -214,17 +214,16 @@ impl Devices {
     /// A camera's pose error and its delay (acquisition to ready, ns) for the draw `key`:
     /// Gaussian and uniform, or resampled from a recording's.
     fn camera_error(&self, key: DrawKey) -> ([f64; 3], u64) {
-        if let Some(e) = self.empirical.as_deref() {
-            let [u_pose, u_delay] = self.noise.uniforms::<2>(key);
-            let delay = Empirical::pick(&e.sensor_delay_ns, u_delay);
-            if let (Some(error), Some(delay)) = (Empirical::pick(&e.pose_noise, u_pose), delay) {
-                return (error, delay);
-            }
-            let ([n0, n1, n2], u) = self.gaussian(key);
-            return ([n0, n1, n2], delay.unwrap_or_else(|| uniform_ns(self.sensor_delay, u)));
-        }
-        let (error, u) = self.gaussian(key);
-        (error, uniform_ns(self.sensor_delay, u))
+        let Some(e) = self.empirical.as_deref() else {
+            let (error, u) = self.gaussian(key);
+            return (error, uniform_ns(self.sensor_delay, u));
+        };
+        // Each part resampled where the recording has samples of it, else the fitted draw.
+        let [u_pose, u_delay] = self.noise.uniforms::<2>(key);
+        let error = Empirical::pick(&e.pose_noise, u_pose).unwrap_or_else(|| self.gaussian(key).0);
+        let delay = Empirical::pick(&e.sensor_delay_ns, u_delay)
+            .unwrap_or_else(|| uniform_ns(self.sensor_delay, u_delay));
+        (error, delay)
     }
 
     /// The fitted Gaussian camera error for `key`, and the draw's spare uniform.

@@ -66,9 +66,13 @@ fn read(file: &Path) -> anyhow::Result<Run> {
         .into());
     }
     let decisions = analysis::explain_all(file, &src.config)?;
+    // Only a captured or imported run has a world to fit; a simulation's is its scenario,
+    // an emulator's truth file is the truth itself.
     let calibration = match src.run.world {
-        WorldKind::Simulation => None,
-        _ => Some(calibration::section(&src, inspection.metrics.as_ref())?),
+        WorldKind::Field | WorldKind::Imported => {
+            Some(calibration::section(&src, inspection.metrics.as_ref())?)
+        }
+        WorldKind::Simulation | WorldKind::Emulation => None,
     };
     Ok(Run { file: file.to_path_buf(), src, inspection, decisions, calibration })
 }
