@@ -5,7 +5,7 @@
 # commit.
 #
 # formlog's figure is the whole verb: reading the recording (zstd, JSON), mapping, CDR and
-# the bag's files. rosbags' figure is only its writing: its message objects are decoded
+# the bag's files, synced. rosbags' figure is only its writing: its message objects are decoded
 # from formlog's bag into memory first, untimed (bench/rosbags_write.py), then serialized
 # and written. Both are medians of REPS runs (hyperfine for formlog), wall time and CPU time
 # (user + system; formlog reads ahead on a second thread). On a shared machine the wall
@@ -27,8 +27,10 @@ load_before=$(cut -d' ' -f1 /proc/loadavg)
 
 "$F" record --strategy periodic --out "$W/periodic.mcap" --force >/dev/null 2>&1
 json=$(mktemp)
-hyperfine -N --style none --warmup 1 --runs "$REPS" --export-json "$json" \
-  "$F export $W/periodic.mcap --format ros2 --out $W/bag --force" >/dev/null
+# Each run writes a new bag, as rosbags does: the old one is removed untimed (replacing it
+# with --force would time the removal of 45 MB too).
+hyperfine -N --style none --warmup 1 --runs "$REPS" --export-json "$json" --prepare "rm -rf $W/bag" \
+  "$F export $W/periodic.mcap --format ros2 --out $W/bag" >/dev/null
 read -r t_formlog cpu_formlog < <(python3 -c 'import json,sys; r=json.load(open(sys.argv[1]))["results"][0]; print(r["median"], r["user"] + r["system"])' "$json")
 rm -f "$json"
 read -r t_rosbags cpu_rosbags messages < <(python3 bench/rosbags_write.py "$W/bag" ros2/formlog_msgs/msg "$W/rosbags-bag" "$REPS")

@@ -4,6 +4,7 @@
 use super::bag::BagWriter;
 use super::mapping::{Mapper, Source, LAST_STAMP_S};
 use super::metadata::BagMetadata;
+use super::writeback::WritebackFile;
 use super::Ros2Error;
 use crate::recording::readahead::ReadAhead;
 use crate::recording::reader::{read_run_info_given, read_summary};
@@ -79,10 +80,10 @@ pub fn export(
     let file_name = mcap_file_name(bag_name);
     let path = dir.join(&file_name);
     let file = File::create_new(&path).map_err(|e| Ros2Error::io(&path, e))?;
-    let mut bag = BagWriter::new(path.clone(), BufWriter::with_capacity(64 << 10, file))?;
+    let mut bag = BagWriter::new(path.clone(), BufWriter::with_capacity(64 << 10, WritebackFile::new(file)))?;
     let (read_messages, left_out) = copy_messages(input, &run, options, &mut bag)?;
     let (meta, out) = bag.finish(&file_name, custom_data(&run))?;
-    let file = out.into_inner().map_err(|e| Ros2Error::io(&path, e.into_error()))?;
+    let file = out.into_inner().map_err(|e| Ros2Error::io(&path, e.into_error()))?.into_file();
     file.sync_all().map_err(|e| Ros2Error::io(&path, e))?;
     write_metadata(dir, &meta)?;
     Ok(report(meta, read_messages, left_out))

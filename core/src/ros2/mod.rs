@@ -17,6 +17,7 @@ pub(crate) mod interfaces;
 pub(crate) mod mapping;
 pub(crate) mod metadata;
 pub(crate) mod msgs;
+pub(crate) mod writeback;
 
 pub use export::{export, mcap_file_name, ExportOptions, ExportReport, ExportedTopic};
 pub use import::{import, ImportError, ImportMap, ImportReport, References, RobotTopics};
