@@ -156,11 +156,68 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
 }
 
 /// The capture as a ROS 2 bag (`formlog export`), imported back (`formlog import`, every
-/// camera's pose topic of each robot): calibrated from the bag alone, the noise and the
-/// gain are the emulated ones, and the bag's run predicts its own strategy's d_RMS.
+/// camera's pose topic of each robot): calibrated from the bag alone, the noise, the gain
+/// and the sensor delay are the emulated ones; with `TwistStamped` commands (stamped with
+/// when they apply) the servo too; and the bag's run predicts its own strategy's d_RMS.
 fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captured: &Path) {
-    let bag = dir.join("captured_bag");
-    let o = run(&["export", captured.to_str().unwrap(), "--format", "ros2", "--out", bag.to_str().unwrap()]);
+    let stamped = import_calibrated(dir, captured, "stamped", &["--stamped"]);
+    let value = |key: &str| parameter(&stamped, key)["value"].as_f64().unwrap();
+    let near = |key: &str, truth: f64, tolerance: f64| {
+        let p = parameter(&stamped, key);
+        assert!(
+            (value(key) - truth).abs() <= tolerance,
+            "{key}: {p} against the truth {truth} ± {tolerance}"
+        );
+    };
+    near("world.noise_xy", 0.02, 0.003);
+    near("world.gain", 0.9, 0.05);
+    near("world.servo_tau", 0.2, 0.03);
+    assert_eq!(parameter(&stamped, "world.loss")["identified"], false, "a bag has no sequence numbers");
+    // A pose's age at arrival is the sensor's delay plus the network's (U[50, 70] and
+    // U[5, 20] ms emulated; the link's queue skews the second). The sensor's share is
+    // what remains of the ages' mean and variance once the scenario's network delay,
+    // U[2, 20] ms (mean 11 ms, variance 18²/12 = 27 ms²), is taken out: from the capture's
+    // own records, U[m − 11 ∓ √(3 (v − 27))] for ages of mean m and variance v (ms).
+    let ages = ages_ms(captured);
+    let m = ages.iter().sum::<f64>() / ages.len() as f64;
+    let v = ages.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (ages.len() - 1) as f64;
+    let half = (3.0 * (v - 27.0)).sqrt();
+    near("world.sensor_delay_min", (m - 11.0 - half) * 1e-3, 0.0005);
+    near("world.sensor_delay_max", (m - 11.0 + half) * 1e-3, 0.0005);
+    near("world.sensor_delay_min", 0.05, 0.008);
+    near("world.sensor_delay_max", 0.07, 0.008);
+    // Plain Twist commands apply at the bag's receive time, the Centre's send, earlier
+    // than they did: the robot then looks slower than it is.
+    let plain = import_calibrated(dir, captured, "plain", &[]);
+    let tau = |cal: &Value| parameter(cal, "world.servo_tau")["value"].as_f64().unwrap();
+    assert!(tau(&plain) > tau(&stamped), "plain {} against stamped {}", tau(&plain), tau(&stamped));
+    let o = run(&["compare", dir.join("imported-stamped.mcap").to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let d_rms = json(&o)["sim_to_real"]["d_rms_m"].as_f64().unwrap();
+    assert!((0.7..1.4).contains(&d_rms), "the bag's twin tracks like the run: {d_rms}");
+}
+
+/// Every measurement's age at the Centre's read (acquisition to log time), ms, read from
+/// the capture's MCAP records with the mcap crate.
+fn ages_ms(captured: &Path) -> Vec<f64> {
+    let bytes = std::fs::read(captured).unwrap();
+    let mut ages = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic.starts_with("/camera_") && m.channel.topic.ends_with("/measurement") {
+            let v: Value = serde_json::from_slice(&m.data).unwrap();
+            ages.push((m.log_time - v["acquired_at_ns"].as_u64().unwrap()) as f64 * 1e-6);
+        }
+    }
+    ages
+}
+
+/// Exports `captured` as the bag `bag-NAME` (with `export_args`), imports it back as
+/// `imported-NAME.mcap` and returns its calibration.
+fn import_calibrated(dir: &Path, captured: &Path, name: &str, export_args: &[&str]) -> Value {
+    let bag = dir.join(format!("bag-{name}"));
+    let args = ["export", captured.to_str().unwrap(), "--format", "ros2", "--out", bag.to_str().unwrap()];
+    let o = run(&[&args[..], export_args].concat());
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let mut map = String::from("strategy = \"periodic\"\n");
     for r in 1..=3 {
@@ -169,25 +226,13 @@ fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captur
     }
     let map_file = dir.join("map.toml");
     std::fs::write(&map_file, map).unwrap();
-    let imported = dir.join("imported.mcap");
+    let imported = dir.join(format!("imported-{name}.mcap"));
     let args = ["import", bag.to_str().unwrap(), "--scenario", "field-loopback", "--map"];
     let o = run(&[&args[..], &[map_file.to_str().unwrap(), "--out", imported.to_str().unwrap()]].concat());
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let o = run(&["calibrate", imported.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let cal = json(&o);
-    let value = |key: &str| parameter(&cal, key)["value"].as_f64().unwrap();
-    assert!((value("world.noise_xy") - 0.02).abs() <= 0.003, "{}", parameter(&cal, "world.noise_xy"));
-    assert!((value("world.gain") - 0.9).abs() <= 0.05, "{}", parameter(&cal, "world.gain"));
-    assert_eq!(parameter(&cal, "world.loss")["identified"], false, "a bag has no sequence numbers");
-    // The age of a pose at arrival (sensor 50–70 ms + network 5–20 ms) is the fitted
-    // sensor delay plus the scenario's mean network delay.
-    let min = value("world.sensor_delay_min");
-    assert!(min > 0.03 && value("world.sensor_delay_max") > min, "{cal}");
-    let o = run(&["compare", imported.to_str().unwrap(), "--json"]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
-    let d_rms = json(&o)["sim_to_real"]["d_rms_m"].as_f64().unwrap();
-    assert!((0.7..1.4).contains(&d_rms), "the bag's twin tracks like the run: {d_rms}");
+    json(&o)
 }
 
 /// `--noise empirical`: every delay of the resimulation is one the capture's measurements

@@ -100,6 +100,63 @@ pub fn uniform(samples: &[f64]) -> Option<UniformFit> {
     })
 }
 
+/// The ends of a uniform delay U[min, max] which, added to an independent uniform delay
+/// U[`known.0`, `known.1`], gives the `samples` (sums of the two) their mean and variance:
+/// mean = (min + max)/2 + (known mean), variance = (max − min)²/12 + (known width)²/12.
+/// Each end has its 95 % interval by the delta method (the sample mean's and variance's
+/// errors, and their covariance, from the samples' own moments). A spread no wider than
+/// the known delay's leaves no width to the other: both ends are then its mean.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UniformLess {
+    /// The lower end.
+    pub min: f64,
+    /// 95 % interval of the lower end.
+    pub min_interval: (f64, f64),
+    /// The upper end.
+    pub max: f64,
+    /// 95 % interval of the upper end.
+    pub max_interval: (f64, f64),
+    /// Samples.
+    pub n: usize,
+}
+
+/// See [`UniformLess`]; `None` below two samples.
+pub fn uniform_less(samples: &[f64], known: (f64, f64)) -> Option<UniformLess> {
+    let n = samples.len();
+    if n < 2 {
+        return None;
+    }
+    let nf = n as f64;
+    let mean = samples.iter().sum::<f64>() / nf;
+    let central = |k: i32| samples.iter().map(|x| (x - mean).powi(k)).sum::<f64>() / nf;
+    let (var, m3, m4) = (central(2) * nf / (nf - 1.0), central(3), central(4));
+    let middle = mean - 0.5 * (known.0 + known.1);
+    let own_var = var - (known.1 - known.0).powi(2) / 12.0;
+    let se_mean2 = var / nf;
+    if own_var <= 0.0 {
+        let half = Z95 * se_mean2.sqrt();
+        let at = middle.max(0.0);
+        let interval = ((middle - half).max(0.0), middle + half);
+        return Some(UniformLess { min: at, min_interval: interval, max: at, max_interval: interval, n });
+    }
+    let half_width = (3.0 * own_var).sqrt();
+    // d(half width)/d(variance), and the variance's and the mean's errors.
+    let slope = 1.5 / half_width;
+    let se_var2 = (m4 - var * var).max(0.0) / nf;
+    let cov = m3 / nf;
+    let spread =
+        |sign: f64| Z95 * (se_mean2 + slope * slope * se_var2 + sign * 2.0 * slope * cov).max(0.0).sqrt();
+    let (min, max) = ((middle - half_width).max(0.0), middle + half_width);
+    let (lo, hi) = (spread(-1.0), spread(1.0));
+    Some(UniformLess {
+        min,
+        min_interval: ((min - lo).max(0.0), min + lo),
+        max,
+        max_interval: (max - hi, max + hi),
+        n,
+    })
+}
+
 /// A proportion k/n with its Wilson 95 % interval (sound near 0, where losses are).
 pub fn proportion(k: u64, n: u64) -> Option<(f64, f64, f64)> {
     if n == 0 {
@@ -238,6 +295,39 @@ pub fn resting_pose(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every sum of 200 evenly spread points of U[a, b] and of U[c, d]: the moments of the
+    /// sum of the two uniforms, to a part in 10⁴.
+    fn sums(a: f64, b: f64, c: f64, d: f64) -> Vec<f64> {
+        let grid = |lo: f64, hi: f64| (0..200).map(move |i| lo + (hi - lo) * (i as f64 + 0.5) / 200.0);
+        grid(a, b).flat_map(|x| grid(c, d).map(move |y| x + y)).collect()
+    }
+
+    #[test]
+    fn a_uniform_is_recovered_from_its_sums_with_a_known_one() {
+        let f = uniform_less(&sums(0.05, 0.07, 0.005, 0.02), (0.005, 0.02)).unwrap();
+        assert!((f.min - 0.05).abs() < 1e-5 && (f.max - 0.07).abs() < 1e-5, "{f:?}");
+        assert!(f.min_interval.0 <= 0.05 && 0.05 <= f.min_interval.1, "{f:?}");
+        assert!(f.max_interval.0 <= 0.07 && 0.07 <= f.max_interval.1, "{f:?}");
+        assert_eq!(f.n, 40_000);
+        // Taking out a wrong known delay moves the mean by the difference of the means and
+        // the width by the difference of the variances: U[2, 20] ms out of the same sums
+        // leaves a mean of 61.5 ms and a variance of 625/12 − 27 ms², by hand U[52.83, 70.17].
+        let f = uniform_less(&sums(0.05, 0.07, 0.005, 0.02), (0.002, 0.02)).unwrap();
+        let half = (3.0f64 * (625.0 / 12.0 - 27.0)).sqrt() * 1e-3;
+        assert!((f.min - (0.0615 - half)).abs() < 1e-5 && (f.max - (0.0615 + half)).abs() < 1e-5, "{f:?}");
+    }
+
+    #[test]
+    fn sums_no_wider_than_the_known_uniform_leave_a_constant() {
+        // A constant 60 ms plus U[5, 20]: no width is left to the sensor.
+        let ages: Vec<f64> = (0..1000).map(|i| 0.06 + 0.005 + 0.015 * i as f64 / 999.0).collect();
+        let f = uniform_less(&ages, (0.004, 0.021)).unwrap();
+        assert_eq!(f.min, f.max);
+        assert!((f.min - 0.06).abs() < 1e-9, "{f:?}");
+        assert!(f.min_interval.0 < 0.06 && 0.06 < f.min_interval.1, "{f:?}");
+        assert!(uniform_less(&[0.06], (0.0, 0.01)).is_none());
+    }
 
     #[test]
     fn uniform_ends_bracket_the_truth_from_evenly_spread_samples() {

@@ -290,32 +290,43 @@ impl Findings {
         let f = estimate::uniform(samples)?;
         self.misfits.extend(tail(name, &f));
         self.parameters.extend(uniform_parameters(prefix, &f, method));
-        self.advice.extend(bound_advice(bound_key, bound, &f, did));
+        self.advice.extend(bound_advice((bound_key, bound), f.max_interval, f.p99, did));
         Some((f.min, f.max))
     }
 }
 
 /// The delays of an imported bag: a pose has one stamp (its acquisition), so what a bag
-/// shows is the whole age at arrival, `transport` (stamp to the bag's receive time). The
-/// world splits it as sensor + network delay, and the network delay also carries requests
-/// and commands, which a bag does not time: the scenario's network delay is kept, and the
-/// sensor delay fitted to the transport less the network delay's middle, so that a
-/// measurement's age at arrival is the bag's.
-fn imported_delays(f: &mut Findings, cfg: &mut Config, transport: &[f64]) {
-    let (lo, hi) = (cfg.world.network_delay_min, cfg.world.network_delay_max.unwrap_or(cfg.delays.tau_t));
-    let middle = 0.5 * (lo + hi);
-    let sensor: Vec<f64> = transport.iter().map(|t| (t - middle).max(0.0)).collect();
-    let what = (
-        "stamp-to-receive delays",
-        "header.stamp to the bag's receive time, less the scenario's mean network delay, U[min, max]",
-        "poses were ready",
-    );
-    if let Some((min, max)) = f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
-    {
-        (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (min, Some(max));
+/// shows is the whole age at arrival, `ages` (stamp to the bag's receive time). The world
+/// splits it as sensor + network delay, and the network delay also carries requests and
+/// commands, which a bag does not time: the scenario's network delay is kept, and the
+/// sensor delay is the uniform that, added to it, gives the ages their mean and variance
+/// ([`estimate::uniform_less`]), so that the resimulated ages are distributed as the bag's.
+/// The tail check is of the ages themselves. An age of 0 is a pose whose stamp the import
+/// replaced by its receive time (none, or one before the start): no evidence of a delay.
+fn imported_delays(f: &mut Findings, cfg: &mut Config, ages: &[f64]) {
+    let network = (cfg.world.network_delay_min, cfg.world.network_delay_max.unwrap_or(cfg.delays.tau_t));
+    let ages: Vec<f64> = ages.iter().copied().filter(|&a| a > 0.0).collect();
+    if let Some(age) = estimate::uniform(&ages) {
+        f.misfits.extend(tail("stamp-to-receive delays", &age));
     }
     let why = "a bag times no requests or commands, and a pose's stamp-to-receive delay is one sum (the sensor delay takes it)";
-    f.parameters.push(not_identified("world.network_delay_min", lo, "s", why));
+    let network_kept = not_identified("world.network_delay_min", network.0, "s", why);
+    let Some(sensor) = estimate::uniform_less(&ages, network) else {
+        let why = "no pose has a stamp before its receive time";
+        let min = cfg.world.sensor_delay_min;
+        f.parameters.extend([not_identified("world.sensor_delay_min", min, "s", why), network_kept]);
+        return;
+    };
+    let method = "header.stamp to the bag's receive time, matched in mean and variance by U[min, max] plus the scenario's network delay";
+    let p =
+        |end: &str, fit| Parameter::fitted(format!("world.sensor_delay_{end}"), fit, sensor.n, method, "s");
+    f.parameters
+        .extend([p("min", (sensor.min, sensor.min_interval)), p("max", (sensor.max, sensor.max_interval))]);
+    let p99 = sensor.min + 0.99 * (sensor.max - sensor.min);
+    let bound = ("delays.tau_s", cfg.delays.tau_s);
+    f.advice.extend(bound_advice(bound, sensor.max_interval, p99, "poses were ready"));
+    (cfg.world.sensor_delay_min, cfg.world.sensor_delay_max) = (sensor.min, Some(sensor.max));
+    f.parameters.push(network_kept);
 }
 
 /// A sentence when the samples have a tail the fitted uniform does not: beyond its ends,
@@ -350,21 +361,22 @@ fn uniform_parameters(prefix: &str, f: &estimate::UniformFit, method: &str) -> [
     [p("min", (f.min, f.min_interval)), p("max", (f.max, f.max_interval))]
 }
 
-/// Advice when the Centre's bound `key` = `bound` is below what was observed, or far above.
-fn bound_advice(key: &str, bound: f64, f: &estimate::UniformFit, what: &str) -> Option<String> {
+/// Advice when the Centre's bound `key` = `bound` is below what was observed (the fitted
+/// maximum's interval `max_interval`, the 99th percentile `p99`), or far above.
+fn bound_advice((key, bound): (&str, f64), max_interval: (f64, f64), p99: f64, what: &str) -> Option<String> {
     let ms = |s: f64| s * 1e3;
-    if f.max_interval.0 > 1.05 * bound {
+    if max_interval.0 > 1.05 * bound {
         Some(format!(
             "{key} = {} ms but {what} up to {:.1} ms: the Centre compensates too little (late measurements count as unmeasured)",
             ms(bound),
-            ms(f.max_interval.0)
+            ms(max_interval.0)
         ))
-    } else if f.max_interval.1 < 0.75 * bound {
+    } else if max_interval.1 < 0.75 * bound {
         Some(format!(
             "{key} = {} ms but 99 % of {what} within {:.1} ms (all within {:.1} ms): a smaller {key} updates sooner",
             ms(bound),
-            ms(f.p99),
-            ms(f.max_interval.0)
+            ms(p99),
+            ms(max_interval.0)
         ))
     } else {
         None

@@ -212,12 +212,21 @@ enum Role {
     Command(usize),
 }
 
+/// How far after its receive time a `TwistStamped`'s stamp may be and still say when the
+/// command applies, ns. A controller that schedules its commands ahead (formlog's Centre,
+/// whose export stamps each with its instant to apply) does so by its delays, tens to
+/// hundreds of ms; a stamp at or before the receive time (a controller stamping when it
+/// sent) or further ahead says nothing of it, and the command applies when received.
+const COMMAND_LEAD_NS: u64 = 1_000_000_000;
+
 /// One mapped message of the bag.
 struct Taken {
     receive_ns: u64,
     role: Role,
     topic: String,
-    /// The pose's stamp (ns since the Unix epoch), when it has one after the epoch.
+    /// The message's stamp (ns since the Unix epoch), when it has one after the epoch: a
+    /// pose's acquisition; a `TwistStamped`'s, when it is after its receive time, the
+    /// instant it applies (see [`COMMAND_LEAD_NS`]).
     stamp_ns: Option<u64>,
     value: [f64; 3],
 }
@@ -314,12 +323,13 @@ fn take(
     let undecodable = || bad(&format!("does not decode as {schema} (CDR)"));
     let (stamp, value) = match role {
         Role::Command(_) => {
-            let t: Twist = if schema.ends_with("TwistStamped") {
-                decode::cdr::<decode::TwistStamped>(data).ok_or_else(undecodable)?.twist
+            let (stamp, t): (Option<u64>, Twist) = if schema.ends_with("TwistStamped") {
+                let m = decode::cdr::<decode::TwistStamped>(data).ok_or_else(undecodable)?;
+                (m.header.stamp.unix_ns(), m.twist)
             } else {
-                decode::cdr::<Twist>(data).ok_or_else(undecodable)?
+                (None, decode::cdr::<Twist>(data).ok_or_else(undecodable)?)
             };
-            (None, [t.linear.x, t.angular.z, 0.0])
+            (stamp, [t.linear.x, t.angular.z, 0.0])
         }
         Role::Pose(i) => {
             let (stamp, pose): (decode::Time, Pose) = match schema {
@@ -527,12 +537,16 @@ impl ImportRun {
                     return Ok(());
                 }
                 self.last_command[i] = Some(command);
+                let apply_at = t
+                    .stamp_ns
+                    .filter(|&s| s >= t.receive_ns && s - t.receive_ns <= COMMAND_LEAD_NS)
+                    .map_or(at, |s| s - self.start);
                 let m = VelocityCommand {
                     robot_id: RobotId::from_index(i),
                     v: command.0,
                     omega: command.1,
                     effective_at_ns: at,
-                    apply_at_ns: at,
+                    apply_at_ns: apply_at,
                     state: self.last_pose[i],
                     reference: self.references.reference(i, at),
                     hold: false,
