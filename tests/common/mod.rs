@@ -219,19 +219,30 @@ pub fn field_args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> V
     a
 }
 
+/// Ports [`free_ports`] has handed out in this process: the port is free when handed out,
+/// but a test binds it only later, and the kernel may offer it again meanwhile to another
+/// test of the same binary (seen once: two tests bound one camera port).
+static HANDED_OUT: std::sync::Mutex<std::collections::BTreeSet<u16>> =
+    std::sync::Mutex::new(std::collections::BTreeSet::new());
+
 /// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports,
 /// none of them one of field-loopback's own (47800–47823, which the README's capture uses,
-/// in tests/readme.rs, maybe at the same time: the tests share one binary).
+/// in tests/readme.rs, maybe at the same time: the tests share one binary), nor one handed
+/// out before in this process.
 pub fn free_ports() -> Vec<String> {
     let mut sockets: Vec<std::net::UdpSocket> = Vec::new();
     let mut passed_over = Vec::new();
+    let mut handed_out = HANDED_OUT.lock().unwrap_or_else(|e| e.into_inner());
     while sockets.len() < 8 {
         let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-        match s.local_addr().unwrap().port() {
-            47800..=47823 => passed_over.push(s),
-            _ => sockets.push(s),
+        let port = s.local_addr().unwrap().port();
+        if (47800..=47823).contains(&port) || !handed_out.insert(port) {
+            passed_over.push(s);
+        } else {
+            sockets.push(s);
         }
     }
+    drop(handed_out);
     let port = |i: usize| sockets[i].local_addr().unwrap().port();
     let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
     sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));
