@@ -159,9 +159,11 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
 }
 
 /// The capture as a ROS 2 bag (`formlog export`), imported back (`formlog import`, every
-/// camera's pose topic of each robot): calibrated from the bag alone, the noise, the gain
-/// and the sensor delay are the emulated ones; with `TwistStamped` commands (stamped with
-/// when they apply) the servo too; and the bag's run predicts its own strategy's d_RMS.
+/// camera's pose topic of each robot): calibrated from the bag alone, the noise and the
+/// gain are the emulated ones, the sensor delay what the poses' ages give; with
+/// `TwistStamped` commands (stamped with when they apply) the servo too; the bag's run
+/// predicts its own strategy's d_RMS; and `--noise empirical` resamples only its camera
+/// errors.
 fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captured: &Path) {
     let stamped = import_calibrated(dir, captured, "stamped", &["--stamped"]);
     let value = |key: &str| parameter(&stamped, key)["value"].as_f64().unwrap();
@@ -181,39 +183,69 @@ fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captur
     // what remains of the ages' mean and variance once the scenario's network delay,
     // U[2, 20] ms (mean 11 ms, variance 18²/12 = 27 ms²), is taken out: from the capture's
     // own records, U[m − 11 ∓ √(3 (v − 27))] for ages of mean m and variance v (ms).
-    let ages = ages_ms(captured);
+    let ages: Vec<f64> =
+        measurement_instants(captured).iter().map(|r| (r.read - r.acquired) as f64 * 1e-6).collect();
     let m = ages.iter().sum::<f64>() / ages.len() as f64;
     let v = ages.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (ages.len() - 1) as f64;
     let half = (3.0 * (v - 27.0)).sqrt();
     near("world.sensor_delay_min", (m - 11.0 - half) * 1e-3, 0.0005);
     near("world.sensor_delay_max", (m - 11.0 + half) * 1e-3, 0.0005);
-    // (Against the emulated U[50, 70] ms it is off by what the Centre's late reads add to
-    // the ages, which other tests running beside this one make larger: up to 11 ms with
-    // three test threads. bench/ros2_prediction.sh, alone on the machine, measures it.)
+    // (Against the emulated U[50, 70] ms it is off by the scenario's network delay not
+    // being the emulated one, and by what the Centre's late reads add to the ages, which
+    // other tests running beside this one make larger: up to 11 ms with three test
+    // threads. bench/ros2_prediction.sh, alone on the machine, measures it.)
     // Plain Twist commands apply at the bag's receive time, the Centre's send, earlier
     // than they did: the robot then looks slower than it is.
     let plain = import_calibrated(dir, captured, "plain", &[]);
     let tau = |cal: &Value| parameter(cal, "world.servo_tau")["value"].as_f64().unwrap();
     assert!(tau(&plain) > tau(&stamped), "plain {} against stamped {}", tau(&plain), tau(&stamped));
-    let o = run(&["compare", dir.join("imported-stamped.mcap").to_str().unwrap(), "--json"]);
+    let imported = dir.join("imported-stamped.mcap");
+    let o = run(&["compare", imported.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let d_rms = json(&o)["sim_to_real"]["d_rms_m"].as_f64().unwrap();
     assert!((0.7..1.4).contains(&d_rms), "the bag's twin tracks like the run: {d_rms}");
+    // A bag does not split a pose's age, so empirical noise resamples only its camera
+    // errors: every message of the resimulation travels within the scenario's network
+    // delay, U[2, 20] ms, where the ages (55–90 ms) would have delayed every command.
+    let cf = dir.join("imported-empirical.mcap");
+    let args = ["replay", imported.to_str().unwrap(), "--strategy", "centralized"];
+    let o = run(&[&args[..], &["--noise", "empirical", "--out", cf.to_str().unwrap()]].concat());
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let info = json(&run(&["info", cf.to_str().unwrap(), "--json"]));
+    let provenance = info["run"]["provenance"]["calibration"].as_str().unwrap_or_default().to_string();
+    assert!(provenance.contains("from the fit: the sensor delays and network delays"), "{provenance}");
+    let mut delivered = 0;
+    for (_, e) in logged_messages(&cf, "/network/events") {
+        let (Some(sent), Some(at)) = (e["sent_at_ns"].as_u64(), e["delivered_at_ns"].as_u64()) else {
+            continue;
+        };
+        assert!((2_000_000..=20_000_000).contains(&(at - sent)), "a delay of {} ns: {e}", at - sent);
+        delivered += 1;
+    }
+    assert!(delivered > 30, "{delivered} messages delivered (12 s of centralized control: about 80)");
 }
 
-/// Every measurement's age at the Centre's read (acquisition to log time), ms, read from
-/// the capture's MCAP records with the mcap crate.
-fn ages_ms(captured: &Path) -> Vec<f64> {
+/// A measurement's three instants on the Centre's clock, ns: acquired, sent (the
+/// record's publish time), read (its log time).
+struct Instants {
+    acquired: u64,
+    sent: u64,
+    read: u64,
+}
+
+/// Every measurement record of `captured`, read with the mcap crate (not by formlog).
+fn measurement_instants(captured: &Path) -> Vec<Instants> {
     let bytes = std::fs::read(captured).unwrap();
-    let mut ages = Vec::new();
+    let mut out = Vec::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         if m.channel.topic.starts_with("/camera_") && m.channel.topic.ends_with("/measurement") {
             let v: Value = serde_json::from_slice(&m.data).unwrap();
-            ages.push((m.log_time - v["acquired_at_ns"].as_u64().unwrap()) as f64 * 1e-6);
+            let acquired = v["acquired_at_ns"].as_u64().unwrap();
+            out.push(Instants { acquired, sent: m.publish_time, read: m.log_time });
         }
     }
-    ages
+    out
 }
 
 /// Exports `captured` as the bag `bag-NAME` (with `export_args`), imports it back as
@@ -242,19 +274,10 @@ fn import_calibrated(dir: &Path, captured: &Path, name: &str, export_args: &[&st
 /// `--noise empirical`: every delay of the resimulation is one the capture's measurements
 /// showed (read from the capture's MCAP records, not by formlog).
 fn empirical_resimulation_draws_only_what_the_capture_showed(dir: &Path, captured: &Path) {
-    let mut sensor = std::collections::BTreeSet::new();
-    let mut network = std::collections::BTreeSet::new();
-    let mut samples = 0;
-    let bytes = std::fs::read(captured).unwrap();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        if m.channel.topic.ends_with("/measurement") && m.channel.topic.starts_with("/camera_") {
-            let v: Value = serde_json::from_slice(&m.data).unwrap();
-            sensor.insert(m.publish_time - v["acquired_at_ns"].as_u64().unwrap());
-            network.insert(m.log_time - m.publish_time);
-            samples += 1;
-        }
-    }
+    let records = measurement_instants(captured);
+    let sensor: std::collections::BTreeSet<u64> = records.iter().map(|r| r.sent - r.acquired).collect();
+    let network: std::collections::BTreeSet<u64> = records.iter().map(|r| r.read - r.sent).collect();
+    let samples = records.len();
     let cf = dir.join("empirical.mcap");
     let c = captured.to_str().unwrap();
     let o = run(&[

@@ -169,12 +169,12 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     let mut cfg = src.config.clone();
     let samples = samples(e);
     let secs = |v: &[u64]| -> Vec<f64> { v.iter().map(|&t| t as f64 * 1e-9).collect() };
-    let (sensor, network) = (secs(&samples.sensor_delay_ns), secs(&samples.network_delay_ns));
     let imported = src.run.world == WorldKind::Imported;
     let mut f = Findings::default();
     if imported {
-        imported_delays(&mut f, &mut cfg, &network);
+        imported_delays(&mut f, &mut cfg, &secs(&samples.ages_ns()));
     } else {
+        let (sensor, network) = (secs(&samples.sensor_delay_ns), secs(&samples.network_delay_ns));
         let what = ("sensor delays", "acquisition to sending, U[min, max]", "measurements were ready");
         if let Some((min, max)) =
             f.delay("world.sensor_delay", ("delays.tau_s", cfg.delays.tau_s), &sensor, what)
@@ -225,7 +225,7 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         fit_check,
         advice,
         config: cfg,
-        samples: samples.empirical(),
+        samples: samples.empirical(imported),
     }
 }
 
@@ -248,14 +248,21 @@ fn samples(e: &Evidence) -> Samples {
 }
 
 impl Samples {
-    /// The recorded delays and camera errors, for `--noise empirical`.
-    fn empirical(self) -> Empirical {
+    /// Each measurement's age at the Centre's read (the bag's receive): its two delays
+    /// together.
+    fn ages_ns(&self) -> Vec<u64> {
+        self.sensor_delay_ns.iter().zip(&self.network_delay_ns).map(|(s, n)| s + n).collect()
+    }
+
+    /// The recorded delays and camera errors, for `--noise empirical`. An imported bag's
+    /// delays are not resampled: it shows a pose's age, not its split into the sensor's
+    /// and the network's share (which also carries requests and commands), so its world
+    /// draws both from the fit.
+    fn empirical(self, imported: bool) -> Empirical {
         let pose_noise = self.windows.iter().flat_map(|w| estimate::camera_errors(w)).collect();
-        Empirical {
-            sensor_delay_ns: self.sensor_delay_ns,
-            network_delay_ns: self.network_delay_ns,
-            pose_noise,
-        }
+        let (sensor_delay_ns, network_delay_ns) =
+            if imported { (Vec::new(), Vec::new()) } else { (self.sensor_delay_ns, self.network_delay_ns) };
+        Empirical { sensor_delay_ns, network_delay_ns, pose_noise }
     }
 }
 

@@ -46,18 +46,29 @@ impl Empirical {
         (n > 0).then(|| samples[((u * n as f64) as usize).min(n - 1)])
     }
 
-    /// One line for the provenance: what is resampled.
+    /// One line for the provenance: what is resampled, and what is drawn from the fit
+    /// because the recording holds no samples of it.
     pub fn summary(&self) -> String {
-        let pose = if self.pose_noise.is_empty() {
-            "the fitted Gaussian camera noise (too few close measurements to resample)".to_string()
-        } else {
-            format!("{} camera errors", self.pose_noise.len())
+        let parts = [
+            (self.sensor_delay_ns.len(), "sensor delays"),
+            (self.network_delay_ns.len(), "network delays"),
+            (self.pose_noise.len(), "camera errors"),
+        ];
+        let resampled: Vec<String> =
+            parts.iter().filter(|(n, _)| *n > 0).map(|(n, what)| format!("{n} {what}")).collect();
+        let fitted: Vec<&str> = parts.iter().filter(|(n, _)| *n == 0).map(|(_, what)| *what).collect();
+        let mut line = match resampled.split_last() {
+            None => "noise: empirical, but nothing to resample".to_string(),
+            Some((last, [])) => format!("noise: empirical, resampling {last}"),
+            Some((last, rest)) => format!("noise: empirical, resampling {} and {last}", rest.join(", ")),
         };
-        format!(
-            "noise: empirical, resampling {} sensor delays, {} network delays and {pose}",
-            self.sensor_delay_ns.len(),
-            self.network_delay_ns.len()
-        )
+        if !fitted.is_empty() {
+            line += &format!(
+                "; from the fit: the {} (the recording holds none to resample)",
+                fitted.join(" and ")
+            );
+        }
+        line
     }
 }
 
@@ -73,5 +84,23 @@ mod tests {
         assert_eq!(Empirical::pick(&s, 0.25), Some(20));
         assert_eq!(Empirical::pick(&s, 0.999_999), Some(40));
         assert_eq!(Empirical::pick::<u64>(&[], 0.5), None);
+    }
+
+    #[test]
+    fn the_summary_names_what_is_resampled_and_what_is_drawn_from_the_fit() {
+        let full = Empirical {
+            sensor_delay_ns: vec![1; 3],
+            network_delay_ns: vec![2; 3],
+            pose_noise: vec![[0.0; 3]; 9],
+        };
+        assert_eq!(
+            full.summary(),
+            "noise: empirical, resampling 3 sensor delays, 3 network delays and 9 camera errors"
+        );
+        let bag = Empirical { pose_noise: vec![[0.0; 3]; 9], ..Empirical::default() };
+        assert_eq!(
+            bag.summary(),
+            "noise: empirical, resampling 9 camera errors; from the fit: the sensor delays and network delays (the recording holds none to resample)"
+        );
     }
 }
