@@ -87,7 +87,6 @@ pub(crate) struct Twist {
 /// `geometry_msgs/msg/TwistStamped`.
 #[derive(Debug, Deserialize)]
 pub(crate) struct TwistStamped {
-    #[allow(dead_code)] // in the layout; a command applies when it is received
     pub(crate) header: Header,
     pub(crate) twist: Twist,
 }
