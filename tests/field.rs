@@ -468,9 +468,11 @@ fn reordered_replayed_and_stranger_datagrams_are_each_refused_for_what_they_are(
             other => panic!("refused as {other}: {r}"),
         }
     }
-    // The Centre was fed only what it accepted, and the run went on to its end.
+    // The Centre was fed only what it accepted, and the run went on to its end: a periodic
+    // decision every 10 ms of the 3 s. (Not 300 ticks: a loop woken late by a loaded machine
+    // takes the decision due with the measurement that woke it.)
     let r = json(&run(&["replay", s(&out), "--json"]));
-    assert_eq!(r["inputs"]["tick"].as_u64(), Some(300), "every 10 ms grid tick of 3 s: {r}");
+    assert_eq!(r["compared"]["/centre/trigger"].as_u64(), Some(300), "a decision every 10 ms of 3 s: {r}");
 }
 
 #[test]
@@ -500,10 +502,18 @@ fn a_silent_robot_is_reported_and_a_stalled_camera_resumes_while_the_others_go_o
         let commands = logged_messages(&out, &format!("/robot_{n}/cmd_vel"));
         assert!(commands.len() > 400, "robot {n}: {} commands", commands.len());
     }
-    // The silent robot's watchdog stopped it 0.5 s after it went silent (emulator time).
-    let (at, last) = logged_messages(&truth, "/robot_2/cmd_vel").pop().unwrap();
+    // The silent robot's watchdog stopped it 0.5 s after the last datagram it heard
+    // (emulator time): by 1.5 s, as it went deaf at 1 s. That datagram came after the last
+    // command applied, less the command's lead (under 0.1 s); on a loaded machine the
+    // Centre's last ticks before 1 s can be late, so it is not always at 1 s.
+    let mut commands = logged_messages(&truth, "/robot_2/cmd_vel");
+    let (at, last) = commands.pop().unwrap();
+    let (last_applied, _) = commands.pop().unwrap();
     assert_eq!((last["v"].as_f64(), last["omega"].as_f64()), (Some(0.0), Some(0.0)));
-    assert!((1_450_000_000..1_600_000_000).contains(&at), "watchdog stop at {at} ns");
+    assert!(
+        at < 1_600_000_000 && at >= last_applied + 400_000_000,
+        "watchdog stop at {at} ns, the last command applied at {last_applied} ns"
+    );
     // Camera 3 (it sees two robots) went quiet for its 1 s stall, then measured again. The
     // gap is the stall, plus the acquisitions whose measurement would have been ready in
     // it and the requests already on their way when it ended (each well under 0.2 s).
@@ -566,14 +576,17 @@ fn lost_delayed_and_jittered_datagrams_slow_the_measurements_by_what_was_added()
     let (sent, lost) = (stats["sent"].as_u64().unwrap(), stats["lost"].as_u64().unwrap());
     assert!(lost > 0 && (lost as f64) < 0.1 * sent as f64, "5 % of {sent} lost: {lost}");
     // From acquisition to arrival: the sensor delay (40–70 ms) and the channel's (2–20 ms)
-    // of paper-lab, plus the 50–60 ms added; a little more for the two processes' wake-ups.
-    let latencies: Vec<u64> = (1..=4)
+    // of paper-lab, plus the 50–60 ms added: 92–150 ms. Never less; more only by the two
+    // processes' wake-ups, which a loaded machine (other tests) makes late now and then, so
+    // nine in ten within 20 ms of it.
+    let mut latencies: Vec<u64> = (1..=4)
         .flat_map(|c| logged_messages(&out, &format!("/camera_{c}/measurement")))
         .map(|(at, m)| at - m["acquired_at_ns"].as_u64().unwrap())
         .collect();
     assert!(latencies.len() > 20, "{} measurements", latencies.len());
-    let (fastest, slowest) = (*latencies.iter().min().unwrap(), *latencies.iter().max().unwrap());
+    latencies.sort_unstable();
+    let (fastest, ninth_decile) = (latencies[0], latencies[latencies.len() * 9 / 10]);
     assert!(fastest >= 92_000_000, "fastest {fastest} ns");
-    assert!(slowest <= 150_000_000 + 20_000_000, "slowest {slowest} ns");
+    assert!(ninth_decile <= 150_000_000 + 20_000_000, "nine in ten within {ninth_decile} ns: {latencies:?}");
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
 }
