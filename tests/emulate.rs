@@ -10,6 +10,7 @@ use formlog_core::field::{encode, Gate, Reason};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
 use formlog_schemas::RobotId;
 use serde_json::Value;
+use std::io::Read;
 use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -22,7 +23,7 @@ fn unix_ns() -> u64 {
 }
 
 fn free_addr() -> SocketAddr {
-    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap()
+    SocketAddr::from(([127, 0, 0, 1], common::free_port()))
 }
 
 /// The fake Centre and the emulator it talks to.
@@ -101,8 +102,18 @@ impl Centre {
             if !self.collect(Duration::from_millis(50)).0.is_empty() {
                 return;
             }
+            self.assert_running();
         }
         panic!("no hello from the emulator within 10 s");
+    }
+
+    /// Fails with the emulator's stderr when it has ended.
+    fn assert_running(&mut self) {
+        if let Some(status) = self.child.try_wait().unwrap() {
+            let mut err = String::new();
+            self.child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+            panic!("the emulator ended ({status}) before saying hello: {err}");
+        }
     }
 
     /// Waits for every device's hello and welcomes each; returns the hellos seen.
@@ -113,6 +124,7 @@ impl Centre {
             && self.devices.iter().any(|(n, _)| !hellos.iter().any(|h: &Envelope| &h.sender == n))
         {
             hellos.extend(self.collect(Duration::from_millis(50)).0.into_iter().map(|(_, e)| e));
+            self.assert_running();
         }
         let names: Vec<String> = self.devices.iter().map(|(n, _)| n.clone()).collect();
         for n in &names {

@@ -352,7 +352,7 @@ fn python_camera(centre_port: u16, own_port: u16) -> String {
     let doc =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/PROTOCOL.md")).unwrap();
     let source = doc.split("```python\n").nth(1).and_then(|s| s.split("```").next()).expect("a python block");
-    let addresses = "(\"127.0.0.1\", 47800), (\"127.0.0.1\", 47811)";
+    let addresses = "(\"127.0.0.1\", 17800), (\"127.0.0.1\", 17811)";
     assert!(source.contains(addresses), "the camera's address line changed: update this test");
     source.replace(addresses, &format!("(\"127.0.0.1\", {centre_port}), (\"127.0.0.1\", {own_port})"))
 }

@@ -219,34 +219,49 @@ pub fn field_args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> V
     a
 }
 
-/// Ports [`free_ports`] has handed out in this process: the port is free when handed out,
-/// but a test binds it only later, and the kernel may offer it again meanwhile to another
-/// test of the same binary (seen once: two tests bound one camera port).
-static HANDED_OUT: std::sync::Mutex<std::collections::BTreeSet<u16>> =
-    std::sync::Mutex::new(std::collections::BTreeSet::new());
+/// The next port [`free_port`] tries, counting up through [`handed_out_range`].
+static NEXT_PORT: std::sync::Mutex<u16> = std::sync::Mutex::new(0);
 
-/// `--set`s that move field-loopback's seven devices and the Centre to free loopback ports,
-/// none of them one of field-loopback's own (47800–47823, which the README's capture uses,
-/// in tests/readme.rs, maybe at the same time: the tests share one binary), nor one handed
-/// out before in this process.
-pub fn free_ports() -> Vec<String> {
-    let mut sockets: Vec<std::net::UdpSocket> = Vec::new();
-    let mut passed_over = Vec::new();
-    let mut handed_out = HANDED_OUT.lock().unwrap_or_else(|e| e.into_inner());
-    while sockets.len() < 8 {
-        let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-        let port = s.local_addr().unwrap().port();
-        if (47800..=47823).contains(&port) || !handed_out.insert(port) {
-            passed_over.push(s);
-        } else {
-            sockets.push(s);
+/// Where test ports come from: the 12 000 ports below the kernel's ephemeral range. A port
+/// handed out is free then, but its test's child binds it only later; a port the kernel
+/// picks for a socket bound to port 0 (this binary's, a child's, another program's) is
+/// always in the ephemeral range, so none can take it meanwhile. With ports from the
+/// ephemeral range, that happened (once, two tests bound one camera port; once an emulator
+/// could not bind at four test threads).
+fn handed_out_range() -> std::ops::Range<u16> {
+    let range = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range").unwrap_or_default();
+    let low: u16 = range.split_whitespace().next().and_then(|s| s.parse().ok()).unwrap_or(32768);
+    assert!(low >= 13_024, "the ephemeral port range starts at {low}: no room below it for test ports");
+    low - 12_000..low
+}
+
+/// A loopback port no socket holds now, not handed out before in this process (not until
+/// 12 000 others were; the process id spreads concurrent test processes apart) and never one of field-loopback's
+/// own (17800–17823, which the README's capture uses, in tests/readme.rs, maybe at the
+/// same time: the tests share one binary).
+pub fn free_port() -> u16 {
+    let range = handed_out_range();
+    let mut next = NEXT_PORT.lock().unwrap_or_else(|e| e.into_inner());
+    if *next == 0 {
+        *next = range.start + (std::process::id() % 100) as u16 * 100;
+    }
+    loop {
+        let port = *next;
+        *next = if port + 1 >= range.end { range.start } else { port + 1 };
+        let free = std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok()
+            && std::net::TcpListener::bind(("127.0.0.1", port)).is_ok();
+        if free && !(17800..=17823).contains(&port) {
+            return port;
         }
     }
-    drop(handed_out);
-    let port = |i: usize| sockets[i].local_addr().unwrap().port();
-    let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", port(0))];
-    sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", port(1 + c))));
-    sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", port(5 + r))));
+}
+
+/// `--set`s that move field-loopback's seven devices and the Centre to [`free_port`]s.
+pub fn free_ports() -> Vec<String> {
+    let ports: Vec<u16> = (0..8).map(|_| free_port()).collect();
+    let mut sets = vec![format!("field.centre=\"127.0.0.1:{}\"", ports[0])];
+    sets.extend((0..4).map(|c| format!("field.cameras.{c}.addr=\"127.0.0.1:{}\"", ports[1 + c])));
+    sets.extend((0..3).map(|r| format!("field.robots.{r}.addr=\"127.0.0.1:{}\"", ports[5 + r])));
     sets
 }
 
