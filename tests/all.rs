@@ -1,15 +1,14 @@
 //! The cli crate's integration tests, as one test binary: each file of tests/ is a module
-//! of it (the files stay where they are, each as written for a binary of its own). One
-//! binary is linked once instead of twenty times, and its tests share the two cores: a long
-//! one (the README's commands) runs beside the others instead of after them (docs/
-//! ARCHITECTURE.md, "Build and test time").
+//! of it (the files stay where they are). One binary is linked once instead of twenty
+//! times, and its tests share the cores: a long one (the README's commands) runs beside
+//! the others instead of after them (docs/ARCHITECTURE.md, "Build and test time").
 //!
 //! Select tests by module: `cargo test --release --test all field::` runs tests/field.rs.
 //! A new test file joins here (`every_test_file_is_a_module_of_this_binary` checks it).
 
-// Each file declares `mod common;` for itself, as it did in its own binary: tests/common
-// is compiled once per file that uses it.
-#![allow(clippy::duplicate_mod)]
+// The helpers every file uses (`use crate::common;`), compiled once: one copy of their state
+// (the ports handed out) for the whole binary.
+mod common;
 
 // libtest starts tests in the order of their names, and the README's commands are the
 // longest test by far (about a third of the whole run): its module sorts first (upper case

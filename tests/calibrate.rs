@@ -4,7 +4,7 @@
 //! the capture runs on it; bad inputs get one line. Short captures and loose bounds, fit
 //! for a 2-core CI machine (the full recovery grid is bench/calibration.sh).
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::path::Path;

@@ -1,6 +1,6 @@
 //! End-to-end tests of `formlog diff` (issue: "Diff runs and golden-log regression tests").
 
-mod common;
+use crate::common;
 use common::*;
 
 #[test]

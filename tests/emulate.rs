@@ -3,7 +3,7 @@
 //! Timing bounds are loose (a 2-core CI machine); exact values come from the emulator's
 //! own clock (acquisition and application instants, the truth recording).
 
-mod common;
+use crate::common;
 
 use common::{messages, stderr};
 use formlog_core::field::{encode, Gate, Reason};

@@ -7,7 +7,7 @@
 //! (code, verb) for which this file has no case fails the test, so a new row is never
 //! skipped silently.
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};

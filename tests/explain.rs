@@ -3,7 +3,7 @@
 //! the decision's next_reason and the prediction run again; Remark 5 updates, lost commands
 //! and held robots are explained as such; bad --robot/--at/--decision exit 2 with one line.
 
-mod common;
+use crate::common;
 
 use common::{json, logged_messages, run, stderr, stdout};
 use formlog_core::controller::{control_law, Gains};

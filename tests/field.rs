@@ -2,7 +2,7 @@
 //! processes, as a field engineer runs them (short runs, loose timing, free ports so tests
 //! run side by side). Each capture re-executes exactly; every way out stops the robots.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::path::Path;

@@ -1,7 +1,7 @@
 //! End-to-end tests of output files and stdout (hardening issue §4, "Files: never
 //! overwritten, never corrupt, always named"): the real binary, signals sent with `kill`.
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};

@@ -7,7 +7,7 @@
 //! rewrites the logs and prints what changed; review that output and the
 //! `git diff --stat fixtures/golden` before committing.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::path::PathBuf;

@@ -1,7 +1,7 @@
 //! `formlog golden check | bless | add` as a user runs them (issue 15), on a golden
 //! directory of short paper-sim runs made by `golden add` in a scratch directory.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::path::{Path, PathBuf};

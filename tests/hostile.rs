@@ -5,7 +5,7 @@
 //! session, and send ten thousand hostile datagrams. The capture must refuse each for what
 //! it is, count every one, keep hearing the genuine camera, and run on to its end.
 
-mod common;
+use crate::common;
 use common::*;
 use formlog_core::field::{encode_to, read_key, Gate, Key};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};

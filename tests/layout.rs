@@ -2,7 +2,7 @@
 //! message paths that exist: each is walked through the actual JSON of the messages of a
 //! real recording, so a renamed field or topic fails here instead of leaving a blank panel.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::collections::BTreeMap;

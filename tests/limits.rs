@@ -3,7 +3,7 @@
 //! starts (command line, scenario file, a recording's scenario) with one line naming the
 //! key, the value and the limit, exit 2, and no output left behind.
 
-mod common;
+use crate::common;
 
 use common::{record, rewrite, rewrite_keeping, run, stderr, stdout};
 use serde_json::Value;

@@ -3,7 +3,7 @@
 //! message a viewer receives must be byte for byte a message of the recording, on the same
 //! topic at the same log time. Every test binds 127.0.0.1 only; every loop is bounded.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};

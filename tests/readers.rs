@@ -1,7 +1,7 @@
 //! End-to-end tests of reading bad or unusual files (hardening issue §5, "Readers that
 //! tell the truth"), and `cat --start` past the end (§7): the real binary.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};

@@ -1,7 +1,7 @@
 //! End-to-end tests of recording and inspecting (issue: "Record every stream to MCAP"):
 //! the real binary, at the process boundary.
 
-mod common;
+use crate::common;
 use common::*;
 use serde_json::Value;
 use std::collections::BTreeMap;

@@ -1,6 +1,6 @@
 //! End-to-end tests of replay (issue: "Deterministic replay engine").
 
-mod common;
+use crate::common;
 use common::*;
 
 #[test]

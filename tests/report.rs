@@ -2,7 +2,7 @@
 //! it in headless Chromium). Self-contained (nothing fetched), every figure inline, each
 //! run's metadata and metrics, and a timeline whose data parses and matches the decisions.
 
-mod common;
+use crate::common;
 
 use common::{run, stderr};
 use serde_json::Value;

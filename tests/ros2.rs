@@ -8,7 +8,7 @@
 //! The rosbags cases need `python3` with `pip install rosbags` (`.ci/run` installs it);
 //! on a machine without Python, `FORMLOG_NO_PYTHON=1` skips them, saying so.
 
-mod common;
+use crate::common;
 use common::*;
 use formlog_core::schemas::foxglove::Pose;
 use serde_json::{json, Value};

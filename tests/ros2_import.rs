@@ -6,7 +6,7 @@
 //! nothing. The rosbags cases need `python3` with `pip install rosbags` (`.ci/run`
 //! installs it; FORMLOG_NO_PYTHON=1 skips them, saying so).
 
-mod common;
+use crate::common;
 use common::*;
 use std::path::{Path, PathBuf};
 use std::process::Command;

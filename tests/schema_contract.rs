@@ -3,7 +3,7 @@
 //! this build checks in. A golden log whose embedded schema its own messages violate pins a
 //! contract nobody can read.
 
-mod common;
+use crate::common;
 use common::rewrite_schemas;
 use common::schema::Validator;
 use serde_json::Value;

@@ -2,7 +2,7 @@
 //! run, resume after a kill or a crash computes only the missing points, specs parse as
 //! documented and bad ones exit 2 with one line, the counterfactual sweep of a recording.
 
-mod common;
+use crate::common;
 
 use common::{record, run, stderr, stdout, with_run_keys};
 use std::path::{Path, PathBuf};

@@ -3,7 +3,7 @@
 //! and 92, and lines were 128 characters wide). Columns are counted in characters: `│`,
 //! `Δ` and `·` are several bytes each.
 
-mod common;
+use crate::common;
 use common::*;
 
 /// The widest line the table may print.

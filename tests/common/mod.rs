@@ -1,5 +1,4 @@
 //! Helpers shared by the end-to-end tests: run the binary, record, rewrite a recording.
-#![allow(dead_code)] // each test file uses a part
 
 pub mod schema;
 pub mod svg;

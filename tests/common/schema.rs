@@ -50,11 +50,6 @@ impl Validator {
         validate(&self.root, &self.root, instance, "", &mut errors);
         errors.into_iter()
     }
-
-    /// Whether `instance` validates.
-    pub fn is_valid(&self, instance: &Value) -> bool {
-        self.iter_errors(instance).len() == 0
-    }
 }
 
 fn resolve<'a>(root: &'a Value, reference: &str) -> Result<&'a Value, String> {
