@@ -234,10 +234,10 @@ fn handed_out_range() -> std::ops::Range<u16> {
     low - 12_000..low
 }
 
-/// A loopback port no socket holds now, not handed out before in this process (not until
-/// 12 000 others were; the process id spreads concurrent test processes apart) and never one of field-loopback's
-/// own (17800–17823, which the README's capture uses, in tests/readme.rs, maybe at the
-/// same time: the tests share one binary).
+/// A loopback port no socket holds now (UDP or TCP), not handed out before in this process
+/// (not until 12 000 others were; the process id spreads concurrent test processes apart),
+/// and never one of field-loopback's own (17800–17823, which the README's capture uses, in
+/// tests/readme.rs, maybe at the same time: the tests share one binary).
 pub fn free_port() -> u16 {
     let range = handed_out_range();
     let mut next = NEXT_PORT.lock().unwrap_or_else(|e| e.into_inner());
