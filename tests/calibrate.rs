@@ -182,9 +182,18 @@ fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captur
     // U[5, 20] ms emulated; the link's queue skews the second). The sensor's share is
     // what remains of the ages' mean and variance once the scenario's network delay,
     // U[2, 20] ms (mean 11 ms, variance 18²/12 = 27 ms²), is taken out: from the capture's
-    // own records, U[m − 11 ∓ √(3 (v − 27))] for ages of mean m and variance v (ms).
-    let ages: Vec<f64> =
-        measurement_instants(captured).iter().map(|r| (r.read - r.acquired) as f64 * 1e-6).collect();
+    // own records, U[m − 11 ∓ √(3 (v − 27))] for ages of mean m and variance v (ms). The
+    // bag starts at its first message (a pose or a command read): a pose acquired before
+    // that has no stamp the import can keep, and no age (the first ones, often the oldest,
+    // more so when other tests load the machine).
+    let records = measurement_instants(captured);
+    let bag_start = records.iter().map(|r| r.read).chain(command_log_times(captured)).min().unwrap();
+    let ages: Vec<f64> = records
+        .iter()
+        .filter(|r| r.acquired >= bag_start)
+        .map(|r| (r.read - r.acquired) as f64 * 1e-6)
+        .collect();
+    assert_eq!(parameter(&stamped, "world.sensor_delay_min")["samples"], ages.len(), "the poses with an age");
     let m = ages.iter().sum::<f64>() / ages.len() as f64;
     let v = ages.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (ages.len() - 1) as f64;
     let half = (3.0 * (v - 27.0)).sqrt();
@@ -246,6 +255,16 @@ fn measurement_instants(captured: &Path) -> Vec<Instants> {
         }
     }
     out
+}
+
+/// The log times of every command of `captured` (`/robot_N/cmd_vel`), read with the mcap
+/// crate.
+fn command_log_times(captured: &Path) -> Vec<u64> {
+    let bytes = std::fs::read(captured).unwrap();
+    let stream = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap);
+    let commands =
+        stream.filter(|m| m.channel.topic.starts_with("/robot_") && m.channel.topic.ends_with("/cmd_vel"));
+    commands.map(|m| m.log_time).collect()
 }
 
 /// Exports `captured` as the bag `bag-NAME` (with `export_args`), imports it back as
