@@ -619,3 +619,46 @@ fn a_counterfactual_blames_the_set_that_broke_it_and_holds_to_the_limits() {
         assert!(!out.exists() && !dir.path().join("cf.mcap.partial").exists(), "{set}");
     }
 }
+
+/// A recording cut within one instant's outputs, as a killed recorder leaves it once
+/// recovered to its last whole chunk (no `formlog.end`): the outputs after the cut are not
+/// there, which is no divergence; an output missing before that instant still is.
+#[test]
+fn a_recording_cut_within_an_instants_outputs_replays_identical_up_to_the_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = record(dir.path(), "whole.mcap", &["--strategy", "periodic", "--set", "run.duration=2"]);
+    let is_output = |topic: &str| {
+        topic.starts_with("/centre/trigger") || topic.ends_with("/cmd_vel") || topic.ends_with("/ukf")
+    };
+    let cut_at = logged_messages(&src, "/centre/trigger")[50].0;
+    let cut = |dst: &std::path::Path, lose_one_before: bool| {
+        let (mut kept_at_cut, mut lost_before) = (false, !lose_one_before);
+        rewrite_keeping(
+            &src,
+            dst,
+            |topic, log, _| match log.cmp(&cut_at) {
+                std::cmp::Ordering::Less
+                    if !lost_before && topic == "/robot_3/cmd_vel" && log > cut_at / 2 =>
+                {
+                    lost_before = true;
+                    false
+                }
+                std::cmp::Ordering::Less => true,
+                std::cmp::Ordering::Equal if is_output(topic) => !std::mem::replace(&mut kept_at_cut, true),
+                std::cmp::Ordering::Equal => true,
+                std::cmp::Ordering::Greater => false,
+            },
+            |name, _| name != "formlog.end",
+        );
+    };
+    let at_the_cut = dir.path().join("cut.mcap");
+    cut(&at_the_cut, false);
+    let o = run(&["replay", at_the_cut.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stdout(&o));
+    assert_eq!(json(&o)["covered_until_ns"].as_u64(), Some(cut_at + 1));
+    let before_it = dir.path().join("lost.mcap");
+    cut(&before_it, true);
+    let o = run(&["replay", before_it.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stdout(&o));
+    assert_eq!(json(&o)["diverged"]["/robot_3/cmd_vel"].as_u64(), Some(1), "{}", stdout(&o));
+}

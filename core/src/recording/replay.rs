@@ -270,14 +270,14 @@ impl Reexecution {
         Some((at, replayed))
     }
 
-    /// What is left once the log is read: replayed outputs within the covered span that
-    /// the log does not have, and logged measurements no input carried.
-    fn finish(mut self, covered: u64) -> ReplayReport {
+    /// What is left once the log is read: replayed outputs the log does not have, of those
+    /// emitted before `missing_before`, and logged measurements no input carried.
+    fn finish(mut self, covered: u64, missing_before: u64) -> ReplayReport {
         self.uncarried();
         let mut leftovers: Vec<(String, u64, Message)> = std::mem::take(&mut self.pending)
             .into_iter()
             .flat_map(|(topic, msgs)| msgs.into_iter().map(move |(at, m, _)| (topic.clone(), at, m)))
-            .filter(|(_, at, _)| *at < covered)
+            .filter(|(_, at, _)| *at < missing_before)
             .collect();
         leftovers.sort_by_key(|(_, at, _)| *at);
         for (topic, at, m) in leftovers {
@@ -373,8 +373,11 @@ pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, Repl
             _ => {}
         }
     }
-    let covered = end.map_or(last_log + 1, |e| e.end_ns);
-    let mut report = rx.finish(covered);
+    // A recording cut short (no `formlog.end`: killed, then recovered to its last whole
+    // chunk) covers its last instant too, but may have lost the rest of that instant's
+    // outputs with the next chunk: an output the log lacks is missing only before it.
+    let (covered, missing_before) = end.map_or((last_log + 1, last_log), |e| (e.end_ns, e.end_ns));
+    let mut report = rx.finish(covered, missing_before);
     report.metrics = sink.metrics();
     Ok(report)
 }
