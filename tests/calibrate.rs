@@ -154,8 +154,9 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     assert!(html.contains(&format!("<th class=\"l\">captured (periodic)</th><td>{updates}</td>")));
     let twin = html.split("<th class=\"l\">periodic resimulated</th>").nth(1).unwrap();
     assert!(twin.starts_with(&format!("<td>{updates}</td>")) && twin.contains("<td>1.00</td>"), "{twin}");
-    empirical_resimulation_draws_only_what_the_capture_showed(dir.path(), &captured);
-    exported_and_imported_back_it_calibrates_to_the_same_world(dir.path(), &captured);
+    let records = capture_records(&captured);
+    empirical_resimulation_draws_only_what_the_capture_showed(dir.path(), &captured, &records);
+    exported_and_imported_back_it_calibrates_to_the_same_world(dir.path(), &captured, &records);
 }
 
 /// The capture as a ROS 2 bag (`formlog export`), imported back (`formlog import`, every
@@ -164,7 +165,11 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
 /// `TwistStamped` commands (stamped with when they apply) the servo too; the bag's run
 /// predicts its own strategy's d_RMS; and `--noise empirical` resamples only its camera
 /// errors.
-fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captured: &Path) {
+fn exported_and_imported_back_it_calibrates_to_the_same_world(
+    dir: &Path,
+    captured: &Path,
+    records: &CaptureRecords,
+) {
     let stamped = import_calibrated(dir, captured, "stamped", &["--stamped"]);
     let value = |key: &str| parameter(&stamped, key)["value"].as_f64().unwrap();
     let near = |key: &str, truth: f64, tolerance: f64| {
@@ -186,9 +191,9 @@ fn exported_and_imported_back_it_calibrates_to_the_same_world(dir: &Path, captur
     // bag starts at its first message (a pose or a command read): a pose acquired before
     // that has no stamp the import can keep, and no age (the first ones, often the oldest,
     // more so when other tests load the machine).
-    let records = measurement_instants(captured);
-    let bag_start = records.iter().map(|r| r.read).chain(command_log_times(captured)).min().unwrap();
+    let bag_start = records.measurements.iter().map(|r| r.read).fold(records.first_command, u64::min);
     let ages: Vec<f64> = records
+        .measurements
         .iter()
         .filter(|r| r.acquired >= bag_start)
         .map(|r| (r.read - r.acquired) as f64 * 1e-6)
@@ -242,29 +247,30 @@ struct Instants {
     read: u64,
 }
 
-/// Every measurement record of `captured`, read with the mcap crate (not by formlog).
-fn measurement_instants(captured: &Path) -> Vec<Instants> {
-    let bytes = std::fs::read(captured).unwrap();
-    let mut out = Vec::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        if m.channel.topic.starts_with("/camera_") && m.channel.topic.ends_with("/measurement") {
-            let v: Value = serde_json::from_slice(&m.data).unwrap();
-            let acquired = v["acquired_at_ns"].as_u64().unwrap();
-            out.push(Instants { acquired, sent: m.publish_time, read: m.log_time });
-        }
-    }
-    out
+/// What the checks take from a capture's own records, read once with the mcap crate (not
+/// by formlog).
+struct CaptureRecords {
+    /// Every measurement record's instants.
+    measurements: Vec<Instants>,
+    /// The first command's log time (`/robot_N/cmd_vel`), ns.
+    first_command: u64,
 }
 
-/// The log times of every command of `captured` (`/robot_N/cmd_vel`), read with the mcap
-/// crate.
-fn command_log_times(captured: &Path) -> Vec<u64> {
+fn capture_records(captured: &Path) -> CaptureRecords {
     let bytes = std::fs::read(captured).unwrap();
-    let stream = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap);
-    let commands =
-        stream.filter(|m| m.channel.topic.starts_with("/robot_") && m.channel.topic.ends_with("/cmd_vel"));
-    commands.map(|m| m.log_time).collect()
+    let (mut measurements, mut first_command) = (Vec::new(), u64::MAX);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let topic = m.channel.topic.as_str();
+        if topic.starts_with("/camera_") && topic.ends_with("/measurement") {
+            let v: Value = serde_json::from_slice(&m.data).unwrap();
+            let acquired = v["acquired_at_ns"].as_u64().unwrap();
+            measurements.push(Instants { acquired, sent: m.publish_time, read: m.log_time });
+        } else if topic.starts_with("/robot_") && topic.ends_with("/cmd_vel") {
+            first_command = first_command.min(m.log_time);
+        }
+    }
+    CaptureRecords { measurements, first_command }
 }
 
 /// Exports `captured` as the bag `bag-NAME` (with `export_args`), imports it back as
@@ -292,8 +298,12 @@ fn import_calibrated(dir: &Path, captured: &Path, name: &str, export_args: &[&st
 
 /// `--noise empirical`: every delay of the resimulation is one the capture's measurements
 /// showed (read from the capture's MCAP records, not by formlog).
-fn empirical_resimulation_draws_only_what_the_capture_showed(dir: &Path, captured: &Path) {
-    let records = measurement_instants(captured);
+fn empirical_resimulation_draws_only_what_the_capture_showed(
+    dir: &Path,
+    captured: &Path,
+    records: &CaptureRecords,
+) {
+    let records = &records.measurements;
     let sensor: std::collections::BTreeSet<u64> = records.iter().map(|r| r.sent - r.acquired).collect();
     let network: std::collections::BTreeSet<u64> = records.iter().map(|r| r.read - r.sent).collect();
     let samples = records.len();

@@ -218,8 +218,12 @@ pub fn field_args<'a>(verb: &'a str, sets: &'a [String], extra: &[&'a str]) -> V
     a
 }
 
-/// The next port [`free_port`] tries, counting up through [`handed_out_range`].
+/// The next port [`free_port`] tries, counting up through [`handed_out_range`] (0: none
+/// handed out yet).
 static NEXT_PORT: std::sync::Mutex<u16> = std::sync::Mutex::new(0);
+
+/// [`handed_out_range`], read once.
+static RANGE: std::sync::OnceLock<std::ops::Range<u16>> = std::sync::OnceLock::new();
 
 /// Where test ports come from: the 12 000 ports below the kernel's ephemeral range. A port
 /// handed out is free then, but its test's child binds it only later; a port the kernel
@@ -239,7 +243,7 @@ fn handed_out_range() -> std::ops::Range<u16> {
 /// and never one of field-loopback's own (17800–17823, which the README's capture uses, in
 /// tests/readme.rs, maybe at the same time: the tests share one binary).
 pub fn free_port() -> u16 {
-    let range = handed_out_range();
+    let range = RANGE.get_or_init(handed_out_range);
     let mut next = NEXT_PORT.lock().unwrap_or_else(|e| e.into_inner());
     if *next == 0 {
         *next = range.start + (std::process::id() % 100) as u16 * 100;
