@@ -277,7 +277,7 @@ mod tests {
     use super::*;
     use crate::config;
     use crate::controller::centre::{Centre, Emitted};
-    use crate::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
+    use crate::runtime::{drive, Ctx, Horizon, Metered, Runtime, Step, World};
     use crate::sink::{Sink, SinkError};
     use crate::Strategy;
     use formlog_schemas::{RobotId, TruePose};
@@ -356,7 +356,7 @@ mod tests {
         let mut centre = Centre::new(&cfg, Strategy::Centralized);
         let mut world = Overflowing { advanced: 0 };
         let mut keep = Keep(Vec::new());
-        let mut out = RunSink::new(&mut keep);
+        let mut out = Metered::new(&mut keep);
         let err = drive(&mut centre, &mut world, 0, &mut Runtime::simulated(), &mut out).unwrap_err();
         assert_eq!(
             err.to_string(),

@@ -29,7 +29,11 @@ mod floats;
 #[cfg(feature = "tools")]
 pub mod golden;
 #[cfg(feature = "tools")]
+pub mod metrics;
+#[cfg(feature = "tools")]
 pub mod recording;
+#[cfg(feature = "tools")]
+pub mod resimulate;
 #[cfg(feature = "tools")]
 pub mod ros2;
 #[cfg(feature = "tools")]
@@ -38,6 +42,7 @@ pub mod runtime;
 pub mod sim;
 #[cfg(feature = "tools")]
 pub mod sink;
+pub mod time;
 
 pub use config::{Config, ConfigError};
 pub use controller::trigger::Strategy;

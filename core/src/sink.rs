@@ -48,6 +48,25 @@ pub trait Sink {
     fn wants_world(&self) -> bool {
         true
     }
+    /// Waits until every message handed over is written (a sink on another thread drains
+    /// it), then passes the call on to the sink behind it, so a stack flushes in order. The
+    /// first error of any layer comes back. Nothing is recorded after it.
+    fn finish(&mut self) -> Result<(), SinkError> {
+        Ok(())
+    }
+}
+
+/// A borrowed sink is a sink: a layer may hold the next one by reference.
+impl<S: Sink + ?Sized> Sink for &mut S {
+    fn record(&mut self, log_time_ns: u64, publish_time_ns: u64, message: &Message) -> Result<(), SinkError> {
+        (**self).record(log_time_ns, publish_time_ns, message)
+    }
+    fn wants_world(&self) -> bool {
+        (**self).wants_world()
+    }
+    fn finish(&mut self) -> Result<(), SinkError> {
+        (**self).finish()
+    }
 }
 
 /// A sink that keeps nothing.

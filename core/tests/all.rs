@@ -8,6 +8,7 @@
 mod centre;
 mod field_link;
 mod fuzz_reader;
+mod layers;
 mod live_world;
 mod loss;
 mod one_engine;

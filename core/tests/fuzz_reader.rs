@@ -3,10 +3,9 @@
 //! whatever `recover` writes must itself read back cleanly.
 
 use formlog_core::config;
-use formlog_core::recording::Recorder;
+use formlog_core::recording::record_simulation;
 use formlog_core::recording::RecordingReader;
-use formlog_core::recording::{inspect, recover, RunInfo};
-use formlog_core::run;
+use formlog_core::recording::{inspect, recover};
 use formlog_core::Strategy as Trigger;
 use proptest::prelude::*;
 use std::io::Cursor;
@@ -17,10 +16,11 @@ fn recording() -> &'static [u8] {
     static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
     BYTES.get_or_init(|| {
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
-        let info = RunInfo::simulation(&cfg, Trigger::Centralized);
-        let mut rec = Recorder::new("fuzz.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
-        let out = run(&cfg, Trigger::Centralized, &mut rec).unwrap();
-        rec.finish_run(&out).unwrap().into_inner()
+        let path = std::path::Path::new("fuzz.mcap");
+        record_simulation(path, Cursor::new(Vec::new()), &cfg, Trigger::Centralized, None)
+            .unwrap()
+            .0
+            .into_inner()
     })
 }
 

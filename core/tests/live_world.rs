@@ -9,7 +9,7 @@ use formlog_core::field::InMemory;
 use formlog_core::field::Link;
 use formlog_core::field::WireClock;
 use formlog_core::field::{await_devices, capture as run_capture, probe_clocks, Capture};
-use formlog_core::runtime::{RunSink, Runtime, StopToken, VirtualClock};
+use formlog_core::runtime::{Metered, Runtime, StopToken, VirtualClock};
 use formlog_core::Strategy;
 use formlog_core::{Sink, SinkError};
 use formlog_schemas::{InputKind, Message};
@@ -62,7 +62,7 @@ fn capture(
     probe_clocks(&mut link, 5);
     let mut log = Log::default();
     let mut rt = Runtime::new(clock.clone()).stopped_by(stop);
-    let capture = run_capture(cfg, strategy, link, &mut rt, &mut RunSink::new(&mut log));
+    let capture = run_capture(cfg, strategy, link, &mut rt, &mut Metered::new(&mut log));
     (capture, log.0)
 }
 
@@ -219,7 +219,7 @@ fn assert_monotone_per_topic(log: &[(u64, u64, Message)]) {
 
 #[test]
 fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
-    use formlog_core::recording::{reexecute, source, Recorder, RunInfo};
+    use formlog_core::recording::{reexecute, source, RunEnd, RunInfo, Session, SessionOptions, Threading};
     use formlog_core::NullSink;
     for strategy in [Strategy::Periodic, Strategy::Centralized, Strategy::Decentralized] {
         let cfg = scenario(&["run.duration=3"]);
@@ -241,13 +241,14 @@ fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("capture.mcap");
         let info = RunInfo::field(&cfg, strategy, UNIX);
-        let mut rec = Recorder::for_run(&path, std::fs::File::create(&path).unwrap(), &cfg, &info).unwrap();
+        let file = std::fs::File::create(&path).unwrap();
+        let mut session =
+            Session::start(&path, file, &cfg, &info, SessionOptions::new(Threading::Direct)).unwrap();
         for (t, p, m) in &log {
-            rec.record(*t, *p, m).unwrap();
+            session.sink().record(*t, *p, m).unwrap();
         }
-        let outcome = c.outcome.unwrap();
-        rec.finish(outcome.end_ns, false, outcome.metrics).unwrap();
-        let report = reexecute(&source(&path).unwrap(), &mut NullSink).unwrap();
+        session.finish(RunEnd::of(&c.outcome.unwrap())).unwrap();
+        let report = reexecute(&source(&path).unwrap(), &mut Metered::new(NullSink)).unwrap();
         assert!(report.identical(), "{strategy}: {:?}", report.first_divergence);
         // Every output of the Centre was compared (the safety stops are the driver's).
         let outputs = log
@@ -442,7 +443,7 @@ fn devices_falling_silent_are_said_at_once_and_all_cameras_silent_ends_the_captu
     let mut tell =
         |text: &str| notices.push((formlog_core::runtime::Clock::now_ns(&*notice_clock), text.into()));
     let mut rt = Runtime::new(clock.clone()).stopped_by(stop).noticed_by(&mut tell);
-    let c = run_capture(&cfg, Strategy::Periodic, link, &mut rt, &mut RunSink::new(&mut log));
+    let c = run_capture(&cfg, Strategy::Periodic, link, &mut rt, &mut Metered::new(&mut log));
     drop(rt);
     // Seven devices, each said silent once, just past 1 s of silence: each was last heard
     // within a ping period (250 ms) before the kill at 1 s, and the loop looks every 20 ms.

@@ -8,7 +8,7 @@ use formlog_core::controller::{Emitted, Output};
 use formlog_core::field::encode;
 use formlog_core::field::Emulator;
 use formlog_core::field::WireClock;
-use formlog_core::runtime::{Ctx, Horizon, RunSink, Runtime, World};
+use formlog_core::runtime::{Ctx, Horizon, Metered, Runtime, World};
 use formlog_core::sim::SimWorld;
 use formlog_core::{Sink, SinkError};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
@@ -73,7 +73,7 @@ fn script(cfg: &Config) -> Vec<(u64, Output)> {
 
 fn simulated(cfg: &Config, script: &[(u64, Output)], end_ns: u64) -> Vec<TruePose> {
     let mut truths = Truths::default();
-    let mut out = RunSink::new(&mut truths);
+    let mut out = Metered::new(&mut truths);
     let mut rt = Runtime::simulated();
     let mut ctx = Ctx { rt: &mut rt, out: &mut out };
     let mut world = SimWorld::new(cfg);

@@ -8,10 +8,10 @@
 
 use formlog_core::config::{self, Config};
 use formlog_core::controller::{Centre, Emitted, Output};
-use formlog_core::recording::Recorder;
 use formlog_core::recording::RunInfo;
 use formlog_core::recording::{reexecute, source};
-use formlog_core::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
+use formlog_core::recording::{RunEnd, Session, SessionOptions, Threading};
+use formlog_core::runtime::{drive, Ctx, Horizon, Metered, Runtime, Step, World};
 use formlog_core::Strategy;
 use formlog_core::{NullSink, SinkError};
 use formlog_schemas::{CameraMeasurement, Message, Pose2D};
@@ -122,15 +122,16 @@ proptest! {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("run.mcap");
         let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-        let mut recorder = Recorder::new(&path, file, &RunInfo::simulation(&cfg, strategy), &cfg.to_toml(), 3).unwrap();
+        let info = RunInfo::simulation(&cfg, strategy);
+        let mut session = Session::start(&path, file, &cfg, &info, SessionOptions::new(Threading::Direct)).unwrap();
         let mut world = ScriptedWorld { draws: Draws(seed), loss_percent, now: 0, in_flight: Vec::new(), late_ticks: 0 };
         let mut centre = Centre::new(&cfg, strategy);
         let outcome =
-            drive(&mut centre, &mut world, 0, &mut Runtime::simulated(), &mut RunSink::new(&mut recorder)).unwrap();
-        recorder.finish_run(&outcome).unwrap();
+            drive(&mut centre, &mut world, 0, &mut Runtime::simulated(), session.sink()).unwrap();
+        session.finish(RunEnd::of(&outcome)).unwrap();
         prop_assert!(world.late_ticks > 0, "the script woke no tick late");
 
-        let report = reexecute(&source(&path).unwrap(), &mut NullSink).unwrap();
+        let report = reexecute(&source(&path).unwrap(), &mut Metered::new(NullSink)).unwrap();
         prop_assert!(report.identical(), "{:?}", report.first_divergence);
         prop_assert_eq!(report.inputs.values().sum::<u64>(), outcome.inputs);
         prop_assert_eq!(&report.metrics.formation, &outcome.metrics.formation);

@@ -3,10 +3,12 @@
 //! nothing in the file.
 
 use formlog_core::config;
-use formlog_core::recording::Recorder;
 use formlog_core::recording::RunInfo;
 use formlog_core::recording::Tap;
-use formlog_core::{run, Strategy};
+use formlog_core::recording::{RunEnd, Session, SessionOptions, Threading};
+use formlog_core::runtime::Runtime;
+use formlog_core::sim::run_on;
+use formlog_core::Strategy;
 use std::collections::BTreeMap;
 use std::io::Cursor;
 use std::sync::{Arc, Mutex};
@@ -40,12 +42,10 @@ impl Tap for Collect {
 fn record(tap: Option<Box<dyn Tap>>) -> Vec<u8> {
     let cfg = config::load("paper-lab", &["run.duration=2".into()]).unwrap();
     let info = RunInfo::simulation(&cfg, Strategy::Centralized);
-    let mut rec = Recorder::new("tap.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
-    if let Some(t) = tap {
-        rec = rec.with_tap(t);
-    }
-    let out = run(&cfg, Strategy::Centralized, &mut rec).unwrap();
-    rec.finish_run(&out).unwrap().into_inner()
+    let options = SessionOptions::new(Threading::Direct).tapped(tap);
+    let mut session = Session::start("tap.mcap", Cursor::new(Vec::new()), &cfg, &info, options).unwrap();
+    let out = run_on(&cfg, Strategy::Centralized, &mut Runtime::simulated(), session.sink()).unwrap();
+    session.finish(RunEnd::of(&out)).unwrap().file.into_inner()
 }
 
 #[test]
@@ -84,7 +84,8 @@ fn a_field_recording_views_the_estimates_and_references() {
     use formlog_schemas::{Message, Pose2D, Reference, ReferenceState, RobotId, UkfPhase, UkfState};
     let cfg = config::load("field-loopback", &[]).unwrap();
     let info = RunInfo::field(&cfg, Strategy::Periodic, 1);
-    let mut rec = Recorder::new("f.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), 3).unwrap();
+    let options = SessionOptions::new(Threading::Direct);
+    let mut session = Session::start("f.mcap", Cursor::new(Vec::new()), &cfg, &info, options).unwrap();
     let ukf = |n: usize, x: f64| {
         let mean = Pose2D { x, y: 0.0, theta: 0.0 };
         let robot_id = RobotId::from_index(n);
@@ -104,12 +105,12 @@ fn a_field_recording_views_the_estimates_and_references() {
     // t = 0: robots 1 and 2 only (no view: not every robot is known); 50 ms: robot 3;
     // 120 ms: a newer estimate of robot 1, and the first view is written then.
     for (t, m) in [(0, ukf(0, 1.0)), (0, reference(0, 1.0)), (0, ukf(1, 2.0)), (0, reference(1, 2.0))] {
-        rec.record(t, t, &m).unwrap();
+        session.sink().record(t, t, &m).unwrap();
     }
     for (t, m) in [(50_000_000, ukf(2, 3.0)), (50_000_000, reference(2, 3.0)), (120_000_000, ukf(0, 1.5))] {
-        rec.record(t, t, &m).unwrap();
+        session.sink().record(t, t, &m).unwrap();
     }
-    let out = rec.finish(120_000_000, false, Default::default()).unwrap().into_inner();
+    let out = session.finish(RunEnd::at(120_000_000, false)).unwrap().file.into_inner();
     let views: Vec<(String, u64, serde_json::Value)> = mcap::MessageStream::new(&out)
         .unwrap()
         .map(|m| m.unwrap())

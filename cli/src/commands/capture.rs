@@ -12,16 +12,11 @@ use formlog_core::field::read_key;
 use formlog_core::field::realtime::{self, Scheduling};
 use formlog_core::field::Link;
 use formlog_core::field::{await_devices, probe_clocks};
-use formlog_core::field::{QueuedSink, QUEUE_CAPACITY};
-use formlog_core::recording::Recorder;
-use formlog_core::recording::{EndInfo, RunInfo};
-use formlog_core::runtime::{RunSink, Runtime};
+use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading, QUEUE_CAPACITY};
+use formlog_core::runtime::Runtime;
 use formlog_core::{Config, Strategy};
-use formlog_core::{Sink, SinkError};
 use formlog_schemas::end::FieldReport;
-use formlog_schemas::Message;
 use indicatif::ProgressBar;
-use std::cell::Cell;
 use std::io::IsTerminal;
 use std::time::Duration;
 
@@ -35,32 +30,6 @@ pub(super) fn wait_of(wait: f64) -> Result<Duration, InputError> {
         return Err(InputError(format!("--wait {wait}: must be in (0, {MAX_WAIT_S}] seconds")));
     }
     Ok(Duration::from_secs_f64(wait))
-}
-
-/// What the progress line shows, counted on the way to the recorder (display only: the
-/// run's metrics are the sink stack's).
-#[derive(Default)]
-struct Shown {
-    messages: Cell<u64>,
-    updates: Cell<u64>,
-}
-
-/// The recorder's queue behind a counter of [`Shown`].
-struct Counting<'a> {
-    inner: &'a mut dyn Sink,
-    shown: &'a Shown,
-}
-
-impl Sink for Counting<'_> {
-    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
-        let bump = |c: &Cell<u64>| c.set(c.get() + 1);
-        bump(&self.shown.messages);
-        // A decision is one formation update (the metrics' convention).
-        if let Message::TriggerDecision(_) = m {
-            bump(&self.shown.updates);
-        }
-        self.inner.record(log, publish, m)
-    }
 }
 
 /// Runs the verb.
@@ -94,16 +63,14 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &field, cfg.delta_ns());
     let info = RunInfo::field(&cfg, strategy, link.origin_unix_ns());
-    let mut recorder = Recorder::for_run(&a.out, file, &cfg, &info)?;
-    // The tap runs on the recorder's thread, behind the queue: the control loop never sees it.
-    if let Some(l) = &live {
-        recorder = recorder.with_tap(l.tap());
-    }
     // The recorder's thread inherits a real-time priority one below the loop's: the two
     // share the allocator's locks, and a recorder preempted by ordinary work while holding
     // one would make the loop wait (priority inversion, BENCHMARKS.md).
     let memory = realtime_setup(a.rt_priority);
-    let mut queued = QueuedSink::start(recorder, a.out.clone(), QUEUE_CAPACITY);
+    // The tap runs on the recorder's thread, behind the queue: the control loop never sees it.
+    let options = SessionOptions::new(Threading::Queued { capacity: QUEUE_CAPACITY })
+        .tapped(live.as_ref().map(LiveView::tap));
+    let mut session = Session::start(&a.out, file, &cfg, &info, options)?;
     let scheduling = realtime::raise(a.rt_priority);
     if let Scheduling::Normal(Some(why)) = &scheduling {
         eprintln!(
@@ -113,7 +80,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     }
     let bar =
         if std::io::stderr().is_terminal() { ProgressBar::new_spinner() } else { ProgressBar::hidden() };
-    let shown = Shown::default();
+    let shown = session.progress();
     let mut last_shown_ns = 0;
     let mut show = |now_ns: u64| {
         if now_ns >= last_shown_ns + 1_000_000_000 {
@@ -122,31 +89,28 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
             bar.set_message(format!(
                 "capturing: {:.0} s, {} updates, {} messages{viewers}",
                 now_ns as f64 / 1e9,
-                shown.updates.get(),
-                shown.messages.get()
+                shown.decisions(),
+                shown.messages()
             ));
         }
     };
     let mut tell = |text: &str| bar.suspend(|| eprintln!("formlog: warning: {text}"));
     let mut rt =
         Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show).noticed_by(&mut tell);
-    let mut counting = Counting { inner: &mut queued, shown: &shown };
-    let mut out = RunSink::new(&mut counting);
-    let capture = formlog_core::field::capture(&cfg, strategy, link, &mut rt, &mut out);
+    let capture = formlog_core::field::capture(&cfg, strategy, link, &mut rt, session.sink());
     drop(rt);
     bar.finish_and_clear();
-    let metrics = out.metrics();
-    drop(out);
-    let report = capture.world.report(queued.high_water(), &capture.unstopped, &scheduling, memory);
-    let recorder = queued.finish()?;
+    let report = capture.world.report(session.high_water(), &capture.unstopped, &scheduling, memory);
     let (end_ns, interrupted, failure) = match &capture.outcome {
         Ok(o) => (o.end_ns, o.interrupted, None),
         Err(e) => (capture.world.now_ns(), true, Some(crate::exit::causes_line(e))),
     };
-    let live_view = live.map(LiveView::finish);
-    let end = EndInfo { end_ns, interrupted, metrics, field: Some(report.clone()), live_view };
-    let file = recorder.finish_with(end)?;
-    output.commit(file)?;
+    let mut live_view = None;
+    let recorded = session.finish_then(|| {
+        live_view = live.map(LiveView::finish);
+        RunEnd { end_ns, interrupted, field: Some(report.clone()), live_view }
+    })?;
+    output.commit(recorded.file)?;
     summarize(&a, &capture.world, &report, &capture.unstopped);
     if let Some(s) = &live_view {
         eprintln!("{}", crate::live_view::summary(s));

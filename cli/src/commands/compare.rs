@@ -21,7 +21,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             super::refuse_own_world(file, &a.scenario)?;
             let src = formlog_core::recording::source(file)?;
             let (cfg, calibration) =
-                formlog_core::recording::counterfactual_config(
+                formlog_core::resimulate::counterfactual_config(
                 file,
                 &src,
                 &a.scenario.overrides,

@@ -8,7 +8,6 @@ use crate::exit::Code;
 use crate::exit::InputError;
 use crate::files::{PartialOutput, SyncingFile};
 use crate::output::progress_bar;
-use formlog_core::analysis::RunMetrics;
 use formlog_core::config::{camera_name, robot_name};
 use formlog_core::field::read_key;
 use formlog_core::field::realtime::{self, Scheduling};
@@ -17,10 +16,8 @@ use formlog_core::field::WireClock;
 use formlog_core::field::{self, Ending, Sockets};
 use formlog_core::field::{Emulator, END_MARGIN_NS};
 use formlog_core::field::{EmulatorError, EmulatorStats as Stats};
-use formlog_core::recording::Recorder;
-use formlog_core::recording::{RunInfo, WorldKind};
-use formlog_core::runtime::RunSink;
-use formlog_core::{Config, Strategy};
+use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading};
+use formlog_core::Config;
 use formlog_core::{NullSink, Sink};
 use std::path::{Path, PathBuf};
 
@@ -56,12 +53,7 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
         );
     }
     let (ending, stats) = match truth.as_mut() {
-        Some(t) => {
-            let mut metered = RunSink::new(&mut t.recorder);
-            let done = emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut metered)?;
-            t.metrics = Some(metered.metrics());
-            done
-        }
+        Some(t) => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut t.session.sink())?,
         None => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut NullSink)?,
     };
     let ending = match ending {
@@ -150,25 +142,19 @@ fn emulate(
 struct TruthFile {
     path: PathBuf,
     output: PartialOutput,
-    recorder: Recorder<SyncingFile>,
-    metrics: Option<RunMetrics>,
+    session: Session<SyncingFile>,
 }
 
 impl TruthFile {
     fn create(path: &Path, force: bool, cfg: &Config, unix_at_start: u64) -> anyhow::Result<TruthFile> {
         let (output, file) = PartialOutput::create(path, force)?;
-        let mut info = RunInfo::simulation(cfg, Strategy::Periodic);
-        info.world = WorldKind::Emulation;
-        // No Centre runs here: the strategy is the capture's.
-        info.strategy = "none".into();
-        info.origin_unix_ns = unix_at_start;
-        let recorder = Recorder::for_run(path, file, cfg, &info)?;
-        Ok(TruthFile { path: path.to_path_buf(), output, recorder, metrics: None })
+        let info = RunInfo::emulation(cfg, unix_at_start);
+        let session = Session::start(path, file, cfg, &info, SessionOptions::new(Threading::Direct))?;
+        Ok(TruthFile { path: path.to_path_buf(), output, session })
     }
 
     fn finish(self, end_ns: u64, interrupted: bool) -> anyhow::Result<()> {
-        let file = self.recorder.finish(end_ns, interrupted, self.metrics.unwrap_or_default())?;
-        self.output.commit(file)?;
+        self.output.commit(self.session.finish(RunEnd::at(end_ns, interrupted))?.file)?;
         eprintln!("recorded {}: the emulated world's truth", self.path.display());
         Ok(())
     }

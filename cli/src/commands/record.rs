@@ -7,10 +7,8 @@ use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
 use crate::output::progress_bar;
 use crate::pace::check_rate;
-use formlog_core::recording::Recorder;
-use formlog_core::recording::{EndInfo, RunInfo};
-use formlog_core::recording::{Pipelined, BATCH};
-use formlog_core::runtime::{PacedClock, RunSink, Runtime};
+use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading, BATCH};
+use formlog_core::runtime::{PacedClock, Runtime};
 use formlog_core::Strategy;
 use std::time::Instant;
 
@@ -24,16 +22,14 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let live = a.live_view.as_deref().map(LiveView::start).transpose()?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let info = RunInfo::simulation(&cfg, strategy);
-    let mut recorder = Recorder::for_run(&a.out, file, &cfg, &info)?;
-    if let Some(l) = &live {
-        recorder = recorder.with_tap(l.tap());
-    }
-    let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
-    let started = Instant::now();
     // Paced, every message goes to the recorder (and the live view) at once.
     let batch = if a.realtime { 1 } else { BATCH };
-    // The recorder runs on its own thread (same bytes; the simulation does not wait on it).
-    let mut recorder = Pipelined::with_batches_of(batch, recorder, &a.out);
+    // The recorder runs on its own threads (same bytes; the simulation does not wait on it).
+    let options =
+        SessionOptions::new(Threading::Pipelined { batch }).tapped(live.as_ref().map(LiveView::tap));
+    let mut session = Session::start(&a.out, file, &cfg, &info, options)?;
+    let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
+    let started = Instant::now();
     let delta_ns = cfg.delta_ns();
     let mut show = |now_ns: u64| {
         if now_ns.is_multiple_of(100 * delta_ns) {
@@ -45,21 +41,16 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     };
     let rt = if a.realtime { Runtime::new(PacedClock::new(0, rate)) } else { Runtime::simulated() };
     let mut rt = rt.stopped_by(crate::interrupt::stop_token()).observed_by(&mut show);
-    let outcome = formlog_core::sim::run_on(&cfg, strategy, &mut rt, &mut RunSink::new(&mut recorder))?;
+    let outcome = formlog_core::sim::run_on(&cfg, strategy, &mut rt, session.sink())?;
     drop(rt);
     bar.finish_and_clear();
-    let recorder = recorder.drain()?;
-    let messages = recorder.messages_written();
-    let live_stats = live.map(LiveView::finish);
-    let end = EndInfo {
-        end_ns: outcome.end_ns,
-        interrupted: outcome.interrupted,
-        metrics: outcome.metrics.clone(),
-        field: None,
-        live_view: live_stats,
-    };
-    let file = recorder.finish_with(end)?;
-    output.commit(file)?;
+    let mut live_stats = None;
+    let recorded = session.finish_then(|| {
+        live_stats = live.map(LiveView::finish);
+        RunEnd { live_view: live_stats, ..RunEnd::of(&outcome) }
+    })?;
+    let messages = recorded.messages;
+    output.commit(recorded.file)?;
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
     let wall = started.elapsed().as_secs_f64();
     let simulated = outcome.end_ns as f64 / 1e9;

@@ -6,8 +6,8 @@ use crate::exit::{Code, InputError};
 use crate::files::{refuse_input_as_output, PartialOutput};
 use crate::{out, outln};
 use formlog_core::recording::Provenance;
-use formlog_core::recording::Recorder;
-use formlog_core::recording::{self, ReplayReport};
+use formlog_core::recording::{self, ReplayReport, RunEnd, Session, SessionOptions, Threading};
+use formlog_core::runtime::Metered;
 use formlog_core::NullSink;
 use formlog_core::Strategy;
 use serde_json::json;
@@ -20,17 +20,18 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
     }
     let src = recording::source(&a.file)?;
     let report = match &a.out {
-        None => recording::reexecute(&src, &mut NullSink)?,
+        None => recording::reexecute(&src, &mut Metered::new(NullSink))?,
         Some(out) => {
             // Replacing the source would destroy what is being verified.
             refuse_input_as_output("--out", out, &a.file)?;
             let (output, file) = PartialOutput::create(out, a.force)?;
             let mut info = src.run.clone();
             info.provenance = Some(Provenance::of(&a.file, &src.run.strategy, &[])?);
-            let mut rec = Recorder::for_run(out, file, &src.config, &info)?;
-            let report = recording::reexecute(&src, &mut rec)?;
+            let mut session =
+                Session::start(out, file, &src.config, &info, SessionOptions::new(Threading::Direct))?;
+            let report = recording::reexecute(&src, session.sink())?;
             // The replayed file covers the span the source does (read once, by the replay).
-            output.commit(rec.finish(report.covered_until_ns, false, report.metrics.clone())?)?;
+            output.commit(session.finish(RunEnd::at(report.covered_until_ns, false))?.file)?;
             report
         }
     };
@@ -85,12 +86,13 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         None => src.strategy,
     };
     refuse_input_as_output("--out", out, &a.file)?;
-    let (cfg, calibration) = recording::counterfactual_config(&a.file, &src, &a.overrides, a.noise.into())?;
+    let (cfg, calibration) =
+        formlog_core::resimulate::counterfactual_config(&a.file, &src, &a.overrides, a.noise.into())?;
     let world = if calibration.is_some() { a.noise.calibrated_world() } else { "the recorded world" };
     let provenance = Provenance { calibration, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
     let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
-        .map_err(recording::ResimulationError::from)?;
+        .map_err(formlog_core::resimulate::ResimulationError::from)?;
     output.commit(file)?;
     let m = &outcome.metrics;
     if a.json {

@@ -11,8 +11,8 @@
 //! without them, so the report never depends on a summary being right.
 
 use crate::analysis::diff::{DiffOptions, FirstDivergence, TopicDiff};
-use crate::analysis::jsondiff::{field_deltas, first_difference_with};
 use crate::analysis::spill::{Budget, Pending, SpillQueue};
+use crate::recording::jsondiff::{field_deltas, first_difference_with};
 use crate::recording::reader::{read_summary, Item, RecordingReader};
 use crate::recording::LogError;
 use serde_json::Value;
@@ -334,7 +334,6 @@ fn compare_pair(topic: &mut Topic, index: u64, a: Msg, b: Msg, opts: &DiffOption
 mod tests {
     use super::*;
     use crate::analysis::diff::{diff, FieldStats};
-    use crate::recording::writer::Recorder;
     use crate::{config, Strategy};
     use mcap::records::MessageHeader;
     use serde_json::json;
@@ -354,10 +353,7 @@ mod tests {
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
         let path = dir.join(name);
         let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-        let info = crate::recording::RunInfo::simulation(&cfg, s);
-        let mut rec = Recorder::new(&path, file, &info, &cfg.to_toml(), 3).unwrap();
-        let out = crate::sim::run(&cfg, s, &mut rec).unwrap();
-        rec.finish_run(&out).unwrap();
+        crate::recording::record_simulation(&path, file, &cfg, s, None).unwrap();
         path
     }
 

@@ -4,10 +4,10 @@
 //! Both files are read once ([`align`](super::align)), with a fixed memory budget.
 
 use crate::analysis::align::{align, MEMORY_BUDGET};
-use crate::analysis::jsondiff::{Comparison, Tolerance};
-use crate::analysis::metrics::RunMetrics;
 use crate::analysis::schemadiff::{channel_schemas, schema_differences, SchemaDifference};
+use crate::metrics::RunMetrics;
 use crate::recording::inspect::inspect;
+use crate::recording::jsondiff::{Comparison, Tolerance};
 use crate::recording::reader::read_run_info;
 use crate::recording::{LogError, RunInfo};
 use serde::Serialize;
@@ -236,7 +236,7 @@ pub fn compare_metrics(a: &RunMetrics, b: &RunMetrics) -> MetricsComparison {
         .iter()
         .zip(&b.robots)
         .map(|(ra, rb)| {
-            let figures = |r: &crate::analysis::metrics::RobotMetrics| Figures {
+            let figures = |r: &crate::metrics::RobotMetrics| Figures {
                 updates: r.updates,
                 d_rms_m: r.d_rms_m,
                 d_l2_m: r.d_l2_m,

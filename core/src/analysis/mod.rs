@@ -5,18 +5,15 @@
 mod align;
 pub(crate) mod diff;
 pub(crate) mod explain;
-pub(crate) mod jsondiff;
-pub(crate) mod metrics;
 pub(crate) mod pareto;
-pub(crate) mod plotdata;
 pub(crate) mod schemadiff;
 mod spill;
 
+pub use crate::metrics::plotdata::{PlotData, RobotSeries};
+pub use crate::metrics::{FormationMetrics, MetricsAccumulator, RobotMetrics, RunMetrics};
+pub use crate::recording::jsondiff::{first_difference, Tolerance};
 pub use diff::{diff, DiffOptions, DiffReport, FiguresComparison, MetadataDifference};
 pub use explain::why::reason_name;
 pub use explain::{explain, explain_all, Explanation, FoldedMeasurement, Select};
-pub use jsondiff::{first_difference, Tolerance};
-pub use metrics::{FormationMetrics, MetricsAccumulator, RobotMetrics, RunMetrics};
 pub use pareto::{best_under, pareto_optimal};
-pub use plotdata::{PlotData, RobotSeries};
 pub use schemadiff::SchemaDifference;

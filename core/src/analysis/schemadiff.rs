@@ -8,7 +8,7 @@
 //! not the contract; the first differing path inside the schema is reported. Any other
 //! encoding (protobuf, ros2msg, …) compares as bytes, the only form this build understands.
 
-use crate::analysis::jsondiff::{first_difference, Tolerance};
+use crate::recording::jsondiff::{first_difference, Tolerance};
 use crate::recording::reader::{classify, open_mcap, read_summary, reader_options};
 use crate::recording::LogError;
 use mcap::records::Record;

@@ -13,7 +13,7 @@ mod scenario;
 #[cfg(feature = "tools")]
 pub use scenario::*;
 
-use crate::controller::time::ns_from_secs;
+use crate::time::ns_from_secs;
 use limits::*;
 use serde::{Deserialize, Serialize};
 

@@ -8,7 +8,7 @@
 use crate::config::EstimatorConfig;
 use crate::controller::angle::{sin_cos, wrap};
 use crate::controller::control::Motion;
-use crate::controller::time::{secs, secs_between};
+use crate::time::{secs, secs_between};
 use formlog_schemas::Pose2D;
 use nalgebra::{Matrix3, Vector3};
 use std::cell::Cell;

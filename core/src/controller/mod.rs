@@ -10,7 +10,6 @@ pub(crate) mod control;
 pub(crate) mod estimation;
 pub(crate) mod input;
 pub(crate) mod safety;
-pub(crate) mod time;
 pub(crate) mod trajectory;
 pub(crate) mod trigger;
 

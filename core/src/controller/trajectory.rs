@@ -3,7 +3,7 @@
 
 use crate::config::{PathConfig, RobotConfig};
 use crate::controller::angle::{sin_cos, wrap};
-use crate::controller::time::secs;
+use crate::time::secs;
 use formlog_schemas::{Pose2D, ReferenceState};
 use std::cell::Cell;
 

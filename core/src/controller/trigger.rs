@@ -3,8 +3,8 @@
 
 use crate::controller::angle::wrap;
 use crate::controller::control::{integrate_arc, lyapunov_and_rate};
-use crate::controller::time::secs;
 use crate::controller::trajectory::Formation;
+use crate::time::secs;
 use formlog_schemas::{Pose2D, TriggerReason};
 use std::fmt;
 use std::str::FromStr;

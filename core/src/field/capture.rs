@@ -87,12 +87,12 @@ pub fn run(
     let early = link.take_early_records();
     let mut world = LiveWorld::new(link);
     if let Err(e) = early.into_iter().try_for_each(|(at, m)| out.record(at, at, &m)) {
-        let unstopped = world.stop_robots(out);
+        let unstopped = world.stop_robots(&mut &mut *out);
         return Capture { outcome: Err(e), world, unstopped };
     }
     let mut centre = Centre::new(cfg, strategy);
     let start = world.start_run();
     let outcome = drive(&mut centre, &mut world, start, rt, out);
-    let unstopped = world.stop_robots(out);
+    let unstopped = world.stop_robots(&mut &mut *out);
     Capture { outcome, world, unstopped }
 }

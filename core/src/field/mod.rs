@@ -10,7 +10,6 @@ pub(crate) mod emulator;
 pub(crate) mod gate;
 pub(crate) mod link;
 pub(crate) mod live;
-pub(crate) mod queue;
 pub mod realtime;
 pub(crate) mod wire;
 
@@ -23,5 +22,4 @@ pub use emulator::{
 pub use gate::{Admitted, Gate, SessionEvent};
 pub use link::{Incoming, Link};
 pub use live::LiveWorld;
-pub use queue::{QueuedSink, QUEUE_CAPACITY};
 pub use wire::{encode, encode_to, read_key, Key, Reason};

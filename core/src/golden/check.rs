@@ -4,11 +4,11 @@
 
 use super::{Entry, GoldenError};
 use crate::analysis::diff::{diff, DiffOptions, DiffReport};
-use crate::analysis::metrics::RunMetrics;
 use crate::config::Config;
+use crate::metrics::RunMetrics;
 use crate::recording::inspect::inspect;
 use crate::recording::reader::read_run_info;
-use crate::recording::writer::{record_simulation, RecordRunError};
+use crate::recording::{record_simulation, RecordRunError};
 use formlog_schemas::FORMAT_VERSION;
 use std::io::{Seek, Write};
 use std::path::Path;
@@ -47,7 +47,7 @@ impl Verdict {
 
 /// Records `entry`'s run of `cfg` into `out` (errors name `path`) and returns the finished
 /// writer with the run's metrics.
-pub fn record<W: Write + Seek>(
+pub fn record<W: Write + Seek + Send + 'static>(
     entry: &Entry,
     cfg: &Config,
     path: &Path,

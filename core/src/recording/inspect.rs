@@ -5,7 +5,7 @@ use super::reader::{
     parse_message, read_indexed_metadata, read_summary, Item, RecordingMeta, RecordingReader,
 };
 use super::{EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA};
-use crate::analysis::metrics::{MetricsAccumulator, RunMetrics};
+use crate::metrics::{MetricsAccumulator, RunMetrics};
 use formlog_schemas::MessageKind;
 use serde::Serialize;
 use std::collections::BTreeMap;

@@ -6,24 +6,26 @@
 //! end state and metrics in [`END_METADATA`], so `info` answers from the summary alone.
 
 pub(crate) mod inspect;
+pub(crate) mod jsondiff;
 pub(crate) mod pipelined;
+pub(crate) mod queued;
 pub(crate) mod readahead;
 pub(crate) mod reader;
 pub(crate) mod recover;
 pub(crate) mod replay;
+pub(crate) mod session;
 pub(crate) mod tap;
 pub(crate) mod writer;
 
 pub use inspect::{inspect, truth_metrics, Inspection};
-pub use pipelined::{Pipelined, BATCH};
+pub use pipelined::BATCH;
+pub use queued::{QueueFull, QUEUE_CAPACITY};
 pub use reader::{formlog_run_info, parse_message, read_summary, ChannelInfo, Item, RecordingReader};
 pub use recover::recover;
-pub use replay::{
-    counterfactual_config, reexecute, source, Divergence, ReplayError, ReplayReport, ResimulationError,
-    Source,
-};
+pub use replay::{reexecute, source, Divergence, ReplayError, ReplayReport, Source};
+pub use session::{record_simulation, Recorded, RunEnd, Session, SessionOptions, Threading};
 pub use tap::Tap;
-pub use writer::{record_simulation, RecordRunError, Recorder};
+pub use writer::RecordRunError;
 
 use formlog_schemas::FORMAT_VERSION;
 use serde::{Deserialize, Serialize};
@@ -267,6 +269,17 @@ impl RunInfo {
         RunInfo { world: WorldKind::Field, origin_unix_ns, ..RunInfo::simulation(cfg, strategy) }
     }
 
+    /// The metadata of `formlog emulate`'s truth of `cfg`, whose t = 0 is `origin_unix_ns`:
+    /// no Centre runs there, so it has no strategy (the capture beside it has one).
+    pub fn emulation(cfg: &crate::Config, origin_unix_ns: u64) -> Self {
+        RunInfo {
+            world: WorldKind::Emulation,
+            origin_unix_ns,
+            strategy: "none".into(),
+            ..RunInfo::simulation(cfg, crate::Strategy::Periodic)
+        }
+    }
+
     /// As MCAP metadata (string map; nested values as JSON text).
     pub fn to_metadata(&self) -> BTreeMap<String, String> {
         let mut m = BTreeMap::new();
@@ -354,7 +367,7 @@ pub struct EndInfo {
     /// True when the run was stopped early (Ctrl-C).
     pub interrupted: bool,
     /// The run's metrics.
-    pub metrics: crate::analysis::metrics::RunMetrics,
+    pub metrics: crate::metrics::RunMetrics,
     /// For a live capture: tick lateness, the recorder queue's high-water mark, rejected
     /// datagrams by reason, silent robots, the devices' clock offsets.
     pub field: Option<formlog_schemas::end::FieldReport>,

@@ -5,8 +5,7 @@
 //! same JSON, in the same order, so the file is byte-for-byte the single-threaded one
 //! (docs/RULES.md §3; tested below).
 
-use super::writer::{RecordRunError, Recorder};
-use crate::runtime::RunOutcome;
+use super::writer::Recorder;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::Message;
 use std::io::{Seek, Write};
@@ -32,7 +31,8 @@ struct Encoded {
 type Finished<W> = (Recorder<W>, Result<(), SinkError>);
 
 /// A [`Recorder`] written from another thread. Create with [`Pipelined::start`], hand it
-/// to a run as its sink, then [`Pipelined::finish_run`].
+/// to a run as its sink, [`Sink::finish`] it, then take the recorder back
+/// ([`Pipelined::into_recorder`]) to end the file: what a [`super::Session`] does.
 pub struct Pipelined<W: Write + Seek + Send + 'static> {
     batch: Batch,
     batch_len: usize,
@@ -40,6 +40,8 @@ pub struct Pipelined<W: Write + Seek + Send + 'static> {
     writer: Option<JoinHandle<Finished<W>>>,
     encoder: Option<JoinHandle<()>>,
     path: PathBuf,
+    /// The recorder, back from its thread after [`Sink::finish`].
+    finished: Option<Recorder<W>>,
 }
 
 /// Encodes each batch's JSON and passes it on; stops when the recorder has stopped (its
@@ -73,13 +75,9 @@ fn write_batches<W: Write + Seek>(mut recorder: Recorder<W>, rx: Receiver<Encode
 }
 
 impl<W: Write + Seek + Send + 'static> Pipelined<W> {
-    /// Starts the recorder's thread; `path` is the file `recorder` writes, named in errors.
-    pub fn start(recorder: Recorder<W>, path: impl Into<PathBuf>) -> Self {
-        Self::with_batches_of(BATCH, recorder, path)
-    }
-
-    /// The same, handing messages over `batch_len` (≥ 1) at a time: 1 for a run paced to
-    /// the wall clock, whose live view must not wait for a batch to fill.
+    /// Starts the recorder's threads (`path` is the file `recorder` writes, named in
+    /// errors), handing messages over `batch_len` (≥ 1) at a time: [`BATCH`], or 1 for a run
+    /// paced to the wall clock, whose live view must not wait for a batch to fill.
     pub fn with_batches_of(batch_len: usize, recorder: Recorder<W>, path: impl Into<PathBuf>) -> Self {
         let batch_len = batch_len.max(1);
         let (tx, rx) = sync_channel(IN_FLIGHT);
@@ -94,6 +92,7 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
             writer: Some(writer),
             encoder: Some(encoder),
             path: path.into(),
+            finished: None,
         }
     }
 
@@ -124,24 +123,10 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
         }
     }
 
-    /// Waits for every message to be written, then ends the recording as
-    /// [`Recorder::finish_run`] does; also returns the messages written (viz topics included).
-    /// A message refused on the recorder's thread comes back as it was raised
-    /// ([`RecordRunError::Run`]), a failure to end the file as [`RecordRunError::Log`].
-    pub fn finish_run(self, outcome: &RunOutcome) -> Result<(W, u64), RecordRunError> {
-        let recorder = self.drain()?;
-        let written = recorder.messages_written();
-        Ok((recorder.finish_run(outcome)?, written))
-    }
-
-    /// Waits for every message to be written and gives the recorder back, to be finished
-    /// by the caller (with an [`super::EndInfo`] of its own). The error is the one that
-    /// stopped the recorder's thread, as it was raised (its file, its typed cause).
-    pub fn drain(mut self) -> Result<Recorder<W>, SinkError> {
-        let last = self.hand_over();
-        let (recorder, result) = self.join();
-        last.and(result)?;
-        Ok(recorder.expect("joined once"))
+    /// The recorder, once [`Sink::finish`] has written everything handed over; `None`
+    /// before, or when its thread stopped on an error (which `finish` returned).
+    pub fn into_recorder(self) -> Option<Recorder<W>> {
+        self.finished
     }
 }
 
@@ -153,18 +138,42 @@ impl<W: Write + Seek + Send + 'static> Sink for Pipelined<W> {
         }
         Ok(())
     }
+
+    /// Hands the last batch over and waits for both threads; the error is the one that
+    /// stopped the recorder's thread, as it was raised (its file, its typed cause).
+    fn finish(&mut self) -> Result<(), SinkError> {
+        let last = self.hand_over();
+        let (recorder, result) = self.join();
+        last.and(result)?;
+        self.finished = recorder;
+        Ok(())
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recording::RunInfo;
+    use crate::recording::{RecordRunError, RunEnd, RunInfo, Session, SessionOptions, Threading};
+    use crate::runtime::Runtime;
     use crate::{config, Strategy};
     use std::io::Cursor;
 
-    fn recorder(cfg: &config::Config, s: Strategy) -> Recorder<Cursor<Vec<u8>>> {
+    fn session<W: Write + Seek + Send + 'static>(
+        cfg: &config::Config,
+        s: Strategy,
+        out: W,
+        threading: Threading,
+    ) -> Session<W> {
         let info = RunInfo::simulation(cfg, s);
-        Recorder::new("run.mcap", Cursor::new(Vec::new()), &info, &cfg.to_toml(), cfg.robots.len()).unwrap()
+        Session::start("run.mcap", out, cfg, &info, SessionOptions::new(threading)).unwrap()
+    }
+
+    /// A simulated run of `cfg` recorded with `threading`: the file's bytes and its messages.
+    fn recorded(cfg: &config::Config, s: Strategy, threading: Threading) -> (Vec<u8>, u64) {
+        let mut session = session(cfg, s, Cursor::new(Vec::new()), threading);
+        let out = crate::sim::run_on(cfg, s, &mut Runtime::simulated(), session.sink()).unwrap();
+        let recorded = session.finish(RunEnd::of(&out)).unwrap();
+        (recorded.file.into_inner(), recorded.messages)
     }
 
     #[test]
@@ -173,22 +182,21 @@ mod tests {
         // last one, and several forced chunk closes.
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
         for s in [Strategy::Periodic, Strategy::Centralized] {
-            let mut direct = recorder(&cfg, s);
-            let out = crate::sim::run(&cfg, s, &mut direct).unwrap();
-            let direct_written = direct.messages_written();
-            let single = direct.finish_run(&out).unwrap().into_inner();
-
+            let (single, direct_written) = recorded(&cfg, s, Threading::Direct);
             // Batches of one too: a paced run's hand-over, every message through both threads.
-            for batch in [BATCH, 1] {
-                let mut piped = Pipelined::with_batches_of(batch, recorder(&cfg, s), "run.mcap");
-                let out = crate::sim::run(&cfg, s, &mut piped).unwrap();
-                let (threaded, written) = piped.finish_run(&out).unwrap();
+            // A queued recorder (a capture's) writes the same bytes as well.
+            let threadings = [
+                Threading::Pipelined { batch: BATCH },
+                Threading::Pipelined { batch: 1 },
+                Threading::Queued { capacity: 100_000 },
+            ];
+            for threading in threadings {
+                let (threaded, written) = recorded(&cfg, s, threading);
                 assert_eq!(written, direct_written);
                 assert!(direct_written > 2 * BATCH as u64, "{direct_written} messages");
-                let threaded = threaded.into_inner();
                 assert!(
                     single == threaded,
-                    "{s}, batches of {batch}: {} vs {} bytes",
+                    "{s}, {threading:?}: {} vs {} bytes",
                     single.len(),
                     threaded.len()
                 );
@@ -224,16 +232,25 @@ mod tests {
         let info = RunInfo::simulation(&cfg, Strategy::Periodic);
         // Room for the header and the first chunks, not for 20 s of periodic messages.
         let out = Full { inner: Cursor::new(Vec::new()), room: 200_000 };
-        let rec = Recorder::new("run.mcap", out, &info, &cfg.to_toml(), 3).unwrap();
-        let mut piped = Pipelined::start(rec, "run.mcap");
-        let err = crate::sim::run(&cfg, Strategy::Periodic, &mut piped).unwrap_err();
+        let mut piped = Session::start(
+            "run.mcap",
+            out,
+            &cfg,
+            &info,
+            SessionOptions::new(Threading::Pipelined { batch: BATCH }),
+        )
+        .unwrap();
+        let err = crate::sim::run_on(&cfg, Strategy::Periodic, &mut Runtime::simulated(), piped.sink())
+            .unwrap_err();
         // The file, then the OS reason as the typed source: each said once.
         assert_eq!(err.to_string(), "run.mcap: cannot write");
         let io = err.source.downcast_ref::<std::io::Error>().expect("the writer's io::Error");
         assert_eq!(io.to_string(), "no space left on device");
         assert_eq!(chain(&err), "run.mcap: cannot write: no space left on device");
-        // Draining after the failure reports that the recorder had stopped.
-        let drained = piped.drain().map(|_| ()).unwrap_err();
+        // Finishing after the failure reports that the recorder had stopped.
+        let Err(RecordRunError::Run(drained)) = piped.finish(RunEnd::at(0, true)) else {
+            panic!("finishing a stopped recorder succeeded")
+        };
         assert_eq!(chain(&drained), "run.mcap: cannot write: the recorder stopped");
     }
 
@@ -257,8 +274,9 @@ mod tests {
     #[test]
     fn a_non_finite_stop_before_the_pipelined_recorder_stays_a_non_finite_error() {
         let cfg = config::load("paper-sim", &[]).unwrap();
-        let mut piped = Pipelined::start(recorder(&cfg, Strategy::Periodic), "run.mcap");
-        let mut stack = crate::runtime::stack::RunSink::new(&mut piped);
+        let mut piped =
+            session(&cfg, Strategy::Periodic, Cursor::new(Vec::new()), Threading::Pipelined { batch: BATCH });
+        let stack = piped.sink();
         stack.record(1_000, 1_000, &pose(0.5)).unwrap();
         let err = stack.record(2_000, 2_000, &pose(f64::NAN)).unwrap_err();
         let nan = err.source.downcast_ref::<crate::finite::NonFinite>().expect("typed NonFinite");
@@ -269,7 +287,7 @@ mod tests {
         );
         // Nothing failed on the recorder's thread: it drains, having written the finite pose
         // alone (no viz frame: one waits for a pose of each of the 3 robots).
-        let recorder = piped.drain().unwrap();
-        assert_eq!(recorder.messages_written(), 1);
+        let recorded = piped.finish(RunEnd::at(2_000, true)).unwrap();
+        assert_eq!(recorded.messages, 1);
     }
 }

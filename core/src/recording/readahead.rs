@@ -190,8 +190,6 @@ mod tests {
         }
         assert!(ahead.next().is_none(), "reported once");
     }
-    use crate::recording::writer::Recorder;
-    use crate::recording::RunInfo;
     use crate::{config, Strategy};
 
     /// What a reader yields, item by item, up to its first error: a message as (topic, log
@@ -226,11 +224,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("run.mcap");
         let cfg = config::load("paper-lab", &["run.duration=3".into()]).unwrap();
-        let info = RunInfo::simulation(&cfg, Strategy::Periodic);
         let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-        let mut rec = Recorder::new(&path, file, &info, &cfg.to_toml(), 3).unwrap();
-        let out = crate::sim::run(&cfg, Strategy::Periodic, &mut rec).unwrap();
-        rec.finish_run(&out).unwrap();
+        crate::recording::record_simulation(&path, file, &cfg, Strategy::Periodic, None).unwrap();
 
         let (direct, ahead) = both(&path);
         // Several batches, the attachment and both metadata records.

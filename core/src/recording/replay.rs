@@ -9,18 +9,17 @@
 //! code verifies a simulated run and a field capture. Both stream the recording: memory
 //! stays flat whatever its length.
 
-use crate::analysis::jsondiff::{first_difference, Tolerance};
-use crate::analysis::metrics::RunMetrics;
-use crate::config::{from_table, Config, ConfigError};
+use crate::config::Config;
 use crate::controller::centre::{Centre, Emitted};
 use crate::controller::trigger::Strategy;
+use crate::metrics::RunMetrics;
+use crate::recording::jsondiff::{first_difference, Tolerance};
 use crate::recording::readahead::ReadAhead;
 use crate::recording::reader::{
     parse_message, read_run_info_given, read_summary, require_whole_given, ChannelInfo, Item,
 };
 use crate::recording::{EndInfo, LogError, RunInfo, WorldKind, END_METADATA};
 use crate::runtime::RunSink;
-use crate::sim::NoiseModel;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Message, MessageKind};
 use serde::Serialize;
@@ -299,13 +298,13 @@ fn kind_name(kind: InputKind) -> &'static str {
 
 /// Re-executes a recording: its recorded inputs, in order, into a fresh Centre; every
 /// output compared with the logged one. `sink` receives the replayed recording (logged
-/// world messages and inputs, replayed Centre outputs).
-pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, ReplayError> {
+/// world messages and inputs, replayed Centre outputs): a [`super::Session`]'s, or
+/// `Metered::new(NullSink)` to only compare.
+pub fn reexecute(src: &Source, sink: &mut RunSink<'_>) -> Result<ReplayReport, ReplayError> {
     let path = src.path.as_path();
     if matches!(src.run.world, WorldKind::Imported | WorldKind::Emulation) {
         return Err(ReplayError::NoCentre { path: path.display().to_string(), world: src.run.world.name() });
     }
-    let mut sink = RunSink::new(sink);
     let mut rx = Reexecution {
         centre: Centre::new(&src.config, src.strategy),
         pending: BTreeMap::new(),
@@ -393,56 +392,4 @@ fn is_safety_stop(path: &Path, channel: &ChannelInfo, data: &[u8]) -> Result<boo
         return Ok(false);
     }
     Ok(matches!(parse_message(path, channel, data)?, Message::VelocityCommand(c) if c.stop))
-}
-
-/// A counterfactual: why it could not run.
-#[derive(Debug, thiserror::Error)]
-pub enum ResimulationError {
-    /// The recording cannot be used.
-    #[error(transparent)]
-    Log(#[from] LogError),
-    /// An override does not apply.
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    /// A field recording's world could not be calibrated.
-    #[error(transparent)]
-    Calibration(#[from] crate::calibrate::CalibrationError),
-    /// The new recording could not be made.
-    #[error(transparent)]
-    Record(#[from] crate::recording::writer::RecordRunError),
-    /// `--noise empirical` of a simulated recording.
-    #[error("{0}: --noise empirical resamples what a field recording showed; a simulated recording's world is its scenario (use --noise parametric)")]
-    NothingToResample(String),
-}
-
-/// The configuration of a counterfactual: the recorded one with `overrides` applied; for
-/// a field recording, the recorded one with the world calibrated from it, its noise and
-/// delays drawn as `noise` says (the calibration's one-line summary comes back too, for
-/// the provenance).
-pub fn counterfactual_config(
-    path: &Path,
-    src: &Source,
-    overrides: &[String],
-    noise: NoiseModel,
-) -> Result<(Config, Option<String>), ResimulationError> {
-    let (base, calibration, empirical) = match src.run.world {
-        WorldKind::Simulation if noise == NoiseModel::Empirical => {
-            return Err(ResimulationError::NothingToResample(path.display().to_string()))
-        }
-        WorldKind::Simulation => (src.config.clone(), None, None),
-        _ => {
-            let c = crate::calibrate::calibrate_source(src)?;
-            let empirical = (noise == NoiseModel::Empirical).then(|| std::sync::Arc::new(c.samples.clone()));
-            let summary = match &empirical {
-                Some(e) => format!("{}; {}", c.summary(), e.summary()),
-                None => c.summary(),
-            };
-            (c.config.clone(), Some(summary), empirical)
-        }
-    };
-    let table: toml::Table = toml::Table::try_from(&base).expect("config is TOML");
-    let source_name = format!("{} (recorded scenario)", path.display());
-    let mut cfg = from_table(&source_name, table, overrides)?;
-    cfg.world.empirical = empirical;
-    Ok((cfg, calibration))
 }

@@ -5,7 +5,6 @@ use super::{
     EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
     VIZ_TRUTH,
 };
-use crate::analysis::metrics::RunMetrics;
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::foxglove::{Pose, PosesInFrame, Time};
 use formlog_schemas::{Message, Pose2D};
@@ -48,9 +47,9 @@ pub fn write_options() -> WriteOptions {
         .profile("formlog")
 }
 
-/// Writes a run to MCAP. Create with [`Recorder::new`], hand it to a run as its sink, then
-/// [`Recorder::finish`].
-pub struct Recorder<W: Write + Seek> {
+/// Writes a run to MCAP: the bottom of a [`super::Session`]'s stack, which creates it and
+/// ends it.
+pub(crate) struct Recorder<W: Write + Seek> {
     path: PathBuf,
     writer: Writer<W>,
     schemas: BTreeMap<&'static str, u16>,
@@ -97,35 +96,7 @@ pub enum RecordRunError {
     Run(#[from] SinkError),
 }
 
-/// Records one simulated run of `cfg` with `strategy` into `out` (errors name `path`),
-/// with `provenance` when it is derived from another recording: the one way `golden` and
-/// resimulation record a run. Returns the finished writer and the run's outcome.
-pub fn record_simulation<W: Write + Seek>(
-    path: &std::path::Path,
-    out: W,
-    cfg: &crate::Config,
-    strategy: crate::Strategy,
-    provenance: Option<super::Provenance>,
-) -> Result<(W, crate::RunOutcome), RecordRunError> {
-    let mut info = RunInfo::simulation(cfg, strategy);
-    info.provenance = provenance;
-    let mut recorder = Recorder::for_run(path, out, cfg, &info)?;
-    let outcome = crate::sim::run(cfg, strategy, &mut recorder)?;
-    Ok((recorder.finish_run(&outcome)?, outcome))
-}
-
 impl<W: Write + Seek> Recorder<W> {
-    /// Starts the recording of a run of `cfg` described by `info` (its scenario attached
-    /// as TOML): what every verb that records a run opens.
-    pub fn for_run(
-        path: impl Into<PathBuf>,
-        out: W,
-        cfg: &crate::Config,
-        info: &RunInfo,
-    ) -> Result<Self, LogError> {
-        Recorder::new(path, out, info, &cfg.to_toml(), cfg.robots.len())
-    }
-
     /// Starts a recording: header, run metadata, the scenario attachment.
     pub fn new(
         path: impl Into<PathBuf>,
@@ -326,19 +297,8 @@ impl<W: Write + Seek> Recorder<W> {
         self.written
     }
 
-    /// Ends the recording of a run with the run's own end and metrics.
-    pub fn finish_run(self, outcome: &crate::runtime::RunOutcome) -> Result<W, LogError> {
-        self.finish(outcome.end_ns, outcome.interrupted, outcome.metrics.clone())
-    }
-
-    /// Ends the recording: the end metadata (the run's metrics, counted by whoever drove
-    /// it) and the summary section.
-    pub fn finish(self, end_ns: u64, interrupted: bool, metrics: RunMetrics) -> Result<W, LogError> {
-        self.finish_with(EndInfo { end_ns, interrupted, metrics, field: None, live_view: None })
-    }
-
-    /// Ends the recording with the given end metadata.
-    pub fn finish_with(mut self, end: EndInfo) -> Result<W, LogError> {
+    /// Ends the recording with the given end metadata and the summary section.
+    pub(crate) fn finish_with(mut self, end: EndInfo) -> Result<W, LogError> {
         let path = self.path.clone();
         let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), source: e };
         self.writer

@@ -5,11 +5,13 @@
 //! the references the metrics are measured against.
 
 use super::decode::{self, Pose, Twist};
-use crate::analysis::metrics::{MetricsAccumulator, RunMetrics};
 use crate::config::limits::{MAX_IMPORT_BYTES, MAX_MAP_BYTES};
 use crate::config::Config;
 use crate::controller::trajectory::Formation;
-use crate::recording::{LogError, Provenance, Recorder, RunInfo, WorldKind};
+use crate::metrics::{MetricsAccumulator, RunMetrics};
+use crate::recording::{
+    LogError, Provenance, RecordRunError, RunEnd, RunInfo, Session, SessionOptions, Threading, WorldKind,
+};
 use crate::sink::Sink;
 use formlog_schemas::{CameraMeasurement, Message, Pose2D, RobotId, TruePose, VelocityCommand};
 use serde::Deserialize;
@@ -151,9 +153,12 @@ pub enum ImportError {
     /// Nothing to import.
     #[error("{0}")]
     Empty(String),
-    /// The recording cannot be written.
+    /// The recording cannot be started.
     #[error(transparent)]
     Log(#[from] LogError),
+    /// The recording cannot be written or finished.
+    #[error(transparent)]
+    Record(#[from] RecordRunError),
 }
 
 impl ImportError {
@@ -367,7 +372,7 @@ fn take(
 
 /// Imports the bag in `dir`, mapped by `map`, onto the scenario `cfg`, into the recording
 /// `out` (errors name `out_path`). Returns the finished writer and what was taken.
-pub fn import<W: Write + Seek>(
+pub fn import<W: Write + Seek + Send + 'static>(
     dir: &Path,
     cfg: &Config,
     map: &ImportMap,
@@ -404,10 +409,10 @@ pub fn import<W: Write + Seek>(
     let mut info = RunInfo::field(cfg, strategy, start);
     info.world = WorldKind::Imported;
     info.provenance = Some(Provenance::of(&files[0], &map.strategy, &[])?);
-    let mut rec = Recorder::for_run(out_path, out, cfg, &info)?;
+    let mut session = Session::start(out_path, out, cfg, &info, SessionOptions::new(Threading::Direct))?;
     let mut run = ImportRun::new(cfg, strategy, start);
     for t in window {
-        run.take(t, &mut rec)?;
+        run.take(t, session.sink())?;
     }
     let metrics = run.metrics();
     let report = ImportReport {
@@ -417,7 +422,9 @@ pub fn import<W: Write + Seek>(
         end_ns: span_ns,
         metrics: metrics.clone(),
     };
-    Ok((rec.finish(span_ns, false, metrics)?, report))
+    // The distances are to references the recording derives but does not record.
+    let recorded = session.with_metrics(metrics).finish(RunEnd::at(span_ns, false))?;
+    Ok((recorded.file, report))
 }
 
 /// The scenario's formation as the references of an imported recording's poses: what its
@@ -498,7 +505,7 @@ impl ImportRun {
 
     /// Records one message: a pose as robot i's measurement (camera i's: the pose source
     /// of robot i), a changed command as a command.
-    fn take(&mut self, t: &Taken, rec: &mut dyn Sink) -> Result<(), ImportError> {
+    fn take(&mut self, t: &Taken, rec: &mut crate::runtime::RunSink<'_>) -> Result<(), ImportError> {
         let at = t.receive_ns - self.start;
         let werr = |e: crate::sink::SinkError| ImportError::Message {
             topic: t.topic.clone(),

@@ -11,13 +11,13 @@ pub(crate) mod clock;
 pub(crate) mod stack;
 pub(crate) mod stop;
 
-use crate::analysis::metrics::RunMetrics;
 use crate::controller::centre::{Centre, Emitted, Output};
 use crate::controller::input::InputSequence;
+use crate::metrics::RunMetrics;
 use crate::sink::{Sink, SinkError};
 pub use clock::{Clock, PacedClock, VirtualClock};
 use formlog_schemas::{CameraMeasurement, CentreInput, Message};
-pub use stack::RunSink;
+pub use stack::{Metered, Progress, RunSink};
 pub use stop::StopToken;
 
 /// How far a world may run before it hands control back.
@@ -185,7 +185,9 @@ pub fn drive(
     out: &mut RunSink<'_>,
 ) -> Result<RunOutcome, SinkError> {
     let mut inputs = InputSequence::new();
-    let mut ctx = Ctx { rt, out };
+    // A `&mut RunSink` is itself a sized sink: the context holds it as any other.
+    let mut guarded = &mut *out;
+    let mut ctx = Ctx { rt, out: &mut guarded };
     hand_over(centre, world, &mut ctx, inputs.start(start_ns))?;
     let end_ns = centre.end_ns().expect("a started Centre knows its end");
     let (end_ns, interrupted) = loop {

@@ -5,8 +5,8 @@
 use super::Empirical;
 use crate::config::{CameraConfig, Config};
 use crate::controller::control::{integrate_arc, ArcState};
-use crate::controller::time::secs;
 use crate::sim::noise::{DrawKey, Noise, Stream};
+use crate::time::secs;
 use formlog_schemas::{NetworkMessageKind, Pose2D, ReferenceState, RobotId, TruePose};
 
 /// The longest constant-velocity piece when a servo is simulated, ns.

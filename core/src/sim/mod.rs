@@ -17,13 +17,13 @@ pub use world::SimWorld;
 use crate::config::Config;
 use crate::controller::centre::Centre;
 use crate::controller::trigger::Strategy;
-use crate::runtime::{drive, RunOutcome, RunSink, Runtime};
+use crate::runtime::{drive, Metered, RunOutcome, RunSink, Runtime};
 use crate::sink::{Sink, SinkError};
 
 /// Runs one simulated experiment of `cfg` with `strategy` from t = 0 as fast as it
 /// computes, every message to `sink`.
 pub fn run(cfg: &Config, strategy: Strategy, sink: &mut dyn Sink) -> Result<RunOutcome, SinkError> {
-    run_on(cfg, strategy, &mut Runtime::simulated(), &mut RunSink::new(sink))
+    run_on(cfg, strategy, &mut Runtime::simulated(), &mut Metered::new(sink))
 }
 
 /// [`run`] on a given runtime (a paced clock, a stop token, a progress observer) and sink

@@ -1,10 +1,10 @@
 //! Comparisons and the statistical study (Table 1 and Table 2 of the paper): independent
 //! runs in parallel over the cores (parallelism only across runs, docs/RULES.md §3).
 
-use crate::analysis::metrics::RunMetrics;
-use crate::analysis::plotdata::PlotData;
 use crate::config::Config;
 use crate::controller::trigger::Strategy;
+use crate::metrics::plotdata::PlotData;
+use crate::metrics::RunMetrics;
 use crate::sim::noise::{DrawKey, Noise, Stream};
 use crate::sim::run;
 use crate::sink::{NullSink, SinkError};

@@ -117,8 +117,12 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
         ))
         .into());
     }
-    let (config, _) =
-        recording::counterfactual_config(file, &src, &a.scenario.overrides, NoiseModel::Parametric)?;
+    let (config, _) = formlog_core::resimulate::counterfactual_config(
+        file,
+        &src,
+        &a.scenario.overrides,
+        NoiseModel::Parametric,
+    )?;
     let source = format!("{} (recorded scenario)", file.display());
     Ok(Base { config, source, recording: Some((file.display().to_string(), src.strategy)) })
 }

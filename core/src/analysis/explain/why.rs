@@ -3,9 +3,9 @@
 //! on the logged commands, and put in words.
 
 use super::{secs_str, v_str};
-use crate::controller::time::secs;
 use crate::controller::trajectory::Formation;
 use crate::controller::trigger::{lyapunov_held, predict_next, HeldRobot, StcParams};
+use crate::time::secs;
 use formlog_schemas::{TriggerDecision, TriggerReason};
 use serde::Serialize;
 

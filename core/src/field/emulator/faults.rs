@@ -4,8 +4,8 @@
 //! Loss and the channel's own delay are [`crate::sim::devices::Devices::transmit`]'s.
 
 use crate::config::field::FaultsConfig;
-use crate::controller::time::ns_from_secs;
 use crate::sim::noise::{DrawKey, Noise, Stream};
+use crate::time::ns_from_secs;
 
 /// One datagram as it will be put on the socket: when, and which bytes.
 #[derive(Debug, Clone, PartialEq, Eq)]

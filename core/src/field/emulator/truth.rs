@@ -127,7 +127,7 @@ mod tests {
         let mut t = Truth::new(&cfg);
         t.learn_start(2_240_000_000);
         let mut null = crate::sink::NullSink;
-        let mut sink = crate::runtime::RunSink::new(&mut null);
+        let mut sink = crate::runtime::Metered::new(&mut null);
         let devices = Devices::new(&cfg);
         t.sample(2_000_000_000, devices.robots(), &mut sink).unwrap();
         // At run time 0 R1's reference is 1 m behind the leader's start (−1.1, −0.6): the

@@ -2,7 +2,7 @@
 //! over the point's runs (Table 2's statistics), and each run's formation updates and
 //! d_RMS, so two points can be compared run by run (their runs share seeds).
 
-use crate::analysis::metrics::RunMetrics;
+use crate::metrics::RunMetrics;
 use crate::sim::study::Stats;
 use serde::{Deserialize, Serialize};
 
@@ -87,7 +87,7 @@ pub struct PointResult {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analysis::metrics::{FormationMetrics, RobotMetrics};
+    use crate::metrics::{FormationMetrics, RobotMetrics};
 
     fn metrics(updates: u64, d_rms: f64, holds: [u64; 2]) -> RunMetrics {
         RunMetrics {

@@ -21,6 +21,8 @@ pub struct QueuedSink<S: Sink + Send + 'static> {
     queued: Arc<AtomicUsize>,
     high_water: usize,
     path: PathBuf,
+    /// The inner sink, back from the writer after [`Sink::finish`].
+    finished: Option<S>,
 }
 
 /// The queue is full: the disk cannot keep up.
@@ -35,7 +37,7 @@ impl<S: Sink + Send + 'static> QueuedSink<S> {
         let queued = Arc::new(AtomicUsize::new(0));
         let counter = Arc::clone(&queued);
         let writer = std::thread::spawn(move || write_all(inner, rx, &counter));
-        QueuedSink { tx: Some(tx), writer: Some(writer), queued, high_water: 0, path }
+        QueuedSink { tx: Some(tx), writer: Some(writer), queued, high_water: 0, path, finished: None }
     }
 
     /// The most messages ever waiting at once.
@@ -43,13 +45,10 @@ impl<S: Sink + Send + 'static> QueuedSink<S> {
         self.high_water
     }
 
-    /// Waits for the writer to write everything queued; gives the inner sink back, or the
-    /// writer's first error.
-    pub fn finish(mut self) -> Result<S, SinkError> {
-        self.tx = None;
-        let (inner, result) =
-            self.writer.take().expect("finished once").join().expect("the writer does not panic");
-        result.map(|()| inner)
+    /// The inner sink, once [`Sink::finish`] has written everything queued; `None` before,
+    /// or when the writer stopped on an error (which `finish` returned).
+    pub fn into_inner(self) -> Option<S> {
+        self.finished
     }
 
     fn writer_error(&mut self) -> SinkError {
@@ -86,6 +85,18 @@ impl<S: Sink + Send + 'static> Sink for QueuedSink<S> {
             }
             Err(TrySendError::Disconnected(_)) => Err(self.writer_error()),
         }
+    }
+
+    /// Waits for the writer to write everything queued, then finishes the inner sink; the
+    /// writer's first error otherwise.
+    fn finish(&mut self) -> Result<(), SinkError> {
+        self.tx = None;
+        let Some(writer) = self.writer.take() else { return Err(self.writer_error()) };
+        let (mut inner, result) = writer.join().expect("the writer does not panic");
+        result?;
+        inner.finish()?;
+        self.finished = Some(inner);
+        Ok(())
     }
 }
 
@@ -130,7 +141,8 @@ mod tests {
         for t in 0..1000 {
             q.record(t, t, &msg()).unwrap();
         }
-        assert_eq!(q.finish().unwrap().seen, (0..1000).collect::<Vec<_>>());
+        q.finish().unwrap();
+        assert_eq!(q.into_inner().unwrap().seen, (0..1000).collect::<Vec<_>>());
     }
 
     #[test]
@@ -153,7 +165,8 @@ mod tests {
             open.send(()).unwrap();
         }
         drop(open);
-        assert_eq!(q.finish().unwrap().seen, [0, 1, 2], "what was accepted is written");
+        q.finish().unwrap();
+        assert_eq!(q.into_inner().unwrap().seen, [0, 1, 2], "what was accepted is written");
     }
 
     #[test]
@@ -163,7 +176,7 @@ mod tests {
             q.record(t, t, &msg()).unwrap();
         }
         let _ = q.record(3, 3, &msg());
-        let e = q.finish().err().expect("the writer's error");
+        let e = q.finish().expect_err("the writer's error");
         assert_eq!((e.to_string(), e.source.to_string()), ("x: cannot write".into(), "disk full".into()));
     }
 }

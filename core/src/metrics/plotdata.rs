@@ -2,8 +2,8 @@
 //! message stream of a run or a recording.
 
 use crate::controller::control::lyapunov;
-use crate::controller::time::secs;
 use crate::sink::{Sink, SinkError};
+use crate::time::secs;
 use formlog_schemas::Message;
 
 /// One robot's series.

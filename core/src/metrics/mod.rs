@@ -1,5 +1,9 @@
-//! Run metrics (docs/RULES.md §7), computed from the message stream: the same code runs on a
-//! live run and on a recording.
+//! What a run's messages measure, computed from the message stream on a live run and on a
+//! recording alike: the run metrics (docs/RULES.md §7), which every run's sink stack counts,
+//! and the series of the paper's figures ([`plotdata`]). Below the runtime and the
+//! recordings, which both use it; it reads no file.
+
+pub(crate) mod plotdata;
 
 use formlog_schemas::{Message, RobotId};
 use serde::{Deserialize, Serialize};

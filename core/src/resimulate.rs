@@ -1,0 +1,61 @@
+//! Counterfactuals: the configuration a recording is resimulated on (`replay --strategy`,
+//! `compare FIELD`, `sweep FIELD`). Above both the recordings and the calibration it uses:
+//! a simulated recording's own scenario, or a field recording's world calibrated from it.
+
+use crate::calibrate::{calibrate_source, CalibrationError};
+use crate::config::{from_table, Config, ConfigError};
+use crate::recording::{LogError, RecordRunError, Source, WorldKind};
+use crate::sim::NoiseModel;
+use std::path::Path;
+
+/// A counterfactual: why it could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ResimulationError {
+    /// The recording cannot be used.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// An override does not apply.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A field recording's world could not be calibrated.
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    /// The new recording could not be made.
+    #[error(transparent)]
+    Record(#[from] RecordRunError),
+    /// `--noise empirical` of a simulated recording.
+    #[error("{0}: --noise empirical resamples what a field recording showed; a simulated recording's world is its scenario (use --noise parametric)")]
+    NothingToResample(String),
+}
+
+/// The configuration of a counterfactual: the recorded one with `overrides` applied; for
+/// a field recording, the recorded one with the world calibrated from it, its noise and
+/// delays drawn as `noise` says (the calibration's one-line summary comes back too, for
+/// the provenance).
+pub fn counterfactual_config(
+    path: &Path,
+    src: &Source,
+    overrides: &[String],
+    noise: NoiseModel,
+) -> Result<(Config, Option<String>), ResimulationError> {
+    let (base, calibration, empirical) = match src.run.world {
+        WorldKind::Simulation if noise == NoiseModel::Empirical => {
+            return Err(ResimulationError::NothingToResample(path.display().to_string()))
+        }
+        WorldKind::Simulation => (src.config.clone(), None, None),
+        _ => {
+            let c = calibrate_source(src)?;
+            let empirical = (noise == NoiseModel::Empirical).then(|| std::sync::Arc::new(c.samples.clone()));
+            let summary = match &empirical {
+                Some(e) => format!("{}; {}", c.summary(), e.summary()),
+                None => c.summary(),
+            };
+            (c.config.clone(), Some(summary), empirical)
+        }
+    };
+    let table: toml::Table = toml::Table::try_from(&base).expect("config is TOML");
+    let source_name = format!("{} (recorded scenario)", path.display());
+    let mut cfg = from_table(&source_name, table, overrides)?;
+    cfg.world.empirical = empirical;
+    Ok((cfg, calibration))
+}
