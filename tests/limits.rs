@@ -176,7 +176,7 @@ fn issue_7_set_errors_name_the_set_and_the_real_cause() {
 fn issue_7_radius_without_runs_is_an_error() {
     assert_refused(
         &run(&["compare", "--radius", "3"]),
-        "--radius: only applies to a study; give --runs N as well (a single comparison starts from the scenario's poses)",
+        "--radius: only applies with --runs N (without it each run starts from the scenario's poses)",
     );
 }
 

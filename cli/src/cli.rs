@@ -1,7 +1,47 @@
 //! The command-line surface: clap structs only.
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use formlog_core::Strategy;
 use std::path::PathBuf;
+
+/// A trigger strategy as the command line names it: clap lists the three in `--help` and
+/// refuses any other name before a verb runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum StrategyArg {
+    /// Every robot updated every Δ (10 ms).
+    Periodic,
+    /// One self-triggered decision for the whole formation.
+    Centralized,
+    /// One self-triggered decision per robot.
+    Decentralized,
+}
+
+impl From<StrategyArg> for Strategy {
+    fn from(s: StrategyArg) -> Strategy {
+        match s {
+            StrategyArg::Periodic => Strategy::Periodic,
+            StrategyArg::Centralized => Strategy::Centralized,
+            StrategyArg::Decentralized => Strategy::Decentralized,
+        }
+    }
+}
+
+/// The flags of a multi-run study, shared by `compare` and `sweep run`; checked once into a
+/// `commands::study::Study`.
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    /// Strategies to run (at every point of a sweep), comma-separated.
+    #[arg(long, value_enum, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
+    pub strategies: Vec<StrategyArg>,
+    /// Monte Carlo runs (per point and strategy in a sweep) with random initial poses
+    /// (Table 2); without it, one run from the scenario's poses.
+    #[arg(long)]
+    pub runs: Option<u64>,
+    /// With --runs: initial positions are drawn within this many metres of F1..F3
+    /// [default: 2].
+    #[arg(long, allow_hyphen_values = true)]
+    pub radius: Option<f64>,
+}
 
 /// Record, replay and compare self-triggered formation-control experiments.
 #[derive(Debug, Parser)]
@@ -196,9 +236,9 @@ pub struct RecordArgs {
     /// Scenario, seed and overrides.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Trigger strategy: periodic, centralized or decentralized.
-    #[arg(long, default_value = "centralized")]
-    pub strategy: String,
+    /// Trigger strategy.
+    #[arg(long, value_enum, default_value_t = StrategyArg::Centralized)]
+    pub strategy: StrategyArg,
     /// The recording to write (.mcap).
     #[arg(long)]
     pub out: PathBuf,
@@ -222,9 +262,9 @@ pub struct CaptureArgs {
     /// Scenario (with a [field] section, e.g. field-loopback), seed and overrides.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Trigger strategy: periodic, centralized or decentralized.
-    #[arg(long)]
-    pub strategy: String,
+    /// Trigger strategy.
+    #[arg(long, value_enum)]
+    pub strategy: StrategyArg,
     /// The recording to write (.mcap).
     #[arg(long)]
     pub out: PathBuf,
@@ -292,8 +332,8 @@ pub struct ReplayArgs {
     /// The recording.
     pub file: PathBuf,
     /// Resimulate with this strategy (a counterfactual) instead of re-executing.
-    #[arg(long)]
-    pub strategy: Option<String>,
+    #[arg(long, value_enum)]
+    pub strategy: Option<StrategyArg>,
     /// Resimulate with this scenario key overridden (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
@@ -453,16 +493,9 @@ pub struct CompareArgs {
     /// Scenario, seed and overrides.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Strategies to run, comma-separated.
-    #[arg(long, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
-    pub strategies: Vec<String>,
-    /// Statistical study: this many runs with random initial poses (Table 2).
-    #[arg(long)]
-    pub runs: Option<u64>,
-    /// With --runs: initial positions are drawn within this many metres of F1..F3
-    /// [default: 2].
-    #[arg(long, allow_hyphen_values = true)]
-    pub radius: Option<f64>,
+    /// Strategies, runs and their initial poses.
+    #[command(flatten)]
+    pub study: StudyArgs,
     /// A field recording's resimulations draw camera noise and delays from the fitted
     /// distributions (parametric) or resample the recorded ones (empirical).
     #[arg(long, value_enum, default_value_t = Noise::Parametric)]
@@ -534,9 +567,9 @@ pub struct GoldenAddArgs {
     /// A built-in scenario (paper-lab, paper-sim, field-loopback) or a scenario .toml file.
     #[arg(long)]
     pub scenario: String,
-    /// Trigger strategy: periodic, centralized or decentralized.
-    #[arg(long)]
-    pub strategy: String,
+    /// Trigger strategy.
+    #[arg(long, value_enum)]
+    pub strategy: StrategyArg,
     /// Seed of every random draw (overrides run.seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -582,17 +615,9 @@ pub struct SweepRunArgs {
     /// Scenario, seed and overrides (the base every point starts from).
     #[command(flatten)]
     pub scenario: ScenarioArgs,
-    /// Strategies to run at every point, comma-separated.
-    #[arg(long, default_value = "periodic,centralized,decentralized", value_delimiter = ',')]
-    pub strategies: Vec<String>,
-    /// Monte Carlo runs per point and strategy, with random initial poses (Table 2);
-    /// without it, one run from the scenario's poses.
-    #[arg(long)]
-    pub runs: Option<u64>,
-    /// With --runs: initial positions are drawn within this many metres of F1..F3
-    /// [default: 2].
-    #[arg(long, allow_hyphen_values = true)]
-    pub radius: Option<f64>,
+    /// Strategies, runs per point and their initial poses.
+    #[command(flatten)]
+    pub study: StudyArgs,
     /// Compute only share K of N of the points and write DIR/shard-K-of-N.json.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,

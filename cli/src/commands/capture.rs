@@ -35,7 +35,7 @@ pub(super) fn wait_of(wait: f64) -> Result<Duration, InputError> {
 /// Runs the verb.
 pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
-    let strategy: Strategy = a.strategy.parse()?;
+    let strategy = Strategy::from(a.strategy);
     let field = field_of(&cfg)?;
     let wait = wait_of(a.wait)?;
     if a.rt_priority > realtime::MAX_PRIORITY {

@@ -1,12 +1,12 @@
 //! `formlog compare`: the paper's Table 1 (one run per strategy on one seed) and, with
 //! `--runs`, Table 2 (a Monte Carlo study).
 
-use super::{load_scenario, parse_strategies};
+use super::load_scenario;
 use crate::cli::CompareArgs;
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
 use formlog_core::analysis::RunMetrics;
-use formlog_core::config::limits::{MAX_RUNS, MAX_STUDY_ROBOT_TICKS};
+use formlog_core::config::limits::MAX_STUDY_ROBOT_TICKS;
 use formlog_core::sim::{self, Stats};
 use formlog_core::Config;
 use formlog_core::Strategy;
@@ -42,20 +42,15 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         None => (load_scenario(&a.scenario)?, None, None),
     };
     let shown = shown_scenario(&cfg, a.scenario.scenario.as_deref());
-    let strategies = parse_strategies(&a.strategies)?;
-    if a.plot.is_some() && a.runs.is_some() {
+    let study = super::study::plan(&a.study)?;
+    let strategies = study.strategies;
+    if a.plot.is_some() && study.runs.is_some() {
         return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
     }
-    if a.radius.is_some() && a.runs.is_none() {
-        return Err(InputError(
-            "--radius: only applies to a study; give --runs N as well (a single comparison starts from the scenario's poses)".into(),
-        )
-        .into());
-    }
-    if let Some(runs) = a.runs {
+    if let Some(runs) = study.runs {
         check_study_size(&cfg, runs, strategies.len())?;
     }
-    match a.runs {
+    match study.runs {
         None => {
             let results = match &a.plot {
                 None => sim::compare(&cfg, &strategies)?,
@@ -96,14 +91,14 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
             }
         }
         Some(runs) => {
-            if captured.is_some() && a.radius.is_some() {
+            if captured.is_some() && a.study.radius.is_some() {
                 return Err(InputError(
                     "--radius: a captured run's study keeps its calibrated initial poses and varies the seed"
                         .into(),
                 )
                 .into());
             }
-            let radius = if captured.is_some() { 0.0 } else { super::study_radius(a.radius)? };
+            let radius = if captured.is_some() { 0.0 } else { study.radius };
             let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
             // A captured run is one experiment: its prediction varies the noise, not the poses.
             let results = match captured {
@@ -204,12 +199,7 @@ fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> Stri
 
 /// Refuses a study beyond the documented limits before anything is allocated or run.
 fn check_study_size(cfg: &Config, runs: u64, strategies: usize) -> anyhow::Result<()> {
-    if !(1..=MAX_RUNS).contains(&runs) {
-        return Err(
-            InputError(format!("--runs {runs}: must be in 1..={MAX_RUNS} (the study runs limit)")).into()
-        );
-    }
-    // At most MAX_RUNS × 3 × MAX_ROBOT_TICKS: no overflow.
+    // Within the study runs limit (study::plan), so at most MAX_RUNS × 3 × MAX_ROBOT_TICKS: no overflow.
     let work = runs * strategies as u64 * cfg.robot_ticks();
     if work > MAX_STUDY_ROBOT_TICKS {
         return Err(InputError(format!(

@@ -18,6 +18,7 @@ mod recover;
 mod replay;
 mod report;
 mod scenario;
+mod study;
 mod sweep;
 
 use crate::cli::{Cli, Command, ScenarioArgs};

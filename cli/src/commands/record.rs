@@ -15,7 +15,7 @@ use std::time::Instant;
 /// Runs the verb.
 pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
-    let strategy: Strategy = a.strategy.parse()?;
+    let strategy = Strategy::from(a.strategy);
     let rate = check_rate(a.rate)?;
     // Ctrl-C, SIGTERM and SIGHUP end the run early; the recording is then finished validly.
     crate::interrupt::stop_gracefully();

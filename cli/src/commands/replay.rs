@@ -81,10 +81,7 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
         return Err(InputError("resimulation writes a new recording: give --out NEW.mcap".into()).into());
     };
     let src = recording::source(&a.file)?;
-    let strategy: Strategy = match &a.strategy {
-        Some(s) => s.parse()?,
-        None => src.strategy,
-    };
+    let strategy = a.strategy.map_or(src.strategy, Strategy::from);
     refuse_input_as_output("--out", out, &a.file)?;
     let (cfg, calibration) =
         formlog_core::resimulate::counterfactual_config(&a.file, &src, &a.overrides, a.noise.into())?;

@@ -31,7 +31,7 @@ fn add(a: &GoldenAddArgs) -> anyhow::Result<Code> {
     let entry = Entry {
         name: a.name.clone(),
         scenario,
-        strategy: a.strategy.parse().map_err(|e| InputError(format!("--strategy: {e}")))?,
+        strategy: a.strategy.into(),
         seed: a.seed,
         set: a.overrides.clone(),
         pins: a.pins.clone(),

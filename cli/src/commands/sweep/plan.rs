@@ -5,7 +5,7 @@
 use super::super::{load_scenario, parse_strategies};
 use crate::cli::SweepRunArgs;
 use crate::exit::InputError;
-use formlog_core::config::limits::{MAX_RUNS, MAX_SWEEP_ROBOT_TICKS, MAX_SWEEP_RUNS};
+use formlog_core::config::limits::{MAX_SWEEP_ROBOT_TICKS, MAX_SWEEP_RUNS};
 use formlog_core::recording;
 use formlog_core::recording::WorldKind;
 use formlog_core::sim::{point_config, Axis, Grid, NoiseModel, Shard, Study};
@@ -129,23 +129,7 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
 
 /// The strategies and runs of every point, within the documented limits.
 pub fn study(a: &SweepRunArgs) -> anyhow::Result<Study> {
-    let strategies = parse_strategies(&a.strategies)?;
-    if a.radius.is_some() && a.runs.is_none() {
-        return Err(InputError(
-            "--radius: only applies with --runs N (without it each point is one run from the scenario's poses)".into(),
-        )
-        .into());
-    }
-    if let Some(runs) = a.runs {
-        if !(1..=MAX_RUNS).contains(&runs) {
-            return Err(InputError(format!(
-                "--runs {runs}: must be in 1..={MAX_RUNS} (the study runs limit)"
-            ))
-            .into());
-        }
-    }
-    let radius = crate::commands::study_radius(a.radius)?;
-    Ok(Study { strategies, runs: a.runs, radius })
+    Ok(crate::commands::study::plan(&a.study)?)
 }
 
 /// Checks, before any run, that every point's configuration is valid and that the sweep
