@@ -4,7 +4,7 @@
 //!
 //! The reference runs on the Centre's run clock, which starts at the Centre's start input
 //! s. The emulator learns s from the first request: it is for the first update
-//! t_0 = s + τ_t + τ_s + 2τ_t + τ_c + τ_r (docs/ARCHITECTURE.md, "Timing of one update").
+//! t_0 = s + τ_t + τ_s + 2τ_t + τ_c + τ_r (docs/MODEL.md, "Delay compensation (§5.1, Remark 5)").
 //! Truth samples start at the first grid instant k·Δ ≥ s.
 
 use crate::config::Config;
