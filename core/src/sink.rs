@@ -12,7 +12,7 @@ use std::path::PathBuf;
 #[derive(Debug)]
 pub struct SinkError {
     /// The file being written (the name the user gave, not a temporary one); empty when
-    /// the message was refused before any file ([`crate::finite::Guarded`]).
+    /// the message was refused before any file ([`crate::runtime::Metered`], the guard in front of every run's sink).
     pub path: PathBuf,
     /// Why (an I/O error, an MCAP writer error, a [`crate::finite::NonFinite`]).
     pub source: Box<dyn std::error::Error + Send + Sync>,

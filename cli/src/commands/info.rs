@@ -4,7 +4,7 @@ use crate::cli::InfoArgs;
 use crate::exit::Code;
 use crate::{out, outln};
 use formlog_core::analysis::RunMetrics;
-use formlog_core::recording::{inspect, truth_metrics, Inspection};
+use formlog_core::recording::{inspect, truth_metrics, Inspection, RunInfo, WorldKind};
 use formlog_schemas::end::FieldReport;
 use serde_json::{json, Value};
 
@@ -75,19 +75,31 @@ fn to_json(file: &str, i: &Inspection) -> serde_json::Value {
     v
 }
 
+/// The seed as what it is: the world's own for a simulation or an emulation; for a capture
+/// or an import only what its resimulations would draw with (a real world has no seed, and
+/// the emulator's, if one played it, is in its truth file).
+fn seed_text(r: &RunInfo) -> String {
+    match r.world {
+        WorldKind::Simulation | WorldKind::Emulation => format!("seed {}", r.seed),
+        WorldKind::Field | WorldKind::Imported => {
+            format!("no seed (resimulations draw with seed {})", r.seed)
+        }
+    }
+}
+
 fn to_text(file: &str, i: &Inspection) -> String {
     let mut out = String::new();
     out.push_str(&format!("file:      {file} ({:.2} MB)\n", i.size_bytes as f64 / 1e6));
     match &i.run {
         Some(r) => {
             out.push_str(&format!(
-                "recording: formlog {} (format {}), {} · strategy {} · scenario {} · seed {}\n",
+                "recording: formlog {} (format {}), {} · strategy {} · scenario {} · {}\n",
                 r.formlog_version,
                 r.format_version,
                 r.world.name(),
                 r.strategy,
                 r.scenario_name,
-                r.seed
+                seed_text(r)
             ));
             if let Some(p) = &r.provenance {
                 out.push_str(&format!(
@@ -257,7 +269,8 @@ fn civil_from_days(days: u64) -> (u64, u64, u64) {
 
 #[cfg(test)]
 mod tests {
-    use super::utc_of_unix_ns;
+    use super::{seed_text, utc_of_unix_ns, RunInfo};
+    use formlog_core::Strategy;
 
     /// Expected values from Python's `datetime.fromtimestamp(s, timezone.utc)`.
     #[test]
@@ -272,5 +285,14 @@ mod tests {
         ] {
             assert_eq!(utc_of_unix_ns(ns), utc, "{ns}");
         }
+    }
+
+    #[test]
+    fn a_capture_claims_no_seed_of_its_world() {
+        let cfg = formlog_core::config::load("field-loopback", &["run.seed=7".into()]).unwrap();
+        let capture = RunInfo::field(&cfg, Strategy::Centralized, 1);
+        assert_eq!(seed_text(&capture), "no seed (resimulations draw with seed 7)");
+        assert_eq!(seed_text(&RunInfo::emulation(&cfg, 1)), "seed 7");
+        assert_eq!(seed_text(&RunInfo::simulation(&cfg, Strategy::Periodic)), "seed 7");
     }
 }

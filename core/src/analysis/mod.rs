@@ -1,6 +1,7 @@
-//! What is computed from message streams and recordings: the run metrics, field-level JSON
-//! comparison, channel schemas compared, the two-recording diff, the series of the paper's figures and the
-//! Pareto front of a sweep.
+//! What is computed from recordings, above the recording layer: channel schemas compared,
+//! the two-recording diff, the alignment of two runs, `explain`, the Pareto front of a
+//! sweep. The run metrics and figure series it re-exports live in [`crate::metrics`], below
+//! the runtime that counts them; JSON comparison in the recording layer.
 
 mod align;
 pub(crate) mod diff;

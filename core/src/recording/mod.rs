@@ -1,7 +1,8 @@
 //! Recordings (docs/RULES.md §4): the MCAP writer, the streaming reader and recovery.
 //!
 //! A recording is MCAP with `json` messages, `jsonschema` schemas generated from the
-//! types in `formlog-schemas`, zstd chunks closed at least every second of log time, and
+//! types in `formlog-schemas`, zstd chunks closed at least every second of log time (every half second in a capture:
+//! [`writer::FIELD_CHUNK_PERIOD_NS`]), and
 //! a full summary. Run metadata lives in the Metadata record [`RUN_METADATA`]; the run's
 //! end state and metrics in [`END_METADATA`], so `info` answers from the summary alone.
 
