@@ -200,8 +200,8 @@ fn exported_and_imported_back_it_calibrates_to_the_same_world(
         .collect();
     assert_eq!(parameter(&stamped, "world.sensor_delay_min")["samples"], ages.len(), "the poses with an age");
     let m = ages.iter().sum::<f64>() / ages.len() as f64;
-    let v = ages.iter().map(|a| (a - m).powi(2)).sum::<f64>() / (ages.len() - 1) as f64;
-    let half = (3.0 * (v - 27.0)).sqrt();
+    let v = ages.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / (ages.len() - 1) as f64;
+    let half = libm::sqrt(3.0 * (v - 27.0));
     near("world.sensor_delay_min", (m - 11.0 - half) * 1e-3, 0.0005);
     near("world.sensor_delay_max", (m - 11.0 + half) * 1e-3, 0.0005);
     // (Against the emulated U[50, 70] ms it is off by the scenario's network delay not

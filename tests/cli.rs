@@ -137,7 +137,7 @@ fn compare_json_has_the_documented_keys() {
         // Over a run of T s, d_L2 ≤ d_RMS·√T_run (equal for constant error; T_run is the
         // duration plus the lead before the first update, under 1 s).
         for r in robots {
-            assert!(f64_at(r, "d_l2_m") <= f64_at(r, "d_rms_m") * 6.0f64.sqrt(), "{s}");
+            assert!(f64_at(r, "d_l2_m") <= f64_at(r, "d_rms_m") * libm::sqrt(6.0), "{s}");
         }
         assert!(u64_at(st, "wireless_messages") > 0);
         assert!(u64_at(st, "lost_messages") <= u64_at(st, "wireless_messages"));

@@ -212,7 +212,7 @@ const EPS: f64 = 1e-3;
 
 /// A planar heading as a quaternion, as `foxglove::Pose::planar` writes it.
 fn planar(theta: f64) -> serde_json::Value {
-    serde_json::json!({"x": 0.0, "y": 0.0, "z": (theta / 2.0).sin(), "w": (theta / 2.0).cos()})
+    serde_json::json!({"x": 0.0, "y": 0.0, "z": libm::sin(theta / 2.0), "w": libm::cos(theta / 2.0)})
 }
 
 /// A copy of `src` whose 10th R1 truth heading is `theta` and whose 10th /viz/truth

@@ -13,14 +13,10 @@ use serde_json::Value;
 use std::io::Read;
 use std::net::{SocketAddr, UdpSocket};
 use std::process::{Child, Stdio};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 const CAMERAS: usize = 4;
 const ROBOTS: usize = 3;
-
-fn unix_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
-}
 
 fn free_addr() -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], common::free_port()))
@@ -72,7 +68,7 @@ impl Centre {
             sender: CENTRE.into(),
             session: 99,
             seq: self.seq,
-            sent_at_ns: unix_ns(),
+            sent_at_ns: common::unix_now_ns(),
             body,
         };
         self.socket.send_to(&encode(&e, None), self.addr(name)).unwrap();
@@ -83,12 +79,12 @@ impl Centre {
     /// rejections' reasons apart.
     fn collect(&mut self, d: Duration) -> (Vec<(u64, Envelope)>, Vec<Reason>) {
         let (mut ok, mut bad) = (Vec::new(), Vec::new());
-        let end = Instant::now() + d;
+        let end = common::now() + d;
         let mut buf = [0u8; 2048];
-        while Instant::now() < end {
+        while common::now() < end {
             let Ok((n, from)) = self.socket.recv_from(&mut buf) else { continue };
             match self.gate.admit(from, &buf[..n]) {
-                Ok(a) => ok.push((unix_ns(), a.envelope)),
+                Ok(a) => ok.push((common::unix_now_ns(), a.envelope)),
                 Err(r) => bad.push(r.reason),
             }
         }
@@ -97,8 +93,8 @@ impl Centre {
 
     /// Waits for a first hello: the emulator's sockets are bound.
     fn wait_until_up(&mut self) {
-        let end = Instant::now() + Duration::from_secs(10);
-        while Instant::now() < end {
+        let end = common::now() + Duration::from_secs(10);
+        while common::now() < end {
             if !self.collect(Duration::from_millis(50)).0.is_empty() {
                 return;
             }
@@ -119,8 +115,8 @@ impl Centre {
     /// Waits for every device's hello and welcomes each; returns the hellos seen.
     fn welcome_all(&mut self) -> Vec<Envelope> {
         let mut hellos = Vec::new();
-        let end = Instant::now() + Duration::from_secs(10);
-        while Instant::now() < end
+        let end = common::now() + Duration::from_secs(10);
+        while common::now() < end
             && self.devices.iter().any(|(n, _)| !hellos.iter().any(|h: &Envelope| &h.sender == n))
         {
             hellos.extend(self.collect(Duration::from_millis(50)).0.into_iter().map(|(_, e)| e));
@@ -136,8 +132,8 @@ impl Centre {
 
     fn ping_all_for(&mut self, d: Duration) -> Vec<(u64, Envelope)> {
         let mut got = Vec::new();
-        let end = Instant::now() + d;
-        while Instant::now() < end {
+        let end = common::now() + d;
+        while common::now() < end {
             for n in self.devices.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>() {
                 self.send(&n, Body::Ping {});
             }
@@ -151,8 +147,8 @@ impl Centre {
         for n in self.devices.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>() {
             self.send(&n, Body::Goodbye {});
         }
-        let end = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < end && self.child.try_wait().unwrap().is_none() {
+        let end = common::now() + Duration::from_secs(5);
+        while common::now() < end && self.child.try_wait().unwrap().is_none() {
             std::thread::sleep(Duration::from_millis(20));
         }
         if self.child.try_wait().unwrap().is_none() {
@@ -199,7 +195,7 @@ fn hellos_until_welcome_pongs_and_goodbye_ends_with_exit_0() {
 fn a_request_is_answered_by_exactly_the_camera_that_sees_each_robot() {
     let mut c = Centre::start(&[]);
     c.welcome_all();
-    let acquire_at = unix_ns() + 200_000_000;
+    let acquire_at = common::unix_now_ns() + 200_000_000;
     for cam in 1..=CAMERAS {
         let body = Body::Request {
             request_id: 7,
@@ -242,7 +238,7 @@ fn a_request_is_answered_by_exactly_the_camera_that_sees_each_robot() {
         );
     }
     // A request for an instant already past is served at once: acquired now, not then.
-    let sent = unix_ns();
+    let sent = common::unix_now_ns();
     let past = Body::Request {
         request_id: 8,
         robot_ids: robots(&[3]),
@@ -292,7 +288,7 @@ fn a_command_is_acked_and_moves_the_robot_as_the_unicycle_says() {
     let truth = dir.path().join("truth.mcap");
     let mut c = Centre::start(&["--truth", truth.to_str().unwrap()]);
     c.welcome_all();
-    let now = unix_ns();
+    let now = common::unix_now_ns();
     // A request first: the run's start, from which the truth is sampled.
     c.send(
         "camera_1",
@@ -354,7 +350,7 @@ fn the_watchdog_stops_a_robot_half_a_second_after_the_centre_falls_silent() {
     let truth = dir.path().join("truth.mcap");
     let mut c = Centre::start(&["--truth", truth.to_str().unwrap()]);
     c.welcome_all();
-    let now = unix_ns();
+    let now = common::unix_now_ns();
     c.send(
         "camera_1",
         Body::Request {
@@ -378,7 +374,7 @@ fn the_watchdog_stops_a_robot_half_a_second_after_the_centre_falls_silent() {
     assert_eq!(cmds[1].1["stop"], true);
     // The command was the last datagram robot_2 heard, and applied on receipt.
     assert_eq!(stopped - received, 500_000_000);
-    assert!(last["v"].as_f64().unwrap().abs() < 0.1 * (-5.0f64).exp(), "stopped for ≥ 0.5 s: {last}");
+    assert!(last["v"].as_f64().unwrap().abs() < 0.1 * libm::exp(-5.0), "stopped for ≥ 0.5 s: {last}");
 }
 
 #[test]
@@ -492,11 +488,11 @@ fn without_leaves_the_named_devices_to_real_ones_and_refuses_unknown_names() {
 fn with_no_centre_answering_emulate_ends_after_its_wait_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let truth = dir.path().join("truth.mcap");
-    let started = Instant::now();
+    let started = common::now();
     let mut c = Centre::start(&["--wait", "1", "--truth", truth.to_str().unwrap()]);
     c.wait_until_up(); // hellos arrive, and are never answered
     let end = started + Duration::from_secs(20); // a hung emulator fails here, not in CI's timeout
-    while Instant::now() < end && c.child.try_wait().unwrap().is_none() {
+    while common::now() < end && c.child.try_wait().unwrap().is_none() {
         std::thread::sleep(Duration::from_millis(20));
     }
     if c.child.try_wait().unwrap().is_none() {

@@ -11,7 +11,7 @@ use crate::common;
 use common::*;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// One row of the README's table.
 #[derive(Debug)]
@@ -120,7 +120,7 @@ fn expect_input_error(o: &Output, input: &Path, case: &str) {
 
 /// Waits (at most 30 s) until `child` has begun writing `partial`; fails if it ends first.
 fn wait_for_partial(child: &mut std::process::Child, partial: &Path, case: &str) {
-    let start = Instant::now();
+    let start = common::now();
     while !partial.exists() {
         assert!(start.elapsed() < Duration::from_secs(30), "{case}: no {} after 30 s", partial.display());
         if let Some(status) = child.try_wait().unwrap() {

@@ -122,7 +122,7 @@ fn a_dead_emulator_is_said_at_once_and_ends_the_capture_with_exit_4() {
     std::thread::sleep(std::time::Duration::from_millis(1000));
     emulator.kill().unwrap();
     let _ = emulator.wait();
-    let killed = std::time::Instant::now();
+    let killed = common::now();
     let o = capture.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(4), "{err}");
@@ -208,7 +208,7 @@ fn a_capture_whose_wait_fails_says_goodbye_to_the_devices_already_welcomed() {
     let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", s(&out), "--wait", "1"]));
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("no hello from robot_3"), "{}", stderr(&o));
-    let ended = std::time::Instant::now();
+    let ended = common::now();
     let e = emulator.wait_with_output().unwrap();
     // Told goodbye, the emulator ends within its 1 s grace, not at run.duration + 15 s.
     assert!(ended.elapsed() < std::time::Duration::from_secs(5), "{:?}", ended.elapsed());

@@ -17,13 +17,9 @@ use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
 use std::path::Path;
 use std::process::{Child, Stdio};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 const NAME: &str = "camera_4";
-
-fn unix_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
-}
 
 fn port_of(set: &str) -> u16 {
     set.rsplit(':').next().unwrap().trim_end_matches('"').parse().unwrap()
@@ -60,7 +56,7 @@ impl Camera {
         let centre = SocketAddr::from(([127, 0, 0, 1], port_of(&sets[0])));
         let socket = UdpSocket::bind(("127.0.0.1", port_of(&sets[4]))).unwrap();
         socket.set_read_timeout(Some(Duration::from_millis(2))).unwrap();
-        let session = unix_ns();
+        let session = common::unix_now_ns();
         let gate = Gate::new(&[(CENTRE.to_string(), centre)], 3, key.clone(), session);
         let (joined, goodbye) = (false, false);
         Camera {
@@ -78,7 +74,14 @@ impl Camera {
     }
 
     fn envelope(&self, session: u64, seq: u64, body: Body) -> Envelope {
-        Envelope { v: WIRE_VERSION, sender: NAME.into(), session, seq, sent_at_ns: unix_ns(), body }
+        Envelope {
+            v: WIRE_VERSION,
+            sender: NAME.into(),
+            session,
+            seq,
+            sent_at_ns: common::unix_now_ns(),
+            body,
+        }
     }
 
     /// Sends `body` in its session, signed for the Centre's session once it knows it.
@@ -98,10 +101,10 @@ impl Camera {
     /// Serves the Centre until its goodbye or `limit`: hello every 100 ms until joined,
     /// a pong for every ping. `between` runs at every turn (the attack).
     fn serve(&mut self, limit: Duration, mut between: impl FnMut(&mut Camera)) {
-        let (start, mut next_hello) = (Instant::now(), Instant::now());
+        let (start, mut next_hello) = (common::now(), common::now());
         let mut buf = [0u8; 2048];
         while !self.goodbye && start.elapsed() < limit {
-            if !self.joined && Instant::now() >= next_hello {
+            if !self.joined && common::now() >= next_hello {
                 self.send(Body::Hello {});
                 next_hello += Duration::from_millis(100);
             }
@@ -118,8 +121,8 @@ impl Camera {
         self.joined |= !matches!(a.envelope.body, Body::Hello {}) || keyless;
         match a.envelope.body {
             Body::Ping {} => {
-                self.pings_heard.push(Instant::now());
-                self.send(Body::Pong { ping_seq: a.envelope.seq, received_at_ns: unix_ns() });
+                self.pings_heard.push(common::now());
+                self.send(Body::Pong { ping_seq: a.envelope.seq, received_at_ns: common::unix_now_ns() });
             }
             Body::Goodbye {} => self.goodbye = true,
             _ => {}
@@ -188,7 +191,7 @@ fn with_a_key_datagrams_of_an_earlier_run_and_replays_of_this_one_are_refused_an
             kept.iter().for_each(|d| c.send_raw(&d.bytes));
             replayed_now = c.sent.clone();
             replayed_now.iter().for_each(|d| c.send_raw(&d.bytes));
-            attacked_at = Some(Instant::now());
+            attacked_at = Some(common::now());
         }
     });
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
@@ -229,7 +232,7 @@ fn without_a_key_a_hello_in_a_new_session_is_a_restart_said_recorded_and_blindin
             c.send_raw(&encode_to(&old, None, 0));
             let new = c.envelope(c.session + 1_000_000_000, 1, Body::Hello {});
             c.send_raw(&encode_to(&new, None, 0));
-            attacked_at = Some(Instant::now());
+            attacked_at = Some(common::now());
         }
     });
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
@@ -285,7 +288,8 @@ fn hostile(c: &Camera, d: &mut Draws, stranger: &UdpSocket) -> &'static str {
         4 => {
             let other = c.session.wrapping_add(1 + d.below(1 << 40));
             (
-                serde_json::to_vec(&c.envelope(other, ahead, measurement(1, unix_ns(), 0.5))).unwrap(),
+                serde_json::to_vec(&c.envelope(other, ahead, measurement(1, common::unix_now_ns(), 0.5)))
+                    .unwrap(),
                 "session",
             )
         }
@@ -293,18 +297,18 @@ fn hostile(c: &Camera, d: &mut Draws, stranger: &UdpSocket) -> &'static str {
         6 => (valid(Body::Ping {}), "forbidden_kind"),
         7 => {
             let body = match d.below(3) {
-                0 => measurement(99, unix_ns(), 0.5),
+                0 => measurement(99, common::unix_now_ns(), 0.5),
                 1 => measurement(1, 0, 0.5),
                 _ => measurement(1, u64::MAX, 0.5),
             };
             (valid(body), "out_of_range")
         }
         8 => {
-            let text = String::from_utf8(valid(measurement(1, unix_ns(), 0.5))).unwrap();
+            let text = String::from_utf8(valid(measurement(1, common::unix_now_ns(), 0.5))).unwrap();
             (text.replacen("\"robot_id\":1", "\"robot_id\":0", 1).into_bytes(), "out_of_range")
         }
         _ => {
-            stranger.send_to(&valid(measurement(1, unix_ns(), 0.5)), c.centre).unwrap();
+            stranger.send_to(&valid(measurement(1, common::unix_now_ns(), 0.5)), c.centre).unwrap();
             return "unknown_sender";
         }
     };

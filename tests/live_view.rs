@@ -12,7 +12,7 @@ use std::net::TcpStream;
 use std::path::Path;
 use std::process::{Child, ChildStderr, Stdio};
 use std::sync::mpsc::{channel, Receiver};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
@@ -39,8 +39,8 @@ fn lines(stderr: ChildStderr) -> Receiver<String> {
 /// Waits (at most `limit`) for `live view: ws://…` and returns the address; keeps every
 /// line read in `seen`.
 fn live_view_addr(rx: &Receiver<String>, seen: &mut Vec<String>, limit: Duration) -> String {
-    let end = Instant::now() + limit;
-    while let Ok(line) = rx.recv_timeout(end.saturating_duration_since(Instant::now())) {
+    let end = common::now() + limit;
+    while let Ok(line) = rx.recv_timeout(end.saturating_duration_since(common::now())) {
         seen.push(line.clone());
         if let Some(a) = line.strip_prefix("live view: ws://") {
             return a.to_string();
@@ -131,10 +131,10 @@ impl Viewer {
 
     /// Reads until every topic of `topics` is advertised (bounded by `limit`).
     fn await_channels(&mut self, topics: &[&str], limit: Duration) {
-        let end = Instant::now() + limit;
+        let end = common::now() + limit;
         let have = |v: &Viewer| topics.iter().all(|t| v.channels.values().any(|c| c.0 == *t));
         while !have(self) {
-            assert!(Instant::now() < end && self.read_one(), "advertised only {:?}", self.topics());
+            assert!(common::now() < end && self.read_one(), "advertised only {:?}", self.topics());
         }
     }
 
@@ -160,8 +160,8 @@ impl Viewer {
 
     /// Reads until the server closes the connection (bounded by `limit`).
     fn read_to_close(&mut self, limit: Duration) {
-        let end = Instant::now() + limit;
-        while Instant::now() < end && self.read_one() {}
+        let end = common::now() + limit;
+        while common::now() < end && self.read_one() {}
     }
 }
 
@@ -233,12 +233,12 @@ fn watch_to_the_end(child: &mut Child, channels: &[&str], advertised: Duration) 
 }
 
 fn wait(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let end = Instant::now() + limit;
+    let end = common::now() + limit;
     loop {
         if let Some(status) = child.try_wait().unwrap() {
             return status;
         }
-        if Instant::now() > end {
+        if common::now() > end {
             child.kill().unwrap();
             panic!("still running after {limit:?}");
         }

@@ -18,10 +18,11 @@
 //! - Continuation lines (`\` at the end) make one command; comment lines are left out; the
 //!   GitHub and GitLab YAML is not sh and is not run.
 
+use crate::common;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The longest any one command may take (a safety net against a hang, not a timing claim).
 const COMMAND_BOUND: Duration = Duration::from_secs(600);
@@ -161,7 +162,7 @@ fn the_rules_read_commands_as_documented() {
 
 /// Waits for `child` at most `bound`; kills it when it overstays.
 fn wait_bounded(child: &mut Child, bound: Duration) -> Option<ExitStatus> {
-    let start = Instant::now();
+    let start = common::now();
     loop {
         if let Some(status) = child.try_wait().unwrap() {
             return Some(status);
@@ -268,7 +269,7 @@ fn every_readme_command_runs_as_written_twice_in_one_directory() {
     git(&["config", "user.name", "README test"]);
     git(&["config", "user.email", "readme@example.invalid"]);
     for round in 1..=2 {
-        let start = Instant::now();
+        let start = common::now();
         for block in &steps {
             let mut background = Vec::new();
             for s in block {
@@ -277,7 +278,7 @@ fn every_readme_command_runs_as_written_twice_in_one_directory() {
                     background.push((s, child, err));
                     continue;
                 }
-                let t = Instant::now();
+                let t = common::now();
                 Scratch::check(s, wait_bounded(&mut child, COMMAND_BOUND), COMMAND_BOUND, round, &err);
                 eprintln!("round {round}: {:>6.1} s  {}", t.elapsed().as_secs_f64(), s.written);
             }

@@ -198,7 +198,7 @@ fn f(v: &Value) -> f64 {
 fn pose(p: &Value) -> Value {
     let q = Pose::planar(f(&p["x"]), f(&p["y"]), f(&p["theta"])).orientation;
     // The quaternion turns by θ about z (independently of how it was computed).
-    let back = 2.0 * q.z.atan2(q.w);
+    let back = 2.0 * libm::atan2(q.z, q.w);
     let d = (back - f(&p["theta"])).rem_euclid(std::f64::consts::TAU);
     assert!(d.min(std::f64::consts::TAU - d) < 1e-12, "{p}");
     json!({
@@ -804,7 +804,7 @@ fn an_interrupted_export_leaves_no_bag() {
         .unwrap();
     // Mid-write: the MCAP file is growing and metadata.yaml (written last) is not there yet.
     let partial = dir.path().join("bag.partial");
-    let started = std::time::Instant::now();
+    let started = common::now();
     let mid_write = || {
         partial.join("bag_0.mcap").metadata().is_ok_and(|m| m.len() > 0)
             && !partial.join("metadata.yaml").exists()

@@ -223,7 +223,7 @@ fn the_console_names_the_front_only_and_the_figure_numbers_every_point_apart() {
         for (cx, cy, r) in common::svg::circles(&svg) {
             let bx = a.top_box();
             let near = (cx.clamp(bx.0, bx.2), cy.clamp(bx.1, bx.3));
-            assert!((near.0 - cx).hypot(near.1 - cy) >= r, "{a:?} covers the marker at ({cx}, {cy})");
+            assert!(libm::hypot(near.0 - cx, near.1 - cy) >= r, "{a:?} covers the marker at ({cx}, {cy})");
         }
     }
     // Every point of each panel is numbered once (coinciding markers as `1–4` or `2,5`).

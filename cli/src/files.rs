@@ -21,16 +21,23 @@ pub struct SyncingFile {
     last_sync: Instant,
 }
 
+/// The monotonic clock now, for [`SyncingFile`]: it decides when to sync, never what is
+/// written (docs/RULES.md §3, "Where clocks are read").
+#[allow(clippy::disallowed_methods)] // when to sync: RULES §3
+fn synced_now() -> Instant {
+    Instant::now()
+}
+
 impl SyncingFile {
     fn new(file: File) -> Self {
-        SyncingFile { inner: BufWriter::with_capacity(1 << 20, file), last_sync: Instant::now() }
+        SyncingFile { inner: BufWriter::with_capacity(1 << 20, file), last_sync: synced_now() }
     }
 
     /// Flushes and syncs now.
     pub fn sync(&mut self) -> std::io::Result<()> {
         self.inner.flush()?;
         self.inner.get_ref().sync_all()?;
-        self.last_sync = Instant::now();
+        self.last_sync = synced_now();
         Ok(())
     }
 }
@@ -43,7 +50,7 @@ impl Write for SyncingFile {
         self.inner.flush()?;
         if self.last_sync.elapsed() >= SYNC_INTERVAL {
             self.inner.get_ref().sync_data()?;
-            self.last_sync = Instant::now();
+            self.last_sync = synced_now();
         }
         Ok(())
     }

@@ -183,7 +183,7 @@ fn tick_step(span: f64, labels: usize) -> f64 {
     if !(span.is_finite() && span > 0.0) {
         return 1.0;
     }
-    let mut step = 10f64.powf(span.log10().floor() + 1.0);
+    let mut step = libm::pow(10.0, libm::floor(libm::log10(span)) + 1.0);
     // Finer 1-2-5 steps while the next still fits in `labels + 3` ticks: plotters, aligning
     // its ends inward, fits a step whenever span / step + 1 ≤ labels + 2.5.
     for k in 0.. {
@@ -199,7 +199,7 @@ fn tick_step(span: f64, labels: usize) -> f64 {
 /// A linear axis's tick label: as many decimals as the tick step over `span` with at most
 /// `labels` ticks needs, and 0 for a tick that rounds to zero from below (never "-0.0").
 pub(crate) fn tick(v: f64, span: f64, labels: usize) -> String {
-    let decimals = (-tick_step(span, labels).log10().floor()).max(0.0) as usize;
+    let decimals = (-libm::floor(libm::log10(tick_step(span, labels)))).max(0.0) as usize;
     let text = format!("{v:.decimals$}");
     match text.strip_prefix('-') {
         Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),

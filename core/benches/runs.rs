@@ -70,6 +70,7 @@ fn bench(filter: Option<&str>, name: &str, sampling: &Sampling, mut f: impl FnMu
     if filter.is_some_and(|f| !name.contains(f)) {
         return;
     }
+    #[allow(clippy::disallowed_methods)] // a benchmark's timing: RULES §3
     let start = Instant::now();
     let mut warm = 0u32;
     while warm == 0 || start.elapsed() < sampling.warm_up {
@@ -81,6 +82,7 @@ fn bench(filter: Option<&str>, name: &str, sampling: &Sampling, mut f: impl FnMu
     let iterations = ((per_sample / estimate).floor() as u32).max(1);
     let mut times: Vec<f64> = (0..sampling.samples)
         .map(|_| {
+            #[allow(clippy::disallowed_methods)] // a benchmark's timing: RULES §3
             let t = Instant::now();
             for _ in 0..iterations {
                 f();
@@ -89,9 +91,7 @@ fn bench(filter: Option<&str>, name: &str, sampling: &Sampling, mut f: impl FnMu
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    let n = times.len() as f64;
-    let mean = times.iter().sum::<f64>() / n;
-    let sd = (times.iter().map(|t| (t - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+    let formlog_core::sim::Stats { avg: mean, std: sd } = formlog_core::sim::Stats::of(&times);
     let half = times.len() / 2;
     let median =
         if times.len().is_multiple_of(2) { (times[half - 1] + times[half]) / 2.0 } else { times[half] };

@@ -25,6 +25,7 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     };
     let chunk = args.get(3).and_then(|c| c.parse::<u64>().ok()).unwrap_or(4 * 1024 * 1024);
+    #[allow(clippy::disallowed_methods)] // the example's timing: RULES §3
     let started = Instant::now();
     match rewrite(path, threads, level, chunk) {
         Ok(out) => {

@@ -22,6 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     run(&cfg, strategy, &mut NullSink)?;
     let mut ms: Vec<f64> = (0..reps.max(1))
         .map(|_| {
+            #[allow(clippy::disallowed_methods)] // the example's timing: RULES §3
             let start = Instant::now();
             let out = run(black_box(&cfg), strategy, &mut NullSink).expect("a null sink never fails");
             black_box(out.metrics);

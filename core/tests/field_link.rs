@@ -71,6 +71,7 @@ fn a_device_that_answers_pings_gets_its_clock_estimated() {
     camera.send_to(&hello("camera_1", 1), centre).unwrap();
     robot.send_to(&hello("robot_1", 1), centre).unwrap();
     await_devices(&mut link, Duration::from_secs(2), &StopToken::new()).unwrap();
+    #[allow(clippy::disallowed_methods)] // a fake camera's own clock, off the Centre's: RULES §3
     let origin = std::time::Instant::now();
     let answer = std::thread::spawn(move || {
         let mut buf = [0u8; 1500];

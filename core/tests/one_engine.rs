@@ -57,7 +57,7 @@ fn script(cfg: &Config) -> Vec<(u64, Output)> {
             let command = VelocityCommand {
                 robot_id: RobotId::from_index(robot),
                 v: 0.05 + 0.01 * (k % 7) as f64 + 0.02 * robot as f64,
-                omega: 0.3 * ((k as f64) * 0.7 + robot as f64).sin(),
+                omega: 0.3 * libm::sin((k as f64) * 0.7 + robot as f64),
                 effective_at_ns: t + 120 * MS,
                 apply_at_ns: t + 20 * MS,
                 state: Default::default(),

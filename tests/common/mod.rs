@@ -7,6 +7,21 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// The monotonic clock now. The tests read clocks only here and in [`unix_now_ns`], to
+/// bound their waits and to time the binary under test; nothing they read reaches a
+/// recording (docs/RULES.md §3, "Where clocks are read").
+#[allow(clippy::disallowed_methods)] // the tests' clock: RULES §3
+pub fn now() -> Instant {
+    Instant::now()
+}
+
+/// Unix-epoch time now, ns: a fake device's wire clock under the "synchronized" policy.
+#[allow(clippy::disallowed_methods)] // the tests' clock: RULES §3
+pub fn unix_now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64
+}
 
 /// The formlog binary under test.
 pub fn formlog() -> Command {

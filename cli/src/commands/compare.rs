@@ -177,7 +177,7 @@ fn captured_line(s: Strategy, c: &RunMetrics) -> String {
 
 /// The captured run beside the study's mean of its strategy, with the mean's 95 % interval.
 fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u64) -> String {
-    let half = |st: Stats| 1.96 * st.std / (runs as f64).sqrt();
+    let half = |st: Stats| 1.96 * st.std / libm::sqrt(runs as f64);
     format!(
         "{}\npredicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m",
         captured_line(s, c),

@@ -86,9 +86,9 @@ pub fn text(e: &Explanation) -> String {
             &format!(
                 "predict to t_k: {}, σ = ({:.1} mm, {:.1} mm, {:.1} mrad){}",
                 pose(&u.mean),
-                u.covariance[0].sqrt() * 1e3,
-                u.covariance[4].sqrt() * 1e3,
-                u.covariance[8].sqrt() * 1e3,
+                libm::sqrt(u.covariance[0]) * 1e3,
+                libm::sqrt(u.covariance[4]) * 1e3,
+                libm::sqrt(u.covariance[8]) * 1e3,
                 if u.fallback { ", covariance repaired" } else { "" }
             ),
         ),

@@ -29,6 +29,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
         recorder = recorder.with_tap(l.tap());
     }
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
+    #[allow(clippy::disallowed_methods)] // the wall time of the stderr report: RULES §3
     let started = Instant::now();
     // Paced, every message goes to the recorder (and the live view) at once.
     let batch = if a.realtime { 1 } else { BATCH };

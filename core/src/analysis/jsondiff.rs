@@ -67,7 +67,7 @@ impl Delta {
         let dot: f64 = p.iter().zip(&q).map(|(a, b)| a * b).sum();
         let s = if dot < 0.0 { -1.0 } else { 1.0 };
         let norm = |f: &dyn Fn(f64, f64) -> f64| {
-            p.iter().zip(&q).map(|(a, b)| f(*a, *b).powi(2)).sum::<f64>().sqrt()
+            libm::sqrt(p.iter().zip(&q).map(|(a, b)| f(*a, *b) * f(*a, *b)).sum::<f64>())
         };
         let apart = norm(&|a, b| a - s * b);
         let together = norm(&|a, b| a + s * b);

@@ -214,9 +214,9 @@ mod tests {
             m.add(&truth(r, d));
         }
         let out = m.finish();
-        assert_eq!(out.robots[0].d_rms_m, 12.5f64.sqrt());
+        assert_eq!(out.robots[0].d_rms_m, libm::sqrt(12.5));
         assert_eq!(out.robots[1].d_rms_m, 1.0);
-        assert_eq!(out.formation.d_rms_m, 12.5f64.sqrt() + 1.0);
+        assert_eq!(out.formation.d_rms_m, libm::sqrt(12.5) + 1.0);
     }
 
     #[test]
@@ -231,7 +231,7 @@ mod tests {
         m.add(&truth_at(2, 1_000_000_000, 1.0));
         let out = m.finish();
         assert_eq!(out.robots[0].d_l2_m, 4.0);
-        assert_eq!(out.robots[1].d_l2_m, 0.5f64.sqrt());
-        assert_eq!(out.formation.d_l2_m, 4.0 + 0.5f64.sqrt());
+        assert_eq!(out.robots[1].d_l2_m, libm::sqrt(0.5));
+        assert_eq!(out.formation.d_l2_m, 4.0 + libm::sqrt(0.5));
     }
 }

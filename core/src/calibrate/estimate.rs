@@ -60,12 +60,12 @@ pub fn uniform(samples: &[f64]) -> Option<UniformFit> {
     let (mut fit, width) = if n < ROBUST_FROM {
         let (lo, hi) = (sorted[0], sorted[n - 1]);
         let range = hi - lo;
-        let (gap, reach) = (range / (n - 1) as f64, range * (0.05f64.powf(-1.0 / n as f64) - 1.0));
+        let (gap, reach) = (range / (n - 1) as f64, range * (libm::pow(0.05, -1.0 / n as f64) - 1.0));
         let fit = (lo - gap, (lo - reach, lo), hi + gap, (hi, hi + reach));
         (fit, range + 2.0 * gap)
     } else {
         let rank = |p: f64, side: f64| {
-            let k = n as f64 * p + side * Z95 * (n as f64 * p * (1.0 - p)).sqrt();
+            let k = n as f64 * p + side * Z95 * libm::sqrt(n as f64 * p * (1.0 - p));
             at((k / n as f64).clamp(0.0, 1.0))
         };
         let ends = |q01: f64, q99: f64| {
@@ -128,24 +128,25 @@ pub fn uniform_less(samples: &[f64], known: (f64, f64)) -> Option<UniformLess> {
     }
     let nf = n as f64;
     let mean = samples.iter().sum::<f64>() / nf;
-    let central = |k: i32| samples.iter().map(|x| (x - mean).powi(k)).sum::<f64>() / nf;
+    let central = |k: i32| samples.iter().map(|x| libm::pow(x - mean, f64::from(k))).sum::<f64>() / nf;
     let (var, m3, m4) = (central(2) * nf / (nf - 1.0), central(3), central(4));
     let middle = mean - 0.5 * (known.0 + known.1);
-    let own_var = var - (known.1 - known.0).powi(2) / 12.0;
+    let own_var = var - (known.1 - known.0) * (known.1 - known.0) / 12.0;
     let se_mean2 = var / nf;
     if own_var <= 0.0 {
-        let half = Z95 * se_mean2.sqrt();
+        let half = Z95 * libm::sqrt(se_mean2);
         let at = middle.max(0.0);
         let interval = ((middle - half).max(0.0), middle + half);
         return Some(UniformLess { min: at, min_interval: interval, max: at, max_interval: interval, n });
     }
-    let half_width = (3.0 * own_var).sqrt();
+    let half_width = libm::sqrt(3.0 * own_var);
     // d(half width)/d(variance), and the variance's and the mean's errors.
     let slope = 1.5 / half_width;
     let se_var2 = (m4 - var * var).max(0.0) / nf;
     let cov = m3 / nf;
-    let spread =
-        |sign: f64| Z95 * (se_mean2 + slope * slope * se_var2 + sign * 2.0 * slope * cov).max(0.0).sqrt();
+    let spread = |sign: f64| {
+        Z95 * libm::sqrt((se_mean2 + slope * slope * se_var2 + sign * 2.0 * slope * cov).max(0.0))
+    };
     let (min, max) = ((middle - half_width).max(0.0), middle + half_width);
     let (lo, hi) = (spread(-1.0), spread(1.0));
     Some(UniformLess {
@@ -166,7 +167,7 @@ pub fn proportion(k: u64, n: u64) -> Option<(f64, f64, f64)> {
     let p = k / n;
     let z2 = Z95 * Z95;
     let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
-    let half = Z95 * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / (1.0 + z2 / n);
+    let half = Z95 * libm::sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / (1.0 + z2 / n);
     // At k = 0 (k = n) the lower (upper) end is 0 (1) exactly; computed, it comes out a
     // rounding error away, which would exclude a true loss of 0.
     let lo = if k == 0.0 { 0.0 } else { (centre - half).max(0.0) };
@@ -189,8 +190,8 @@ fn spread(rss: f64, dof: usize) -> Option<Spread> {
     if dof == 0 {
         return None;
     }
-    let sigma = (rss / dof as f64).sqrt();
-    let rel = Z95 / (2.0 * dof as f64).sqrt();
+    let sigma = libm::sqrt(rss / dof as f64);
+    let rel = Z95 / libm::sqrt(2.0 * dof as f64);
     Some(Spread { sigma, interval: (sigma * (1.0 - rel).max(0.0), sigma * (1.0 + rel)), dof })
 }
 
@@ -220,7 +221,7 @@ pub fn noise(windows: &[Residuals]) -> (Option<Spread>, Option<Spread>) {
 /// their variance is the noise's (a fit of 3 coefficients takes 3 of a window's W degrees
 /// of freedom): what `--noise empirical` resamples.
 pub fn camera_errors(windows: &[Residuals]) -> impl Iterator<Item = [f64; 3]> + '_ {
-    let scale = (WINDOW as f64 / (WINDOW - 3) as f64).sqrt();
+    let scale = libm::sqrt(WINDOW as f64 / (WINDOW - 3) as f64);
     windows.iter().flatten().map(move |e| e.map(|c| c * scale))
 }
 
@@ -287,9 +288,12 @@ pub fn resting_pose(
     let n = samples.len() as f64;
     let x = samples.iter().map(|s| s.0).sum::<f64>() / n;
     let y = samples.iter().map(|s| s.1).sum::<f64>() / n;
-    let (s, c) = samples.iter().fold((0.0, 0.0), |(s, c), p| (s + p.2.sin(), c + p.2.cos()));
-    let half_xy = Z95 * sigma_xy / n.sqrt();
-    Some(([x, y, s.atan2(c)], [half_xy, half_xy, Z95 * sigma_theta / n.sqrt()]))
+    let (s, c) = samples.iter().fold((0.0, 0.0), |(s, c), p| {
+        let (sin, cos) = crate::controller::angle::sin_cos(p.2);
+        (s + sin, c + cos)
+    });
+    let half_xy = Z95 * sigma_xy / libm::sqrt(n);
+    Some(([x, y, libm::atan2(s, c)], [half_xy, half_xy, Z95 * sigma_theta / libm::sqrt(n)]))
 }
 
 #[cfg(test)]
@@ -314,7 +318,7 @@ mod tests {
         // the width by the difference of the variances: U[2, 20] ms out of the same sums
         // leaves a mean of 61.5 ms and a variance of 625/12 − 27 ms², by hand U[52.83, 70.17].
         let f = uniform_less(&sums(0.05, 0.07, 0.005, 0.02), (0.002, 0.02)).unwrap();
-        let half = (3.0f64 * (625.0 / 12.0 - 27.0)).sqrt() * 1e-3;
+        let half = libm::sqrt(3.0 * (625.0 / 12.0 - 27.0)) * 1e-3;
         assert!((f.min - (0.0615 - half)).abs() < 1e-5 && (f.max - (0.0615 + half)).abs() < 1e-5, "{f:?}");
     }
 
@@ -387,7 +391,7 @@ mod tests {
         move || {
             let u = |r: &mut rand_chacha::ChaCha8Rng| (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
             let (u1, u2) = (u(&mut rng).max(1e-300), u(&mut rng));
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+            libm::sqrt(-2.0 * libm::log(u1)) * libm::cos(std::f64::consts::TAU * u2)
         }
     }
 
@@ -402,7 +406,7 @@ mod tests {
                 let t = k as f64 * 0.01;
                 let theta =
                     crate::controller::angle::wrap(0.2 * t + std::f64::consts::FRAC_PI_2 + 0.02 * z());
-                ((t), (0.2 * t).cos() + 0.01 * z(), (0.2 * t).sin() + 0.01 * z(), theta)
+                ((t), libm::cos(0.2 * t) + 0.01 * z(), libm::sin(0.2 * t) + 0.01 * z(), theta)
             })
             .collect();
         let (xy, theta) = noise(&window_residuals(&samples));
@@ -422,6 +426,6 @@ mod tests {
         let (pose, half) = resting_pose(&samples, 0.01, 0.02).unwrap();
         assert!((pose[0] - 1.1).abs() < 1e-12 && (pose[1] - 2.1).abs() < 1e-12);
         assert!((pose[2].abs() - std::f64::consts::PI).abs() < 1e-9, "across ±π: {}", pose[2]);
-        assert!((half[0] - Z95 * 0.01 / 2f64.sqrt()).abs() < 1e-15);
+        assert!((half[0] - Z95 * 0.01 / libm::sqrt(2.0)).abs() < 1e-15);
     }
 }

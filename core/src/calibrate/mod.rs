@@ -403,7 +403,7 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
     let unacked = tracked.iter().filter(|a| a.acked_at_ns.is_none()).count() as u64;
     let f = estimate::proportion(unacked, tracked.len() as u64).unwrap_or((0.0, 0.0, 1.0));
     let down = |f: f64, up: f64| (1.0 - (1.0 - f) / (1.0 - up)).clamp(0.0, 1.0);
-    let world = |up: f64, down: f64| 1.0 - ((1.0 - up) * (1.0 - down)).sqrt();
+    let world = |up: f64, down: f64| 1.0 - libm::sqrt((1.0 - up) * (1.0 - down));
     let d = (down(f.0, up.0), down(f.1, up.2), down(f.2, up.1));
     let fraction = |key: &str, (v, lo, hi): (f64, f64, f64), n: usize, method: &str| Parameter {
         key: key.into(),
@@ -443,10 +443,10 @@ fn noise(windows: &[Vec<estimate::Residuals>], cfg: &Config) -> (Parameter, Para
     let method =
         format!("residuals of quadratics through {} consecutive measurements within 0.2 s", estimate::WINDOW);
     let param = |k: usize, key: &str, kept: f64, unit| {
-        let pooled = (dof[k] > 0).then(|| (rss[k] / dof[k] as f64).sqrt());
+        let pooled = (dof[k] > 0).then(|| libm::sqrt(rss[k] / dof[k] as f64));
         match pooled {
             Some(sigma) => {
-                let rel = 1.96 / (2.0 * dof[k] as f64).sqrt();
+                let rel = 1.96 / libm::sqrt(2.0 * dof[k] as f64);
                 let interval = (sigma * (1.0 - rel), sigma * (1.0 + rel));
                 Parameter::fitted(key, (sigma, interval), dof[k], &method, unit)
             }

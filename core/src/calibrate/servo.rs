@@ -53,24 +53,27 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
     if samples == 0 || !events.iter().any(|(_, ev)| matches!(ev, Event::Apply { .. })) {
         return None;
     }
-    let (lo, hi) = (TAU_RANGE.0.ln(), TAU_RANGE.1.ln());
+    let (lo, hi) = (libm::log(TAU_RANGE.0), libm::log(TAU_RANGE.1));
     let mut gain = 1.0;
     let mut log_tau: f64;
     for _ in 0..ROUNDS {
-        log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), (lo, hi), TAU_TOLERANCE);
-        let by_gain = |g| path_cost(cfg, &events, log_tau.exp(), g);
+        log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
+        let by_gain = |g| path_cost(cfg, &events, libm::exp(log_tau), g);
         gain = golden_minimum(&by_gain, GAIN_RANGE, GAIN_TOLERANCE);
     }
     // τ last, at the final gain: each value then minimizes with the other held.
-    log_tau = golden_minimum(&|t| path_cost(cfg, &events, t.exp(), gain), (lo, hi), TAU_TOLERANCE);
-    let c_best = path_cost(cfg, &events, log_tau.exp(), gain);
+    log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
+    let c_best = path_cost(cfg, &events, libm::exp(log_tau), gain);
     // Δ(cost)/σ² is χ²₁ near the optimum: 3.84 bounds the 95 % interval.
     let limit = c_best + 3.84 * sigma_xy * sigma_xy;
-    let by_tau = |t: f64| path_cost(cfg, &events, t.exp(), gain);
-    let by_gain = |g: f64| path_cost(cfg, &events, log_tau.exp(), g);
+    let by_tau = |t: f64| path_cost(cfg, &events, libm::exp(t), gain);
+    let by_gain = |g: f64| path_cost(cfg, &events, libm::exp(log_tau), g);
     Some(ServoFit {
-        tau: log_tau.exp(),
-        interval: (crossing(&by_tau, log_tau, lo, limit).exp(), crossing(&by_tau, log_tau, hi, limit).exp()),
+        tau: libm::exp(log_tau),
+        interval: (
+            libm::exp(crossing(&by_tau, log_tau, lo, limit)),
+            libm::exp(crossing(&by_tau, log_tau, hi, limit)),
+        ),
         gain,
         gain_interval: (
             crossing(&by_gain, gain, GAIN_RANGE.0, limit),
@@ -142,13 +145,13 @@ fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
         dot += px * qx + py * qy;
         cross += px * qy - py * qx;
     }
-    let (sin, cos) = cross.atan2(dot).sin_cos();
+    let (sin, cos) = crate::controller::angle::sin_cos(libm::atan2(cross, dot));
     pairs
         .iter()
         .map(|(p, q)| {
             let (px, py) = (p[0] - p0, p[1] - p1);
             let (x, y) = (cos * px - sin * py + q0, sin * px + cos * py + q1);
-            (x - q[0]).powi(2) + (y - q[1]).powi(2)
+            (x - q[0]) * (x - q[0]) + (y - q[1]) * (y - q[1])
         })
         .sum()
 }
@@ -160,7 +163,7 @@ const GAIN_TOLERANCE: f64 = 1e-5;
 
 /// The minimum of a unimodal `f` on [a, b] by golden-section search, to `tolerance`.
 fn golden_minimum(f: &dyn Fn(f64) -> f64, (mut a, mut b): (f64, f64), tolerance: f64) -> f64 {
-    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let r = (libm::sqrt(5.0) - 1.0) / 2.0;
     let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
     let (mut fc, mut fd) = (f(c), f(d));
     while (b - a).abs() > tolerance {

@@ -351,7 +351,7 @@ mod tests {
     fn errors_by_hand() {
         // Robot at origin heading 90°, reference at (1, 1) heading 0: d = √2, α = 45° − 90°.
         let e = errors(pose(0.0, 0.0, FRAC_PI_2), &reference(1.0, 1.0, 0.0, 0.2, 0.0));
-        assert!((e.d - 2f64.sqrt()).abs() < 1e-15);
+        assert!((e.d - libm::sqrt(2.0)).abs() < 1e-15);
         assert!((e.alpha + PI / 4.0).abs() < 1e-15);
         assert!((e.e_theta + FRAC_PI_2).abs() < 1e-15);
         // Wrapping: heading error across ±π.
@@ -394,12 +394,12 @@ mod tests {
         let out = control_law(pose(0.0, 0.0, 0.0), &r, G);
         assert!((out.v - 0.2).abs() < 1e-15);
         assert!((out.theta_md - libm::atan2(0.8, 0.2)).abs() < 1e-15);
-        assert!((out.v_md - 0.68f64.sqrt()).abs() < 1e-15);
+        assert!((out.v_md - libm::sqrt(0.68)).abs() < 1e-15);
         assert!(out.theta_md_dot.abs() < 1e-15);
-        assert!((out.omega - 0.68f64.sqrt() * 1.04).abs() < 1e-14);
+        assert!((out.omega - libm::sqrt(0.68) * 1.04).abs() < 1e-14);
         // V (9) = ½ + 1 − cos(atan2(0.8, 0.2)) = 1.5 − 0.2/√0.68.
         let v = lyapunov(pose(0.0, 0.0, 0.0), &r, G.kv);
-        assert!((v - (1.5 - 0.2 / 0.68f64.sqrt())).abs() < 1e-15);
+        assert!((v - (1.5 - 0.2 / libm::sqrt(0.68))).abs() < 1e-15);
     }
 
     #[test]
@@ -428,7 +428,7 @@ mod tests {
             prop_assume!(u.v_md > 1e-3);
             let (_, rate) = lyapunov_and_rate(p, &r, kv, u.v, u.omega);
             let e = errors(p, &r);
-            let closed = -kv * e.d * e.d - kw * u.v_md * u.v_md * libm::sin(u.theta_md - th).powi(2);
+            let closed = -kv * e.d * e.d - kw * u.v_md * u.v_md * libm::sin(u.theta_md - th) * libm::sin(u.theta_md - th);
             prop_assert!(rate <= 1e-9, "V̇ = {rate}");
             prop_assert!((rate - closed).abs() <= 1e-9 * (1.0 + closed.abs()), "V̇ = {rate}, closed form {closed}");
         }

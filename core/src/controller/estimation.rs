@@ -484,10 +484,11 @@ mod tests {
         for p in &pts[1..] {
             x += wi * p.x;
             y += wi * p.y;
-            s += wi * p.theta.sin();
-            c += wi * p.theta.cos();
+            let (sin, cos) = sin_cos(p.theta);
+            s += wi * sin;
+            c += wi * cos;
         }
-        let m = pose(x, y, s.atan2(c));
+        let m = pose(x, y, libm::atan2(s, c));
         let mut p = Matrix3::zeros();
         for (i, q) in pts.iter().enumerate() {
             let d = Vector3::new(q.x - m.x, q.y - m.y, wrap(q.theta - m.theta));
@@ -601,8 +602,8 @@ mod tests {
             let z = pose(truth.x + 0.01 * n[0], truth.y + 0.01 * n[1], 0.02 * n[2]);
             if let Folded::Corrected(e) = f.fold(t, z) {
                 if k > 20 {
-                    err_est += (e.mean.x - truth.x).powi(2) + e.mean.y.powi(2);
-                    err_meas += (z.x - truth.x).powi(2) + z.y.powi(2);
+                    err_est += (e.mean.x - truth.x) * (e.mean.x - truth.x) + e.mean.y * e.mean.y;
+                    err_meas += (z.x - truth.x) * (z.x - truth.x) + z.y * z.y;
                 }
             }
         }

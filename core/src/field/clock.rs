@@ -1,50 +1,11 @@
-//! Clocks of a live capture. The Centre's clock is monotonic run time (ns since the
-//! capture's origin); each device's wire clock differs from it by an offset: with the
+//! The devices' clocks of a live capture, as the Centre sees them (it reads none: the
+//! Centre's own clock is `runtime::CentreClock`, monotonic run time in ns since the
+//! capture's origin). Each device's wire clock differs from it by an offset: with the
 //! "synchronized" policy the offset is the origin's Unix-epoch time (every clock is Unix
 //! time), with "estimated" it is measured from the ping with the smallest round trip. Both
 //! are still measured and logged, so a bad synchronization shows.
 
 use crate::config::field::ClockPolicy;
-use crate::runtime::{Clock, StopToken};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
-
-/// Unix-epoch time now, ns.
-pub fn unix_now_ns() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
-}
-
-/// The Centre's run clock: monotonic ns since the origin.
-#[derive(Debug, Clone, Copy)]
-pub struct CentreClock {
-    origin: Instant,
-    origin_unix_ns: u64,
-}
-
-impl CentreClock {
-    /// A clock whose t = 0 is now.
-    pub fn start() -> Self {
-        CentreClock { origin: Instant::now(), origin_unix_ns: unix_now_ns() }
-    }
-
-    /// Run time now, ns.
-    pub fn now_ns(&self) -> u64 {
-        self.origin.elapsed().as_nanos() as u64
-    }
-
-    /// The origin as Unix-epoch ns (recorded as `origin_unix_ns`).
-    pub fn origin_unix_ns(&self) -> u64 {
-        self.origin_unix_ns
-    }
-}
-
-impl Clock for CentreClock {
-    fn now_ns(&self) -> u64 {
-        CentreClock::now_ns(self)
-    }
-    fn wait_until(&self, t_ns: u64, stop: &StopToken) -> bool {
-        crate::runtime::clock::sleep_until(self.origin + Duration::from_nanos(t_ns), stop)
-    }
-}
 
 /// One ping's timing: sent (Centre clock), received and answered (device clock), and the
 /// answer received (Centre clock).

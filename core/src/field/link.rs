@@ -8,10 +8,11 @@
 //! deterministically without sockets.
 
 use crate::config::field::FieldConfig;
-use crate::field::clock::{unix_now_ns, CentreClock, DeviceClock, PingSample};
+use crate::field::clock::{DeviceClock, PingSample};
 use crate::field::gate::{Admitted, Gate, SessionEvent};
 use crate::field::wire::{encode_to, reject, Key, Reason, Rejection, Role, UNBOUND};
 use crate::runtime::Clock;
+use crate::runtime::{unix_now_ns, CentreClock};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::{ClockSample, DeviceCounts, LinkCounts, Message, RejectedDatagram};
 use std::collections::BTreeMap;

@@ -15,7 +15,6 @@ pub mod realtime;
 pub(crate) mod wire;
 
 pub use capture::{await_devices, probe_clocks, run as capture, Capture, CaptureError};
-pub use clock::CentreClock;
 pub use emulator::{
     emulate, Emulator, EmulatorError, Ending, InMemory, Sockets, Stats as EmulatorStats, WireClock,
     END_MARGIN_NS,

@@ -1,12 +1,15 @@
 //! The clocks a run can be driven by, behind one [`Clock`] trait: [`VirtualClock`] for
 //! simulation and re-execution (time is whatever the event queue says, waiting costs
 //! nothing), [`PacedClock`] for `record --realtime` and `play` (run time at R× the wall
-//! clock), and the Centre's monotonic clock of a capture (`field::clock::CentreClock`).
-//! A clock only tells and waits; it never changes what a run computes.
+//! clock), and [`CentreClock`], the Centre's monotonic clock of a capture and the
+//! emulator's. A clock only tells and waits; it never changes what a run computes.
+//!
+//! This is core's one clock module: the only place in core that reads the wall or the
+//! monotonic clock (clippy.toml disallows the reads elsewhere; docs/RULES.md §3).
 
 use super::stop::StopToken;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// Longest single sleep of a waiting clock: a stop request is noticed at least this often.
 pub const MAX_SLEEP: Duration = Duration::from_millis(50);
@@ -65,6 +68,7 @@ pub struct PacedClock {
 impl PacedClock {
     /// Run time `origin_ns` is due now; later instants at `rate`× real time (`rate` > 0,
     /// checked by the caller against the documented limits).
+    #[allow(clippy::disallowed_methods)] // the clock module: RULES §3
     pub fn new(origin_ns: u64, rate: f64) -> Self {
         PacedClock { start: Instant::now(), origin_ns, rate }
     }
@@ -85,6 +89,46 @@ impl Clock for PacedClock {
     }
 }
 
+/// Unix-epoch time now, ns: the one read of the wall clock (a capture's `origin_unix_ns`).
+pub fn unix_now_ns() -> u64 {
+    #[allow(clippy::disallowed_methods)] // the clock module: RULES §3
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// The Centre's run clock of a capture (and the emulator's): monotonic ns since the origin.
+#[derive(Debug, Clone, Copy)]
+pub struct CentreClock {
+    origin: Instant,
+    origin_unix_ns: u64,
+}
+
+impl CentreClock {
+    /// A clock whose t = 0 is now.
+    #[allow(clippy::disallowed_methods)] // the clock module: RULES §3
+    pub fn start() -> Self {
+        CentreClock { origin: Instant::now(), origin_unix_ns: unix_now_ns() }
+    }
+
+    /// Run time now, ns.
+    pub fn now_ns(&self) -> u64 {
+        self.origin.elapsed().as_nanos() as u64
+    }
+
+    /// The origin as Unix-epoch ns (recorded as `origin_unix_ns`).
+    pub fn origin_unix_ns(&self) -> u64 {
+        self.origin_unix_ns
+    }
+}
+
+impl Clock for CentreClock {
+    fn now_ns(&self) -> u64 {
+        CentreClock::now_ns(self)
+    }
+    fn wait_until(&self, t_ns: u64, stop: &StopToken) -> bool {
+        sleep_until(self.origin + Duration::from_nanos(t_ns), stop)
+    }
+}
+
 /// Sleeps until the wall instant `due`, in slices of at most [`MAX_SLEEP`]; false as soon
 /// as `stop` is requested. The one waiting loop of every wall-clock [`Clock`].
 pub fn sleep_until(due: Instant, stop: &StopToken) -> bool {
@@ -92,6 +136,7 @@ pub fn sleep_until(due: Instant, stop: &StopToken) -> bool {
         if stop.is_requested() {
             return false;
         }
+        #[allow(clippy::disallowed_methods)] // the clock module: RULES §3
         let now = Instant::now();
         if now >= due {
             return true;

@@ -15,7 +15,7 @@ use crate::analysis::metrics::RunMetrics;
 use crate::controller::centre::{Centre, Emitted, Output};
 use crate::controller::input::InputSequence;
 use crate::sink::{Sink, SinkError};
-pub use clock::{Clock, PacedClock, VirtualClock};
+pub use clock::{unix_now_ns, CentreClock, Clock, PacedClock, VirtualClock};
 use formlog_schemas::{CameraMeasurement, CentreInput, Message};
 pub use stack::RunSink;
 pub use stop::StopToken;

@@ -272,10 +272,10 @@ mod tests {
         w.apply_command(0, 0.5, 0.0);
         w.advance_to(100_000_000);
         let v = w.robots()[0].v;
-        assert!((v - 0.5 * (1.0 - (-1.0f64).exp())).abs() < 1e-12, "{v}");
+        assert!((v - 0.5 * (1.0 - libm::exp(-1.0))).abs() < 1e-12, "{v}");
         // Distance: ∫ 0.5(1 − e^{−t/τ}) dt over [0, τ] = 0.5·τ·e^{−1}.
         let dx = w.robots()[0].pose.x - c.robots[0].initial[0];
-        assert!((dx - 0.5 * 0.1 * (-1.0f64).exp()).abs() < 1e-9, "{dx}");
+        assert!((dx - 0.5 * 0.1 * libm::exp(-1.0)).abs() < 1e-9, "{dx}");
     }
 
     #[test]

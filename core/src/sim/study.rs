@@ -156,7 +156,7 @@ mod tests {
     fn stats_by_hand() {
         let s = Stats::of(&[2.0, 4.0, 4.0, 4.0, 5.0, 5.0, 7.0, 9.0]);
         assert_eq!(s.avg, 5.0);
-        assert!((s.std - (32.0f64 / 7.0).sqrt()).abs() < 1e-12);
+        assert!((s.std - libm::sqrt(32.0 / 7.0)).abs() < 1e-12);
     }
 
     #[test]

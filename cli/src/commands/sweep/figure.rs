@@ -390,7 +390,7 @@ fn place_numbers(
                 chart.draw_series([label]).map_err(err)?;
                 // The box's point nearest the marker, relative to it.
                 let near = (0.clamp(r.0 - p.0, r.2 - p.0), 0.clamp(r.1 - p.1, r.3 - p.1));
-                let d = f64::from(near.0).hypot(f64::from(near.1));
+                let d = libm::hypot(f64::from(near.0), f64::from(near.1));
                 if d > 15.0 {
                     // A leader line from the marker's edge to the box.
                     let f = |v: i32| (f64::from(v) * f64::from(MARKER + 1) / d).round() as i32;
@@ -550,7 +550,7 @@ mod tests {
             let (cx, cy, r) = (get("cx"), get("cy"), get("r"));
             for (t, b) in &panel {
                 let (nx, ny) = (cx.clamp(b[0], b[2]), cy.clamp(b[1], b[3]));
-                assert!((nx - cx).hypot(ny - cy) >= r, "{t} {b:?} covers the marker at ({cx}, {cy})");
+                assert!(libm::hypot(nx - cx, ny - cy) >= r, "{t} {b:?} covers the marker at ({cx}, {cy})");
             }
         }
         for size in

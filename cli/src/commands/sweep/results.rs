@@ -195,7 +195,7 @@ pub fn t975(df: u64) -> f64 {
         1..=30 => TABLE[df as usize - 1],
         _ => {
             let (z, n) = (1.959_963_984_540_054_f64, df as f64);
-            let (z3, z5, z7) = (z.powi(3), z.powi(5), z.powi(7));
+            let (z3, z5, z7) = (z * z * z, z * z * z * z * z, z * z * z * z * z * z * z);
             z + (z3 + z) / (4.0 * n)
                 + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
                 + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n * n * n)
@@ -213,8 +213,8 @@ pub fn paired_interval(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     let d: Vec<f64> = a.iter().zip(b).map(|(a, b)| a - b).collect();
     let n = d.len() as f64;
     let mean = d.iter().sum::<f64>() / n;
-    let var = d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    Some((mean, t975(d.len() as u64 - 1) * (var / n).sqrt()))
+    let var = d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
+    Some((mean, t975(d.len() as u64 - 1) * libm::sqrt(var / n)))
 }
 
 /// The point strategy `s`'s intervals are taken against: its Pareto-optimal point of
@@ -357,7 +357,7 @@ mod tests {
         assert!((m - 2.0).abs() < 1e-12 && (h - 12.7062).abs() < 1e-12, "{m} {h}");
         // Differences 1..5: mean 3, std √2.5, error √(2.5/5) = 0.70711, t(4) = 2.7764: 1.96322.
         let (m, h) = paired_interval(&[11.0, 12.0, 13.0, 14.0, 15.0], &[10.0; 5]).unwrap();
-        assert!((m - 3.0).abs() < 1e-12 && (h - 2.7764 * 0.5f64.sqrt()).abs() < 1e-12, "{m} {h}");
+        assert!((m - 3.0).abs() < 1e-12 && (h - 2.7764 * libm::sqrt(0.5)).abs() < 1e-12, "{m} {h}");
         assert!((h - 1.96322).abs() < 1e-5);
         // A constant shift has no spread: the interval is the shift alone.
         assert_eq!(
@@ -434,7 +434,7 @@ mod tests {
         assert!(s.marks[1].x_half.is_none() && s.marks[1].y_half.is_none());
         // Point 0 − point 1: updates −10, −8, −9 (mean −9, std 1, error 1/√3), d_RMS +0.1
         // each run (no spread). t(2) = 4.3027.
-        let h = 4.3027 / 3f64.sqrt();
+        let h = 4.3027 / libm::sqrt(3.0);
         assert!((s.marks[0].x_half.unwrap() - h).abs() < 1e-12);
         assert!(s.marks[0].y_half.unwrap().abs() < 1e-12);
         // Point 2 − point 1: updates 10, 11, 9 (std 1); d_RMS 0.01, 0.02, 0.03 (std 0.01).

@@ -269,7 +269,7 @@ mod tests {
         // The steps between are 10^(1/3): 2.15443469003188e-6 to 15 digits.
         assert_eq!(v[1], 2.15443469003188e-6);
         for w in v.windows(2) {
-            assert!((w[1] / w[0] - 10f64.powf(1.0 / 3.0)).abs() < 1e-12);
+            assert!((w[1] / w[0] - libm::pow(10.0, 1.0 / 3.0)).abs() < 1e-12);
         }
     }
 

@@ -114,7 +114,7 @@ mod tests {
         assert_eq!(r.runs, 2);
         // Mean of 40 and 60; sample std sqrt(((−10)² + 10²) / 1) = 10√2.
         assert_eq!(r.updates.avg, 50.0);
-        assert!((r.updates.std - 10.0 * 2f64.sqrt()).abs() < 1e-12);
+        assert!((r.updates.std - 10.0 * libm::sqrt(2.0)).abs() < 1e-12);
         assert!((r.d_rms_m.avg - 0.3).abs() < 1e-15);
         assert!((r.d_l2_m.avg - 0.6).abs() < 1e-15);
         assert_eq!(r.wireless_messages.avg, 350.0);
