@@ -207,6 +207,38 @@ fn monte_carlo_json_has_averages_and_deviations() {
 }
 
 #[test]
+fn a_study_s_intervals_are_student_t_intervals_of_its_runs() {
+    let v = json_of(&strs(&with(&["compare", "--runs", "5", "--json"], &SHORT)));
+    // Student's t, 97.5 %, 4 degrees of freedom, from a table (the normal's 1.96 would be
+    // 29 % narrower).
+    const T_4: f64 = 2.776445;
+    let mut spread = 0;
+    for s in STRATEGIES {
+        let f = &v["strategies"][s]["formation"];
+        for (runs, avg, interval) in [
+            ("updates_by_run", "updates_avg", "updates_avg_interval"),
+            ("d_rms_m_by_run", "d_rms_avg", "d_rms_avg_interval"),
+        ] {
+            let x: Vec<f64> = f[runs].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            assert_eq!(x.len(), 5, "{s} {runs}");
+            let mean = x.iter().sum::<f64>() / 5.0;
+            let var = x.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / 4.0;
+            let half = T_4 * libm::sqrt(var / 5.0);
+            let (lo, hi) = (f[interval][0].as_f64().unwrap(), f[interval][1].as_f64().unwrap());
+            // The table's t is 4·10⁻⁸ of itself off the exact quantile.
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-7 * half + 1e-12 * mean.abs();
+            assert!(
+                close(lo, mean - half) && close(hi, mean + half),
+                "{s} {interval}: [{lo}, {hi}], by hand {mean} ± {half}"
+            );
+            assert!((f64_at(f, avg) - mean).abs() <= 1e-12 * mean.abs(), "{s} {avg}");
+            spread += usize::from(half > 0.0);
+        }
+    }
+    assert!(spread >= 3, "the runs' initial poses differ, so most intervals have a width");
+}
+
+#[test]
 fn same_seed_gives_identical_output_and_another_seed_other_d_rms() {
     let args = with(&["compare", "--json", "--seed", "7"], &SHORT);
     let a = formlog(&strs(&args));

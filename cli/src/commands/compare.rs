@@ -5,6 +5,7 @@ use super::{load_scenario, parse_strategies};
 use crate::cli::CompareArgs;
 use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
+use formlog_core::analysis::stats;
 use formlog_core::analysis::RunMetrics;
 use formlog_core::config::limits::{MAX_RUNS, MAX_STUDY_ROBOT_TICKS};
 use formlog_core::sim::{self, Stats};
@@ -177,7 +178,7 @@ fn captured_line(s: Strategy, c: &RunMetrics) -> String {
 
 /// The captured run beside the study's mean of its strategy, with the mean's 95 % interval.
 fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u64) -> String {
-    let half = |st: Stats| 1.96 * st.std / libm::sqrt(runs as f64);
+    let half = |st: Stats| stats::mean_half_width(st.std, runs as usize).unwrap_or(f64::INFINITY);
     format!(
         "{}\npredicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m",
         captured_line(s, c),
@@ -428,11 +429,12 @@ pub fn single_table(
     out
 }
 
-/// AVG/STD of a strategy's runs.
+/// AVG/STD of a strategy's runs, and the formation's updates and d_RMS of each run.
 pub struct Summary {
     robots: Vec<(Stats, Stats)>,
     formation: (Stats, Stats),
     wireless: Stats,
+    formation_by_run: (Vec<f64>, Vec<f64>),
 }
 
 impl Summary {
@@ -448,7 +450,12 @@ impl Summary {
         let u: Vec<f64> = runs.iter().map(|m| m.formation.updates as f64).collect();
         let d: Vec<f64> = runs.iter().map(|m| m.formation.d_rms_m).collect();
         let w: Vec<f64> = runs.iter().map(|m| m.wireless_messages as f64).collect();
-        Summary { robots, formation: (Stats::of(&u), Stats::of(&d)), wireless: Stats::of(&w) }
+        Summary {
+            robots,
+            formation: (Stats::of(&u), Stats::of(&d)),
+            wireless: Stats::of(&w),
+            formation_by_run: (u, d),
+        }
     }
 }
 
@@ -460,6 +467,19 @@ fn stats_json(id: Option<usize>, (u, d): &(Stats, Stats)) -> Value {
     v
 }
 
+/// The formation's AVG/STD, each run's values and the 95 % Student t interval of each
+/// average (`null` for a single run).
+fn formation_json(sum: &Summary) -> Value {
+    let (u, d) = &sum.formation_by_run;
+    let interval = |v: &[f64]| stats::mean_interval(v).map(|(m, h)| [m - h, m + h]);
+    let mut v = stats_json(None, &sum.formation);
+    v["updates_by_run"] = json!(u);
+    v["d_rms_m_by_run"] = json!(d);
+    v["updates_avg_interval"] = json!(interval(u));
+    v["d_rms_avg_interval"] = json!(interval(d));
+    v
+}
+
 /// The JSON of a Monte Carlo study (the contract of `compare --runs N --json`).
 pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> Value {
     let mut strategies = Map::new();
@@ -468,7 +488,7 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
             sum.robots.iter().enumerate().map(|(i, st)| stats_json(Some(i), st)).collect();
         strategies.insert(
             s.name().to_string(),
-            json!({"robots": robots, "formation": stats_json(None, &sum.formation),
+            json!({"robots": robots, "formation": formation_json(sum),
                    "wireless_messages": sum.wireless.avg,
                    "wireless_messages_avg": sum.wireless.avg, "wireless_messages_std": sum.wireless.std}),
         );

@@ -1,6 +1,6 @@
 //! What is computed from message streams and recordings: the run metrics, field-level JSON
 //! comparison, channel schemas compared, the two-recording diff, the series of the paper's figures and the
-//! Pareto front of a sweep.
+//! Pareto front of a sweep; and the 95 % intervals of everything formlog estimates ([`stats`]).
 
 mod align;
 pub(crate) mod diff;
@@ -11,6 +11,7 @@ pub(crate) mod pareto;
 pub(crate) mod plotdata;
 pub(crate) mod schemadiff;
 mod spill;
+pub mod stats;
 
 pub use diff::{diff, DiffOptions, DiffReport, FiguresComparison, MetadataDifference};
 pub use explain::why::reason_name;

@@ -2,10 +2,8 @@
 //! the ends of a uniform distribution, a proportion, the camera noise from local fits, a
 //! robot's resting pose. Each gives its value with a 95 % interval (docs/CALIBRATION.md).
 
+use crate::analysis::stats::{self, Z975};
 use nalgebra::{Matrix3, Vector3};
-
-/// The 97.5 % quantile of the standard normal: two-sided 95 % intervals.
-const Z95: f64 = 1.959_963_984_540_054;
 
 /// The ends of a uniform distribution fitted to samples (s).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,7 +63,7 @@ pub fn uniform(samples: &[f64]) -> Option<UniformFit> {
         (fit, range + 2.0 * gap)
     } else {
         let rank = |p: f64, side: f64| {
-            let k = n as f64 * p + side * Z95 * libm::sqrt(n as f64 * p * (1.0 - p));
+            let k = n as f64 * p + side * Z975 * libm::sqrt(n as f64 * p * (1.0 - p));
             at((k / n as f64).clamp(0.0, 1.0))
         };
         let ends = |q01: f64, q99: f64| {
@@ -134,7 +132,7 @@ pub fn uniform_less(samples: &[f64], known: (f64, f64)) -> Option<UniformLess> {
     let own_var = var - (known.1 - known.0) * (known.1 - known.0) / 12.0;
     let se_mean2 = var / nf;
     if own_var <= 0.0 {
-        let half = Z95 * libm::sqrt(se_mean2);
+        let half = Z975 * libm::sqrt(se_mean2);
         let at = middle.max(0.0);
         let interval = ((middle - half).max(0.0), middle + half);
         return Some(UniformLess { min: at, min_interval: interval, max: at, max_interval: interval, n });
@@ -145,7 +143,7 @@ pub fn uniform_less(samples: &[f64], known: (f64, f64)) -> Option<UniformLess> {
     let se_var2 = (m4 - var * var).max(0.0) / nf;
     let cov = m3 / nf;
     let spread = |sign: f64| {
-        Z95 * libm::sqrt((se_mean2 + slope * slope * se_var2 + sign * 2.0 * slope * cov).max(0.0))
+        Z975 * libm::sqrt((se_mean2 + slope * slope * se_var2 + sign * 2.0 * slope * cov).max(0.0))
     };
     let (min, max) = ((middle - half_width).max(0.0), middle + half_width);
     let (lo, hi) = (spread(-1.0), spread(1.0));
@@ -156,23 +154,6 @@ pub fn uniform_less(samples: &[f64], known: (f64, f64)) -> Option<UniformLess> {
         max_interval: (max - hi, max + hi),
         n,
     })
-}
-
-/// A proportion k/n with its Wilson 95 % interval (sound near 0, where losses are).
-pub fn proportion(k: u64, n: u64) -> Option<(f64, f64, f64)> {
-    if n == 0 {
-        return None;
-    }
-    let (k, n) = (k as f64, n as f64);
-    let p = k / n;
-    let z2 = Z95 * Z95;
-    let centre = (p + z2 / (2.0 * n)) / (1.0 + z2 / n);
-    let half = Z95 * libm::sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n)) / (1.0 + z2 / n);
-    // At k = 0 (k = n) the lower (upper) end is 0 (1) exactly; computed, it comes out a
-    // rounding error away, which would exclude a true loss of 0.
-    let lo = if k == 0.0 { 0.0 } else { (centre - half).max(0.0) };
-    let hi = if k == n { 1.0 } else { (centre + half).min(1.0) };
-    Some((p, lo, hi))
 }
 
 /// A standard deviation with its 95 % interval, from a pooled residual sum of squares.
@@ -191,8 +172,7 @@ fn spread(rss: f64, dof: usize) -> Option<Spread> {
         return None;
     }
     let sigma = libm::sqrt(rss / dof as f64);
-    let rel = Z95 / libm::sqrt(2.0 * dof as f64);
-    Some(Spread { sigma, interval: (sigma * (1.0 - rel).max(0.0), sigma * (1.0 + rel)), dof })
+    Some(Spread { sigma, interval: stats::sigma_interval(sigma, dof), dof })
 }
 
 /// Samples per local fit, and the longest span one may cover (s): over 80 ms a robot's
@@ -292,8 +272,8 @@ pub fn resting_pose(
         let (sin, cos) = crate::controller::angle::sin_cos(p.2);
         (s + sin, c + cos)
     });
-    let half_xy = Z95 * sigma_xy / libm::sqrt(n);
-    Some(([x, y, libm::atan2(s, c)], [half_xy, half_xy, Z95 * sigma_theta / libm::sqrt(n)]))
+    let half_xy = Z975 * sigma_xy / libm::sqrt(n);
+    Some(([x, y, libm::atan2(s, c)], [half_xy, half_xy, Z975 * sigma_theta / libm::sqrt(n)]))
 }
 
 #[cfg(test)]
@@ -373,17 +353,6 @@ mod tests {
         assert!((f.tail_ratio - 5.548).abs() < 1e-3, "{f:?}");
     }
 
-    #[test]
-    fn a_proportion_s_interval_is_wilson_s() {
-        // 5 of 100: Wilson's 95 % interval is 0.0215–0.1118 (worked by hand).
-        let (p, lo, hi) = proportion(5, 100).unwrap();
-        assert_eq!(p, 0.05);
-        assert!((lo - 0.02154).abs() < 1e-4 && (hi - 0.11175).abs() < 1e-4, "{lo} {hi}");
-        let (_, lo0, hi0) = proportion(0, 1000).unwrap();
-        // None of 1000: the upper end is z²/(n + z²) = 3.8415/1003.84 = 0.003827.
-        assert!(lo0 == 0.0 && (hi0 - 0.003_827).abs() < 1e-6, "{lo0} {hi0}");
-    }
-
     /// Standard normal draws (Box–Muller on ChaCha8 from a fixed seed).
     fn normals(seed: u64) -> impl FnMut() -> f64 {
         use rand_core::{RngCore, SeedableRng};
@@ -426,6 +395,6 @@ mod tests {
         let (pose, half) = resting_pose(&samples, 0.01, 0.02).unwrap();
         assert!((pose[0] - 1.1).abs() < 1e-12 && (pose[1] - 2.1).abs() < 1e-12);
         assert!((pose[2].abs() - std::f64::consts::PI).abs() < 1e-9, "across ±π: {}", pose[2]);
-        assert!((half[0] - Z95 * 0.01 / libm::sqrt(2.0)).abs() < 1e-15);
+        assert!((half[0] - Z975 * 0.01 / libm::sqrt(2.0)).abs() < 1e-15);
     }
 }

@@ -9,6 +9,7 @@ pub mod estimate;
 pub mod evidence;
 pub mod servo;
 
+use crate::analysis::stats;
 use crate::config::Config;
 use crate::recording::replay::Source;
 use crate::recording::LogError;
@@ -398,10 +399,10 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
     let counts = e.counts.as_ref().expect("checked by calibrate");
     let missing: u64 = counts.devices.iter().map(|d| d.missing).sum();
     let accepted: u64 = counts.devices.iter().map(|d| d.accepted).sum();
-    let up = estimate::proportion(missing, missing + accepted).unwrap_or((0.0, 0.0, 1.0));
+    let up = stats::wilson(missing, missing + accepted).unwrap_or((0.0, 0.0, 1.0));
     let tracked: Vec<_> = e.commands.iter().flatten().filter_map(|c| c.ack.as_ref()).collect();
     let unacked = tracked.iter().filter(|a| a.acked_at_ns.is_none()).count() as u64;
-    let f = estimate::proportion(unacked, tracked.len() as u64).unwrap_or((0.0, 0.0, 1.0));
+    let f = stats::wilson(unacked, tracked.len() as u64).unwrap_or((0.0, 0.0, 1.0));
     let down = |f: f64, up: f64| (1.0 - (1.0 - f) / (1.0 - up)).clamp(0.0, 1.0);
     let world = |up: f64, down: f64| 1.0 - libm::sqrt((1.0 - up) * (1.0 - down));
     let d = (down(f.0, up.0), down(f.1, up.2), down(f.2, up.1));
@@ -446,9 +447,7 @@ fn noise(windows: &[Vec<estimate::Residuals>], cfg: &Config) -> (Parameter, Para
         let pooled = (dof[k] > 0).then(|| libm::sqrt(rss[k] / dof[k] as f64));
         match pooled {
             Some(sigma) => {
-                let rel = 1.96 / libm::sqrt(2.0 * dof[k] as f64);
-                let interval = (sigma * (1.0 - rel), sigma * (1.0 + rel));
-                Parameter::fitted(key, (sigma, interval), dof[k], &method, unit)
+                Parameter::fitted(key, (sigma, stats::sigma_interval(sigma, dof[k])), dof[k], &method, unit)
             }
             None => not_identified(
                 key,

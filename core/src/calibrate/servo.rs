@@ -5,6 +5,7 @@
 //! in turn; each interval by the profile of the sum of squares with the other held).
 
 use super::evidence::Evidence;
+use crate::analysis::stats::{profile_interval, CHI2_1_95};
 use crate::config::Config;
 use crate::sim::devices::Devices;
 
@@ -64,21 +65,16 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
     // τ last, at the final gain: each value then minimizes with the other held.
     log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
     let c_best = path_cost(cfg, &events, libm::exp(log_tau), gain);
-    // Δ(cost)/σ² is χ²₁ near the optimum: 3.84 bounds the 95 % interval.
-    let limit = c_best + 3.84 * sigma_xy * sigma_xy;
+    // Δ(cost)/σ² is χ²₁ near the optimum: its 95 % quantile bounds the 95 % interval.
+    let limit = c_best + CHI2_1_95 * sigma_xy * sigma_xy;
     let by_tau = |t: f64| path_cost(cfg, &events, libm::exp(t), gain);
     let by_gain = |g: f64| path_cost(cfg, &events, libm::exp(log_tau), g);
+    let log_interval = profile_interval(&by_tau, log_tau, (lo, hi), limit);
     Some(ServoFit {
         tau: libm::exp(log_tau),
-        interval: (
-            libm::exp(crossing(&by_tau, log_tau, lo, limit)),
-            libm::exp(crossing(&by_tau, log_tau, hi, limit)),
-        ),
+        interval: (libm::exp(log_interval.0), libm::exp(log_interval.1)),
         gain,
-        gain_interval: (
-            crossing(&by_gain, gain, GAIN_RANGE.0, limit),
-            crossing(&by_gain, gain, GAIN_RANGE.1, limit),
-        ),
+        gain_interval: profile_interval(&by_gain, gain, GAIN_RANGE, limit),
         residual_ratio: c_best / (2.0 * samples as f64) / (sigma_xy * sigma_xy).max(f64::MIN_POSITIVE),
         samples,
     })
@@ -178,22 +174,4 @@ fn golden_minimum(f: &dyn Fn(f64) -> f64, (mut a, mut b): (f64, f64), tolerance:
         }
     }
     (a + b) / 2.0
-}
-
-/// Where `f` rises through `limit` between `from` (below it) and `edge` (bisection); the
-/// edge itself when `f` stays below: the data do not bound that side.
-fn crossing(f: &dyn Fn(f64) -> f64, from: f64, edge: f64, limit: f64) -> f64 {
-    if f(edge) <= limit {
-        return edge;
-    }
-    let (mut inside, mut outside) = (from, edge);
-    for _ in 0..16 {
-        let mid = (inside + outside) / 2.0;
-        if f(mid) <= limit {
-            inside = mid;
-        } else {
-            outside = mid;
-        }
-    }
-    (inside + outside) / 2.0
 }

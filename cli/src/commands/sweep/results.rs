@@ -7,6 +7,7 @@ use super::figure::{self, Figure, Mark, Series};
 use super::plan::Sweep;
 use crate::exit::InputError;
 use crate::files::write_via_partial;
+use formlog_core::analysis::stats::paired_interval;
 use formlog_core::analysis::{best_under, pareto_optimal};
 use formlog_core::sim::{PointResult, Row};
 use serde_json::{json, Map, Value};
@@ -182,41 +183,6 @@ fn figure_title(sweep: &Sweep) -> String {
     format!("Pareto front — {} · {} · {runs}", sweep.scenario_name(), sweep.keys().join(" × "))
 }
 
-/// The 97.5 % quantile of Student's t with `df` degrees of freedom: the table to 30, the
-/// Cornish–Fisher expansion beyond (within 10⁻⁴ of the exact value there).
-pub fn t975(df: u64) -> f64 {
-    const TABLE: [f64; 30] = [
-        12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060, 2.2622, 2.2281, 2.2010, 2.1788,
-        2.1604, 2.1448, 2.1314, 2.1199, 2.1098, 2.1009, 2.0930, 2.0860, 2.0796, 2.0739, 2.0687, 2.0639,
-        2.0595, 2.0555, 2.0518, 2.0484, 2.0452, 2.0423,
-    ];
-    match df {
-        0 => f64::INFINITY,
-        1..=30 => TABLE[df as usize - 1],
-        _ => {
-            let (z, n) = (1.959_963_984_540_054_f64, df as f64);
-            let (z3, z5, z7) = (z * z * z, z * z * z * z * z, z * z * z * z * z * z * z);
-            z + (z3 + z) / (4.0 * n)
-                + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * n * n)
-                + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * n * n * n)
-        }
-    }
-}
-
-/// The mean of the paired differences `a[k] − b[k]` and the half-width of its 95 %
-/// interval (Student t, n − 1 degrees of freedom); `None` for fewer than two pairs or
-/// lists of different lengths.
-pub fn paired_interval(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
-    if a.len() != b.len() || a.len() < 2 {
-        return None;
-    }
-    let d: Vec<f64> = a.iter().zip(b).map(|(a, b)| a - b).collect();
-    let n = d.len() as f64;
-    let mean = d.iter().sum::<f64>() / n;
-    let var = d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
-    Some((mean, t975(d.len() as u64 - 1) * libm::sqrt(var / n)))
-}
-
 /// The point strategy `s`'s intervals are taken against: its Pareto-optimal point of
 /// lowest d_RMS (the earliest of equals), the accurate end of the front.
 fn reference(points: &[PointResult], s: usize, optimal: &[bool]) -> usize {
@@ -350,45 +316,6 @@ pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) ->
 mod tests {
     use super::*;
 
-    #[test]
-    fn paired_intervals_by_hand() {
-        // Differences 1 and 3: mean 2, sample std √2, standard error √2/√2 = 1, t(1) = 12.7062.
-        let (m, h) = paired_interval(&[1.0, 4.0], &[0.0, 1.0]).unwrap();
-        assert!((m - 2.0).abs() < 1e-12 && (h - 12.7062).abs() < 1e-12, "{m} {h}");
-        // Differences 1..5: mean 3, std √2.5, error √(2.5/5) = 0.70711, t(4) = 2.7764: 1.96322.
-        let (m, h) = paired_interval(&[11.0, 12.0, 13.0, 14.0, 15.0], &[10.0; 5]).unwrap();
-        assert!((m - 3.0).abs() < 1e-12 && (h - 2.7764 * libm::sqrt(0.5)).abs() < 1e-12, "{m} {h}");
-        assert!((h - 1.96322).abs() < 1e-5);
-        // A constant shift has no spread: the interval is the shift alone.
-        assert_eq!(
-            paired_interval(&[0.7, 0.5, 0.9], &[0.6, 0.4, 0.8])
-                .map(|(m, h)| ((m * 1e9).round(), (h * 1e9).round())),
-            Some((1e8, 0.0))
-        );
-        assert_eq!(paired_interval(&[1.0], &[0.0]), None);
-        assert_eq!(paired_interval(&[1.0, 2.0], &[0.0]), None);
-    }
-
-    #[test]
-    fn t_quantiles_match_the_tables() {
-        // Student t, 97.5 %, to 6 digits (standard tables): the expansion beyond 30 and the
-        // table at 30 agree with them.
-        for (df, t) in [
-            (1, 12.7062),
-            (20, 2.0860),
-            (30, 2.042272),
-            (31, 2.039513),
-            (40, 2.021075),
-            (60, 2.000298),
-            (120, 1.979930),
-        ] {
-            assert!((t975(df) - t).abs() < 1e-4, "t({df}) = {} not {t}", t975(df));
-        }
-        // Towards the normal 1.959964 from above: z + (z³ + z)/(4ν) = 1.959988 at ν = 10⁵.
-        assert!((t975(100_000) - 1.959988).abs() < 1e-6);
-        assert!(t975(0).is_infinite());
-    }
-
     /// A row of the given runs (their means; the other metrics 0), as a point file holds it.
     fn row(strategy: &str, updates: &[u64], d_rms: &[f64]) -> Row {
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
@@ -433,13 +360,13 @@ mod tests {
         assert_eq!(s.reference, 1);
         assert!(s.marks[1].x_half.is_none() && s.marks[1].y_half.is_none());
         // Point 0 − point 1: updates −10, −8, −9 (mean −9, std 1, error 1/√3), d_RMS +0.1
-        // each run (no spread). t(2) = 4.3027.
-        let h = 4.3027 / libm::sqrt(3.0);
-        assert!((s.marks[0].x_half.unwrap() - h).abs() < 1e-12);
+        // each run (no spread). t(2) = 0.95/√0.04875 = 4.302653.
+        let h = 4.302653 / libm::sqrt(3.0);
+        assert!((s.marks[0].x_half.unwrap() - h).abs() < 1e-6);
         assert!(s.marks[0].y_half.unwrap().abs() < 1e-12);
         // Point 2 − point 1: updates 10, 11, 9 (std 1); d_RMS 0.01, 0.02, 0.03 (std 0.01).
-        assert!((s.marks[2].x_half.unwrap() - h).abs() < 1e-12);
-        assert!((s.marks[2].y_half.unwrap() - 0.01 * h).abs() < 1e-12);
+        assert!((s.marks[2].x_half.unwrap() - h).abs() < 1e-6);
+        assert!((s.marks[2].y_half.unwrap() - 0.01 * h).abs() < 1e-8);
         assert!(s.marks[2].x == 31.0 && (s.marks[2].y - 0.72).abs() < 1e-12);
     }
 
