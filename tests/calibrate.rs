@@ -41,6 +41,48 @@ fn capture(dir: &Path, seconds: u32) -> std::path::PathBuf {
     out
 }
 
+/// fixtures/calibrate/: a stored capture and what calibrating it gives.
+fn stored() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/calibrate")
+}
+
+#[test]
+fn the_stored_capture_calibrates_to_the_stored_world_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("world.toml");
+    // Run beside the capture, so that WORLD.toml's first line names it as stored.
+    let o = formlog()
+        .current_dir(stored())
+        .args(["calibrate", "emulated-periodic.mcap", "--out", world.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let regenerate = "(after a deliberate change, rewrite it as fixtures/calibrate/README.md says)";
+    let expected = std::fs::read_to_string(stored().join("emulated-periodic.world.toml")).unwrap();
+    let written = std::fs::read_to_string(&world).unwrap();
+    if let Some((n, (w, e))) = written.lines().zip(expected.lines()).enumerate().find(|(_, (w, e))| w != e) {
+        panic!("WORLD.toml line {}: {w:?}, stored {e:?} {regenerate}", n + 1);
+    }
+    assert_eq!(written, expected, "WORLD.toml differs in length {regenerate}");
+    let mut report = json(&o);
+    assert_eq!(report["out"], world.to_str().unwrap());
+    report.as_object_mut().unwrap().remove("out");
+    let text = std::fs::read_to_string(stored().join("emulated-periodic.calibration.json")).unwrap();
+    let stored_report: Value = serde_json::from_str(&text).unwrap();
+    // serde_json reads and writes floats round trip, so equal values are equal bits.
+    for (got, want) in
+        report["parameters"].as_array().unwrap().iter().zip(stored_report["parameters"].as_array().unwrap())
+    {
+        assert_eq!(got, want, "{regenerate}");
+    }
+    assert_eq!(report, stored_report, "{regenerate}");
+    // One value typed in, bit for bit: the servo's τ as stored (0.20076220923394125 s).
+    assert_eq!(
+        parameter(&report, "world.servo_tau")["value"].as_f64().unwrap().to_bits(),
+        0x3FC9_B293_7977_5BBB
+    );
+}
+
 fn parameter<'a>(cal: &'a Value, key: &str) -> &'a Value {
     cal["parameters"].as_array().unwrap().iter().find(|p| p["key"] == key).unwrap_or_else(|| panic!("{key}"))
 }
