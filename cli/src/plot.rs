@@ -6,6 +6,7 @@
 //! decentralized red, centralized black, reference green), in `plot` and `compare --plot`.
 
 use formlog_core::analysis::{PlotData, RobotSeries};
+use formlog_core::schemas::RobotId;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::CoordTranslate;
 use plotters::element::DashedPathElement;
@@ -618,7 +619,7 @@ fn inter_event_panel(
     let groups: Vec<u32> =
         if d.events.iter().any(|e| e.2 != 0) { (1..=d.robots.len() as u32).collect() } else { vec![0] };
     for g in groups {
-        let c = if g == 0 { REFERENCE } else { robot_color(g as usize - 1) };
+        let c = RobotId::try_from(g).map_or(REFERENCE, |id| robot_color(id.index()));
         let pts: Vec<(f64, f64)> = d.events.iter().filter(|e| e.2 == g).map(|e| (e.0, e.1)).collect();
         let label = if g == 0 { "formation".to_string() } else { format!("R{g}") };
         chart

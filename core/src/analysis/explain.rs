@@ -236,6 +236,16 @@ impl Run {
     }
 }
 
+/// The id `robot` as given on the command line, if the run at `path` has that robot.
+fn robot_id(path: &Path, cfg: &Config, robot: u32) -> Result<RobotId, ExplainError> {
+    let robots = cfg.robots.len();
+    RobotId::try_from(robot).ok().filter(|id| id.index() < robots).ok_or_else(|| ExplainError::NoRobot {
+        path: path.into(),
+        robot,
+        robots,
+    })
+}
+
 /// Finds the decision of `robot` that `select` names: an index into `decisions.all`, and k.
 pub fn select(
     path: &Path,
@@ -244,11 +254,7 @@ pub fn select(
     robot: u32,
     sel: Select,
 ) -> Result<(usize, usize), ExplainError> {
-    let robots = cfg.robots.len();
-    if robot == 0 || robot as usize > robots {
-        return Err(ExplainError::NoRobot { path: path.into(), robot, robots });
-    }
-    let mine = decisions.of_robot(RobotId::from_index(robot as usize - 1));
+    let mine = decisions.of_robot(robot_id(path, cfg, robot)?);
     let bad_time = |at: f64, why: String| ExplainError::BadTime { path: path.into(), at, why };
     let k = match sel {
         Select::Index(k) if k < mine.len() => k,
@@ -392,7 +398,7 @@ fn command(c: &LoggedCommand) -> Command {
 pub fn explain(path: &Path, cfg: &Config, robot: u32, sel: Select) -> Result<Explanation, ExplainError> {
     let decisions = index::read_decisions(path)?;
     let (_, k) = select(path, cfg, &decisions, robot, sel)?;
-    let id = RobotId::from_index(robot as usize - 1);
+    let id = robot_id(path, cfg, robot)?;
     let mine = decisions.of_robot(id);
     let run = Run::new(cfg);
     let w = want(&decisions, &run, id, &mine, k);
