@@ -488,6 +488,28 @@ fn a_dropped_input_record_is_a_divergence() {
 }
 
 #[test]
+fn formats_2_and_3_are_refused_naming_the_release_that_reads_them_not_a_commit() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = record(dir.path(), "r.mcap", &["--set", "run.duration=1"]);
+    for version in ["2", "3"] {
+        let old = dir.path().join(format!("format-{version}.mcap"));
+        with_run_keys(&f, &old, &[("format_version", version)]);
+        let o = run(&["replay", old.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        let err = stderr(&o);
+        let release = format!("formlog 0.2.0 (its builds of format {version}) reads it");
+        assert!(err.contains(&format!("format_version {version}")) && err.contains(&release), "{err}");
+        let hash_like = |w: &str| {
+            w.len() >= 7
+                && w.chars().all(|c| c.is_ascii_hexdigit())
+                && w.chars().any(|c| c.is_ascii_digit())
+                && w.chars().any(|c| c.is_ascii_alphabetic())
+        };
+        assert!(!err.split(|c: char| !c.is_ascii_alphanumeric()).any(hash_like), "a commit in {err}");
+    }
+}
+
+#[test]
 fn a_format_1_recording_is_refused_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let f = record(dir.path(), "r.mcap", &["--set", "run.duration=2"]);

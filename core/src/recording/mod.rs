@@ -392,10 +392,12 @@ impl EndInfo {
 }
 
 /// The formlog release that reads a recording of an older format: format 1 was 0.1's;
-/// formats 2 and 3 were written by 0.2 before the link topics and `[safety]` of format 4.
+/// formats 2 and 3 were written by 0.2.0 before the link topics and `[safety]` of format
+/// 4, and a build reads only its own format.
 fn reader_of(format_version: u32) -> &'static str {
     match format_version {
         0 | 1 => "0.1",
-        _ => "0.2.0 as of commit b8f4f2f",
+        2 => "0.2.0 (its builds of format 2)",
+        _ => "0.2.0 (its builds of format 3)",
     }
 }
