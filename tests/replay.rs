@@ -488,6 +488,22 @@ fn a_dropped_input_record_is_a_divergence() {
 }
 
 #[test]
+fn a_capture_re_encoded_with_spaces_still_passes_its_safety_stops_through() {
+    let dir = tempfile::tempdir().unwrap();
+    let src =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/calibrate/emulated-periodic.mcap");
+    let spaced = dir.path().join("spaced.mcap");
+    reencoded(&src, &spaced, |topic| topic.ends_with("/cmd_vel"));
+    let stops: Vec<_> = (1..=3)
+        .flat_map(|r| logged_messages(&spaced, &format!("/robot_{r}/cmd_vel")))
+        .filter(|(_, m)| m["stop"] == true)
+        .collect();
+    assert_eq!(stops.len(), 3, "the capture ends with one safety stop per robot");
+    let o = run(&["replay", spaced.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+}
+
+#[test]
 fn formats_2_and_3_are_refused_naming_the_release_that_reads_them_not_a_commit() {
     let dir = tempfile::tempdir().unwrap();
     let f = record(dir.path(), "r.mcap", &["--set", "run.duration=1"]);

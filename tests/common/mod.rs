@@ -95,8 +95,30 @@ pub fn rewrite(
 pub fn rewrite_keeping(
     src: &Path,
     dst: &Path,
+    edit: impl FnMut(&str, u64, &mut Value) -> bool,
+    edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>) -> bool,
+) {
+    rewrite_encoded(src, dst, edit, edit_meta, |_, v| serde_json::to_vec(v).unwrap());
+}
+
+/// A copy of `src` whose messages of a topic for which `pretty` holds are re-encoded as
+/// pretty-printed JSON (`"key": value`, on lines of their own): the same values in other
+/// bytes, as another JSON writer would write them.
+pub fn reencoded(src: &Path, dst: &Path, pretty: impl Fn(&str) -> bool) {
+    let encode = |topic: &str, v: &Value| match pretty(topic) {
+        true => serde_json::to_vec_pretty(v).unwrap(),
+        false => serde_json::to_vec(v).unwrap(),
+    };
+    rewrite_encoded(src, dst, |_, _, _| true, |_, _| true, encode);
+}
+
+/// As [`rewrite_keeping`], each message written as `encode` makes its value (given its topic).
+fn rewrite_encoded(
+    src: &Path,
+    dst: &Path,
     mut edit: impl FnMut(&str, u64, &mut Value) -> bool,
     mut edit_meta: impl FnMut(&str, &mut BTreeMap<String, String>) -> bool,
+    encode: impl Fn(&str, &Value) -> Vec<u8>,
 ) {
     let bytes = std::fs::read(src).unwrap();
     let mut w = mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(dst).unwrap())).unwrap();
@@ -131,7 +153,7 @@ pub fn rewrite_keeping(
                     continue;
                 }
                 let h = mcap::records::MessageHeader { channel_id: *id, ..header };
-                w.write_to_known_channel(&h, &serde_json::to_vec(&v).unwrap()).unwrap();
+                w.write_to_known_channel(&h, &encode(topic, &v)).unwrap();
             }
             mcap::records::Record::Metadata(m) => {
                 let mut m = m;

@@ -386,13 +386,18 @@ pub fn reexecute(src: &Source, sink: &mut dyn Sink) -> Result<ReplayReport, Repl
 /// their parsing can move to the read-ahead thread.
 const PARSED_AHEAD: &[MessageKind] = &[MessageKind::CentreInput, MessageKind::CameraMeasurement];
 
-/// Whether a logged command is a capture's safety stop (parsed only when its bytes say so,
-/// so ordinary commands stay a byte comparison).
+/// Whether a logged command is a capture's safety stop: its `stop` field read (the other
+/// fields skipped), however the JSON is spaced or its keys ordered.
 fn is_safety_stop(path: &Path, channel: &ChannelInfo, data: &[u8]) -> Result<bool, LogError> {
-    if !data.windows(11).any(|w| w == b"\"stop\":true") {
-        return Ok(false);
+    #[derive(serde::Deserialize)]
+    struct Stop {
+        stop: bool,
     }
-    Ok(matches!(parse_message(path, channel, data)?, Message::VelocityCommand(c) if c.stop))
+    match serde_json::from_slice::<Stop>(data) {
+        Ok(s) => Ok(s.stop),
+        // Not a command: parsing it whole says what is wrong with it.
+        Err(_) => parse_message(path, channel, data).map(|_| false),
+    }
 }
 
 /// A counterfactual: why it could not run.
