@@ -13,7 +13,7 @@ mod scenario;
 #[cfg(feature = "tools")]
 pub use scenario::*;
 
-use crate::controller::time::ns_from_secs;
+use crate::controller::time::{ns_from_secs, ns_saturating};
 use limits::*;
 use serde::{Deserialize, Serialize};
 
@@ -532,9 +532,11 @@ impl Config {
     pub fn robot_ticks(&self) -> u64 {
         self.duration_ns() / self.delta_ns() * self.robots.len() as u64
     }
-    /// A validated time in seconds, as ns.
+    /// A time in seconds, as ns: exact for a validated configuration's times; one built by
+    /// hand that [`Config::validate`] would refuse gets saturated values (negative and NaN
+    /// times are 0), never a panic.
     pub fn ns(&self, secs: f64) -> u64 {
-        ns_from_secs(secs).expect("validated config time")
+        ns_saturating(secs)
     }
 }
 
@@ -578,6 +580,16 @@ mod seed {
 #[cfg(all(test, feature = "tools"))]
 mod tests {
     use super::*;
+
+    #[test]
+    fn times_of_a_configuration_built_by_hand_convert_without_panicking() {
+        let mut cfg = load("paper-lab", &[]).unwrap();
+        assert_eq!(cfg.ns(cfg.delays.tau_s), 70_000_000, "paper-lab's τ_s is 70 ms");
+        cfg.delays.tau_s = -0.07;
+        cfg.controller.t_min = f64::NAN;
+        assert!(cfg.validate().is_err());
+        assert_eq!((cfg.ns(cfg.delays.tau_s), cfg.ns(cfg.controller.t_min)), (0, 0));
+    }
 
     #[test]
     fn validate_names_the_key_and_the_problem() {

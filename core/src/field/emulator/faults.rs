@@ -4,7 +4,7 @@
 //! Loss and the channel's own delay are [`crate::sim::devices::Devices::transmit`]'s.
 
 use crate::config::field::FaultsConfig;
-use crate::controller::time::ns_from_secs;
+use crate::controller::time::ns_saturating;
 use crate::sim::noise::{DrawKey, Noise, Stream};
 
 /// One datagram as it will be put on the socket: when, and which bytes.
@@ -45,8 +45,10 @@ pub struct Faults {
     pub counts: FaultCounts,
 }
 
+/// A fault's time, ns: exact for a validated `[field.faults]` (times in [0, 1 h]), and
+/// saturated for one built by hand (a negative time is 0), never a panic.
 fn ns(s: f64) -> u64 {
-    ns_from_secs(s).expect("validated: a time in [0, 1 h]")
+    ns_saturating(s)
 }
 
 impl Faults {
@@ -145,6 +147,19 @@ mod tests {
         let (out, next) = f.shape(500, 1_000, b"x".to_vec(), None);
         assert_eq!((out[0].at_ns, next), (1_000, 1_000), "never before the previous datagram");
         assert_eq!(f.counts, FaultCounts::default());
+    }
+
+    #[test]
+    fn faults_built_by_hand_with_negative_times_shape_without_panicking() {
+        let cfg = FaultsConfig {
+            delay: -1.0,
+            jitter: f64::NAN,
+            reorder: 1.0,
+            reorder_hold: -0.5,
+            ..Default::default()
+        };
+        let (out, next) = faults(cfg).shape(1_000, 0, b"x".to_vec(), None);
+        assert_eq!((out[0].at_ns, next), (1_000, 1_000), "every time counted as 0");
     }
 
     #[test]
