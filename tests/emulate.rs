@@ -342,6 +342,13 @@ fn a_command_is_acked_and_moves_the_robot_as_the_unicycle_says() {
     let applied: Vec<(u64, f64)> = cmds.iter().map(|(at, m)| (*at, m["v"].as_f64().unwrap())).collect();
     assert_eq!(applied.len(), 2);
     assert_eq!(applied[1].0 - applied[0].0, 1_000_000_000, "applied exactly 1 s apart");
+    // info counts R1's two applied commands as its updates, and does not claim the
+    // formation made none: its update events were the Centre's, and no Centre ran here.
+    let info = common::stdout(&common::run(&["info", truth.to_str().unwrap()]));
+    let row =
+        |name: &str| info.lines().find(|l| l.trim_start().starts_with(name)).unwrap_or_default().to_string();
+    assert_eq!(row("R1").split_whitespace().nth(1), Some("2"), "{info}");
+    assert_eq!(row("Formation").split_whitespace().nth(1), Some("–"), "{info}");
 }
 
 #[test]

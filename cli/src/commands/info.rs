@@ -4,7 +4,7 @@ use crate::cli::InfoArgs;
 use crate::exit::Code;
 use crate::{out, outln};
 use formlog_core::analysis::RunMetrics;
-use formlog_core::recording::{inspect, truth_metrics, Inspection};
+use formlog_core::recording::{inspect, truth_metrics, Inspection, WorldKind};
 use formlog_schemas::end::FieldReport;
 use serde_json::{json, Value};
 
@@ -144,7 +144,10 @@ fn to_text(file: &str, i: &Inspection) -> String {
         let f = &m.formation;
         out.push_str(&format!(
             "  {:<10}{:>10}{:>12.3}{:>13.3}\n",
-            "Formation", f.updates, f.d_rms_m, f.d_l2_m
+            "Formation",
+            formation_updates(i, m),
+            f.d_rms_m,
+            f.d_l2_m
         ));
         out.push_str(&format!(
             "  {}, updates without a fresh measurement {}\n",
@@ -153,6 +156,15 @@ fn to_text(file: &str, i: &Inspection) -> String {
         ));
     }
     out
+}
+
+/// The formation's updates, or "–" for an emulator's truth file: its robots' updates are
+/// the commands they applied, but the update events are the Centre's, in the capture.
+fn formation_updates(i: &Inspection, m: &RunMetrics) -> String {
+    match i.run.as_ref().map(|r| r.world) {
+        Some(WorldKind::Emulation) => "–".to_string(),
+        _ => m.formation.updates.to_string(),
+    }
 }
 
 /// What the run says of its network: the simulated channel's messages, or for a capture
