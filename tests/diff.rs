@@ -141,7 +141,7 @@ fn old_network_event(s: &mut serde_json::Value) {
 }
 
 #[test]
-fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
+fn a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
@@ -188,7 +188,7 @@ fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
 }
 
 #[test]
-fn issue_6_a_channel_in_one_file_only_is_a_schema_difference() {
+fn a_channel_in_one_file_only_is_a_schema_difference() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
@@ -240,7 +240,7 @@ fn with_heading(src: &std::path::Path, dst: &std::path::Path, theta: f64) {
 }
 
 #[test]
-fn issue_5_headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
+fn headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
     use std::f64::consts::PI;
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
@@ -266,7 +266,7 @@ fn issue_5_headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
 }
 
 #[test]
-fn issue_5_a_heading_a_turn_later_and_a_negated_quaternion_are_the_same() {
+fn a_heading_a_turn_later_and_a_negated_quaternion_are_the_same() {
     use std::f64::consts::TAU;
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);

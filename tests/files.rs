@@ -65,7 +65,7 @@ fn one_line(o: &Output) -> String {
 }
 
 #[test]
-fn issue_4_a_target_that_appears_while_record_runs_is_not_replaced() {
+fn a_target_that_appears_while_record_runs_is_not_replaced() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run.mcap");
     let partial = dir.path().join("run.mcap.partial");
@@ -84,7 +84,7 @@ fn issue_4_a_target_that_appears_while_record_runs_is_not_replaced() {
 }
 
 #[test]
-fn issue_4_two_force_writers_of_one_output_one_wins_the_other_names_the_file() {
+fn two_force_writers_of_one_output_one_wins_the_other_names_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("same.mcap");
     let partial = dir.path().join("same.mcap.partial");
@@ -104,7 +104,7 @@ fn issue_4_two_force_writers_of_one_output_one_wins_the_other_names_the_file() {
 }
 
 #[test]
-fn issue_4_replay_refuses_to_overwrite_its_own_source() {
+fn replay_refuses_to_overwrite_its_own_source() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
     let before = std::fs::read(&src).unwrap();
@@ -130,7 +130,7 @@ fn limited(args: &[&str]) -> Output {
 }
 
 #[test]
-fn issue_4_a_file_size_limit_names_the_output_and_the_os_reason_and_leaves_no_partial() {
+fn a_file_size_limit_names_the_output_and_the_os_reason_and_leaves_no_partial() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=5"]);
     let out = dir.path().join("out.mcap");
@@ -178,7 +178,7 @@ fn an_io_error_is_one_line_naming_the_file_with_each_cause_once() {
 }
 
 #[test]
-fn issue_4_sigterm_and_sighup_during_record_finish_the_file_as_ctrl_c_does() {
+fn sigterm_and_sighup_during_record_finish_the_file_as_ctrl_c_does() {
     let dir = tempfile::tempdir().unwrap();
     for signal in ["-TERM", "-HUP", "-INT"] {
         let out = dir.path().join(format!("run{signal}.mcap"));
@@ -194,7 +194,7 @@ fn issue_4_sigterm_and_sighup_during_record_finish_the_file_as_ctrl_c_does() {
 }
 
 #[test]
-fn issue_4_ctrl_c_during_replay_or_recover_out_leaves_no_partial() {
+fn ctrl_c_during_replay_or_recover_out_leaves_no_partial() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=120"]);
     let out = dir.path().join("out.mcap");
@@ -232,7 +232,7 @@ fn printing_verbs(src: &Path, out: &Path) -> Vec<Vec<String>> {
 }
 
 #[test]
-fn issue_4_a_full_stdout_is_one_error_line_and_exit_2() {
+fn a_full_stdout_is_one_error_line_and_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
     for args in printing_verbs(&src, &dir.path().join("fixed.mcap")) {
@@ -244,7 +244,7 @@ fn issue_4_a_full_stdout_is_one_error_line_and_exit_2() {
 }
 
 #[test]
-fn issue_4_a_closed_pipe_ends_quietly() {
+fn a_closed_pipe_ends_quietly() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
     for args in printing_verbs(&src, &dir.path().join("fixed.mcap")) {

@@ -25,7 +25,7 @@ fn assert_no_output(out: &Path) {
 }
 
 #[test]
-fn issue_2_sizes_on_the_command_line_are_refused_before_work_starts() {
+fn sizes_on_the_command_line_are_refused_before_work_starts() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r.mcap");
     let out_s = out.to_str().unwrap();
@@ -62,7 +62,7 @@ fn issue_2_sizes_on_the_command_line_are_refused_before_work_starts() {
 }
 
 #[test]
-fn issue_2_a_scenario_file_is_capped_before_parsing() {
+fn a_scenario_file_is_capped_before_parsing() {
     let dir = tempfile::tempdir().unwrap();
     let limit = "scenario file is larger than 1048576 bytes (the scenario size limit)";
     assert_refused(&run(&["compare", "--scenario", "/dev/zero"]), &format!("/dev/zero: {limit}"));
@@ -110,7 +110,7 @@ fn doctored(dir: &Path, name: &str, edit: impl Fn(&mut Value)) -> std::path::Pat
 }
 
 #[test]
-fn issue_2_a_recordings_scenario_is_held_to_the_same_limits() {
+fn a_recordings_scenario_is_held_to_the_same_limits() {
     let dir = tempfile::tempdir().unwrap();
     let fine = doctored(dir.path(), "delta.mcap", |s| s["run"]["delta"] = 1e-9.into());
     let crowd = doctored(dir.path(), "crowd.mcap", |s| {
@@ -137,7 +137,7 @@ fn issue_2_a_recordings_scenario_is_held_to_the_same_limits() {
 }
 
 #[test]
-fn issue_3_overflowing_numbers_are_config_errors_and_leave_no_file() {
+fn overflowing_numbers_are_config_errors_and_leave_no_file() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o.mcap");
     let out_s = out.to_str().unwrap();
@@ -160,7 +160,7 @@ fn issue_3_overflowing_numbers_are_config_errors_and_leave_no_file() {
 }
 
 #[test]
-fn issue_7_set_errors_name_the_set_and_the_real_cause() {
+fn set_errors_name_the_set_and_the_real_cause() {
     assert_refused(
         &run(&["compare", "--set", "controller.kv=abc"]),
         "--set controller.kv=abc: invalid type: string \"abc\", expected a number",
@@ -173,7 +173,7 @@ fn issue_7_set_errors_name_the_set_and_the_real_cause() {
 }
 
 #[test]
-fn issue_7_radius_without_runs_is_an_error() {
+fn radius_without_runs_is_an_error() {
     assert_refused(
         &run(&["compare", "--radius", "3"]),
         "--radius: only applies to a study; give --runs N as well (a single comparison starts from the scenario's poses)",
@@ -181,7 +181,7 @@ fn issue_7_radius_without_runs_is_an_error() {
 }
 
 #[test]
-fn issue_7_every_u64_seed_is_accepted() {
+fn every_u64_seed_is_accepted() {
     let dir = tempfile::tempdir().unwrap();
     let max = u64::MAX.to_string();
     let o = run(&["compare", "--seed", &max, "--set", "run.duration=1", "--json"]);
@@ -198,7 +198,7 @@ fn issue_7_every_u64_seed_is_accepted() {
 }
 
 #[test]
-fn issue_3_plot_of_an_absurd_pose_finishes() {
+fn a_plot_of_an_absurd_pose_finishes() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
     let dst = dir.path().join("far.mcap");

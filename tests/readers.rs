@@ -34,7 +34,7 @@ fn reading_verbs(f: &Path, out: &Path) -> Vec<Vec<String>> {
 }
 
 #[test]
-fn issue_5_files_of_8_to_36_bytes_are_truncated_for_every_verb() {
+fn files_of_8_to_36_bytes_are_truncated_for_every_verb() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
     let bytes = std::fs::read(&src).unwrap();
@@ -76,7 +76,7 @@ fn json_channel_file(path: &Path, payloads: &[&[u8]]) {
 }
 
 #[test]
-fn issue_5_cat_ndjson_keeps_one_object_per_line_and_refuses_non_json_payloads() {
+fn cat_ndjson_keeps_one_object_per_line_and_refuses_non_json_payloads() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("x.mcap");
     json_channel_file(&f, &[b"{\"a\":\n 1}", b"{\"b\": [1,\r\n2], \"s\": \"x\\ny\"}"]);
@@ -111,7 +111,7 @@ fn sequenced(path: &Path) -> Vec<(String, u64, u32, Vec<u8>)> {
 }
 
 #[test]
-fn issue_5_recover_reads_an_lz4_compressed_recording() {
+fn recover_reads_an_lz4_compressed_recording() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=3"]);
     let lz4 = dir.path().join("lz4.mcap");
@@ -131,7 +131,7 @@ fn issue_5_recover_reads_an_lz4_compressed_recording() {
 }
 
 #[test]
-fn issue_5_recover_keeps_the_original_sequence_numbers_after_a_lost_chunk() {
+fn recover_keeps_the_original_sequence_numbers_after_a_lost_chunk() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=4"]);
     let mut bytes = std::fs::read(&src).unwrap();
@@ -167,7 +167,7 @@ fn concatenated(dir: &Path, name: &str, a: &Path, tail: &[u8]) -> PathBuf {
 }
 
 #[test]
-fn issue_5_two_concatenated_recordings_or_trailing_bytes_are_reported_by_every_verb() {
+fn two_concatenated_recordings_or_trailing_bytes_are_reported_by_every_verb() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = record(dir.path(), "b.mcap", &["--set", "run.duration=3", "--seed", "2"]);
@@ -224,7 +224,7 @@ fn issue_5_two_concatenated_recordings_or_trailing_bytes_are_reported_by_every_v
 }
 
 #[test]
-fn issue_7_cat_start_after_the_end_is_an_error_naming_the_duration() {
+fn cat_start_after_the_end_is_an_error_naming_the_duration() {
     let dir = tempfile::tempdir().unwrap();
     // 2 s from the first update at 0.24 s, truth every Δ = 10 ms from 0: the last truth
     // sample is at 2.23 s.

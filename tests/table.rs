@@ -48,17 +48,17 @@ fn assert_fits_and_aligns(args: &[&str], strategies: usize) {
 }
 
 #[test]
-fn issue_table1_header_aligns_with_rows_within_100_columns_paper_lab() {
+fn table_1_header_aligns_with_rows_within_100_columns_paper_lab() {
     assert_fits_and_aligns(&[], 3);
 }
 
 #[test]
-fn issue_table1_header_aligns_with_rows_within_100_columns_paper_sim() {
+fn table_1_header_aligns_with_rows_within_100_columns_paper_sim() {
     assert_fits_and_aligns(&["--scenario", "paper-sim"], 3);
 }
 
 #[test]
-fn issue_table1_aligns_with_a_subset_of_strategies() {
+fn table_1_aligns_with_a_subset_of_strategies() {
     assert_fits_and_aligns(&["--strategies", "decentralized,periodic", "--set", "run.duration=5"], 2);
 }
 
