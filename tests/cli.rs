@@ -137,7 +137,7 @@ fn compare_json_has_the_documented_keys() {
         // Over a run of T s, d_L2 ≤ d_RMS·√T_run (equal for constant error; T_run is the
         // duration plus the lead before the first update, under 1 s).
         for r in robots {
-            assert!(f64_at(r, "d_l2_m") <= f64_at(r, "d_rms_m") * 6.0f64.sqrt(), "{s}");
+            assert!(f64_at(r, "d_l2_m") <= f64_at(r, "d_rms_m") * libm::sqrt(6.0), "{s}");
         }
         assert!(u64_at(st, "wireless_messages") > 0);
         assert!(u64_at(st, "lost_messages") <= u64_at(st, "wireless_messages"));
@@ -204,6 +204,38 @@ fn monte_carlo_json_has_averages_and_deviations() {
     }
     // Random initial poses: the d_RMS of the runs differ.
     assert!(f64_at(&p["formation"], "d_rms_std") > 0.0);
+}
+
+#[test]
+fn a_study_s_intervals_are_student_t_intervals_of_its_runs() {
+    let v = json_of(&strs(&with(&["compare", "--runs", "5", "--json"], &SHORT)));
+    // Student's t, 97.5 %, 4 degrees of freedom, from a table (the normal's 1.96 would be
+    // 29 % narrower).
+    const T_4: f64 = 2.776445;
+    let mut spread = 0;
+    for s in STRATEGIES {
+        let f = &v["strategies"][s]["formation"];
+        for (runs, avg, interval) in [
+            ("updates_by_run", "updates_avg", "updates_avg_interval"),
+            ("d_rms_m_by_run", "d_rms_avg", "d_rms_avg_interval"),
+        ] {
+            let x: Vec<f64> = f[runs].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            assert_eq!(x.len(), 5, "{s} {runs}");
+            let mean = x.iter().sum::<f64>() / 5.0;
+            let var = x.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / 4.0;
+            let half = T_4 * libm::sqrt(var / 5.0);
+            let (lo, hi) = (f[interval][0].as_f64().unwrap(), f[interval][1].as_f64().unwrap());
+            // The table's t is 4·10⁻⁸ of itself off the exact quantile.
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-7 * half + 1e-12 * mean.abs();
+            assert!(
+                close(lo, mean - half) && close(hi, mean + half),
+                "{s} {interval}: [{lo}, {hi}], by hand {mean} ± {half}"
+            );
+            assert!((f64_at(f, avg) - mean).abs() <= 1e-12 * mean.abs(), "{s} {avg}");
+            spread += usize::from(half > 0.0);
+        }
+    }
+    assert!(spread >= 3, "the runs' initial poses differ, so most intervals have a width");
 }
 
 #[test]

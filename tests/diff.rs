@@ -141,7 +141,7 @@ fn old_network_event(s: &mut serde_json::Value) {
 }
 
 #[test]
-fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
+fn a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
@@ -188,7 +188,7 @@ fn issue_6_a_schema_difference_is_a_difference_unless_schemas_are_ignored() {
 }
 
 #[test]
-fn issue_6_a_channel_in_one_file_only_is_a_schema_difference() {
+fn a_channel_in_one_file_only_is_a_schema_difference() {
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);
     let b = dir.path().join("b.mcap");
@@ -212,7 +212,7 @@ const EPS: f64 = 1e-3;
 
 /// A planar heading as a quaternion, as `foxglove::Pose::planar` writes it.
 fn planar(theta: f64) -> serde_json::Value {
-    serde_json::json!({"x": 0.0, "y": 0.0, "z": (theta / 2.0).sin(), "w": (theta / 2.0).cos()})
+    serde_json::json!({"x": 0.0, "y": 0.0, "z": libm::sin(theta / 2.0), "w": libm::cos(theta / 2.0)})
 }
 
 /// A copy of `src` whose 10th R1 truth heading is `theta` and whose 10th /viz/truth
@@ -240,7 +240,7 @@ fn with_heading(src: &std::path::Path, dst: &std::path::Path, theta: f64) {
 }
 
 #[test]
-fn issue_5_headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
+fn headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
     use std::f64::consts::PI;
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=2"]);
@@ -266,7 +266,7 @@ fn issue_5_headings_either_side_of_pi_differ_by_twice_epsilon_not_by_a_turn() {
 }
 
 #[test]
-fn issue_5_a_heading_a_turn_later_and_a_negated_quaternion_are_the_same() {
+fn a_heading_a_turn_later_and_a_negated_quaternion_are_the_same() {
     use std::f64::consts::TAU;
     let dir = tempfile::tempdir().unwrap();
     let a = record(dir.path(), "a.mcap", &["--set", "run.duration=2"]);

@@ -29,6 +29,7 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
         SessionOptions::new(Threading::Pipelined { batch }).tapped(live.as_ref().map(LiveView::tap));
     let mut session = Session::start(&a.out, file, &cfg, &info, options)?;
     let bar = progress_bar(cfg.duration_ns() / cfg.delta_ns(), "recording", false);
+    #[allow(clippy::disallowed_methods)] // the wall time of the stderr report: RULES §3
     let started = Instant::now();
     let delta_ns = cfg.delta_ns();
     let mut show = |now_ns: u64| {

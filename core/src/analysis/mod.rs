@@ -1,7 +1,8 @@
 //! What is computed from recordings, above the recording layer: channel schemas compared,
 //! the two-recording diff, the alignment of two runs, `explain`, the Pareto front of a
 //! sweep. The run metrics and figure series it re-exports live in [`crate::metrics`], below
-//! the runtime that counts them; JSON comparison in the recording layer.
+//! the runtime that counts them; JSON comparison in the recording layer; and the
+//! 95 % intervals of everything formlog estimates ([`stats`]).
 
 mod align;
 pub(crate) mod diff;
@@ -9,6 +10,7 @@ pub(crate) mod explain;
 pub(crate) mod pareto;
 pub(crate) mod schemadiff;
 mod spill;
+pub mod stats;
 
 pub use crate::metrics::plotdata::{PlotData, RobotSeries};
 pub use crate::metrics::{FormationMetrics, MetricsAccumulator, RobotMetrics, RunMetrics};
