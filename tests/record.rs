@@ -122,8 +122,10 @@ fn re_recording_is_byte_identical_and_overwrite_needs_force() {
     let o = run(&["record", "--out", a.to_str().unwrap(), "--strategy", "fast"]);
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
-    assert!(e.contains("invalid value 'fast' for '--strategy <STRATEGY>'"), "{e}");
-    assert!(e.contains("[possible values: periodic, centralized, decentralized]"), "{e}");
+    assert_eq!(
+        e,
+        "formlog: --strategy: invalid value `fast`; allowed: periodic, centralized, decentralized\n"
+    );
 }
 
 #[test]

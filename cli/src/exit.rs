@@ -51,3 +51,26 @@ pub fn causes_line(err: &(dyn std::error::Error + 'static)) -> String {
         .join(": ")
         .replace('\n', " ")
 }
+
+/// Ends the process on a command line clap refused. A value outside an argument's allowed
+/// set (a strategy, a noise model, a number) gets the project's one line, `formlog: FLAG:
+/// invalid value `V`; allowed: …`, exit 2; help, the version and other usage errors are
+/// clap's own text and exit code.
+pub fn usage_error(e: clap::Error) -> ! {
+    use clap::error::{ContextKind, ContextValue, ErrorKind};
+    if e.kind() != ErrorKind::InvalidValue {
+        e.exit()
+    }
+    let text = |kind| match e.get(kind) {
+        Some(ContextValue::String(s)) => s.clone(),
+        Some(ContextValue::Strings(v)) => v.join(", "),
+        _ => String::new(),
+    };
+    // `--strategy <STRATEGY>` names the flag as the user typed it: its first word.
+    let flag = text(ContextKind::InvalidArg);
+    let flag = flag.split_whitespace().next().unwrap_or_default();
+    let allowed = text(ContextKind::ValidValue);
+    let allowed = if allowed.is_empty() { String::new() } else { format!("; allowed: {allowed}") };
+    eprintln!("formlog: {flag}: invalid value `{}`{allowed}", text(ContextKind::InvalidValue));
+    std::process::exit(Code::Error as i32)
+}

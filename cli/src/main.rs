@@ -18,7 +18,7 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args = cli::Cli::parse();
+    let args = cli::Cli::try_parse().unwrap_or_else(|e| exit::usage_error(e));
     interrupt::install();
     match commands::dispatch(args) {
         Ok(code) => ExitCode::from(code as u8),
