@@ -521,3 +521,39 @@ fn with_no_centre_answering_emulate_ends_after_its_wait_with_one_line() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(stderr(&o).trim(), "formlog: --wait 0: must be in (0, 600] seconds");
 }
+
+/// Without --scenario, capture and emulate run field-loopback (the built-in scenario with a
+/// `[field]`), and their help says so; `record` keeps paper-lab.
+#[test]
+fn capture_and_emulate_default_to_the_scenario_with_a_field_section() {
+    let sets = common::free_ports();
+    let with_sets = |verb: &str, extra: &[&str]| {
+        let mut a = vec![verb];
+        for s in &sets {
+            a.extend(["--set", s.as_str()]);
+        }
+        a.extend_from_slice(extra);
+        common::run(&a)
+    };
+    let o = with_sets("emulate", &["--wait", "0.3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("of the 7 devices of scenario field-loopback"), "{}", stderr(&o));
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c.mcap");
+    let o =
+        with_sets("capture", &["--strategy", "centralized", "--out", out.to_str().unwrap(), "--wait", "0.3"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = stderr(&o);
+    assert!(
+        err.contains("no hello from camera_1, camera_2, camera_3, camera_4, robot_1, robot_2, robot_3"),
+        "{err}"
+    );
+    assert!(!err.contains("no [field] section"), "{err}");
+    for verb in ["capture", "emulate"] {
+        let help = common::stdout(&common::run(&[verb, "--help"]));
+        let line = help.lines().find(|l| l.trim_start().starts_with("--scenario")).unwrap();
+        assert!(line.ends_with("[default: field-loopback]"), "{verb}: {line}");
+    }
+    let help = common::stdout(&common::run(&["record", "--help"]));
+    assert!(help.contains("[default: paper-lab]"), "{help}");
+}

@@ -373,10 +373,6 @@ fn port_of(set: &str) -> u16 {
 
 #[test]
 fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_devices() {
-    if std::env::var_os("FORMLOG_NO_PYTHON").is_some() {
-        eprintln!("FORMLOG_NO_PYTHON is set: the Python camera is not tried");
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let mut sets = free_ports();
     let (centre, camera_1) = (port_of(&sets[0]), port_of(&sets[1]));
@@ -387,7 +383,7 @@ fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_device
         .arg(&script)
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python3 runs (set FORMLOG_NO_PYTHON=1 on a machine without it)");
+        .expect("python3 runs (the tests need it: this camera, and rosbags' environment)");
     // A failed assert must not leave the camera running (it gives up only after an hour).
     let mut python = KillOnDrop(python);
     let emulator = spawn(&field_args("emulate", &sets, &["--without", "camera_1", "--json"]));

@@ -17,7 +17,13 @@
 //!   `fixtures/` (linked), which the README names. `CI` is unset: `golden bless` refuses it.
 //! - Continuation lines (`\` at the end) make one command; comment lines are left out; the
 //!   GitHub and GitLab YAML is not sh and is not run.
+//! - `formlog capture` and `formlog emulate` (on field-loopback, the only scenario with a
+//!   `[field]` the README uses) get `--set`s moving the Centre and every device to free
+//!   ports, the same for the whole test: field-loopback's fixed ports (17800–17823) may
+//!   be held by another program, or by another run of this test. bench/bare_machine.sh
+//!   runs this test with every one of them held by another process.
 
+use crate::common;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -117,6 +123,48 @@ fn step(written: &str) -> Option<Step> {
         })
         .unwrap_or(0);
     Some(Step { written: written.to_string(), run, background, expected })
+}
+
+/// `run` with the `--set`s of `ports` (tests/common `free_ports`) appended, when it is a
+/// capture or an emulation; otherwise `run` as it is.
+fn on_free_ports(run: &str, ports: &[String]) -> String {
+    if !(run.starts_with("formlog capture ") || run.starts_with("formlog emulate ")) {
+        return run.to_string();
+    }
+    let scenario = run.split("--scenario ").nth(1).map(|rest| rest.split_whitespace().next().unwrap());
+    assert!(
+        matches!(scenario, None | Some("field-loopback")) && !run.contains(['|', ';', '&']),
+        "README.md: `{run}`: the free-port rule knows one command on field-loopback, nothing else"
+    );
+    let sets: Vec<String> = ports.iter().map(|p| format!("--set '{p}'")).collect();
+    format!("{run} {}", sets.join(" "))
+}
+
+#[test]
+fn captures_and_emulations_run_on_free_ports_covering_every_field_loopback_address() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let scenario = std::fs::read_to_string(format!("{root}/fixtures/field-loopback.toml")).unwrap();
+    let field: toml::Value = toml::from_str(&scenario).unwrap();
+    let field = &field["field"];
+    // Every address of the scenario's [field], by the key `--set` names it with.
+    let mut fixed = vec![("field.centre".to_string(), field["centre"].as_str().unwrap().to_string())];
+    for kind in ["cameras", "robots"] {
+        for (i, d) in field[kind].as_array().unwrap().iter().enumerate() {
+            fixed.push((format!("field.{kind}.{i}.addr"), d["addr"].as_str().unwrap().to_string()));
+        }
+    }
+    let ports = common::free_ports();
+    let run = on_free_ports("formlog capture --scenario field-loopback --out c.mcap", &ports);
+    for (key, addr) in &fixed {
+        let set = run.split("--set '").find(|s| s.starts_with(&format!("{key}=")));
+        let set = set.unwrap_or_else(|| panic!("{key} ({addr}) is not moved: {run}"));
+        let port: u16 = set.rsplit(':').next().unwrap().trim_end_matches(['"', '\'', ' ']).parse().unwrap();
+        let fixed_port: u16 = addr.rsplit(':').next().unwrap().parse().unwrap();
+        assert!(!(17800..=17823).contains(&port), "{key} stays on a fixed port: {run}");
+        assert_ne!(port, fixed_port, "{key}");
+    }
+    assert_eq!(run.matches("--set").count(), fixed.len(), "{run}");
+    assert_eq!(on_free_ports("formlog info capture.mcap", &ports), "formlog info capture.mcap");
 }
 
 #[test]
@@ -235,11 +283,12 @@ fn every_readme_command_runs_as_written_twice_in_one_directory() {
     let blocks = sh_blocks(&readme);
     let mut skipped = Vec::new();
     let mut steps: Vec<Vec<Step>> = Vec::new();
+    let ports = common::free_ports();
     for block in &blocks {
         let mut kept = Vec::new();
         for c in block {
             match step(c) {
-                Some(s) => kept.push(s),
+                Some(s) => kept.push(Step { run: on_free_ports(&s.run, &ports), ..s }),
                 None => skipped.push(c.clone()),
             }
         }

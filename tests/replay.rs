@@ -247,6 +247,27 @@ fn plots_are_drawn_for_every_strategy() {
     for s in ["periodic command", "centralized command", "decentralized command"] {
         assert!(svg.contains(s), "{s}");
     }
+    // The figures compare wrote are not replaced by plot's, nor by compare's own, without
+    // --force (one line naming every figure held); with it they are.
+    let periodic = dir.path().join("periodic.mcap");
+    let held = format!(
+        "formlog: {}: already holds trajectories.svg, velocities.svg, lyapunov.svg; pass --force to overwrite them\n",
+        figs.display()
+    );
+    for again in [
+        vec!["plot", periodic.to_str().unwrap(), "--out", figs.to_str().unwrap()],
+        vec!["compare", "--set", "run.duration=5", "--plot", figs.to_str().unwrap()],
+    ] {
+        let o = run(&again);
+        assert_eq!((o.status.code(), stderr(&o)), (Some(2), held.clone()), "{again:?}");
+        assert_eq!(std::fs::read_to_string(figs.join("velocities.svg")).unwrap(), svg, "{again:?}");
+    }
+    let o = run(&["plot", periodic.to_str().unwrap(), "--out", figs.to_str().unwrap(), "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let replaced = std::fs::read_to_string(figs.join("velocities.svg")).unwrap();
+    assert!(!replaced.contains("decentralized command"), "plot --force drew the one run");
+    let o = run(&["compare", "--set", "run.duration=5", "--force"]);
+    assert_eq!(o.status.code(), Some(2), "--force without --plot is a usage error");
 }
 
 /// The messages of a recording on `topic`, decoded, with their log times.

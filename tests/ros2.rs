@@ -5,8 +5,8 @@
 //! The expected values are stated here again from the recording's JSON, not computed by
 //! the exporter's code.
 //!
-//! The rosbags cases need `python3` with `pip install rosbags` (`.ci/run` installs it);
-//! on a machine without Python, `FORMLOG_NO_PYTHON=1` skips them, saying so.
+//! The rosbags cases run it in the tests' own pinned environment (tests/common/python.rs:
+//! made under target/ on first use, from the package registry); they need `python3`.
 
 use crate::common;
 use common::*;
@@ -136,28 +136,9 @@ fn the_interface_package_builds_every_msg_file_it_ships() {
 
 // ---- The third-party peer.
 
-/// False (with a line saying so) when `FORMLOG_NO_PYTHON` is set; otherwise rosbags must
-/// be importable, or the test fails saying how to install it.
-fn rosbags_available() -> bool {
-    if std::env::var_os("FORMLOG_NO_PYTHON").is_some() {
-        eprintln!("FORMLOG_NO_PYTHON is set: the rosbags checks are not run");
-        return false;
-    }
-    let o = Command::new("python3")
-        .args(["-c", "import rosbags"])
-        .output()
-        .expect("python3 runs (set FORMLOG_NO_PYTHON=1 on a machine without it)");
-    assert!(
-        o.status.success(),
-        "rosbags is missing: pip install rosbags ({})",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    true
-}
-
 /// What rosbags reads in the bag (tests/rosbags_read.py).
 fn rosbags_read(bag: &Path) -> Value {
-    let o = Command::new("python3")
+    let o = Command::new(common::python::rosbags_python())
         .arg(repo().join("tests/rosbags_read.py"))
         .arg(bag)
         .arg(msg_dir())
@@ -415,9 +396,6 @@ fn check_with_rosbags(recording: &Path, bag: &Path, extra: &[&str], origin: u64)
 
 #[test]
 fn a_simulated_run_decodes_with_rosbags_to_the_recordings_values() {
-    if !rosbags_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let rec = record(dir.path(), "run.mcap", &["--strategy", "periodic", "--set", "run.duration=2"]);
     let read = check_with_rosbags(&rec, &dir.path().join("bag"), &[], 0);
@@ -486,9 +464,6 @@ fn with_rejected_input(src: &Path, dst: &Path) {
 
 #[test]
 fn a_field_runs_stamps_are_unix_time_and_every_formlog_msgs_type_decodes() {
-    if !rosbags_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let rec = record(dir.path(), "run.mcap", &["--strategy", "decentralized", "--set", "run.duration=2"]);
     // The same messages as a field run's would be, with its origin on the Unix epoch.
@@ -514,9 +489,6 @@ fn a_field_runs_stamps_are_unix_time_and_every_formlog_msgs_type_decodes() {
 
 #[test]
 fn a_capture_with_refused_datagrams_and_its_truth_export_and_decode() {
-    if !rosbags_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let mut sets = free_ports();
     sets.extend(["run.duration=2".into(), "field.faults.stranger_period=0.2".into()]);

@@ -3,8 +3,8 @@
 //! TwistStamped commands, with its own CDR) from a simulated run's true poses and
 //! commands; imported onto the run's scenario, its metrics must be the run's (`formlog
 //! info`) within 1 %. Bad bags and mappings get one line naming what is wrong, and leave
-//! nothing. The rosbags cases need `python3` with `pip install rosbags` (`.ci/run`
-//! installs it; FORMLOG_NO_PYTHON=1 skips them, saying so).
+//! nothing. rosbags runs in the tests' own pinned environment
+//! (tests/common/python.rs: made under target/ on first use, from the package registry).
 
 use crate::common;
 use common::*;
@@ -28,14 +28,6 @@ frame = "robot_3"
 cmd_vel = "/robot_3/cmd_vel"
 "#;
 
-fn python_available() -> bool {
-    if std::env::var_os("FORMLOG_NO_PYTHON").is_some() {
-        eprintln!("FORMLOG_NO_PYTHON is set: the rosbags import checks are not run");
-        return false;
-    }
-    true
-}
-
 /// A bag rosbags writes from a simulated `strategy` run of 20 s, with its map; the run.
 fn lab_bag(dir: &Path, strategy: &str) -> (PathBuf, PathBuf, PathBuf) {
     let run_file =
@@ -46,8 +38,13 @@ fn lab_bag(dir: &Path, strategy: &str) -> (PathBuf, PathBuf, PathBuf) {
     std::fs::write(&ndjson, &o.stdout).unwrap();
     let bag = dir.join(format!("{strategy}_bag"));
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/rosbags_write.py");
-    let o =
-        Command::new("python3").arg(script).arg(&ndjson).arg(&bag).arg(START_S.to_string()).output().unwrap();
+    let o = Command::new(common::python::rosbags_python())
+        .arg(script)
+        .arg(&ndjson)
+        .arg(&bag)
+        .arg(START_S.to_string())
+        .output()
+        .unwrap();
     assert!(o.status.success(), "rosbags could not write the bag: {}", String::from_utf8_lossy(&o.stderr));
     let map = dir.join(format!("{strategy}_map.toml"));
     std::fs::write(&map, MAP.replace("STRATEGY", strategy)).unwrap();
@@ -60,9 +57,6 @@ fn close(a: f64, b: f64, what: &str) {
 
 #[test]
 fn a_bag_rosbags_wrote_from_a_run_imports_to_the_run_s_metrics() {
-    if !python_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     for strategy in ["decentralized", "centralized"] {
         let (original, bag, map) = lab_bag(dir.path(), strategy);
@@ -115,9 +109,6 @@ fn a_bag_rosbags_wrote_from_a_run_imports_to_the_run_s_metrics() {
 
 #[test]
 fn bad_bags_and_mappings_get_one_line_naming_what_is_wrong_and_leave_nothing() {
-    if !python_available() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let (_, bag, map) = lab_bag(dir.path(), "periodic");
     let out = dir.path().join("never.mcap");

@@ -15,7 +15,9 @@ use std::path::PathBuf;
                   recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 4 devices lost \
                   (capture: every camera or every robot silent for over 3 s; robots stopped, file valid); 130 interrupted \
                   (Ctrl-C, SIGTERM, SIGHUP; record: the file is valid but ends early).\n\
-                  Start with `formlog compare`; docs/ARCHITECTURE.md explains the rest."
+                  Start with `formlog compare`; `formlog help VERB` explains each verb, and \
+                  `formlog scenario show paper-lab` prints a scenario with every parameter's unit and reason \
+                  (formlog's source has README.md and docs/ besides)."
 )]
 pub struct Cli {
     /// The command to run.
@@ -159,10 +161,16 @@ pub struct PlayArgs {
     pub start: f64,
 }
 
+/// The --scenario of the verbs that talk to devices: only a scenario with a `[field]`
+/// section can be theirs, so theirs is field-loopback unless given.
+const FIELD_SCENARIO_HELP: &str =
+    "A scenario with a [field] section (the devices' addresses): field-loopback or a scenario .toml file [default: field-loopback]";
+
 /// `formlog emulate`.
 #[derive(Debug, Args)]
+#[command(mut_arg("scenario", |a| a.help(FIELD_SCENARIO_HELP)))]
 pub struct EmulateArgs {
-    /// Scenario (with a [field] section, e.g. field-loopback), seed and overrides.
+    /// Scenario (with a [field] section), seed and overrides.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Also record the true poses and the commands as applied (.mcap).
@@ -218,8 +226,9 @@ pub struct RecordArgs {
 
 /// `formlog capture`.
 #[derive(Debug, Args)]
+#[command(mut_arg("scenario", |a| a.help(FIELD_SCENARIO_HELP)))]
 pub struct CaptureArgs {
-    /// Scenario (with a [field] section, e.g. field-loopback), seed and overrides.
+    /// Scenario (with a [field] section), seed and overrides.
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Trigger strategy: periodic, centralized or decentralized.
@@ -375,6 +384,9 @@ pub struct PlotArgs {
     /// Directory to write the SVG figures into (created if missing).
     #[arg(long)]
     pub out: PathBuf,
+    /// Overwrite figures the directory holds already.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `formlog explain`.
@@ -470,9 +482,13 @@ pub struct CompareArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Also write SVG figures overlaying the strategies into this directory.
+    /// Also write SVG figures of the strategies into this directory: trajectories and
+    /// Lyapunov functions side by side, velocity commands overlaid.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    /// With --plot: overwrite figures the directory holds already.
+    #[arg(long, requires = "plot")]
+    pub force: bool,
 }
 
 /// `formlog scenario ...`.

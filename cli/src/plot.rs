@@ -1,7 +1,7 @@
 //! SVG figures like the paper's: trajectories against references with markers every 13 s
 //! (Fig. 4), velocity commands against references (Fig. 5), Lyapunov functions with their
 //! thresholds and a zoom of the first 2 s, and inter-event times (Fig. 6). One run, or
-//! several strategies side by side. As in the paper, colour means robot in Fig. 4 and 6
+//! several strategies: side by side in Fig. 4 and 6, overlaid in Fig. 5. As in the paper, colour means robot in Fig. 4 and 6
 //! (R1 blue, R2 red, R3 black, formation green) and strategy in Fig. 5 (periodic blue,
 //! decentralized red, centralized black, reference green), in `plot` and `compare --plot`.
 
@@ -98,15 +98,14 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> (f64, f64, f64, f64) {
     (x0 - pad(x0, x1), x1 + pad(x0, x1), y0 - pad(y0, y1), y1 + pad(y0, y1))
 }
 
+/// The figures' file names, in the order [`render`] returns them.
+pub const FIGURES: [&str; 3] = ["trajectories.svg", "velocities.svg", "lyapunov.svg"];
+
 /// The figures of one or several runs as (file name, SVG text).
 pub fn render(data: &[PlotData]) -> anyhow::Result<Vec<(&'static str, String)>> {
-    let figures = [
-        ("trajectories.svg", trajectories as fn(&mut String, &[PlotData]) -> anyhow::Result<()>),
-        ("velocities.svg", velocities),
-        ("lyapunov.svg", lyapunov),
-    ];
+    let draws = [trajectories as fn(&mut String, &[PlotData]) -> anyhow::Result<()>, velocities, lyapunov];
     let mut out = Vec::new();
-    for (name, draw) in figures {
+    for (name, draw) in FIGURES.into_iter().zip(draws) {
         let mut svg = String::new();
         draw(&mut svg, data)?;
         out.push((name, svg));
@@ -114,24 +113,41 @@ pub fn render(data: &[PlotData]) -> anyhow::Result<Vec<(&'static str, String)>> 
     Ok(out)
 }
 
-/// Writes the three figures of one run into `dir`; returns their paths.
-pub fn write_run(dir: &Path, data: &PlotData) -> anyhow::Result<Vec<PathBuf>> {
-    write_all(dir, std::slice::from_ref(data))
+/// Writes the three figures of one run into `dir`; returns their paths. Figures `dir`
+/// holds already are refused unless `force`.
+pub fn write_run(dir: &Path, data: &PlotData, force: bool) -> anyhow::Result<Vec<PathBuf>> {
+    write_all(dir, std::slice::from_ref(data), force)
 }
 
-/// Writes the figures of several strategies (one panel or overlay each) into `dir`.
-pub fn write_comparison(dir: &Path, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
-    write_all(dir, data)
+/// Writes the figures of several strategies into `dir`, as [`write_run`] does: the
+/// trajectories and the Lyapunov functions side by side (a panel, or a row, per strategy),
+/// the velocity commands overlaid in one panel per robot.
+pub fn write_comparison(dir: &Path, data: &[PlotData], force: bool) -> anyhow::Result<Vec<PathBuf>> {
+    write_all(dir, data, force)
 }
 
-fn write_all(dir: &Path, data: &[PlotData]) -> anyhow::Result<Vec<PathBuf>> {
+/// Refuses a `dir` that is a file, or that holds any of the [`FIGURES`] when not `force`
+/// (one line naming them).
+pub fn refuse_overwrite(dir: &Path, force: bool) -> Result<(), crate::exit::InputError> {
     if dir.exists() && !dir.is_dir() {
-        let msg = format!(
-            "{}: exists and is not a directory; --out takes a directory for the figures",
+        return Err(crate::exit::InputError(format!(
+            "{}: exists and is not a directory; give a directory for the figures",
             dir.display()
-        );
-        return Err(crate::exit::InputError(msg).into());
+        )));
     }
+    let held: Vec<&str> = FIGURES.into_iter().filter(|f| dir.join(f).exists()).collect();
+    if held.is_empty() || force {
+        return Ok(());
+    }
+    Err(crate::exit::InputError(format!(
+        "{}: already holds {}; pass --force to overwrite them",
+        dir.display(),
+        held.join(", ")
+    )))
+}
+
+fn write_all(dir: &Path, data: &[PlotData], force: bool) -> anyhow::Result<Vec<PathBuf>> {
+    refuse_overwrite(dir, force)?;
     std::fs::create_dir_all(dir)
         .map_err(|e| crate::exit::InputError(format!("{}: cannot create directory: {e}", dir.display())))?;
     let mut out = Vec::new();

@@ -1,5 +1,6 @@
 //! Helpers shared by the end-to-end tests: run the binary, record, rewrite a recording.
 
+pub mod python;
 pub mod schema;
 pub mod svg;
 

@@ -2,7 +2,7 @@
 //! scenario's `[field]` lists, and record everything. On every way out the robots are sent
 //! a stop first.
 
-use super::load_scenario;
+use super::{load_scenario_or, DEFAULT_FIELD_SCENARIO};
 use crate::cli::CaptureArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
@@ -65,7 +65,7 @@ impl Sink for Counting<'_> {
 
 /// Runs the verb.
 pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
-    let cfg = load_scenario(&a.scenario)?;
+    let cfg = load_scenario_or(&a.scenario, DEFAULT_FIELD_SCENARIO)?;
     let strategy: Strategy = a.strategy.parse()?;
     let field = field_of(&cfg)?;
     let wait = wait_of(a.wait)?;

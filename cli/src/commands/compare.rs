@@ -46,6 +46,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     if a.plot.is_some() && a.runs.is_some() {
         return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
     }
+    if let Some(dir) = &a.plot {
+        crate::plot::refuse_overwrite(dir, a.force)?;
+    }
     if a.radius.is_some() && a.runs.is_none() {
         return Err(InputError(
             "--radius: only applies to a study; give --runs N as well (a single comparison starts from the scenario's poses)".into(),
@@ -61,7 +64,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 None => sim::compare(&cfg, &strategies)?,
                 Some(dir) => {
                     let (results, data) = sim::compare_with_plot_data(&cfg, &strategies)?;
-                    crate::plot::write_comparison(dir, &data)?;
+                    crate::plot::write_comparison(dir, &data, a.force)?;
                     results
                 }
             };

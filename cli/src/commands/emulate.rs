@@ -2,7 +2,7 @@
 //! (docs/PROTOCOL.md), optionally recording the truth. The verb only opens files and
 //! sockets and wires flags; the emulator is `formlog_core::field` (`Emulator`, `emulate`).
 
-use super::load_scenario;
+use super::{load_scenario_or, DEFAULT_FIELD_SCENARIO};
 use crate::cli::EmulateArgs;
 use crate::exit::Code;
 use crate::exit::InputError;
@@ -30,7 +30,7 @@ pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
         let allowed = format!("1–{} (0: the ordinary scheduler)", realtime::MAX_PRIORITY);
         return Err(InputError(format!("--rt-priority {}: allowed {allowed}", a.rt_priority)).into());
     }
-    let cfg = load_scenario(&a.scenario)?;
+    let cfg = load_scenario_or(&a.scenario, DEFAULT_FIELD_SCENARIO)?;
     let wait_ns = super::capture::wait_of(a.wait)?.as_nanos() as u64;
     let played = without(&cfg, &a.without)?;
     let field = played.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;

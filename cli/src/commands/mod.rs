@@ -52,11 +52,20 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
 
 /// Loads the scenario with its overrides and seed.
 pub fn load_scenario(a: &ScenarioArgs) -> anyhow::Result<Config> {
+    load_scenario_or(a, formlog_core::config::DEFAULT_SCENARIO)
+}
+
+/// The built-in scenario `capture` and `emulate` run without --scenario: the one with a
+/// `[field]` section (every device on loopback).
+pub const DEFAULT_FIELD_SCENARIO: &str = "field-loopback";
+
+/// Loads the scenario with its overrides and seed, `default` when none is given.
+pub fn load_scenario_or(a: &ScenarioArgs, default: &str) -> anyhow::Result<Config> {
     let mut overrides = a.overrides.clone();
     if let Some(seed) = a.seed {
         overrides.push(format!("run.seed={seed}"));
     }
-    let name = a.scenario.as_deref().unwrap_or(formlog_core::config::DEFAULT_SCENARIO);
+    let name = a.scenario.as_deref().unwrap_or(default);
     Ok(formlog_core::config::load(name, &overrides)?)
 }
 

@@ -11,8 +11,9 @@ use std::path::Path;
 
 /// Runs the verb.
 pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
+    crate::plot::refuse_overwrite(&a.out, a.force)?;
     let data = read(&a.file)?;
-    for path in crate::plot::write_run(&a.out, &data)? {
+    for path in crate::plot::write_run(&a.out, &data, a.force)? {
         crate::outln!("{}", path.display())?;
     }
     Ok(Code::Ok)
