@@ -32,6 +32,8 @@ mod explain;
 mod field;
 #[path = "files.rs"]
 mod files;
+#[path = "first_hour.rs"]
+mod first_hour;
 #[path = "golden.rs"]
 mod golden;
 #[path = "golden_cli.rs"]

@@ -127,6 +127,15 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     assert_eq!(v["sim_to_real"]["updates"].as_f64(), Some(1.0), "{v}");
     let d_rms = v["sim_to_real"]["d_rms_m"].as_f64().unwrap();
     assert!((0.7..1.4).contains(&d_rms), "the twin tracks like the run: {d_rms}");
+    // The table's line says what the ratios are of, with both figures of each.
+    let text = stdout(&run(&["compare", captured.to_str().unwrap()]));
+    let line = text.lines().find(|l| l.starts_with("sim-to-real: ")).unwrap_or_else(|| panic!("{text}"));
+    let updates = own["formation"]["updates"].as_u64().unwrap();
+    let want = format!("made {updates} updates to the capture's {updates} (×1.00)");
+    assert!(line.contains(&want), "{want} in {line}");
+    let own_d = own["formation"]["d_rms_m"].as_f64().unwrap();
+    assert!(line.contains(&format!("to its {own_d:.3} m (×{d_rms:.2})")), "{line}");
+    assert!(line.ends_with("×1.00 would be a twin that predicts the capture exactly"), "{line}");
     // A study of a captured run varies the seed from its poses, and puts the run beside it.
     let o = run(&["compare", captured.to_str().unwrap(), "--runs", "3", "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));

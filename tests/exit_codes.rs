@@ -207,7 +207,16 @@ fn check(code: i32, verb: Option<&str>, dir: &Path, same: &Path, other: &Path) {
             std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
             let o = run(&["recover", s(&cut), "--out", s(&dir.join("part.mcap"))]);
             expect(&o, 3, &case);
-            assert!(stdout(&o).contains("lost: the file is cut at byte"), "{case}: {}", stdout(&o));
+            // One plain line: how many of the file's bytes are lost, from where, and why.
+            let out = stdout(&o);
+            let half = bytes.len() / 2;
+            let line =
+                out.lines().find(|l| l.starts_with("lost: the last ")).unwrap_or_else(|| panic!("{out}"));
+            let words: Vec<&str> = line.split(' ').collect();
+            let (lost, at): (usize, usize) = (words[3].parse().unwrap(), words[10].parse().unwrap());
+            assert_eq!(words[6], format!("{half}"), "{line}");
+            assert!(lost > 0 && lost + at == half, "the lost bytes run from `at` to the end: {line}");
+            assert!(line.contains("are an incomplete record: the file was cut short"), "{line}");
         }
         (4, Some("capture")) => {
             // A capture whose devices all die: the emulator killed a second into the run.

@@ -157,7 +157,7 @@ fn figures_read_like_the_papers() {
     let dir = tempfile::tempdir().unwrap();
     let svg = |log: &str, name: &str| {
         let figs = dir.path().join(log);
-        let o = run(&["plot", golden(log).to_str().unwrap(), "--out", figs.to_str().unwrap()]);
+        let o = run(&["plot", golden(log).to_str().unwrap(), "--out", figs.to_str().unwrap(), "--force"]);
         assert!(o.status.success(), "{}", stderr(&o));
         std::fs::read_to_string(figs.join(name)).unwrap()
     };
@@ -171,8 +171,9 @@ fn figures_read_like_the_papers() {
     assert_eq!(v0, 1e-4);
     assert!(lyap.contains("\nV₀ = 10⁻⁴ (26)\n"), "V0 line");
     assert!(lyap.contains("\nV₀/N = 3.3×10⁻⁵ (27)\n"), "V0/N line");
-    // A legend in each Lyapunov panel (the whole run and the zoom), log ticks as 10⁻ⁿ.
-    assert_eq!(lyap.matches("\nV formation (10)\n").count(), 2);
+    // One legend for the two Lyapunov panels (the whole run and the zoom), between them, so
+    // it covers neither's curves nor thresholds; log ticks as 10⁻ⁿ.
+    assert_eq!(lyap.matches("\nV formation (10)\n").count(), 1);
     let ticks: Vec<String> = common::svg::texts(&lyap).into_iter().map(|t| t.text).collect();
     assert!(ticks.iter().any(|t| t.starts_with("10⁻")), "{ticks:?}");
     assert!(lyap.contains("zoom: first 2 s"));
@@ -197,9 +198,9 @@ fn figures_read_like_the_papers() {
 }
 
 /// The figures of `compare --plot` (three strategies side by side) pass the same checks:
-/// text of 11 px or more, no negative zero, no `1e-4`, a legend in every Lyapunov panel.
+/// text of 11 px or more, no negative zero, no `1e-4`, a legend beside every Lyapunov panel.
 #[test]
-fn compared_figures_are_legible_with_a_legend_in_every_lyapunov_panel() {
+fn compared_figures_are_legible_with_a_legend_beside_every_lyapunov_panel() {
     let dir = tempfile::tempdir().unwrap();
     let figs = dir.path().join("cmp");
     let o = run(&[
@@ -216,8 +217,8 @@ fn compared_figures_are_legible_with_a_legend_in_every_lyapunov_panel() {
         let s = std::fs::read_to_string(figs.join(name)).unwrap();
         common::svg::assert_legible(&s, name);
         if name == "lyapunov.svg" {
-            // Three strategies, two Lyapunov panels each.
-            assert_eq!(s.matches("\nV formation (10)\n").count(), 6);
+            // Three strategies, one legend for the two Lyapunov panels of each.
+            assert_eq!(s.matches("\nV formation (10)\n").count(), 3);
         }
     }
 }

@@ -92,8 +92,9 @@ fn a_bag_rosbags_wrote_from_a_run_imports_to_the_run_s_metrics() {
         // Its figures draw the measured poses against the references: the run's paths and
         // commands exactly.
         for (file, figures) in [(&original, "original"), (&out, "imported")] {
-            let o =
-                run(&["plot", file.to_str().unwrap(), "--out", dir.path().join(figures).to_str().unwrap()]);
+            // --force: the second strategy's figures replace the first's.
+            let figs = dir.path().join(figures);
+            let o = run(&["plot", file.to_str().unwrap(), "--out", figs.to_str().unwrap(), "--force"]);
             assert!(o.status.success(), "{}", stderr(&o));
         }
         for figure in ["trajectories.svg", "velocities.svg"] {

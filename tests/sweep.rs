@@ -179,19 +179,19 @@ fn the_console_names_the_front_only_and_the_figure_numbers_every_point_apart() {
             .collect();
         front.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         let mut named: Vec<String> = Vec::new();
-        let mut seen: Vec<(f64, f64, usize)> = Vec::new();
+        let mut seen: Vec<(f64, f64, Vec<&str>)> = Vec::new();
         for (i, u, d) in &front {
             match seen.iter_mut().find(|x| x.0 == *u && x.1 == *d) {
-                Some(x) => x.2 += 1,
+                Some(x) => x.2.push(LABELS[*i]),
                 None => {
-                    seen.push((*u, *d, 0));
+                    seen.push((*u, *d, Vec::new()));
                     named.push(LABELS[*i].to_string());
                 }
             }
         }
         for (n, x) in named.iter_mut().zip(&seen) {
-            if x.2 > 0 {
-                *n = format!("{n} (+{} alike)", x.2);
+            if !x.2.is_empty() {
+                *n = format!("{n} (same updates and d_RMS at {})", x.2.join(" and "));
             }
         }
         let want = format!(

@@ -13,12 +13,12 @@ mod live_view;
 mod output;
 mod pace;
 mod plot;
+mod usage;
 
-use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args = cli::Cli::parse();
+    let args = usage::parse();
     interrupt::install();
     match commands::dispatch(args) {
         Ok(code) => ExitCode::from(code as u8),

@@ -659,12 +659,13 @@ fn lyapunov(svg: &mut String, data: &[PlotData]) -> anyhow::Result<()> {
         let t_end =
             d.robots.first().and_then(|r| r.t.last().copied()).filter(|t| sane(*t)).unwrap_or(1.0).max(1e-3);
         let title = format!("Lyapunov functions of the true pose — {}", d.strategy);
-        // Each panel has its legend where it hides no curve: beside the whole run (its curves
-        // fill it), lower left in the zoom (V is still far above the thresholds there).
+        // One legend, in a column of its own between the whole run and the zoom, for both
+        // (the same series and colours): inside either panel it hid curves or thresholds
+        // (in the zoom, V falls from the top and the thresholds lie along the bottom).
         lyapunov_panel(&full, d, t_end, &title, None)?;
         side_legend(&beside, d)?;
         let zoom_title = format!("zoom: first {ZOOM_S} s");
-        lyapunov_panel(&zoom, d, t_end.min(ZOOM_S), &zoom_title, Some(SeriesLabelPosition::LowerLeft))?;
+        lyapunov_panel(&zoom, d, t_end.min(ZOOM_S), &zoom_title, None)?;
         inter_event_panel(&right, d, t_end)?;
     }
     root.present().map_err(err)?;

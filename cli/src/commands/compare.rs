@@ -195,12 +195,16 @@ fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u6
 /// The captured run's own row, and the sim-to-real gap of its strategy.
 fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> String {
     let v = sim_to_real(c, formation_of(resimulated));
-    let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("{r:.2}"));
+    let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("×{r:.2}"));
+    let (updates, d_rms_m) = formation_of(resimulated);
     format!(
-        "{}\nsim-to-real ({} resimulated / captured): updates {} · d_RMS {}",
+        "{}\nsim-to-real: {} resimulated on the calibrated world made {updates} updates to the capture's {} ({}) \
+         and d_RMS {d_rms_m:.3} m to its {:.3} m ({}); ×1.00 would be a twin that predicts the capture exactly",
         captured_line(s, c),
         s.name(),
+        c.formation.updates,
         shown(&v["updates"]),
+        c.formation.d_rms_m,
         shown(&v["d_rms_m"])
     )
 }

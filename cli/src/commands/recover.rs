@@ -47,7 +47,8 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
             )?;
         }
         if let Some(at) = report.truncated_at_byte {
-            outln!("lost: the file is cut at byte {at}; messages after the last complete chunk are gone")?;
+            let len = std::fs::metadata(&a.broken).map_or(at, |m| m.len());
+            outln!("{}", cut_short(at, len, &last))?;
         }
         if let (Some(n), Some(at)) = (report.trailing_bytes, report.trailing_at_byte) {
             outln!(
@@ -59,4 +60,35 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         }
     }
     Ok(if report.lossless() { Code::Ok } else { Code::Lossy })
+}
+
+/// The line for a recording whose readable part ends at byte `at` of its `len`: it was cut
+/// short (a crash, a kill, a copy that stopped), and what followed its last message,
+/// logged at `last`, is gone.
+fn cut_short(at: u64, len: u64, last: &str) -> String {
+    if at >= len {
+        return format!(
+            "lost: the file stops after {len} bytes without the summary and end a finished recording has: \
+             it was cut short (a crash, a kill), so whatever followed {last} is not in it"
+        );
+    }
+    format!(
+        "lost: the last {} of its {len} bytes, from byte {at} on, are an incomplete record: the file was cut \
+         short (a crash, a kill), so whatever followed {last} is gone",
+        len - at
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::cut_short;
+
+    #[test]
+    fn a_cut_says_how_many_bytes_are_lost_or_that_the_end_is_missing() {
+        let mid = cut_short(297_628, 300_000, "8.990 s");
+        assert!(mid.starts_with("lost: the last 2372 of its 300000 bytes, from byte 297628 on,"), "{mid}");
+        let at_end = cut_short(4096, 4096, "1.000 s");
+        assert!(at_end.starts_with("lost: the file stops after 4096 bytes without the summary"), "{at_end}");
+        assert!(at_end.ends_with("whatever followed 1.000 s is not in it"), "{at_end}");
+    }
 }

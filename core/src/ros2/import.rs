@@ -117,6 +117,9 @@ pub enum ImportError {
     /// No bag there.
     #[error("{0}: no .mcap file: not a ROS 2 bag directory of MCAP storage")]
     NoBag(String),
+    /// A file where a bag directory belongs (a recording, or a bag's own .mcap file).
+    #[error("{0}: a file, not a bag: a ROS 2 bag is a directory holding metadata.yaml and its .mcap files (as `formlog export --format ros2` writes one); give the directory")]
+    NotDirectory(String),
     /// Too large to read.
     #[error(
         "{path}: {bytes} bytes; import reads at most {MAX_IMPORT_BYTES} bytes of bag (the import size limit)"
@@ -179,6 +182,9 @@ pub struct ImportReport {
 
 /// The bag's MCAP files, sorted by name, refusing a sqlite3 bag and one past the size limit.
 fn bag_files(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
+    if dir.is_file() {
+        return Err(ImportError::NotDirectory(dir.display().to_string()));
+    }
     let entries = std::fs::read_dir(dir).map_err(|e| ImportError::io(dir, e))?;
     let mut files = Vec::new();
     let mut sqlite = false;

@@ -4,6 +4,7 @@
 //! The page loads nothing: styles, figures (inline SVG), data (JSON) and script are in it.
 
 mod calibration;
+mod summary;
 
 use crate::cli::ReportArgs;
 use crate::exit::{Code, InputError};
@@ -129,6 +130,7 @@ fn page(runs: &[Run], figures: &[(&str, String)]) -> String {
     );
     h += "<p>Self-triggered formation control (<i>Self-Triggered Formation Control of Nonholonomic Robots</i>). \
           Equation numbers are the paper's.</p>\n";
+    h += &summary_paragraph(runs, &names);
     h += "<div class=\"runs\">";
     for (i, r) in runs.iter().enumerate() {
         h += &run_section(i, r);
@@ -152,6 +154,21 @@ fn page(runs: &[Run], figures: &[(&str, String)]) -> String {
     }
     let _ = write!(h, "<script>{SCRIPT}</script>\n</body></html>\n");
     h
+}
+
+/// The summary line of an A/B set (which run did better, on which figure, by how much);
+/// empty for one run or runs without metrics.
+fn summary_paragraph(runs: &[Run], names: &[String]) -> String {
+    let named: Vec<summary::Named> = runs
+        .iter()
+        .zip(names)
+        .filter_map(|(r, name)| {
+            let metrics = r.inspection.metrics.as_ref()?;
+            Some(summary::Named { name, strategy: &r.src.run.strategy, metrics })
+        })
+        .collect();
+    summary::summary(&named)
+        .map_or(String::new(), |s| format!("<p class=\"summary\"><b>Summary.</b> {}</p>\n", esc(&s)))
 }
 
 fn file_name(p: &Path) -> String {

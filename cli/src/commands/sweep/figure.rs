@@ -165,8 +165,14 @@ fn note(
     Ok(())
 }
 
-/// An axis range over the means, padded; the bars join it unless they would make it more
-/// than three times as wide (they are then cut at the edge).
+/// The least span of an axis, as a fraction of its largest mean's magnitude: differences
+/// smaller than that look as small as they are (a sweep whose d_RMS moved by 2 mm of 0.62 m
+/// spanned its whole panel with them).
+pub const MIN_SPAN: f64 = 0.05;
+
+/// An axis range over the means, widened to [`MIN_SPAN`] around their middle, padded; the
+/// bars join it unless they would make it more than three times as wide (they are then cut
+/// at the edge).
 fn span(means: &[f64], bars: &[(f64, f64)]) -> (f64, f64) {
     let fold = |v: &mut dyn Iterator<Item = f64>| {
         v.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)))
@@ -175,6 +181,13 @@ fn span(means: &[f64], bars: &[(f64, f64)]) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
+    let least = MIN_SPAN * lo.abs().max(hi.abs());
+    let (lo, hi) = if hi - lo < least {
+        let mid = (lo + hi) / 2.0;
+        (mid - least / 2.0, mid + least / 2.0)
+    } else {
+        (lo, hi)
+    };
     let (blo, bhi) = fold(&mut bars.iter().flat_map(|b| [b.0, b.1]));
     let (lo, hi) = if blo.is_finite() && (bhi.max(hi) - blo.min(lo)) <= 3.0 * (hi - lo) {
         (blo.min(lo), bhi.max(hi))
@@ -447,9 +460,11 @@ fn draw_caption(
 ) -> anyhow::Result<()> {
     let grey = RGBColor(60, 60, 60);
     let marks = format!(
-        "Markers: mean over the {} run{} of each point (the same seeds at every point); ● Pareto-optimal, joined; ○ dominated; □ the reference point.",
+        "Markers: mean over the {} run{} of each point (the same seeds at every point); ● Pareto-optimal, joined; ○ dominated; □ the reference point. \
+         Each axis spans at least {} % of its largest value.",
         fig.runs,
-        if fig.runs == 1 { "" } else { "s" }
+        if fig.runs == 1 { "" } else { "s" },
+        MIN_SPAN * 100.0
     );
     let bars = if fig.runs >= 2 {
         format!(
@@ -468,6 +483,19 @@ fn draw_caption(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_axis_spans_at_least_its_least_span_around_close_means() {
+        // Means 2 mm apart at 0.62 m: widened to 5 % of 0.619 = 0.03095 m around 0.618,
+        // then padded by 8 % of that on each side.
+        let (lo, hi) = span(&[0.617, 0.619], &[]);
+        let want = 0.05 * 0.619 * 1.16;
+        assert!(((hi - lo) - want).abs() < 1e-12, "{lo}..{hi}");
+        assert!(((lo + hi) / 2.0 - 0.618).abs() < 1e-12, "{lo}..{hi}");
+        // Means far apart keep their own span (padded by 8 %).
+        let (lo, hi) = span(&[40.0, 60.0], &[]);
+        assert!((lo - 38.4).abs() < 1e-9 && (hi - 61.6).abs() < 1e-9, "{lo}..{hi}");
+    }
 
     fn mark(x: f64, y: f64, optimal: bool) -> Mark {
         Mark { x, y, x_half: Some(0.4), y_half: Some(0.0004), optimal }

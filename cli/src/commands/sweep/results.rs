@@ -269,9 +269,13 @@ fn series(points: &[PointResult], marks: &[Vec<bool>]) -> Vec<Series> {
 fn describe(sweep: &Sweep, values: &[f64], r: &Row) -> String {
     let assignments: Vec<String> =
         sweep.keys().iter().zip(values).map(|(k, v)| format!("{k}={}", short_number(*v))).collect();
+    format!("{}: {}", assignments.join(" "), stats(r))
+}
+
+/// `6500 ± 0 updates, d_RMS 0.620 ± 0.130 m`: averages ± standard deviations over the runs.
+fn stats(r: &Row) -> String {
     format!(
-        "{}: {} ± {} updates, d_RMS {:.3} ± {:.3} m",
-        assignments.join(" "),
+        "{} ± {} updates, d_RMS {:.3} ± {:.3} m",
         short_number(r.updates.avg),
         short_number(r.updates.std),
         r.d_rms_m.avg,
@@ -280,7 +284,8 @@ fn describe(sweep: &Sweep, values: &[f64], r: &Row) -> String {
 }
 
 /// Per strategy, the points of its Pareto front only, fewest updates first, copies of one
-/// point named once (`v0=1e-6 (+3 alike)`), or that all points are the same; with
+/// point named once (`v0=1e-6 (same updates and d_RMS at v0=1e-5)`), or that all points
+/// are the same; with
 /// `max_d_rms`, also the point with the fewest updates within the bound (or that none is).
 pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) -> String {
     let marks = marks(sweep, points);
@@ -296,26 +301,26 @@ pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) ->
             format!("{what} ({} updates, d_RMS {:.3} m): no trade-off", short_number(xy[0].0), xy[0].1)
         } else {
             // The front's distinct points, fewest updates first, each with its copies.
-            let mut front: Vec<(usize, usize)> = Vec::new();
+            let mut front: Vec<(usize, Vec<usize>)> = Vec::new();
             for i in (0..points.len()).filter(|&i| marks[s][i]) {
                 match front.iter_mut().find(|(j, _)| xy[*j] == xy[i]) {
-                    Some(f) => f.1 += 1,
-                    None => front.push((i, 0)),
+                    Some(f) => f.1.push(i),
+                    None => front.push((i, Vec::new())),
                 }
             }
             front.sort_by(|a, b| xy[a.0].0.total_cmp(&xy[b.0].0).then(a.0.cmp(&b.0)));
             let named: Vec<String> = front
                 .iter()
-                .map(|&(i, alike)| {
-                    let l = label(sweep, &points[i].values);
-                    if alike > 0 {
-                        format!("{l} (+{alike} alike)")
-                    } else {
-                        l
+                .map(|(i, copies)| {
+                    let l = label(sweep, &points[*i].values);
+                    if copies.is_empty() {
+                        return l;
                     }
+                    let at: Vec<String> = copies.iter().map(|c| label(sweep, &points[*c].values)).collect();
+                    format!("{l} (same updates and d_RMS at {})", at.join(" and "))
                 })
                 .collect();
-            let n: usize = front.iter().map(|f| f.1 + 1).sum();
+            let n: usize = front.iter().map(|f| f.1.len() + 1).sum();
             format!(
                 "Pareto front at {n} of {} points, fewest updates first: {}",
                 points.len(),
@@ -326,7 +331,11 @@ pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) ->
     }
     if let Some(bound) = max_d_rms {
         for (s, st) in sweep.study.strategies.iter().enumerate() {
+            let all_alike = xy(points, s).iter().all(|p| *p == xy(points, s)[0]);
             let line = match best_under(&xy(points, s), bound) {
+                Some(i) if all_alike && points.len() > 1 => {
+                    format!("d_RMS ≤ {bound} m at every point, all alike: {}", stats(&points[i].rows[s]))
+                }
                 Some(i) => format!(
                     "fewest updates with d_RMS ≤ {bound} m at {}",
                     describe(sweep, &points[i].values, &points[i].rows[s])
@@ -341,6 +350,11 @@ pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) ->
                 }
             };
             out.push_str(&format!("{:<14} {line}\n", st.name()));
+        }
+        if let Some(runs) = sweep.study.runs.filter(|r| *r > 1) {
+            out.push_str(&format!(
+                "(a ± b: the average over the {runs} runs of the point, and their standard deviation)\n"
+            ));
         }
     }
     out
