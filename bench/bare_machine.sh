@@ -16,9 +16,6 @@
 # Usage:
 #     bench/bare_machine.sh                 # the commit checked out here
 #     REV=abc1234 bench/bare_machine.sh     # another commit
-#     WARM=1 bench/bare_machine.sh          # start from a copy of this checkout's
-#                                           # target/release (formlog's own crates and the
-#                                           # tests still rebuild: the clone's path differs)
 #     KEEP=1 bench/bare_machine.sh          # keep the clone and its logs
 #
 # Requires: git, cargo, python3 with its venv module, the package registry (PyPI, or pip's
@@ -39,10 +36,6 @@ trap cleanup EXIT
 git clone -q --no-checkout "$repo" "$work/formlog"
 git -C "$work/formlog" checkout -q --detach "$commit"
 unset CARGO_TARGET_DIR CARGO_BUILD_TARGET_DIR RUSTC_WRAPPER CARGO_BUILD_RUSTC_WRAPPER
-if [ -n "${WARM:-}" ]; then
-  mkdir -p "$work/formlog/target"
-  cp -r "$repo/target/release" "$work/formlog/target/release"
-fi
 
 # The bare Python: a venv of the machine's python3 with nothing in it.
 python3 -m venv "$work/bare"

@@ -229,7 +229,9 @@ fn a_capture_without_its_devices_names_the_missing_ones_and_leaves_nothing() {
         "{err}"
     );
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing left behind");
-    let o = run(&["capture", "--strategy", "centralized", "--out", s(&out)]);
+    // A scenario without a [field] is refused before anything binds (the default,
+    // field-loopback, has one: tests/emulate.rs).
+    let o = run(&["capture", "--scenario", "paper-lab", "--strategy", "centralized", "--out", s(&out)]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("paper-lab: the scenario has no [field] section"), "{}", stderr(&o));
 }
