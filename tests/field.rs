@@ -229,7 +229,9 @@ fn a_capture_without_its_devices_names_the_missing_ones_and_leaves_nothing() {
         "{err}"
     );
     assert!(std::fs::read_dir(dir.path()).unwrap().next().is_none(), "nothing left behind");
-    let o = run(&["capture", "--strategy", "centralized", "--out", s(&out)]);
+    // A scenario without a [field] is refused before anything binds (the default,
+    // field-loopback, has one: tests/emulate.rs).
+    let o = run(&["capture", "--scenario", "paper-lab", "--strategy", "centralized", "--out", s(&out)]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("paper-lab: the scenario has no [field] section"), "{}", stderr(&o));
 }
@@ -373,10 +375,6 @@ fn port_of(set: &str) -> u16 {
 
 #[test]
 fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_devices() {
-    if std::env::var_os("FORMLOG_NO_PYTHON").is_some() {
-        eprintln!("FORMLOG_NO_PYTHON is set: the Python camera is not tried");
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let mut sets = free_ports();
     let (centre, camera_1) = (port_of(&sets[0]), port_of(&sets[1]));
@@ -387,7 +385,7 @@ fn the_python_camera_of_the_protocol_document_is_captured_beside_emulated_device
         .arg(&script)
         .stderr(Stdio::piped())
         .spawn()
-        .expect("python3 runs (set FORMLOG_NO_PYTHON=1 on a machine without it)");
+        .expect("python3 runs (the tests need it: this camera, and rosbags' environment)");
     // A failed assert must not leave the camera running (it gives up only after an hour).
     let mut python = KillOnDrop(python);
     let emulator = spawn(&field_args("emulate", &sets, &["--without", "camera_1", "--json"]));

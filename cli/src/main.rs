@@ -13,12 +13,12 @@ mod live_view;
 mod output;
 mod pace;
 mod plot;
+mod usage;
 
-use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args = cli::Cli::try_parse().unwrap_or_else(|e| exit::usage_error(e));
+    let args = usage::parse();
     interrupt::install();
     match commands::dispatch(args) {
         Ok(code) => ExitCode::from(code as u8),

@@ -48,6 +48,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
     if a.plot.is_some() && study.runs.is_some() {
         return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
     }
+    if let Some(dir) = &a.plot {
+        crate::plot::refuse_overwrite(dir, a.force)?;
+    }
     if let Some(runs) = study.runs {
         check_study_size(&cfg, runs, strategies.len())?;
     }
@@ -57,7 +60,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
                 None => sim::compare(&cfg, &strategies)?,
                 Some(dir) => {
                     let (results, data) = sim::compare_with_plot_data(&cfg, &strategies)?;
-                    crate::plot::write_comparison(dir, &data)?;
+                    crate::plot::write_comparison(dir, &data, a.force)?;
                     results
                 }
             };
@@ -188,12 +191,16 @@ fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u6
 /// The captured run's own row, and the sim-to-real gap of its strategy.
 fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> String {
     let v = sim_to_real(c, formation_of(resimulated));
-    let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("{r:.2}"));
+    let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("×{r:.2}"));
+    let (updates, d_rms_m) = formation_of(resimulated);
     format!(
-        "{}\nsim-to-real ({} resimulated / captured): updates {} · d_RMS {}",
+        "{}\nsim-to-real: {} resimulated on the calibrated world made {updates} updates to the capture's {} ({}) \
+         and d_RMS {d_rms_m:.3} m to its {:.3} m ({}); ×1.00 would be a twin that predicts the capture exactly",
         captured_line(s, c),
         s.name(),
+        c.formation.updates,
         shown(&v["updates"]),
+        c.formation.d_rms_m,
         shown(&v["d_rms_m"])
     )
 }
