@@ -4,9 +4,8 @@
 //! stack ([`crate::runtime::RunSink`]) and stops the run at the first non-finite field,
 //! naming the topic, the field and the time.
 
+use formlog_schemas::catalogue::{Value, Visitor};
 use formlog_schemas::Message;
-use serde::ser::{self, Serialize};
-use std::fmt;
 
 /// A message carried a NaN or an infinity.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -27,10 +26,9 @@ pub struct NonFinite {
 
 /// The dotted path of the first non-finite number in `value`, with that number.
 /// (The guard's fast path is [`crate::floats`]; this walk names the field of a bad one.)
-pub fn first_non_finite<T: Serialize + ?Sized>(value: &T) -> Option<(String, f64)> {
+pub fn first_non_finite<T: Value>(value: &T) -> Option<(String, f64)> {
     let mut probe = Probe::default();
-    // The walk stops (with an error) at the first non-finite number.
-    let _ = value.serialize(&mut probe);
+    value.accept(&mut probe);
     probe.found
 }
 
@@ -39,23 +37,10 @@ pub fn check(log_time_ns: u64, m: &Message) -> Result<(), NonFinite> {
     if crate::floats::all_finite(m) {
         return Ok(());
     }
-    // The rare bad message: serde's walk finds the field's path.
-    let found = match m {
-        Message::CameraMeasurement(x) => first_non_finite(x),
-        Message::MeasurementRequest(x) => first_non_finite(x),
-        Message::UkfState(x) => first_non_finite(x),
-        Message::TriggerDecision(x) => first_non_finite(x),
-        Message::VelocityCommand(x) => first_non_finite(x),
-        Message::Reference(x) => first_non_finite(x),
-        Message::TruePose(x) => first_non_finite(x),
-        Message::NetworkEvent(x) => first_non_finite(x),
-        Message::CentreInput(x) => first_non_finite(x),
-        Message::RejectedInput(x) => first_non_finite(x),
-        Message::RejectedDatagram(x) => first_non_finite(x),
-        Message::CommandAck(x) => first_non_finite(x),
-        Message::ClockSample(x) => first_non_finite(x),
-        Message::LinkCounts(x) => first_non_finite(x),
-    };
+    // The rare bad message: the catalogue's walk with names finds the field's path.
+    let mut probe = Probe::default();
+    m.accept(&mut probe);
+    let found = probe.found;
     match found {
         None => Ok(()),
         Some((field, value)) => Err(NonFinite { topic: m.topic(), field, value, at_ns: log_time_ns }),
@@ -69,8 +54,7 @@ enum Step {
     Index(usize),
 }
 
-/// A serializer that only looks at floats, stops at the first bad one and remembers the
-/// path to it.
+/// A visitor that looks only at floats and remembers the path to the first bad one.
 #[derive(Default)]
 struct Probe {
     path: Vec<Step>,
@@ -78,197 +62,35 @@ struct Probe {
 }
 
 impl Probe {
-    fn float(&mut self, v: f64) -> Result<(), Never> {
-        if v.is_finite() {
-            return Ok(());
-        }
+    fn at<T: Value>(&mut self, step: Step, value: &T) {
         if self.found.is_none() {
-            let parts: Vec<String> = self
-                .path
-                .iter()
-                .map(|s| match s {
-                    Step::Field(f) => f.to_string(),
-                    Step::Index(i) => i.to_string(),
-                })
-                .collect();
-            self.found = Some((parts.join("."), v));
+            self.path.push(step);
+            value.accept(self);
+            self.path.pop();
         }
-        Err(Never)
-    }
-    fn at<T: Serialize + ?Sized>(&mut self, step: Step, value: &T) -> Result<(), Never> {
-        self.path.push(step);
-        let r = value.serialize(&mut *self);
-        self.path.pop();
-        r
     }
 }
 
-/// The probe's error type: never produced by the probe itself.
-#[derive(Debug)]
-struct Never;
-
-impl fmt::Display for Never {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "unserializable")
+impl Visitor for Probe {
+    fn field<T: Value>(&mut self, name: &'static str, value: &T) {
+        self.at(Step::Field(name), value)
     }
-}
-impl std::error::Error for Never {}
-impl ser::Error for Never {
-    fn custom<T: fmt::Display>(_: T) -> Self {
-        Never
+    fn seq<T: Value>(&mut self, items: &[T]) {
+        items.iter().enumerate().for_each(|(i, v)| self.at(Step::Index(i), v))
     }
-}
-
-/// Sequences, tuples and maps: elements by index (map keys are not floats in messages).
-struct Elements<'a> {
-    probe: &'a mut Probe,
-    next: usize,
-}
-
-impl Elements<'_> {
-    fn element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
-        self.next += 1;
-        self.probe.at(Step::Index(self.next - 1), value)
-    }
-}
-
-macro_rules! elements {
-    ($($trait:ident :: $method:ident),*) => {$(
-        impl ser::$trait for Elements<'_> {
-            type Ok = ();
-            type Error = Never;
-            fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
-                self.element(value)
-            }
-            fn end(self) -> Result<(), Never> {
-                Ok(())
-            }
+    fn f64(&mut self, v: f64) {
+        if v.is_finite() || self.found.is_some() {
+            return;
         }
-    )*};
-}
-elements!(
-    SerializeSeq::serialize_element,
-    SerializeTuple::serialize_element,
-    SerializeTupleStruct::serialize_field,
-    SerializeTupleVariant::serialize_field
-);
-
-impl ser::SerializeMap for Elements<'_> {
-    type Ok = ();
-    type Error = Never;
-    fn serialize_key<T: Serialize + ?Sized>(&mut self, _: &T) -> Result<(), Never> {
-        Ok(())
-    }
-    fn serialize_value<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Never> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), Never> {
-        Ok(())
-    }
-}
-
-macro_rules! fields {
-    ($($trait:ident),*) => {$(
-        impl ser::$trait for &mut Probe {
-            type Ok = ();
-            type Error = Never;
-            fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Never> {
-                self.at(Step::Field(key), value)
-            }
-            fn end(self) -> Result<(), Never> {
-                Ok(())
-            }
-        }
-    )*};
-}
-fields!(SerializeStruct, SerializeStructVariant);
-
-macro_rules! ignore {
-    ($($method:ident: $t:ty),*) => {$(
-        fn $method(self, _: $t) -> Result<(), Never> {
-            Ok(())
-        }
-    )*};
-}
-
-impl<'a> ser::Serializer for &'a mut Probe {
-    type Ok = ();
-    type Error = Never;
-    type SerializeSeq = Elements<'a>;
-    type SerializeTuple = Elements<'a>;
-    type SerializeTupleStruct = Elements<'a>;
-    type SerializeTupleVariant = Elements<'a>;
-    type SerializeMap = Elements<'a>;
-    type SerializeStruct = Self;
-    type SerializeStructVariant = Self;
-
-    ignore!(serialize_bool: bool, serialize_i8: i8, serialize_i16: i16, serialize_i32: i32,
-        serialize_i64: i64, serialize_u8: u8, serialize_u16: u16, serialize_u32: u32,
-        serialize_u64: u64, serialize_char: char, serialize_str: &str, serialize_bytes: &[u8],
-        serialize_unit_struct: &'static str);
-
-    fn serialize_f32(self, v: f32) -> Result<(), Never> {
-        self.float(v.into())
-    }
-    fn serialize_f64(self, v: f64) -> Result<(), Never> {
-        self.float(v)
-    }
-    fn serialize_none(self) -> Result<(), Never> {
-        Ok(())
-    }
-    fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<(), Never> {
-        value.serialize(self)
-    }
-    fn serialize_unit(self) -> Result<(), Never> {
-        Ok(())
-    }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, _: &'static str) -> Result<(), Never> {
-        Ok(())
-    }
-    fn serialize_newtype_struct<T: Serialize + ?Sized>(self, _: &'static str, v: &T) -> Result<(), Never> {
-        v.serialize(self)
-    }
-    fn serialize_newtype_variant<T: Serialize + ?Sized>(
-        self,
-        _: &'static str,
-        _: u32,
-        variant: &'static str,
-        v: &T,
-    ) -> Result<(), Never> {
-        self.at(Step::Field(variant), v)
-    }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Elements<'a>, Never> {
-        Ok(Elements { probe: self, next: 0 })
-    }
-    fn serialize_tuple(self, _: usize) -> Result<Elements<'a>, Never> {
-        Ok(Elements { probe: self, next: 0 })
-    }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Elements<'a>, Never> {
-        Ok(Elements { probe: self, next: 0 })
-    }
-    fn serialize_tuple_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Elements<'a>, Never> {
-        Ok(Elements { probe: self, next: 0 })
-    }
-    fn serialize_map(self, _: Option<usize>) -> Result<Elements<'a>, Never> {
-        Ok(Elements { probe: self, next: 0 })
-    }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Self, Never> {
-        Ok(self)
-    }
-    fn serialize_struct_variant(
-        self,
-        _: &'static str,
-        _: u32,
-        _: &'static str,
-        _: usize,
-    ) -> Result<Self, Never> {
-        Ok(self)
+        let parts: Vec<String> = self
+            .path
+            .iter()
+            .map(|s| match s {
+                Step::Field(f) => f.to_string(),
+                Step::Index(i) => i.to_string(),
+            })
+            .collect();
+        self.found = Some((parts.join("."), v));
     }
 }
 
@@ -280,35 +102,34 @@ mod tests {
     use crate::runtime::{drive, Ctx, Horizon, RunSink, Runtime, Step, World};
     use crate::sink::{Sink, SinkError};
     use crate::Strategy;
-    use formlog_schemas::{RobotId, TruePose};
-    use serde::Serialize;
-
-    #[derive(Serialize)]
-    struct Inner {
-        a: f64,
-        list: Vec<f64>,
-    }
-
-    #[derive(Serialize)]
-    struct Outer {
-        n: u64,
-        none: Option<f64>,
-        inner: Option<Inner>,
-    }
+    use formlog_schemas::{CameraMeasurement, CentreInput, InputKind, Pose2D, RobotId, TruePose};
 
     #[test]
     fn the_path_of_the_first_non_finite_number() {
-        let ok = Outer { n: 1, none: None, inner: Some(Inner { a: 1e308, list: vec![0.0, -1.0] }) };
-        assert_eq!(first_non_finite(&ok), None);
-        let bad = Outer {
-            n: 1,
-            none: None,
-            inner: Some(Inner { a: 2.0, list: vec![0.0, f64::NAN, f64::INFINITY] }),
+        let measured = CameraMeasurement {
+            camera_id: 1,
+            robot_id: RobotId::from_index(0),
+            request_id: 1,
+            acquired_at_ns: 0,
+            pose: Pose2D { x: 1e308, y: -1.0, theta: 0.0 },
         };
-        let (field, value) = first_non_finite(&bad).unwrap();
-        assert_eq!(field, "inner.list.1");
+        let mut input = CentreInput {
+            seq: 1,
+            at_ns: 0,
+            kind: InputKind::Measurement,
+            late_ns: None,
+            measurement: Some(measured),
+        };
+        assert_eq!(first_non_finite(&input), None);
+        let pose = &mut input.measurement.as_mut().unwrap().pose;
+        pose.y = f64::NAN;
+        pose.theta = f64::INFINITY;
+        let (field, value) = first_non_finite(&input).unwrap();
+        assert_eq!(field, "measurement.pose.y", "the first of the two");
         assert!(value.is_nan());
-        assert_eq!(first_non_finite(&[1.0, f64::NEG_INFINITY]), Some(("1".to_string(), f64::NEG_INFINITY)));
+        let mut covariance = [0.0; 9];
+        covariance[4] = f64::NEG_INFINITY;
+        assert_eq!(first_non_finite(&covariance), Some(("4".to_string(), f64::NEG_INFINITY)));
     }
 
     fn truth(robot: usize, omega: f64, at_ns: u64) -> Message {

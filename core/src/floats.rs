@@ -1,203 +1,26 @@
-//! Every float a message carries, visited by hand: the run guard's fast path
-//! ([`crate::finite`]). The guard sees every message of every run, and a visit by field is
-//! a few instructions where a walk through serde costs a couple of hundred. Each visit
-//! destructures its type with every field named, so a field added to a message does not
-//! compile until it is visited or named as holding no float; a test counts the floats
-//! against serde's walk.
+//! Every float a message carries, visited: the run guard's fast path ([`crate::finite`]).
+//! The guard sees every message of every run; the walk is generated from the message
+//! catalogue ([`formlog_schemas::catalogue`]), so it visits every field a message declares
+//! and compiles to the few instructions a walk by hand takes, where one through serde costs
+//! a couple of hundred. A test counts the floats against serde's.
 
-use formlog_schemas::{
-    CameraMeasurement, CentreInput, ClockSample, CommandAck, LinkCounts, MeasurementRequest, Message,
-    NetworkEvent, Pose2D, Reference, ReferenceState, RejectedDatagram, RejectedInput, TriggerDecision,
-    TruePose, UkfState, VelocityCommand,
-};
+use formlog_schemas::catalogue::Visitor;
+use formlog_schemas::Message;
 
-/// A type whose floats can be visited.
-pub(crate) trait Floats {
-    /// Calls `f` with every float of the value.
-    fn floats(&self, f: &mut impl FnMut(f64));
+/// Calls its function with every float it is handed.
+struct Floats<F>(F);
+
+impl<F: FnMut(f64)> Visitor for Floats<F> {
+    fn f64(&mut self, v: f64) {
+        (self.0)(v)
+    }
 }
 
 /// True when every float of the message is finite.
 pub(crate) fn all_finite(m: &Message) -> bool {
     let mut finite = true;
-    m.floats(&mut |v| finite &= v.is_finite());
+    m.accept(&mut Floats(|v: f64| finite &= v.is_finite()));
     finite
-}
-
-impl Floats for Pose2D {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let Pose2D { x, y, theta } = self;
-        [*x, *y, *theta].into_iter().for_each(f);
-    }
-}
-
-impl Floats for ReferenceState {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let ReferenceState { x, y, theta, v, omega } = self;
-        [*x, *y, *theta, *v, *omega].into_iter().for_each(f);
-    }
-}
-
-impl Floats for CameraMeasurement {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let CameraMeasurement { camera_id: _, robot_id: _, request_id: _, acquired_at_ns: _, pose } = self;
-        pose.floats(f);
-    }
-}
-
-impl Floats for UkfState {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let UkfState { robot_id: _, stamp_ns: _, phase: _, mean, covariance, fallback: _ } = self;
-        mean.floats(f);
-        covariance.iter().copied().for_each(f);
-    }
-}
-
-impl Floats for TriggerDecision {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let TriggerDecision {
-            strategy: _,
-            robot_ids: _,
-            t_ns: _,
-            next_t_ns: _,
-            reason: _,
-            next_reason: _,
-            threshold,
-            lyapunov,
-            predicted_next_lyapunov,
-            measured: _,
-        } = self;
-        [*threshold, *lyapunov, *predicted_next_lyapunov].into_iter().for_each(f);
-    }
-}
-
-impl Floats for VelocityCommand {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let VelocityCommand {
-            robot_id: _,
-            v,
-            omega,
-            effective_at_ns: _,
-            apply_at_ns: _,
-            state,
-            reference,
-            hold: _,
-            stop: _,
-        } = self;
-        [*v, *omega].into_iter().for_each(&mut *f);
-        state.floats(f);
-        reference.floats(f);
-    }
-}
-
-impl Floats for Reference {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let Reference { robot_id: _, stamp_ns: _, reference } = self;
-        reference.floats(f);
-    }
-}
-
-impl Floats for TruePose {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let TruePose { robot_id: _, stamp_ns: _, pose, v, omega, reference, distance_error } = self;
-        pose.floats(f);
-        [*v, *omega].into_iter().for_each(&mut *f);
-        reference.floats(f);
-        f(*distance_error);
-    }
-}
-
-impl Floats for CentreInput {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        let CentreInput { seq: _, at_ns: _, kind: _, late_ns: _, measurement } = self;
-        if let Some(m) = measurement {
-            m.floats(f);
-        }
-    }
-}
-
-/// Messages without a float: named field by field all the same, so that one added later
-/// has to be looked at here.
-impl Floats for MeasurementRequest {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let MeasurementRequest { request_id: _, robot_ids: _, acquire_at_ns: _, for_update_at_ns: _ } = self;
-    }
-}
-
-impl Floats for NetworkEvent {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let NetworkEvent { kind: _, message_id: _, robot_id: _, sent_at_ns: _, delivered_at_ns: _ } = self;
-    }
-}
-
-impl Floats for RejectedInput {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let RejectedInput { at_ns: _, kind: _, reason: _, implausible: _ } = self;
-    }
-}
-
-impl Floats for RejectedDatagram {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let RejectedDatagram { at_ns: _, sender: _, reason: _, detail: _, first_bytes: _, length: _ } = self;
-    }
-}
-
-impl Floats for CommandAck {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let CommandAck {
-            robot_id: _,
-            command_seq: _,
-            stop: _,
-            sent_at_ns: _,
-            apply_at_ns: _,
-            received_at_ns: _,
-            applied_at_ns: _,
-            acked_at_ns: _,
-        } = self;
-    }
-}
-
-impl Floats for ClockSample {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let ClockSample {
-            device: _,
-            ping_seq: _,
-            sent_ns: _,
-            device_received_ns: _,
-            device_sent_ns: _,
-            received_ns: _,
-            round_trip_ns: _,
-            offset_ns: _,
-        } = self;
-    }
-}
-
-impl Floats for LinkCounts {
-    fn floats(&self, _: &mut impl FnMut(f64)) {
-        let LinkCounts { at_ns: _, received: _, accepted: _, refused: _, kernel_dropped: _, devices: _ } =
-            self;
-    }
-}
-
-impl Floats for Message {
-    fn floats(&self, f: &mut impl FnMut(f64)) {
-        match self {
-            Message::CameraMeasurement(x) => x.floats(f),
-            Message::MeasurementRequest(x) => x.floats(f),
-            Message::UkfState(x) => x.floats(f),
-            Message::TriggerDecision(x) => x.floats(f),
-            Message::VelocityCommand(x) => x.floats(f),
-            Message::Reference(x) => x.floats(f),
-            Message::TruePose(x) => x.floats(f),
-            Message::NetworkEvent(x) => x.floats(f),
-            Message::CentreInput(x) => x.floats(f),
-            Message::RejectedInput(x) => x.floats(f),
-            Message::RejectedDatagram(x) => x.floats(f),
-            Message::CommandAck(x) => x.floats(f),
-            Message::ClockSample(x) => x.floats(f),
-            Message::LinkCounts(x) => x.floats(f),
-        }
-    }
 }
 
 #[cfg(test)]
@@ -205,7 +28,10 @@ mod tests {
     use super::*;
     use crate::sink::{Sink, SinkError};
     use crate::{config, Strategy};
-    use formlog_schemas::{InputKind, MessageKind, RobotId};
+    use formlog_schemas::{
+        ClockSample, CommandAck, InputKind, LinkCounts, MessageKind, Pose2D, ReferenceState,
+        RejectedDatagram, RejectedInput, RobotId, TruePose,
+    };
     use serde_json::Value;
     use std::collections::BTreeSet;
 
@@ -237,7 +63,7 @@ mod tests {
 
     fn visited(m: &Message) -> Vec<u64> {
         let mut bits = Vec::new();
-        m.floats(&mut |v| bits.push(v.to_bits()));
+        m.accept(&mut Floats(|v: f64| bits.push(v.to_bits())));
         sorted(bits)
     }
 
@@ -319,17 +145,30 @@ mod tests {
         vec![Message::CommandAck(ack), Message::ClockSample(clock), Message::LinkCounts(counts)]
     }
 
+    /// A true pose whose floats are `f`, in the order the type declares them.
+    fn true_pose(f: [f64; 11]) -> TruePose {
+        TruePose {
+            robot_id: RobotId::from_index(0),
+            stamp_ns: 7,
+            pose: Pose2D { x: f[0], y: f[1], theta: f[2] },
+            v: f[3],
+            omega: f[4],
+            reference: ReferenceState { x: f[5], y: f[6], theta: f[7], v: f[8], omega: f[9] },
+            distance_error: f[10],
+        }
+    }
+
+    #[test]
+    fn the_floats_are_visited_in_declaration_order() {
+        let floats = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0];
+        let mut seen = Vec::new();
+        Message::TruePose(true_pose(floats)).accept(&mut Floats(|v: f64| seen.push(v)));
+        assert_eq!(seen, floats);
+    }
+
     #[test]
     fn one_non_finite_float_anywhere_is_seen() {
-        let mut t = TruePose {
-            robot_id: RobotId::from_index(0),
-            stamp_ns: 0,
-            pose: Pose2D { x: 1.0, y: 2.0, theta: 0.5 },
-            v: 0.1,
-            omega: 0.2,
-            reference: ReferenceState { x: 1.0, y: 2.0, theta: 0.0, v: 0.3, omega: 0.0 },
-            distance_error: 0.0,
-        };
+        let mut t = true_pose([1.0, 2.0, 0.5, 0.1, 0.2, 1.0, 2.0, 0.0, 0.3, 0.0, 0.0]);
         assert!(all_finite(&Message::TruePose(t.clone())));
         t.reference.omega = f64::NEG_INFINITY;
         assert!(!all_finite(&Message::TruePose(t.clone())));

@@ -8,6 +8,8 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+#[macro_use]
+pub mod catalogue;
 pub mod end;
 mod link;
 pub mod wire;
@@ -86,6 +88,7 @@ impl JsonSchema for RobotId {
     }
 }
 
+catalogue! {
 /// A planar pose.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
 pub struct Pose2D {
@@ -96,7 +99,9 @@ pub struct Pose2D {
     /// Heading, radians, wrapped to (−π, π].
     pub theta: f64,
 }
+}
 
+catalogue! {
 /// A robot's reference: the pose it should be at and the feed-forward velocities.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
 pub struct ReferenceState {
@@ -111,7 +116,9 @@ pub struct ReferenceState {
     /// Reference angular velocity ω_r, rad/s.
     pub omega: f64,
 }
+}
 
+catalogue! {
 /// `formlog.CameraMeasurement` on `/camera_{c}/measurement`: a pose measured by a camera,
 /// logged when it reached the Centre.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -127,7 +134,9 @@ pub struct CameraMeasurement {
     /// Measured pose (metres, radians).
     pub pose: Pose2D,
 }
+}
 
+catalogue! {
 /// `formlog.MeasurementRequest` on `/centre/measurement_request`: the Centre asks the
 /// camera network to acquire the listed robots at a given instant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -141,7 +150,9 @@ pub struct MeasurementRequest {
     /// The control update instant t_k this measurement is for, ns.
     pub for_update_at_ns: u64,
 }
+}
 
+catalogue_enums! {
 /// Phase of a UKF state record.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -151,7 +162,9 @@ pub enum UkfPhase {
     /// A correction with a camera measurement, at its acquisition time.
     Correct,
 }
+}
 
+catalogue! {
 /// `formlog.UkfState` on `/robot_{n}/ukf`: a UKF estimate of one robot's pose.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct UkfState {
@@ -168,7 +181,9 @@ pub struct UkfState {
     /// True when the covariance lost positive definiteness and the fallback was used.
     pub fallback: bool,
 }
+}
 
+catalogue_enums! {
 /// Why a control update happened.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -185,7 +200,9 @@ pub enum TriggerReason {
     /// this one was brought forward to the earliest instant a new measurement could reach.
     Remeasure,
 }
+}
 
+catalogue! {
 /// `formlog.TriggerDecision` on `/centre/trigger`: one control update and the predicted
 /// next one, with what it was computed from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -212,7 +229,9 @@ pub struct TriggerDecision {
     /// (otherwise the update ran on the UKF prediction alone, Remark 5).
     pub measured: bool,
 }
+}
 
+catalogue! {
 /// `formlog.VelocityCommand` on `/robot_{n}/cmd_vel`: a velocity command sent to a robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VelocityCommand {
@@ -238,7 +257,9 @@ pub struct VelocityCommand {
     /// not a Centre output, so re-execution leaves it out.
     pub stop: bool,
 }
+}
 
+catalogue! {
 /// `formlog.RejectedDatagram` on `/network/rejected` (field runs): a datagram refused
 /// before it could reach the Centre.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -257,7 +278,9 @@ pub struct RejectedDatagram {
     /// Its length, bytes.
     pub length: u64,
 }
+}
 
+catalogue! {
 /// `formlog.Reference` on `/robot_{n}/reference`: a robot's reference at a control update.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Reference {
@@ -268,7 +291,9 @@ pub struct Reference {
     /// The reference pose and velocities.
     pub reference: ReferenceState,
 }
+}
 
+catalogue! {
 /// `formlog.TruePose` on `/robot_{n}/truth` (simulation only): the simulated robot's
 /// true pose and velocities, every Δ.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -288,7 +313,9 @@ pub struct TruePose {
     /// Distance error d (2) between the true pose and the reference, metres.
     pub distance_error: f64,
 }
+}
 
+catalogue_enums! {
 /// Kind of a wireless message.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -300,7 +327,9 @@ pub enum NetworkMessageKind {
     /// Centre → robot: a velocity command.
     Command,
 }
+}
 
+catalogue! {
 /// `formlog.NetworkEvent` on `/network/events` (simulation only): one wireless message.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct NetworkEvent {
@@ -316,7 +345,9 @@ pub struct NetworkEvent {
     #[schemars(required, schema_with = "nullable_ns")]
     pub delivered_at_ns: Option<u64>,
 }
+}
 
+catalogue_enums! {
 /// What kind of input the Centre was handed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -328,7 +359,9 @@ pub enum InputKind {
     /// A camera measurement reached the Centre.
     Measurement,
 }
+}
 
+catalogue! {
 /// `formlog.CentreInput` on `/centre/input`: one input of the Centre, recorded before the
 /// Centre processed it. The sequence of these records is the whole of what the Centre saw:
 /// re-execution feeds exactly them, in this order, to a fresh Centre.
@@ -348,7 +381,9 @@ pub struct CentreInput {
     /// record. Null otherwise.
     pub measurement: Option<CameraMeasurement>,
 }
+}
 
+catalogue! {
 /// `formlog.RejectedInput` on `/centre/rejected`: an input the Centre refused, with why.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RejectedInput {
@@ -362,6 +397,7 @@ pub struct RejectedInput {
     /// or beyond the UKF's innovation gate (the scenario's `[safety]`); its filter was left
     /// untouched.
     pub implausible: bool,
+}
 }
 
 /// Foxglove's well-known `foxglove.PosesInFrame` (JSON encoding), published alongside our
@@ -563,6 +599,25 @@ impl MessageKind {
             MessageKind::LinkCounts => schemars::schema_for!(LinkCounts),
         }
     }
+    /// The catalogue's shape of this kind's message type: its fields, in declaration order.
+    pub fn shape(self) -> catalogue::Shape {
+        match self {
+            MessageKind::CameraMeasurement => <CameraMeasurement as catalogue::Value>::shape(),
+            MessageKind::MeasurementRequest => <MeasurementRequest as catalogue::Value>::shape(),
+            MessageKind::UkfState => <UkfState as catalogue::Value>::shape(),
+            MessageKind::TriggerDecision => <TriggerDecision as catalogue::Value>::shape(),
+            MessageKind::VelocityCommand => <VelocityCommand as catalogue::Value>::shape(),
+            MessageKind::Reference => <Reference as catalogue::Value>::shape(),
+            MessageKind::TruePose => <TruePose as catalogue::Value>::shape(),
+            MessageKind::NetworkEvent => <NetworkEvent as catalogue::Value>::shape(),
+            MessageKind::CentreInput => <CentreInput as catalogue::Value>::shape(),
+            MessageKind::RejectedInput => <RejectedInput as catalogue::Value>::shape(),
+            MessageKind::RejectedDatagram => <RejectedDatagram as catalogue::Value>::shape(),
+            MessageKind::CommandAck => <CommandAck as catalogue::Value>::shape(),
+            MessageKind::ClockSample => <ClockSample as catalogue::Value>::shape(),
+            MessageKind::LinkCounts => <LinkCounts as catalogue::Value>::shape(),
+        }
+    }
 }
 
 impl std::fmt::Display for MessageKind {
@@ -713,6 +768,26 @@ impl Message {
             Message::LinkCounts(m) => serde_json::to_writer(&mut *out, m),
         };
         r.expect("message types serialize infallibly")
+    }
+
+    /// Hands the message to `v`, field by field (the walk of [`catalogue`]).
+    pub fn accept<V: catalogue::Visitor + ?Sized>(&self, v: &mut V) {
+        match self {
+            Message::CameraMeasurement(m) => v.message(m),
+            Message::MeasurementRequest(m) => v.message(m),
+            Message::UkfState(m) => v.message(m),
+            Message::TriggerDecision(m) => v.message(m),
+            Message::VelocityCommand(m) => v.message(m),
+            Message::Reference(m) => v.message(m),
+            Message::TruePose(m) => v.message(m),
+            Message::NetworkEvent(m) => v.message(m),
+            Message::CentreInput(m) => v.message(m),
+            Message::RejectedInput(m) => v.message(m),
+            Message::RejectedDatagram(m) => v.message(m),
+            Message::CommandAck(m) => v.message(m),
+            Message::ClockSample(m) => v.message(m),
+            Message::LinkCounts(m) => v.message(m),
+        }
     }
 
     /// The kind of this message.

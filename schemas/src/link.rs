@@ -8,6 +8,7 @@ use crate::RobotId;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+catalogue! {
 /// `formlog.CommandAck` on `/robot_{n}/ack`: what became of one velocity command sent to a
 /// robot. Logged when its ack arrived, or, when none came within
 /// [`CommandAck::GIVE_UP_NS`] of the send (or by the end of the capture), when it was given
@@ -34,6 +35,7 @@ pub struct CommandAck {
     #[schemars(required, schema_with = "crate::nullable_ns")]
     pub acked_at_ns: Option<u64>,
 }
+}
 
 impl CommandAck {
     /// How long a command waits for its ack before it is recorded as unacknowledged, ns:
@@ -41,6 +43,7 @@ impl CommandAck {
     pub const GIVE_UP_NS: u64 = 1_000_000_000;
 }
 
+catalogue! {
 /// `formlog.ClockSample` on `/network/clock`: one answered ping, the four instants of an
 /// NTP-style exchange. The Centre's two are on its clock; the device's two are raw stamps of
 /// the device's clock, as it sent them.
@@ -64,7 +67,9 @@ pub struct ClockSample {
     /// symmetric paths.
     pub offset_ns: i64,
 }
+}
 
+catalogue! {
 /// One device's datagrams since the capture began (cumulative).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct DeviceCounts {
@@ -92,7 +97,9 @@ pub struct DeviceCounts {
     /// bound (1 s): a count is also recorded at the moment it falls silent or is heard again.
     pub silent: bool,
 }
+}
 
+catalogue! {
 /// `formlog.LinkCounts` on `/network/counts`, once a second, whenever a device falls silent
 /// or is heard again, and at the end: the link's
 /// cumulative counts. `received = accepted + refused`; the datagrams the kernel dropped
@@ -113,4 +120,5 @@ pub struct LinkCounts {
     pub kernel_dropped: Option<u64>,
     /// Per device of the scenario, cameras first.
     pub devices: Vec<DeviceCounts>,
+}
 }

@@ -3,6 +3,7 @@
 //! channel's metadata), messages at their receive time, and a `rosbag2` metadata record
 //! holding the bag's metadata at the end.
 
+use super::cdr::CDR_LE;
 use super::definition::{full_text, rihs01};
 use super::interfaces::MsgDef;
 use super::metadata::{qos_yaml, BagMetadata, TopicEntry};
@@ -10,14 +11,9 @@ use super::Ros2Error;
 use formlog_schemas::{MessageKind, RobotId};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{WriteOptions, Writer};
-use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 use std::path::PathBuf;
-
-/// The encapsulation header of a little-endian plain CDR payload (`CDR_LE`), which ROS 2
-/// puts before every message; `cdr-encoding` writes what follows it.
-const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
 /// The MCAP C++ library's default chunk size, which rosbag2 keeps.
 const CHUNK_SIZE: u64 = 768 * 1024;
@@ -44,7 +40,8 @@ pub(crate) enum Route {
 }
 
 impl Route {
-    fn topic(self) -> String {
+    /// The topic's name.
+    pub(crate) fn topic(self) -> String {
         use formlog_schemas::topics;
         match self {
             Route::CameraPose { camera, robot } => format!("/camera_{camera}/robot_{robot}/pose"),
@@ -146,18 +143,19 @@ impl<W: Write + Seek> BagWriter<W> {
         Ok(self.topics.len() - 1)
     }
 
-    /// Writes `msg` (of type `ty`) on `route`'s topic.
-    pub(crate) fn write<T: Serialize>(
+    /// Writes a message of type `ty` on `route`'s topic; `encode` appends its CDR body
+    /// after the encapsulation header.
+    pub(crate) fn write(
         &mut self,
         route: Route,
         ty: &'static MsgDef,
         times: BagTimes,
-        msg: &T,
+        encode: impl FnOnce(&mut Vec<u8>) -> Result<(), cdr_encoding::Error>,
     ) -> Result<(), Ros2Error> {
         let i = self.topic(route, ty)?;
         self.buf.clear();
         self.buf.extend_from_slice(&CDR_LE);
-        cdr_encoding::to_writer::<T, byteorder::LittleEndian, _>(&mut self.buf, msg)
+        encode(&mut self.buf)
             .map_err(|source| Ros2Error::Encode { topic: self.topics[i].name.clone(), source })?;
         let topic = &mut self.topics[i];
         topic.count += 1;

@@ -2,7 +2,7 @@
 //! mapped and written as it is read (memory does not grow with the recording).
 
 use super::bag::BagWriter;
-use super::mapping::{Mapper, Source, LAST_STAMP_S};
+use super::mapping::{Bag, Mapper, Source, LAST_STAMP_S};
 use super::metadata::BagMetadata;
 use super::writeback::WritebackFile;
 use super::Ros2Error;
@@ -99,23 +99,24 @@ fn check_time_limit(input: &Path, origin_unix_ns: u64, last_log_ns: u64) -> Resu
     Ok(())
 }
 
-/// The kinds parsed on the reading thread; the UKF states are parsed on the writing one,
-/// which balances the two cores (measured: bench/ros2_export.sh).
-const PARSED_AHEAD: &[MessageKind] = &[
-    MessageKind::CameraMeasurement,
-    MessageKind::MeasurementRequest,
-    MessageKind::TriggerDecision,
-    MessageKind::VelocityCommand,
-    MessageKind::Reference,
-    MessageKind::TruePose,
-    MessageKind::NetworkEvent,
-    MessageKind::CentreInput,
-    MessageKind::RejectedInput,
-    MessageKind::RejectedDatagram,
-    MessageKind::CommandAck,
-    MessageKind::ClockSample,
-    MessageKind::LinkCounts,
-];
+/// The kinds parsed on the reading thread: every kind but the UKF states, which are parsed
+/// on the writing one, which balances the two cores (measured: bench/ros2_export.sh).
+const PARSED_AHEAD: [MessageKind; MessageKind::ALL.len() - 1] = every_kind_but(MessageKind::UkfState);
+
+/// [`MessageKind::ALL`] without `left_out`, in order.
+const fn every_kind_but(left_out: MessageKind) -> [MessageKind; MessageKind::ALL.len() - 1] {
+    let mut out = [left_out; MessageKind::ALL.len() - 1];
+    let (mut i, mut n) = (0, 0);
+    while i < MessageKind::ALL.len() {
+        if MessageKind::ALL[i] as u8 != left_out as u8 {
+            out[n] = MessageKind::ALL[i];
+            n += 1;
+        }
+        i += 1;
+    }
+    assert!(n == out.len(), "left_out is one of the kinds, once");
+    out
+}
 
 /// Reads every message of `input` into the bag; returns how many were read and the
 /// topics left out.
@@ -126,7 +127,7 @@ fn copy_messages<W: Write + std::io::Seek>(
     bag: &mut BagWriter<W>,
 ) -> Result<(u64, BTreeMap<String, u64>), Ros2Error> {
     let mapper = Mapper::new(run.origin_unix_ns, options.stamped);
-    let mut reader = ReadAhead::parsing(input, PARSED_AHEAD)?;
+    let mut reader = ReadAhead::parsing(input, &PARSED_AHEAD)?;
     let mut read = 0;
     let mut left_out = BTreeMap::new();
     while let Some(item) = reader.next_parsed() {
@@ -139,7 +140,7 @@ fn copy_messages<W: Write + std::io::Seek>(
         let message = parsed.unwrap_or_else(|| parse_message(input, channel, data))?;
         let src = Source { input, topic: &channel.topic, log_time_ns: header.log_time };
         let times = mapper.times(src, header.publish_time)?;
-        mapper.export(bag, src, times, &message)?;
+        mapper.map(&mut Bag { bag: &mut *bag, times }, src, &message)?;
     }
     Ok((read, left_out))
 }

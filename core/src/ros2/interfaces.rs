@@ -617,3 +617,106 @@ pub(crate) fn msg_text(def: &MsgDef) -> String {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use formlog_schemas::catalogue::{FieldShape, Shape as Catalogue};
+    use formlog_schemas::MessageKind;
+    use std::collections::BTreeMap;
+
+    /// Every message type of the catalogue by name, nested ones included.
+    fn catalogue_types() -> BTreeMap<&'static str, Vec<FieldShape>> {
+        fn collect(shape: &Catalogue, into: &mut BTreeMap<&'static str, Vec<FieldShape>>) {
+            match shape {
+                Catalogue::Message(name, fields) => {
+                    into.insert(name, fields.clone());
+                    fields.iter().for_each(|f| collect(&f.shape, into));
+                }
+                Catalogue::Option(s) | Catalogue::Seq(s) | Catalogue::Array(s, _) => collect(s, into),
+                _ => {}
+            }
+        }
+        let mut all = BTreeMap::new();
+        MessageKind::ALL.iter().for_each(|k| collect(&k.shape(), &mut all));
+        all
+    }
+
+    /// The `.msg` type a field of the catalogue's shape must have, as `.msg` text.
+    fn msg_type(shape: &Catalogue) -> String {
+        let (base, suffix) = match shape {
+            Catalogue::Option(s) => (msg_type(s), "[<=1]".to_string()),
+            Catalogue::Seq(s) => (msg_type(s), "[]".to_string()),
+            Catalogue::Array(s, n) => (msg_type(s), format!("[{n}]")),
+            other => (base_type(other).to_string(), String::new()),
+        };
+        base + &suffix
+    }
+
+    fn base_type(shape: &Catalogue) -> &'static str {
+        match shape {
+            Catalogue::Bool => "bool",
+            Catalogue::U32 => "uint32",
+            Catalogue::U64 => "uint64",
+            Catalogue::I64 => "int64",
+            Catalogue::F64 => "float64",
+            Catalogue::Str => "string",
+            Catalogue::Enum(_) => "uint8",
+            Catalogue::Message(name, _) => name,
+            nested => unreachable!("{nested:?} has a suffix"),
+        }
+    }
+
+    /// `TMax` → `T_MAX`: a variant's name as a constant's suffix.
+    fn upper_snake(variant: &str) -> String {
+        let mut out = String::new();
+        for (i, c) in variant.chars().enumerate() {
+            if c.is_uppercase() && i > 0 {
+                out.push('_');
+            }
+            out.push(c.to_ascii_uppercase());
+        }
+        out
+    }
+
+    #[test]
+    fn every_formlog_msgs_type_has_the_catalogues_fields_in_order_after_its_header() {
+        let catalogue = catalogue_types();
+        for def in FORMLOG_TYPES {
+            let fields =
+                catalogue.get(def.name).unwrap_or_else(|| panic!("{}: not in the catalogue", def.name));
+            let mut have: Vec<(&str, String)> =
+                def.fields.iter().map(|f| (f.name, type_text(def, f))).collect();
+            if TOPIC_TYPES.iter().any(|t| t.name == def.name) {
+                assert_eq!(have.remove(0), ("header", "std_msgs/Header".to_string()), "{}", def.name);
+            }
+            let want: Vec<(&str, String)> = fields.iter().map(|f| (f.name, msg_type(&f.shape))).collect();
+            assert_eq!(have, want, "{}: the .msg fields are the catalogue's", def.name);
+        }
+    }
+
+    #[test]
+    fn every_enumeration_field_has_a_constant_per_variant_at_its_position() {
+        let catalogue = catalogue_types();
+        for def in FORMLOG_TYPES {
+            let mut want = BTreeMap::new();
+            for f in &catalogue[def.name] {
+                let Catalogue::Enum(variants) = f.shape else { continue };
+                let prefix = f.name.rsplit('_').next().unwrap().to_uppercase();
+                for (i, v) in variants.iter().enumerate() {
+                    want.insert(format!("{prefix}_{}", upper_snake(v)), i.to_string());
+                }
+            }
+            let have: BTreeMap<String, String> =
+                def.constants.iter().map(|c| (c.name.to_string(), c.value.to_string())).collect();
+            assert_eq!(have, want, "{}", def.name);
+            assert!(def.constants.iter().all(|c| c.prim == Prim::Uint8), "{}", def.name);
+        }
+    }
+
+    #[test]
+    fn a_variant_name_becomes_the_constant_suffix_ros_uses() {
+        assert_eq!(upper_snake("TMax"), "T_MAX");
+        assert_eq!(upper_snake("Initial"), "INITIAL");
+    }
+}

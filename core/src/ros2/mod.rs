@@ -5,10 +5,13 @@
 //! The standard types and formlog's own package `formlog_msgs` are one table
 //! (`interfaces`), from which come the `.msg` files checked in under
 //! `ros2/formlog_msgs/msg/`, each schema's complete definition (`definition`) and each
-//! type's hash. `msgs` holds the messages' CDR layouts, `mapping` says what each formlog
-//! message becomes, `bag` writes the MCAP file and `metadata` the YAML.
+//! type's hash. `msgs` holds the standard messages' CDR layouts and `cdr` writes and reads
+//! formlog_msgs from the message catalogue; `mapping` says what each formlog message
+//! becomes (for a bag, or one message at a time: [`to_ros2`], [`from_ros2`]), `bag` writes
+//! the MCAP file and `metadata` the YAML.
 
 pub(crate) mod bag;
+pub(crate) mod cdr;
 pub(crate) mod decode;
 pub(crate) mod definition;
 pub(crate) mod export;
@@ -19,11 +22,37 @@ pub(crate) mod metadata;
 pub(crate) mod msgs;
 pub(crate) mod writeback;
 
+pub use cdr::DecodeError;
 pub use export::{export, mcap_file_name, ExportOptions, ExportReport, ExportedTopic};
 pub use import::{import, ImportError, ImportMap, ImportReport, References, RobotTopics};
+pub use mapping::Ros2Payload;
 
 use crate::recording::LogError;
+use formlog_schemas::{Message, MessageKind};
 use std::path::{Path, PathBuf};
+
+/// The ROS 2 messages one formlog message becomes, each a whole CDR payload on its topic:
+/// the export's own mapping, for a transport that publishes one message at a time.
+/// `origin_unix_ns` is added to every stamp (a recording's run origin; 0 keeps run time);
+/// `source` and `log_time_ns` only name the message in an error (a stamp past 2038).
+pub fn to_ros2(
+    m: &Message,
+    options: ExportOptions,
+    origin_unix_ns: u64,
+    source: &Path,
+    log_time_ns: u64,
+) -> Result<Vec<Ros2Payload>, Ros2Error> {
+    let topic = m.topic();
+    let src = mapping::Source { input: source, topic: &topic, log_time_ns };
+    mapping::Mapper::new(origin_unix_ns, options.stamped).to_ros2(src, m)
+}
+
+/// The formlog message of `kind` held in a payload of its `formlog_msgs` type (what
+/// [`to_ros2`] gives for the kinds published that way; the kinds published as a standard
+/// type hold only part of their message and are refused).
+pub fn from_ros2(kind: MessageKind, payload: &[u8]) -> Result<Message, DecodeError> {
+    mapping::from_ros2(kind, payload)
+}
 
 /// The ROS 2 package of formlog's own message types.
 pub const FORMLOG_MSGS: &str = interfaces::FORMLOG_MSGS;
