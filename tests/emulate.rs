@@ -554,8 +554,16 @@ fn capture_and_emulate_default_to_the_scenario_with_a_field_section() {
     assert!(!err.contains("no [field] section"), "{err}");
     for verb in ["capture", "emulate"] {
         let help = common::stdout(&common::run(&[verb, "--help"]));
-        let line = help.lines().find(|l| l.trim_start().starts_with("--scenario")).unwrap();
-        assert!(line.ends_with("[default: field-loopback]"), "{verb}: {line}");
+        // The flag's entry: its line and, in clap's long layout, the lines below it up to the
+        // next flag.
+        let entry: Vec<&str> = help
+            .lines()
+            .skip_while(|l| !l.trim_start().starts_with("--scenario"))
+            .enumerate()
+            .take_while(|(i, l)| *i == 0 || !l.trim_start().starts_with('-'))
+            .map(|(_, l)| l)
+            .collect();
+        assert!(entry.concat().contains("[default: field-loopback]"), "{verb}: {entry:?}");
     }
     let help = common::stdout(&common::run(&["record", "--help"]));
     assert!(help.contains("[default: paper-lab]"), "{help}");

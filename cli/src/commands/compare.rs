@@ -8,43 +8,70 @@ use crate::output::progress_bar;
 use formlog_core::analysis::stats;
 use formlog_core::analysis::RunMetrics;
 use formlog_core::config::limits::MAX_STUDY_ROBOT_TICKS;
-use formlog_core::sim::{self, Stats};
+use formlog_core::sim::{self, Stats, Study};
 use formlog_core::Config;
 use formlog_core::Strategy;
 use serde_json::{json, Map, Value};
 
-/// Runs the verb.
+/// What `compare` was asked for, every flag checked once before any run.
+struct Plan {
+    /// The world every strategy runs on.
+    cfg: Config,
+    /// The scenario as the table heads it (the file it was read from).
+    shown: String,
+    /// An A/B from a recording: the file and the strategy it was recorded with.
+    recorded: Option<(String, Strategy)>,
+    /// A field recording's own metrics, which the resimulations predict.
+    captured: Option<RunMetrics>,
+    /// Strategies, runs and radius (0 for a captured run's seed study).
+    study: Study,
+}
+
+/// Runs the verb: plan, then one comparison (Table 1) or a study (Table 2).
 pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
-    let (cfg, recorded, captured) = match &a.recording {
-        Some(file) => {
-            // A/B from a recording: its world (config and seed), so the noise is paired;
-            // a field recording's world is calibrated from it.
-            super::refuse_own_world(file, &a.scenario)?;
-            let src = formlog_core::recording::source(file)?;
-            let (cfg, calibration) =
-                formlog_core::resimulate::counterfactual_config(
-                file,
-                &src,
-                &a.scenario.overrides,
-                a.noise.into(),
-            )?;
-            let captured = match calibration {
-                Some(_) => formlog_core::recording::inspect(file)?.metrics,
-                None => None,
-            };
-            (cfg, Some((file.display().to_string(), src.strategy)), captured)
-        }
-        None if a.noise == crate::cli::Noise::Empirical => {
+    let plan = plan(&a)?;
+    match plan.study.runs {
+        None => single(&a, &plan)?,
+        Some(runs) => study(&a, &plan, runs)?,
+    }
+    Ok(Code::Ok)
+}
+
+/// The world `compare` runs on: a recording's (its config and seed, so the noise is paired;
+/// a field recording's world calibrated from it), or the scenario.
+/// The world of a comparison and where it came from (the fields of [`Plan`] of those names).
+struct World {
+    cfg: Config,
+    recorded: Option<(String, Strategy)>,
+    captured: Option<RunMetrics>,
+}
+
+fn world(a: &CompareArgs) -> anyhow::Result<World> {
+    let Some(file) = &a.recording else {
+        if a.noise == crate::cli::Noise::Empirical {
             return Err(InputError(
                 "--noise empirical resamples what a field recording showed: give one (formlog compare FIELD.mcap --noise empirical)".into(),
             )
-            .into())
+            .into());
         }
-        None => (load_scenario(&a.scenario)?, None, None),
+        return Ok(World { cfg: load_scenario(&a.scenario)?, recorded: None, captured: None });
     };
+    super::refuse_own_world(file, &a.scenario)?;
+    let src = formlog_core::recording::source(file)?;
+    let (cfg, calibration) =
+        formlog_core::resimulate::counterfactual_config(file, &src, &a.scenario.overrides, a.noise.into())?;
+    let captured = match calibration {
+        Some(_) => formlog_core::recording::inspect(file)?.metrics,
+        None => None,
+    };
+    Ok(World { cfg, recorded: Some((file.display().to_string(), src.strategy)), captured })
+}
+
+/// Every flag checked against the world, before any run.
+fn plan(a: &CompareArgs) -> anyhow::Result<Plan> {
+    let World { cfg, recorded, captured } = world(a)?;
     let shown = shown_scenario(&cfg, a.scenario.scenario.as_deref());
-    let study = super::study::plan(&a.study)?;
-    let strategies = study.strategies;
+    let mut study = super::study::plan(&a.study)?;
     if a.plot.is_some() && study.runs.is_some() {
         return Err(InputError("--plot draws single runs; it cannot be combined with --runs".into()).into());
     }
@@ -52,101 +79,137 @@ pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
         crate::plot::refuse_overwrite(dir, a.force)?;
     }
     if let Some(runs) = study.runs {
-        check_study_size(&cfg, runs, strategies.len())?;
+        check_study_size(&cfg, runs, study.strategies.len())?;
     }
-    match study.runs {
-        None => {
-            let results = match &a.plot {
-                None => sim::compare(&cfg, &strategies)?,
-                Some(dir) => {
-                    let (results, data) = sim::compare_with_plot_data(&cfg, &strategies)?;
-                    crate::plot::write_comparison(dir, &data, a.force)?;
-                    results
-                }
-            };
-            let gap = recorded.as_ref().zip(captured.as_ref()).and_then(|((_, s), c)| {
-                results.iter().find(|(r, _)| r == s).map(|(_, resimulated)| (c, resimulated))
-            });
-            if a.json {
-                let mut v = single_json(&cfg, &results);
-                mark_recording(&mut v, &recorded);
-                if let Some((c, resimulated)) = gap {
-                    v["captured"] = serde_json::to_value(c)?;
-                    v["sim_to_real"] = sim_to_real(c, formation_of(resimulated));
-                }
-                crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
-            } else {
-                if let Some((file, s)) = &recorded {
-                    let with = if a.scenario.overrides.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" with {}", a.scenario.overrides.join(" "))
-                    };
-                    let on = if captured.is_some() { a.noise.calibrated_world() } else { "its world" };
-                    crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}")?;
-                }
-                crate::out!("{}", single_table(&cfg, &shown, &results, recorded.as_ref().map(|r| r.1)))?;
-                if let (Some((c, resimulated)), Some((_, s))) = (gap, &recorded) {
-                    crate::outln!("{}", captured_lines(*s, c, resimulated))?;
-                }
-            }
-            if let Some(dir) = &a.plot {
-                eprintln!("figures written to {}", dir.display());
-            }
+    if captured.is_some() && study.runs.is_some() {
+        if a.study.radius.is_some() {
+            return Err(InputError(
+                "--radius: a captured run's study keeps its calibrated initial poses and varies the seed"
+                    .into(),
+            )
+            .into());
         }
-        Some(runs) => {
-            if captured.is_some() && a.study.radius.is_some() {
-                return Err(InputError(
-                    "--radius: a captured run's study keeps its calibrated initial poses and varies the seed"
-                        .into(),
-                )
-                .into());
-            }
-            let radius = if captured.is_some() { 0.0 } else { study.radius };
-            let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
-            // A captured run is one experiment: its prediction varies the noise, not the poses.
-            let results = match captured {
-                Some(_) => sim::seed_study(&cfg, &strategies, runs, &|| bar.inc(1)),
-                None => sim::monte_carlo(&cfg, &strategies, runs, radius, &|| bar.inc(1)),
-            };
-            bar.finish_and_clear();
-            let results = results?;
-            let summary: Vec<(Strategy, Summary)> =
-                results.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
-            let predicted = recorded.as_ref().zip(captured.as_ref()).and_then(|((_, s), c)| {
-                summary.iter().find(|(r, _)| r == s).map(|(_, sum)| (*s, c, sum.formation))
-            });
-            if a.json {
-                let mut v = study_json(&cfg, runs, radius, &summary);
-                mark_recording(&mut v, &recorded);
-                if let Some((_, c, (u, d))) = predicted {
-                    v["radius_m"] = Value::Null;
-                    v["varies"] = "seed".into();
-                    v["captured"] = serde_json::to_value(c)?;
-                    v["sim_to_real"] = sim_to_real(c, (u.avg, d.avg));
-                    v["sim_to_real"]["runs"] = runs.into();
-                }
-                crate::outln!("{}", serde_json::to_string_pretty(&v)?)?;
-            } else {
-                match (&recorded, captured.is_some()) {
-                    (Some((file, s)), true) => crate::outln!(
-                        "study of {file} (recorded with {s}) on {}: {runs} seeds from its initial poses",
-                        a.noise.calibrated_world()
-                    )?,
-                    (Some((file, s)), false) => crate::outln!(
-                        "study on the world of {file} (recorded with {s}), initial poses drawn anew per run"
-                    )?,
-                    (None, _) => {}
-                }
-                let spread = captured.is_none().then_some(radius);
-                crate::out!("{}", study_table(&cfg, &shown, runs, spread, &summary))?;
-                if let Some((s, c, (u, d))) = predicted {
-                    crate::outln!("{}", predicted_lines(s, c, (u, d), runs))?;
-                }
-            }
-        }
+        study.radius = 0.0;
     }
-    Ok(Code::Ok)
+    Ok(Plan { cfg, shown, recorded, captured, study })
+}
+
+/// One run per strategy on one seed (Table 1), with figures when asked.
+fn single(a: &CompareArgs, p: &Plan) -> anyhow::Result<()> {
+    let strategies = &p.study.strategies;
+    let results = match &a.plot {
+        None => sim::compare(&p.cfg, strategies)?,
+        Some(dir) => {
+            let (results, data) = sim::compare_with_plot_data(&p.cfg, strategies)?;
+            crate::plot::write_comparison(dir, &data, a.force)?;
+            results
+        }
+    };
+    if a.json {
+        crate::outln!("{}", serde_json::to_string_pretty(&single_value(p, &results)?)?)?;
+    } else {
+        crate::out!("{}", single_text(a, p, &results))?;
+    }
+    if let Some(dir) = &a.plot {
+        eprintln!("figures written to {}", dir.display());
+    }
+    Ok(())
+}
+
+/// The resimulation of the captured run's own strategy beside the captured metrics.
+fn gap<'r>(p: &'r Plan, results: &'r [(Strategy, RunMetrics)]) -> Option<(&'r RunMetrics, &'r RunMetrics)> {
+    let ((_, s), c) = p.recorded.as_ref().zip(p.captured.as_ref())?;
+    results.iter().find(|(r, _)| r == s).map(|(_, resimulated)| (c, resimulated))
+}
+
+fn single_value(p: &Plan, results: &[(Strategy, RunMetrics)]) -> anyhow::Result<Value> {
+    let mut v = single_json(&p.cfg, results);
+    mark_recording(&mut v, &p.recorded);
+    if let Some((c, resimulated)) = gap(p, results) {
+        v["captured"] = serde_json::to_value(c)?;
+        v["sim_to_real"] = sim_to_real(c, formation_of(resimulated));
+    }
+    Ok(v)
+}
+
+fn single_text(a: &CompareArgs, p: &Plan, results: &[(Strategy, RunMetrics)]) -> String {
+    let mut out = String::new();
+    if let Some((file, s)) = &p.recorded {
+        let with = if a.scenario.overrides.is_empty() {
+            String::new()
+        } else {
+            format!(" with {}", a.scenario.overrides.join(" "))
+        };
+        let on = if p.captured.is_some() { a.noise.calibrated_world() } else { "its world" };
+        out += &format!(
+            "A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}\n"
+        );
+    }
+    out += &single_table(&p.cfg, &p.shown, results, p.recorded.as_ref().map(|r| r.1));
+    if let (Some((c, resimulated)), Some((_, s))) = (gap(p, results), &p.recorded) {
+        out += &format!("{}\n", captured_lines(*s, c, resimulated));
+    }
+    out
+}
+
+/// `runs` runs per strategy (Table 2): random initial poses, or for a captured run its
+/// calibrated poses and a new seed per run (one experiment: the noise varies, not the poses).
+fn study(a: &CompareArgs, p: &Plan, runs: u64) -> anyhow::Result<()> {
+    let strategies = &p.study.strategies;
+    let bar = progress_bar(runs * strategies.len() as u64, "runs", a.json);
+    let results = match p.captured {
+        Some(_) => sim::seed_study(&p.cfg, strategies, runs, &|| bar.inc(1)),
+        None => sim::monte_carlo(&p.cfg, strategies, runs, p.study.radius, &|| bar.inc(1)),
+    };
+    bar.finish_and_clear();
+    let summary: Vec<(Strategy, Summary)> = results?.iter().map(|(s, m)| (*s, Summary::of(m))).collect();
+    if a.json {
+        crate::outln!("{}", serde_json::to_string_pretty(&study_value(p, runs, &summary)?)?)?;
+    } else {
+        crate::out!("{}", study_text(a, p, runs, &summary))?;
+    }
+    Ok(())
+}
+
+/// The captured run's strategy, its metrics and the study's averages of that strategy.
+fn predicted<'r>(
+    p: &'r Plan,
+    summary: &'r [(Strategy, Summary)],
+) -> Option<(Strategy, &'r RunMetrics, (Stats, Stats))> {
+    let ((_, s), c) = p.recorded.as_ref().zip(p.captured.as_ref())?;
+    summary.iter().find(|(r, _)| r == s).map(|(_, sum)| (*s, c, sum.formation))
+}
+
+fn study_value(p: &Plan, runs: u64, summary: &[(Strategy, Summary)]) -> anyhow::Result<Value> {
+    let mut v = study_json(&p.cfg, runs, p.study.radius, summary);
+    mark_recording(&mut v, &p.recorded);
+    if let Some((_, c, (u, d))) = predicted(p, summary) {
+        v["radius_m"] = Value::Null;
+        v["varies"] = "seed".into();
+        v["captured"] = serde_json::to_value(c)?;
+        v["sim_to_real"] = sim_to_real(c, (u.avg, d.avg));
+        v["sim_to_real"]["runs"] = runs.into();
+    }
+    Ok(v)
+}
+
+fn study_text(a: &CompareArgs, p: &Plan, runs: u64, summary: &[(Strategy, Summary)]) -> String {
+    let mut out = match (&p.recorded, p.captured.is_some()) {
+        (Some((file, s)), true) => format!(
+            "study of {file} (recorded with {s}) on {}: {runs} seeds from its initial poses\n",
+            a.noise.calibrated_world()
+        ),
+        (Some((file, s)), false) => {
+            format!("study on the world of {file} (recorded with {s}), initial poses drawn anew per run\n")
+        }
+        (None, _) => String::new(),
+    };
+    let spread = p.captured.is_none().then_some(p.study.radius);
+    out += &study_table(&p.cfg, &p.shown, runs, spread, summary);
+    if let Some((s, c, (u, d))) = predicted(p, summary) {
+        out += &format!("{}\n", predicted_lines(s, c, (u, d), runs));
+    }
+    out
 }
 
 /// How far the resimulation of a captured run's own strategy is from the run: the ratios
