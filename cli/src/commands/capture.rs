@@ -8,12 +8,12 @@ use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
 use formlog_core::config::{ClockPolicy, FieldConfig};
-use formlog_core::field::read_key;
 use formlog_core::field::realtime::{self, Scheduling};
 use formlog_core::field::Link;
 use formlog_core::field::{await_devices, probe_clocks};
+use formlog_core::field::{read_key, Key};
 use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading, QUEUE_CAPACITY};
-use formlog_core::runtime::Runtime;
+use formlog_core::runtime::{Runtime, StopToken};
 use formlog_core::{Config, Strategy};
 use formlog_schemas::end::FieldReport;
 use indicatif::ProgressBar;
@@ -33,9 +33,18 @@ pub(super) fn wait_of(wait: f64) -> Result<Duration, InputError> {
 }
 
 /// Runs the verb.
-pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
+/// What a capture was asked for, every flag and the key file checked before any socket or
+/// file is opened.
+struct Plan {
+    cfg: Config,
+    strategy: Strategy,
+    field: FieldConfig,
+    wait: Duration,
+    key: Option<Key>,
+}
+
+fn plan(a: &CaptureArgs) -> anyhow::Result<Plan> {
     let cfg = load_scenario_or(&a.scenario, DEFAULT_FIELD_SCENARIO)?;
-    let strategy = Strategy::from(a.strategy);
     let field = field_of(&cfg)?;
     let wait = wait_of(a.wait)?;
     if a.rt_priority > realtime::MAX_PRIORITY {
@@ -47,22 +56,35 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         return Err(InputError(problem).into());
     }
     let key = read_key(&field.key_file)?;
+    Ok(Plan { cfg, strategy: Strategy::from(a.strategy), field, wait, key })
+}
+
+/// The link to every device of the plan, once each said hello and its clock was probed.
+fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Link> {
+    let mut link = Link::open(&p.field, p.cfg.robots.len() as u32, p.key.clone())?;
+    eprintln!(
+        "formlog: waiting up to {} s for {} devices to say hello on {}",
+        p.wait.as_secs_f64(),
+        link.devices.len(),
+        p.field.centre
+    );
+    await_devices(&mut link, p.wait, stop)?;
+    probe_clocks(&mut link, 5);
+    warn_about_clocks(&link, &p.field, p.cfg.delta_ns());
+    Ok(link)
+}
+
+/// Runs the verb: plan, connect, capture (robots stopped on every way out), summarize.
+pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
+    let p = plan(&a)?;
+    let (cfg, strategy) = (&p.cfg, p.strategy);
     // Up before the devices are awaited, so a viewer can connect while they say hello.
     let live = a.live_view.as_deref().map(LiveView::start).transpose()?;
     crate::interrupt::stop_gracefully();
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
-    let mut link = Link::open(&field, cfg.robots.len() as u32, key)?;
-    eprintln!(
-        "formlog: waiting up to {} s for {} devices to say hello on {}",
-        a.wait,
-        link.devices.len(),
-        field.centre
-    );
     let stop = crate::interrupt::stop_token();
-    await_devices(&mut link, wait, &stop)?;
-    probe_clocks(&mut link, 5);
-    warn_about_clocks(&link, &field, cfg.delta_ns());
-    let info = RunInfo::field(&cfg, strategy, link.origin_unix_ns());
+    let link = connect(&p, &stop)?;
+    let info = RunInfo::field(cfg, strategy, link.origin_unix_ns());
     // The recorder's thread inherits a real-time priority one below the loop's: the two
     // share the allocator's locks, and a recorder preempted by ordinary work while holding
     // one would make the loop wait (priority inversion, BENCHMARKS.md).
@@ -70,7 +92,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     // The tap runs on the recorder's thread, behind the queue: the control loop never sees it.
     let options = SessionOptions::new(Threading::Queued { capacity: QUEUE_CAPACITY })
         .tapped(live.as_ref().map(LiveView::tap));
-    let mut session = Session::start(&a.out, file, &cfg, &info, options)?;
+    let mut session = Session::start(&a.out, file, cfg, &info, options)?;
     let scheduling = realtime::raise(a.rt_priority);
     if let Scheduling::Normal(Some(why)) = &scheduling {
         eprintln!(
@@ -97,7 +119,7 @@ pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let mut tell = |text: &str| bar.suspend(|| eprintln!("formlog: warning: {text}"));
     let mut rt =
         Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show).noticed_by(&mut tell);
-    let capture = formlog_core::field::capture(&cfg, strategy, link, &mut rt, session.sink());
+    let capture = formlog_core::field::capture(cfg, strategy, link, &mut rt, session.sink());
     drop(rt);
     bar.finish_and_clear();
     let report = capture.world.report(session.high_water(), &capture.unstopped, &scheduling, memory);
