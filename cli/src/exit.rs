@@ -5,7 +5,7 @@
 /// Documented exit codes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
-pub enum Code {
+pub(crate) enum Code {
     /// Success; for replay, diff and golden check: identical (or equivalent); for recover:
     /// nothing lost.
     Ok = 0,
@@ -27,15 +27,15 @@ pub enum Code {
 /// An input error raised by the CLI itself (a bad flag value, a file that cannot be used).
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
-pub struct InputError(pub String);
+pub(crate) struct InputError(pub String);
 
 /// True for a closed pipe (the reader went away).
-pub fn is_broken_pipe(e: &std::io::Error) -> bool {
+pub(crate) fn is_broken_pipe(e: &std::io::Error) -> bool {
     e.kind() == std::io::ErrorKind::BrokenPipe
 }
 
 /// The error and its causes on one line: see [`causes_line`].
-pub fn one_line(err: &anyhow::Error) -> String {
+pub(crate) fn one_line(err: &anyhow::Error) -> String {
     causes_line(err.as_ref())
 }
 
@@ -43,7 +43,7 @@ pub fn one_line(err: &anyhow::Error) -> String {
 /// own part (a `source` is never repeated in its Display), so each cause appears once.
 /// mcap's generic I/O wrapper ("I/O error from writing, or reading a compression stream")
 /// is left out: the OS reason after it says more.
-pub fn causes_line(err: &(dyn std::error::Error + 'static)) -> String {
+pub(crate) fn causes_line(err: &(dyn std::error::Error + 'static)) -> String {
     std::iter::successors(Some(err), |e| e.source())
         .filter(|c| !matches!(c.downcast_ref::<mcap::McapError>(), Some(mcap::McapError::Io(_))))
         .map(|c| c.to_string())

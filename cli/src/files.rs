@@ -16,7 +16,7 @@ const SYNC_INTERVAL: Duration = Duration::from_secs(1);
 /// A buffered file whose `flush` also syncs it to disk, at most once per
 /// [`SYNC_INTERVAL`] of wall time (the MCAP writer flushes at every closed chunk: a killed
 /// process loses nothing flushed; a power cut loses at most the last second).
-pub struct SyncingFile {
+pub(crate) struct SyncingFile {
     inner: BufWriter<File>,
     last_sync: Instant,
 }
@@ -34,7 +34,7 @@ impl SyncingFile {
     }
 
     /// Flushes and syncs now.
-    pub fn sync(&mut self) -> std::io::Result<()> {
+    pub(crate) fn sync(&mut self) -> std::io::Result<()> {
         self.inner.flush()?;
         self.inner.get_ref().sync_all()?;
         self.last_sync = synced_now();
@@ -71,7 +71,7 @@ fn unfinished() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
 }
 
 /// Removes every unfinished output and exits with `code` (the signal handler's job).
-pub fn abandon_all_and_exit(code: i32) -> ! {
+pub(crate) fn abandon_all_and_exit(code: i32) -> ! {
     let list = unfinished();
     for p in list.iter() {
         // A bag is a directory (`export`); every other output is a file.
@@ -87,7 +87,7 @@ pub fn abandon_all_and_exit(code: i32) -> ! {
 }
 
 /// `NAME.partial` for `NAME`.
-pub fn partial_path(target: &Path) -> PathBuf {
+pub(crate) fn partial_path(target: &Path) -> PathBuf {
     let mut partial = target.as_os_str().to_owned();
     partial.push(".partial");
     PathBuf::from(partial)
@@ -95,7 +95,7 @@ pub fn partial_path(target: &Path) -> PathBuf {
 
 /// Refuses an output (`flag`) that is the input, or whose partial file is: writing it would
 /// destroy the data being read.
-pub fn refuse_input_as_output(flag: &str, out: &Path, input: &Path) -> Result<(), InputError> {
+pub(crate) fn refuse_input_as_output(flag: &str, out: &Path, input: &Path) -> Result<(), InputError> {
     let same = |p: &Path| match (std::fs::canonicalize(p), std::fs::canonicalize(input)) {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
@@ -122,7 +122,7 @@ fn appeared_meanwhile(target: &Path, partial: &Path, what: &str, force_does: &st
 }
 
 /// An output being written under a temporary name.
-pub struct PartialOutput {
+pub(crate) struct PartialOutput {
     target: PathBuf,
     partial: PathBuf,
     force: bool,
@@ -131,7 +131,7 @@ pub struct PartialOutput {
 
 impl PartialOutput {
     /// Refuses an existing `target` unless `force`; opens and locks `target.partial`.
-    pub fn create(target: &Path, force: bool) -> anyhow::Result<(Self, SyncingFile)> {
+    pub(crate) fn create(target: &Path, force: bool) -> anyhow::Result<(Self, SyncingFile)> {
         if target.is_dir() {
             return Err(InputError(format!(
                 "{}: is a directory; give a file name for the output",
@@ -167,7 +167,7 @@ impl PartialOutput {
 
     /// Syncs the file and renames it to its final name; without `--force` a target that
     /// appeared meanwhile is not replaced (the output is then kept as `NAME.partial`).
-    pub fn commit(mut self, mut file: SyncingFile) -> anyhow::Result<()> {
+    pub(crate) fn commit(mut self, mut file: SyncingFile) -> anyhow::Result<()> {
         file.sync().map_err(|e| self.named(e))?;
         let mut list = unfinished();
         let renamed = if self.force {
@@ -310,7 +310,7 @@ fn renameat2(from: &Path, to: &Path, flags: libc::c_uint) -> std::io::Result<()>
 /// Writes `target` through `target.partial` with `write` (given the partial's path): renamed
 /// when complete, removed on failure or signal; errors name `target`. For outputs that a
 /// library writes by path (the SVG figures).
-pub fn write_via_partial(
+pub(crate) fn write_via_partial(
     target: &Path,
     write: impl FnOnce(&Path) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
@@ -333,7 +333,7 @@ pub fn write_via_partial(
 /// is refused and never replaced; with it, only a directory that holds a bag (its
 /// `metadata.yaml` and storage files, nothing else) is replaced, so a mistyped `--out` can
 /// never remove unrelated files.
-pub struct PartialDir {
+pub(crate) struct PartialDir {
     target: PathBuf,
     partial: PathBuf,
     force: bool,
@@ -344,7 +344,7 @@ pub struct PartialDir {
 
 impl PartialDir {
     /// Checks `target`, then creates and locks `target.partial` (empty).
-    pub fn create(target: &Path, force: bool) -> anyhow::Result<Self> {
+    pub(crate) fn create(target: &Path, force: bool) -> anyhow::Result<Self> {
         if target.is_file() {
             return Err(InputError(format!(
                 "{}: is a file; give a directory name for the bag",
@@ -383,14 +383,14 @@ impl PartialDir {
     }
 
     /// The directory to write into.
-    pub fn path(&self) -> &Path {
+    pub(crate) fn path(&self) -> &Path {
         &self.partial
     }
 
     /// Syncs the directory and gives it its name: atomically, never over a `DIR` that
     /// appeared meanwhile (without `--force`), and with `--force` by exchanging it with the
     /// bag it replaces, which is then removed.
-    pub fn commit(mut self) -> anyhow::Result<()> {
+    pub(crate) fn commit(mut self) -> anyhow::Result<()> {
         let named = |e: std::io::Error| anyhow::anyhow!("{}: cannot write: {e}", self.target.display());
         self.lock.sync_all().map_err(named)?;
         let mut list = unfinished();

@@ -12,7 +12,7 @@ static GRACEFUL: AtomicBool = AtomicBool::new(false);
 static STOP: LazyLock<StopToken> = LazyLock::new(StopToken::new);
 
 /// Installs the handler; call once, before any output file is created.
-pub fn install() {
+pub(crate) fn install() {
     // If a handler cannot be installed, a signal simply kills the process; a killed
     // recording is still recoverable.
     let _ = ctrlc::set_handler(|| {
@@ -27,12 +27,12 @@ pub fn install() {
 
 /// From now on a signal only sets the [`stop_token`]: the verb stops on its own and
 /// finishes its output.
-pub fn stop_gracefully() {
+pub(crate) fn stop_gracefully() {
     GRACEFUL.store(true, Ordering::SeqCst);
 }
 
 /// The token a signal sets in graceful mode, to hand to a run's runtime.
-pub fn stop_token() -> StopToken {
+pub(crate) fn stop_token() -> StopToken {
     STOP.clone()
 }
 

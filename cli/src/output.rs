@@ -4,7 +4,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::{IsTerminal, Write};
 
 /// A progress bar on stderr when it is a terminal (never in --json mode); hidden otherwise.
-pub fn progress_bar(len: u64, what: &str, json: bool) -> ProgressBar {
+pub(crate) fn progress_bar(len: u64, what: &str, json: bool) -> ProgressBar {
     if json || !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
@@ -22,13 +22,13 @@ pub fn progress_bar(len: u64, what: &str, json: bool) -> ProgressBar {
 /// failed write so `main` can tell it from a failing output file.
 #[derive(Debug, thiserror::Error)]
 #[error("stdout: {0}")]
-pub struct StdoutError(std::io::Error);
+pub(crate) struct StdoutError(std::io::Error);
 
 /// Locked stdout whose errors are [`StdoutError`]s.
-pub struct Stdout(std::io::StdoutLock<'static>);
+pub(crate) struct Stdout(std::io::StdoutLock<'static>);
 
 /// Stdout, locked, for a streaming writer (wrap it in a `BufWriter` for many small writes).
-pub fn stdout() -> Stdout {
+pub(crate) fn stdout() -> Stdout {
     Stdout(std::io::stdout().lock())
 }
 
@@ -47,14 +47,14 @@ impl Write for Stdout {
 
 /// Writes formatted text to stdout and flushes it, returning the error instead of panicking
 /// as `print!` does; the macros [`out!`](crate::out) and [`outln!`](crate::outln) call it.
-pub fn print(args: std::fmt::Arguments<'_>) -> std::io::Result<()> {
+pub(crate) fn print(args: std::fmt::Arguments<'_>) -> std::io::Result<()> {
     let mut out = stdout();
     out.write_fmt(args)?;
     out.flush()
 }
 
 /// The stdout failure behind `err`, if a write to stdout is what failed.
-pub fn stdout_failure(err: &anyhow::Error) -> Option<&std::io::Error> {
+pub(crate) fn stdout_failure(err: &anyhow::Error) -> Option<&std::io::Error> {
     err.chain().find_map(|c| {
         let io = c.downcast_ref::<std::io::Error>()?;
         io.get_ref().and_then(|inner| inner.downcast_ref::<StdoutError>()).map(|s| &s.0)

@@ -5,7 +5,7 @@ use crate::exit::InputError;
 use formlog_core::config::limits::{MAX_LIVE_RATE, MIN_LIVE_RATE};
 
 /// Checks `--rate` against its documented limits.
-pub fn check_rate(rate: f64) -> Result<f64, InputError> {
+pub(crate) fn check_rate(rate: f64) -> Result<f64, InputError> {
     if (MIN_LIVE_RATE..=MAX_LIVE_RATE).contains(&rate) {
         Ok(rate)
     } else {

@@ -100,10 +100,10 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> (f64, f64, f64, f64) {
 }
 
 /// The figures' file names, in the order [`render`] returns them.
-pub const FIGURES: [&str; 3] = ["trajectories.svg", "velocities.svg", "lyapunov.svg"];
+pub(crate) const FIGURES: [&str; 3] = ["trajectories.svg", "velocities.svg", "lyapunov.svg"];
 
 /// The figures of one or several runs as (file name, SVG text).
-pub fn render(data: &[PlotData]) -> anyhow::Result<Vec<(&'static str, String)>> {
+pub(crate) fn render(data: &[PlotData]) -> anyhow::Result<Vec<(&'static str, String)>> {
     let draws = [trajectories as fn(&mut String, &[PlotData]) -> anyhow::Result<()>, velocities, lyapunov];
     let mut out = Vec::new();
     for (name, draw) in FIGURES.into_iter().zip(draws) {
@@ -116,20 +116,20 @@ pub fn render(data: &[PlotData]) -> anyhow::Result<Vec<(&'static str, String)>> 
 
 /// Writes the three figures of one run into `dir`; returns their paths. Figures `dir`
 /// holds already are refused unless `force`.
-pub fn write_run(dir: &Path, data: &PlotData, force: bool) -> anyhow::Result<Vec<PathBuf>> {
+pub(crate) fn write_run(dir: &Path, data: &PlotData, force: bool) -> anyhow::Result<Vec<PathBuf>> {
     write_all(dir, std::slice::from_ref(data), force)
 }
 
 /// Writes the figures of several strategies into `dir`, as [`write_run`] does: the
 /// trajectories and the Lyapunov functions side by side (a panel, or a row, per strategy),
 /// the velocity commands overlaid in one panel per robot.
-pub fn write_comparison(dir: &Path, data: &[PlotData], force: bool) -> anyhow::Result<Vec<PathBuf>> {
+pub(crate) fn write_comparison(dir: &Path, data: &[PlotData], force: bool) -> anyhow::Result<Vec<PathBuf>> {
     write_all(dir, data, force)
 }
 
 /// Refuses a `dir` that is a file, or that holds any of the [`FIGURES`] when not `force`
 /// (one line naming them).
-pub fn refuse_overwrite(dir: &Path, force: bool) -> Result<(), crate::exit::InputError> {
+pub(crate) fn refuse_overwrite(dir: &Path, force: bool) -> Result<(), crate::exit::InputError> {
     if dir.exists() && !dir.is_dir() {
         return Err(crate::exit::InputError(format!(
             "{}: exists and is not a directory; give a directory for the figures",

@@ -9,7 +9,7 @@ use clap::{CommandFactory, Parser};
 
 /// The parsed command line; on a usage error, its message (exit 2), or help and version
 /// as clap prints them.
-pub fn parse() -> Cli {
+pub(crate) fn parse() -> Cli {
     match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if e.kind() == ErrorKind::UnknownArgument => {

@@ -9,7 +9,7 @@ use formlog_core::calibrate::{calibrate, Calibration, Parameter};
 use std::io::Write;
 
 /// Runs the verb.
-pub fn run(a: CalibrateArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: CalibrateArgs) -> anyhow::Result<Code> {
     // The output is claimed before the work: an existing file is refused at once.
     let output = match &a.out {
         Some(out) => {

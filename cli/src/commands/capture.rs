@@ -33,7 +33,7 @@ pub(super) fn wait_of(wait: f64) -> Result<Duration, InputError> {
 }
 
 /// Runs the verb.
-pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario_or(&a.scenario, DEFAULT_FIELD_SCENARIO)?;
     let strategy = Strategy::from(a.strategy);
     let field = field_of(&cfg)?;

@@ -13,7 +13,7 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 
 /// Runs the verb.
-pub fn run(a: CatArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: CatArgs) -> anyhow::Result<Code> {
     for (flag, v) in [("--start", a.start), ("--end", a.end)] {
         if let Some(v) = v {
             if !(v.is_finite() && v >= 0.0) {

@@ -14,7 +14,7 @@ use formlog_core::Strategy;
 use serde_json::{json, Map, Value};
 
 /// Runs the verb.
-pub fn run(a: CompareArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: CompareArgs) -> anyhow::Result<Code> {
     let (cfg, recorded, captured) = match &a.recording {
         Some(file) => {
             // A/B from a recording: its world (config and seed), so the noise is paired;
@@ -228,7 +228,7 @@ fn mark_recording(v: &mut Value, recorded: &Option<(String, Strategy)>) {
 }
 
 /// The JSON of one run per strategy (the contract of `compare --json`).
-pub fn single_json(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> Value {
+pub(crate) fn single_json(cfg: &Config, results: &[(Strategy, RunMetrics)]) -> Value {
     let mut strategies = Map::new();
     for (s, m) in results {
         strategies.insert(s.name().to_string(), serde_json::to_value(m).expect("metrics serialize"));
@@ -367,7 +367,7 @@ fn header(cfg: &Config, shown: &str) -> String {
 }
 
 /// The human-readable Table 1.
-pub fn single_table(
+pub(crate) fn single_table(
     cfg: &Config,
     shown: &str,
     results: &[(Strategy, RunMetrics)],
@@ -427,7 +427,7 @@ pub fn single_table(
 }
 
 /// AVG/STD of a strategy's runs, and the formation's updates and d_RMS of each run.
-pub struct Summary {
+pub(crate) struct Summary {
     robots: Vec<(Stats, Stats)>,
     formation: (Stats, Stats),
     wireless: Stats,
@@ -478,7 +478,7 @@ fn formation_json(sum: &Summary) -> Value {
 }
 
 /// The JSON of a Monte Carlo study (the contract of `compare --runs N --json`).
-pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> Value {
+pub(crate) fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Summary)]) -> Value {
     let mut strategies = Map::new();
     for (s, sum) in results {
         let robots: Vec<Value> =
@@ -497,7 +497,7 @@ pub fn study_json(cfg: &Config, runs: u64, radius: f64, results: &[(Strategy, Su
 /// The human-readable Table 2.
 /// `radius`: the disc the initial positions were drawn in; `None` for a study over seeds
 /// from the same initial poses (a captured run's).
-pub fn study_table(
+pub(crate) fn study_table(
     cfg: &Config,
     shown: &str,
     runs: u64,

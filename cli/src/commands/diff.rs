@@ -7,7 +7,7 @@ use formlog_core::analysis::Tolerance;
 use formlog_core::analysis::{diff, DiffOptions, DiffReport, FiguresComparison};
 
 /// Runs the verb.
-pub fn run(a: DiffArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: DiffArgs) -> anyhow::Result<Code> {
     for (flag, v) in [("--abs-tol", a.abs_tol), ("--rel-tol", a.rel_tol)] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(InputError(format!("{flag}: must be a number ≥ 0, got {v}")).into());

@@ -22,7 +22,7 @@ use formlog_core::{NullSink, Sink};
 use std::path::{Path, PathBuf};
 
 /// Runs the verb.
-pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     if a.rt_priority > realtime::MAX_PRIORITY {
         let allowed = format!("1–{} (0: the ordinary scheduler)", realtime::MAX_PRIORITY);
         return Err(InputError(format!("--rt-priority {}: allowed {allowed}", a.rt_priority)).into());

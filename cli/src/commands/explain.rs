@@ -8,7 +8,7 @@ use formlog_core::analysis::{self, Explanation, FoldedMeasurement, Select};
 use formlog_schemas::Pose2D;
 
 /// Runs the verb.
-pub fn run(a: ExplainArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ExplainArgs) -> anyhow::Result<Code> {
     let sel = match (a.at, a.decision) {
         (Some(at), None) => Select::At(at),
         (None, Some(k)) => Select::Index(k),
@@ -50,7 +50,7 @@ fn line(label: &str, text: &str) -> String {
 }
 
 /// The plain-text form: one aligned block per link of the chain.
-pub fn text(e: &Explanation) -> String {
+pub(crate) fn text(e: &Explanation) -> String {
     let d = &e.decision.logged;
     let robots: Vec<String> = d.robot_ids.iter().map(|r| format!("R{r}")).collect();
     let mut out = line(

@@ -9,7 +9,7 @@ use formlog_core::ros2::{export, ExportOptions, ExportReport};
 use std::path::Path;
 
 /// Runs the verb.
-pub fn run(a: ExportArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ExportArgs) -> anyhow::Result<Code> {
     let ExportFormat::Ros2 = a.format;
     let name = bag_name(&a.out)?;
     refuse_input_inside(&a.out, &a.file)?;

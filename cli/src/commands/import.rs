@@ -9,7 +9,7 @@ use crate::outln;
 use formlog_core::ros2::{import, ImportMap, ImportReport};
 
 /// Runs the verb.
-pub fn run(a: ImportArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ImportArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let map = ImportMap::load(&a.map, cfg.robots.len())?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;

@@ -9,7 +9,7 @@ use formlog_schemas::end::FieldReport;
 use serde_json::{json, Value};
 
 /// Runs the verb.
-pub fn run(a: InfoArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: InfoArgs) -> anyhow::Result<Code> {
     let i = inspect(&a.file)?;
     let truth = a.truth.as_deref().map(truth_metrics).transpose()?;
     if a.json {

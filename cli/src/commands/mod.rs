@@ -27,7 +27,7 @@ use formlog_core::Config;
 use formlog_core::Strategy;
 
 /// Runs the command.
-pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
+pub(crate) fn dispatch(cli: Cli) -> anyhow::Result<Code> {
     match cli.command {
         Command::Compare(a) => compare::run(a),
         Command::Record(a) => record::run(a),
@@ -52,16 +52,16 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<Code> {
 }
 
 /// Loads the scenario with its overrides and seed.
-pub fn load_scenario(a: &ScenarioArgs) -> anyhow::Result<Config> {
+pub(crate) fn load_scenario(a: &ScenarioArgs) -> anyhow::Result<Config> {
     load_scenario_or(a, formlog_core::config::DEFAULT_SCENARIO)
 }
 
 /// The built-in scenario `capture` and `emulate` run without --scenario: the one with a
 /// `[field]` section (every device on loopback).
-pub const DEFAULT_FIELD_SCENARIO: &str = "field-loopback";
+pub(crate) const DEFAULT_FIELD_SCENARIO: &str = "field-loopback";
 
 /// Loads the scenario with its overrides and seed, `default` when none is given.
-pub fn load_scenario_or(a: &ScenarioArgs, default: &str) -> anyhow::Result<Config> {
+pub(crate) fn load_scenario_or(a: &ScenarioArgs, default: &str) -> anyhow::Result<Config> {
     let mut overrides = a.overrides.clone();
     if let Some(seed) = a.seed {
         overrides.push(format!("run.seed={seed}"));
@@ -71,7 +71,7 @@ pub fn load_scenario_or(a: &ScenarioArgs, default: &str) -> anyhow::Result<Confi
 }
 
 /// Parses strategy names, rejecting unknown ones and duplicates.
-pub fn parse_strategies(names: &[String]) -> anyhow::Result<Vec<Strategy>> {
+pub(crate) fn parse_strategies(names: &[String]) -> anyhow::Result<Vec<Strategy>> {
     let mut out = Vec::new();
     for n in names {
         let s: Strategy = n.trim().parse()?;
@@ -91,7 +91,7 @@ pub fn parse_strategies(names: &[String]) -> anyhow::Result<Vec<Strategy>> {
 
 /// A verb that takes its world from a recording refuses a scenario or seed of its own
 /// (other `--set` keys still apply).
-pub fn refuse_own_world(file: &std::path::Path, a: &ScenarioArgs) -> anyhow::Result<()> {
+pub(crate) fn refuse_own_world(file: &std::path::Path, a: &ScenarioArgs) -> anyhow::Result<()> {
     let reseeded = a.overrides.iter().any(|o| o.trim_start().starts_with("run.seed"));
     if a.scenario.is_some() || a.seed.is_some() || reseeded {
         return Err(InputError(format!(
@@ -104,10 +104,10 @@ pub fn refuse_own_world(file: &std::path::Path, a: &ScenarioArgs) -> anyhow::Res
 }
 
 /// Where Monte Carlo initial positions are drawn around F_n by default, m (Table 2).
-pub const DEFAULT_RADIUS_M: f64 = 2.0;
+pub(crate) const DEFAULT_RADIUS_M: f64 = 2.0;
 
 /// A study's `--radius` (the default when not given), checked against the coordinate limit.
-pub fn study_radius(given: Option<f64>) -> Result<f64, crate::exit::InputError> {
+pub(crate) fn study_radius(given: Option<f64>) -> Result<f64, crate::exit::InputError> {
     use formlog_core::config::limits::MAX_COORD_M;
     let radius = given.unwrap_or(DEFAULT_RADIUS_M);
     if radius.is_finite() && (0.0..=MAX_COORD_M).contains(&radius) {

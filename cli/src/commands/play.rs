@@ -13,7 +13,7 @@ use formlog_core::runtime::{Clock, PacedClock, StopToken};
 use std::collections::BTreeSet;
 
 /// Runs the verb.
-pub fn run(a: PlayArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: PlayArgs) -> anyhow::Result<Code> {
     let rate = check_rate(a.rate)?;
     let i = inspect(&a.file)?;
     let (first, last) = (i.start_ns.unwrap_or(0), i.end_ns.unwrap_or(0));

@@ -10,7 +10,7 @@ use formlog_core::schemas::MessageKind;
 use std::path::Path;
 
 /// Runs the verb.
-pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: PlotArgs) -> anyhow::Result<Code> {
     crate::plot::refuse_overwrite(&a.out, a.force)?;
     let data = read(&a.file)?;
     for path in crate::plot::write_run(&a.out, &data, a.force)? {
@@ -23,7 +23,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<Code> {
 ///
 /// An imported recording has no true poses: its measured poses, each with the scenario's
 /// reference at its instant, draw its paths instead.
-pub fn read(file: &Path) -> anyhow::Result<PlotData> {
+pub(crate) fn read(file: &Path) -> anyhow::Result<PlotData> {
     let src = formlog_core::recording::source(file)?;
     let mut data = PlotData::new(&src.run.strategy, src.config.controller.kv, src.config.robots.len());
     let measured = (src.run.world == WorldKind::Imported).then(|| References::new(&src.config));

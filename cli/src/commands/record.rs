@@ -13,7 +13,7 @@ use formlog_core::Strategy;
 use std::time::Instant;
 
 /// Runs the verb.
-pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let strategy = Strategy::from(a.strategy);
     let rate = check_rate(a.rate)?;

@@ -8,7 +8,7 @@ use formlog_core::recording::recover;
 
 /// Runs the verb: exit 0 lossless, 3 lossy (part salvaged), 2 nothing recovered (an error:
 /// no output is kept).
-pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: RecoverArgs) -> anyhow::Result<Code> {
     // Writing NAME.partial for --out NAME would truncate the very file being salvaged.
     refuse_input_as_output("--out", &a.out, &a.broken)?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;

@@ -14,7 +14,7 @@ use serde_json::json;
 use std::path::Path;
 
 /// Runs the verb.
-pub fn run(a: ReplayArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ReplayArgs) -> anyhow::Result<Code> {
     if a.strategy.is_some() || !a.overrides.is_empty() {
         return resimulate(a);
     }

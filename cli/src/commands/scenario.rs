@@ -6,7 +6,7 @@ use crate::{out, outln};
 use formlog_core::config::BUILTIN_SCENARIOS;
 
 /// Runs the verb.
-pub fn run(c: ScenarioCommand) -> anyhow::Result<Code> {
+pub(crate) fn run(c: ScenarioCommand) -> anyhow::Result<Code> {
     match c {
         ScenarioCommand::Show { name } => {
             let Some((_, text)) = BUILTIN_SCENARIOS.iter().find(|(n, _)| *n == name) else {

@@ -5,14 +5,14 @@ use crate::exit::InputError;
 use std::net::{SocketAddr, ToSocketAddrs};
 
 /// The address to bind: `HOST:PORT` (port 0 picks a free one), resolved to its first address.
-pub fn parse(addr: &str) -> Result<SocketAddr, InputError> {
+pub(crate) fn parse(addr: &str) -> Result<SocketAddr, InputError> {
     let bad =
         || InputError(format!("--live-view {addr}: not an address; give HOST:PORT, e.g. 127.0.0.1:8765"));
     addr.to_socket_addrs().map_err(|_| bad())?.next().ok_or_else(bad)
 }
 
 /// The warning for an address other viewers on the network can reach; `None` on loopback.
-pub fn warning(addr: SocketAddr) -> Option<String> {
+pub(crate) fn warning(addr: SocketAddr) -> Option<String> {
     (!addr.ip().is_loopback()).then(|| {
         format!(
             "formlog: warning: the live view on {addr} is unauthenticated and reachable from the network; use 127.0.0.1 to keep it on this machine"

@@ -22,7 +22,7 @@ use std::thread::JoinHandle;
 
 /// Messages waiting for the publisher at most: about 5 s of a periodic capture (≈ 1800
 /// messages per second), as the recorder's own queue.
-pub const RING_CAPACITY: usize = 10_000;
+pub(crate) const RING_CAPACITY: usize = 10_000;
 
 /// A message on its way to the viewers.
 struct Item {
@@ -32,7 +32,7 @@ struct Item {
 }
 
 /// A running live view. [`LiveView::finish`] stops it and gives its counts.
-pub struct LiveView {
+pub(crate) struct LiveView {
     server: Arc<Server>,
     ring: Arc<Ring<Item>>,
     publisher: JoinHandle<u64>,
@@ -41,7 +41,7 @@ pub struct LiveView {
 impl LiveView {
     /// Binds `addr` and starts serving; prints the bound address on stderr (one line,
     /// `live view: ws://IP:PORT`), after a warning when it is off loopback.
-    pub fn start(addr: &str) -> anyhow::Result<LiveView> {
+    pub(crate) fn start(addr: &str) -> anyhow::Result<LiveView> {
         let want = addr::parse(addr)?;
         if let Some(w) = addr::warning(want) {
             eprintln!("{w}");
@@ -60,17 +60,17 @@ impl LiveView {
     }
 
     /// The tap to give the recorder (or a player): announces channels, queues messages.
-    pub fn tap(&self) -> Box<dyn Tap> {
+    pub(crate) fn tap(&self) -> Box<dyn Tap> {
         Box::new(LiveTap { server: Arc::clone(&self.server), ring: Arc::clone(&self.ring) })
     }
 
     /// Viewers connected now (for the progress line).
-    pub fn viewers(&self) -> usize {
+    pub(crate) fn viewers(&self) -> usize {
         self.server.viewers()
     }
 
     /// Publishes what is still queued, stops the server and gives the counts.
-    pub fn finish(self) -> LiveViewStats {
+    pub(crate) fn finish(self) -> LiveViewStats {
         self.ring.close();
         let published = self.publisher.join().expect("the publisher does not panic");
         let stats =
@@ -109,12 +109,12 @@ impl Tap for LiveTap {
 }
 
 /// "1 viewer", "2 viewers": for progress lines.
-pub fn viewers_text(n: usize) -> String {
+pub(crate) fn viewers_text(n: usize) -> String {
     format!("{n} viewer{}", if n == 1 { "" } else { "s" })
 }
 
 /// The closing line of a verb that served a live view.
-pub fn summary(s: &LiveViewStats) -> String {
+pub(crate) fn summary(s: &LiveViewStats) -> String {
     let why = if s.dropped > 0 { " (the publisher fell behind; the recording has them all)" } else { "" };
     format!(
         "live view: {} at most, {} messages published, {} dropped{why}",

@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use std::sync::{Condvar, Mutex, MutexGuard};
 
 /// Items waiting for the publisher, and how many were dropped to make room.
-pub struct Ring<T> {
+pub(crate) struct Ring<T> {
     state: Mutex<State<T>>,
     ready: Condvar,
     capacity: usize,
@@ -19,7 +19,7 @@ struct State<T> {
 
 impl<T> Ring<T> {
     /// An empty ring holding at most `capacity` (≥ 1) items.
-    pub fn new(capacity: usize) -> Self {
+    pub(crate) fn new(capacity: usize) -> Self {
         assert!(capacity > 0, "a ring holds at least one item");
         let state = State { items: VecDeque::with_capacity(capacity), dropped: 0, closed: false };
         Ring { state: Mutex::new(state), ready: Condvar::new(), capacity }
@@ -31,7 +31,7 @@ impl<T> Ring<T> {
     }
 
     /// Adds an item; drops (and counts) the oldest when full. Never waits for the reader.
-    pub fn push(&self, item: T) {
+    pub(crate) fn push(&self, item: T) {
         let mut s = self.lock();
         if s.items.len() == self.capacity {
             s.items.pop_front();
@@ -44,7 +44,7 @@ impl<T> Ring<T> {
 
     /// Moves every waiting item into `out`, waiting for one if there is none. False once
     /// the ring is closed and empty: nothing more will come.
-    pub fn take_all(&self, out: &mut Vec<T>) -> bool {
+    pub(crate) fn take_all(&self, out: &mut Vec<T>) -> bool {
         let mut s = self.lock();
         while s.items.is_empty() && !s.closed {
             s = self.ready.wait(s).unwrap_or_else(|p| p.into_inner());
@@ -55,13 +55,13 @@ impl<T> Ring<T> {
     }
 
     /// No more items will be pushed; the reader drains what is left, then stops.
-    pub fn close(&self) {
+    pub(crate) fn close(&self) {
         self.lock().closed = true;
         self.ready.notify_all();
     }
 
     /// Items dropped so far to make room.
-    pub fn dropped(&self) -> u64 {
+    pub(crate) fn dropped(&self) -> u64 {
         self.lock().dropped
     }
 }

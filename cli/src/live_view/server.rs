@@ -28,7 +28,7 @@ impl ServerListener for Viewers {
 }
 
 /// A started server and the channels advertised on it, by recording channel id.
-pub struct Server {
+pub(crate) struct Server {
     handle: Mutex<Option<WebSocketServerHandle>>,
     context: Arc<Context>,
     channels: Mutex<BTreeMap<u16, Arc<RawChannel>>>,
@@ -38,7 +38,7 @@ pub struct Server {
 
 impl Server {
     /// Binds `addr` (port 0: a free port) and starts serving.
-    pub fn bind(addr: SocketAddr) -> anyhow::Result<Server> {
+    pub(crate) fn bind(addr: SocketAddr) -> anyhow::Result<Server> {
         // Its own context: nothing else (no global MCAP sink) sees these channels.
         let context = Context::new();
         let viewers = Arc::new(Viewers::default());
@@ -60,12 +60,12 @@ impl Server {
     }
 
     /// The address it listens on (with the port chosen for port 0).
-    pub fn addr(&self) -> SocketAddr {
+    pub(crate) fn addr(&self) -> SocketAddr {
         self.addr
     }
 
     /// Advertises a recording channel: its topic, `json` messages, its `jsonschema` schema.
-    pub fn add_channel(&self, id: u16, topic: &str, schema: &str, schema_data: &[u8]) {
+    pub(crate) fn add_channel(&self, id: u16, topic: &str, schema: &str, schema_data: &[u8]) {
         let built = ChannelBuilder::new(topic)
             .context(&self.context)
             .message_encoding("json")
@@ -82,7 +82,7 @@ impl Server {
     }
 
     /// Sends a message to the viewers subscribed to its channel (none: nothing is sent).
-    pub fn log(&self, id: u16, log_time_ns: u64, data: &[u8]) {
+    pub(crate) fn log(&self, id: u16, log_time_ns: u64, data: &[u8]) {
         let channel = self.channels.lock().unwrap_or_else(|p| p.into_inner()).get(&id).cloned();
         if let Some(c) = channel {
             c.log_with_meta(data, PartialMetadata { log_time: Some(log_time_ns) });
@@ -90,17 +90,17 @@ impl Server {
     }
 
     /// Viewers connected now.
-    pub fn viewers(&self) -> usize {
+    pub(crate) fn viewers(&self) -> usize {
         self.viewers.now.load(Ordering::SeqCst)
     }
 
     /// The most viewers connected at once so far.
-    pub fn viewers_max(&self) -> u64 {
+    pub(crate) fn viewers_max(&self) -> u64 {
         self.viewers.max.load(Ordering::SeqCst) as u64
     }
 
     /// Closes every connection and stops listening.
-    pub fn stop(&self) {
+    pub(crate) fn stop(&self) {
         if let Some(h) = self.handle.lock().unwrap_or_else(|p| p.into_inner()).take() {
             // Not waited for: a viewer that stopped reading could hold a close up; what is
             // left closes when the process ends.

@@ -14,7 +14,7 @@ const HEADER: &str =
 # NAME.mcap; after reviewing a deliberate change, `formlog golden bless DIR --name NAME`.\n";
 
 /// Runs the verb. A golden directory it had to create is removed again if the entry fails.
-pub fn run(a: GoldenAddArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: GoldenAddArgs) -> anyhow::Result<Code> {
     let created = !a.dir.exists();
     let result = add(&a);
     if result.is_err() && created {

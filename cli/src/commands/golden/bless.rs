@@ -23,7 +23,7 @@ enum Change {
 }
 
 /// Runs the verb.
-pub fn run(a: GoldenBlessArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: GoldenBlessArgs) -> anyhow::Result<Code> {
     if std::env::var_os("CI").is_some() {
         return Err(InputError(
             "golden bless: refused because CI is set: CI checks golden recordings and never rewrites them; \

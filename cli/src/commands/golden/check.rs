@@ -9,7 +9,7 @@ use formlog_core::golden::{self, Manifest};
 use std::path::{Path, PathBuf};
 
 /// Runs the verb.
-pub fn run(a: GoldenCheckArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: GoldenCheckArgs) -> anyhow::Result<Code> {
     let manifest = Manifest::load(&a.dir)?;
     let entries = planned(&manifest, &a.names)?;
     if let Some(dir) = a.junit.as_deref().and_then(Path::parent).filter(|d| !d.as_os_str().is_empty()) {

@@ -6,7 +6,7 @@
 use super::report::Outcome;
 
 /// The report of `suite` (the golden directory as given) with `(entry name, outcome)` cases.
-pub fn render(suite: &str, cases: &[(&str, &Outcome)]) -> String {
+pub(crate) fn render(suite: &str, cases: &[(&str, &Outcome)]) -> String {
     let count = |f: fn(&Outcome) -> bool| cases.iter().filter(|(_, o)| f(o)).count();
     let failures = count(|o| matches!(o, Outcome::Fail { .. }));
     let errors = count(|o| matches!(o, Outcome::Error(_)));

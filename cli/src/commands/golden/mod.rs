@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
 /// Runs the verb.
-pub fn run(c: GoldenCommand) -> anyhow::Result<Code> {
+pub(crate) fn run(c: GoldenCommand) -> anyhow::Result<Code> {
     match c {
         GoldenCommand::Check(a) => check::run(a),
         GoldenCommand::Bless(a) => bless::run(a),

@@ -11,7 +11,7 @@ use serde_json::Value;
 use std::path::Path;
 
 /// One entry's result.
-pub enum Outcome {
+pub(crate) enum Outcome {
     /// Matches its golden recording.
     Pass,
     /// Differs: a one-line summary and the details.
@@ -27,7 +27,7 @@ pub enum Outcome {
 
 impl Outcome {
     /// The outcome of checking `entry` of the golden directory `dir` (as the user gave it).
-    pub fn of(dir: &Path, entry: &Entry, verdict: anyhow::Result<Verdict>) -> Outcome {
+    pub(crate) fn of(dir: &Path, entry: &Entry, verdict: anyhow::Result<Verdict>) -> Outcome {
         let bless = format!("formlog golden bless {} --name {}", dir.display(), entry.name);
         match verdict {
             Ok(Verdict::Match) => Outcome::Pass,
@@ -43,7 +43,7 @@ impl Outcome {
 }
 
 /// The verdict on one line.
-pub fn summary(v: &Verdict) -> String {
+pub(crate) fn summary(v: &Verdict) -> String {
     match v {
         Verdict::Match => "matches".into(),
         Verdict::Missing => "no golden recording".into(),
@@ -132,7 +132,7 @@ fn details(entry: &Entry, v: &Verdict, bless: &str) -> String {
 }
 
 /// The golden and the new run's metrics side by side, `golden → new (change)`.
-pub fn metrics_table(g: &RunMetrics, n: &RunMetrics) -> String {
+pub(crate) fn metrics_table(g: &RunMetrics, n: &RunMetrics) -> String {
     let count = |a: u64, b: u64| format!("{a} → {b} ({:+})", b as i64 - a as i64);
     let metres = |a: f64, b: f64| format!("{a:.4} → {b:.4} ({:+.4})", b - a);
     let mut rows = vec![[

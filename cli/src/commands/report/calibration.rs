@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 
 /// The section of the captured run `src` (its metrics `captured`), or a paragraph saying
 /// why it has none.
-pub fn section(src: &Source, captured: Option<&RunMetrics>) -> anyhow::Result<String> {
+pub(crate) fn section(src: &Source, captured: Option<&RunMetrics>) -> anyhow::Result<String> {
     let cal = match calibrate_source(src) {
         Ok(c) => c,
         Err(e) => {

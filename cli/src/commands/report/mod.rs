@@ -30,7 +30,7 @@ struct Run {
 }
 
 /// Runs the verb.
-pub fn run(a: ReportArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ReportArgs) -> anyhow::Result<Code> {
     let mut runs = Vec::new();
     for file in &a.files {
         runs.push(read(file)?);

@@ -7,11 +7,11 @@ use formlog_core::analysis::RunMetrics;
 /// One run's name, strategy and metrics, as the summary names them.
 pub(super) struct Named<'a> {
     /// The file name.
-    pub name: &'a str,
+    pub(crate) name: &'a str,
     /// Its strategy.
-    pub strategy: &'a str,
+    pub(crate) strategy: &'a str,
     /// Its metrics.
-    pub metrics: &'a RunMetrics,
+    pub(crate) metrics: &'a RunMetrics,
 }
 
 /// The summary of `runs` (HTML-free text), each run after the first against the first;

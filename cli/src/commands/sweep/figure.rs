@@ -15,43 +15,43 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// One point of a strategy.
-pub struct Mark {
+pub(crate) struct Mark {
     /// Formation updates, mean over the point's runs.
-    pub x: f64,
+    pub(crate) x: f64,
     /// Formation d_RMS, mean over the point's runs, m.
-    pub y: f64,
+    pub(crate) y: f64,
     /// Half-width of the 95 % paired interval of the updates' difference from the
     /// reference point; `None` for the reference itself or with a single run.
-    pub x_half: Option<f64>,
+    pub(crate) x_half: Option<f64>,
     /// The same for d_RMS, m.
-    pub y_half: Option<f64>,
+    pub(crate) y_half: Option<f64>,
     /// On the strategy's Pareto front.
-    pub optimal: bool,
+    pub(crate) optimal: bool,
 }
 
 /// A strategy's points, in grid order (mark k is grid point k + 1 of the key).
-pub struct Series {
+pub(crate) struct Series {
     /// Strategy name.
-    pub strategy: String,
+    pub(crate) strategy: String,
     /// Its points.
-    pub marks: Vec<Mark>,
+    pub(crate) marks: Vec<Mark>,
     /// Index of the point the intervals are taken against.
-    pub reference: usize,
+    pub(crate) reference: usize,
 }
 
 /// What the figure shows besides the series.
-pub struct Figure<'a> {
+pub(crate) struct Figure<'a> {
     /// Title line.
-    pub title: &'a str,
+    pub(crate) title: &'a str,
     /// The key's text of each grid point (`v0=10⁻⁴`), in grid order.
-    pub keys: Vec<String>,
+    pub(crate) keys: Vec<String>,
     /// Runs per point (the seeds the intervals pair over).
-    pub runs: u64,
+    pub(crate) runs: u64,
     /// The largest standard deviation of d_RMS over any point's runs, m: said in the caption,
     /// to show how much pairing narrows the intervals.
-    pub max_std_m: f64,
+    pub(crate) max_std_m: f64,
     /// The strategies.
-    pub series: &'a [Series],
+    pub(crate) series: &'a [Series],
 }
 
 /// The paper's colours (Fig. 5): periodic blue, centralized black, decentralized red.
@@ -87,17 +87,17 @@ const TITLE_H: u32 = 34;
 const CAPTION_H: u32 = 2 * LINE_H as u32 + 16;
 /// Grids of more points than this get no numbers (they would fill the panel): the key
 /// says so and results.csv has the values.
-pub const MAX_NUMBERED: usize = 40;
+pub(crate) const MAX_NUMBERED: usize = 40;
 /// Marker radius, px.
 const MARKER: i32 = 5;
 
 /// Writes the figure to `path` (through a partial file).
-pub fn write(path: &Path, fig: &Figure<'_>) -> anyhow::Result<()> {
+pub(crate) fn write(path: &Path, fig: &Figure<'_>) -> anyhow::Result<()> {
     write_via_partial(path, |partial| draw(partial, fig))
 }
 
 /// True when a strategy's points are fewer than two distinct ones: nothing to trade off.
-pub fn degenerate(s: &Series) -> bool {
+pub(crate) fn degenerate(s: &Series) -> bool {
     s.marks.iter().all(|m| m.x == s.marks[0].x && m.y == s.marks[0].y)
 }
 
@@ -168,7 +168,7 @@ fn note(
 /// The least span of an axis, as a fraction of its largest mean's magnitude: differences
 /// smaller than that look as small as they are (a sweep whose d_RMS moved by 2 mm of 0.62 m
 /// spanned its whole panel with them).
-pub const MIN_SPAN: f64 = 0.05;
+pub(crate) const MIN_SPAN: f64 = 0.05;
 
 /// An axis range over the means, widened to [`MIN_SPAN`] around their middle, padded; the
 /// bars join it unless they would make it more than three times as wide (they are then cut

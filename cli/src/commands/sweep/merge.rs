@@ -10,7 +10,7 @@ use formlog_core::sim::{PointResult, Shard};
 use std::path::PathBuf;
 
 /// Runs `sweep merge`.
-pub fn run(m: SweepMergeArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(m: SweepMergeArgs) -> anyhow::Result<Code> {
     let max_d_rms = bound(m.max_d_rms)?;
     let files = store::shard_files(&m.shards)?;
     let shards: Vec<(PathBuf, ShardFile)> =

@@ -16,7 +16,7 @@ use plan::Sweep;
 use std::path::Path;
 
 /// Runs the verb.
-pub fn run(a: SweepArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: SweepArgs) -> anyhow::Result<Code> {
     match a.merge {
         Some(SweepCommand::Merge(m)) => merge::run(m),
         None => compute(a.run),

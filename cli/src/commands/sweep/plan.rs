@@ -18,30 +18,30 @@ use sha2::{Digest, Sha256};
 const SWEEP_FORMAT: u64 = 2;
 
 /// A sweep: its grid and study, the JSON that describes it and that JSON's SHA-256.
-pub struct Sweep {
+pub(crate) struct Sweep {
     /// The description every result file carries.
-    pub json: Value,
+    pub(crate) json: Value,
     /// SHA-256 (hex) of `json` as serialized.
-    pub sha256: String,
+    pub(crate) sha256: String,
     /// The points.
-    pub grid: Grid,
+    pub(crate) grid: Grid,
     /// How each point runs.
-    pub study: Study,
+    pub(crate) study: Study,
 }
 
 /// Where the points start from: a scenario, or a simulated recording's world.
-pub struct Base {
+pub(crate) struct Base {
     /// The base configuration (scenario, `--set`, `--seed`; or the recording's world).
-    pub config: Config,
+    pub(crate) config: Config,
     /// What a configuration error is blamed on.
-    pub source: String,
+    pub(crate) source: String,
     /// For a counterfactual sweep: the recording and its strategy.
-    pub recording: Option<(String, Strategy)>,
+    pub(crate) recording: Option<(String, Strategy)>,
 }
 
 impl Sweep {
     /// The sweep of `grid` and `study` from `base`.
-    pub fn new(base: &Base, grid: Grid, study: Study) -> Sweep {
+    pub(crate) fn new(base: &Base, grid: Grid, study: Study) -> Sweep {
         let vary: Vec<Value> =
             grid.axes().iter().map(|a| json!({"key": a.key, "values": a.values})).collect();
         let json = json!({
@@ -58,7 +58,7 @@ impl Sweep {
     }
 
     /// The sweep a shard or results file describes (`file` names it in errors).
-    pub fn from_json(json: &Value, file: &str) -> anyhow::Result<Sweep> {
+    pub(crate) fn from_json(json: &Value, file: &str) -> anyhow::Result<Sweep> {
         let bad = |what: &str| InputError(format!("{file}: not a formlog sweep file ({what})"));
         if json["sweep_format"].as_u64() != Some(SWEEP_FORMAT) {
             return Err(bad(&format!("sweep_format must be {SWEEP_FORMAT}")).into());
@@ -84,12 +84,12 @@ impl Sweep {
     }
 
     /// The varied keys, in order.
-    pub fn keys(&self) -> Vec<&str> {
+    pub(crate) fn keys(&self) -> Vec<&str> {
         self.grid.axes().iter().map(|a| a.key.as_str()).collect()
     }
 
     /// The scenario's name, for headings.
-    pub fn scenario_name(&self) -> &str {
+    pub(crate) fn scenario_name(&self) -> &str {
         self.json["scenario"]["name"].as_str().unwrap_or("?")
     }
 }
@@ -102,7 +102,7 @@ fn sha256(json: &Value) -> String {
 
 /// The base of the sweep: the scenario, or the world of a simulated recording (a field
 /// recording is refused: no calibrated resimulation exists yet).
-pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
+pub(crate) fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
     let Some(file) = &a.recording else {
         let config = load_scenario(&a.scenario)?;
         let source = a.scenario.scenario.clone().unwrap_or_else(|| config.name.clone());
@@ -128,13 +128,13 @@ pub fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
 }
 
 /// The strategies and runs of every point, within the documented limits.
-pub fn study(a: &SweepRunArgs) -> anyhow::Result<Study> {
+pub(crate) fn study(a: &SweepRunArgs) -> anyhow::Result<Study> {
     Ok(crate::commands::study::plan(&a.study)?)
 }
 
 /// Checks, before any run, that every point's configuration is valid and that the sweep
 /// is within the sweep limits: the whole grid's runs, and this shard's robot-instants.
-pub fn check(sweep: &Sweep, base: &Base, shard: Shard) -> anyhow::Result<()> {
+pub(crate) fn check(sweep: &Sweep, base: &Base, shard: Shard) -> anyhow::Result<()> {
     let (points, per_point) = (sweep.grid.len(), sweep.study.runs_per_point());
     // Both factors are bounded (points ≤ 10⁵, runs ≤ 10⁵ × 3): no overflow.
     let runs = points * per_point;

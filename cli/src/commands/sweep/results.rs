@@ -14,7 +14,7 @@ use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 
 /// Per strategy (in the sweep's order), the Pareto mark of every point.
-pub fn marks(sweep: &Sweep, points: &[PointResult]) -> Vec<Vec<bool>> {
+pub(crate) fn marks(sweep: &Sweep, points: &[PointResult]) -> Vec<Vec<bool>> {
     (0..sweep.study.strategies.len()).map(|s| pareto_optimal(&xy(points, s))).collect()
 }
 
@@ -24,7 +24,7 @@ fn xy(points: &[PointResult], s: usize) -> Vec<(f64, f64)> {
 }
 
 /// Refuses a directory whose results belong to another sweep.
-pub fn refuse_other_sweep(dir: &Path, sweep: &Sweep) -> anyhow::Result<()> {
+pub(crate) fn refuse_other_sweep(dir: &Path, sweep: &Sweep) -> anyhow::Result<()> {
     let path = dir.join("results.json");
     let Ok(bytes) = std::fs::read(&path) else { return Ok(()) };
     let theirs: Option<Value> = serde_json::from_slice::<Value>(&bytes).ok().map(|v| v["plan"].clone());
@@ -40,7 +40,7 @@ pub fn refuse_other_sweep(dir: &Path, sweep: &Sweep) -> anyhow::Result<()> {
 
 /// Writes `results.csv`, `results.json` and `pareto.svg` into `dir`; `points` are the
 /// whole grid, by index. Returns the paths.
-pub fn write(dir: &Path, sweep: &Sweep, points: &[PointResult]) -> anyhow::Result<Vec<PathBuf>> {
+pub(crate) fn write(dir: &Path, sweep: &Sweep, points: &[PointResult]) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)
         .map_err(|e| InputError(format!("{}: cannot create directory: {e}", dir.display())))?;
     refuse_other_sweep(dir, sweep)?;
@@ -132,7 +132,7 @@ fn json_value(sweep: &Sweep, points: &[PointResult], marks: &[Vec<bool>]) -> Val
 
 /// `v0=1e-4, t_max=2`: the last part of each key (the whole key if two share it) and the
 /// value to 3 significant digits.
-pub fn label(sweep: &Sweep, values: &[f64]) -> String {
+pub(crate) fn label(sweep: &Sweep, values: &[f64]) -> String {
     labelled(sweep, values, short_number)
 }
 
@@ -158,7 +158,7 @@ fn labelled(sweep: &Sweep, values: &[f64], value: impl Fn(f64) -> String) -> Str
 }
 
 /// 3 significant digits (whole numbers below 10⁴ in full): `1e-4`, `2.15e-6`, `0.25`, `6476`.
-pub fn short_number(v: f64) -> String {
+pub(crate) fn short_number(v: f64) -> String {
     if v == 0.0 {
         return "0".into();
     }
@@ -253,7 +253,7 @@ fn stats(r: &Row) -> String {
 /// point named once (`v0=1e-6 (same updates and d_RMS at v0=1e-5)`), or that all points
 /// are the same; with
 /// `max_d_rms`, also the point with the fewest updates within the bound (or that none is).
-pub fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) -> String {
+pub(crate) fn summary(sweep: &Sweep, points: &[PointResult], max_d_rms: Option<f64>) -> String {
     let marks = marks(sweep, points);
     let mut out = String::new();
     for (s, st) in sweep.study.strategies.iter().enumerate() {

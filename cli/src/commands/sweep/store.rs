@@ -19,28 +19,28 @@ struct PointFile {
 
 /// A shard's points, with the sweep they belong to.
 #[derive(Serialize, Deserialize)]
-pub struct ShardFile {
+pub(crate) struct ShardFile {
     /// The sweep.
-    pub plan: Value,
+    pub(crate) plan: Value,
     /// Its SHA-256.
-    pub plan_sha256: String,
+    pub(crate) plan_sha256: String,
     /// Which share of the points.
-    pub shard: ShardId,
+    pub(crate) shard: ShardId,
     /// Its points, by index.
-    pub points: Vec<PointResult>,
+    pub(crate) points: Vec<PointResult>,
 }
 
 /// K of N.
 #[derive(Serialize, Deserialize, Clone, Copy, PartialEq, Eq)]
-pub struct ShardId {
+pub(crate) struct ShardId {
     /// 1-based.
-    pub k: u64,
+    pub(crate) k: u64,
     /// Number of shards.
-    pub n: u64,
+    pub(crate) n: u64,
 }
 
 /// Creates `dir` (and its `points/`) if missing.
-pub fn create_dir(dir: &Path) -> anyhow::Result<()> {
+pub(crate) fn create_dir(dir: &Path) -> anyhow::Result<()> {
     if dir.exists() && !dir.is_dir() {
         return Err(InputError(format!(
             "{}: exists and is not a directory; --out takes a directory",
@@ -59,7 +59,7 @@ fn point_path(dir: &Path, index: u64) -> PathBuf {
 
 /// Point `index` of `sweep` if a previous run finished it; a point file of another sweep
 /// or that does not read is refused (deleting it recomputes the point).
-pub fn load_point(dir: &Path, sweep: &Sweep, index: u64) -> anyhow::Result<Option<PointResult>> {
+pub(crate) fn load_point(dir: &Path, sweep: &Sweep, index: u64) -> anyhow::Result<Option<PointResult>> {
     let path = point_path(dir, index);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,
@@ -91,19 +91,19 @@ pub fn load_point(dir: &Path, sweep: &Sweep, index: u64) -> anyhow::Result<Optio
 
 /// Stores a finished point (replacing a stale one: a point's results depend only on the
 /// sweep, which the file names).
-pub fn save_point(dir: &Path, sweep: &Sweep, point: &PointResult) -> anyhow::Result<()> {
+pub(crate) fn save_point(dir: &Path, sweep: &Sweep, point: &PointResult) -> anyhow::Result<()> {
     let file = PointFile { plan_sha256: sweep.sha256.clone(), point: point.clone() };
     let bytes = serde_json::to_vec(&file)?;
     write_via_partial(&point_path(dir, point.index), |partial| Ok(std::fs::write(partial, &bytes)?))
 }
 
 /// `shard-K-of-N.json`.
-pub fn shard_file_name(shard: Shard) -> String {
+pub(crate) fn shard_file_name(shard: Shard) -> String {
     format!("shard-{}-of-{}.json", shard.k, shard.n)
 }
 
 /// Writes a shard's points into `dir`; returns the file's path.
-pub fn write_shard(
+pub(crate) fn write_shard(
     dir: &Path,
     sweep: &Sweep,
     shard: Shard,
@@ -124,7 +124,7 @@ pub fn write_shard(
 
 /// The shard files named by `args`: a file as is, a directory's `shard-K-of-N.json` files;
 /// sorted, so a merge reads them in one order whatever the listing order.
-pub fn shard_files(args: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+pub(crate) fn shard_files(args: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for a in args {
         if a.is_file() {
@@ -155,7 +155,7 @@ pub fn shard_files(args: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// Reads one shard file.
-pub fn read_shard(path: &Path) -> anyhow::Result<ShardFile> {
+pub(crate) fn read_shard(path: &Path) -> anyhow::Result<ShardFile> {
     let bytes =
         std::fs::read(path).map_err(|e| InputError(format!("{}: cannot read: {e}", path.display())))?;
     serde_json::from_slice(&bytes)
