@@ -485,7 +485,8 @@ fn without_leaves_the_named_devices_to_real_ones_and_refuses_unknown_names() {
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         stderr(&o).trim(),
-        "formlog: --without robot_9: the scenario has no such device; it lists camera_1, camera_2, camera_3, camera_4, robot_1, robot_2, robot_3"
+        "formlog: --without robot_9: the scenario has no such device; it lists camera_1, \
+            camera_2, camera_3, camera_4, robot_1, robot_2, robot_3"
     );
 }
 
@@ -514,7 +515,8 @@ fn with_no_centre_answering_emulate_ends_after_its_wait_with_one_line() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
         err.starts_with(
-            "formlog: no Centre said hello within --wait 1 s to any of the 7 devices of scenario field-loopback"
+            "formlog: no Centre said hello within --wait 1 s to any of the 7 devices of \
+                scenario field-loopback"
         ),
         "{err}"
     );

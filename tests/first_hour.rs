@@ -21,7 +21,8 @@ fn importing_a_file_where_a_bag_directory_belongs_says_what_a_bag_is() {
     assert_eq!(
         err,
         format!(
-            "formlog: {}: a file, not a bag: a ROS 2 bag is a directory holding metadata.yaml and its .mcap files \
+            "formlog: {}: a file, not a bag: a ROS 2 bag is a directory holding metadata.yaml and its \
+                .mcap files \
              (as `formlog export --format ros2` writes one); give the directory\n",
             rec.display()
         )

@@ -179,7 +179,10 @@ fn a_changed_schema_fails_though_every_message_matches() {
     let out = stdout(&o);
     assert!(out.starts_with(&format!("golden check {}: 1 entry\n", dir.display())), "{out}");
     assert!(
-        out.contains("FAIL   a  schema difference: /centre/trigger content properties.threshold.type: golden \"string\" vs new \"number\"\n"),
+        out.contains(
+            "FAIL   a  schema difference: /centre/trigger content properties.threshold.type: \
+            golden \"string\" vs new \"number\"\n"
+        ),
         "{out}"
     );
 }

@@ -42,7 +42,11 @@ fn sizes_on_the_command_line_are_refused_before_work_starts() {
             &["compare", "--set", "run.delta=1e-9"],
             "--set run.delta=1e-9: must be at least 0.001 s (the finest grid), got 1e-9",
         ),
-        (&["compare", "--runs", "1000000000"], "--runs 1000000000: must be in 1..=100000 (the study runs limit)"),
+        (
+            &["compare", "--runs", "1000000000"],
+            "--runs 1000000000: must be in 1..=100000 (the study runs \
+            limit)",
+        ),
         (
             &["compare", "--runs", "100000000000"],
             "--runs 100000000000: must be in 1..=100000 (the study runs limit)",
@@ -52,7 +56,8 @@ fn sizes_on_the_command_line_are_refused_before_work_starts() {
         // 5000 runs × 3 strategies × 19 500 = 292 500 000 > 200 000 000.
         (
             &["compare", "--runs", "5000"],
-            "--runs 5000: 5000 runs × 3 strategies × 19500 robot-instants = 292500000; at most 200000000 (the study size limit); use fewer runs or a shorter run.duration",
+            "--runs 5000: 5000 runs × 3 strategies × 19500 robot-instants = 292500000; at \
+                most 200000000 (the study size limit); use fewer runs or a shorter run.duration",
         ),
     ];
     for (args, line) in cases {
@@ -168,7 +173,8 @@ fn set_errors_name_the_set_and_the_real_cause() {
     // 65 s is not a multiple of 3 ms: the --set of run.delta is the cause.
     assert_refused(
         &run(&["compare", "--set", "run.delta=0.003"]),
-        "--set run.delta=0.003: run.duration: 65 s is off the Δ grid; allowed are multiples of run.delta = 0.003 s",
+        "--set run.delta=0.003: run.duration: 65 s is off the Δ grid; allowed are multiples \
+            of run.delta = 0.003 s",
     );
 }
 

@@ -171,7 +171,8 @@ fn captures_and_emulations_run_on_free_ports_covering_every_field_loopback_addre
 fn the_rules_read_commands_as_documented() {
     let blocks = sh_blocks(
         "text\n```sh\ncargo run --release -- compare   # the main job\ncargo test --workspace\n```\n\
-         1. Add:\n   ```sh\n   formlog golden add g --name a \\\n       --pins \"a # b\"\n   # a comment\n   ```\n\
+         1. Add:\n   ```sh\n   formlog golden add g --name a \\\n       --pins \"a # b\"\n   # a \
+         comment\n   ```\n\
          ```yaml\nrun: x\n```\n```sh\nformlog emulate --truth t.mcap &   # devices\n\
          formlog diff a b   # differ (exit 1: they differ)\n```\n",
     );

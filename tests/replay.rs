@@ -251,7 +251,8 @@ fn plots_are_drawn_for_every_strategy() {
     // --force (one line naming every figure held); with it they are.
     let periodic = dir.path().join("periodic.mcap");
     let held = format!(
-        "formlog: {}: already holds trajectories.svg, velocities.svg, lyapunov.svg; pass --force to overwrite them\n",
+        "formlog: {}: already holds trajectories.svg, velocities.svg, lyapunov.svg; pass \
+            --force to overwrite them\n",
         figs.display()
     );
     for again in [

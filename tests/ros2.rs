@@ -451,7 +451,8 @@ fn with_rejected_input(src: &Path, dst: &Path) {
     let schema = std::fs::read(repo().join("schemas/json/formlog.RejectedInput.json")).unwrap();
     let sid = w.add_schema("formlog.RejectedInput", "jsonschema", &schema).unwrap();
     let cid = w.add_channel(sid, "/centre/rejected", "json", &BTreeMap::new()).unwrap();
-    let msg = json!({"at_ns": 1_250_000_000u64, "kind": "measurement", "reason": "measurement of robot 7; the run has robots 1–3 \"quoted\"", "implausible": true});
+    let msg = json!({"at_ns": 1_250_000_000u64, "kind": "measurement", "reason": "measurement of robot 7; \
+        the run has robots 1–3 \"quoted\"", "implausible": true});
     let h = mcap::records::MessageHeader {
         channel_id: cid,
         sequence: 1,
@@ -591,7 +592,12 @@ fn the_mcap_file_is_rosbag2s_ros2_profile_with_complete_definitions() {
     assert_eq!(
         pose,
         &format!(
-            "std_msgs/Header header\nPose pose\n\n{line}\nMSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n\n{line}\nMSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n\n{line}\nMSG: geometry_msgs/Quaternion\nfloat64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n\n{line}\nMSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n\n{line}\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
+            "std_msgs/Header header\nPose pose\n\n{line}\nMSG: geometry_msgs/Pose\nPoint \
+                position\nQuaternion orientation\n\n{line}\nMSG: geometry_msgs/Point\nfloat64 \
+                x\nfloat64 y\nfloat64 z\n\n{line}\nMSG: geometry_msgs/Quaternion\nfloat64 x \
+                0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n\n{line}\nMSG: \
+                std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n\n{line}\nMSG: \
+                builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n"
         )
     );
     // Channels: cdr, with the QoS and the type hash rosbag2 keeps in their metadata.

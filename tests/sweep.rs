@@ -384,18 +384,24 @@ fn bad_specs_and_sizes_exit_2_with_one_line() {
         (&["--vary", "controller.v0=1e-4,-1"], "--vary point controller.v0=-1: must be > 0"),
         (&["--vary", "controller.v0=1e-4", "--shard", "4/3"], "--shard 4/3: K/N needs 1 ≤ K ≤ N"),
         (&["--vary", "controller.v0=1e-4", "--radius", "1"], "--radius: only applies with --runs"),
-        (&["--vary", "controller.v0=1e-4", "--shard", "1/2", "--max-d-rms", "0.5"], "--max-d-rms: a shard writes no results"),
+        (
+            &["--vary", "controller.v0=1e-4", "--shard", "1/2", "--max-d-rms", "0.5"],
+            "--max-d-rms: a shard \
+            writes no results",
+        ),
         (&["--vary", "controller.v0=1e-4", "--runs", "0"], "--runs 0: must be in 1..="),
         (&["--vary", "controller.v0=1e-4", "--max-d-rms", "-1"], "--max-d-rms: must be a distance"),
         (&["--vary", "controller.v0=1e-4", "--strategies", "periodic,periodic"], "listed twice"),
         (&["--vary", "a.b=1:2:lin:1000", "--vary", "c.d=1:2:lin:101"], "the sweep points limit"),
         (
             &["--vary", "controller.v0=1e-6:1e-2:log:1000", "--runs", "10000"],
-            "1000 points × 3 strategies × 10000 runs = 30000000 runs; at most 10000000 (the sweep runs limit)",
+            "1000 points × 3 strategies × 10000 runs = 30000000 runs; at most 10000000 (the \
+                sweep runs limit)",
         ),
         (
             &["--vary", "controller.v0=1e-6:1e-2:log:10", "--runs", "100", "--set", "run.duration=3600"],
-            "this process would simulate 3240000000 robot-instants; at most 2000000000 (the sweep work limit)",
+            "this process would simulate 3240000000 robot-instants; at most 2000000000 (the \
+                sweep work limit)",
         ),
     ];
     for (args, want) in cases {

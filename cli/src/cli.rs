@@ -50,10 +50,14 @@ pub(crate) struct StudyArgs {
     version,
     about,
     long_about = None,
-    after_help = "Exit codes (README.md): 0 success (replay, diff, golden check: identical; recover: nothing lost); \
-                  1 differences found (replay, diff, golden check), nothing else; 2 any error (usage, input, I/O; \
-                  recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 4 devices lost \
-                  (capture: every camera or every robot silent for over 3 s; robots stopped, file valid); 130 interrupted \
+    after_help = "Exit codes (README.md): 0 success (replay, diff, golden check: identical; recover: \
+        nothing lost); \
+                  1 differences found (replay, diff, golden check), nothing else; 2 any error (usage, \
+                  input, I/O; \
+                  recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 4 \
+                  devices lost \
+                  (capture: every camera or every robot silent for over 3 s; robots stopped, file valid); \
+                  130 interrupted \
                   (Ctrl-C, SIGTERM, SIGHUP; record: the file is valid but ends early).\n\
                   Start with `formlog compare`; `formlog help VERB` explains each verb, and \
                   `formlog scenario show paper-lab` prints a scenario with every parameter's unit and reason \
@@ -204,7 +208,8 @@ pub(crate) struct PlayArgs {
 /// The --scenario of the verbs that talk to devices: only a scenario with a `[field]`
 /// section can be theirs, so theirs is field-loopback unless given.
 const FIELD_SCENARIO_HELP: &str =
-    "A scenario with a [field] section (the devices' addresses): field-loopback or a scenario .toml file [default: field-loopback]";
+    "A scenario with a [field] section (the devices' addresses): field-loopback or a \
+        scenario .toml file [default: field-loopback]";
 
 /// `formlog emulate`.
 #[derive(Debug, Args)]

@@ -114,7 +114,8 @@ pub(crate) fn refuse_input_as_output(flag: &str, out: &Path, input: &Path) -> Re
 /// the target is left untouched and the new output kept under its partial name.
 fn appeared_meanwhile(target: &Path, partial: &Path, what: &str, force_does: &str) -> anyhow::Error {
     InputError(format!(
-        "{}: appeared while formlog was writing it and is left untouched; the new {what} is kept as {} (pass --force to {force_does})",
+        "{}: appeared while formlog was writing it and is left untouched; the new {what} is \
+            kept as {} (pass --force to {force_does})",
         target.display(),
         partial.display()
     ))
@@ -216,7 +217,8 @@ fn open_partial(partial: &Path, force: bool) -> Result<File, InputError> {
     options.open(partial).map_err(|e| {
         if e.kind() == std::io::ErrorKind::AlreadyExists {
             InputError(format!(
-                "{}: already exists (an unfinished recording? `formlog recover` salvages it to another name); pass --force to overwrite it",
+                "{}: already exists (an unfinished recording? `formlog recover` salvages it \
+                    to another name); pass --force to overwrite it",
                 partial.display()
             ))
         } else {
@@ -230,7 +232,8 @@ fn open_partial(partial: &Path, force: bool) -> Result<File, InputError> {
 fn take_partial(file: &File, partial: &Path) -> Result<(), InputError> {
     let busy = || {
         InputError(format!(
-            "{}: another formlog process is writing this output; wait for it to finish or choose another --out",
+            "{}: another formlog process is writing this output; wait for it to finish or \
+                choose another --out",
             partial.display()
         ))
     };

@@ -10,7 +10,8 @@ pub(crate) fn check_rate(rate: f64) -> Result<f64, InputError> {
         Ok(rate)
     } else {
         Err(InputError(format!(
-            "--rate {rate}: must be in [{MIN_LIVE_RATE}, {MAX_LIVE_RATE}] (× real time; the live-view rate limit)"
+            "--rate {rate}: must be in [{MIN_LIVE_RATE}, {MAX_LIVE_RATE}] (× real time; the \
+                live-view rate limit)"
         )))
     }
 }

@@ -68,8 +68,10 @@ mod tests {
 
     #[test]
     fn the_usage_line_is_the_verbs_whole_one_not_clap_s_suggestion() {
-        let clap_says = "error: unexpected argument '--seeds' found\n\n  tip: a similar argument exists: '--seed'\n\n\
-                         Usage: formlog compare --seed <SEED> [RECORDING]\n\nFor more information, try '--help'.\n";
+        let clap_says = "error: unexpected argument '--seeds' found\n\n  tip: a similar argument exists: \
+            '--seed'\n\n\
+                         Usage: formlog compare --seed <SEED> [RECORDING]\n\nFor more information, try \
+                         '--help'.\n";
         let args = ["compare", "--seeds", "7"].map(String::from);
         let fixed = with_whole_usage(clap_says, &args);
         assert_eq!(

@@ -10,7 +10,8 @@ use formlog_schemas::Message;
 /// A message carried a NaN or an infinity.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "run stopped at {:.3} s: {topic} field `{field}` is {value} (not a finite number); the scenario's numbers overflow",
+    "run stopped at {:.3} s: {topic} field `{field}` is {value} (not a finite number); the \
+        scenario's numbers overflow",
     *at_ns as f64 / 1e9
 )]
 pub struct NonFinite {
@@ -181,7 +182,8 @@ mod tests {
         let err = drive(&mut centre, &mut world, 0, &mut Runtime::simulated(), &mut out).unwrap_err();
         assert_eq!(
             err.to_string(),
-            "run stopped at 1.500 s: /robot_2/truth field `omega` is inf (not a finite number); the scenario's numbers overflow"
+            "run stopped at 1.500 s: /robot_2/truth field `omega` is inf (not a finite \
+                number); the scenario's numbers overflow"
         );
         assert_eq!(world.advanced, 1, "the run stops at the first bad message");
         // The start input and the finite pose got through; the infinite one did not.

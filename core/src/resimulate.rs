@@ -24,7 +24,10 @@ pub enum ResimulationError {
     #[error(transparent)]
     Record(#[from] RecordRunError),
     /// `--noise empirical` of a simulated recording.
-    #[error("{0}: --noise empirical resamples what a field recording showed; a simulated recording's world is its scenario (use --noise parametric)")]
+    #[error(
+        "{0}: --noise empirical resamples what a field recording showed; a simulated recording's \
+        world is its scenario (use --noise parametric)"
+    )]
     NothingToResample(String),
 }
 

@@ -132,7 +132,8 @@ fn the_top_level_modules_import_each_other_without_a_cycle() {
 #[test]
 fn the_cycle_check_finds_a_cycle_through_a_grouped_import() {
     let mut graph = Graph::new();
-    let text = "use crate::{b, Strategy};\n// use crate::c;\n#[cfg(test)]\nconst X: u8 = crate::e::X;\n#[cfg(test)]\nmod tests { use crate::d; }";
+    let text = "use crate::{b, Strategy};\n// use crate::c;\n#[cfg(test)]\nconst X: u8 = \
+        crate::e::X;\n#[cfg(test)]\nmod tests { use crate::d; }";
     assert_eq!(imports(text), BTreeSet::from(["b".to_string(), "e".to_string()]));
     graph.insert("a".into(), imports(text));
     graph.insert("b".into(), BTreeSet::from(["c".to_string()]));

@@ -31,7 +31,8 @@ fn checked_in_schemas_match_the_types() {
     }
     assert!(
         drifted.is_empty(),
-        "schemas drifted from the types: {drifted:?}; if the change is deliberate, bump FORMAT_VERSION and run FORMLOG_BLESS=1 cargo test -p formlog-schemas"
+        "schemas drifted from the types: {drifted:?}; if the change is deliberate, bump \
+            FORMAT_VERSION and run FORMLOG_BLESS=1 cargo test -p formlog-schemas"
     );
     let files = std::fs::read_dir(&dir).unwrap().count();
     assert_eq!(files, every_schema().len(), "a stale schema file is in {}", dir.display());

@@ -74,7 +74,9 @@ pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let scheduling = realtime::raise(a.rt_priority);
     if let Scheduling::Normal(Some(why)) = &scheduling {
         eprintln!(
-            "formlog: note: the control loop runs at ordinary priority (SCHED_FIFO {} refused: {why}); ticks may come late on a busy machine — run as root, grant CAP_SYS_NICE, or pass --rt-priority 0 to silence this",
+            "formlog: note: the control loop runs at ordinary priority (SCHED_FIFO {} \
+                refused: {why}); ticks may come late on a busy machine — run as root, grant \
+                CAP_SYS_NICE, or pass --rt-priority 0 to silence this",
             a.rt_priority
         );
     }
@@ -150,7 +152,8 @@ fn realtime_setup(priority: u8) -> bool {
 fn field_of(cfg: &Config) -> anyhow::Result<FieldConfig> {
     cfg.field.clone().ok_or_else(|| {
         InputError(format!(
-            "{}: the scenario has no [field] section (the devices' addresses); see `formlog scenario show field-loopback`",
+            "{}: the scenario has no [field] section (the devices' addresses); see `formlog \
+                scenario show field-loopback`",
             cfg.name
         ))
         .into()
@@ -168,7 +171,8 @@ fn warn_about_clocks(link: &Link, field: &FieldConfig, delta_ns: u64) {
         let (Some(off), Some((_, rtt))) = (d.clock.disagreement_ns(), d.clock.measured()) else { continue };
         if off.unsigned_abs() > u128::from(delta_ns / 2) + rtt.unsigned_abs() / 2 {
             eprintln!(
-                "formlog: warning: {}'s clock is {:.1} ms off the Centre's (more than Δ/2); check chrony/PTP or use field.clock = \"estimated\"",
+                "formlog: warning: {}'s clock is {:.1} ms off the Centre's (more than Δ/2); \
+                    check chrony/PTP or use field.clock = \"estimated\"",
                 d.name,
                 off as f64 / 1e6
             );
@@ -185,7 +189,9 @@ fn summarize(
     let lateness = &report.tick_lateness_ns;
     let ms = |ns: u64| ns as f64 / 1e6;
     eprintln!(
-        "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}, dropped by the kernel {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
+        "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}, dropped by the \
+            kernel {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue \
+            high-water {}",
         a.out.display(),
         world.now_ns() / 1_000_000_000,
         report.datagrams.sent,

@@ -103,7 +103,8 @@ impl Window {
         let duration = last.saturating_sub(base);
         if self.start > duration {
             return Err(InputError(format!(
-                "--start {start_s}: after the end of {}, whose messages span {:.3} s; give --start between 0 and {:.3}",
+                "--start {start_s}: after the end of {}, whose messages span {:.3} s; give \
+                    --start between 0 and {:.3}",
                 path.display(),
                 duration as f64 / 1e9,
                 duration as f64 / 1e9
@@ -145,7 +146,8 @@ fn last_message_time(path: &Path) -> anyhow::Result<Option<u64>> {
 fn check_json(path: &Path, topic: &str, log_time: u64, data: &[u8]) -> anyhow::Result<()> {
     if let Err(e) = serde_json::from_slice::<serde::de::IgnoredAny>(data) {
         return Err(InputError(format!(
-            "{}: the message on {topic} at {log_time} ns is not JSON ({e}) though its channel says json; `formlog recover` does not repair payloads",
+            "{}: the message on {topic} at {log_time} ns is not JSON ({e}) though its \
+                channel says json; `formlog recover` does not repair payloads",
             path.display()
         ))
         .into());

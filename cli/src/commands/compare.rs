@@ -21,8 +21,7 @@ pub(crate) fn run(a: CompareArgs) -> anyhow::Result<Code> {
             // a field recording's world is calibrated from it.
             super::refuse_own_world(file, &a.scenario)?;
             let src = formlog_core::recording::source(file)?;
-            let (cfg, calibration) =
-                formlog_core::resimulate::counterfactual_config(
+            let (cfg, calibration) = formlog_core::resimulate::counterfactual_config(
                 file,
                 &src,
                 &a.scenario.overrides,
@@ -36,7 +35,9 @@ pub(crate) fn run(a: CompareArgs) -> anyhow::Result<Code> {
         }
         None if a.noise == crate::cli::Noise::Empirical => {
             return Err(InputError(
-                "--noise empirical resamples what a field recording showed: give one (formlog compare FIELD.mcap --noise empirical)".into(),
+                "--noise empirical resamples what a field recording showed: give one \
+                    (formlog compare FIELD.mcap --noise empirical)"
+                    .into(),
             )
             .into())
         }
@@ -83,7 +84,10 @@ pub(crate) fn run(a: CompareArgs) -> anyhow::Result<Code> {
                         format!(" with {}", a.scenario.overrides.join(" "))
                     };
                     let on = if captured.is_some() { a.noise.calibrated_world() } else { "its world" };
-                    crate::outln!("A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}")?;
+                    crate::outln!(
+                        "A/B from {file} (recorded with {s}, marked *): each strategy \
+                        resimulated on {on}{with}"
+                    )?;
                 }
                 crate::out!("{}", single_table(&cfg, &shown, &results, recorded.as_ref().map(|r| r.1)))?;
                 if let (Some((c, resimulated)), Some((_, s))) = (gap, &recorded) {
@@ -167,7 +171,8 @@ fn formation_of(m: &RunMetrics) -> (f64, f64) {
 /// The captured run's own row.
 fn captured_line(s: Strategy, c: &RunMetrics) -> String {
     format!(
-        "captured   {}: updates {} · d_RMS {:.3} m (of the measured poses or the Centre's estimates: a field run has no true poses)",
+        "captured   {}: updates {} · d_RMS {:.3} m (of the measured poses or the Centre's \
+            estimates: a field run has no true poses)",
         s.name(),
         c.formation.updates,
         c.formation.d_rms_m
@@ -194,8 +199,10 @@ fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> Stri
     let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("×{r:.2}"));
     let (updates, d_rms_m) = formation_of(resimulated);
     format!(
-        "{}\nsim-to-real: {} resimulated on the calibrated world made {updates} updates to the capture's {} ({}) \
-         and d_RMS {d_rms_m:.3} m to its {:.3} m ({}); ×1.00 would be a twin that predicts the capture exactly",
+        "{}\nsim-to-real: {} resimulated on the calibrated world made {updates} updates to the capture's \
+            {} ({}) \
+         and d_RMS {d_rms_m:.3} m to its {:.3} m ({}); ×1.00 would be a twin that predicts the capture \
+         exactly",
         captured_line(s, c),
         s.name(),
         c.formation.updates,
@@ -211,7 +218,9 @@ fn check_study_size(cfg: &Config, runs: u64, strategies: usize) -> anyhow::Resul
     let work = runs * strategies as u64 * cfg.robot_ticks();
     if work > MAX_STUDY_ROBOT_TICKS {
         return Err(InputError(format!(
-            "--runs {runs}: {runs} runs × {strategies} strategies × {} robot-instants = {work}; at most {MAX_STUDY_ROBOT_TICKS} (the study size limit); use fewer runs or a shorter run.duration",
+            "--runs {runs}: {runs} runs × {strategies} strategies × {} robot-instants = \
+                {work}; at most {MAX_STUDY_ROBOT_TICKS} (the study size limit); use fewer runs \
+                or a shorter run.duration",
             cfg.robot_ticks()
         ))
         .into());

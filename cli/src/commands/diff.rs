@@ -93,8 +93,17 @@ fn text(a: &DiffArgs, r: &DiffReport) -> String {
             let label = v.id.map_or("Formation".to_string(), |id| format!("R{id}"));
             let (a, b, d) = (v.a, v.b, v.delta);
             format!(
-                "  {label:<10} updates {:>6} → {:<6} ({:+})   d_RMS {:.3} → {:.3} m ({:+.3})   d_L2 {:.3} → {:.3} m√s ({:+.3})\n",
-                a.updates, b.updates, d.updates, a.d_rms_m, b.d_rms_m, d.d_rms_m, a.d_l2_m, b.d_l2_m, d.d_l2_m,
+                "  {label:<10} updates {:>6} → {:<6} ({:+})   d_RMS {:.3} → {:.3} m \
+                    ({:+.3})   d_L2 {:.3} → {:.3} m√s ({:+.3})\n",
+                a.updates,
+                b.updates,
+                d.updates,
+                a.d_rms_m,
+                b.d_rms_m,
+                d.d_rms_m,
+                a.d_l2_m,
+                b.d_l2_m,
+                d.d_l2_m,
             )
         };
         for r in &m.robots {

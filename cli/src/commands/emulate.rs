@@ -168,7 +168,8 @@ fn report(a: &EmulateArgs, ending: Ending, stats: &Stats, end_ns: u64) -> anyhow
         Ending::Stopped => "interrupted",
     };
     eprintln!(
-        "emulated {} devices for {:.1} s ({why}): {} requests, {} measurements, {} commands applied, {} watchdog stops, {} datagrams rejected",
+        "emulated {} devices for {:.1} s ({why}): {} requests, {} measurements, {} commands \
+            applied, {} watchdog stops, {} datagrams rejected",
         stats.devices,
         end_ns as f64 * 1e-9,
         stats.requests,

@@ -165,7 +165,8 @@ fn control(e: &Explanation) -> String {
     out += &line(
         "",
         &format!(
-            "d = {:.4} m, α = {:.4} rad, e_Θ = {:.4} rad; v_md = {:.4} m/s, Θ_md = {:.4} rad, Θ̇_md = {:.4} rad/s",
+            "d = {:.4} m, α = {:.4} rad, e_Θ = {:.4} rad; v_md = {:.4} m/s, Θ_md = {:.4} \
+                rad, Θ̇_md = {:.4} rad/s",
             l.d, l.alpha, l.e_theta, l.v_md, l.theta_md, l.theta_md_dot
         ),
     );

@@ -35,7 +35,8 @@ fn text(a: &ImportArgs, r: &ImportReport) -> String {
         .collect();
     let f = &r.metrics.formation;
     format!(
-        "imported {} into {} ({:.2} s from {} ns Unix time; {})\nformation: {} updates, d_RMS {:.3} m, d_L2 {:.3} m·√s (against the scenario's formation)",
+        "imported {} into {} ({:.2} s from {} ns Unix time; {})\nformation: {} updates, \
+            d_RMS {:.3} m, d_L2 {:.3} m·√s (against the scenario's formation)",
         a.bag.display(),
         a.out.display(),
         r.end_ns as f64 / 1e9,

@@ -210,7 +210,8 @@ fn field_text(r: &formlog_core::recording::RunInfo, f: &FieldReport) -> String {
         (s, false) => s.to_string(),
     };
     out.push_str(&format!(
-        "ticks:     {} late by p50 {}, p99 {}, max {} (scheduling {scheduling}); recorder queue high-water {}\n",
+        "ticks:     {} late by p50 {}, p99 {}, max {} (scheduling {scheduling}); recorder \
+            queue high-water {}\n",
         l.ticks,
         ms(l.p50),
         ms(l.p99),

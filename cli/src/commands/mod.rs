@@ -95,7 +95,8 @@ pub(crate) fn refuse_own_world(file: &std::path::Path, a: &ScenarioArgs) -> anyh
     let reseeded = a.overrides.iter().any(|o| o.trim_start().starts_with("run.seed"));
     if a.scenario.is_some() || a.seed.is_some() || reseeded {
         return Err(InputError(format!(
-            "{}: a recording brings its own scenario and seed; drop --scenario, --seed and --set run.seed (other --set keys still apply)",
+            "{}: a recording brings its own scenario and seed; drop --scenario, --seed and \
+                --set run.seed (other --set keys still apply)",
             file.display()
         ))
         .into());

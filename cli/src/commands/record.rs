@@ -56,7 +56,8 @@ pub(crate) fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let wall = started.elapsed().as_secs_f64();
     let simulated = outcome.end_ns as f64 / 1e9;
     eprintln!(
-        "recorded {}: {strategy} on {} (seed {}), {simulated:.2} s simulated, {messages} messages, {:.1} MB in {wall:.2} s ({:.0}× real time)",
+        "recorded {}: {strategy} on {} (seed {}), {simulated:.2} s simulated, {messages} \
+            messages, {:.1} MB in {wall:.2} s ({:.0}× real time)",
         a.out.display(),
         cfg.name,
         cfg.run.seed,

@@ -52,7 +52,8 @@ pub(crate) fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         }
         if let (Some(n), Some(at)) = (report.trailing_bytes, report.trailing_at_byte) {
             outln!(
-                "lost: {n} bytes after the end of the recording at byte {at} (a second recording appended?) are not salvaged"
+                "lost: {n} bytes after the end of the recording at byte {at} (a second \
+                    recording appended?) are not salvaged"
             )?;
         }
         if report.lossless() {

@@ -15,7 +15,8 @@ pub(crate) fn parse(addr: &str) -> Result<SocketAddr, InputError> {
 pub(crate) fn warning(addr: SocketAddr) -> Option<String> {
     (!addr.ip().is_loopback()).then(|| {
         format!(
-            "formlog: warning: the live view on {addr} is unauthenticated and reachable from the network; use 127.0.0.1 to keep it on this machine"
+            "formlog: warning: the live view on {addr} is unauthenticated and reachable from \
+                the network; use 127.0.0.1 to keep it on this machine"
         )
     })
 }

@@ -60,7 +60,8 @@ pub enum ExplainError {
         why: String,
     },
     /// A decision index past the robot's last decision.
-    #[error("{path}: --decision {k}: robot {robot} has {count} decisions (0–{last})", last = count.saturating_sub(1))]
+    #[error("{path}: --decision {k}: robot {robot} has {count} decisions \
+        (0–{last})", last = count.saturating_sub(1))]
     NoDecision {
         /// The recording.
         path: PathBuf,

@@ -131,10 +131,16 @@ pub enum CalibrationError {
     #[error(transparent)]
     Log(#[from] LogError),
     /// A simulated recording knows its world already.
-    #[error("{0}: a simulated recording needs no calibration: its world is in its scenario (formlog info shows it)")]
+    #[error(
+        "{0}: a simulated recording needs no calibration: its world is in its scenario (formlog \
+        info shows it)"
+    )]
     Simulated(String),
     /// Nothing to fit from.
-    #[error("{path}: {missing}; calibration needs a field recording of format 4 or later with measurements of every robot")]
+    #[error(
+        "{path}: {missing}; calibration needs a field recording of format 4 or later with \
+        measurements of every robot"
+    )]
     Missing {
         /// The recording.
         path: String,
@@ -209,7 +215,8 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     let ([servo_parameter, gain], mut fit_check) = servo_parameters(servo, &cfg);
     if !misfits.is_empty() {
         fit_check.fits = false;
-        fit_check.verdict += "; but the delays do not fit their uniform model (below): predictions of late measurements should not be trusted";
+        fit_check.verdict += "; but the delays do not fit their uniform model (below): predictions of \
+            late measurements should not be trusted";
     }
     fit_check.misfits = misfits;
     cfg.world.servo_tau = servo_parameter.value;
@@ -317,7 +324,8 @@ fn imported_delays(f: &mut Findings, cfg: &mut Config, ages: &[f64]) {
     if let Some(age) = estimate::uniform(&ages) {
         f.misfits.extend(tail("stamp-to-receive delays", &age));
     }
-    let why = "a bag times no requests or commands, and a pose's stamp-to-receive delay is one sum (the sensor delay takes it)";
+    let why = "a bag times no requests or commands, and a pose's stamp-to-receive delay is one sum \
+        (the sensor delay takes it)";
     let network_kept = not_identified("world.network_delay_min", network.0, "s", why);
     let Some(sensor) = estimate::uniform_less(&ages, network) else {
         let why = "no pose has a stamp before its receive time";
@@ -325,7 +333,8 @@ fn imported_delays(f: &mut Findings, cfg: &mut Config, ages: &[f64]) {
         f.parameters.extend([not_identified("world.sensor_delay_min", min, "s", why), network_kept]);
         return;
     };
-    let method = "header.stamp to the bag's receive time, matched in mean and variance by U[min, max] plus the scenario's network delay";
+    let method = "header.stamp to the bag's receive time, matched in mean and variance by U[min, max] \
+        plus the scenario's network delay";
     let p =
         |end: &str, fit| Parameter::fitted(format!("world.sensor_delay_{end}"), fit, sensor.n, method, "s");
     f.parameters
@@ -343,7 +352,8 @@ fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
     let ms = |s: f64| s * 1e3;
     if f.outside > FitCheck::TAIL_SHARE {
         Some(format!(
-            "{what}: {:.2} % of {} samples lie beyond the fitted {:.1}–{:.1} ms, up to {:.1} ms (a heavy tail)",
+            "{what}: {:.2} % of {} samples lie beyond the fitted {:.1}–{:.1} ms, up to {:.1} \
+                ms (a heavy tail)",
             f.outside * 100.0,
             f.n,
             ms(f.min),
@@ -352,7 +362,9 @@ fn tail(what: &str, f: &estimate::UniformFit) -> Option<String> {
         ))
     } else if f.tail_ratio > FitCheck::TAIL_RATIO {
         Some(format!(
-            "{what}: the top 1 % of {} samples lies {:.1}× as far beyond the median as the 90th percentile (a uniform: 1.2×), up to {:.1} ms (a heavy tail inside the fitted {:.1}–{:.1} ms)",
+            "{what}: the top 1 % of {} samples lies {:.1}× as far beyond the median as the \
+                90th percentile (a uniform: 1.2×), up to {:.1} ms (a heavy tail inside the \
+                fitted {:.1}–{:.1} ms)",
             f.n,
             f.tail_ratio,
             ms(f.largest),
@@ -375,13 +387,15 @@ fn bound_advice((key, bound): (&str, f64), max_interval: (f64, f64), p99: f64, w
     let ms = |s: f64| s * 1e3;
     if max_interval.0 > 1.05 * bound {
         Some(format!(
-            "{key} = {} ms but {what} up to {:.1} ms: the Centre compensates too little (late measurements count as unmeasured)",
+            "{key} = {} ms but {what} up to {:.1} ms: the Centre compensates too little \
+                (late measurements count as unmeasured)",
             ms(bound),
             ms(max_interval.0)
         ))
     } else if max_interval.1 < 0.75 * bound {
         Some(format!(
-            "{key} = {} ms but 99 % of {what} within {:.1} ms (all within {:.1} ms): a smaller {key} updates sooner",
+            "{key} = {} ms but 99 % of {what} within {:.1} ms (all within {:.1} ms): a \
+                smaller {key} updates sooner",
             ms(bound),
             ms(p99),
             ms(max_interval.0)
@@ -541,12 +555,14 @@ fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter
         )
     } else {
         format!(
-            "the replayed paths miss the measurements by {:.1}× the noise variance: the world model does not fit this run, so predictions from it should not be trusted",
+            "the replayed paths miss the measurements by {:.1}× the noise variance: the \
+                world model does not fit this run, so predictions from it should not be trusted",
             s.residual_ratio
         )
     };
     let check = FitCheck { residual_ratio: Some(s.residual_ratio), fits, verdict, misfits: Vec::new() };
-    let method = "least squares of the paths replayed through every command, applied when its ack says (else when it was to apply)";
+    let method = "least squares of the paths replayed through every command, applied when its ack says \
+        (else when it was to apply)";
     let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| lo > a * 1.01 && hi < b * 0.99;
     let gain = if inside(s.gain_interval, servo::GAIN_RANGE) {
         Parameter::fitted("world.gain", (s.gain, s.gain_interval), s.samples, method, "×")

@@ -100,7 +100,8 @@ mod tests {
         let bag = Empirical { pose_noise: vec![[0.0; 3]; 9], ..Empirical::default() };
         assert_eq!(
             bag.summary(),
-            "noise: empirical, resampling 9 camera errors; from the fit: the sensor delays and network delays (the recording holds none to resample)"
+            "noise: empirical, resampling 9 camera errors; from the fit: the sensor delays \
+                and network delays (the recording holds none to resample)"
         );
     }
 }

@@ -372,7 +372,8 @@ impl Config {
             return Err(bad(
                 "run.duration",
                 format!(
-                    "{} s at run.delta = {} s is {ticks} grid instants; at most {MAX_TICKS} (the grid size limit)",
+                    "{} s at run.delta = {} s is {ticks} grid instants; at most {MAX_TICKS} \
+                        (the grid size limit)",
                     self.run.duration, self.run.delta
                 ),
             ));
@@ -383,7 +384,8 @@ impl Config {
             return Err(bad(
                 "run.duration",
                 format!(
-                    "{} robots × {ticks} grid instants = {robot_ticks}; at most {MAX_ROBOT_TICKS} robot-instants (the run size limit)",
+                    "{} robots × {ticks} grid instants = {robot_ticks}; at most \
+                        {MAX_ROBOT_TICKS} robot-instants (the run size limit)",
                     self.robots.len()
                 ),
             ));

@@ -75,7 +75,8 @@ impl SafetyConfig {
                 return Err(bad(
                     "safety.arena",
                     format!(
-                        "[x_min, x_max, y_min, y_max] must have x_min < x_max and y_min < y_max, got [{}, {}, {}, {}]",
+                        "[x_min, x_max, y_min, y_max] must have x_min < x_max and y_min < \
+                            y_max, got [{}, {}, {}, {}]",
                         num(x0),
                         num(x1),
                         num(y0),

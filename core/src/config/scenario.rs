@@ -321,22 +321,48 @@ mod tests {
         let eleven = robots(11);
         let ten = robots(10);
         let cases: &[(&[&str], &str)] = &[
-            (&["run.duration=1e9"], "--set run.duration=1e9: must be at most 3600 s (the run length limit), got 1e9"),
-            (&["run.delta=1e-6"], "--set run.delta=1e-6: must be at least 0.001 s (the finest grid), got 1e-6"),
+            (
+                &["run.duration=1e9"],
+                "--set run.duration=1e9: must be at most 3600 s (the run length \
+                limit), got 1e9",
+            ),
+            (
+                &["run.delta=1e-6"],
+                "--set run.delta=1e-6: must be at least 0.001 s (the finest grid), got \
+                1e-6",
+            ),
             (
                 &["run.delta=0.001", "run.duration=3600"],
-                "--set run.duration=3600: 3600 s at run.delta = 0.001 s is 3600000 grid instants; at most 360000 (the grid size limit)",
+                "--set run.duration=3600: 3600 s at run.delta = 0.001 s is 3600000 grid \
+                    instants; at most 360000 (the grid size limit)",
             ),
-            (&["controller.kv=1e308"], "--set controller.kv=1e308: must be at most 1000 1/s (the gain limit), got 1e308"),
-            (&["world.noise_xy=1e160"], "--set world.noise_xy=1e160: must be at most 100 m (the noise limit), got 1e160"),
-            (&["path.speed=1e160"], "--set path.speed=1e160: must be at most 100 m/s (the speed limit), got 1e160"),
-            (&["robots.0.initial=[1e300, 0.0, 0.0]"], "robots.0.initial.0: must be within ±1000000 m (the arena limit), got 1e300"),
+            (
+                &["controller.kv=1e308"],
+                "--set controller.kv=1e308: must be at most 1000 1/s (the gain \
+                limit), got 1e308",
+            ),
+            (
+                &["world.noise_xy=1e160"],
+                "--set world.noise_xy=1e160: must be at most 100 m (the noise \
+                limit), got 1e160",
+            ),
+            (
+                &["path.speed=1e160"],
+                "--set path.speed=1e160: must be at most 100 m/s (the speed limit), \
+                got 1e160",
+            ),
+            (
+                &["robots.0.initial=[1e300, 0.0, 0.0]"],
+                "robots.0.initial.0: must be within ±1000000 m (the \
+                arena limit), got 1e300",
+            ),
             (&[&eleven], "]: 11 robots; at most 10 (the robots limit)"),
             (&[&cameras], "]: 65 cameras; at most 64 (the cameras limit)"),
             // 10 robots × 360 000 instants = 3.6e6 > 3 × 360 000.
             (
                 &[&ten, "run.duration=3600"],
-                "--set run.duration=3600: 10 robots × 360000 grid instants = 3600000; at most 1080000 robot-instants (the run size limit)",
+                "--set run.duration=3600: 10 robots × 360000 grid instants = 3600000; at \
+                    most 1080000 robot-instants (the run size limit)",
             ),
         ];
         for (set, want) in cases {

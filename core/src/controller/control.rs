@@ -430,7 +430,8 @@ mod tests {
             let e = errors(p, &r);
             let closed = -kv * e.d * e.d - kw * u.v_md * u.v_md * libm::sin(u.theta_md - th) * libm::sin(u.theta_md - th);
             prop_assert!(rate <= 1e-9, "V̇ = {rate}");
-            prop_assert!((rate - closed).abs() <= 1e-9 * (1.0 + closed.abs()), "V̇ = {rate}, closed form {closed}");
+            prop_assert!((rate - closed).abs() <= 1e-9 * (1.0 + closed.abs()), "V̇ = {rate}, closed form \
+                {closed}");
         }
 
         /// The analytic V̇ matches a finite difference of V along the held-command motion.

@@ -66,13 +66,15 @@ impl Safety {
         let (x, y) = (m.pose.x, m.pose.y);
         if !(x >= x0 && x <= x1 && y >= y0 && y <= y1) {
             return Verdict::OutsideArena(format!(
-                "implausible: robot {} measured at ({x}, {y}) m, outside the arena x ∈ [{x0}, {x1}], y ∈ [{y0}, {y1}] (safety.arena)",
+                "implausible: robot {} measured at ({x}, {y}) m, outside the arena x ∈ \
+                    [{x0}, {x1}], y ∈ [{y0}, {y1}] (safety.arena)",
                 m.robot_id
             ));
         }
         match ukf.innovation_nis(m.acquired_at_ns, m.pose) {
             Some(nis) if nis > self.gate => Verdict::BeyondGate(format!(
-                "implausible: robot {} measured with normalized innovation {nis:.1} > {} (safety.innovation_gate, χ² with 3 degrees of freedom)",
+                "implausible: robot {} measured with normalized innovation {nis:.1} > {} \
+                    (safety.innovation_gate, χ² with 3 degrees of freedom)",
                 m.robot_id, self.gate
             )),
             _ => Verdict::Plausible,

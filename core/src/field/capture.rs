@@ -14,7 +14,8 @@ use std::time::Duration;
 #[derive(Debug, thiserror::Error)]
 pub enum CaptureError {
     /// Some devices never said hello.
-    #[error("--wait {wait_s} s: no hello from {}; check they run and send to field.centre", missing.join(", "))]
+    #[error("--wait {wait_s} s: no hello from {}; check they run and send to \
+        field.centre", missing.join(", "))]
     Missing {
         /// How long it waited, s.
         wait_s: f64,

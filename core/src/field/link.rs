@@ -575,8 +575,11 @@ fn acquired_in_the_run(
         converted => Err(reject(
             Reason::OutOfRange,
             format!(
-                "acquired_at_ns {acquired_at_ns} is {}; allowed from the run's start ({earliest_ns} ns) to {} s after now",
-                converted.map_or("before the capture's origin".to_string(), |t| format!("{t} ns on the Centre's clock")),
+                "acquired_at_ns {acquired_at_ns} is {}; allowed from the run's start \
+                    ({earliest_ns} ns) to {} s after now",
+                converted.map_or("before the capture's origin".to_string(), |t| format!(
+                    "{t} ns on the Centre's clock"
+                )),
                 MAX_ACQUIRED_AHEAD_NS / 1_000_000_000
             ),
         )),

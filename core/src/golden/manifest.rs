@@ -144,7 +144,8 @@ impl Manifest {
             return Err(GoldenError::Manifest {
                 path: self.path.clone(),
                 detail: format!(
-                    "the entries chosen simulate {total} robot-instants together; at most {MAX_GOLDEN_ROBOT_TICKS} \
+                    "the entries chosen simulate {total} robot-instants together; at most \
+                        {MAX_GOLDEN_ROBOT_TICKS} \
                      (the golden check limit); choose fewer with --name"
                 ),
             });
@@ -236,7 +237,8 @@ fn check_name(name: &str) -> Result<(), String> {
     let ok_chars = name.chars().all(|c| c.is_ascii_alphanumeric() || "._-".contains(c));
     if !ok_start || !ok_chars || name.chars().count() > MAX_NAME_CHARS {
         return Err(format!(
-            "`{name}`: a name is 1 to {MAX_NAME_CHARS} letters, digits, `.`, `_` or `-`, starting with a letter or digit"
+            "`{name}`: a name is 1 to {MAX_NAME_CHARS} letters, digits, `.`, `_` or `-`, \
+                starting with a letter or digit"
         ));
     }
     Ok(())

@@ -101,7 +101,8 @@ pub enum LogError {
     },
     /// A recording from an older formlog, whose log contract this build does not read.
     #[error(
-        "{path}: written by an older formlog (format_version {found}; this build reads {supported}); formlog {reader} reads it"
+        "{path}: written by an older formlog (format_version {found}; this build reads \
+            {supported}); formlog {reader} reads it"
     )]
     OlderFormat {
         /// The file.

@@ -283,7 +283,8 @@ mod tests {
         assert_eq!((nan.topic.as_str(), nan.field.as_str(), nan.at_ns), ("/robot_1/truth", "omega", 2_000));
         assert_eq!(
             chain(&err),
-            "run stopped at 0.000 s: /robot_1/truth field `omega` is NaN (not a finite number); the scenario's numbers overflow"
+            "run stopped at 0.000 s: /robot_1/truth field `omega` is NaN (not a finite \
+                number); the scenario's numbers overflow"
         );
         // Nothing failed on the recorder's thread: it drains, having written the finite pose
         // alone (no viz frame: one waits for a pose of each of the 3 robots).

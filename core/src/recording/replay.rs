@@ -85,7 +85,11 @@ pub enum ReplayError {
     #[error(transparent)]
     Sink(#[from] SinkError),
     /// A recording that no Centre made: nothing to re-execute.
-    #[error("{path}: an {world} recording has no Centre inputs to re-execute (it holds poses and commands only); formlog replay --strategy S --out CF.mcap resimulates it on its calibrated world")]
+    #[error(
+        "{path}: an {world} recording has no Centre inputs to re-execute (it holds poses and \
+        commands only); formlog replay --strategy S --out CF.mcap resimulates it on its \
+        calibrated world"
+    )]
     NoCentre {
         /// The recording.
         path: String,

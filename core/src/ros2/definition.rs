@@ -79,7 +79,8 @@ fn description(def: &MsgDef) -> String {
                 Shape::Unbounded => (144, 0),
             };
             format!(
-                "{{\"name\": \"{}\", \"type\": {{\"type_id\": {}, \"capacity\": {capacity}, \"string_capacity\": 0, \"nested_type_name\": \"{nested}\"}}}}",
+                "{{\"name\": \"{}\", \"type\": {{\"type_id\": {}, \"capacity\": {capacity}, \
+                    \"string_capacity\": 0, \"nested_type_name\": \"{nested}\"}}}}",
                 f.name,
                 base_id + increment
             )

@@ -84,7 +84,8 @@ impl ImportMap {
             .map_err(|e| ImportError::Map(format!("{}: {}", path.display(), e.message())))?;
         if map.robots.len() != robots {
             return Err(ImportError::Map(format!(
-                "{}: {} [[robots]] entries, but the scenario has {robots} robots: give one per robot, in its order",
+                "{}: {} [[robots]] entries, but the scenario has {robots} robots: give one \
+                    per robot, in its order",
                 path.display(),
                 map.robots.len()
             )));
@@ -114,13 +115,19 @@ pub enum ImportError {
         source: std::io::Error,
     },
     /// A sqlite3 bag.
-    #[error("{0}: a sqlite3 bag; formlog reads MCAP bags: convert it with `ros2 bag convert` (output storage_id: mcap)")]
+    #[error(
+        "{0}: a sqlite3 bag; formlog reads MCAP bags: convert it with `ros2 bag convert` (output \
+        storage_id: mcap)"
+    )]
     Sqlite(String),
     /// No bag there.
     #[error("{0}: no .mcap file: not a ROS 2 bag directory of MCAP storage")]
     NoBag(String),
     /// A file where a bag directory belongs (a recording, or a bag's own .mcap file).
-    #[error("{0}: a file, not a bag: a ROS 2 bag is a directory holding metadata.yaml and its .mcap files (as `formlog export --format ros2` writes one); give the directory")]
+    #[error(
+        "{0}: a file, not a bag: a ROS 2 bag is a directory holding metadata.yaml and its .mcap \
+        files (as `formlog export --format ros2` writes one); give the directory"
+    )]
     NotDirectory(String),
     /// Too large to read.
     #[error(
@@ -256,7 +263,9 @@ fn decoder(map: &ImportMap, topic: &str, schema: &str) -> Result<Vec<Role>, Impo
             );
             if !ok {
                 return Err(ImportError::Map(format!(
-                    "{topic}: robot {}'s pose topic carries {schema}; allowed are geometry_msgs/msg/PoseStamped, PoseWithCovarianceStamped, nav_msgs/msg/Odometry and tf2_msgs/msg/TFMessage (with frame)",
+                    "{topic}: robot {}'s pose topic carries {schema}; allowed are \
+                        geometry_msgs/msg/PoseStamped, PoseWithCovarianceStamped, \
+                        nav_msgs/msg/Odometry and tf2_msgs/msg/TFMessage (with frame)",
                     i + 1
                 )));
             }
@@ -271,7 +280,8 @@ fn decoder(map: &ImportMap, topic: &str, schema: &str) -> Result<Vec<Role>, Impo
         if r.cmd_vel == topic {
             if !matches!(schema, "geometry_msgs/msg/Twist" | "geometry_msgs/msg/TwistStamped") {
                 return Err(ImportError::Map(format!(
-                    "{topic}: robot {}'s cmd_vel carries {schema}; allowed are geometry_msgs/msg/Twist and TwistStamped",
+                    "{topic}: robot {}'s cmd_vel carries {schema}; allowed are \
+                        geometry_msgs/msg/Twist and TwistStamped",
                     i + 1
                 )));
             }
@@ -394,7 +404,8 @@ pub fn import<W: Write + Seek + Send + 'static>(
     let window: Vec<&Taken> = taken.iter().filter(|t| t.receive_ns >= start).collect();
     if window.is_empty() {
         return Err(ImportError::Empty(format!(
-            "{}: no message of a mapped topic at or after the start ({start} ns Unix time): check start_unix_s",
+            "{}: no message of a mapped topic at or after the start ({start} ns Unix time): \
+                check start_unix_s",
             dir.display()
         )));
     }

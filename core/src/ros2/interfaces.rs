@@ -310,16 +310,24 @@ pub(crate) static TRIGGER_DECISION: MsgDef = MsgDef {
 pub(crate) static NETWORK_EVENT: MsgDef = MsgDef {
     package: FORMLOG_MSGS,
     name: "NetworkEvent",
-    doc: &["formlog.NetworkEvent on /network/events (simulation): one wireless message. header.stamp: sent_at_ns."],
+    doc: &["formlog.NetworkEvent on /network/events (simulation): one wireless message. \
+        header.stamp: sent_at_ns."],
     constants_doc: "Values of kind.",
-    constants: &[constant("KIND_REQUEST", "0"), constant("KIND_MEASUREMENT", "1"), constant("KIND_COMMAND", "2")],
+    constants: &[
+        constant("KIND_REQUEST", "0"),
+        constant("KIND_MEASUREMENT", "1"),
+        constant("KIND_COMMAND", "2"),
+    ],
     fields: &[
         msg(&HEADER, "header", HEADER_DOC),
         prim(Prim::Uint8, "kind", "What the message carried (KIND_*)."),
         prim(Prim::Uint64, "message_id", "Unique id of the message in this run."),
         prim(Prim::Uint32, "robot_id", "Robot concerned (for a request: its first robot)."),
         prim(Prim::Uint64, "sent_at_ns", "When it was sent, ns from the run's origin."),
-        shaped(prim(Prim::Uint64, "delivered_at_ns", "When it was delivered, ns; empty when it was lost."), Shape::Bounded(1)),
+        shaped(
+            prim(Prim::Uint64, "delivered_at_ns", "When it was delivered, ns; empty when it was lost."),
+            Shape::Bounded(1),
+        ),
     ],
 };
 
@@ -366,7 +374,8 @@ pub(crate) static REJECTED_INPUT: MsgDef = MsgDef {
         prim(
             Prim::Bool,
             "implausible",
-            "True for a well-formed measurement the Centre did not believe (outside the arena, or beyond the innovation gate).",
+            "True for a well-formed measurement the Centre did not believe (outside the \
+                arena, or beyond the innovation gate).",
         ),
     ],
 };

@@ -97,7 +97,8 @@ pub enum Ros2Error {
     },
     /// A message's time does not fit a ROS 2 stamp.
     #[error(
-        "{input}: {topic} at {:.9} s: {what} is {} s after the Unix epoch, past 2038-01-19 03:14:07 UTC, the last second builtin_interfaces/msg/Time holds",
+        "{input}: {topic} at {:.9} s: {what} is {} s after the Unix epoch, past 2038-01-19 \
+            03:14:07 UTC, the last second builtin_interfaces/msg/Time holds",
         *log_time_ns as f64 / 1e9,
         unix_ns / 1_000_000_000
     )]
@@ -116,7 +117,8 @@ pub enum Ros2Error {
     /// The recording's last message (its origin plus its log time) is past what a ROS 2
     /// stamp holds: refused before any work.
     #[error(
-        "{input}: the recording ends {} s after the Unix epoch, past 2038-01-19 03:14:07 UTC, the last second builtin_interfaces/msg/Time holds",
+        "{input}: the recording ends {} s after the Unix epoch, past 2038-01-19 03:14:07 \
+            UTC, the last second builtin_interfaces/msg/Time holds",
         unix_ns / 1_000_000_000
     )]
     EndsTooLate {

@@ -19,7 +19,8 @@ pub(crate) fn render(suite: &str, cases: &[(&str, &Outcome)]) -> String {
         match outcome {
             Outcome::Pass => out.push_str(&format!("{open}/>\n")),
             Outcome::Fail { summary, details } => out.push_str(&format!(
-                "{open}>\n      <failure type=\"golden difference\" message=\"{}\">{}</failure>\n    </testcase>\n",
+                "{open}>\n      <failure type=\"golden difference\" \
+                    message=\"{}\">{}</failure>\n    </testcase>\n",
                 attr(summary),
                 text(details)
             )),

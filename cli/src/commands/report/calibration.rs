@@ -55,7 +55,8 @@ fn fit(cal: &Calibration) -> String {
 
 fn parameters(cal: &Calibration) -> String {
     let mut h = String::from(
-        "<details open><summary>Fitted parameters (95 % intervals)</summary><table><tr><th class=\"l\">parameter</th>\
+        "<details open><summary>Fitted parameters (95 % intervals)</summary><table><tr><th \
+            class=\"l\">parameter</th>\
          <th>value</th><th>95 % interval</th><th>samples</th><th class=\"l\">method</th></tr>",
     );
     for p in &cal.parameters {
@@ -66,7 +67,9 @@ fn parameters(cal: &Calibration) -> String {
         };
         let _ = write!(
             h,
-            "<tr><td class=\"l\"><code>{}</code></td><td>{:.4}{unit}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+            "<tr><td \
+                class=\"l\"><code>{}</code></td><td>{:.4}{unit}</td><td>{}</td><td>{}</td><td \
+                class=\"l\">{}</td></tr>",
             esc(&p.key),
             p.value * scale,
             esc(&interval),
@@ -84,14 +87,16 @@ fn prediction(own: Strategy, c: &RunMetrics, predicted: &[(Strategy, RunMetrics)
         "<p>Predicted against captured: each strategy resimulated on the calibrated world (the \
          recording's seed; <code>formlog compare RUN --runs 20</code> gives means with intervals). \
          The captured d<sub>RMS</sub> is of the Centre's estimates: a field run has no true poses.</p>\n\
-         <table><tr><th class=\"l\"></th><th>updates</th><th>d<sub>RMS</sub> [m]</th><th>d<sub>L2</sub> [m·√s]</th>\
+         <table><tr><th class=\"l\"></th><th>updates</th><th>d<sub>RMS</sub> [m]</th><th>d<sub>L2</sub> \
+         [m·√s]</th>\
          <th>wireless messages</th><th>updates / captured</th><th>d<sub>RMS</sub> / captured</th></tr>",
     );
     let row = |label: String, m: &RunMetrics, ratios: Option<(f64, f64)>, wireless: String| {
         let shown = |x: f64| if x.is_finite() { format!("{x:.2}") } else { "—".into() };
         let (u, d) = ratios.map_or((String::new(), String::new()), |(u, d)| (shown(u), shown(d)));
         format!(
-            "<tr><th class=\"l\">{}</th><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{wireless}</td><td>{u}</td><td>{d}</td></tr>",
+            "<tr><th \
+                class=\"l\">{}</th><td>{}</td><td>{:.4}</td><td>{:.4}</td><td>{wireless}</td><td>{u}</td><td>{d}</td></tr>",
             esc(&label),
             m.formation.updates,
             m.formation.d_rms_m,

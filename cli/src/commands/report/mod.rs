@@ -91,10 +91,12 @@ fn inline_svg(svg: &str) -> String {
 
 /// The page's styles. Figures and timelines keep their viewBox and scale down to the
 /// column (never wider than drawn), so the page has no horizontal scroll at 1280 px.
-const STYLE: &str = "body{font:14px/1.4 sans-serif;margin:24px auto;padding:0 16px;max-width:1540px;color:#222}\
+const STYLE: &str = "body{font:14px/1.4 sans-serif;margin:24px auto;padding:0 \
+    16px;max-width:1540px;color:#222}\
 h1{font-size:22px}h2{font-size:18px;border-bottom:1px solid #ccc;margin-top:32px}\
 table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
-th{background:#f2f2f2}td.l,th.l{text-align:left}figure{margin:12px 0}figure svg,svg.timeline{display:block;max-width:100%;height:auto}\
+th{background:#f2f2f2}td.l,th.l{text-align:left}figure{margin:12px 0}figure \
+svg,svg.timeline{display:block;max-width:100%;height:auto}\
 figcaption{color:#555;font-size:13px}pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:12px}\
 .timeline rect{cursor:pointer}.timeline rect:hover{stroke:#000;stroke-width:1}\
 .detail{min-height:120px;white-space:pre-wrap}.legend span{display:inline-block;margin-right:14px}\
@@ -128,14 +130,16 @@ fn page(runs: &[Run], figures: &[(&str, String)]) -> String {
         esc(&names.join(", ")),
         esc(&names.join(", "))
     );
-    h += "<p>Self-triggered formation control (<i>Self-Triggered Formation Control of Nonholonomic Robots</i>). \
+    h += "<p>Self-triggered formation control (<i>Self-Triggered Formation Control of Nonholonomic \
+        Robots</i>). \
           Equation numbers are the paper's.</p>\n";
     h += &summary_paragraph(runs, &names);
     h += "<div class=\"runs\">";
     for (i, r) in runs.iter().enumerate() {
         h += &run_section(i, r);
     }
-    h += "</div>\n<h2>Trigger decisions</h2>\n<p>One mark per decision and robot, at t<sub>k</sub>, coloured by \
+    h += "</div>\n<h2>Trigger decisions</h2>\n<p>One mark per decision and robot, at t<sub>k</sub>, \
+        coloured by \
           the reason of the update. Hover for a summary; click for the full <code>formlog explain</code> \
           (the first decision is shown).</p>\n";
     h += &legend();
@@ -179,7 +183,10 @@ fn caption(name: &str) -> &'static str {
     match name {
         "trajectories.svg" => "Fig. 4 — paths (solid) and references (dashed), markers every 13 s.",
         "velocities.svg" => "Fig. 5 — velocity commands per strategy against the reference (green).",
-        _ => "Fig. 6 — Lyapunov functions of the true pose with the thresholds, the first 2 s, and inter-event times.",
+        _ => {
+            "Fig. 6 — Lyapunov functions of the true pose with the thresholds, the first 2 s, \
+            and inter-event times."
+        }
     }
 }
 
@@ -248,8 +255,15 @@ fn metrics_table(m: &RunMetrics) -> String {
     let _ = write!(
         h,
         "<tr><th class=\"l\">formation</th><td>{}</td><td></td><td>{:.4}</td><td>{:.4}</td></tr></table>\n\
-         <p>Wireless messages {} (lost {}); updates without a fresh measurement {}; rejected inputs {}.</p>\n",
-        f.updates, f.d_rms_m, f.d_l2_m, m.wireless_messages, m.lost_messages, m.unmeasured_updates, m.rejected_inputs
+         <p>Wireless messages {} (lost {}); updates without a fresh measurement {}; rejected inputs \
+         {}.</p>\n",
+        f.updates,
+        f.d_rms_m,
+        f.d_l2_m,
+        m.wireless_messages,
+        m.lost_messages,
+        m.unmeasured_updates,
+        m.rejected_inputs
     );
     h
 }
@@ -298,7 +312,8 @@ fn timeline(i: usize, r: &Run) -> String {
             let w = (x(d.next_t_ns) - x(d.t_ns)).clamp(1.0, 6.0);
             let _ = write!(
                 marks,
-                "<rect data-i=\"{n}\" x=\"{:.2}\" y=\"{y}\" width=\"{w:.2}\" height=\"{}\" fill=\"{}\"><title>{}</title></rect>",
+                "<rect data-i=\"{n}\" x=\"{:.2}\" y=\"{y}\" width=\"{w:.2}\" height=\"{}\" \
+                    fill=\"{}\"><title>{}</title></rect>",
                 x(d.t_ns),
                 ROW_H - 8.0,
                 reason_color(reason_name(d.reason)),

@@ -460,7 +460,8 @@ fn draw_caption(
 ) -> anyhow::Result<()> {
     let grey = RGBColor(60, 60, 60);
     let marks = format!(
-        "Markers: mean over the {} run{} of each point (the same seeds at every point); ● Pareto-optimal, joined; ○ dominated; □ the reference point. \
+        "Markers: mean over the {} run{} of each point (the same seeds at every point); ● Pareto-optimal, \
+            joined; ○ dominated; □ the reference point. \
          Each axis spans at least {} % of its largest value.",
         fig.runs,
         if fig.runs == 1 { "" } else { "s" },
@@ -468,7 +469,8 @@ fn draw_caption(
     );
     let bars = if fig.runs >= 2 {
         format!(
-            "Bars: 95 % interval (Student t) of the mean difference from the reference, run paired with run; the runs' own spread is far wider (d_RMS std up to {:.3} m).",
+            "Bars: 95 % interval (Student t) of the mean difference from the reference, run \
+                paired with run; the runs' own spread is far wider (d_RMS std up to {:.3} m).",
             fig.max_std_m
         )
     } else {

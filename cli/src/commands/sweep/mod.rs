@@ -61,7 +61,10 @@ fn compute(a: SweepRunArgs) -> anyhow::Result<Code> {
         }
     }
     if let Some((file, s)) = &base.recording {
-        crate::outln!("counterfactual sweep on the world of {file} (recorded with {s}): every point resimulated with paired noise")?;
+        crate::outln!(
+            "counterfactual sweep on the world of {file} (recorded with {s}): every point \
+            resimulated with paired noise"
+        )?;
     }
     crate::outln!("{}", heading(&sweep, shard, owned.len(), missing.len(), &out))?;
     points.extend(compute_missing(&sweep, &base, &missing, &out)?);
@@ -95,7 +98,8 @@ fn heading(sweep: &Sweep, shard: Option<Shard>, owned: usize, missing: usize, ou
         None => String::new(),
     };
     format!(
-        "sweep of {}: {} points × {} strategies × {runs} (paired seeds){share}; {missing} to compute, {} already in {}",
+        "sweep of {}: {} points × {} strategies × {runs} (paired seeds){share}; {missing} to \
+            compute, {} already in {}",
         sweep.scenario_name(),
         sweep.grid.len(),
         sweep.study.strategies.len(),

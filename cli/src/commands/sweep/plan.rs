@@ -112,7 +112,8 @@ pub(crate) fn base(a: &SweepRunArgs) -> anyhow::Result<Base> {
     let src = recording::source(file)?;
     if src.run.world != WorldKind::Simulation {
         return Err(InputError(format!(
-            "{}: a field recording; a sweep resimulates a world, and calibrated resimulation of field recordings does not exist yet (only a simulated recording can be swept)",
+            "{}: a field recording; a sweep resimulates a world, and calibrated resimulation \
+                of field recordings does not exist yet (only a simulated recording can be swept)",
             file.display()
         ))
         .into());
@@ -140,7 +141,8 @@ pub(crate) fn check(sweep: &Sweep, base: &Base, shard: Shard) -> anyhow::Result<
     let runs = points * per_point;
     if runs > MAX_SWEEP_RUNS {
         return Err(InputError(format!(
-            "sweep size: {points} points × {} strategies × {} runs = {runs} runs; at most {MAX_SWEEP_RUNS} (the sweep runs limit); use fewer points or runs",
+            "sweep size: {points} points × {} strategies × {} runs = {runs} runs; at most \
+                {MAX_SWEEP_RUNS} (the sweep runs limit); use fewer points or runs",
             sweep.study.strategies.len(),
             sweep.study.runs.unwrap_or(1)
         ))
@@ -155,7 +157,9 @@ pub(crate) fn check(sweep: &Sweep, base: &Base, shard: Shard) -> anyhow::Result<
     }
     if work > MAX_SWEEP_ROBOT_TICKS {
         return Err(InputError(format!(
-            "sweep size: this process would simulate {work} robot-instants; at most {MAX_SWEEP_ROBOT_TICKS} (the sweep work limit); split the grid with --shard K/N or use fewer runs"
+            "sweep size: this process would simulate {work} robot-instants; at most \
+                {MAX_SWEEP_ROBOT_TICKS} (the sweep work limit); split the grid with --shard K/N \
+                or use fewer runs"
         ))
         .into());
     }

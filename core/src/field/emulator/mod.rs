@@ -146,7 +146,10 @@ mod tests {
             let e = check_loopback(&field).unwrap_err().to_string();
             assert_eq!(
                 e,
-                format!("field.robots.2.addr: {addr} is not a loopback address; the emulator binds and sends only on 127.0.0.1 or ::1"),
+                format!(
+                    "field.robots.2.addr: {addr} is not a loopback address; the emulator binds \
+                    and sends only on 127.0.0.1 or ::1"
+                ),
                 "{why}"
             );
         }
