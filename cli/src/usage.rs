@@ -9,7 +9,7 @@ use clap::{CommandFactory, Parser};
 
 /// The parsed command line; on a usage error, its message (exit 2), or help and version
 /// as clap prints them.
-pub fn parse() -> Cli {
+pub(crate) fn parse() -> Cli {
     match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if e.kind() == ErrorKind::UnknownArgument => {
@@ -68,8 +68,10 @@ mod tests {
 
     #[test]
     fn the_usage_line_is_the_verbs_whole_one_not_clap_s_suggestion() {
-        let clap_says = "error: unexpected argument '--seeds' found\n\n  tip: a similar argument exists: '--seed'\n\n\
-                         Usage: formlog compare --seed <SEED> [RECORDING]\n\nFor more information, try '--help'.\n";
+        let clap_says = "error: unexpected argument '--seeds' found\n\n  tip: a similar argument exists: \
+            '--seed'\n\n\
+                         Usage: formlog compare --seed <SEED> [RECORDING]\n\nFor more information, try \
+                         '--help'.\n";
         let args = ["compare", "--seeds", "7"].map(String::from);
         let fixed = with_whole_usage(clap_says, &args);
         assert_eq!(

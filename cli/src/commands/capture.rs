@@ -75,7 +75,7 @@ fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Link> {
 }
 
 /// Runs the verb: plan, connect, capture (robots stopped on every way out), summarize.
-pub fn run(a: CaptureArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     let p = plan(&a)?;
     let (cfg, strategy) = (&p.cfg, p.strategy);
     // Up before the devices are awaited, so a viewer can connect while they say hello.

@@ -22,7 +22,7 @@ use formlog_core::{NullSink, Sink};
 use std::path::{Path, PathBuf};
 
 /// Runs the verb.
-pub fn run(a: EmulateArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     if a.rt_priority > realtime::MAX_PRIORITY {
         let allowed = format!("1–{} (0: the ordinary scheduler)", realtime::MAX_PRIORITY);
         return Err(InputError(format!("--rt-priority {}: allowed {allowed}", a.rt_priority)).into());
@@ -168,7 +168,8 @@ fn report(a: &EmulateArgs, ending: Ending, stats: &Stats, end_ns: u64) -> anyhow
         Ending::Stopped => "interrupted",
     };
     eprintln!(
-        "emulated {} devices for {:.1} s ({why}): {} requests, {} measurements, {} commands applied, {} watchdog stops, {} datagrams rejected",
+        "emulated {} devices for {:.1} s ({why}): {} requests, {} measurements, {} commands \
+            applied, {} watchdog stops, {} datagrams rejected",
         stats.devices,
         end_ns as f64 * 1e-9,
         stats.requests,

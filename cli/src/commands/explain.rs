@@ -8,7 +8,7 @@ use formlog_core::analysis::{self, Explanation, FoldedMeasurement, Select};
 use formlog_schemas::Pose2D;
 
 /// Runs the verb.
-pub fn run(a: ExplainArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ExplainArgs) -> anyhow::Result<Code> {
     let sel = match (a.at, a.decision) {
         (Some(at), None) => Select::At(at),
         (None, Some(k)) => Select::Index(k),
@@ -50,7 +50,7 @@ fn line(label: &str, text: &str) -> String {
 }
 
 /// The plain-text form: one aligned block per link of the chain.
-pub fn text(e: &Explanation) -> String {
+pub(crate) fn text(e: &Explanation) -> String {
     let d = &e.decision.logged;
     let robots: Vec<String> = d.robot_ids.iter().map(|r| format!("R{r}")).collect();
     let mut out = line(
@@ -165,7 +165,8 @@ fn control(e: &Explanation) -> String {
     out += &line(
         "",
         &format!(
-            "d = {:.4} m, α = {:.4} rad, e_Θ = {:.4} rad; v_md = {:.4} m/s, Θ_md = {:.4} rad, Θ̇_md = {:.4} rad/s",
+            "d = {:.4} m, α = {:.4} rad, e_Θ = {:.4} rad; v_md = {:.4} m/s, Θ_md = {:.4} \
+                rad, Θ̇_md = {:.4} rad/s",
             l.d, l.alpha, l.e_theta, l.v_md, l.theta_md, l.theta_md_dot
         ),
     );

@@ -9,7 +9,7 @@ use crate::outln;
 use formlog_core::ros2::{import, ImportMap, ImportReport};
 
 /// Runs the verb.
-pub fn run(a: ImportArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: ImportArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let map = ImportMap::load(&a.map, cfg.robots.len())?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
@@ -35,7 +35,8 @@ fn text(a: &ImportArgs, r: &ImportReport) -> String {
         .collect();
     let f = &r.metrics.formation;
     format!(
-        "imported {} into {} ({:.2} s from {} ns Unix time; {})\nformation: {} updates, d_RMS {:.3} m, d_L2 {:.3} m·√s (against the scenario's formation)",
+        "imported {} into {} ({:.2} s from {} ns Unix time; {})\nformation: {} updates, \
+            d_RMS {:.3} m, d_L2 {:.3} m·√s (against the scenario's formation)",
         a.bag.display(),
         a.out.display(),
         r.end_ns as f64 / 1e9,

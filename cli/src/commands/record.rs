@@ -13,7 +13,7 @@ use formlog_core::Strategy;
 use std::time::Instant;
 
 /// Runs the verb.
-pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let strategy = Strategy::from(a.strategy);
     let rate = check_rate(a.rate)?;
@@ -56,7 +56,8 @@ pub fn run(a: RecordArgs) -> anyhow::Result<Code> {
     let wall = started.elapsed().as_secs_f64();
     let simulated = outcome.end_ns as f64 / 1e9;
     eprintln!(
-        "recorded {}: {strategy} on {} (seed {}), {simulated:.2} s simulated, {messages} messages, {:.1} MB in {wall:.2} s ({:.0}× real time)",
+        "recorded {}: {strategy} on {} (seed {}), {simulated:.2} s simulated, {messages} \
+            messages, {:.1} MB in {wall:.2} s ({:.0}× real time)",
         a.out.display(),
         cfg.name,
         cfg.run.seed,

@@ -8,7 +8,7 @@ use formlog_core::recording::recover;
 
 /// Runs the verb: exit 0 lossless, 3 lossy (part salvaged), 2 nothing recovered (an error:
 /// no output is kept).
-pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
+pub(crate) fn run(a: RecoverArgs) -> anyhow::Result<Code> {
     // Writing NAME.partial for --out NAME would truncate the very file being salvaged.
     refuse_input_as_output("--out", &a.out, &a.broken)?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
@@ -52,7 +52,8 @@ pub fn run(a: RecoverArgs) -> anyhow::Result<Code> {
         }
         if let (Some(n), Some(at)) = (report.trailing_bytes, report.trailing_at_byte) {
             outln!(
-                "lost: {n} bytes after the end of the recording at byte {at} (a second recording appended?) are not salvaged"
+                "lost: {n} bytes after the end of the recording at byte {at} (a second \
+                    recording appended?) are not salvaged"
             )?;
         }
         if report.lossless() {
