@@ -145,7 +145,9 @@ impl<W: Write + Seek + Send + 'static> Sink for Pipelined<W> {
         let last = self.hand_over();
         let (recorder, result) = self.join();
         last.and(result)?;
-        self.finished = recorder;
+        let mut recorder = recorder.expect("a recorder joined without an error");
+        recorder.finish()?;
+        self.finished = Some(recorder);
         Ok(())
     }
 }

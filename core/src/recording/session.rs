@@ -130,8 +130,6 @@ pub struct Recorded<W> {
     pub file: W,
     /// Messages written, on every topic (the Foxglove topics included).
     pub messages: u64,
-    /// The metrics written in `formlog.end`.
-    pub metrics: RunMetrics,
 }
 
 /// A run being recorded; see the module's documentation.
@@ -177,11 +175,6 @@ impl<W: Write + Seek + Send + 'static> Session<W> {
         self.out.progress()
     }
 
-    /// The metrics of every message recorded so far.
-    pub fn metrics(&self) -> RunMetrics {
-        self.out.metrics()
-    }
-
     /// The most messages ever waiting in a queued recorder's queue (0 for the others).
     pub fn high_water(&self) -> usize {
         match self.out.inner() {
@@ -216,8 +209,8 @@ impl<W: Write + Seek + Send + 'static> Session<W> {
             self.out.into_inner().into_recorder().expect("a finished stack gives its recorder back");
         let messages = recorder.messages_written();
         let RunEnd { end_ns, interrupted, field, live_view } = end;
-        let info = EndInfo { end_ns, interrupted, metrics: metrics.clone(), field, live_view };
-        Ok(Recorded { file: recorder.finish_with(info)?, messages, metrics })
+        let info = EndInfo { end_ns, interrupted, metrics, field, live_view };
+        Ok(Recorded { file: recorder.finish_with(info)?, messages })
     }
 }
 
