@@ -13,6 +13,7 @@ mod live_world;
 mod loss;
 mod one_engine;
 mod reexecution;
+mod ros2_world;
 mod system;
 mod tap;
 

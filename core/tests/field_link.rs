@@ -14,7 +14,9 @@ use std::time::Duration;
 fn field(camera: &UdpSocket, robot: &UdpSocket) -> FieldConfig {
     let dev = |id, s: &UdpSocket| FieldDevice { id, addr: s.local_addr().unwrap() };
     FieldConfig {
-        centre: "127.0.0.1:0".parse().unwrap(),
+        transport: Default::default(),
+        centre: Some("127.0.0.1:0".parse().unwrap()),
+        ros2: None,
         clock: ClockPolicy::Estimated,
         key_file: String::new(),
         cameras: vec![dev(1, camera)],

@@ -5,6 +5,8 @@ use super::{bad, Invalid};
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 
+pub use super::ros2_field::{CommandType, PoseSource, Ros2Field, Ros2Robot};
+
 /// How device clocks relate to the Centre's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -29,23 +31,43 @@ pub struct FieldDevice {
     pub addr: SocketAddr,
 }
 
+/// How the Centre reaches the devices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TransportKind {
+    /// formlog's own UDP protocol (docs/PROTOCOL.md): request-driven cameras, acked commands.
+    #[default]
+    Udp,
+    /// A ROS 2 graph on zenoh, as rmw_zenoh speaks it (docs/ROS2.md "Live"): streaming
+    /// pose topics in, velocity topics out, `[field.ros2]`.
+    Ros2,
+}
+
 /// `[field]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FieldConfig {
+    /// UDP (the default) or ROS 2.
+    #[serde(default)]
+    pub transport: TransportKind,
     /// The Centre's UDP address, written "ip:port" (it binds it); parsed when the
-    /// scenario is read.
-    #[serde(with = "addr")]
-    pub centre: SocketAddr,
+    /// scenario is read. Required with the UDP transport, refused with ROS 2.
+    #[serde(default, with = "addr_opt", skip_serializing_if = "Option::is_none")]
+    pub centre: Option<SocketAddr>,
     /// Clock policy.
     pub clock: ClockPolicy,
     /// A file holding the pre-shared HMAC-SHA256 key; "" signs nothing.
     #[serde(default)]
     pub key_file: String,
-    /// Every camera, by id.
+    /// Every camera, by id (UDP).
+    #[serde(default)]
     pub cameras: Vec<FieldDevice>,
-    /// Every robot, by id.
+    /// Every robot, by id (UDP).
+    #[serde(default)]
     pub robots: Vec<FieldDevice>,
+    /// The ROS 2 graph, with `transport = "ros2"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ros2: Option<Ros2Field>,
     /// Faults `formlog emulate` injects (none by default).
     #[serde(default)]
     pub faults: FaultsConfig,
@@ -200,9 +222,10 @@ pub fn robot_name(id: u32) -> String {
 }
 
 impl FieldConfig {
-    /// The Centre's address.
+    /// The Centre's UDP address (a checked UDP `[field]` has one; a ROS 2 one gives
+    /// loopback port 0, which nothing binds).
     pub fn centre_addr(&self) -> SocketAddr {
-        self.centre
+        self.centre.unwrap_or(SocketAddr::from(([127, 0, 0, 1], 0)))
     }
 
     /// Every device as (wire name, address), cameras first, each list in the order given.
@@ -215,9 +238,22 @@ impl FieldConfig {
     /// Every camera 1..=`cameras` and robot 1..=`robots` is listed once, and no two
     /// endpoints share an address (each address already parsed when it was read).
     pub fn check(&self, cameras: usize, robots: usize) -> Result<(), Invalid> {
+        match (self.transport, &self.ros2) {
+            (TransportKind::Ros2, Some(ros2)) => return self.check_ros2(ros2, cameras, robots),
+            (TransportKind::Ros2, None) => {
+                return Err(bad("field.ros2", "transport = \"ros2\" needs a [field.ros2] section"))
+            }
+            (TransportKind::Udp, Some(_)) => {
+                return Err(bad("field.ros2", "is for transport = \"ros2\"; this [field] is UDP"))
+            }
+            (TransportKind::Udp, None) => {}
+        }
+        let Some(centre) = self.centre else {
+            return Err(bad("field.centre", "the UDP transport needs the Centre's address \"ip:port\""));
+        };
         check_list("field.cameras", &self.cameras, cameras)?;
         check_list("field.robots", &self.robots, robots)?;
-        let mut seen = vec![("field.centre".to_string(), self.centre)];
+        let mut seen = vec![("field.centre".to_string(), centre)];
         for (name, addr) in self.devices() {
             if let Some((other, _)) = seen.iter().find(|(_, a)| *a == addr) {
                 return Err(bad(&format!("field ({name})"), format!("address {addr} is also {other}'s")));
@@ -225,6 +261,51 @@ impl FieldConfig {
             seen.push((name, addr));
         }
         self.faults.check(cameras, robots)
+    }
+}
+
+impl FieldConfig {
+    /// A ROS 2 `[field]`: no UDP addresses, synchronized clocks (header stamps are Unix
+    /// time), and the graph's own checks.
+    fn check_ros2(&self, ros2: &Ros2Field, cameras: usize, robots: usize) -> Result<(), Invalid> {
+        for (key, given) in [
+            ("field.centre", self.centre.is_some()),
+            ("field.cameras", !self.cameras.is_empty()),
+            ("field.robots", !self.robots.is_empty()),
+            ("field.key_file", !self.key_file.is_empty()),
+        ] {
+            if given {
+                return Err(bad(
+                    key,
+                    "is for the UDP transport; a ROS 2 [field] names topics in [field.ros2]",
+                ));
+            }
+        }
+        if self.clock != ClockPolicy::Synchronized {
+            return Err(bad(
+                "field.clock",
+                "must be \"synchronized\" with ROS 2: header stamps are Unix time, and ROS 2 has no clock probe",
+            ));
+        }
+        ros2.check(cameras, robots)?;
+        self.faults.check(cameras, robots)
+    }
+}
+
+/// An optional socket address, as [`addr`] reads one.
+mod addr_opt {
+    use serde::{Deserializer, Serializer};
+    use std::net::SocketAddr;
+
+    pub fn serialize<S: Serializer>(addr: &Option<SocketAddr>, s: S) -> Result<S::Ok, S::Error> {
+        match addr {
+            Some(a) => super::addr::serialize(a, s),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<SocketAddr>, D::Error> {
+        super::addr::deserialize(d).map(Some)
     }
 }
 
@@ -260,7 +341,9 @@ mod tests {
     fn field() -> FieldConfig {
         let dev = |id, port| FieldDevice { id, addr: format!("127.0.0.1:{port}").parse().unwrap() };
         FieldConfig {
-            centre: "127.0.0.1:47800".parse().unwrap(),
+            transport: TransportKind::Udp,
+            centre: Some("127.0.0.1:47800".parse().unwrap()),
+            ros2: None,
             clock: ClockPolicy::Synchronized,
             key_file: String::new(),
             cameras: vec![dev(1, 47811), dev(2, 47812)],

@@ -3,7 +3,11 @@
 //! [`scenario`]'s job, so the controller layer needs no TOML parser.
 
 pub(crate) mod field;
-pub use field::{camera_name, robot_name, ClockPolicy, FieldConfig, FieldDevice};
+pub(crate) mod ros2_field;
+pub use field::{
+    camera_name, robot_name, ClockPolicy, CommandType, FieldConfig, FieldDevice, PoseSource, Ros2Field,
+    Ros2Robot, TransportKind,
+};
 pub mod empirical;
 pub mod limits;
 mod safety;

@@ -17,6 +17,7 @@ pub const BUILTIN_SCENARIOS: &[(&str, &str)] = &[
     ("paper-lab", include_str!("../../../fixtures/paper-lab.toml")),
     ("paper-sim", include_str!("../../../fixtures/paper-sim.toml")),
     ("field-loopback", include_str!("../../../fixtures/field-loopback.toml")),
+    ("ros2-loopback", include_str!("../../../fixtures/ros2-loopback.toml")),
 ];
 
 /// The scenario used when none is named.

@@ -55,6 +55,10 @@ impl Lateness {
         }
         s[((s.len() - 1) as f64 * q).round() as usize]
     }
+    /// Adds one tick's lateness.
+    pub(crate) fn push(&mut self, late_ns: u64) {
+        self.samples.push(late_ns);
+    }
     /// The largest sample.
     pub fn max(&self) -> u64 {
         self.samples.iter().copied().max().unwrap_or(0)

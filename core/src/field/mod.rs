@@ -11,6 +11,7 @@ pub(crate) mod gate;
 pub(crate) mod link;
 pub(crate) mod live;
 pub mod realtime;
+pub mod ros2;
 pub(crate) mod wire;
 
 pub use capture::{await_devices, probe_clocks, run as capture, Capture, CaptureError};
@@ -18,6 +19,7 @@ pub use emulator::{
     emulate, Emulator, EmulatorError, Ending, InMemory, Sockets, Stats as EmulatorStats, WireClock,
     END_MARGIN_NS,
 };
+pub use emulator::{LabError, LabStats, Ros2InMemory, Ros2Lab, Scripted};
 pub use gate::{Admitted, Gate, SessionEvent};
 pub use link::{Incoming, Link};
 pub use live::LiveWorld;

@@ -194,6 +194,22 @@ pub(crate) static TWIST: MsgDef =
     standard("geometry_msgs", "Twist", &[msg(&VECTOR3, "linear", ""), msg(&VECTOR3, "angular", "")]);
 pub(crate) static TWIST_STAMPED: MsgDef =
     standard("geometry_msgs", "TwistStamped", &[msg(&HEADER, "header", ""), msg(&TWIST, "twist", "")]);
+pub(crate) static TWIST_WITH_COVARIANCE: MsgDef = standard(
+    "geometry_msgs",
+    "TwistWithCovariance",
+    &[msg(&TWIST, "twist", ""), shaped(float("covariance", ""), Shape::Array(36))],
+);
+/// `nav_msgs/msg/Odometry`: read as a live pose source (never exported).
+pub(crate) static ODOMETRY: MsgDef = standard(
+    "nav_msgs",
+    "Odometry",
+    &[
+        msg(&HEADER, "header", ""),
+        prim(Prim::String, "child_frame_id", ""),
+        msg(&POSE_WITH_COVARIANCE, "pose", ""),
+        msg(&TWIST_WITH_COVARIANCE, "twist", ""),
+    ],
+);
 pub(crate) static TRANSFORM: MsgDef = standard(
     "geometry_msgs",
     "Transform",

@@ -17,6 +17,7 @@ pub(crate) mod definition;
 pub(crate) mod export;
 pub mod import;
 pub(crate) mod interfaces;
+pub mod live;
 pub(crate) mod mapping;
 pub(crate) mod metadata;
 pub(crate) mod msgs;

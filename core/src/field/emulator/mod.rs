@@ -10,12 +10,16 @@ pub(crate) mod clock;
 pub(crate) mod faults;
 pub(crate) mod in_memory;
 pub(crate) mod machine;
+pub(crate) mod ros2;
+pub(crate) mod ros2_memory;
 pub(crate) mod runtime;
 pub(crate) mod truth;
 
 pub use clock::WireClock;
 pub use in_memory::InMemory;
 pub use machine::{Emulator, END_MARGIN_NS};
+pub use ros2::{LabError, LabStats, Ros2Lab};
+pub use ros2_memory::{Ros2InMemory, Scripted};
 pub use runtime::{run as emulate, Ending, Sockets};
 
 use crate::config::field::FieldConfig;
