@@ -13,6 +13,8 @@ mod live_view;
 mod output;
 mod pace;
 mod plot;
+#[cfg(feature = "ros2-live")]
+mod ros2_live;
 mod usage;
 
 use std::process::ExitCode;

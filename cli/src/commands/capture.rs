@@ -7,13 +7,13 @@ use crate::cli::CaptureArgs;
 use crate::exit::{Code, InputError};
 use crate::files::PartialOutput;
 use crate::live_view::{viewers_text, LiveView};
-use formlog_core::config::{ClockPolicy, FieldConfig};
+use formlog_core::config::{ClockPolicy, FieldConfig, TransportKind};
 use formlog_core::field::realtime::{self, Scheduling};
-use formlog_core::field::Link;
 use formlog_core::field::{await_devices, probe_clocks};
 use formlog_core::field::{read_key, Key};
+use formlog_core::field::{Link, LiveWorld};
 use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading, QUEUE_CAPACITY};
-use formlog_core::runtime::{Runtime, StopToken};
+use formlog_core::runtime::{RunSink, Runtime, StopToken};
 use formlog_core::{Config, Strategy};
 use formlog_schemas::end::FieldReport;
 use indicatif::ProgressBar;
@@ -59,19 +59,146 @@ fn plan(a: &CaptureArgs) -> anyhow::Result<Plan> {
     Ok(Plan { cfg, strategy: Strategy::from(a.strategy), field, wait, key })
 }
 
+/// The devices of a plan, connected: a UDP link whose devices said hello, or a ROS 2 node
+/// whose graph is complete.
+enum Devices {
+    Udp(Link),
+    #[cfg(feature = "ros2-live")]
+    Ros2(formlog_core::field::ros2::Ros2Link),
+}
+
+impl Devices {
+    fn clock(&self) -> std::sync::Arc<dyn formlog_core::runtime::Clock> {
+        match self {
+            Devices::Udp(l) => l.clock().clone(),
+            #[cfg(feature = "ros2-live")]
+            Devices::Ros2(l) => l.clock().clone(),
+        }
+    }
+
+    fn origin_unix_ns(&self) -> u64 {
+        match self {
+            Devices::Udp(l) => l.origin_unix_ns(),
+            #[cfg(feature = "ros2-live")]
+            Devices::Ros2(l) => l.origin_unix_ns(),
+        }
+    }
+}
+
 /// The link to every device of the plan, once each said hello and its clock was probed.
-fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Link> {
+fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
+    if p.field.transport == TransportKind::Ros2 {
+        return connect_ros2(p, stop);
+    }
     let mut link = Link::open(&p.field, p.cfg.robots.len() as u32, p.key.clone())?;
     eprintln!(
         "formlog: waiting up to {} s for {} devices to say hello on {}",
         p.wait.as_secs_f64(),
         link.devices.len(),
-        p.field.centre
+        p.field.centre_addr()
     );
     await_devices(&mut link, p.wait, stop)?;
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &p.field, p.cfg.delta_ns());
-    Ok(link)
+    Ok(Devices::Udp(link))
+}
+
+#[cfg(feature = "ros2-live")]
+fn connect_ros2(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
+    use crate::ros2_live::zenoh_bus::{Role, ZenohBus};
+    use formlog_core::field::ros2::{await_graph, Ros2Link};
+    use formlog_core::runtime::CentreClock;
+    let ros2 = p.field.ros2.as_ref().expect("a checked ROS 2 [field] has [field.ros2]");
+    let clock = CentreClock::start();
+    let origin = clock.origin_unix_ns();
+    let clock: std::sync::Arc<dyn formlog_core::runtime::Clock> = std::sync::Arc::new(clock);
+    let file = (!ros2.zenoh_config.is_empty()).then_some(ros2.zenoh_config.as_str());
+    let bus = ZenohBus::open(Role::Client, &ros2.router, file, clock.clone()).map_err(|e| {
+        InputError(format!(
+            "field.ros2.router = {:?}: no zenoh router: {e} (start rmw_zenohd, or `formlog emulate --scenario ros2-loopback`)",
+            ros2.router
+        ))
+    })?;
+    let mut link = Ros2Link::open(ros2, Box::new(bus), clock, origin)?;
+    eprintln!(
+        "formlog: waiting up to {} s for the ROS 2 graph of {} robots (domain {}, router {})",
+        p.wait.as_secs_f64(),
+        link.robots.len(),
+        ros2.domain_id,
+        ros2.router.join(", ")
+    );
+    await_graph(&mut link, p.wait, stop)?;
+    Ok(Devices::Ros2(link))
+}
+
+#[cfg(not(feature = "ros2-live"))]
+fn connect_ros2(p: &Plan, _: &StopToken) -> anyhow::Result<Devices> {
+    Err(InputError(format!(
+        "{}: field.transport = \"ros2\", but this formlog was built without ROS 2 live; install it with `cargo install --path cli --locked --features ros2-live` (docs/ROS2.md, \"Live\")",
+        p.cfg.name
+    ))
+    .into())
+}
+
+/// What a capture left besides its recording, whatever the transport.
+struct Captured {
+    outcome: Result<formlog_core::RunOutcome, formlog_core::SinkError>,
+    world: World,
+}
+
+enum World {
+    Udp {
+        world: LiveWorld,
+        unstopped: Vec<u32>,
+    },
+    #[cfg(feature = "ros2-live")]
+    Ros2(formlog_core::field::ros2::Ros2World),
+}
+
+impl Captured {
+    fn report(&self, high_water: usize, scheduling: &Scheduling, memory: bool) -> FieldReport {
+        match &self.world {
+            World::Udp { world, unstopped } => world.report(high_water, unstopped, scheduling, memory),
+            #[cfg(feature = "ros2-live")]
+            World::Ros2(w) => w.report(high_water, scheduling, memory),
+        }
+    }
+
+    fn now_ns(&self) -> u64 {
+        match &self.world {
+            World::Udp { world, .. } => world.now_ns(),
+            #[cfg(feature = "ros2-live")]
+            World::Ros2(w) => w.now_ns(),
+        }
+    }
+
+    fn lost_devices(&self) -> Option<&str> {
+        match &self.world {
+            World::Udp { world, .. } => world.lost_devices.as_deref(),
+            #[cfg(feature = "ros2-live")]
+            World::Ros2(w) => w.lost_devices.as_deref(),
+        }
+    }
+}
+
+fn capture(
+    cfg: &Config,
+    strategy: Strategy,
+    devices: Devices,
+    rt: &mut Runtime<'_>,
+    out: &mut RunSink<'_>,
+) -> Captured {
+    match devices {
+        Devices::Udp(link) => {
+            let c = formlog_core::field::capture(cfg, strategy, link, rt, out);
+            Captured { outcome: c.outcome, world: World::Udp { world: c.world, unstopped: c.unstopped } }
+        }
+        #[cfg(feature = "ros2-live")]
+        Devices::Ros2(link) => {
+            let c = formlog_core::field::ros2::capture(cfg, strategy, link, rt, out);
+            Captured { outcome: c.outcome, world: World::Ros2(c.world) }
+        }
+    }
 }
 
 /// Runs the verb: plan, connect, capture (robots stopped on every way out), summarize.
@@ -83,8 +210,8 @@ pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
     crate::interrupt::stop_gracefully();
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let stop = crate::interrupt::stop_token();
-    let link = connect(&p, &stop)?;
-    let info = RunInfo::field(cfg, strategy, link.origin_unix_ns());
+    let devices = connect(&p, &stop)?;
+    let info = RunInfo::field(cfg, strategy, devices.origin_unix_ns());
     // The recorder's thread inherits a real-time priority one below the loop's: the two
     // share the allocator's locks, and a recorder preempted by ordinary work while holding
     // one would make the loop wait (priority inversion, BENCHMARKS.md).
@@ -117,15 +244,14 @@ pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         }
     };
     let mut tell = |text: &str| bar.suspend(|| eprintln!("formlog: warning: {text}"));
-    let mut rt =
-        Runtime::new(link.clock().clone()).stopped_by(stop).observed_by(&mut show).noticed_by(&mut tell);
-    let capture = formlog_core::field::capture(cfg, strategy, link, &mut rt, session.sink());
+    let mut rt = Runtime::new(devices.clock()).stopped_by(stop).observed_by(&mut show).noticed_by(&mut tell);
+    let captured = capture(cfg, strategy, devices, &mut rt, session.sink());
     drop(rt);
     bar.finish_and_clear();
-    let report = capture.world.report(session.high_water(), &capture.unstopped, &scheduling, memory);
-    let (end_ns, interrupted, failure) = match &capture.outcome {
+    let report = captured.report(session.high_water(), &scheduling, memory);
+    let (end_ns, interrupted, failure) = match &captured.outcome {
         Ok(o) => (o.end_ns, o.interrupted, None),
-        Err(e) => (capture.world.now_ns(), true, Some(crate::exit::causes_line(e))),
+        Err(e) => (captured.now_ns(), true, Some(crate::exit::causes_line(e))),
     };
     let mut live_view = None;
     let recorded = session.finish_then(|| {
@@ -133,14 +259,14 @@ pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         RunEnd { end_ns, interrupted, field: Some(report.clone()), live_view }
     })?;
     output.commit(recorded.file)?;
-    summarize(&a, &capture.world, &report, &capture.unstopped);
+    summarize(&a, captured.now_ns(), &report);
     if let Some(s) = &live_view {
         eprintln!("{}", crate::live_view::summary(s));
     }
     match failure {
         Some(e) => Err(anyhow::anyhow!("{e} (robots stopped; {} is valid up to there)", a.out.display())),
-        None if capture.world.lost_devices.is_some() => {
-            let why = capture.world.lost_devices.as_deref().unwrap_or_default();
+        None if captured.lost_devices().is_some() => {
+            let why = captured.lost_devices().unwrap_or_default();
             eprintln!(
                 "formlog: capture stopped: {why} (robots stopped; {} is valid up to there)",
                 a.out.display()
@@ -198,18 +324,13 @@ fn warn_about_clocks(link: &Link, field: &FieldConfig, delta_ns: u64) {
     }
 }
 
-fn summarize(
-    a: &CaptureArgs,
-    world: &formlog_core::field::LiveWorld,
-    report: &FieldReport,
-    unstopped: &[u32],
-) {
+fn summarize(a: &CaptureArgs, now_ns: u64, report: &FieldReport) {
     let lateness = &report.tick_lateness_ns;
     let ms = |ns: u64| ns as f64 / 1e6;
     eprintln!(
-        "captured {}: {} s, datagrams sent {}, accepted {}, rejected {}, dropped by the kernel {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
+        "captured {}: {} s, messages sent {}, accepted {}, rejected {}, dropped before read {}; tick lateness p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; recorder queue high-water {}",
         a.out.display(),
-        world.now_ns() / 1_000_000_000,
+        now_ns / 1_000_000_000,
         report.datagrams.sent,
         report.datagrams.accepted,
         report.rejected.total,
@@ -219,10 +340,10 @@ fn summarize(
         ms(lateness.max),
         report.queue_high_water,
     );
-    for n in &world.silent {
+    for n in &report.silent_robots {
         eprintln!("formlog: warning: robot {n} went silent (nothing heard for over 1 s)");
     }
-    for n in unstopped {
+    for n in &report.unstopped_robots {
         eprintln!("formlog: warning: robot {n} did not acknowledge the stop within 1 s");
     }
 }

@@ -8,7 +8,7 @@ use crate::exit::Code;
 use crate::exit::InputError;
 use crate::files::{PartialOutput, SyncingFile};
 use crate::output::progress_bar;
-use formlog_core::config::{camera_name, robot_name};
+use formlog_core::config::{camera_name, robot_name, TransportKind};
 use formlog_core::field::read_key;
 use formlog_core::field::realtime::{self, Scheduling};
 use formlog_core::field::WireClock;
@@ -31,6 +31,9 @@ pub(crate) fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     let wait_ns = super::capture::wait_of(a.wait)?.as_nanos() as u64;
     let played = without(&cfg, &a.without)?;
     let field = played.field.as_ref().ok_or_else(|| EmulatorError::NoField(cfg.name.clone()))?;
+    if field.transport == TransportKind::Ros2 {
+        return run_ros2(&a, &cfg, wait_ns);
+    }
     let key = read_key(&field.key_file)?;
     // Ctrl-C, SIGTERM and SIGHUP end the emulation; the truth recording is then finished validly.
     crate::interrupt::stop_gracefully();
@@ -74,6 +77,56 @@ pub(crate) fn run(a: EmulateArgs) -> anyhow::Result<Code> {
     }
     report(&a, ending, &stats, clock.now_ns())?;
     Ok(if ending == Ending::Stopped { Code::Interrupted } else { Code::Ok })
+}
+
+/// `emulate` of a ROS 2 `[field]`: the lab on zenoh, with the same truth file and summary.
+#[cfg(feature = "ros2-live")]
+fn run_ros2(a: &EmulateArgs, cfg: &Config, wait_ns: u64) -> anyhow::Result<Code> {
+    crate::interrupt::stop_gracefully();
+    let clock = CentreClock::start();
+    let mut truth = match &a.truth {
+        Some(path) => Some(TruthFile::create(path, a.force, cfg, clock.origin_unix_ns())?),
+        None => None,
+    };
+    let played = match truth.as_mut() {
+        Some(t) => crate::ros2_live::emulate::run(a, cfg, wait_ns, &clock, &mut t.session.sink())?,
+        None => crate::ros2_live::emulate::run(a, cfg, wait_ns, &clock, &mut NullSink)?,
+    };
+    let Some((interrupted, stats)) = played else {
+        drop(truth);
+        return Err(InputError(format!(
+            "no Centre joined the ROS 2 graph within --wait {} s: start `formlog capture --scenario {}` within that time",
+            a.wait, cfg.name
+        ))
+        .into());
+    };
+    if let Some(t) = truth {
+        t.finish(clock.now_ns(), interrupted)?;
+    }
+    eprintln!(
+        "emulated {} robots on ROS 2 for {:.1} s ({}): {} frames, {} poses published ({} lost on the channel), {} commands applied",
+        cfg.robots.len(),
+        clock.now_ns() as f64 * 1e-9,
+        if interrupted { "interrupted" } else { "the Centre left" },
+        stats.frames,
+        stats.poses,
+        stats.lost,
+        stats.commands
+    );
+    if a.json {
+        let json = serde_json::json!({ "ending": if interrupted { "interrupted" } else { "centre_left" }, "end_ns": clock.now_ns(), "stats": stats });
+        crate::outln!("{json}")?;
+    }
+    Ok(if interrupted { Code::Interrupted } else { Code::Ok })
+}
+
+#[cfg(not(feature = "ros2-live"))]
+fn run_ros2(_: &EmulateArgs, cfg: &Config, _: u64) -> anyhow::Result<Code> {
+    Err(InputError(format!(
+        "{}: field.transport = \"ros2\", but this formlog was built without ROS 2 live; install it with `cargo install --path cli --locked --features ros2-live` (docs/ROS2.md, \"Live\")",
+        cfg.name
+    ))
+    .into())
 }
 
 /// The scenario with the `--without` devices left out of its `[field]` (their real

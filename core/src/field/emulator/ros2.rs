@@ -210,6 +210,10 @@ impl Ros2Lab {
     /// Runs every event due at or before `now_ns`, publishing on `bus`; true poses and
     /// applied commands go to `truth`.
     pub fn poll(&mut self, now_ns: u64, bus: &mut dyn Bus, truth: &mut dyn Sink) -> Result<(), SinkError> {
+        let silent = self.faults.silent_robot;
+        if silent != 0 && now_ns as f64 / 1e9 >= self.faults.silent_at {
+            self.vanish(silent, bus);
+        }
         while let Some((at, event)) = self.engine.pop_due(now_ns) {
             self.now = self.now.max(at);
             self.process(event, bus, truth)?;
@@ -345,6 +349,11 @@ impl Ros2Lab {
         let pose = self.engine.devices().robots()[index].pose;
         let stop = v == 0.0 && omega == 0.0;
         self.truth.command(index, (v, omega), pose, (self.now, self.now, self.now), stop, truth)
+    }
+
+    /// Whether the Centre's node has been seen on the graph.
+    pub fn centre_seen(&self) -> bool {
+        self.centre_seen
     }
 
     /// Robot `id` leaves the graph (its driver's tokens withdrawn) and stops taking commands.
