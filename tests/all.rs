@@ -58,6 +58,9 @@ mod report;
 mod ros2;
 #[path = "ros2_import.rs"]
 mod ros2_import;
+#[cfg(feature = "ros2-live")]
+#[path = "ros2_live.rs"]
+mod ros2_live;
 #[path = "schema_contract.rs"]
 mod schema_contract;
 #[path = "sweep.rs"]

@@ -1,7 +1,8 @@
-//! The tests' third-party Python peer, installed by the tests themselves: the `rosbags`
-//! package, at one pinned version, in a virtual environment of its own under the target
-//! directory (`target/tmp/`), made from the package registry the first time a test asks
-//! for it and reused afterwards. Nothing needs installing by hand but `python3` with its
+//! The tests' third-party Python peers, installed by the tests themselves: the `rosbags`
+//! package (bags), and for live ROS 2 `eclipse-zenoh` and `zenoh-ros2-sdk` beside it, each
+//! set at pinned versions in a virtual environment of its own under the target directory
+//! (`target/tmp/`), made from the package registry the first time a test asks for it and
+//! reused afterwards. Nothing needs installing by hand but `python3` with its
 //! `venv` module; the first run needs the registry (PyPI, or pip's configured index).
 //!
 //! Parallel tests make it once: a lock file serializes the making across threads and test
@@ -15,9 +16,14 @@ use std::sync::OnceLock;
 /// The peer, as pip installs it. A new version means a new directory (its name holds it).
 pub const ROSBAGS: &str = "rosbags==0.11.9";
 
-/// The environment's directory under the target directory.
-fn venv_dir() -> PathBuf {
-    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("python-{}", ROSBAGS.replace("==", "-")))
+/// The live ROS 2 peers: a zenoh session (the router, raw subscribers) and an independent
+/// rmw_zenoh implementation (publishers, subscribers, graph queries), with rosbags' CDR.
+pub const ROS2_LIVE: [&str; 3] = [ROSBAGS, "eclipse-zenoh==1.10.2", "zenoh-ros2-sdk==0.1.8"];
+
+/// The environment's directory under the target directory, named by its pins.
+fn venv_dir(pins: &[&str]) -> PathBuf {
+    let name: Vec<String> = pins.iter().map(|p| p.replace("==", "-")).collect();
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("python-{}", name.join("+")))
 }
 
 /// The interpreter of a virtual environment at `dir`.
@@ -36,7 +42,18 @@ fn marker(dir: &Path) -> PathBuf {
 /// when `python3 -m venv` or pip cannot make it (no `venv` module, no registry).
 pub fn rosbags_python() -> &'static Path {
     static MADE: OnceLock<Result<PathBuf, String>> = OnceLock::new();
-    match MADE.get_or_init(|| ensure(&venv_dir(), &[])) {
+    match MADE.get_or_init(|| ensure(&venv_dir(&[ROSBAGS]), &[ROSBAGS], &[])) {
+        Ok(python) => python,
+        Err(why) => panic!("{why}"),
+    }
+}
+
+/// A Python interpreter with the live ROS 2 peers ([`ROS2_LIVE`]), made as
+/// [`rosbags_python`]'s is.
+#[cfg(feature = "ros2-live")]
+pub fn ros2_live_python() -> &'static Path {
+    static MADE: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    match MADE.get_or_init(|| ensure(&venv_dir(&ROS2_LIVE), &ROS2_LIVE, &[])) {
         Ok(python) => python,
         Err(why) => panic!("{why}"),
     }
@@ -44,16 +61,17 @@ pub fn rosbags_python() -> &'static Path {
 
 /// Makes the environment at `dir` unless a complete one is there, under the lock; `pip_env`
 /// is added to pip's environment (a test points it at a registry that is not there).
-fn ensure(dir: &Path, pip_env: &[(&str, &str)]) -> Result<PathBuf, String> {
+fn ensure(dir: &Path, pins: &[&str], pip_env: &[(&str, &str)]) -> Result<PathBuf, String> {
+    let pinned = pins.join(" ");
     std::fs::create_dir_all(dir.parent().unwrap()).map_err(|e| format!("{}: {e}", dir.display()))?;
     let _lock = Lock::take(&PathBuf::from(format!("{}.lock", dir.display())))?;
-    if std::fs::read_to_string(marker(dir)).is_ok_and(|m| m == ROSBAGS) {
+    if std::fs::read_to_string(marker(dir)).is_ok_and(|m| m == pinned) {
         return Ok(interpreter(dir));
     }
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    eprintln!("making {} for the rosbags tests ({ROSBAGS} from the package registry)", dir.display());
+    eprintln!("making {} for the tests' Python peers ({pinned} from the package registry)", dir.display());
     let venv = Command::new("python3").args(["-m", "venv"]).arg(dir).output();
     succeeded(
         venv,
@@ -61,17 +79,18 @@ fn ensure(dir: &Path, pip_env: &[(&str, &str)]) -> Result<PathBuf, String> {
         "the tests need python3 with its venv module (Debian and Ubuntu: apt-get install python3-venv)",
     )?;
     let pip = Command::new(interpreter(dir))
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", ROSBAGS])
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+        .args(pins)
         .envs(pip_env.iter().copied())
         .output();
     succeeded(
         pip,
-        &format!("`pip install {ROSBAGS}` into {}", dir.display()),
+        &format!("`pip install {pinned}` into {}", dir.display()),
         "the first test run needs the package registry (PyPI, or PIP_INDEX_URL): is it reachable?",
     )?;
     let import = Command::new(interpreter(dir)).args(["-c", "import rosbags, numpy"]).output();
-    succeeded(import, &format!("{ROSBAGS} in {}", dir.display()), "it installed but does not import")?;
-    std::fs::write(marker(dir), ROSBAGS).map_err(|e| format!("{}: {e}", marker(dir).display()))?;
+    succeeded(import, &format!("{pinned} in {}", dir.display()), "it installed but does not import")?;
+    std::fs::write(marker(dir), &pinned).map_err(|e| format!("{}: {e}", marker(dir).display()))?;
     Ok(interpreter(dir))
 }
 
@@ -131,9 +150,10 @@ fn the_environment_is_made_once_and_imports_the_pinned_rosbags() {
     let want = ROSBAGS.split("==").nth(1).unwrap();
     assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), want);
     // A second call, from a fresh start of `ensure`, finds it complete and makes nothing.
-    let before = std::fs::metadata(marker(&venv_dir())).unwrap().modified().unwrap();
-    assert_eq!(ensure(&venv_dir(), &[]).unwrap(), python);
-    assert_eq!(std::fs::metadata(marker(&venv_dir())).unwrap().modified().unwrap(), before);
+    let dir = venv_dir(&[ROSBAGS]);
+    let before = std::fs::metadata(marker(&dir)).unwrap().modified().unwrap();
+    assert_eq!(ensure(&dir, &[ROSBAGS], &[]).unwrap(), python);
+    assert_eq!(std::fs::metadata(marker(&dir)).unwrap().modified().unwrap(), before);
 }
 
 #[test]
@@ -143,7 +163,7 @@ fn an_unreachable_registry_fails_saying_so_and_leaves_no_marker() {
     // A loopback port nothing listens on, no local wheels, no retries.
     let index = format!("http://127.0.0.1:{}/simple", crate::common::free_port());
     let env = [("PIP_INDEX_URL", index.as_str()), ("PIP_FIND_LINKS", ""), ("PIP_RETRIES", "0")];
-    let err = ensure(&venv, &env).unwrap_err();
+    let err = ensure(&venv, &[ROSBAGS], &env).unwrap_err();
     assert!(err.starts_with(&format!("`pip install {ROSBAGS}` into {}", venv.display())), "{err}");
     assert!(err.contains("the package registry"), "{err}");
     assert!(!marker(&venv).exists(), "an environment that failed is not marked complete");

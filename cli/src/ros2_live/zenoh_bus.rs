@@ -77,7 +77,10 @@ impl ZenohBus {
         clock: Arc<dyn Clock>,
     ) -> Result<ZenohBus, String> {
         let c = config(role, endpoints, file)?;
-        let session = zenoh::open(c).wait().map_err(|e| e.to_string())?;
+        // zenoh appends where in its sources it failed: the reader needs only the reason.
+        let session = zenoh::open(c)
+            .wait()
+            .map_err(|e| e.to_string().split("  at ").next().unwrap_or_default().to_string())?;
         let (sender, receiver) = sync_channel(BUS_QUEUE);
         Ok(ZenohBus {
             session,
