@@ -588,3 +588,42 @@ fn lost_delayed_and_jittered_datagrams_slow_the_measurements_by_what_was_added()
     assert!(ninth_decile <= 150_000_000 + 20_000_000, "nine in ten within {ninth_decile} ns: {latencies:?}");
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
 }
+
+/// Every decision's t_k in a recording, in order.
+fn decision_instants(f: &Path) -> Vec<u64> {
+    logged_messages(f, "/centre/trigger").iter().map(|(_, m)| m["t_ns"].as_u64().unwrap()).collect()
+}
+
+#[test]
+fn a_capture_s_run_starts_at_t_0_of_its_recording_however_long_the_devices_took_to_come() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sets = free_ports();
+    sets.push("run.duration=3".into());
+    let out = dir.path().join("late.mcap");
+    let capture = spawn(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
+    // The devices come 1.5 s after the Centre opened its socket: the hellos take that long.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let emulator = spawn(&field_args("emulate", &sets, &[]));
+    let o = capture.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    emulator.wait_with_output().unwrap();
+    // The same scenario simulated: its run starts at 0, its decisions fall in [t_0, t_0 + 3 s).
+    let sim = dir.path().join("sim.mcap");
+    let r = run(&field_args("record", &sets, &["--strategy", "centralized", "--out", s(&sim)]));
+    assert_eq!(r.status.code(), Some(0), "{}", stderr(&r));
+    let simulated = decision_instants(&sim);
+    let t0 = simulated[0];
+    let captured = decision_instants(&out);
+    let start = logged_messages(&out, "/centre/input")[0].1.clone();
+    assert_eq!((start["kind"].as_str(), start["at_ns"].as_u64()), (Some("start"), Some(0)), "{start}");
+    // Its first decision where the simulation's is, and none after the simulated run's end
+    // (the Centre decides on its own clock: the same instants up to the link's timing).
+    assert_eq!(captured[0], t0, "first update t_0 of the run");
+    let end = t0 + 3_000_000_000;
+    assert!(captured.iter().all(|t| *t < end), "every decision before {end} ns: {captured:?}");
+    // The handshake, before the run, is recorded at its start: no log time before the
+    // first input, and the origin moved with it (nothing recorded is older than the run).
+    let probes = logged_messages(&out, "/network/clock");
+    assert!(probes.len() >= 7 * 5, "the five handshake rounds are recorded: {}", probes.len());
+    assert_eq!(probes[0].0, 0, "the handshake's probes are logged at the run's start");
+}

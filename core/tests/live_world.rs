@@ -46,6 +46,12 @@ fn devices(cfg: &Config, clock: &Arc<VirtualClock>) -> InMemory {
     InMemory::new(emulator, clock.clone(), field.centre_addr(), addrs)
 }
 
+/// Where the run of a capture started on the virtual clock the script's instants are on:
+/// the recording's t = 0 (the origin moved there from `UNIX`).
+fn start_of(c: &Capture) -> u64 {
+    c.world.link().origin_unix_ns() - UNIX
+}
+
 /// A whole capture as `formlog capture` runs it: hellos, clock probe, the run, the stops.
 fn capture(
     cfg: &Config,
@@ -145,6 +151,7 @@ fn a_silent_robot_is_reported() {
 fn a_stop_ends_the_run_where_it_came_and_the_robots_are_stopped() {
     let cfg = scenario(&["run.duration=3"]);
     let (c, log) = capture(&cfg, Strategy::Centralized, |t, stop| t.stop_at(1_500 * MS, stop.clone()));
+    let s = start_of(&c);
     let outcome = c.outcome.unwrap();
     assert!(outcome.interrupted);
     let start = log
@@ -154,7 +161,7 @@ fn a_stop_ends_the_run_where_it_came_and_the_robots_are_stopped() {
         })
         .unwrap();
     assert!(
-        (1_500 * MS..1_520 * MS).contains(&outcome.end_ns),
+        (1_500 * MS - s..1_520 * MS - s).contains(&outcome.end_ns),
         "ends at the stop: {} (start {start})",
         outcome.end_ns
     );
@@ -198,7 +205,9 @@ fn a_strangers_datagram_is_recorded_as_rejected_and_changes_nothing() {
             _ => None,
         })
         .collect();
-    assert_eq!(rejected, vec![(1_000 * MS, "unknown_sender".to_string(), stranger.to_string())]);
+    // Logged when it came, on the run's clock.
+    let at = 1_000 * MS - start_of(&dirty);
+    assert_eq!(rejected, vec![(at, "unknown_sender".to_string(), stranger.to_string())]);
     assert!(
         beyond_the_gate(&log) == beyond_the_gate(&clean_log),
         "the Centre saw exactly what it saw without the stranger"
@@ -291,13 +300,17 @@ fn measurements_stamped_outside_the_run_are_refused_as_out_of_range_and_change_n
         };
         encode(&e, None)
     };
-    let (_, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    let (clean_capture, clean) = capture(&cfg, Strategy::Periodic, |_, _| {});
+    // The script's clock, on which the run starts at s (the same in every run of this script).
+    let s = start_of(&clean_capture);
     let (c, log) = capture(&cfg, Strategy::Periodic, |t, _| {
-        // One a second: refusals of one reason are recorded once a second (all counted).
-        t.inject(500 * MS, camera_1, stamped(1 << 40, 0)); // before the capture's origin
-        t.inject(1_000 * MS, camera_1, stamped(1 << 41, UNIX + 1)); // before the run's start
-        t.inject(2_000 * MS, camera_1, stamped(1 << 42, u64::MAX)); // 527 years ahead
+        // One a second of the run: refusals of one reason are recorded once a second (all
+        // counted).
+        t.inject(s + 500 * MS, camera_1, stamped(1 << 40, 0)); // before the capture's origin
+        t.inject(s + 1_000 * MS, camera_1, stamped(1 << 41, UNIX + 1)); // before the run's start
+        t.inject(s + 2_000 * MS, camera_1, stamped(1 << 42, u64::MAX)); // 527 years ahead
     });
+    assert_eq!(start_of(&c), s);
     let refused: Vec<(u64, String)> = log
         .iter()
         .filter_map(|(t, _, m)| match m {

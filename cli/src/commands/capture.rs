@@ -71,6 +71,9 @@ fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Link> {
     await_devices(&mut link, p.wait, stop)?;
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &p.field, p.cfg.delta_ns());
+    // The run's t = 0 is now, before the recording begins with its origin: its decisions
+    // then fall where a simulated run's do, however long the hellos took.
+    link.start_run();
     Ok(link)
 }
 

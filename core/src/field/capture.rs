@@ -75,8 +75,8 @@ pub struct Capture {
     pub unstopped: Vec<u32>,
 }
 
-/// Runs the Centre against the devices from now until the run's end (or the runtime's
-/// stop), every message through `out`; then stops every robot (recorded through `out` too,
+/// Runs the Centre against the devices from the run's start ([`Link::start_run`], now unless
+/// it was called before) until the run's end (or the runtime's stop), every message through `out`; then stops every robot (recorded through `out` too,
 /// so `formlog.end` counts from one place) and says goodbye — also when the run failed.
 pub fn run(
     cfg: &Config,
@@ -85,6 +85,9 @@ pub fn run(
     rt: &mut Runtime<'_>,
     out: &mut RunSink<'_>,
 ) -> Capture {
+    // The run's t = 0 (`formlog capture` moved it there before its recording began, to
+    // record that origin).
+    let start = link.start_run();
     let early = link.take_early_records();
     let mut world = LiveWorld::new(link);
     if let Err(e) = early.into_iter().try_for_each(|(at, m)| out.record(at, at, &m)) {
@@ -92,7 +95,6 @@ pub fn run(
         return Capture { outcome: Err(e), world, unstopped };
     }
     let mut centre = Centre::new(cfg, strategy);
-    let start = world.start_run();
     let outcome = drive(&mut centre, &mut world, start, rt, out);
     let unstopped = world.stop_robots(&mut &mut *out);
     Capture { outcome, world, unstopped }

@@ -44,12 +44,15 @@ pub struct DeviceClock {
     offset_ns: i128,
     /// The best (smallest round-trip) ping so far.
     best: Option<PingSample>,
+    /// How far the Centre's clock moved its origin since `best` was taken (its offset is
+    /// this much larger on the moved clock), ns.
+    rebased_ns: i128,
 }
 
 impl DeviceClock {
     /// A device clock under `policy` for a capture whose origin is `origin_unix_ns`.
     pub fn new(policy: ClockPolicy, origin_unix_ns: u64) -> Self {
-        DeviceClock { policy, offset_ns: origin_unix_ns as i128, best: None }
+        DeviceClock { policy, offset_ns: origin_unix_ns as i128, best: None, rebased_ns: 0 }
     }
 
     /// Takes a ping's timing; keeps it if its round trip is the smallest so far (with the
@@ -61,6 +64,7 @@ impl DeviceClock {
             return;
         }
         self.best = Some(sample);
+        self.rebased_ns = 0;
         if self.policy == ClockPolicy::Estimated {
             self.offset_ns = sample.offset_ns();
         }
@@ -68,7 +72,14 @@ impl DeviceClock {
 
     /// The measured offset (device − Centre) and round trip of the best ping, ns.
     pub fn measured(&self) -> Option<(i128, i128)> {
-        self.best.map(|b| (b.offset_ns(), b.round_trip_ns()))
+        self.best.map(|b| (b.offset_ns() + self.rebased_ns, b.round_trip_ns()))
+    }
+
+    /// The Centre's clock moved its t = 0 to its former `at_ns`: every device time is now
+    /// that much further from the Centre's (the start of a capture's run, `Link::start_run`).
+    pub fn rebase(&mut self, at_ns: u64) {
+        self.offset_ns += at_ns as i128;
+        self.rebased_ns += at_ns as i128;
     }
 
     /// How far the measured offset is from the one in use, ns (0 when estimating).

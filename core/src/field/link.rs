@@ -12,7 +12,7 @@ use crate::field::clock::{DeviceClock, PingSample};
 use crate::field::gate::{Admitted, Gate, SessionEvent};
 use crate::field::wire::{encode_to, reject, Key, Reason, Rejection, Role, UNBOUND};
 use crate::runtime::Clock;
-use crate::runtime::{unix_now_ns, CentreClock};
+use crate::runtime::{unix_now_ns, CentreClock, Rebased};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::{ClockSample, DeviceCounts, LinkCounts, Message, RejectedDatagram};
 use std::collections::BTreeMap;
@@ -171,7 +171,10 @@ pub struct Link {
     key: Option<Key>,
     session: u64,
     seq: u64,
+    /// The run's clock: `rebased`, shared as a plain [`Clock`].
     clock: Arc<dyn Clock>,
+    /// The same clock, whose origin [`Link::start_run`] moves to the run's start.
+    rebased: Arc<Rebased<Arc<dyn Clock>>>,
     origin_unix_ns: u64,
     /// The devices, cameras first, in id order.
     pub devices: Vec<Device>,
@@ -186,6 +189,8 @@ pub struct Link {
     /// The Centre's start on its clock, once the run began (measurements before it are
     /// refused); 0 before.
     run_start_ns: u64,
+    /// Whether [`Link::start_run`] was called.
+    started: bool,
     buffer: Vec<u8>,
     counts: DatagramCounts,
     /// Per device, in the order of [`Link::devices`].
@@ -273,13 +278,15 @@ impl Link {
             .collect::<Vec<_>>();
         let peers: Vec<(String, SocketAddr)> = devices.iter().map(|d| (d.name.clone(), d.addr)).collect();
         let per_device = devices.iter().map(|d| zero_counts(&d.name)).collect();
+        let rebased = Arc::new(Rebased::new(clock));
         Link {
             transport,
             gate: Gate::new(&peers, robots, key.clone(), session),
             key,
             session,
             seq: 0,
-            clock,
+            clock: rebased.clone(),
+            rebased,
             origin_unix_ns,
             devices,
             rejected: BTreeMap::new(),
@@ -287,6 +294,7 @@ impl Link {
             pings: BTreeMap::new(),
             kept_in_second: BTreeMap::new(),
             run_start_ns: 0,
+            started: false,
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
             per_device,
@@ -416,10 +424,43 @@ impl Link {
         }
     }
 
-    /// The run starts now: measurements acquired before it are refused from here on.
+    /// The run starts now, and now becomes t = 0 of the run's clock and of its recording
+    /// (as a simulated run starts at 0, however long the hellos and the clock probes took):
+    /// the origin's Unix time moves with it, every time the link keeps moves back by as
+    /// much, and what was kept from before (refusals, clock probes) is recorded at 0 — its
+    /// instants before the start as 0, its round trips and offsets as measured. Measurements
+    /// acquired before the start are refused from here on. Returns the start, 0; a second
+    /// call changes nothing.
     pub fn start_run(&mut self) -> u64 {
-        self.run_start_ns = self.clock.now_ns();
-        self.run_start_ns
+        if self.started {
+            return self.run_start_ns;
+        }
+        let s = self.clock.now_ns();
+        self.rebased.rebase(s);
+        self.origin_unix_ns += s;
+        for d in &mut self.devices {
+            d.clock.rebase(s);
+            d.last_heard_ns = d.last_heard_ns.map(|t| t.saturating_sub(s));
+        }
+        for (at, m) in &mut self.early {
+            *at = at.saturating_sub(s);
+            match m {
+                Message::RejectedDatagram(r) => r.at_ns = r.at_ns.saturating_sub(s),
+                Message::ClockSample(c) => {
+                    c.sent_ns = c.sent_ns.saturating_sub(s);
+                    c.received_ns = c.received_ns.saturating_sub(s);
+                    c.offset_ns = c.offset_ns.saturating_add(i64::try_from(s).unwrap_or(i64::MAX));
+                }
+                _ => {}
+            }
+        }
+        // The pings in flight were sent on the old origin: their pongs count, but no longer
+        // measure (the handshake's rounds are over).
+        self.pings.clear();
+        // What was kept before the start is recorded in second 0 now.
+        self.kept_in_second.values_mut().for_each(|second| *second = 0);
+        (self.run_start_ns, self.started) = (0, true);
+        0
     }
 
     /// Pings device `i` (a clock probe; for robots also the keep-alive).

@@ -171,11 +171,6 @@ impl LiveWorld {
         &self.link
     }
 
-    /// The run starts now (its start input's instant): see [`Link::start_run`].
-    pub fn start_run(&mut self) -> u64 {
-        self.link.start_run()
-    }
-
     /// The run's clock now, ns.
     pub fn now_ns(&self) -> u64 {
         self.link.clock().now_ns()

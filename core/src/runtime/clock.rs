@@ -129,6 +129,36 @@ impl Clock for CentreClock {
     }
 }
 
+/// Another clock read from a later origin: its t = 0 is moved, once the run begins, to
+/// the instant the run starts ([`Rebased::rebase`]), so a capture's run starts at t = 0 as
+/// a simulated one does, whatever its handshake took. Times before the new origin read 0.
+#[derive(Debug)]
+pub struct Rebased<C> {
+    inner: C,
+    base_ns: AtomicU64,
+}
+
+impl<C: Clock> Rebased<C> {
+    /// `inner` as it reads (no shift yet).
+    pub fn new(inner: C) -> Self {
+        Rebased { inner, base_ns: AtomicU64::new(0) }
+    }
+
+    /// This clock's `at_ns` becomes its t = 0.
+    pub fn rebase(&self, at_ns: u64) {
+        self.base_ns.fetch_add(at_ns, Ordering::Relaxed);
+    }
+}
+
+impl<C: Clock> Clock for Rebased<C> {
+    fn now_ns(&self) -> u64 {
+        self.inner.now_ns().saturating_sub(self.base_ns.load(Ordering::Relaxed))
+    }
+    fn wait_until(&self, t_ns: u64, stop: &StopToken) -> bool {
+        self.inner.wait_until(t_ns.saturating_add(self.base_ns.load(Ordering::Relaxed)), stop)
+    }
+}
+
 /// Sleeps until the wall instant `due`, in slices of at most [`MAX_SLEEP`]; false as soon
 /// as `stop` is requested. The one waiting loop of every wall-clock [`Clock`].
 pub fn sleep_until(due: Instant, stop: &StopToken) -> bool {
@@ -179,5 +209,19 @@ mod tests {
         assert!(p.wait_until(0, &stop));
         stop.request();
         assert!(!p.wait_until(100_000_000_000_000, &stop));
+    }
+
+    #[test]
+    fn a_rebased_clock_reads_and_waits_from_its_new_origin() {
+        let inner = std::sync::Arc::new(VirtualClock::new());
+        let stop = StopToken::new();
+        let c = Rebased::new(inner.clone());
+        assert!(c.wait_until(700, &stop));
+        assert_eq!(c.now_ns(), 700);
+        c.rebase(700);
+        assert_eq!((c.now_ns(), inner.now_ns()), (0, 700));
+        // Waiting for its t = 50 waits for the inner clock's 750.
+        assert!(c.wait_until(50, &stop));
+        assert_eq!((c.now_ns(), inner.now_ns()), (50, 750));
     }
 }

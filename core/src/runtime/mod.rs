@@ -15,7 +15,7 @@ use crate::controller::centre::{Centre, Emitted, Output};
 use crate::controller::input::InputSequence;
 use crate::metrics::RunMetrics;
 use crate::sink::{Sink, SinkError};
-pub use clock::{unix_now_ns, CentreClock, Clock, PacedClock, VirtualClock};
+pub use clock::{unix_now_ns, CentreClock, Clock, PacedClock, Rebased, VirtualClock};
 use formlog_schemas::{CameraMeasurement, CentreInput, Message};
 pub use stack::{Metered, Progress, RunSink};
 pub use stop::StopToken;
