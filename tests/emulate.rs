@@ -83,7 +83,7 @@ impl Centre {
         let mut buf = [0u8; 2048];
         while common::now() < end {
             let Ok((n, from)) = self.socket.recv_from(&mut buf) else { continue };
-            match self.gate.admit(from, &buf[..n]) {
+            match self.gate.admit(from, &buf[..n], common::unix_now_ns()) {
                 Ok(a) => ok.push((common::unix_now_ns(), a.envelope)),
                 Err(r) => bad.push(r.reason),
             }

@@ -284,7 +284,11 @@ fn with_a_key_signed_devices_are_captured_and_unsigned_ones_are_refused() {
     let o = run(&field_args("capture", &sets, &["--strategy", "centralized", "--out", s(&out)]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert_eq!(emulator.wait_with_output().unwrap().status.code(), Some(0));
-    assert_eq!(json(&run(&["info", s(&out), "--json"]))["field"]["rejected"]["total"], 0);
+    // The devices' hellos before their welcome are unbound: answered, and refused as no
+    // sign of life (docs/PROTOCOL.md); nothing else is refused.
+    let rejected = json(&run(&["info", s(&out), "--json"]))["field"]["rejected"].clone();
+    let unbound = rejected["by_reason"]["unbound"].as_u64().unwrap_or(0);
+    assert_eq!(rejected["total"].as_u64(), Some(unbound), "{rejected}");
     assert_eq!(run(&["replay", s(&out)]).status.code(), Some(0));
     // Devices without the key: every hello is unsigned, so none is heard.
     let mut unsigned = free_ports();

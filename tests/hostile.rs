@@ -48,6 +48,8 @@ struct Camera {
     goodbye: bool,
     sent: Vec<SentDatagram>,
     pings_heard: Vec<Instant>,
+    /// Frozen: it hears, and answers nothing (a hung device).
+    frozen: bool,
 }
 
 impl Camera {
@@ -70,6 +72,7 @@ impl Camera {
             goodbye,
             sent: vec![],
             pings_heard: vec![],
+            frozen: false,
         }
     }
 
@@ -116,11 +119,11 @@ impl Camera {
     }
 
     fn on_datagram(&mut self, from: SocketAddr, bytes: &[u8]) {
-        let Ok(a) = self.gate.admit(from, bytes) else { return };
+        let Ok(a) = self.gate.admit(from, bytes, common::unix_now_ns()) else { return };
         let keyless = self.key.is_none();
         self.joined |= !matches!(a.envelope.body, Body::Hello {}) || keyless;
         match a.envelope.body {
-            Body::Ping {} => {
+            Body::Ping {} if !self.frozen => {
                 self.pings_heard.push(common::now());
                 self.send(Body::Pong { ping_seq: a.envelope.seq, received_at_ns: common::unix_now_ns() });
             }
@@ -205,7 +208,12 @@ fn with_a_key_datagrams_of_an_earlier_run_and_replays_of_this_one_are_refused_an
         ("bad_signature".to_string(), count(&kept, true)),
         ("replayed".to_string(), count(&replayed_now, true)),
     ]);
-    assert_eq!(by_reason(&info), want, "{info}");
+    let mut got = by_reason(&info);
+    // Unbound hellos, replayed or the devices' own before their welcome, are answered and
+    // refused as no sign of life.
+    let unbound = got.remove("unbound").unwrap_or(0);
+    assert!(unbound >= count(&kept, false) + count(&replayed_now, false), "{info}");
+    assert_eq!(got, want, "{info}");
     let (_, mine) = last_counts(&dir.path().join("attacked.mcap"));
     assert_eq!(mine["restarts"], 0, "{mine}");
     // The camera was never blinded: pings kept coming and its pongs were admitted (all but
@@ -218,34 +226,112 @@ fn pongs_sent(camera: &Camera) -> u64 {
     camera.sent.iter().filter(|d| String::from_utf8_lossy(&d.bytes).contains("\"pong\"")).count() as u64
 }
 
+/// Whether the camera has been heard pinged for over `after` (the run is well under way).
+fn pinged_for(c: &Camera, after: Duration) -> bool {
+    c.pings_heard.first().is_some_and(|t| t.elapsed() > after)
+}
+
 #[test]
-fn without_a_key_a_hello_in_a_new_session_is_a_restart_said_recorded_and_blinding_nobody() {
+fn with_a_key_replayed_unbound_hellos_are_no_sign_of_life_and_a_frozen_camera_is_said_silent() {
+    let dir = tempfile::tempdir().unwrap();
+    let key_path = dir.path().join("lab.key");
+    std::fs::write(&key_path, "a shared lab secret\n").unwrap();
+    let key = read_key(key_path.to_str().unwrap()).unwrap();
+    let mut sets = free_ports();
+    sets.push(format!("field.key_file=\"{}\"", key_path.display()));
+    let mut camera = Camera::new(&sets, key);
+    // A second into the run camera_4 freezes: it answers nothing, and a sniffer replays one
+    // of its unbound hellos (signed for no session, valid in any run) every 250 ms instead.
+    let (mut replays, mut next) = (0u64, None::<Instant>);
+    let (o, info) = capture(dir.path(), "frozen.mcap", &sets, 5, &mut camera, |c| {
+        if !pinged_for(c, Duration::from_secs(1)) {
+            return;
+        }
+        c.frozen = true;
+        if next.is_none_or(|t| common::now() >= t) {
+            let hello = c.sent.iter().find(|d| !d.bound).expect("an unbound hello was sent").bytes.clone();
+            c.send_raw(&hello);
+            replays += 1;
+            next = Some(common::now() + Duration::from_millis(250));
+        }
+    });
+    assert_eq!(o.status.code(), Some(0), "the other cameras go on: {}", stderr(&o));
+    assert!(replays >= 10, "{replays} replays");
+    let err = stderr(&o);
+    assert!(err.contains("camera_4 silent: nothing heard for"), "the frozen camera is said silent: {err}");
+    let (_, mine) = last_counts(&dir.path().join("frozen.mcap"));
+    assert_eq!(mine["silent"], true, "{mine}");
+    // Each replay was refused as unbound (with the camera's own hellos before its welcome),
+    // none accepted: camera_4's accepted count is what it sent bound, at most.
+    assert!(by_reason(&info)["unbound"] >= replays, "{info}");
+    let bound_sent = camera.sent.iter().filter(|d| d.bound).count() as u64;
+    assert!(mine["accepted"].as_u64().unwrap() <= bound_sent, "{mine}");
+}
+
+#[test]
+fn without_a_key_spoofed_hellos_and_numbers_far_ahead_blind_nobody_and_are_never_adopted() {
     let dir = tempfile::tempdir().unwrap();
     let sets = free_ports();
     let mut camera = Camera::new(&sets, None);
     let mut attacked_at = None;
-    let (o, info) = capture(dir.path(), "restart.mcap", &sets, 4, &mut camera, |c| {
-        let first_ping = c.pings_heard.first().copied();
-        if attacked_at.is_none() && first_ping.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
-            // An earlier run's hello (an older session), then a stranger's in a newer one.
-            let old = c.envelope(c.session - 1_000_000_000, 1, Body::Hello {});
-            c.send_raw(&encode_to(&old, None, 0));
-            let new = c.envelope(c.session + 1_000_000_000, 1, Body::Hello {});
-            c.send_raw(&encode_to(&new, None, 0));
+    let (o, info) = capture(dir.path(), "spoofed.mcap", &sets, 4, &mut camera, |c| {
+        if attacked_at.is_none() && pinged_for(c, Duration::from_secs(1)) {
+            // An earlier run's hello (an older session), a stranger's in the next two
+            // sessions (which pushed the genuine one out), one in session 2⁶⁴ − 1, and a
+            // pong in the genuine session at seq 2⁶⁴ − 1.
+            for session in [c.session - 1_000_000_000, c.session + 1, c.session + 2, u64::MAX] {
+                c.send_raw(&encode_to(&c.envelope(session, 1, Body::Hello {}), None, 0));
+            }
+            let pong = Body::Pong { ping_seq: 1, received_at_ns: common::unix_now_ns() };
+            c.send_raw(&encode_to(&c.envelope(c.session, u64::MAX, pong), None, 0));
             attacked_at = Some(common::now());
         }
     });
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let attacked_at = attacked_at.expect("the attack ran");
     let err = stderr(&o);
-    let said = err.lines().filter(|l| l.contains("camera_4 restarted")).count();
-    assert_eq!(said, 1, "the restart is said once, at once: {err}");
-    assert!(!err.contains("camera_4 silent"), "{err}");
-    assert_eq!(by_reason(&info), BTreeMap::from([("session".to_string(), 1)]), "{info}");
-    let (_, mine) = last_counts(&dir.path().join("restart.mcap"));
-    assert_eq!(mine["restarts"], 1, "{mine}");
+    assert!(!err.contains("camera_4 restarted") && !err.contains("camera_4 silent"), "{err}");
+    let want = BTreeMap::from([("session".to_string(), 3), ("out_of_range".to_string(), 2)]);
+    assert_eq!(by_reason(&info), want, "{info}");
+    let (_, mine) = last_counts(&dir.path().join("spoofed.mcap"));
+    assert_eq!(mine["restarts"], 0, "{mine}");
+    // Nothing went missing: the jump was not taken for 2⁶⁴ − 2 lost datagrams.
+    assert!(mine["missing"].as_u64().unwrap() <= 2, "{mine}");
     assert!(camera.pings_heard.iter().filter(|t| **t > attacked_at).count() >= 4);
-    // The genuine camera's pongs after the restart, in its old session, were admitted too.
+    // The genuine camera's pongs after the attack were admitted too.
+    assert!(mine["pongs"].as_u64().unwrap() + 1 >= pongs_sent(&camera), "{mine}");
+}
+
+#[test]
+fn a_flood_of_hellos_in_rising_sessions_restarts_nothing_and_writes_no_flood() {
+    const FLOOD: u64 = 5_000;
+    let dir = tempfile::tempdir().unwrap();
+    let sets = free_ports();
+    let mut camera = Camera::new(&sets, None);
+    let mut sent = 0u64;
+    let (o, info) = capture(dir.path(), "hellos.mcap", &sets, 4, &mut camera, |c| {
+        let Some(first_ping) = c.pings_heard.first().copied() else { return };
+        // Two per millisecond from half a second in: 2.5 s of hellos, inside the run.
+        let due = (first_ping.elapsed().saturating_sub(Duration::from_millis(500)).as_micros() as u64 / 500)
+            .min(FLOOD);
+        while sent < due {
+            sent += 1;
+            c.send_raw(&encode_to(&c.envelope(c.session + sent, 1, Body::Hello {}), None, 0));
+        }
+    });
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(sent, FLOOD);
+    let err = stderr(&o);
+    assert!(!err.contains("restarted"), "no restart said: {err}");
+    assert!(!err.contains("camera_4 silent"), "{err}");
+    let file = dir.path().join("hellos.mcap");
+    let (counts, mine) = last_counts(&file);
+    assert_eq!(mine["restarts"], 0, "{mine}");
+    let dropped = counts["kernel_dropped"].as_u64().unwrap_or(0);
+    assert_eq!(by_reason(&info)["session"] + dropped, FLOOD, "each refused, counted: {info}");
+    // The counts are recorded once a second and at the end, not once a hello.
+    let records = logged_messages(&file, "/network/counts").len();
+    assert!(records <= 10, "{records} /network/counts records");
     assert!(mine["pongs"].as_u64().unwrap() + 1 >= pongs_sent(&camera), "{mine}");
 }
 

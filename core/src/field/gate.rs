@@ -8,11 +8,47 @@ use formlog_schemas::wire::{Body, Envelope};
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
 
-/// One session of a peer and the highest sequence number admitted in it.
+/// The most a restart may raise a peer's session number, ns: sessions are the sender's Unix
+/// time in ns at its start (docs/PROTOCOL.md), which rises by less than this (2.8 h) in a
+/// capture of at most an hour and its 10-minute wait. A session further ahead is refused as
+/// `out_of_range` and never adopted: one datagram in session 2⁶⁴ − 1 cannot make every
+/// later genuine restart "older".
+pub const MAX_SESSION_STEP: u64 = 10_000_000_000_000;
+
+/// Without a key, a hello in a new session replaces the current one only once the current
+/// one has been silent (nothing admitted in it) this long, ns: as long as a device takes to
+/// be said silent (`live::SILENT_AFTER_NS`). Before, it is refused as `session`, so no
+/// stranger can push out a session its device still sends in; a device that really
+/// restarted says hello every 100 ms and is welcomed within this bound.
+pub const RESTART_AFTER_SILENT_NS: u64 = 1_000_000_000;
+
+/// The most datagrams a sender may send per second of a session, for the bound on its
+/// sequence numbers: 10 × the busiest genuine device (a camera answering a request every
+/// Δ = 1 ms for 10 robots sends 10 000 a second at most, a capture's every device far fewer).
+pub const MAX_SEQ_RATE: u64 = 10_000;
+
+/// Sequence numbers a session may skip at once beyond [`MAX_SEQ_RATE`] × its age.
+pub const MAX_SEQ_SLACK: u64 = 1_000;
+
+/// One session of a peer: the highest sequence number admitted in it, where it began and
+/// when it was last heard (receiver's clock, ns).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Session {
     id: u64,
     last_seq: u64,
+    first_seq: u64,
+    started_ns: u64,
+    heard_ns: u64,
+}
+
+impl Session {
+    /// The highest sequence number the sender could have reached by `now_ns`: its first in
+    /// the session, [`MAX_SEQ_SLACK`], and [`MAX_SEQ_RATE`] per second since.
+    fn highest_possible_seq(&self, now_ns: u64) -> u64 {
+        let age_s = now_ns.saturating_sub(self.started_ns) / 1_000_000;
+        let sendable = age_s.saturating_mul(MAX_SEQ_RATE) / 1_000;
+        self.first_seq.saturating_add(MAX_SEQ_SLACK).saturating_add(sendable)
+    }
 }
 
 /// A known peer and what has been seen of it: its current session and the one before (a
@@ -53,7 +89,8 @@ pub struct Admitted {
     /// Its effect on the sender's session.
     pub session: SessionEvent,
     /// Sequence numbers of its session it skipped past: datagrams the sender sent that
-    /// never arrived (or were refused), 0 when it starts a session.
+    /// never arrived (or were refused), 0 when it starts a session; never more than the
+    /// sender could have sent ([`MAX_SEQ_RATE`], [`MAX_SEQ_SLACK`]).
     pub skipped: u64,
 }
 
@@ -86,20 +123,24 @@ impl Gate {
         self.peers.get(addr).and_then(|p| p.current).map(|s| s.id)
     }
 
-    /// Checks one datagram from `from` (see [`Gate::admit_checked`]).
-    pub fn admit(&mut self, from: SocketAddr, bytes: &[u8]) -> Result<Admitted, Rejection> {
-        self.admit_checked(from, bytes, |_| Ok(()))
+    /// Checks one datagram from `from` arriving at `now_ns` on the receiver's clock (see
+    /// [`Gate::admit_checked`]).
+    pub fn admit(&mut self, from: SocketAddr, bytes: &[u8], now_ns: u64) -> Result<Admitted, Rejection> {
+        self.admit_checked(from, bytes, now_ns, |_| Ok(()))
     }
 
     /// Checks one datagram from `from`, with the receiver's own check of the envelope (its
     /// times against the run, say) run with the others before anything is remembered.
     /// A new session must rise above the current one, and is started by a hello — or,
     /// with a key, by any datagram signed for this receiver's session, which only a sender
-    /// that had this run's welcome can make.
+    /// that had this run's welcome can make. `now_ns` (the receiver's clock, never going
+    /// back) bounds sequence numbers by what the sender could have sent, and without a key
+    /// lets a restart replace only a session silent for [`RESTART_AFTER_SILENT_NS`].
     pub fn admit_checked(
         &mut self,
         from: SocketAddr,
         bytes: &[u8],
+        now_ns: u64,
         check: impl FnOnce(&Envelope) -> Result<(), Rejection>,
     ) -> Result<Admitted, Rejection> {
         // A stranger is refused before its bytes are even parsed.
@@ -124,11 +165,13 @@ impl Gate {
                 let detail = format!("a {} signed for no session: only a hello may be", envelope.body.kind());
                 return Err(reject(Reason::BadSignature, detail));
             }
-            Binding::Bound | Binding::Keyless => check_sequence(peer, &envelope, binding == Binding::Bound)?,
+            Binding::Bound | Binding::Keyless => {
+                check_sequence(peer, &envelope, binding == Binding::Bound, now_ns)?
+            }
         };
         check_robot_ids(&envelope.body, robots)?;
         check(&envelope)?;
-        remember(peer, &envelope, event);
+        remember(peer, &envelope, event, now_ns);
         Ok(Admitted { role: peer.role, envelope, session: event, skipped })
     }
 }
@@ -136,18 +179,32 @@ impl Gate {
 /// Whether `e` may follow what was seen of `peer`: what it would do to the session, and
 /// the sequence numbers it skips; changes nothing. `fresh`: signed for this receiver's
 /// session.
-fn check_sequence(peer: &Peer, e: &Envelope, fresh: bool) -> Result<(SessionEvent, u64), Rejection> {
+fn check_sequence(
+    peer: &Peer,
+    e: &Envelope,
+    fresh: bool,
+    now_ns: u64,
+) -> Result<(SessionEvent, u64), Rejection> {
     if let Some(s) = [peer.current, peer.previous].into_iter().flatten().find(|s| s.id == e.session) {
         if e.seq <= s.last_seq {
             return Err(reject(Reason::Replayed, format!("seq {} after {}", e.seq, s.last_seq)));
         }
+        let highest = s.highest_possible_seq(now_ns);
+        if e.seq > highest {
+            let detail = format!(
+                "seq {} in session {}: at most {highest} could have been sent by now (it began at \
+                    seq {})",
+                e.seq, s.id, s.first_seq
+            );
+            return Err(reject(Reason::OutOfRange, detail));
+        }
         return Ok((SessionEvent::Continues, e.seq - s.last_seq - 1));
     }
-    new_session(peer, e, fresh).map(|event| (event, 0))
+    new_session(peer, e, fresh, now_ns).map(|event| (event, 0))
 }
 
 /// Whether `e`, in a session `peer` has not had, may start one.
-fn new_session(peer: &Peer, e: &Envelope, fresh: bool) -> Result<SessionEvent, Rejection> {
+fn new_session(peer: &Peer, e: &Envelope, fresh: bool, now_ns: u64) -> Result<SessionEvent, Rejection> {
     let Some(current) = peer.current else {
         return match (fresh, &e.body) {
             (true, _) | (false, Body::Hello {}) => Ok(SessionEvent::First),
@@ -165,12 +222,35 @@ fn new_session(peer: &Peer, e: &Envelope, fresh: bool) -> Result<SessionEvent, R
         );
         return Err(reject(Reason::Session, detail));
     }
+    if e.session - current.id > MAX_SESSION_STEP {
+        let detail = format!(
+            "session {} is more than {MAX_SESSION_STEP} above {}'s current one ({})",
+            e.session, peer.name, current.id
+        );
+        return Err(reject(Reason::OutOfRange, detail));
+    }
+    // Without a key nothing tells a restart from a stranger: only a session its device no
+    // longer sends in may be replaced.
+    let unheard_ns = now_ns.saturating_sub(current.heard_ns);
+    if !fresh && unheard_ns < RESTART_AFTER_SILENT_NS {
+        let detail = format!(
+            "a hello in session {} while {}'s session {} was heard {:.3} s ago: a restart \
+                replaces a session silent for {} s",
+            e.session,
+            peer.name,
+            current.id,
+            unheard_ns as f64 / 1e9,
+            RESTART_AFTER_SILENT_NS / 1_000_000_000
+        );
+        return Err(reject(Reason::Session, detail));
+    }
     Ok(SessionEvent::Restart { previous: current.id })
 }
 
 /// Records an admitted datagram's session and sequence number.
-fn remember(peer: &mut Peer, e: &Envelope, event: SessionEvent) {
-    let new = Session { id: e.session, last_seq: e.seq };
+fn remember(peer: &mut Peer, e: &Envelope, event: SessionEvent, now_ns: u64) {
+    let new =
+        Session { id: e.session, last_seq: e.seq, first_seq: e.seq, started_ns: now_ns, heard_ns: now_ns };
     match event {
         SessionEvent::Unbound => {}
         SessionEvent::First => peer.current = Some(new),
@@ -179,6 +259,7 @@ fn remember(peer: &mut Peer, e: &Envelope, event: SessionEvent) {
             for s in [&mut peer.current, &mut peer.previous].into_iter().flatten() {
                 if s.id == e.session {
                     s.last_seq = e.seq;
+                    s.heard_ns = s.heard_ns.max(now_ns);
                 }
             }
         }
@@ -235,7 +316,7 @@ mod tests {
     }
 
     fn reason(g: &mut Gate, from: u16, bytes: &[u8]) -> Option<Reason> {
-        g.admit(addr(from), bytes).err().map(|r| r.reason)
+        g.admit(addr(from), bytes, 0).err().map(|r| r.reason)
     }
 
     #[test]
@@ -246,12 +327,14 @@ mod tests {
         assert_eq!(reason(&mut g, 1, &encode(&envelope("camera_1", 7, 1, Body::Hello {}), None)), None);
         assert_eq!(reason(&mut g, 1, &m(2)), None);
         assert_eq!(reason(&mut g, 1, &m(2)), Some(Reason::Replayed), "the same datagram again");
-        assert_eq!(g.admit(addr(1), &m(5)).unwrap().skipped, 2, "3 and 4 never came");
+        assert_eq!(g.admit(addr(1), &m(5), 0).unwrap().skipped, 2, "3 and 4 never came");
         assert_eq!(reason(&mut g, 1, &m(4)), Some(Reason::Replayed), "a late one");
         let other_session = encode(&envelope("camera_1", 8, 9, measurement(1, 0.5)), None);
         assert_eq!(reason(&mut g, 1, &other_session), Some(Reason::Session));
         // A restarted device says hello in a new session, and its numbers start again.
-        let restart = g.admit(addr(1), &encode(&envelope("camera_1", 8, 1, Body::Hello {}), None)).unwrap();
+        let hello_8 = encode(&envelope("camera_1", 8, 1, Body::Hello {}), None);
+        assert_eq!(reason(&mut g, 1, &hello_8), Some(Reason::Session), "session 7 was just heard");
+        let restart = g.admit(addr(1), &hello_8, RESTART_AFTER_SILENT_NS).unwrap();
         assert_eq!(restart.session, SessionEvent::Restart { previous: 7 });
         assert_eq!(g.session_of(&addr(1)), Some(8));
         assert_eq!(reason(&mut g, 1, &encode(&envelope("camera_1", 8, 2, measurement(1, 0.5)), None)), None);
@@ -261,16 +344,39 @@ mod tests {
     fn without_a_key_a_restart_cannot_blind_the_device_nor_go_back() {
         let mut g = gate(None);
         let at = |session, seq, body| encode(&envelope("camera_1", session, seq, body), None);
-        assert_eq!(g.admit(addr(1), &at(100, 1, Body::Hello {})).unwrap().session, SessionEvent::First);
-        assert_eq!(reason(&mut g, 1, &at(100, 2, measurement(1, 0.5))), None);
-        // A spoofed hello in a new session is a restart…
-        let spoof = g.admit(addr(1), &at(500, 1, Body::Hello {})).unwrap();
-        assert_eq!(spoof.session, SessionEvent::Restart { previous: 100 });
-        // …and the genuine device, still in its session, is still heard, in order only.
-        assert_eq!(reason(&mut g, 1, &at(100, 3, measurement(1, 0.5))), None);
-        assert_eq!(reason(&mut g, 1, &at(100, 3, measurement(1, 0.5))), Some(Reason::Replayed));
+        let ms = 1_000_000;
+        assert_eq!(g.admit(addr(1), &at(100, 1, Body::Hello {}), 0).unwrap().session, SessionEvent::First);
+        assert_eq!(g.admit(addr(1), &at(100, 2, measurement(1, 0.5)), 300 * ms).map(|a| a.skipped), Ok(0));
+        // A hello in a new session while the device still sends in its own is refused
+        // (two in a row too: the genuine session is never pushed out)…
+        for (session, t) in [(500, 1_200 * ms), (501, 1_250 * ms)] {
+            let spoof = g.admit(addr(1), &at(session, 1, Body::Hello {}), t).map_err(|r| r.reason);
+            assert_eq!(spoof, Err(Reason::Session), "session 100 was heard {} ms before", t / ms - 300);
+        }
+        assert_eq!(g.session_of(&addr(1)), Some(100));
+        // …as is one more than MAX_SESSION_STEP ahead, whenever it comes, and it is not adopted.
+        let far = at(100 + MAX_SESSION_STEP + 1, 1, Body::Hello {});
+        assert_eq!(g.admit(addr(1), &far, 9_000 * ms).map_err(|r| r.reason), Err(Reason::OutOfRange));
+        // A sequence number beyond what 10 000 a second could have reached: out of range, not
+        // remembered (the next genuine one passes, its gap bounded).
+        let highest = 2 + MAX_SEQ_SLACK + 2 * MAX_SEQ_RATE;
+        let jump = g.admit(addr(1), &at(100, highest, measurement(1, 0.5)), 2_000 * ms);
+        assert_eq!(jump.map_err(|r| r.reason), Err(Reason::OutOfRange));
+        assert_eq!(g.admit(addr(1), &at(100, 3, measurement(1, 0.5)), 2_000 * ms).map(|a| a.skipped), Ok(0));
+        let gap = g.admit(addr(1), &at(100, highest - 1, measurement(1, 0.5)), 2_000 * ms);
+        assert_eq!(gap.map(|a| a.skipped), Ok(highest - 5), "the most that could have been sent");
+        // Silent for RESTART_AFTER_SILENT_NS, the device's hello in a new session restarts it…
+        let restart = g.admit(addr(1), &at(500, 1, Body::Hello {}), 3_000 * ms).unwrap();
+        assert_eq!(restart.session, SessionEvent::Restart { previous: 100 });
+        // …and the old session, should its device still send, is still heard, in order only.
+        assert_eq!(
+            g.admit(addr(1), &at(100, highest, measurement(1, 0.5)), 3_000 * ms).map(|a| a.skipped),
+            Ok(0)
+        );
+        assert_eq!(reason(&mut g, 1, &at(100, highest, measurement(1, 0.5))), Some(Reason::Replayed));
         // A hello of an older session (a replay of an earlier run's) is refused.
-        assert_eq!(reason(&mut g, 1, &at(99, 9, Body::Hello {})), Some(Reason::Session));
+        let old = g.admit(addr(1), &at(99, 9, Body::Hello {}), 9_000 * ms).map_err(|r| r.reason);
+        assert_eq!(old, Err(Reason::Session));
         assert_eq!(g.session_of(&addr(1)), Some(500));
     }
 
@@ -284,7 +390,7 @@ mod tests {
         let mut g = gate(Some(key.clone()));
         // A hello before the welcome is unbound: admitted, and it changes nothing.
         let unbound =
-            g.admit(addr(1), &encode(&envelope("camera_1", 100, 1, Body::Hello {}), Some(&key))).unwrap();
+            g.admit(addr(1), &encode(&envelope("camera_1", 100, 1, Body::Hello {}), Some(&key)), 0).unwrap();
         assert_eq!(unbound.session, SessionEvent::Unbound);
         assert_eq!(g.session_of(&addr(1)), None);
         let unbound_measurement = encode(&envelope("camera_1", 100, 2, measurement(1, 0.5)), Some(&key));
@@ -297,15 +403,16 @@ mod tests {
         assert_eq!(reason(&mut g, 1, &earlier_run(100, 3, Body::Hello {})), Some(Reason::BadSignature));
         assert_eq!(g.session_of(&addr(1)), None);
         // The hello signed for this run's session starts the device's session.
-        assert_eq!(g.admit(addr(1), &bound(100, 4, Body::Hello {})).unwrap().session, SessionEvent::First);
+        assert_eq!(g.admit(addr(1), &bound(100, 4, Body::Hello {}), 0).unwrap().session, SessionEvent::First);
         assert_eq!(
             reason(&mut g, 1, &bound(100, 4, Body::Hello {})),
             Some(Reason::Replayed),
             "verbatim again"
         );
         assert_eq!(reason(&mut g, 1, &bound(100, 5, measurement(1, 0.5))), None);
-        // A restarted device needs no second hello: a datagram signed for this run is fresh.
-        let restart = g.admit(addr(1), &bound(200, 1, measurement(1, 0.5))).unwrap();
+        // A restarted device needs no second hello nor a silence: a datagram signed for this
+        // run is fresh.
+        let restart = g.admit(addr(1), &bound(200, 1, measurement(1, 0.5)), 0).unwrap();
         assert_eq!(restart.session, SessionEvent::Restart { previous: 100 });
         assert_eq!(reason(&mut g, 1, &bound(150, 9, Body::Hello {})), Some(Reason::Session), "not older");
     }
@@ -414,7 +521,7 @@ mod tests {
                 .chain((2..=n as u64 + 1).map(|seq| sign(&envelope("camera_1", 7, seq, measurement(1, seq as f64)))))
                 .collect();
             let admitted = |g: &mut Gate, items: &[(u16, Vec<u8>)]| -> Vec<Admitted> {
-                items.iter().filter_map(|(from, b)| g.admit(addr(*from), b).ok()).collect()
+                items.iter().filter_map(|(from, b)| g.admit(addr(*from), b, 0).ok()).collect()
             };
             let clean: Vec<(u16, Vec<u8>)> = stream.iter().map(|b| (1, b.clone())).collect();
             let want = admitted(&mut gate(key.clone()), &clean);
@@ -426,7 +533,7 @@ mod tests {
             let mut g = gate(key.clone());
             let mut got = Vec::new();
             for (i, (from, b)) in dirty.iter().enumerate() {
-                match g.admit(addr(*from), b) {
+                match g.admit(addr(*from), b, 0) {
                     Ok(a) => got.push(a),
                     Err(_) => prop_assert!(i == at, "only the inserted datagram is refused (at {})", i),
                 }

@@ -121,6 +121,11 @@ fn read_datagram(socket: &UdpSocket, buf: &mut [u8], _: &mut Option<u64>) -> Opt
     socket.recv_from(buf).ok()
 }
 
+/// The least time between two welcomes to one address, ns: a device says hello every
+/// 100 ms until welcomed, so each of its hellos is answered, while a flood of hellos in its
+/// name (replayed, or spoofed) gets at most 100 welcomes a second sent to the device.
+pub const WELCOME_INTERVAL_NS: u64 = 10_000_000;
+
 /// The most refusals and clock probes kept from before the recording began.
 pub const MAX_EARLY_RECORDS: usize = 10_000;
 
@@ -139,6 +144,8 @@ pub struct Device {
     pub greeted: bool,
     /// Centre time it was last heard from (any accepted datagram), ns.
     pub last_heard_ns: Option<u64>,
+    /// Centre time its last welcome was sent, ns.
+    last_welcome_ns: Option<u64>,
 }
 
 /// What came in: an accepted datagram, a refused one, or nothing before the timeout.
@@ -274,6 +281,7 @@ impl Link {
                 clock: DeviceClock::new(field.clock, origin_unix_ns),
                 greeted: false,
                 last_heard_ns: None,
+                last_welcome_ns: None,
             })
             .collect::<Vec<_>>();
         let peers: Vec<(String, SocketAddr)> = devices.iter().map(|d| (d.name.clone(), d.addr)).collect();
@@ -490,14 +498,37 @@ impl Link {
         }
         let (devices, earliest) = (&self.devices, self.run_start_ns);
         let in_the_run = |e: &Envelope| acquired_in_the_run(devices, from, e, earliest, at_ns);
-        match self.gate.admit_checked(from, &bytes, in_the_run) {
+        match self.gate.admit_checked(from, &bytes, at_ns, in_the_run) {
+            // An unbound hello gets its welcome and changes nothing else: not who was heard,
+            // not the accepted count (a replayed one is no sign of life).
+            Ok(admitted) if admitted.session == SessionEvent::Unbound => {
+                let device = self.device_at(from);
+                self.welcome(device, admitted.envelope.session, at_ns);
+                let r = reject(Reason::Unbound, "a hello signed for no session: welcomed, nothing else");
+                self.refused(from, (&bytes, len), r, at_ns)
+            }
             Ok(admitted) => self.accepted(from, admitted, at_ns),
             Err(rejection) => self.refused(from, (&bytes, len), rejection, at_ns),
         }
     }
 
+    fn device_at(&self, from: SocketAddr) -> usize {
+        self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these")
+    }
+
+    /// Welcomes `device` (a hello answered, signed for `session`), unless it was welcomed
+    /// less than [`WELCOME_INTERVAL_NS`] ago.
+    fn welcome(&mut self, device: usize, session: u64, at_ns: u64) {
+        let last = &mut self.devices[device].last_welcome_ns;
+        if last.is_some_and(|t| at_ns < t.saturating_add(WELCOME_INTERVAL_NS)) {
+            return;
+        }
+        *last = Some(at_ns);
+        self.send_to_session(device, Body::Hello {}, session);
+    }
+
     fn accepted(&mut self, from: SocketAddr, admitted: Admitted, at_ns: u64) -> Incoming {
-        let device = self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these");
+        let device = self.device_at(from);
         self.devices[device].last_heard_ns = Some(at_ns);
         self.counts.accepted += 1;
         self.per_device[device].accepted += 1;
@@ -509,10 +540,8 @@ impl Link {
             SessionEvent::Continues | SessionEvent::Unbound => {}
         }
         match admitted.envelope.body {
-            // The welcome, signed for the session the hello came in (an unbound hello's too).
-            Body::Hello {} => {
-                self.send_to_session(device, Body::Hello {}, admitted.envelope.session);
-            }
+            // The welcome, signed for the session the hello came in.
+            Body::Hello {} => self.welcome(device, admitted.envelope.session, at_ns),
             Body::Pong { ping_seq, received_at_ns } => {
                 if let Some(sample) = self.pong(device, ping_seq, received_at_ns, &admitted, at_ns) {
                     return Incoming::Clock(sample);

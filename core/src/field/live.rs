@@ -77,6 +77,8 @@ pub struct LiveWorld {
     pub silent: Vec<u32>,
     /// Per device (index into the link's): silent now.
     quiet: Vec<bool>,
+    /// Per device: when a restart of it was last said and recorded.
+    restart_said_ns: Vec<Option<u64>>,
     /// Why the capture ended before its time, when every camera or every robot fell silent.
     pub lost_devices: Option<String>,
     /// True once the run is over (stopping the robots).
@@ -102,6 +104,7 @@ impl LiveWorld {
             acks: 0,
             silent: Vec::new(),
             quiet: vec![false; devices],
+            restart_said_ns: vec![None; devices],
             lost_devices: None,
             ended: false,
             after_end: 0,
@@ -217,9 +220,22 @@ impl LiveWorld {
     }
 
     /// Says each device that began a new session since the last turn, and records the
-    /// counts (whose `restarts` rose) at once.
-    fn note_restarts(&mut self, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
-        let restarts = self.link.take_restarts();
+    /// counts (whose `restarts` rose) at once: at most once per device per
+    /// [`COUNTS_INTERVAL_NS`] (every restart is counted; a flood of them says one line and
+    /// writes one record a second).
+    fn note_restarts(&mut self, now: u64, ctx: &mut Ctx<'_, '_>) -> Result<(), SinkError> {
+        let mut restarts = self.link.take_restarts();
+        if restarts.is_empty() {
+            return Ok(());
+        }
+        let said = &mut self.restart_said_ns;
+        restarts.retain(|r| {
+            let due = said[r.device].is_none_or(|t| now >= t.saturating_add(COUNTS_INTERVAL_NS));
+            if due {
+                said[r.device] = Some(now);
+            }
+            due
+        });
         for r in &restarts {
             let name = &self.link.devices[r.device].name;
             ctx.rt.notice(&format!(
@@ -477,7 +493,7 @@ impl World for LiveWorld {
             }
             self.ping_due(now);
             self.note_silent(now, ctx)?;
-            self.note_restarts(ctx)?;
+            self.note_restarts(now, ctx)?;
             if self.lost_devices.is_some() {
                 return Ok(Step::Stopped { at_ns: now });
             }

@@ -41,11 +41,15 @@ pub enum Reason {
     Unsigned,
     /// The tag does not match the key.
     BadSignature,
+    /// With a key, a hello signed for no session (a device before its welcome, or a replay
+    /// of one): answered with the welcome (at most one per address per
+    /// `link::WELCOME_INTERVAL_NS`) and otherwise refused — it is no sign of life.
+    Unbound,
 }
 
 impl Reason {
     /// Every reason, for counting by reason.
-    pub const ALL: [Reason; 10] = [
+    pub const ALL: [Reason; 11] = [
         Reason::Oversized,
         Reason::Malformed,
         Reason::Version,
@@ -56,6 +60,7 @@ impl Reason {
         Reason::OutOfRange,
         Reason::Unsigned,
         Reason::BadSignature,
+        Reason::Unbound,
     ];
 
     /// The name recorded and counted.
@@ -71,6 +76,7 @@ impl Reason {
             Reason::OutOfRange => "out_of_range",
             Reason::Unsigned => "unsigned",
             Reason::BadSignature => "bad_signature",
+            Reason::Unbound => "unbound",
         }
     }
 }

@@ -380,7 +380,7 @@ impl Emulator {
             self.stats.unheard += 1;
             return;
         }
-        let admitted = match self.endpoints[i].gate.admit(from, bytes) {
+        let admitted = match self.endpoints[i].gate.admit(from, bytes, now_ns) {
             Ok(a) => a,
             Err(r) => {
                 *self.stats.rejected.entry(r.reason.name()).or_insert(0) += 1;
