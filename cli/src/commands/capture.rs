@@ -100,6 +100,9 @@ fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
     await_devices(&mut link, p.wait, stop)?;
     probe_clocks(&mut link, 5);
     warn_about_clocks(&link, &p.field, p.cfg.delta_ns());
+    // The run's t = 0 is now, before the recording begins with its origin: its decisions
+    // then fall where a simulated run's do, however long the hellos took.
+    link.start_run();
     Ok(Devices::Udp(link))
 }
 
@@ -107,11 +110,12 @@ fn connect(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
 fn connect_ros2(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
     use crate::ros2_live::zenoh_bus::{Role, ZenohBus};
     use formlog_core::field::ros2::{await_graph, Ros2Link};
-    use formlog_core::runtime::CentreClock;
+    use formlog_core::runtime::{CentreClock, Rebased};
     let ros2 = p.field.ros2.as_ref().expect("a checked ROS 2 [field] has [field.ros2]");
-    let clock = CentreClock::start();
-    let origin = clock.origin_unix_ns();
-    let clock: std::sync::Arc<dyn formlog_core::runtime::Clock> = std::sync::Arc::new(clock);
+    let centre = CentreClock::start();
+    let origin = centre.origin_unix_ns();
+    let rebased = std::sync::Arc::new(Rebased::new(centre));
+    let clock: std::sync::Arc<dyn formlog_core::runtime::Clock> = rebased.clone();
     let file = (!ros2.zenoh_config.is_empty()).then_some(ros2.zenoh_config.as_str());
     let bus = ZenohBus::open(Role::Client, &ros2.router, file, clock.clone()).map_err(|e| {
         InputError(format!(
@@ -128,6 +132,8 @@ fn connect_ros2(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
         ros2.router.join(", ")
     );
     await_graph(&mut link, p.wait, stop)?;
+    // As for UDP: the run's t = 0 is now, before the recording begins with its origin.
+    link.start_run(|s| rebased.rebase(s));
     Ok(Devices::Ros2(link))
 }
 

@@ -12,7 +12,7 @@ use crate::field::clock::{DeviceClock, PingSample};
 use crate::field::gate::{Admitted, Gate, SessionEvent};
 use crate::field::wire::{encode_to, reject, Key, Reason, Rejection, Role, UNBOUND};
 use crate::runtime::Clock;
-use crate::runtime::{unix_now_ns, CentreClock};
+use crate::runtime::{unix_now_ns, CentreClock, Rebased};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, MAX_DATAGRAM_BYTES, WIRE_VERSION};
 use formlog_schemas::{ClockSample, DeviceCounts, LinkCounts, Message, RejectedDatagram};
 use std::collections::BTreeMap;
@@ -121,6 +121,11 @@ fn read_datagram(socket: &UdpSocket, buf: &mut [u8], _: &mut Option<u64>) -> Opt
     socket.recv_from(buf).ok()
 }
 
+/// The least time between two welcomes to one address, ns: a device says hello every
+/// 100 ms until welcomed, so each of its hellos is answered, while a flood of hellos in its
+/// name (replayed, or spoofed) gets at most 100 welcomes a second sent to the device.
+pub const WELCOME_INTERVAL_NS: u64 = 10_000_000;
+
 /// The most refusals and clock probes kept from before the recording began.
 pub const MAX_EARLY_RECORDS: usize = 10_000;
 
@@ -139,6 +144,8 @@ pub struct Device {
     pub greeted: bool,
     /// Centre time it was last heard from (any accepted datagram), ns.
     pub last_heard_ns: Option<u64>,
+    /// Centre time its last welcome was sent, ns.
+    last_welcome_ns: Option<u64>,
 }
 
 /// What came in: an accepted datagram, a refused one, or nothing before the timeout.
@@ -171,7 +178,10 @@ pub struct Link {
     key: Option<Key>,
     session: u64,
     seq: u64,
+    /// The run's clock: `rebased`, shared as a plain [`Clock`].
     clock: Arc<dyn Clock>,
+    /// The same clock, whose origin [`Link::start_run`] moves to the run's start.
+    rebased: Arc<Rebased<Arc<dyn Clock>>>,
     origin_unix_ns: u64,
     /// The devices, cameras first, in id order.
     pub devices: Vec<Device>,
@@ -186,6 +196,8 @@ pub struct Link {
     /// The Centre's start on its clock, once the run began (measurements before it are
     /// refused); 0 before.
     run_start_ns: u64,
+    /// Whether [`Link::start_run`] was called.
+    started: bool,
     buffer: Vec<u8>,
     counts: DatagramCounts,
     /// Per device, in the order of [`Link::devices`].
@@ -269,17 +281,20 @@ impl Link {
                 clock: DeviceClock::new(field.clock, origin_unix_ns),
                 greeted: false,
                 last_heard_ns: None,
+                last_welcome_ns: None,
             })
             .collect::<Vec<_>>();
         let peers: Vec<(String, SocketAddr)> = devices.iter().map(|d| (d.name.clone(), d.addr)).collect();
         let per_device = devices.iter().map(|d| zero_counts(&d.name)).collect();
+        let rebased = Arc::new(Rebased::new(clock));
         Link {
             transport,
             gate: Gate::new(&peers, robots, key.clone(), session),
             key,
             session,
             seq: 0,
-            clock,
+            clock: rebased.clone(),
+            rebased,
             origin_unix_ns,
             devices,
             rejected: BTreeMap::new(),
@@ -287,6 +302,7 @@ impl Link {
             pings: BTreeMap::new(),
             kept_in_second: BTreeMap::new(),
             run_start_ns: 0,
+            started: false,
             buffer: vec![0; MAX_DATAGRAM_BYTES + 1],
             counts: DatagramCounts::default(),
             per_device,
@@ -416,10 +432,43 @@ impl Link {
         }
     }
 
-    /// The run starts now: measurements acquired before it are refused from here on.
+    /// The run starts now, and now becomes t = 0 of the run's clock and of its recording
+    /// (as a simulated run starts at 0, however long the hellos and the clock probes took):
+    /// the origin's Unix time moves with it, every time the link keeps moves back by as
+    /// much, and what was kept from before (refusals, clock probes) is recorded at 0 — its
+    /// instants before the start as 0, its round trips and offsets as measured. Measurements
+    /// acquired before the start are refused from here on. Returns the start, 0; a second
+    /// call changes nothing.
     pub fn start_run(&mut self) -> u64 {
-        self.run_start_ns = self.clock.now_ns();
-        self.run_start_ns
+        if self.started {
+            return self.run_start_ns;
+        }
+        let s = self.clock.now_ns();
+        self.rebased.rebase(s);
+        self.origin_unix_ns += s;
+        for d in &mut self.devices {
+            d.clock.rebase(s);
+            d.last_heard_ns = d.last_heard_ns.map(|t| t.saturating_sub(s));
+        }
+        for (at, m) in &mut self.early {
+            *at = at.saturating_sub(s);
+            match m {
+                Message::RejectedDatagram(r) => r.at_ns = r.at_ns.saturating_sub(s),
+                Message::ClockSample(c) => {
+                    c.sent_ns = c.sent_ns.saturating_sub(s);
+                    c.received_ns = c.received_ns.saturating_sub(s);
+                    c.offset_ns = c.offset_ns.saturating_add(i64::try_from(s).unwrap_or(i64::MAX));
+                }
+                _ => {}
+            }
+        }
+        // The pings in flight were sent on the old origin: their pongs count, but no longer
+        // measure (the handshake's rounds are over).
+        self.pings.clear();
+        // What was kept before the start is recorded in second 0 now.
+        self.kept_in_second.values_mut().for_each(|second| *second = 0);
+        (self.run_start_ns, self.started) = (0, true);
+        0
     }
 
     /// Pings device `i` (a clock probe; for robots also the keep-alive).
@@ -449,14 +498,37 @@ impl Link {
         }
         let (devices, earliest) = (&self.devices, self.run_start_ns);
         let in_the_run = |e: &Envelope| acquired_in_the_run(devices, from, e, earliest, at_ns);
-        match self.gate.admit_checked(from, &bytes, in_the_run) {
+        match self.gate.admit_checked(from, &bytes, at_ns, in_the_run) {
+            // An unbound hello gets its welcome and changes nothing else: not who was heard,
+            // not the accepted count (a replayed one is no sign of life).
+            Ok(admitted) if admitted.session == SessionEvent::Unbound => {
+                let device = self.device_at(from);
+                self.welcome(device, admitted.envelope.session, at_ns);
+                let r = reject(Reason::Unbound, "a hello signed for no session: welcomed, nothing else");
+                self.refused(from, (&bytes, len), r, at_ns)
+            }
             Ok(admitted) => self.accepted(from, admitted, at_ns),
             Err(rejection) => self.refused(from, (&bytes, len), rejection, at_ns),
         }
     }
 
+    fn device_at(&self, from: SocketAddr) -> usize {
+        self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these")
+    }
+
+    /// Welcomes `device` (a hello answered, signed for `session`), unless it was welcomed
+    /// less than [`WELCOME_INTERVAL_NS`] ago.
+    fn welcome(&mut self, device: usize, session: u64, at_ns: u64) {
+        let last = &mut self.devices[device].last_welcome_ns;
+        if last.is_some_and(|t| at_ns < t.saturating_add(WELCOME_INTERVAL_NS)) {
+            return;
+        }
+        *last = Some(at_ns);
+        self.send_to_session(device, Body::Hello {}, session);
+    }
+
     fn accepted(&mut self, from: SocketAddr, admitted: Admitted, at_ns: u64) -> Incoming {
-        let device = self.devices.iter().position(|d| d.addr == from).expect("the gate knows only these");
+        let device = self.device_at(from);
         self.devices[device].last_heard_ns = Some(at_ns);
         self.counts.accepted += 1;
         self.per_device[device].accepted += 1;
@@ -468,10 +540,8 @@ impl Link {
             SessionEvent::Continues | SessionEvent::Unbound => {}
         }
         match admitted.envelope.body {
-            // The welcome, signed for the session the hello came in (an unbound hello's too).
-            Body::Hello {} => {
-                self.send_to_session(device, Body::Hello {}, admitted.envelope.session);
-            }
+            // The welcome, signed for the session the hello came in.
+            Body::Hello {} => self.welcome(device, admitted.envelope.session, at_ns),
             Body::Pong { ping_seq, received_at_ns } => {
                 if let Some(sample) = self.pong(device, ping_seq, received_at_ns, &admitted, at_ns) {
                     return Incoming::Clock(sample);

@@ -287,6 +287,23 @@ impl Ros2Link {
         self.bus.connected()
     }
 
+    /// The run starts now, at t = 0 of its recording as a simulated run does, however long
+    /// the graph took: what the bus holds is taken first, then `rebase(now)` moves the
+    /// clock's origin (the clock the bus stamps with), and the Unix origin moves with it.
+    pub fn start_run(&mut self, rebase: impl FnOnce(u64)) {
+        for _ in 0..super::bus::BUS_QUEUE {
+            if self.receive(Duration::ZERO) == Arrived::Idle {
+                break;
+            }
+        }
+        let s = self.clock.now_ns();
+        rebase(s);
+        self.origin_unix_ns += s;
+        for r in &mut self.robots {
+            r.last_heard_ns = r.last_heard_ns.map(|t| t.saturating_sub(s));
+        }
+    }
+
     /// Refused samples by reason.
     pub fn rejected(&self) -> &BTreeMap<Refusal, u64> {
         &self.rejected
