@@ -18,6 +18,7 @@ pub const ROSBAGS: &str = "rosbags==0.11.9";
 
 /// The live ROS 2 peers: a zenoh session (the router, raw subscribers) and an independent
 /// rmw_zenoh implementation (publishers, subscribers, graph queries), with rosbags' CDR.
+#[cfg(feature = "ros2-live")]
 pub const ROS2_LIVE: [&str; 3] = [ROSBAGS, "eclipse-zenoh==1.10.2", "zenoh-ros2-sdk==0.1.8"];
 
 /// The environment's directory under the target directory, named by its pins.

@@ -124,7 +124,7 @@ impl Ros2Lab {
                     node_id,
                     entity_id: if kind == EntityKind::Node { node_id } else { 1000 + next_id },
                     kind,
-                    enclave: String::new(),
+                    enclave: "/".into(),
                     namespace: "/".into(),
                     node: node.into(),
                     topic,

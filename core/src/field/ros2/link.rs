@@ -175,7 +175,7 @@ impl Ros2Link {
             node_id: 0,
             entity_id,
             kind,
-            enclave: String::new(),
+            enclave: "/".into(),
             namespace: ros2.namespace.clone(),
             node: ros2.node.clone(),
             topic,

@@ -75,7 +75,7 @@ pub struct Entity {
     pub entity_id: u64,
     /// Node, publisher, subscription, service or client.
     pub kind: EntityKind,
-    /// The security enclave ("" for none).
+    /// The security enclave (rcl's default is `/`).
     pub enclave: String,
     /// The node's namespace (`/`).
     pub namespace: String,
@@ -94,10 +94,9 @@ fn mangle(part: &str) -> String {
     part.replace('/', &SLASH.to_string())
 }
 
+/// rmw_zenoh's demangling: every `%` back to `/` (so an empty part reads back as `/`, as
+/// rcl's root namespace and default enclave are).
 fn demangle(part: &str) -> String {
-    if part == "%" {
-        return String::new();
-    }
     part.replace(SLASH, "/")
 }
 
@@ -275,7 +274,7 @@ mod tests {
             node_id: 0,
             entity_id: 2,
             kind: EntityKind::Publisher,
-            enclave: String::new(),
+            enclave: "/".into(),
             namespace: "/".into(),
             node: "formlog_centre".into(),
             topic: Some(TopicInfo {
