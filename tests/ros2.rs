@@ -799,3 +799,31 @@ fn an_interrupted_export_leaves_no_bag() {
     assert!(stderr(&o).contains("removed the unfinished"), "{}", stderr(&o));
     nothing_left(&out);
 }
+
+#[test]
+fn every_standard_type_of_the_live_transport_has_rosbags_jazzy_hash() {
+    let types: Vec<(String, String)> = formlog_core::ros2::live::live_types()
+        .into_iter()
+        .filter(|(name, _)| !name.starts_with("formlog_msgs/"))
+        .collect();
+    assert_eq!(types.len(), 6, "Twist, TwistStamped and the four pose sources: {types:?}");
+    let names: Vec<&str> = types.iter().map(|(n, _)| n.as_str()).collect();
+    let script = format!(
+        "from rosbags.typesys import Stores, get_typestore\n\
+         s = get_typestore(Stores.ROS2_JAZZY)\n\
+         for t in {names:?}: print(t, s.hash_rihs01(t))"
+    );
+    let o = std::process::Command::new(crate::common::python::rosbags_python())
+        .args(["-c", &script])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let theirs: Vec<(String, String)> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| {
+            let (n, h) = l.split_once(' ').unwrap();
+            (n.to_string(), h.to_string())
+        })
+        .collect();
+    assert_eq!(types, theirs);
+}

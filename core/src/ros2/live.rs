@@ -28,6 +28,11 @@ pub fn type_hash(ros_type: &str) -> Option<String> {
     LIVE_TYPES.iter().find(|t| t.full_name() == ros_type).map(|t| rihs01(t))
 }
 
+/// Every type a live transport uses, with its RIHS01 hash: for tests and documentation.
+pub fn live_types() -> Vec<(String, String)> {
+    LIVE_TYPES.iter().map(|t| (t.full_name(), rihs01(t))).collect()
+}
+
 /// A Unix time in ns as a ROS 2 stamp (saturating at 2038: a live run is now).
 fn stamp(unix_ns: u64) -> msgs::Time {
     let sec = i32::try_from(unix_ns / 1_000_000_000).unwrap_or(i32::MAX);
