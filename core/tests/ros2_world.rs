@@ -42,10 +42,7 @@ fn open(cfg: &Config, clock: &Arc<VirtualClock>, script: impl FnOnce(&mut Ros2In
     let mut lab = Ros2InMemory::new(cfg, clock.clone(), UNIX);
     script(&mut lab);
     let ros2 = cfg.field.as_ref().unwrap().ros2.as_ref().unwrap();
-    let mut link = Ros2Link::open(ros2, Box::new(lab), clock.clone(), UNIX).unwrap();
-    // The lab joins after the Centre's node, as a lab started first would be seen.
-    let _ = &mut link;
-    link
+    Ros2Link::open(ros2, Box::new(lab), clock.clone(), UNIX).unwrap()
 }
 
 /// A whole capture as `formlog capture` runs it: the graph awaited, the run, the stops.
@@ -224,22 +221,31 @@ fn a_second_publisher_on_a_pose_topic_is_refused_counted_and_recorded() {
     assert_eq!(fake, 0);
 }
 
-#[test]
-fn a_robot_that_leaves_the_graph_is_said_at_once() {
-    let cfg = scenario(&["run.duration=2"]);
-    let clock = Arc::new(VirtualClock::new());
-    let mut link = open(&cfg, &clock, |lab| {
-        lab.start_lab().unwrap();
-        lab.script(1_000 * MS, Scripted::Vanish(2));
-    });
+/// A periodic capture on `link` once its graph is complete, with every notice and its instant.
+fn noticed_capture(
+    cfg: &Config,
+    clock: &Arc<VirtualClock>,
+    mut link: Ros2Link,
+) -> (Ros2Capture, Vec<(u64, String)>) {
     await_graph(&mut link, Duration::from_secs(2), &StopToken::new()).unwrap();
     let mut notices: Vec<(u64, String)> = Vec::new();
     let clock2 = clock.clone();
     let mut tell = |s: &str| notices.push((clock2.now_ns(), s.to_string()));
     let mut rt = Runtime::new(clock.clone()).noticed_by(&mut tell);
-    let mut log = Log::default();
-    let c = run_capture(&cfg, Strategy::Periodic, link, &mut rt, &mut Metered::new(&mut log));
+    let c = run_capture(cfg, Strategy::Periodic, link, &mut rt, &mut Metered::new(&mut Log::default()));
     drop(rt);
+    (c, notices)
+}
+
+#[test]
+fn a_robot_that_leaves_the_graph_is_said_at_once() {
+    let cfg = scenario(&["run.duration=2"]);
+    let clock = Arc::new(VirtualClock::new());
+    let link = open(&cfg, &clock, |lab| {
+        lab.start_lab().unwrap();
+        lab.script(1_000 * MS, Scripted::Vanish(2));
+    });
+    let (c, notices) = noticed_capture(&cfg, &clock, link);
     assert!(c.outcome.is_ok());
     let said: Vec<_> =
         notices.iter().filter(|(_, s)| s.contains("robot 2") && s.contains("no subscriber left")).collect();
@@ -251,18 +257,11 @@ fn a_robot_that_leaves_the_graph_is_said_at_once() {
 fn a_lost_router_is_said_at_once_and_ends_the_capture_after_the_silence_bound() {
     let cfg = scenario(&["run.duration=20"]);
     let clock = Arc::new(VirtualClock::new());
-    let mut link = open(&cfg, &clock, |lab| {
+    let link = open(&cfg, &clock, |lab| {
         lab.start_lab().unwrap();
         lab.script(2_000 * MS, Scripted::RouterLost);
     });
-    await_graph(&mut link, Duration::from_secs(2), &StopToken::new()).unwrap();
-    let mut notices: Vec<(u64, String)> = Vec::new();
-    let clock2 = clock.clone();
-    let mut tell = |s: &str| notices.push((clock2.now_ns(), s.to_string()));
-    let mut rt = Runtime::new(clock.clone()).noticed_by(&mut tell);
-    let mut log = Log::default();
-    let c = run_capture(&cfg, Strategy::Periodic, link, &mut rt, &mut Metered::new(&mut log));
-    drop(rt);
+    let (c, notices) = noticed_capture(&cfg, &clock, link);
     let lost = notices.iter().find(|(_, s)| s.contains("router is lost")).expect("said");
     assert!(lost.0 >= 2_000 * MS && lost.0 <= 2_030 * MS, "said at {} ns", lost.0);
     let why = c.world.lost_devices.as_deref().expect("the capture ended for it");

@@ -657,7 +657,7 @@ fn acquired_in_the_run(
 }
 
 /// A device's counts before anything was sent or received.
-fn zero_counts(name: &str) -> DeviceCounts {
+pub(crate) fn zero_counts(name: &str) -> DeviceCounts {
     DeviceCounts {
         device: name.to_string(),
         sent: 0,

@@ -55,6 +55,15 @@ impl Lateness {
         }
         s[((s.len() - 1) as f64 * q).round() as usize]
     }
+    /// p50, p99, max and count, as `formlog.end` reports them.
+    pub fn summary(&self) -> LatenessSummary {
+        LatenessSummary {
+            p50: self.quantile(0.5),
+            p99: self.quantile(0.99),
+            max: self.max(),
+            ticks: self.count() as u64,
+        }
+    }
     /// Adds one tick's lateness.
     pub(crate) fn push(&mut self, late_ns: u64) {
         self.samples.push(late_ns);
@@ -154,12 +163,7 @@ impl LiveWorld {
                 accepted: counts.accepted,
                 kernel_dropped: self.link.link_counts().kernel_dropped,
             },
-            tick_lateness_ns: LatenessSummary {
-                p50: self.lateness.quantile(0.5),
-                p99: self.lateness.quantile(0.99),
-                max: self.lateness.max(),
-                ticks: self.lateness.count() as u64,
-            },
+            tick_lateness_ns: self.lateness.summary(),
             queue_high_water: queue_high_water as u64,
             rejected: RejectedCounts {
                 total: rejected.values().sum(),
@@ -474,7 +478,7 @@ fn command_ack(
 }
 
 /// The stop command for robot `n` at `now`: (0, 0) at once.
-fn stop_command(n: u32, now: u64) -> VelocityCommand {
+pub(crate) fn stop_command(n: u32, now: u64) -> VelocityCommand {
     VelocityCommand {
         robot_id: RobotId::try_from(n).expect("robot ids from the scenario"),
         v: 0.0,

@@ -10,7 +10,7 @@ use super::bus::{Bus, BusError, BusEvent};
 use super::graph::{Change, Graph};
 use super::names::{self, data_key, dds_type, gid_hex, Attachment, Entity, EntityKind, Qos, TopicInfo};
 use crate::config::field::{CommandType, PoseSource, Ros2Field};
-use crate::field::link::MAX_ACQUIRED_AHEAD_NS;
+use crate::field::link::{zero_counts, MAX_ACQUIRED_AHEAD_NS};
 use crate::field::wire::MAX_COORDINATE;
 use crate::ros2::live::{decode_pose, encode_twist, type_hash, PoseProblem};
 use crate::ros2::{to_ros2, ExportOptions, FORMLOG_MSGS};
@@ -569,20 +569,5 @@ impl Ros2Link {
             kernel_dropped: Some(self.bus.dropped()),
             devices,
         }
-    }
-}
-
-fn zero_counts(name: &str) -> DeviceCounts {
-    DeviceCounts {
-        device: name.to_string(),
-        sent: 0,
-        accepted: 0,
-        pings: 0,
-        pongs: 0,
-        orders: 0,
-        answers: 0,
-        missing: 0,
-        restarts: 0,
-        silent: false,
     }
 }

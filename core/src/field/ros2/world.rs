@@ -8,12 +8,12 @@ use super::graph::Change;
 use super::link::{Arrived, Ros2Link, TakenPose};
 use super::names::EntityKind;
 use crate::controller::centre::{Emitted, Output};
-use crate::field::live::{Lateness, ALL_SILENT_STOP_NS, COUNTS_INTERVAL_NS, SILENT_AFTER_NS};
+use crate::field::live::{stop_command, Lateness, ALL_SILENT_STOP_NS, COUNTS_INTERVAL_NS, SILENT_AFTER_NS};
 use crate::field::realtime::Scheduling;
 use crate::runtime::{Ctx, Horizon, Step, World};
 use crate::sink::{Sink, SinkError};
-use formlog_schemas::end::{DatagramCounts, FieldReport, LatenessSummary, RejectedCounts};
-use formlog_schemas::{CameraMeasurement, MeasurementRequest, Message, RobotId, VelocityCommand};
+use formlog_schemas::end::{DatagramCounts, FieldReport, RejectedCounts};
+use formlog_schemas::{CameraMeasurement, MeasurementRequest, Message, RobotId};
 use std::collections::VecDeque;
 use std::time::Duration;
 
@@ -103,12 +103,7 @@ impl Ros2World {
             scheduling: scheduling.name(),
             memory_locked,
             datagrams: DatagramCounts { sent: published, accepted, kernel_dropped: Some(dropped) },
-            tick_lateness_ns: LatenessSummary {
-                p50: self.lateness.quantile(0.5),
-                p99: self.lateness.quantile(0.99),
-                max: self.lateness.max(),
-                ticks: self.lateness.count() as u64,
-            },
+            tick_lateness_ns: self.lateness.summary(),
             queue_high_water: queue_high_water as u64,
             rejected: RejectedCounts {
                 total: rejected.values().sum(),
@@ -280,21 +275,6 @@ impl Ros2World {
             }
         }
         let _ = self.record_counts(sink);
-    }
-}
-
-/// The stop command for robot `n` at `now`: (0, 0) at once.
-fn stop_command(n: u32, now: u64) -> VelocityCommand {
-    VelocityCommand {
-        robot_id: RobotId::try_from(n).expect("robot ids from the scenario"),
-        v: 0.0,
-        omega: 0.0,
-        effective_at_ns: now,
-        apply_at_ns: now,
-        state: Default::default(),
-        reference: Default::default(),
-        hold: false,
-        stop: true,
     }
 }
 
