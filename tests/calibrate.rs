@@ -163,6 +163,9 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
     let o = run(&["compare", captured.to_str().unwrap(), "--json"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v = json(&o);
+    // The verdict travels with the prediction: calibrate's own.
+    assert_eq!(v["trusted"], cal["fit_check"]["fits"], "{v}");
+    assert_eq!(v["calibration"]["verdict"], cal["fit_check"]["verdict"], "{v}");
     let own = json(&run(&["info", captured.to_str().unwrap(), "--json"]));
     assert_eq!(v["captured"]["formation"], own["formation"], "the captured row is the run's own");
     // Periodic control updates every 10 ms in the capture and in its twin alike.
@@ -448,4 +451,67 @@ fn recordings_that_cannot_be_calibrated_get_one_line_and_nothing_written() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("already exists; pass --force"), "{}", stderr(&o));
     assert_eq!(std::fs::read_to_string(&world).unwrap(), "mine");
+}
+
+/// The reason the pushed capture ([`pushed_capture`]) fails: its paths miss the measurements.
+const MISSED: &str = "the replayed paths miss the measurements by";
+
+#[test]
+fn every_prediction_from_an_untrusted_world_carries_the_verdict_and_its_reasons() {
+    let dir = tempfile::tempdir().unwrap();
+    let pushed = pushed_capture(dir.path());
+    let f = pushed.to_str().unwrap();
+    let cal = json(&run(&["calibrate", f, "--json"]));
+    assert_eq!(cal["fit_check"]["fits"], false, "{}", cal["fit_check"]);
+    let ratio = cal["fit_check"]["residual_ratio"].as_f64().unwrap();
+    assert!(ratio > 2.0, "a 0.3 m jump over a 0.02 m noise: {ratio}");
+    // compare, one run per strategy: text and JSON.
+    let o = run(&["compare", f]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = stdout(&o);
+    let warning = text.find("UNTRUSTED PREDICTION: the calibrated world failed its checks").expect(&text);
+    assert!(warning < text.find("Updates").unwrap(), "the warning comes before the table: {text}");
+    assert!(text.lines().any(|l| l.starts_with("  - ") && l.contains(MISSED)), "{text}");
+    let line = text.lines().find(|l| l.starts_with("sim-to-real: ")).expect(&text);
+    assert!(line.ends_with("(UNTRUSTED: the calibrated world failed its checks)"), "{line}");
+    let v = json(&run(&["compare", f, "--json"]));
+    assert_eq!((&v["trusted"], &v["calibration"]["trusted"]), (&false.into(), &false.into()), "{v}");
+    let reasons: Vec<&str> =
+        v["calibration"]["reasons"].as_array().unwrap().iter().map(|r| r.as_str().unwrap()).collect();
+    assert!(reasons[0].starts_with(MISSED), "{reasons:?}");
+    assert_eq!(v["calibration"]["residual_ratio"].as_f64(), Some(ratio));
+    assert_eq!(v["calibration"]["verdict"], cal["fit_check"]["verdict"]);
+    // A study: its predicted line is marked; --require-fit exits 5, the prediction printed.
+    let o = run(&["compare", f, "--runs", "2", "--require-fit"]);
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let text = stdout(&o);
+    let line = text.lines().find(|l| l.starts_with("predicted  periodic")).expect(&text);
+    assert!(line.ends_with("(UNTRUSTED: the calibrated world failed its checks)"), "{line}");
+    let o = run(&["compare", f, "--runs", "2", "--json", "--require-fit"]);
+    assert_eq!((o.status.code(), json(&o)["trusted"].as_bool()), (Some(5), Some(false)));
+    // replay --strategy: text, JSON, and the exit code.
+    let cf = dir.path().join("cf.mcap");
+    let args = ["replay", f, "--strategy", "centralized", "--out", cf.to_str().unwrap(), "--force"];
+    let o = run(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(text.starts_with("UNTRUSTED PREDICTION") && text.contains(MISSED), "{text}");
+    let line = text.lines().find(|l| l.starts_with("formation: ")).expect(&text);
+    assert!(line.ends_with("(UNTRUSTED: the calibrated world failed its checks)"), "{line}");
+    let o = run(&[&args[..], &["--json", "--require-fit"]].concat());
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["trusted"], false, "{v}");
+    assert!(v["calibration"]["reasons"][0].as_str().unwrap().starts_with(MISSED), "{v}");
+    // The report: the verdict above the predicted table, every resimulated row marked.
+    let page = dir.path().join("report.html");
+    let o = run(&["report", f, "--out", page.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let html = std::fs::read_to_string(&page).unwrap();
+    let warning = html.find("<b>UNTRUSTED PREDICTION:</b>").expect("the report warns");
+    let table = html.find("<th class=\"l\">captured (periodic)</th>").unwrap();
+    assert!(warning < table && html[warning..table].contains(MISSED));
+    for s in ["periodic", "centralized", "decentralized"] {
+        assert!(html.contains(&format!("<th class=\"l\">{s} resimulated (untrusted)</th>")), "{s}");
+    }
 }

@@ -23,7 +23,7 @@ struct Row {
 
 /// Every verb a row may single out, longest first (so `golden check` is not read as a
 /// shorter name).
-const VERBS: [&str; 6] = ["golden check", "recover", "replay", "record", "diff", "capture"];
+const VERBS: [&str; 7] = ["golden check", "recover", "replay", "record", "diff", "capture", "compare"];
 
 /// The rows of the table under the README's "Exit codes" line.
 fn readme_table() -> Vec<Row> {
@@ -86,7 +86,7 @@ fn the_readme_table_and_help_state_the_same_codes_for_the_same_verbs() {
     let rows = readme_table();
     let codes: Vec<i32> = rows.iter().map(|r| r.code).collect();
     // The codes of cli/src/exit.rs's `Code`, in its order.
-    assert_eq!(codes, [0, 1, 2, 3, 4, 130], "README.md's table");
+    assert_eq!(codes, [0, 1, 2, 3, 4, 5, 130], "README.md's table");
     let help = help_parts();
     assert_eq!(help.iter().map(|h| h.0).collect::<Vec<_>>(), codes, "--help against README.md: {help:?}");
     for (row, (_, text)) in rows.iter().zip(&help) {
@@ -243,6 +243,23 @@ fn check(code: i32, verb: Option<&str>, dir: &Path, same: &Path, other: &Path) {
             expect(&o, 4, &case);
             let info = json(&run(&["info", s(&out), "--json"]));
             assert_eq!(info["complete"], true, "{case}: the recording is valid");
+        }
+        (5, Some(verb @ ("compare" | "replay"))) => {
+            // A field recording whose world fails its checks: with --require-fit, 5, and the
+            // prediction printed, marked; without it, 0.
+            let pushed = pushed_capture(dir);
+            let out = dir.join(format!("{verb}-cf.mcap"));
+            let args: Vec<&str> = match verb {
+                "compare" => vec!["compare", s(&pushed)],
+                _ => vec!["replay", s(&pushed), "--strategy", "centralized", "--out", s(&out), "--force"],
+            };
+            expect(&run(&args), 0, &format!("{case} without --require-fit"));
+            let o = run(&[&args[..], &["--require-fit"]].concat());
+            expect(&o, 5, &case);
+            assert!(
+                stdout(&o).starts_with("UNTRUSTED PREDICTION")
+                    || stdout(&o).contains("\nUNTRUSTED PREDICTION")
+            );
         }
         (130, Some("record")) => {
             // A real-time record of 60 s, stopped by SIGINT as Ctrl-C stops it.

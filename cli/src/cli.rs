@@ -57,6 +57,8 @@ pub(crate) struct StudyArgs {
                   recover: nothing salvaged); 3 finished with data loss (recover: salvaged only part); 4 \
                   devices lost \
                   (capture: every camera or every robot silent for over 3 s; robots stopped, file valid); \
+                  5 untrusted prediction (compare, replay with --require-fit: the world calibrated \
+                  from a field run failed its checks; the prediction is printed, marked); \
                   130 interrupted \
                   (Ctrl-C, SIGTERM, SIGHUP; record: the file is valid but ends early).\n\
                   Start with `formlog compare`; `formlog help VERB` explains each verb, and \
@@ -358,6 +360,10 @@ pub(crate) struct ReplayArgs {
     /// distributions (parametric) or resamples the recorded ones (empirical).
     #[arg(long, value_enum, default_value_t = Noise::Parametric)]
     pub(crate) noise: Noise,
+    /// With a field recording: exit 5 when its calibrated world fails its checks (the
+    /// prediction is printed all the same, marked untrusted with its reasons).
+    #[arg(long)]
+    pub(crate) require_fit: bool,
     /// Overwrite an existing --out file.
     #[arg(long)]
     pub(crate) force: bool,
@@ -517,6 +523,10 @@ pub(crate) struct CompareArgs {
     /// distributions (parametric) or resample the recorded ones (empirical).
     #[arg(long, value_enum, default_value_t = Noise::Parametric)]
     pub(crate) noise: Noise,
+    /// With a field recording: exit 5 when its calibrated world fails its checks (the
+    /// prediction is printed all the same, marked untrusted with its reasons).
+    #[arg(long)]
+    pub(crate) require_fit: bool,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub(crate) json: bool,

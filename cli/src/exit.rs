@@ -19,6 +19,10 @@ pub(crate) enum Code {
     /// A capture ended early because every camera or every robot fell silent for over 3 s:
     /// the robots were sent stops and the recording is valid up to there.
     DevicesLost = 4,
+    /// An untrusted prediction: `compare` or `replay` of a field recording, with
+    /// `--require-fit`, whose calibrated world failed its checks (the prediction is still
+    /// printed, marked untrusted with its reasons).
+    Untrusted = 5,
     /// Stopped by Ctrl-C, SIGTERM or SIGHUP (`record`: the output is valid but ends early;
     /// other verbs remove their unfinished outputs).
     Interrupted = 130,

@@ -2,7 +2,7 @@
 //! `compare FIELD`, `sweep FIELD`). Above both the recordings and the calibration it uses:
 //! a simulated recording's own scenario, or a field recording's world calibrated from it.
 
-use crate::calibrate::{calibrate_source, CalibrationError};
+use crate::calibrate::{calibrate_source, CalibrationError, Verdict};
 use crate::config::{from_table, Config, ConfigError};
 use crate::recording::{LogError, RecordRunError, Source, WorldKind};
 use crate::sim::NoiseModel;
@@ -31,16 +31,25 @@ pub enum ResimulationError {
     NothingToResample(String),
 }
 
+/// What a counterfactual of a field recording knows of the world it was calibrated to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Calibrated {
+    /// The calibration's one line, for the derived recording's provenance.
+    pub summary: String,
+    /// Whether its predictions may be believed, and why not: shown beside every one.
+    pub verdict: Verdict,
+}
+
 /// The configuration of a counterfactual: the recorded one with `overrides` applied; for
 /// a field recording, the recorded one with the world calibrated from it, its noise and
-/// delays drawn as `noise` says (the calibration's one-line summary comes back too, for
-/// the provenance).
+/// delays drawn as `noise` says (with the calibration's one-line summary, for the
+/// provenance, and its verdict, which every prediction from it carries).
 pub fn counterfactual_config(
     path: &Path,
     src: &Source,
     overrides: &[String],
     noise: NoiseModel,
-) -> Result<(Config, Option<String>), ResimulationError> {
+) -> Result<(Config, Option<Calibrated>), ResimulationError> {
     let (base, calibration, empirical) = match src.run.world {
         WorldKind::Simulation if noise == NoiseModel::Empirical => {
             return Err(ResimulationError::NothingToResample(path.display().to_string()))
@@ -53,7 +62,7 @@ pub fn counterfactual_config(
                 Some(e) => format!("{}; {}", c.summary(), e.summary()),
                 None => c.summary(),
             };
-            (c.config.clone(), Some(summary), empirical)
+            (c.config.clone(), Some(Calibrated { summary, verdict: c.fit_check.verdict() }), empirical)
         }
     };
     let table: toml::Table = toml::Table::try_from(&base).expect("config is TOML");

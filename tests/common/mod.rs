@@ -72,6 +72,32 @@ pub fn messages(path: &Path) -> Vec<(String, u64, Vec<u8>)> {
         .collect()
 }
 
+/// The stored field capture (fixtures/calibrate/emulated-periodic.mcap) with robot 2 pushed
+/// by hand: every measurement of it acquired after 1.8 s moved 0.3 m along x. No unicycle
+/// driven by its commands makes that jump, so its calibrated world fails the residual
+/// check, whatever else it fails: a world whose predictions must be marked untrusted.
+pub fn pushed_capture(dir: &Path) -> PathBuf {
+    let stored = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fixtures/calibrate/emulated-periodic.mcap");
+    let out = dir.join("pushed.mcap");
+    let mut pushed = 0;
+    rewrite(
+        &stored,
+        &out,
+        |topic, _, v| {
+            if topic.ends_with("/measurement")
+                && v["robot_id"] == 2
+                && v["acquired_at_ns"].as_u64().unwrap() > 1_800_000_000
+            {
+                v["pose"]["x"] = (v["pose"]["x"].as_f64().unwrap() + 0.3).into();
+                pushed += 1;
+            }
+        },
+        |_, _| true,
+    );
+    assert!(pushed > 100, "robot 2 has measurements after 1.8 s: {pushed}");
+    out
+}
+
 /// Copies a recording record by record with the mcap crate, letting `edit` change any
 /// message (topic, log time, JSON) and `edit_meta` any metadata record (returning false
 /// drops the record).

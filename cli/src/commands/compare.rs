@@ -7,6 +7,7 @@ use crate::exit::{Code, InputError};
 use crate::output::progress_bar;
 use formlog_core::analysis::stats;
 use formlog_core::analysis::RunMetrics;
+use formlog_core::calibrate::Verdict;
 use formlog_core::config::limits::MAX_STUDY_ROBOT_TICKS;
 use formlog_core::sim::{self, Stats, Study};
 use formlog_core::Config;
@@ -23,6 +24,8 @@ struct Plan {
     recorded: Option<(String, Strategy)>,
     /// A field recording's own metrics, which the resimulations predict.
     captured: Option<RunMetrics>,
+    /// A field recording's calibration verdict, shown beside every prediction from it.
+    verdict: Option<Verdict>,
     /// Strategies, runs and radius (0 for a captured run's seed study).
     study: Study,
 }
@@ -34,7 +37,7 @@ pub(crate) fn run(a: CompareArgs) -> anyhow::Result<Code> {
         None => single(&a, &plan)?,
         Some(runs) => study(&a, &plan, runs)?,
     }
-    Ok(Code::Ok)
+    Ok(super::verdict::code(plan.verdict.as_ref(), a.require_fit))
 }
 
 /// The world `compare` runs on: a recording's (its config and seed, so the noise is paired;
@@ -44,6 +47,7 @@ struct World {
     cfg: Config,
     recorded: Option<(String, Strategy)>,
     captured: Option<RunMetrics>,
+    verdict: Option<Verdict>,
 }
 
 fn world(a: &CompareArgs) -> anyhow::Result<World> {
@@ -54,7 +58,7 @@ fn world(a: &CompareArgs) -> anyhow::Result<World> {
             )
             .into());
         }
-        return Ok(World { cfg: load_scenario(&a.scenario)?, recorded: None, captured: None });
+        return Ok(World { cfg: load_scenario(&a.scenario)?, recorded: None, captured: None, verdict: None });
     };
     super::refuse_own_world(file, &a.scenario)?;
     let src = formlog_core::recording::source(file)?;
@@ -64,12 +68,13 @@ fn world(a: &CompareArgs) -> anyhow::Result<World> {
         Some(_) => formlog_core::recording::inspect(file)?.metrics,
         None => None,
     };
-    Ok(World { cfg, recorded: Some((file.display().to_string(), src.strategy)), captured })
+    let verdict = calibration.map(|c| c.verdict);
+    Ok(World { cfg, recorded: Some((file.display().to_string(), src.strategy)), captured, verdict })
 }
 
 /// Every flag checked against the world, before any run.
 fn plan(a: &CompareArgs) -> anyhow::Result<Plan> {
-    let World { cfg, recorded, captured } = world(a)?;
+    let World { cfg, recorded, captured, verdict } = world(a)?;
     let shown = shown_scenario(&cfg, a.scenario.scenario.as_deref());
     let mut study = super::study::plan(&a.study)?;
     if a.plot.is_some() && study.runs.is_some() {
@@ -91,7 +96,7 @@ fn plan(a: &CompareArgs) -> anyhow::Result<Plan> {
         }
         study.radius = 0.0;
     }
-    Ok(Plan { cfg, shown, recorded, captured, study })
+    Ok(Plan { cfg, shown, recorded, captured, verdict, study })
 }
 
 /// One run per strategy on one seed (Table 1), with figures when asked.
@@ -124,7 +129,7 @@ fn gap<'r>(p: &'r Plan, results: &'r [(Strategy, RunMetrics)]) -> Option<(&'r Ru
 
 fn single_value(p: &Plan, results: &[(Strategy, RunMetrics)]) -> anyhow::Result<Value> {
     let mut v = single_json(&p.cfg, results);
-    mark_recording(&mut v, &p.recorded);
+    mark_recording(&mut v, p);
     if let Some((c, resimulated)) = gap(p, results) {
         v["captured"] = serde_json::to_value(c)?;
         v["sim_to_real"] = sim_to_real(c, formation_of(resimulated));
@@ -145,9 +150,10 @@ fn single_text(a: &CompareArgs, p: &Plan, results: &[(Strategy, RunMetrics)]) ->
             "A/B from {file} (recorded with {s}, marked *): each strategy resimulated on {on}{with}\n"
         );
     }
+    out += &verdict_text(p);
     out += &single_table(&p.cfg, &p.shown, results, p.recorded.as_ref().map(|r| r.1));
     if let (Some((c, resimulated)), Some((_, s))) = (gap(p, results), &p.recorded) {
-        out += &format!("{}\n", captured_lines(*s, c, resimulated));
+        out += &format!("{}\n", captured_lines(*s, c, resimulated, p.verdict.as_ref()));
     }
     out
 }
@@ -182,7 +188,7 @@ fn predicted<'r>(
 
 fn study_value(p: &Plan, runs: u64, summary: &[(Strategy, Summary)]) -> anyhow::Result<Value> {
     let mut v = study_json(&p.cfg, runs, p.study.radius, summary);
-    mark_recording(&mut v, &p.recorded);
+    mark_recording(&mut v, p);
     if let Some((_, c, (u, d))) = predicted(p, summary) {
         v["radius_m"] = Value::Null;
         v["varies"] = "seed".into();
@@ -204,10 +210,11 @@ fn study_text(a: &CompareArgs, p: &Plan, runs: u64, summary: &[(Strategy, Summar
         }
         (None, _) => String::new(),
     };
+    out += &verdict_text(p);
     let spread = p.captured.is_none().then_some(p.study.radius);
     out += &study_table(&p.cfg, &p.shown, runs, spread, summary);
     if let Some((s, c, (u, d))) = predicted(p, summary) {
-        out += &format!("{}\n", predicted_lines(s, c, (u, d), runs));
+        out += &format!("{}\n", predicted_lines(s, c, (u, d), runs, p.verdict.as_ref()));
     }
     out
 }
@@ -238,33 +245,46 @@ fn captured_line(s: Strategy, c: &RunMetrics) -> String {
 }
 
 /// The captured run beside the study's mean of its strategy, with the mean's 95 % interval.
-fn predicted_lines(s: Strategy, c: &RunMetrics, (u, d): (Stats, Stats), runs: u64) -> String {
+fn predicted_lines(
+    s: Strategy,
+    c: &RunMetrics,
+    (u, d): (Stats, Stats),
+    runs: u64,
+    verdict: Option<&Verdict>,
+) -> String {
     let half = |st: Stats| stats::mean_half_width(st.std, runs as usize).unwrap_or(f64::INFINITY);
     format!(
-        "{}\npredicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m",
+        "{}\npredicted  {} (mean of {runs} seeds, 95 %): updates {:.1} ± {:.1} · d_RMS {:.3} ± {:.3} m{}",
         captured_line(s, c),
         s.name(),
         u.avg,
         half(u),
         d.avg,
-        half(d)
+        half(d),
+        super::verdict::mark(verdict)
     )
 }
 
 /// The captured run's own row, and the sim-to-real gap of its strategy.
-fn captured_lines(s: Strategy, c: &RunMetrics, resimulated: &RunMetrics) -> String {
+fn captured_lines(
+    s: Strategy,
+    c: &RunMetrics,
+    resimulated: &RunMetrics,
+    verdict: Option<&Verdict>,
+) -> String {
     let v = sim_to_real(c, formation_of(resimulated));
     let shown = |x: &Value| x.as_f64().map_or("–".to_string(), |r| format!("×{r:.2}"));
     let (updates, d_rms_m) = formation_of(resimulated);
     format!(
         "{}\nsim-to-real: {} resimulated on the calibrated world made {updates} updates to the capture's {} ({}) \
-         and d_RMS {d_rms_m:.3} m to its {:.3} m ({}); ×1.00 would be a twin that predicts the capture exactly",
+         and d_RMS {d_rms_m:.3} m to its {:.3} m ({}); ×1.00 would be a twin that predicts the capture exactly{}",
         captured_line(s, c),
         s.name(),
         c.formation.updates,
         shown(&v["updates"]),
         c.formation.d_rms_m,
-        shown(&v["d_rms_m"])
+        shown(&v["d_rms_m"]),
+        super::verdict::mark(verdict)
     )
 }
 
@@ -282,12 +302,23 @@ fn check_study_size(cfg: &Config, runs: u64, strategies: usize) -> anyhow::Resul
     Ok(())
 }
 
-/// Names the recording an A/B comparison was resimulated from, and its own strategy.
-fn mark_recording(v: &mut Value, recorded: &Option<(String, Strategy)>) {
-    if let Some((file, s)) = recorded {
+/// Names the recording an A/B comparison was resimulated from and its own strategy; for
+/// a field recording, the calibration's verdict (`trusted` at the top, and `calibration`
+/// with the reasons).
+fn mark_recording(v: &mut Value, p: &Plan) {
+    if let Some((file, s)) = &p.recorded {
         v["recording"] = file.clone().into();
         v["recorded_strategy"] = s.name().into();
     }
+    if let Some(verdict) = &p.verdict {
+        v["trusted"] = verdict.trusted.into();
+        v["calibration"] = super::verdict::value(verdict);
+    }
+}
+
+/// The verdict's lines for a field recording's table; nothing for a simulated world.
+fn verdict_text(p: &Plan) -> String {
+    p.verdict.as_ref().map(super::verdict::text).unwrap_or_default()
 }
 
 /// The JSON of one run per strategy (the contract of `compare --json`).

@@ -20,6 +20,7 @@ mod report;
 mod scenario;
 mod study;
 mod sweep;
+mod verdict;
 
 use crate::cli::{Cli, Command, ScenarioArgs};
 use crate::exit::{Code, InputError};

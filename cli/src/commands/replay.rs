@@ -86,21 +86,28 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     let (cfg, calibration) =
         formlog_core::resimulate::counterfactual_config(&a.file, &src, &a.overrides, a.noise.into())?;
     let world = if calibration.is_some() { a.noise.calibrated_world() } else { "the recorded world" };
-    let provenance = Provenance { calibration, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
+    let (summary, verdict) = calibration.map(|c| (c.summary, c.verdict)).unzip();
+    let provenance =
+        Provenance { calibration: summary, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
     let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
         .map_err(formlog_core::resimulate::ResimulationError::from)?;
     output.commit(file)?;
     let m = &outcome.metrics;
     if a.json {
-        let v = json!({
+        let mut v = json!({
             "kind": "resimulation", "source": a.file.display().to_string(), "source_strategy": src.run.strategy,
             "strategy": strategy.name(), "overrides": a.overrides, "seed": cfg.run.seed,
             "noise": formlog_core::sim::NoiseModel::from(a.noise).name(), "out": out.display().to_string(),
             "robots": m.robots, "formation": m.formation, "wireless_messages": m.wireless_messages,
         });
+        if let Some(verdict) = &verdict {
+            v["trusted"] = verdict.trusted.into();
+            v["calibration"] = super::verdict::value(verdict);
+        }
         outln!("{}", serde_json::to_string_pretty(&v)?)?;
     } else {
+        out!("{}", verdict.as_ref().map(super::verdict::text).unwrap_or_default())?;
         outln!(
             "resimulation (counterfactual): {} → {strategy} on {world} (seed {}){}; wrote {}",
             src.run.strategy,
@@ -113,11 +120,12 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
             out.display()
         )?;
         outln!(
-            "formation: {} updates, d_RMS {:.3} m, {} wireless messages",
+            "formation: {} updates, d_RMS {:.3} m, {} wireless messages{}",
             m.formation.updates,
             m.formation.d_rms_m,
-            m.wireless_messages
+            m.wireless_messages,
+            super::verdict::mark(verdict.as_ref())
         )?;
     }
-    Ok(Code::Ok)
+    Ok(super::verdict::code(verdict.as_ref(), a.require_fit))
 }

@@ -96,7 +96,47 @@ pub struct FitCheck {
     pub misfits: Vec<String>,
 }
 
+/// What travels with every prediction from a calibrated world: whether it may be
+/// believed, the fit check's verdict, and each reason it may not, so that no prediction
+/// from a world that failed its checks is shown bare.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    /// False when any check failed: the prediction is then marked untrusted.
+    pub trusted: bool,
+    /// The fit check's sentence.
+    pub verdict: String,
+    /// Every failed check in a sentence (empty when trusted).
+    pub reasons: Vec<String>,
+    /// The residual ratio the verdict rests on; `None` when no path was replayed.
+    pub residual_ratio: Option<f64>,
+}
+
 impl FitCheck {
+    /// Every check this fit failed, in a sentence each: the replayed paths' residual, then
+    /// each distribution the samples contradict. Empty exactly when [`FitCheck::fits`].
+    pub fn reasons(&self) -> Vec<String> {
+        let residual = match self.residual_ratio {
+            None => Some("no path could be replayed, so the motion model is unchecked".to_string()),
+            Some(r) if r >= FitCheck::TRUSTED_BELOW => Some(format!(
+                "the replayed paths miss the measurements by {r:.2}× the noise variance (trusted \
+                below {}×): the motion model misses something the robots did",
+                FitCheck::TRUSTED_BELOW
+            )),
+            Some(_) => None,
+        };
+        residual.into_iter().chain(self.misfits.iter().cloned()).collect()
+    }
+
+    /// The verdict a prediction carries.
+    pub fn verdict(&self) -> Verdict {
+        Verdict {
+            trusted: self.fits,
+            verdict: self.verdict.clone(),
+            reasons: self.reasons(),
+            residual_ratio: self.residual_ratio,
+        }
+    }
+
     /// A share of delay samples beyond the fitted uniform's ends (by 5 % of its width)
     /// above this is a tail the model does not have: a uniform has none.
     pub const TAIL_SHARE: f64 = 0.005;
@@ -593,4 +633,30 @@ fn servo_advice(tau_r: f64, p: &Parameter) -> Option<String> {
             hi * 1e3
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(residual_ratio: Option<f64>, misfits: &[&str]) -> FitCheck {
+        let misfits: Vec<String> = misfits.iter().map(|m| m.to_string()).collect();
+        let fits = residual_ratio.is_some_and(|r| r < FitCheck::TRUSTED_BELOW) && misfits.is_empty();
+        FitCheck { residual_ratio, fits, verdict: "v".into(), misfits }
+    }
+
+    #[test]
+    fn a_verdict_gives_a_reason_for_every_failed_check_and_none_when_all_pass() {
+        assert_eq!(check(Some(1.0), &[]).verdict().reasons, Vec::<String>::new());
+        assert!(check(Some(1.0), &[]).verdict().trusted);
+        let v = check(Some(2.5), &["network delays: a tail"]).verdict();
+        assert!(!v.trusted);
+        assert_eq!(v.reasons.len(), 2, "{:?}", v.reasons);
+        assert!(v.reasons[0].starts_with("the replayed paths miss the measurements by 2.50×"), "{v:?}");
+        assert_eq!(v.reasons[1], "network delays: a tail");
+        let v = check(None, &[]).verdict();
+        assert_eq!((v.trusted, v.reasons.len()), (false, 1));
+        // The ratio's threshold is where `fits` puts it: 2 itself fails.
+        assert_eq!(check(Some(FitCheck::TRUSTED_BELOW), &[]).verdict().reasons.len(), 1);
+    }
 }

@@ -5,7 +5,7 @@
 use super::esc;
 use crate::commands::calibrate::display_unit;
 use formlog_core::analysis::RunMetrics;
-use formlog_core::calibrate::{calibrate_source, Calibration};
+use formlog_core::calibrate::{calibrate_source, Calibration, Verdict};
 use formlog_core::recording::Source;
 use formlog_core::Strategy;
 use std::fmt::Write as _;
@@ -31,7 +31,7 @@ pub(crate) fn section(src: &Source, captured: Option<&RunMetrics>) -> anyhow::Re
         h += "</ul>\n";
     }
     if let Some(c) = captured {
-        h += &prediction(src.strategy, c, &predicted);
+        h += &prediction(src.strategy, c, &predicted, &cal.fit_check.verdict());
     }
     Ok(h)
 }
@@ -43,14 +43,20 @@ fn fit(cal: &Calibration) -> String {
         if f.fits { "trusted" } else { "not trusted" },
         esc(&f.verdict)
     );
-    if !f.misfits.is_empty() {
-        h += "<ul>";
-        for m in &f.misfits {
-            let _ = write!(h, "<li>{}</li>", esc(m));
-        }
-        h += "</ul>\n";
-    }
+    h += &reasons(&f.reasons());
     h
+}
+
+/// Each failed check as an item of a list; nothing when none failed.
+fn reasons(reasons: &[String]) -> String {
+    if reasons.is_empty() {
+        return String::new();
+    }
+    let mut h = String::from("<ul>");
+    for r in reasons {
+        let _ = write!(h, "<li>{}</li>", esc(r));
+    }
+    h + "</ul>\n"
 }
 
 fn parameters(cal: &Calibration) -> String {
@@ -81,16 +87,24 @@ fn parameters(cal: &Calibration) -> String {
 }
 
 /// The captured run against each strategy resimulated once on the calibrated world (the
-/// recording's seed), with the sim-to-real ratios for its own strategy.
-fn prediction(own: Strategy, c: &RunMetrics, predicted: &[(Strategy, RunMetrics)]) -> String {
-    let mut h = String::from(
-        "<p>Predicted against captured: each strategy resimulated on the calibrated world (the \
+/// recording's seed), with the sim-to-real ratios for its own strategy; under the
+/// calibration's verdict, which marks the whole table untrusted when a check failed.
+fn prediction(own: Strategy, c: &RunMetrics, predicted: &[(Strategy, RunMetrics)], v: &Verdict) -> String {
+    let mut h = if v.trusted {
+        format!("<p class=\"trusted\">Prediction trusted: {}.</p>\n", esc(&v.verdict))
+    } else {
+        format!(
+            "<p class=\"untrusted\"><b>UNTRUSTED PREDICTION:</b> the calibrated world failed its checks, so \
+             the table below should not be believed:</p>\n{}",
+            reasons(&v.reasons)
+        )
+    };
+    h += "<p>Predicted against captured: each strategy resimulated on the calibrated world (the \
          recording's seed; <code>formlog compare RUN --runs 20</code> gives means with intervals). \
          The captured d<sub>RMS</sub> is of the Centre's estimates: a field run has no true poses.</p>\n\
          <table><tr><th class=\"l\"></th><th>updates</th><th>d<sub>RMS</sub> [m]</th><th>d<sub>L2</sub> \
          [m·√s]</th>\
-         <th>wireless messages</th><th>updates / captured</th><th>d<sub>RMS</sub> / captured</th></tr>",
-    );
+         <th>wireless messages</th><th>updates / captured</th><th>d<sub>RMS</sub> / captured</th></tr>";
     let row = |label: String, m: &RunMetrics, ratios: Option<(f64, f64)>, wireless: String| {
         let shown = |x: f64| if x.is_finite() { format!("{x:.2}") } else { "—".into() };
         let (u, d) = ratios.map_or((String::new(), String::new()), |(u, d)| (shown(u), shown(d)));
@@ -113,7 +127,8 @@ fn prediction(own: Strategy, c: &RunMetrics, predicted: &[(Strategy, RunMetrics)
                 ratio(m.formation.d_rms_m, c.formation.d_rms_m),
             )
         });
-        h += &row(format!("{} resimulated", s.name()), m, ratios, m.wireless_messages.to_string());
+        let label = format!("{} resimulated{}", s.name(), if v.trusted { "" } else { " (untrusted)" });
+        h += &row(label, m, ratios, m.wireless_messages.to_string());
     }
     h + "</table>\n"
 }

@@ -101,7 +101,8 @@ figcaption{color:#555;font-size:13px}pre{background:#f7f7f7;padding:8px;overflow
 .timeline rect{cursor:pointer}.timeline rect:hover{stroke:#000;stroke-width:1}\
 .detail{min-height:120px;white-space:pre-wrap}.legend span{display:inline-block;margin-right:14px}\
 .runs{display:flex;gap:32px;flex-wrap:wrap}.run{flex:1;min-width:420px}\
-.legend i{display:inline-block;width:10px;height:10px;margin-right:4px;vertical-align:middle}";
+.legend i{display:inline-block;width:10px;height:10px;margin-right:4px;vertical-align:middle}\
+p.untrusted{color:#a00;border-left:4px solid #a00;padding-left:8px}";
 
 const SCRIPT: &str = "document.querySelectorAll('svg.timeline').forEach(function(svg){\
 var data=JSON.parse(document.getElementById(svg.dataset.source).textContent);\
