@@ -76,10 +76,10 @@ fn the_stored_capture_calibrates_to_the_stored_world_bit_for_bit() {
         assert_eq!(got, want, "{regenerate}");
     }
     assert_eq!(report, stored_report, "{regenerate}");
-    // One value typed in, bit for bit: the servo's τ as stored (0.20076220923394125 s).
+    // One value typed in, bit for bit: the servo's τ as stored (0.19897231344914623 s).
     assert_eq!(
         parameter(&report, "world.servo_tau")["value"].as_f64().unwrap().to_bits(),
-        0x3FC9_B293_7977_5BBB
+        0x3FC9_77EC_BD89_69E4
     );
 }
 

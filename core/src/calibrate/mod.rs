@@ -603,23 +603,28 @@ fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter
     let check = FitCheck { residual_ratio: Some(s.residual_ratio), fits, verdict, misfits: Vec::new() };
     let method = "least squares of the paths replayed through every command, applied when its ack says \
         (else when it was to apply)";
-    let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| lo > a * 1.01 && hi < b * 0.99;
+    let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| s.converged && lo > a * 1.01 && hi < b * 0.99;
     let gain = if inside(s.gain_interval, servo::GAIN_RANGE) {
         Parameter::fitted("world.gain", (s.gain, s.gain_interval), s.samples, method, "×")
     } else {
-        not_identified("world.gain", kept_gain, "×", "the paths do not bound it")
+        not_identified("world.gain", kept_gain, "×", unbounded(&s))
     };
     let p = if inside(s.interval, (0.002, 2.0)) {
         Parameter::fitted("world.servo_tau", (s.tau, s.interval), s.samples, method, "s")
     } else {
-        not_identified(
-            "world.servo_tau",
-            kept,
-            "s",
-            "the paths do not bound it (few commands, or little motion)",
-        )
+        not_identified("world.servo_tau", kept, "s", unbounded(&s))
     };
     ([p, gain], check)
+}
+
+/// Why the servo fit identifies nothing: a search that did not converge, or a profile
+/// that does not rise far enough inside the range.
+fn unbounded(s: &servo::ServoFit) -> &'static str {
+    if s.converged {
+        "the paths do not bound it (few commands, or little motion)"
+    } else {
+        "the joint search of τ and the gain did not converge"
+    }
 }
 
 fn servo_advice(tau_r: f64, p: &Parameter) -> Option<String> {

@@ -5,7 +5,7 @@
 //! in turn; each interval by the profile of the sum of squares with the other held).
 
 use super::evidence::Evidence;
-use crate::analysis::stats::{profile_interval, CHI2_1_95};
+use crate::analysis::stats::CHI2_1_95;
 use crate::config::Config;
 use crate::sim::devices::Devices;
 
@@ -16,8 +16,13 @@ const TAU_RANGE: (f64, f64) = (0.002, 2.0);
 /// The gains searched: half to one and a half times the command.
 pub const GAIN_RANGE: (f64, f64) = (0.5, 1.5);
 
-/// Rounds of the search in turn (τ, then the gain), before a last search of τ.
-const ROUNDS: usize = 2;
+/// Newton steps of the joint search at most: it converges in a few from its start, and a
+/// search that has not in this many says so rather than loop.
+const MAX_STEPS: usize = 30;
+
+/// The central differences' steps: in log τ (1 %) and in the gain, near the scale of
+/// their intervals, so that the curvature is of the basin and not of rounding.
+const STEP: (f64, f64) = (0.01, 0.002);
 
 /// The servo fit: τ with its 95 % interval, and how well the path fits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +42,10 @@ pub struct ServoFit {
     pub residual_ratio: f64,
     /// Measured positions compared.
     pub samples: usize,
+    /// Newton steps the joint search took before its last step fell below the tolerances.
+    pub steps: usize,
+    /// False when the search stopped at [`MAX_STEPS`] without converging.
+    pub converged: bool,
 }
 
 /// One thing that happens to the replayed robots, in time order.
@@ -54,30 +63,225 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
     if samples == 0 || !events.iter().any(|(_, ev)| matches!(ev, Event::Apply { .. })) {
         return None;
     }
-    let (lo, hi) = (libm::log(TAU_RANGE.0), libm::log(TAU_RANGE.1));
-    let mut gain = 1.0;
-    let mut log_tau: f64;
-    for _ in 0..ROUNDS {
-        log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
-        let by_gain = |g| path_cost(cfg, &events, libm::exp(log_tau), g);
-        gain = golden_minimum(&by_gain, GAIN_RANGE, GAIN_TOLERANCE);
-    }
-    // τ last, at the final gain: each value then minimizes with the other held.
-    log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
-    let c_best = path_cost(cfg, &events, libm::exp(log_tau), gain);
-    // Δ(cost)/σ² is χ²₁ near the optimum: its 95 % quantile bounds the 95 % interval.
-    let limit = c_best + CHI2_1_95 * sigma_xy * sigma_xy;
-    let by_tau = |t: f64| path_cost(cfg, &events, libm::exp(t), gain);
-    let by_gain = |g: f64| path_cost(cfg, &events, libm::exp(log_tau), g);
-    let log_interval = profile_interval(&by_tau, log_tau, (lo, hi), limit);
+    let range = [(libm::log(TAU_RANGE.0), libm::log(TAU_RANGE.1)), GAIN_RANGE];
+    let cost = |x: [f64; 2]| path_cost(cfg, &events, libm::exp(x[0]), x[1]);
+    // A start in the basin: τ over its whole range at the gain 1, then the gain at that τ.
+    let t0 = golden_minimum(&|t| cost([t, 1.0]), range[0], START_TOLERANCE.0);
+    let g0 = golden_minimum(&|g| cost([t0, g]), range[1], START_TOLERANCE.1);
+    let m = joint_minimum(&cost, [t0, g0], range);
+    // Δ(cost)/σ² is χ²₁ near the optimum: its 95 % quantile bounds the 95 % interval of
+    // each parameter where the cost, minimized over the other, rises through it.
+    let rise = CHI2_1_95 * sigma_xy * sigma_xy;
+    let tau = profile_ends(&cost, &m, 0, range, rise);
+    let gain = profile_ends(&cost, &m, 1, range, rise);
     Some(ServoFit {
-        tau: libm::exp(log_tau),
-        interval: (libm::exp(log_interval.0), libm::exp(log_interval.1)),
-        gain,
-        gain_interval: profile_interval(&by_gain, gain, GAIN_RANGE, limit),
-        residual_ratio: c_best / (2.0 * samples as f64) / (sigma_xy * sigma_xy).max(f64::MIN_POSITIVE),
+        tau: libm::exp(m.at[0]),
+        interval: (libm::exp(tau.0), libm::exp(tau.1)),
+        gain: m.at[1],
+        gain_interval: gain,
+        residual_ratio: m.cost / (2.0 * samples as f64) / (sigma_xy * sigma_xy).max(f64::MIN_POSITIVE),
         samples,
+        steps: m.steps,
+        converged: m.converged,
     })
+}
+
+/// The start's tolerances (log τ, gain): only the basin is sought there.
+const START_TOLERANCE: (f64, f64) = (1e-2, 1e-3);
+
+/// The joint minimum of the cost over (log τ, gain), with the curvature there.
+struct Minimum {
+    at: [f64; 2],
+    cost: f64,
+    /// The cost's second derivatives at `at` (central differences).
+    hessian: [[f64; 2]; 2],
+    steps: usize,
+    converged: bool,
+}
+
+/// The gradient and Hessian of `f` at `x` by central differences of [`STEP`] (seven
+/// evaluations, `f(x)` = `fx` given), each step kept inside `range`.
+fn derivatives(
+    f: &dyn Fn([f64; 2]) -> f64,
+    x: [f64; 2],
+    fx: f64,
+    range: [(f64, f64); 2],
+) -> ([f64; 2], [[f64; 2]; 2]) {
+    let h = [STEP.0, STEP.1];
+    let at = |dt: f64, dg: f64| {
+        let p = [x[0] + dt * h[0], x[1] + dg * h[1]];
+        f([p[0].clamp(range[0].0, range[0].1), p[1].clamp(range[1].0, range[1].1)])
+    };
+    let (tp, tm, gp, gm, pp, mm) =
+        (at(1.0, 0.0), at(-1.0, 0.0), at(0.0, 1.0), at(0.0, -1.0), at(1.0, 1.0), at(-1.0, -1.0));
+    let grad = [(tp - tm) / (2.0 * h[0]), (gp - gm) / (2.0 * h[1])];
+    let (htt, hgg) = ((tp - 2.0 * fx + tm) / (h[0] * h[0]), (gp - 2.0 * fx + gm) / (h[1] * h[1]));
+    let htg = (pp + mm - tp - tm - gp - gm + 2.0 * fx) / (2.0 * h[0] * h[1]);
+    (grad, [[htt, htg], [htg, hgg]])
+}
+
+/// Newton steps on both parameters at once from `start`, each halved until it lowers the
+/// cost, until one moves log τ by under [`TAU_TOLERANCE`] and the gain by under
+/// [`GAIN_TOLERANCE`] (or [`MAX_STEPS`]). A search in turn zigzags where τ and the gain
+/// trade against each other; a joint step goes down the valley's floor.
+fn joint_minimum(f: &dyn Fn([f64; 2]) -> f64, start: [f64; 2], range: [(f64, f64); 2]) -> Minimum {
+    let clamp = |x: [f64; 2]| [x[0].clamp(range[0].0, range[0].1), x[1].clamp(range[1].0, range[1].1)];
+    let (mut x, mut fx) = (start, f(start));
+    for steps in 1..=MAX_STEPS {
+        let (grad, h) = derivatives(f, x, fx, range);
+        let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+        // Newton's step where the cost is convex; else down each coordinate's own curvature.
+        let mut d = if h[0][0] > 0.0 && det > 0.0 {
+            [-(h[1][1] * grad[0] - h[0][1] * grad[1]) / det, -(h[0][0] * grad[1] - h[1][0] * grad[0]) / det]
+        } else {
+            [-grad[0] / h[0][0].abs().max(1e-12), -grad[1] / h[1][1].abs().max(1e-12)]
+        };
+        let mut moved = None;
+        for _ in 0..20 {
+            let y = clamp([x[0] + d[0], x[1] + d[1]]);
+            let fy = f(y);
+            if fy <= fx {
+                moved = Some((y, fy));
+                break;
+            }
+            d = [d[0] / 2.0, d[1] / 2.0];
+        }
+        let Some((y, fy)) = moved else {
+            // No step lowers the cost: `x` is the minimum to the differences' resolution.
+            return Minimum { at: x, cost: fx, hessian: h, steps, converged: true };
+        };
+        let small = (y[0] - x[0]).abs() < TAU_TOLERANCE && (y[1] - x[1]).abs() < GAIN_TOLERANCE;
+        (x, fx) = (y, fy);
+        if small {
+            return Minimum { at: x, cost: fx, hessian: h, steps, converged: true };
+        }
+    }
+    let (_, h) = derivatives(f, x, fx, range);
+    Minimum { at: x, cost: fx, hessian: h, steps: MAX_STEPS, converged: false }
+}
+
+/// The 95 % profile interval of parameter `k` (0: log τ, 1: the gain): where the cost,
+/// minimized over the other parameter, rises by `rise` above the minimum `m`, on each
+/// side; an end stays at the range's edge when the profile does not rise that far there.
+/// The quadratic model of the minimum's Hessian gives a first guess of each end and of
+/// the other parameter along the profile; the profile itself is then evaluated there.
+fn profile_ends(
+    f: &dyn Fn([f64; 2]) -> f64,
+    m: &Minimum,
+    k: usize,
+    range: [(f64, f64); 2],
+    rise: f64,
+) -> (f64, f64) {
+    let o = 1 - k;
+    let h = m.hessian;
+    // Along the profile the other moves by −h_ko/h_oo per unit of this one.
+    let slope = if h[o][o] > 0.0 { -h[k][o] / h[o][o] } else { 0.0 };
+    // The profile's curvature, h_kk − h_ko²/h_oo: the quadratic model's guess of each end.
+    let curvature = if h[o][o] > 0.0 { h[k][k] - h[k][o] * h[k][o] / h[o][o] } else { h[k][k] };
+    let width = (range[k].1 - range[k].0) / 4.0;
+    let guess = if curvature > 0.0 { libm::sqrt(2.0 * rise / curvature).min(width) } else { width };
+    let other_half =
+        if h[o][o] > 0.0 { libm::sqrt(2.0 * rise / h[o][o]) } else { (range[o].1 - range[o].0) / 8.0 };
+    let profile = |v: f64| {
+        let mut x = m.at;
+        x[k] = v;
+        let start = (m.at[o] + slope * (v - m.at[k])).clamp(range[o].0, range[o].1);
+        let by_other = |w: f64| {
+            let mut y = x;
+            y[o] = w;
+            f(y)
+        };
+        parabolic_minimum(&by_other, start, other_half, range[o], [TAU_TOLERANCE, GAIN_TOLERANCE][o])
+    };
+    let limit = m.cost + rise;
+    let end =
+        |edge: f64| crossing(&profile, (m.at[k], -rise), guess * (edge - m.at[k]).signum(), edge, limit);
+    (end(range[k].0), end(range[k].1))
+}
+
+/// The least of `f` near `x0` by successive parabolic interpolation: three points `h`
+/// apart, then each parabola's vertex replacing the worst of the three, until a vertex
+/// lies within `tolerance` of the best point (at most eight), all kept in `range`; the
+/// least value seen. Near a minimum the cost is a parabola in either parameter, so two or
+/// three vertices suffice.
+fn parabolic_minimum(f: &dyn Fn(f64) -> f64, x0: f64, h: f64, range: (f64, f64), tolerance: f64) -> f64 {
+    let h = h.max(tolerance);
+    let (a, b) = ((x0 - h).max(range.0), (x0 + h).min(range.1));
+    let mut p = [(a, f(a)), (x0, f(x0)), (b, f(b))];
+    for _ in 0..8 {
+        p.sort_by(|u, v| u.1.total_cmp(&v.1));
+        let [(x, fx), (y, fy), (z, fz)] = p;
+        // The vertex of the parabola through the three points.
+        let (r, q) = ((x - y) * (fx - fz), (x - z) * (fx - fy));
+        let denominator = 2.0 * (r - q);
+        if denominator == 0.0 || !denominator.is_finite() {
+            break;
+        }
+        let vertex = x - ((x - y) * r - (x - z) * q) / denominator;
+        let reach = 4.0 * (y - x).abs().max((z - x).abs());
+        let v = vertex.clamp(x - reach, x + reach).clamp(range.0, range.1);
+        if (v - x).abs() < tolerance {
+            break;
+        }
+        p[2] = (v, f(v));
+    }
+    p.iter().map(|q| q.1).fold(f64::INFINITY, f64::min)
+}
+
+/// Where `profile` rises through `limit` going from `from` (where it is `below` the
+/// limit, a negative number) towards `edge`: first at `from + first`, stepping out by
+/// doubling until above the limit (`edge` when the profile stays below it there), then by
+/// false position (Illinois) to 1 % of the rise, in at most twelve steps.
+fn crossing(
+    profile: &dyn Fn(f64) -> f64,
+    (from, below): (f64, f64),
+    first: f64,
+    edge: f64,
+    limit: f64,
+) -> f64 {
+    if (edge - from).abs() <= f64::EPSILON * edge.abs().max(1.0) {
+        return edge;
+    }
+    let (mut inside, mut f_inside) = (from, below);
+    // Outwards, and never a step of nothing (a rise of 0 guesses 0).
+    let mut step = first.abs().max(1e-9 * (edge - from).abs()) * (edge - from).signum();
+    let (mut outside, mut f_outside) = loop {
+        let at = from + step;
+        let past = (at - edge) * (edge - from).signum() >= 0.0;
+        let at = if past { edge } else { at };
+        let fa = profile(at) - limit;
+        if fa > 0.0 {
+            break (at, fa);
+        }
+        if past {
+            return edge;
+        }
+        (inside, f_inside) = (at, fa);
+        step *= 2.0;
+    };
+    let precision = 0.01 * below.abs();
+    let mut last_side = 0;
+    for _ in 0..12 {
+        let at = outside - f_outside * (outside - inside) / (f_outside - f_inside);
+        let fa = profile(at) - limit;
+        if fa.abs() < precision {
+            return at;
+        }
+        if fa > 0.0 {
+            (outside, f_outside) = (at, fa);
+            if last_side == 1 {
+                f_inside /= 2.0;
+            }
+            last_side = 1;
+        } else {
+            (inside, f_inside) = (at, fa);
+            if last_side == -1 {
+                f_outside /= 2.0;
+            }
+            last_side = -1;
+        }
+    }
+    (inside + outside) / 2.0
 }
 
 /// Every command applied (at the robot's own stamp when acknowledged, else when it was
@@ -174,4 +378,112 @@ fn golden_minimum(f: &dyn Fn(f64) -> f64, (mut a, mut b): (f64, f64), tolerance:
         }
     }
     (a + b) / 2.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibrate::evidence::{Commanded, Seen};
+    use formlog_schemas::{CameraMeasurement, Pose2D, RobotId, VelocityCommand};
+
+    /// A seeded standard normal (splitmix64, then Box–Muller): the test's own noise, not
+    /// the simulation's.
+    struct Normal(u64);
+
+    impl Normal {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        fn next(&mut self) -> f64 {
+            let (u, v) = (1.0 - self.uniform(), self.uniform());
+            libm::sqrt(-2.0 * libm::log(u)) * libm::cos(2.0 * std::f64::consts::PI * v)
+        }
+    }
+
+    /// `seconds` of commands every 10 ms to each robot of field-loopback, as a formation
+    /// controller gives them: a transient that dies out in a few seconds, then a steady
+    /// arc (a phase per robot), driven through the world's robot model with servo `tau`
+    /// and gain `gain`, every robot measured 3 ms after each command with position noise
+    /// `sigma`: the evidence a periodic capture of that world gives (commands applied when
+    /// they were to, no acks). On a steady arc a lag is a rotation the alignment takes, so
+    /// τ rests on the transient, where it trades against the gain.
+    fn evidence(tau: f64, gain: f64, sigma: f64, seconds: u64, seed: u64) -> (Config, Evidence) {
+        let cfg = crate::config::load("field-loopback", &[]).unwrap();
+        let mut truth = cfg.clone();
+        (truth.world.servo_tau, truth.world.gain) = (tau, Some(gain));
+        let mut devices = Devices::new(&truth);
+        let robots = cfg.robots.len();
+        let mut e = Evidence {
+            measurements: vec![Vec::new(); robots],
+            commands: vec![Vec::new(); robots],
+            counts: None,
+        };
+        let mut noise = Normal(seed);
+        let tick = 10_000_000u64;
+        for k in 1..=seconds * 100 {
+            let t = k * tick;
+            devices.advance_to(t);
+            let s = t as f64 * 1e-9;
+            for i in 0..robots {
+                let (phase, fade) = (i as f64, libm::exp(-s / 1.5));
+                let v = 0.3 + 0.4 * fade * libm::cos(2.0 * s + phase);
+                let omega = 0.2 + fade * libm::sin(1.5 * s + phase);
+                devices.apply_command(i, v, omega);
+                let command = VelocityCommand {
+                    robot_id: RobotId::from_index(i),
+                    v,
+                    omega,
+                    effective_at_ns: t,
+                    apply_at_ns: t,
+                    state: Pose2D::default(),
+                    reference: Default::default(),
+                    hold: false,
+                    stop: false,
+                };
+                e.commands[i].push(Commanded { command, ack: None });
+            }
+            let at = t + 3_000_000;
+            devices.advance_to(at);
+            for i in 0..robots {
+                let p = devices.robots()[i].pose;
+                let pose =
+                    Pose2D { x: p.x + sigma * noise.next(), y: p.y + sigma * noise.next(), theta: p.theta };
+                let measurement = CameraMeasurement {
+                    camera_id: 1,
+                    robot_id: RobotId::from_index(i),
+                    request_id: k,
+                    acquired_at_ns: at,
+                    pose,
+                };
+                e.measurements[i].push(Seen { measurement, sent_ns: at, received_ns: at });
+            }
+        }
+        (cfg, e)
+    }
+
+    #[test]
+    fn a_servo_of_300_ms_and_a_gain_of_0_9_are_recovered_inside_their_profile_intervals() {
+        // Twenty seeded captures of 20 s: each 95 % interval must hold the truth in at
+        // least 18 (a fixed-round search in turn stopped at τ ≈ 331 ms, its interval
+        // 327–337 ms, the gain at its own interval's edge).
+        let (mut tau_in, mut gain_in) = (0, 0);
+        for seed in 1..=20 {
+            let (cfg, e) = evidence(0.3, 0.9, 0.01, 20, seed);
+            let f = fit(&cfg, &e, 0.01).unwrap();
+            tau_in += usize::from(f.interval.0 <= 0.3 && 0.3 <= f.interval.1);
+            gain_in += usize::from(f.gain_interval.0 <= 0.9 && 0.9 <= f.gain_interval.1);
+            assert!(f.converged && f.steps < MAX_STEPS, "seed {seed}: {f:?}");
+            // Neither at its interval's edge: the search reached the joint minimum.
+            assert!(f.gain_interval.0 < f.gain && f.gain < f.gain_interval.1, "seed {seed}: {f:?}");
+            assert!(f.interval.0 < f.tau && f.tau < f.interval.1, "seed {seed}: {f:?}");
+            // The model is the truth's: the residual is the noise's alone (±5 %).
+            assert!((f.residual_ratio - 1.0).abs() < 0.05, "seed {seed}: {f:?}");
+        }
+        assert!(tau_in >= 18 && gain_in >= 18, "τ inside in {tau_in} of 20, the gain in {gain_in}");
+    }
 }
