@@ -24,18 +24,23 @@ const TRUTH: [(&str, f64); 7] = [
 
 /// Captures `seconds` of periodic control of field-loopback against the emulated TRUTH.
 fn capture(dir: &Path, seconds: u32) -> std::path::PathBuf {
+    capture_of(dir, seconds, "periodic", &TRUTH)
+}
+
+/// Captures `seconds` of `strategy` on field-loopback against the emulated `truth`.
+fn capture_of(dir: &Path, seconds: u32, strategy: &str, truth: &[(&str, f64)]) -> std::path::PathBuf {
     let mut sets = free_ports();
     sets.push(format!("run.duration={seconds}"));
     let mut world = sets.clone();
-    world.extend(TRUTH.iter().map(|(k, v)| format!("{k}={v}")));
+    world.extend(truth.iter().map(|(k, v)| format!("{k}={v}")));
     let emulator = formlog()
         .args(field_args("emulate", &world, &[]))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let out = dir.join("captured.mcap");
-    let o = run(&field_args("capture", &sets, &["--strategy", "periodic", "--out", out.to_str().unwrap()]));
+    let out = dir.join(format!("captured-{strategy}.mcap"));
+    let o = run(&field_args("capture", &sets, &["--strategy", strategy, "--out", out.to_str().unwrap()]));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(emulator.wait_with_output().unwrap().status.success());
     out
@@ -514,4 +519,30 @@ fn every_prediction_from_an_untrusted_world_carries_the_verdict_and_its_reasons(
     for s in ["periodic", "centralized", "decentralized"] {
         assert!(html.contains(&format!("<th class=\"l\">{s} resimulated (untrusted)</th>")), "{s}");
     }
+}
+
+#[test]
+fn a_self_triggered_capture_gives_its_noise_from_the_replayed_paths() {
+    // The scenario says 0.01 m and 0.02 rad; the world has 0.035 m and 0.07 rad. Its
+    // measurements are seconds apart, too sparse for local fits: the noise must come
+    // from the paths, and differ from the scenario's.
+    let truth = [("world.noise_xy", 0.035), ("world.noise_theta", 0.07), ("world.servo_tau", 0.12)];
+    let dir = tempfile::tempdir().unwrap();
+    let captured = capture_of(dir.path(), 20, "centralized", &truth);
+    let o = run(&["calibrate", captured.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let cal = json(&o);
+    for (key, truth, scenario) in [("world.noise_xy", 0.035, 0.01), ("world.noise_theta", 0.07, 0.02)] {
+        let p = parameter(&cal, key);
+        assert_eq!(p["identified"], true, "{p}");
+        assert!(p["method"].as_str().unwrap().starts_with("residuals of the replayed paths"), "{p}");
+        let (lo, hi) = (p["interval"][0].as_f64().unwrap(), p["interval"][1].as_f64().unwrap());
+        // The 95 % interval, widened by half its width each side (a miss once in thousands
+        // of captures, not once in twenty): it holds the truth, not the scenario's value.
+        let slack = (hi - lo) / 2.0;
+        assert!(lo - slack <= truth && truth <= hi + slack, "{key}: {p}");
+        assert!(scenario < lo - slack, "{key}: {p}");
+    }
+    let ratio = cal["fit_check"]["residual_ratio"].as_f64().unwrap();
+    assert!((0.5..1.5).contains(&ratio), "{}", cal["fit_check"]);
 }

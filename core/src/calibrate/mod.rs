@@ -236,7 +236,7 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
             (cfg.world.network_delay_min, cfg.world.network_delay_max) = (min, Some(max));
         }
     }
-    let Findings { mut parameters, misfits, mut advice } = f;
+    let Findings { mut parameters, mut misfits, mut advice } = f;
     if imported {
         let why = "a bag has no sequence numbers or acks";
         parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
@@ -245,13 +245,28 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         cfg.world.loss = loss.last().expect("world.loss comes last").value;
         parameters.extend(loss);
     }
-    let (noise_xy, noise_theta) = noise(&samples.windows, &cfg);
+    let (mut noise_xy, mut noise_theta) = noise(&samples.windows, &cfg);
+    let mut poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
+    let servo = servo::fit(&cfg, e, noise_xy.identified.then_some(noise_xy.value));
+    // Measurements too sparse for local fits: the noise is what the fitted paths leave.
+    if let Some(n) = servo.and_then(|s| s.noise) {
+        (noise_xy, noise_theta) = path_noise(&n);
+        poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
+        if !n.white() {
+            misfits.push(format!(
+                "the replayed paths' residuals persist from one measurement to the next (serial \
+                 ratio {:.2} over {} pairs, white noise gives 1 ± {:.2}): the motion model misses \
+                 something the robots did, and the noise fitted from them takes it",
+                n.serial,
+                n.pairs,
+                1.0 / libm::sqrt(2.0 * n.pairs.max(1) as f64)
+            ));
+        }
+    }
     cfg.world.noise_xy = noise_xy.value;
     cfg.world.noise_theta = noise_theta.value;
-    let poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
     parameters.extend([noise_xy.clone(), noise_theta]);
     parameters.extend(poses);
-    let servo = servo::fit(&cfg, e, noise_xy.value);
     let ([servo_parameter, gain], mut fit_check) = servo_parameters(servo, &cfg);
     if !misfits.is_empty() {
         fit_check.fits = false;
@@ -517,6 +532,21 @@ fn noise(windows: &[Vec<estimate::Residuals>], cfg: &Config) -> (Parameter, Para
     )
 }
 
+/// The camera noise from the fitted paths' residuals ([`servo::PathNoise`]), for a
+/// capture too sparse for local fits: each σ with its χ² interval on the degrees of
+/// freedom the fit left.
+fn path_noise(n: &servo::PathNoise) -> (Parameter, Parameter) {
+    let method = "residuals of the replayed paths at the fitted servo and gain (measurements too \
+        sparse for local fits), less the degrees of freedom the fit took";
+    let p = |key: &str, sigma: f64, dof: usize, unit| {
+        Parameter::fitted(key, (sigma, stats::sigma_interval(sigma, dof)), dof, method, unit)
+    };
+    (
+        p("world.noise_xy", n.sigma_xy, n.xy_dof, "m"),
+        p("world.noise_theta", n.sigma_theta, n.theta_dof, "rad"),
+    )
+}
+
 fn not_identified(key: &str, kept: f64, unit: &'static str, why: &str) -> Parameter {
     Parameter {
         key: key.into(),
@@ -588,7 +618,14 @@ fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter
         return (p, check);
     };
     let fits = s.residual_ratio < FitCheck::TRUSTED_BELOW;
-    let verdict = if fits {
+    let verdict = if let Some(n) = s.noise {
+        // The ratio is 1 by construction: the check is the residuals' whiteness (a misfit).
+        format!(
+            "the noise is what the replayed paths leave (measurements too sparse for local fits), so \
+             their residual ratio is {:.2} by construction; their serial ratio is {:.2} (white noise: 1)",
+            s.residual_ratio, n.serial
+        )
+    } else if fits {
         format!(
             "the replayed paths fit the measurements (residual {:.2}× the noise variance)",
             s.residual_ratio

@@ -46,18 +46,22 @@ pub struct ServoFit {
     pub steps: usize,
     /// False when the search stopped at [`MAX_STEPS`] without converging.
     pub converged: bool,
+    /// The noise the paths leave, when it was not given.
+    pub noise: Option<PathNoise>,
 }
 
 /// One thing that happens to the replayed robots, in time order.
 #[derive(Debug, Clone, Copy)]
 enum Event {
     Apply { robot: usize, v: f64, omega: f64 },
-    Sample { robot: usize, x: f64, y: f64 },
+    Sample { robot: usize, x: f64, y: f64, theta: f64 },
 }
 
-/// Fits τ for `cfg`'s robots (initial poses already fitted) to the evidence, the position
-/// noise being `sigma_xy`; `None` without a command and a measurement after it.
-pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
+/// Fits τ and the gain for `cfg`'s robots (initial poses already fitted) to the evidence,
+/// the position noise being `sigma_xy`, or when that is `None` (measurements too sparse
+/// for local fits) the noise the fitted paths leave ([`PathNoise`]); `None` without a
+/// command and a measurement after it.
+pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: Option<f64>) -> Option<ServoFit> {
     let events = events(e);
     let samples = events.iter().filter(|(_, ev)| matches!(ev, Event::Sample { .. })).count();
     if samples == 0 || !events.iter().any(|(_, ev)| matches!(ev, Event::Apply { .. })) {
@@ -69,6 +73,11 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
     let t0 = golden_minimum(&|t| cost([t, 1.0]), range[0], START_TOLERANCE.0);
     let g0 = golden_minimum(&|g| cost([t0, g]), range[1], START_TOLERANCE.1);
     let m = joint_minimum(&cost, [t0, g0], range);
+    let noise = match sigma_xy {
+        Some(_) => None,
+        None => Some(path_noise(&paths(cfg, &events, libm::exp(m.at[0]), m.at[1]))),
+    };
+    let sigma_xy = sigma_xy.or(noise.map(|n| n.sigma_xy)).unwrap_or(0.0);
     // Δ(cost)/σ² is χ²₁ near the optimum: its 95 % quantile bounds the 95 % interval of
     // each parameter where the cost, minimized over the other, rises through it.
     let rise = CHI2_1_95 * sigma_xy * sigma_xy;
@@ -83,7 +92,73 @@ pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
         samples,
         steps: m.steps,
         converged: m.converged,
+        noise,
     })
+}
+
+/// The camera noise the fitted paths leave, for a capture whose measurements are too
+/// sparse for local fits (self-triggered control): the aligned residuals pooled, less
+/// the degrees of freedom the fit took, and a check that they are white.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathNoise {
+    /// The position noise per coordinate, m: √(RSS / (2n − 3R − 2)), the alignment taking
+    /// 3 degrees of freedom per robot and τ and the gain 2.
+    pub sigma_xy: f64,
+    /// Its degrees of freedom (2n − 3R − 2).
+    pub xy_dof: usize,
+    /// The heading noise, rad: the measured heading against the replayed one turned by
+    /// the alignment, n degrees of freedom.
+    pub sigma_theta: f64,
+    /// Its degrees of freedom.
+    pub theta_dof: usize,
+    /// The von Neumann ratio of the position residuals in time order, pooled over robots:
+    /// mean squared successive difference over twice the mean square. About 1 when they
+    /// are the camera's white noise; below when the model misses a motion and leaves a
+    /// residual that persists from one measurement to the next.
+    pub serial: f64,
+    /// Successive pairs it rests on: under white noise its standard error is about
+    /// 1/√(2 · pairs).
+    pub pairs: usize,
+}
+
+impl PathNoise {
+    /// How many standard errors below 1 the serial ratio may fall before the residuals
+    /// count as correlated (a false alarm about once in 30 000 captures).
+    pub const SERIAL_Z: f64 = 4.0;
+
+    /// True when the residuals are white enough to be the camera's noise.
+    pub fn white(&self) -> bool {
+        self.pairs == 0 || self.serial >= 1.0 - PathNoise::SERIAL_Z / libm::sqrt(2.0 * self.pairs as f64)
+    }
+}
+
+/// The [`PathNoise`] of `paths` (per robot, in time order) at the fitted τ and gain.
+fn path_noise(paths: &[Vec<Pair>]) -> PathNoise {
+    let (mut rss_xy, mut rss_theta, mut n, mut diffs, mut pairs) = (0.0, 0.0, 0usize, 0.0, 0usize);
+    let robots = paths.iter().filter(|p| !p.is_empty()).count();
+    for robot in paths {
+        let errors = aligned_errors(robot);
+        for (k, e) in errors.iter().enumerate() {
+            rss_xy += e[0] * e[0] + e[1] * e[1];
+            rss_theta += e[2] * e[2];
+            if let Some(prev) = k.checked_sub(1).map(|j| errors[j]) {
+                diffs += (e[0] - prev[0]) * (e[0] - prev[0]) + (e[1] - prev[1]) * (e[1] - prev[1]);
+                pairs += 1;
+            }
+        }
+        n += errors.len();
+    }
+    let xy_dof = (2 * n).saturating_sub(3 * robots + 2).max(1);
+    let serial =
+        if pairs > 0 && rss_xy > 0.0 { (diffs / pairs as f64) / (2.0 * rss_xy / n as f64) } else { 1.0 };
+    PathNoise {
+        sigma_xy: libm::sqrt(rss_xy / xy_dof as f64),
+        xy_dof,
+        sigma_theta: libm::sqrt(rss_theta / n.max(1) as f64),
+        theta_dof: n,
+        serial,
+        pairs,
+    }
 }
 
 /// The start's tolerances (log τ, gain): only the basin is sought there.
@@ -298,42 +373,55 @@ fn events(e: &Evidence) -> Vec<(u64, Event)> {
     for (robot, seen) in e.measurements.iter().enumerate() {
         for s in seen {
             let p = &s.measurement.pose;
-            out.push((s.measurement.acquired_at_ns, Event::Sample { robot, x: p.x, y: p.y }));
+            out.push((s.measurement.acquired_at_ns, Event::Sample { robot, x: p.x, y: p.y, theta: p.theta }));
         }
     }
     out.sort_by_key(|(t, ev)| (*t, matches!(ev, Event::Sample { .. })));
     out
 }
 
-/// The sum of squared position residuals of the paths driven with servo constant `tau`
-/// and actuator gain `gain`,
-/// each robot's path first moved rigidly onto its measurements. A unicycle's path from a
-/// pose off by a rigid motion is the same path moved by it, so an error in the initial pose
-/// (a heading off by 0.01 rad moves a 4 m path by 4 cm) costs nothing and cannot bend τ.
-fn path_cost(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> f64 {
+/// A measured pose beside the replayed one at its instant: (replayed, measured), each
+/// (x, y, θ).
+type Pair = ([f64; 3], [f64; 3]);
+
+/// Each robot's paths driven with servo constant `tau` and actuator gain `gain`: its
+/// replayed pose beside every measurement, in time order.
+fn paths(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> Vec<Vec<Pair>> {
     let mut world = cfg.clone();
     world.world.servo_tau = tau;
     world.world.gain = Some(gain);
     let mut devices = Devices::new(&world);
-    let mut pairs: Vec<Vec<([f64; 2], [f64; 2])>> = vec![Vec::new(); cfg.robots.len()];
+    let mut pairs: Vec<Vec<Pair>> = vec![Vec::new(); cfg.robots.len()];
     for &(t, ev) in events {
         devices.advance_to(t);
         match ev {
             Event::Apply { robot, v, omega } => devices.apply_command(robot, v, omega),
-            Event::Sample { robot, x, y } => {
+            Event::Sample { robot, x, y, theta } => {
                 let p = devices.robots()[robot].pose;
-                pairs[robot].push(([p.x, p.y], [x, y]));
+                pairs[robot].push(([p.x, p.y, p.theta], [x, y, theta]));
             }
         }
     }
-    pairs.iter().map(|p| aligned_residual(p)).sum()
+    pairs
 }
 
-/// The residual sum of squares of `(replayed, measured)` points after the rigid motion
-/// (rotation and translation) that best moves the replayed onto the measured (Kabsch).
-fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
+/// The sum of squared position residuals of the [`paths`] driven with `tau` and `gain`,
+/// each robot's path first moved rigidly onto its measurements. A unicycle's path from a
+/// pose off by a rigid motion is the same path moved by it, so an error in the initial pose
+/// (a heading off by 0.01 rad moves a 4 m path by 4 cm) costs nothing and cannot bend τ.
+fn path_cost(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> f64 {
+    paths(cfg, events, tau, gain)
+        .iter()
+        .map(|p| aligned_errors(p).iter().map(|e| e[0] * e[0] + e[1] * e[1]).sum::<f64>())
+        .sum()
+}
+
+/// The errors (x, y, θ) of the measured against the replayed poses after the rigid motion
+/// (rotation and translation) that best moves the replayed positions onto the measured
+/// (Kabsch); the heading's turned by the same rotation and wrapped.
+fn aligned_errors(pairs: &[Pair]) -> Vec<[f64; 3]> {
     if pairs.is_empty() {
-        return 0.0;
+        return Vec::new();
     }
     let n = pairs.len() as f64;
     let mean =
@@ -345,15 +433,16 @@ fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
         dot += px * qx + py * qy;
         cross += px * qy - py * qx;
     }
-    let (sin, cos) = crate::controller::angle::sin_cos(libm::atan2(cross, dot));
+    let turn = libm::atan2(cross, dot);
+    let (sin, cos) = crate::controller::angle::sin_cos(turn);
     pairs
         .iter()
         .map(|(p, q)| {
             let (px, py) = (p[0] - p0, p[1] - p1);
             let (x, y) = (cos * px - sin * py + q0, sin * px + cos * py + q1);
-            (x - q[0]) * (x - q[0]) + (y - q[1]) * (y - q[1])
+            [q[0] - x, q[1] - y, crate::controller::angle::wrap(q[2] - p[2] - turn)]
         })
-        .sum()
+        .collect()
 }
 
 /// How finely τ (on its log scale: 0.1 %) and the gain are searched: well inside their
@@ -383,6 +472,7 @@ fn golden_minimum(f: &dyn Fn(f64) -> f64, (mut a, mut b): (f64, f64), tolerance:
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::analysis::stats;
     use crate::calibrate::evidence::{Commanded, Seen};
     use formlog_schemas::{CameraMeasurement, Pose2D, RobotId, VelocityCommand};
 
@@ -413,6 +503,19 @@ mod tests {
     /// they were to, no acks). On a steady arc a lag is a rotation the alignment takes, so
     /// τ rests on the transient, where it trades against the gain.
     fn evidence(tau: f64, gain: f64, sigma: f64, seconds: u64, seed: u64) -> (Config, Evidence) {
+        evidence_every(tau, gain, sigma, seconds, seed, |_| true)
+    }
+
+    /// As [`evidence`], measured only at the ticks `k` for which `measured(k)` holds, the
+    /// heading with noise 2σ.
+    fn evidence_every(
+        tau: f64,
+        gain: f64,
+        sigma: f64,
+        seconds: u64,
+        seed: u64,
+        measured: impl Fn(u64) -> bool,
+    ) -> (Config, Evidence) {
         let cfg = crate::config::load("field-loopback", &[]).unwrap();
         let mut truth = cfg.clone();
         (truth.world.servo_tau, truth.world.gain) = (tau, Some(gain));
@@ -448,11 +551,17 @@ mod tests {
                 e.commands[i].push(Commanded { command, ack: None });
             }
             let at = t + 3_000_000;
+            if !measured(k) {
+                continue;
+            }
             devices.advance_to(at);
             for i in 0..robots {
                 let p = devices.robots()[i].pose;
-                let pose =
-                    Pose2D { x: p.x + sigma * noise.next(), y: p.y + sigma * noise.next(), theta: p.theta };
+                let pose = Pose2D {
+                    x: p.x + sigma * noise.next(),
+                    y: p.y + sigma * noise.next(),
+                    theta: p.theta + 2.0 * sigma * noise.next(),
+                };
                 let measurement = CameraMeasurement {
                     camera_id: 1,
                     robot_id: RobotId::from_index(i),
@@ -474,7 +583,7 @@ mod tests {
         let (mut tau_in, mut gain_in) = (0, 0);
         for seed in 1..=20 {
             let (cfg, e) = evidence(0.3, 0.9, 0.01, 20, seed);
-            let f = fit(&cfg, &e, 0.01).unwrap();
+            let f = fit(&cfg, &e, Some(0.01)).unwrap();
             tau_in += usize::from(f.interval.0 <= 0.3 && 0.3 <= f.interval.1);
             gain_in += usize::from(f.gain_interval.0 <= 0.9 && 0.9 <= f.gain_interval.1);
             assert!(f.converged && f.steps < MAX_STEPS, "seed {seed}: {f:?}");
@@ -485,5 +594,43 @@ mod tests {
             assert!((f.residual_ratio - 1.0).abs() < 0.05, "seed {seed}: {f:?}");
         }
         assert!(tau_in >= 18 && gain_in >= 18, "τ inside in {tau_in} of 20, the gain in {gain_in}");
+    }
+
+    /// Self-triggered measurement instants, irregular as a self-triggered Centre requests
+    /// them: every 0.4 s but every seventh, and every 2.7 s besides.
+    fn sparse(k: u64) -> bool {
+        k.is_multiple_of(40) && (k / 40) % 7 != 3 || k % 270 == 13
+    }
+
+    #[test]
+    fn the_noise_of_a_self_triggered_capture_is_what_the_fitted_paths_leave() {
+        // The scenario's noise is 0.01 m; the world's 0.035 m and 0.07 rad. Too sparse for
+        // local fits, the paths alone must give it, each interval holding the truth.
+        for seed in 1..=4 {
+            let (cfg, e) = evidence_every(0.3, 0.9, 0.035, 40, seed, sparse);
+            let samples: usize = e.measurements.iter().map(Vec::len).sum();
+            assert!(samples < 600, "{samples}");
+            let f = fit(&cfg, &e, None).unwrap();
+            let n = f.noise.unwrap();
+            let (lo, hi) = stats::sigma_interval(n.sigma_xy, n.xy_dof);
+            assert!(lo <= 0.035 && 0.035 <= hi, "seed {seed}: {n:?}");
+            let (lo, hi) = stats::sigma_interval(n.sigma_theta, n.theta_dof);
+            assert!(lo <= 0.07 && 0.07 <= hi, "seed {seed}: {n:?}");
+            assert!(n.white(), "seed {seed}: {n:?}");
+        }
+    }
+
+    #[test]
+    fn residuals_a_model_misses_persist_and_are_not_taken_for_noise() {
+        // Robot 2 pushed 0.2 m at 20 s: its residuals keep their sign from one
+        // measurement to the next, so they are no camera's white noise.
+        let (cfg, mut e) = evidence_every(0.3, 0.9, 0.035, 40, 1, sparse);
+        for s in &mut e.measurements[1] {
+            if s.measurement.acquired_at_ns > 20_000_000_000 {
+                s.measurement.pose.x += 0.2;
+            }
+        }
+        let n = fit(&cfg, &e, None).unwrap().noise.unwrap();
+        assert!(!n.white(), "{n:?}");
     }
 }
