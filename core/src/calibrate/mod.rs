@@ -96,7 +96,47 @@ pub struct FitCheck {
     pub misfits: Vec<String>,
 }
 
+/// What travels with every prediction from a calibrated world: whether it may be
+/// believed, the fit check's verdict, and each reason it may not, so that no prediction
+/// from a world that failed its checks is shown bare.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    /// False when any check failed: the prediction is then marked untrusted.
+    pub trusted: bool,
+    /// The fit check's sentence.
+    pub verdict: String,
+    /// Every failed check in a sentence (empty when trusted).
+    pub reasons: Vec<String>,
+    /// The residual ratio the verdict rests on; `None` when no path was replayed.
+    pub residual_ratio: Option<f64>,
+}
+
 impl FitCheck {
+    /// Every check this fit failed, in a sentence each: the replayed paths' residual, then
+    /// each distribution the samples contradict. Empty exactly when [`FitCheck::fits`].
+    pub fn reasons(&self) -> Vec<String> {
+        let residual = match self.residual_ratio {
+            None => Some("no path could be replayed, so the motion model is unchecked".to_string()),
+            Some(r) if r >= FitCheck::TRUSTED_BELOW => Some(format!(
+                "the replayed paths miss the measurements by {r:.2}× the noise variance (trusted \
+                below {}×): the motion model misses something the robots did",
+                FitCheck::TRUSTED_BELOW
+            )),
+            Some(_) => None,
+        };
+        residual.into_iter().chain(self.misfits.iter().cloned()).collect()
+    }
+
+    /// The verdict a prediction carries.
+    pub fn verdict(&self) -> Verdict {
+        Verdict {
+            trusted: self.fits,
+            verdict: self.verdict.clone(),
+            reasons: self.reasons(),
+            residual_ratio: self.residual_ratio,
+        }
+    }
+
     /// A share of delay samples beyond the fitted uniform's ends (by 5 % of its width)
     /// above this is a tail the model does not have: a uniform has none.
     pub const TAIL_SHARE: f64 = 0.005;
@@ -196,7 +236,7 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
             (cfg.world.network_delay_min, cfg.world.network_delay_max) = (min, Some(max));
         }
     }
-    let Findings { mut parameters, misfits, mut advice } = f;
+    let Findings { mut parameters, mut misfits, mut advice } = f;
     if imported {
         let why = "a bag has no sequence numbers or acks";
         parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
@@ -205,13 +245,28 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         cfg.world.loss = loss.last().expect("world.loss comes last").value;
         parameters.extend(loss);
     }
-    let (noise_xy, noise_theta) = noise(&samples.windows, &cfg);
+    let (mut noise_xy, mut noise_theta) = noise(&samples.windows, &cfg);
+    let mut poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
+    let servo = servo::fit(&cfg, e, noise_xy.identified.then_some(noise_xy.value));
+    // Measurements too sparse for local fits: the noise is what the fitted paths leave.
+    if let Some(n) = servo.and_then(|s| s.noise) {
+        (noise_xy, noise_theta) = path_noise(&n);
+        poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
+        if !n.white() {
+            misfits.push(format!(
+                "the replayed paths' residuals persist from one measurement to the next (serial \
+                 ratio {:.2} over {} pairs, white noise gives 1 ± {:.2}): the motion model misses \
+                 something the robots did, and the noise fitted from them takes it",
+                n.serial,
+                n.pairs,
+                1.0 / libm::sqrt(2.0 * n.pairs.max(1) as f64)
+            ));
+        }
+    }
     cfg.world.noise_xy = noise_xy.value;
     cfg.world.noise_theta = noise_theta.value;
-    let poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
     parameters.extend([noise_xy.clone(), noise_theta]);
     parameters.extend(poses);
-    let servo = servo::fit(&cfg, e, noise_xy.value);
     let ([servo_parameter, gain], mut fit_check) = servo_parameters(servo, &cfg);
     if !misfits.is_empty() {
         fit_check.fits = false;
@@ -477,6 +532,21 @@ fn noise(windows: &[Vec<estimate::Residuals>], cfg: &Config) -> (Parameter, Para
     )
 }
 
+/// The camera noise from the fitted paths' residuals ([`servo::PathNoise`]), for a
+/// capture too sparse for local fits: each σ with its χ² interval on the degrees of
+/// freedom the fit left.
+fn path_noise(n: &servo::PathNoise) -> (Parameter, Parameter) {
+    let method = "residuals of the replayed paths at the fitted servo and gain (measurements too \
+        sparse for local fits), less the degrees of freedom the fit took";
+    let p = |key: &str, sigma: f64, dof: usize, unit| {
+        Parameter::fitted(key, (sigma, stats::sigma_interval(sigma, dof)), dof, method, unit)
+    };
+    (
+        p("world.noise_xy", n.sigma_xy, n.xy_dof, "m"),
+        p("world.noise_theta", n.sigma_theta, n.theta_dof, "rad"),
+    )
+}
+
 fn not_identified(key: &str, kept: f64, unit: &'static str, why: &str) -> Parameter {
     Parameter {
         key: key.into(),
@@ -548,7 +618,14 @@ fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter
         return (p, check);
     };
     let fits = s.residual_ratio < FitCheck::TRUSTED_BELOW;
-    let verdict = if fits {
+    let verdict = if let Some(n) = s.noise {
+        // The ratio is 1 by construction: the check is the residuals' whiteness (a misfit).
+        format!(
+            "the noise is what the replayed paths leave (measurements too sparse for local fits), so \
+             their residual ratio is {:.2} by construction; their serial ratio is {:.2} (white noise: 1)",
+            s.residual_ratio, n.serial
+        )
+    } else if fits {
         format!(
             "the replayed paths fit the measurements (residual {:.2}× the noise variance)",
             s.residual_ratio
@@ -563,23 +640,28 @@ fn servo_parameters(servo: Option<servo::ServoFit>, cfg: &Config) -> ([Parameter
     let check = FitCheck { residual_ratio: Some(s.residual_ratio), fits, verdict, misfits: Vec::new() };
     let method = "least squares of the paths replayed through every command, applied when its ack says \
         (else when it was to apply)";
-    let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| lo > a * 1.01 && hi < b * 0.99;
+    let inside = |(lo, hi): (f64, f64), (a, b): (f64, f64)| s.converged && lo > a * 1.01 && hi < b * 0.99;
     let gain = if inside(s.gain_interval, servo::GAIN_RANGE) {
         Parameter::fitted("world.gain", (s.gain, s.gain_interval), s.samples, method, "×")
     } else {
-        not_identified("world.gain", kept_gain, "×", "the paths do not bound it")
+        not_identified("world.gain", kept_gain, "×", unbounded(&s))
     };
     let p = if inside(s.interval, (0.002, 2.0)) {
         Parameter::fitted("world.servo_tau", (s.tau, s.interval), s.samples, method, "s")
     } else {
-        not_identified(
-            "world.servo_tau",
-            kept,
-            "s",
-            "the paths do not bound it (few commands, or little motion)",
-        )
+        not_identified("world.servo_tau", kept, "s", unbounded(&s))
     };
     ([p, gain], check)
+}
+
+/// Why the servo fit identifies nothing: a search that did not converge, or a profile
+/// that does not rise far enough inside the range.
+fn unbounded(s: &servo::ServoFit) -> &'static str {
+    if s.converged {
+        "the paths do not bound it (few commands, or little motion)"
+    } else {
+        "the joint search of τ and the gain did not converge"
+    }
 }
 
 fn servo_advice(tau_r: f64, p: &Parameter) -> Option<String> {
@@ -593,4 +675,30 @@ fn servo_advice(tau_r: f64, p: &Parameter) -> Option<String> {
             hi * 1e3
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(residual_ratio: Option<f64>, misfits: &[&str]) -> FitCheck {
+        let misfits: Vec<String> = misfits.iter().map(|m| m.to_string()).collect();
+        let fits = residual_ratio.is_some_and(|r| r < FitCheck::TRUSTED_BELOW) && misfits.is_empty();
+        FitCheck { residual_ratio, fits, verdict: "v".into(), misfits }
+    }
+
+    #[test]
+    fn a_verdict_gives_a_reason_for_every_failed_check_and_none_when_all_pass() {
+        assert_eq!(check(Some(1.0), &[]).verdict().reasons, Vec::<String>::new());
+        assert!(check(Some(1.0), &[]).verdict().trusted);
+        let v = check(Some(2.5), &["network delays: a tail"]).verdict();
+        assert!(!v.trusted);
+        assert_eq!(v.reasons.len(), 2, "{:?}", v.reasons);
+        assert!(v.reasons[0].starts_with("the replayed paths miss the measurements by 2.50×"), "{v:?}");
+        assert_eq!(v.reasons[1], "network delays: a tail");
+        let v = check(None, &[]).verdict();
+        assert_eq!((v.trusted, v.reasons.len()), (false, 1));
+        // The ratio's threshold is where `fits` puts it: 2 itself fails.
+        assert_eq!(check(Some(FitCheck::TRUSTED_BELOW), &[]).verdict().reasons.len(), 1);
+    }
 }

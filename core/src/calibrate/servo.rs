@@ -5,7 +5,7 @@
 //! in turn; each interval by the profile of the sum of squares with the other held).
 
 use super::evidence::Evidence;
-use crate::analysis::stats::{profile_interval, CHI2_1_95};
+use crate::analysis::stats::CHI2_1_95;
 use crate::config::Config;
 use crate::sim::devices::Devices;
 
@@ -16,8 +16,13 @@ const TAU_RANGE: (f64, f64) = (0.002, 2.0);
 /// The gains searched: half to one and a half times the command.
 pub const GAIN_RANGE: (f64, f64) = (0.5, 1.5);
 
-/// Rounds of the search in turn (τ, then the gain), before a last search of τ.
-const ROUNDS: usize = 2;
+/// Newton steps of the joint search at most: it converges in a few from its start, and a
+/// search that has not in this many says so rather than loop.
+const MAX_STEPS: usize = 30;
+
+/// The central differences' steps: in log τ (1 %) and in the gain, near the scale of
+/// their intervals, so that the curvature is of the basin and not of rounding.
+const STEP: (f64, f64) = (0.01, 0.002);
 
 /// The servo fit: τ with its 95 % interval, and how well the path fits.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,47 +42,321 @@ pub struct ServoFit {
     pub residual_ratio: f64,
     /// Measured positions compared.
     pub samples: usize,
+    /// Newton steps the joint search took before its last step fell below the tolerances.
+    pub steps: usize,
+    /// False when the search stopped at [`MAX_STEPS`] without converging.
+    pub converged: bool,
+    /// The noise the paths leave, when it was not given.
+    pub noise: Option<PathNoise>,
 }
 
 /// One thing that happens to the replayed robots, in time order.
 #[derive(Debug, Clone, Copy)]
 enum Event {
     Apply { robot: usize, v: f64, omega: f64 },
-    Sample { robot: usize, x: f64, y: f64 },
+    Sample { robot: usize, x: f64, y: f64, theta: f64 },
 }
 
-/// Fits τ for `cfg`'s robots (initial poses already fitted) to the evidence, the position
-/// noise being `sigma_xy`; `None` without a command and a measurement after it.
-pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: f64) -> Option<ServoFit> {
+/// Fits τ and the gain for `cfg`'s robots (initial poses already fitted) to the evidence,
+/// the position noise being `sigma_xy`, or when that is `None` (measurements too sparse
+/// for local fits) the noise the fitted paths leave ([`PathNoise`]); `None` without a
+/// command and a measurement after it.
+pub fn fit(cfg: &Config, e: &Evidence, sigma_xy: Option<f64>) -> Option<ServoFit> {
     let events = events(e);
     let samples = events.iter().filter(|(_, ev)| matches!(ev, Event::Sample { .. })).count();
     if samples == 0 || !events.iter().any(|(_, ev)| matches!(ev, Event::Apply { .. })) {
         return None;
     }
-    let (lo, hi) = (libm::log(TAU_RANGE.0), libm::log(TAU_RANGE.1));
-    let mut gain = 1.0;
-    let mut log_tau: f64;
-    for _ in 0..ROUNDS {
-        log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
-        let by_gain = |g| path_cost(cfg, &events, libm::exp(log_tau), g);
-        gain = golden_minimum(&by_gain, GAIN_RANGE, GAIN_TOLERANCE);
-    }
-    // τ last, at the final gain: each value then minimizes with the other held.
-    log_tau = golden_minimum(&|t| path_cost(cfg, &events, libm::exp(t), gain), (lo, hi), TAU_TOLERANCE);
-    let c_best = path_cost(cfg, &events, libm::exp(log_tau), gain);
-    // Δ(cost)/σ² is χ²₁ near the optimum: its 95 % quantile bounds the 95 % interval.
-    let limit = c_best + CHI2_1_95 * sigma_xy * sigma_xy;
-    let by_tau = |t: f64| path_cost(cfg, &events, libm::exp(t), gain);
-    let by_gain = |g: f64| path_cost(cfg, &events, libm::exp(log_tau), g);
-    let log_interval = profile_interval(&by_tau, log_tau, (lo, hi), limit);
+    let range = [(libm::log(TAU_RANGE.0), libm::log(TAU_RANGE.1)), GAIN_RANGE];
+    let cost = |x: [f64; 2]| path_cost(cfg, &events, libm::exp(x[0]), x[1]);
+    // A start in the basin: τ over its whole range at the gain 1, then the gain at that τ.
+    let t0 = golden_minimum(&|t| cost([t, 1.0]), range[0], START_TOLERANCE.0);
+    let g0 = golden_minimum(&|g| cost([t0, g]), range[1], START_TOLERANCE.1);
+    let m = joint_minimum(&cost, [t0, g0], range);
+    let noise = match sigma_xy {
+        Some(_) => None,
+        None => Some(path_noise(&paths(cfg, &events, libm::exp(m.at[0]), m.at[1]))),
+    };
+    let sigma_xy = sigma_xy.or(noise.map(|n| n.sigma_xy)).unwrap_or(0.0);
+    // Δ(cost)/σ² is χ²₁ near the optimum: its 95 % quantile bounds the 95 % interval of
+    // each parameter where the cost, minimized over the other, rises through it.
+    let rise = CHI2_1_95 * sigma_xy * sigma_xy;
+    let tau = profile_ends(&cost, &m, 0, range, rise);
+    let gain = profile_ends(&cost, &m, 1, range, rise);
     Some(ServoFit {
-        tau: libm::exp(log_tau),
-        interval: (libm::exp(log_interval.0), libm::exp(log_interval.1)),
-        gain,
-        gain_interval: profile_interval(&by_gain, gain, GAIN_RANGE, limit),
-        residual_ratio: c_best / (2.0 * samples as f64) / (sigma_xy * sigma_xy).max(f64::MIN_POSITIVE),
+        tau: libm::exp(m.at[0]),
+        interval: (libm::exp(tau.0), libm::exp(tau.1)),
+        gain: m.at[1],
+        gain_interval: gain,
+        residual_ratio: m.cost / (2.0 * samples as f64) / (sigma_xy * sigma_xy).max(f64::MIN_POSITIVE),
         samples,
+        steps: m.steps,
+        converged: m.converged,
+        noise,
     })
+}
+
+/// The camera noise the fitted paths leave, for a capture whose measurements are too
+/// sparse for local fits (self-triggered control): the aligned residuals pooled, less
+/// the degrees of freedom the fit took, and a check that they are white.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathNoise {
+    /// The position noise per coordinate, m: √(RSS / (2n − 3R − 2)), the alignment taking
+    /// 3 degrees of freedom per robot and τ and the gain 2.
+    pub sigma_xy: f64,
+    /// Its degrees of freedom (2n − 3R − 2).
+    pub xy_dof: usize,
+    /// The heading noise, rad: the measured heading against the replayed one turned by
+    /// the alignment, n degrees of freedom.
+    pub sigma_theta: f64,
+    /// Its degrees of freedom.
+    pub theta_dof: usize,
+    /// The von Neumann ratio of the position residuals in time order, pooled over robots:
+    /// mean squared successive difference over twice the mean square. About 1 when they
+    /// are the camera's white noise; below when the model misses a motion and leaves a
+    /// residual that persists from one measurement to the next.
+    pub serial: f64,
+    /// Successive pairs it rests on: under white noise its standard error is about
+    /// 1/√(2 · pairs).
+    pub pairs: usize,
+}
+
+impl PathNoise {
+    /// How many standard errors below 1 the serial ratio may fall before the residuals
+    /// count as correlated (a false alarm about once in 30 000 captures).
+    pub const SERIAL_Z: f64 = 4.0;
+
+    /// True when the residuals are white enough to be the camera's noise.
+    pub fn white(&self) -> bool {
+        self.pairs == 0 || self.serial >= 1.0 - PathNoise::SERIAL_Z / libm::sqrt(2.0 * self.pairs as f64)
+    }
+}
+
+/// The [`PathNoise`] of `paths` (per robot, in time order) at the fitted τ and gain.
+fn path_noise(paths: &[Vec<Pair>]) -> PathNoise {
+    let (mut rss_xy, mut rss_theta, mut n, mut diffs, mut pairs) = (0.0, 0.0, 0usize, 0.0, 0usize);
+    let robots = paths.iter().filter(|p| !p.is_empty()).count();
+    for robot in paths {
+        let errors = aligned_errors(robot);
+        for (k, e) in errors.iter().enumerate() {
+            rss_xy += e[0] * e[0] + e[1] * e[1];
+            rss_theta += e[2] * e[2];
+            if let Some(prev) = k.checked_sub(1).map(|j| errors[j]) {
+                diffs += (e[0] - prev[0]) * (e[0] - prev[0]) + (e[1] - prev[1]) * (e[1] - prev[1]);
+                pairs += 1;
+            }
+        }
+        n += errors.len();
+    }
+    let xy_dof = (2 * n).saturating_sub(3 * robots + 2).max(1);
+    let serial =
+        if pairs > 0 && rss_xy > 0.0 { (diffs / pairs as f64) / (2.0 * rss_xy / n as f64) } else { 1.0 };
+    PathNoise {
+        sigma_xy: libm::sqrt(rss_xy / xy_dof as f64),
+        xy_dof,
+        sigma_theta: libm::sqrt(rss_theta / n.max(1) as f64),
+        theta_dof: n,
+        serial,
+        pairs,
+    }
+}
+
+/// The start's tolerances (log τ, gain): only the basin is sought there.
+const START_TOLERANCE: (f64, f64) = (1e-2, 1e-3);
+
+/// The joint minimum of the cost over (log τ, gain), with the curvature there.
+struct Minimum {
+    at: [f64; 2],
+    cost: f64,
+    /// The cost's second derivatives at `at` (central differences).
+    hessian: [[f64; 2]; 2],
+    steps: usize,
+    converged: bool,
+}
+
+/// The gradient and Hessian of `f` at `x` by central differences of [`STEP`] (seven
+/// evaluations, `f(x)` = `fx` given), each step kept inside `range`.
+fn derivatives(
+    f: &dyn Fn([f64; 2]) -> f64,
+    x: [f64; 2],
+    fx: f64,
+    range: [(f64, f64); 2],
+) -> ([f64; 2], [[f64; 2]; 2]) {
+    let h = [STEP.0, STEP.1];
+    let at = |dt: f64, dg: f64| {
+        let p = [x[0] + dt * h[0], x[1] + dg * h[1]];
+        f([p[0].clamp(range[0].0, range[0].1), p[1].clamp(range[1].0, range[1].1)])
+    };
+    let (tp, tm, gp, gm, pp, mm) =
+        (at(1.0, 0.0), at(-1.0, 0.0), at(0.0, 1.0), at(0.0, -1.0), at(1.0, 1.0), at(-1.0, -1.0));
+    let grad = [(tp - tm) / (2.0 * h[0]), (gp - gm) / (2.0 * h[1])];
+    let (htt, hgg) = ((tp - 2.0 * fx + tm) / (h[0] * h[0]), (gp - 2.0 * fx + gm) / (h[1] * h[1]));
+    let htg = (pp + mm - tp - tm - gp - gm + 2.0 * fx) / (2.0 * h[0] * h[1]);
+    (grad, [[htt, htg], [htg, hgg]])
+}
+
+/// Newton steps on both parameters at once from `start`, each halved until it lowers the
+/// cost, until one moves log τ by under [`TAU_TOLERANCE`] and the gain by under
+/// [`GAIN_TOLERANCE`] (or [`MAX_STEPS`]). A search in turn zigzags where τ and the gain
+/// trade against each other; a joint step goes down the valley's floor.
+fn joint_minimum(f: &dyn Fn([f64; 2]) -> f64, start: [f64; 2], range: [(f64, f64); 2]) -> Minimum {
+    let clamp = |x: [f64; 2]| [x[0].clamp(range[0].0, range[0].1), x[1].clamp(range[1].0, range[1].1)];
+    let (mut x, mut fx) = (start, f(start));
+    for steps in 1..=MAX_STEPS {
+        let (grad, h) = derivatives(f, x, fx, range);
+        let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
+        // Newton's step where the cost is convex; else down each coordinate's own curvature.
+        let mut d = if h[0][0] > 0.0 && det > 0.0 {
+            [-(h[1][1] * grad[0] - h[0][1] * grad[1]) / det, -(h[0][0] * grad[1] - h[1][0] * grad[0]) / det]
+        } else {
+            [-grad[0] / h[0][0].abs().max(1e-12), -grad[1] / h[1][1].abs().max(1e-12)]
+        };
+        let mut moved = None;
+        for _ in 0..20 {
+            let y = clamp([x[0] + d[0], x[1] + d[1]]);
+            let fy = f(y);
+            if fy <= fx {
+                moved = Some((y, fy));
+                break;
+            }
+            d = [d[0] / 2.0, d[1] / 2.0];
+        }
+        let Some((y, fy)) = moved else {
+            // No step lowers the cost: `x` is the minimum to the differences' resolution.
+            return Minimum { at: x, cost: fx, hessian: h, steps, converged: true };
+        };
+        let small = (y[0] - x[0]).abs() < TAU_TOLERANCE && (y[1] - x[1]).abs() < GAIN_TOLERANCE;
+        (x, fx) = (y, fy);
+        if small {
+            return Minimum { at: x, cost: fx, hessian: h, steps, converged: true };
+        }
+    }
+    let (_, h) = derivatives(f, x, fx, range);
+    Minimum { at: x, cost: fx, hessian: h, steps: MAX_STEPS, converged: false }
+}
+
+/// The 95 % profile interval of parameter `k` (0: log τ, 1: the gain): where the cost,
+/// minimized over the other parameter, rises by `rise` above the minimum `m`, on each
+/// side; an end stays at the range's edge when the profile does not rise that far there.
+/// The quadratic model of the minimum's Hessian gives a first guess of each end and of
+/// the other parameter along the profile; the profile itself is then evaluated there.
+fn profile_ends(
+    f: &dyn Fn([f64; 2]) -> f64,
+    m: &Minimum,
+    k: usize,
+    range: [(f64, f64); 2],
+    rise: f64,
+) -> (f64, f64) {
+    let o = 1 - k;
+    let h = m.hessian;
+    // Along the profile the other moves by −h_ko/h_oo per unit of this one.
+    let slope = if h[o][o] > 0.0 { -h[k][o] / h[o][o] } else { 0.0 };
+    // The profile's curvature, h_kk − h_ko²/h_oo: the quadratic model's guess of each end.
+    let curvature = if h[o][o] > 0.0 { h[k][k] - h[k][o] * h[k][o] / h[o][o] } else { h[k][k] };
+    let width = (range[k].1 - range[k].0) / 4.0;
+    let guess = if curvature > 0.0 { libm::sqrt(2.0 * rise / curvature).min(width) } else { width };
+    let other_half =
+        if h[o][o] > 0.0 { libm::sqrt(2.0 * rise / h[o][o]) } else { (range[o].1 - range[o].0) / 8.0 };
+    let profile = |v: f64| {
+        let mut x = m.at;
+        x[k] = v;
+        let start = (m.at[o] + slope * (v - m.at[k])).clamp(range[o].0, range[o].1);
+        let by_other = |w: f64| {
+            let mut y = x;
+            y[o] = w;
+            f(y)
+        };
+        parabolic_minimum(&by_other, start, other_half, range[o], [TAU_TOLERANCE, GAIN_TOLERANCE][o])
+    };
+    let limit = m.cost + rise;
+    let end =
+        |edge: f64| crossing(&profile, (m.at[k], -rise), guess * (edge - m.at[k]).signum(), edge, limit);
+    (end(range[k].0), end(range[k].1))
+}
+
+/// The least of `f` near `x0` by successive parabolic interpolation: three points `h`
+/// apart, then each parabola's vertex replacing the worst of the three, until a vertex
+/// lies within `tolerance` of the best point (at most eight), all kept in `range`; the
+/// least value seen. Near a minimum the cost is a parabola in either parameter, so two or
+/// three vertices suffice.
+fn parabolic_minimum(f: &dyn Fn(f64) -> f64, x0: f64, h: f64, range: (f64, f64), tolerance: f64) -> f64 {
+    let h = h.max(tolerance);
+    let (a, b) = ((x0 - h).max(range.0), (x0 + h).min(range.1));
+    let mut p = [(a, f(a)), (x0, f(x0)), (b, f(b))];
+    for _ in 0..8 {
+        p.sort_by(|u, v| u.1.total_cmp(&v.1));
+        let [(x, fx), (y, fy), (z, fz)] = p;
+        // The vertex of the parabola through the three points.
+        let (r, q) = ((x - y) * (fx - fz), (x - z) * (fx - fy));
+        let denominator = 2.0 * (r - q);
+        if denominator == 0.0 || !denominator.is_finite() {
+            break;
+        }
+        let vertex = x - ((x - y) * r - (x - z) * q) / denominator;
+        let reach = 4.0 * (y - x).abs().max((z - x).abs());
+        let v = vertex.clamp(x - reach, x + reach).clamp(range.0, range.1);
+        if (v - x).abs() < tolerance {
+            break;
+        }
+        p[2] = (v, f(v));
+    }
+    p.iter().map(|q| q.1).fold(f64::INFINITY, f64::min)
+}
+
+/// Where `profile` rises through `limit` going from `from` (where it is `below` the
+/// limit, a negative number) towards `edge`: first at `from + first`, stepping out by
+/// doubling until above the limit (`edge` when the profile stays below it there), then by
+/// false position (Illinois) to 1 % of the rise, in at most twelve steps.
+fn crossing(
+    profile: &dyn Fn(f64) -> f64,
+    (from, below): (f64, f64),
+    first: f64,
+    edge: f64,
+    limit: f64,
+) -> f64 {
+    if (edge - from).abs() <= f64::EPSILON * edge.abs().max(1.0) {
+        return edge;
+    }
+    let (mut inside, mut f_inside) = (from, below);
+    // Outwards, and never a step of nothing (a rise of 0 guesses 0).
+    let mut step = first.abs().max(1e-9 * (edge - from).abs()) * (edge - from).signum();
+    let (mut outside, mut f_outside) = loop {
+        let at = from + step;
+        let past = (at - edge) * (edge - from).signum() >= 0.0;
+        let at = if past { edge } else { at };
+        let fa = profile(at) - limit;
+        if fa > 0.0 {
+            break (at, fa);
+        }
+        if past {
+            return edge;
+        }
+        (inside, f_inside) = (at, fa);
+        step *= 2.0;
+    };
+    let precision = 0.01 * below.abs();
+    let mut last_side = 0;
+    for _ in 0..12 {
+        let at = outside - f_outside * (outside - inside) / (f_outside - f_inside);
+        let fa = profile(at) - limit;
+        if fa.abs() < precision {
+            return at;
+        }
+        if fa > 0.0 {
+            (outside, f_outside) = (at, fa);
+            if last_side == 1 {
+                f_inside /= 2.0;
+            }
+            last_side = 1;
+        } else {
+            (inside, f_inside) = (at, fa);
+            if last_side == -1 {
+                f_outside /= 2.0;
+            }
+            last_side = -1;
+        }
+    }
+    (inside + outside) / 2.0
 }
 
 /// Every command applied (at the robot's own stamp when acknowledged, else when it was
@@ -94,42 +373,55 @@ fn events(e: &Evidence) -> Vec<(u64, Event)> {
     for (robot, seen) in e.measurements.iter().enumerate() {
         for s in seen {
             let p = &s.measurement.pose;
-            out.push((s.measurement.acquired_at_ns, Event::Sample { robot, x: p.x, y: p.y }));
+            out.push((s.measurement.acquired_at_ns, Event::Sample { robot, x: p.x, y: p.y, theta: p.theta }));
         }
     }
     out.sort_by_key(|(t, ev)| (*t, matches!(ev, Event::Sample { .. })));
     out
 }
 
-/// The sum of squared position residuals of the paths driven with servo constant `tau`
-/// and actuator gain `gain`,
-/// each robot's path first moved rigidly onto its measurements. A unicycle's path from a
-/// pose off by a rigid motion is the same path moved by it, so an error in the initial pose
-/// (a heading off by 0.01 rad moves a 4 m path by 4 cm) costs nothing and cannot bend τ.
-fn path_cost(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> f64 {
+/// A measured pose beside the replayed one at its instant: (replayed, measured), each
+/// (x, y, θ).
+type Pair = ([f64; 3], [f64; 3]);
+
+/// Each robot's paths driven with servo constant `tau` and actuator gain `gain`: its
+/// replayed pose beside every measurement, in time order.
+fn paths(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> Vec<Vec<Pair>> {
     let mut world = cfg.clone();
     world.world.servo_tau = tau;
     world.world.gain = Some(gain);
     let mut devices = Devices::new(&world);
-    let mut pairs: Vec<Vec<([f64; 2], [f64; 2])>> = vec![Vec::new(); cfg.robots.len()];
+    let mut pairs: Vec<Vec<Pair>> = vec![Vec::new(); cfg.robots.len()];
     for &(t, ev) in events {
         devices.advance_to(t);
         match ev {
             Event::Apply { robot, v, omega } => devices.apply_command(robot, v, omega),
-            Event::Sample { robot, x, y } => {
+            Event::Sample { robot, x, y, theta } => {
                 let p = devices.robots()[robot].pose;
-                pairs[robot].push(([p.x, p.y], [x, y]));
+                pairs[robot].push(([p.x, p.y, p.theta], [x, y, theta]));
             }
         }
     }
-    pairs.iter().map(|p| aligned_residual(p)).sum()
+    pairs
 }
 
-/// The residual sum of squares of `(replayed, measured)` points after the rigid motion
-/// (rotation and translation) that best moves the replayed onto the measured (Kabsch).
-fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
+/// The sum of squared position residuals of the [`paths`] driven with `tau` and `gain`,
+/// each robot's path first moved rigidly onto its measurements. A unicycle's path from a
+/// pose off by a rigid motion is the same path moved by it, so an error in the initial pose
+/// (a heading off by 0.01 rad moves a 4 m path by 4 cm) costs nothing and cannot bend τ.
+fn path_cost(cfg: &Config, events: &[(u64, Event)], tau: f64, gain: f64) -> f64 {
+    paths(cfg, events, tau, gain)
+        .iter()
+        .map(|p| aligned_errors(p).iter().map(|e| e[0] * e[0] + e[1] * e[1]).sum::<f64>())
+        .sum()
+}
+
+/// The errors (x, y, θ) of the measured against the replayed poses after the rigid motion
+/// (rotation and translation) that best moves the replayed positions onto the measured
+/// (Kabsch); the heading's turned by the same rotation and wrapped.
+fn aligned_errors(pairs: &[Pair]) -> Vec<[f64; 3]> {
     if pairs.is_empty() {
-        return 0.0;
+        return Vec::new();
     }
     let n = pairs.len() as f64;
     let mean =
@@ -141,15 +433,16 @@ fn aligned_residual(pairs: &[([f64; 2], [f64; 2])]) -> f64 {
         dot += px * qx + py * qy;
         cross += px * qy - py * qx;
     }
-    let (sin, cos) = crate::controller::angle::sin_cos(libm::atan2(cross, dot));
+    let turn = libm::atan2(cross, dot);
+    let (sin, cos) = crate::controller::angle::sin_cos(turn);
     pairs
         .iter()
         .map(|(p, q)| {
             let (px, py) = (p[0] - p0, p[1] - p1);
             let (x, y) = (cos * px - sin * py + q0, sin * px + cos * py + q1);
-            (x - q[0]) * (x - q[0]) + (y - q[1]) * (y - q[1])
+            [q[0] - x, q[1] - y, crate::controller::angle::wrap(q[2] - p[2] - turn)]
         })
-        .sum()
+        .collect()
 }
 
 /// How finely τ (on its log scale: 0.1 %) and the gain are searched: well inside their
@@ -174,4 +467,170 @@ fn golden_minimum(f: &dyn Fn(f64) -> f64, (mut a, mut b): (f64, f64), tolerance:
         }
     }
     (a + b) / 2.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::stats;
+    use crate::calibrate::evidence::{Commanded, Seen};
+    use formlog_schemas::{CameraMeasurement, Pose2D, RobotId, VelocityCommand};
+
+    /// A seeded standard normal (splitmix64, then Box–Muller): the test's own noise, not
+    /// the simulation's.
+    struct Normal(u64);
+
+    impl Normal {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        fn next(&mut self) -> f64 {
+            let (u, v) = (1.0 - self.uniform(), self.uniform());
+            libm::sqrt(-2.0 * libm::log(u)) * libm::cos(2.0 * std::f64::consts::PI * v)
+        }
+    }
+
+    /// `seconds` of commands every 10 ms to each robot of field-loopback, as a formation
+    /// controller gives them: a transient that dies out in a few seconds, then a steady
+    /// arc (a phase per robot), driven through the world's robot model with servo `tau`
+    /// and gain `gain`, every robot measured 3 ms after each command with position noise
+    /// `sigma`: the evidence a periodic capture of that world gives (commands applied when
+    /// they were to, no acks). On a steady arc a lag is a rotation the alignment takes, so
+    /// τ rests on the transient, where it trades against the gain.
+    fn evidence(tau: f64, gain: f64, sigma: f64, seconds: u64, seed: u64) -> (Config, Evidence) {
+        evidence_every(tau, gain, sigma, seconds, seed, |_| true)
+    }
+
+    /// As [`evidence`], measured only at the ticks `k` for which `measured(k)` holds, the
+    /// heading with noise 2σ.
+    fn evidence_every(
+        tau: f64,
+        gain: f64,
+        sigma: f64,
+        seconds: u64,
+        seed: u64,
+        measured: impl Fn(u64) -> bool,
+    ) -> (Config, Evidence) {
+        let cfg = crate::config::load("field-loopback", &[]).unwrap();
+        let mut truth = cfg.clone();
+        (truth.world.servo_tau, truth.world.gain) = (tau, Some(gain));
+        let mut devices = Devices::new(&truth);
+        let robots = cfg.robots.len();
+        let mut e = Evidence {
+            measurements: vec![Vec::new(); robots],
+            commands: vec![Vec::new(); robots],
+            counts: None,
+        };
+        let mut noise = Normal(seed);
+        let tick = 10_000_000u64;
+        for k in 1..=seconds * 100 {
+            let t = k * tick;
+            devices.advance_to(t);
+            let s = t as f64 * 1e-9;
+            for i in 0..robots {
+                let (phase, fade) = (i as f64, libm::exp(-s / 1.5));
+                let v = 0.3 + 0.4 * fade * libm::cos(2.0 * s + phase);
+                let omega = 0.2 + fade * libm::sin(1.5 * s + phase);
+                devices.apply_command(i, v, omega);
+                let command = VelocityCommand {
+                    robot_id: RobotId::from_index(i),
+                    v,
+                    omega,
+                    effective_at_ns: t,
+                    apply_at_ns: t,
+                    state: Pose2D::default(),
+                    reference: Default::default(),
+                    hold: false,
+                    stop: false,
+                };
+                e.commands[i].push(Commanded { command, ack: None });
+            }
+            let at = t + 3_000_000;
+            if !measured(k) {
+                continue;
+            }
+            devices.advance_to(at);
+            for i in 0..robots {
+                let p = devices.robots()[i].pose;
+                let pose = Pose2D {
+                    x: p.x + sigma * noise.next(),
+                    y: p.y + sigma * noise.next(),
+                    theta: p.theta + 2.0 * sigma * noise.next(),
+                };
+                let measurement = CameraMeasurement {
+                    camera_id: 1,
+                    robot_id: RobotId::from_index(i),
+                    request_id: k,
+                    acquired_at_ns: at,
+                    pose,
+                };
+                e.measurements[i].push(Seen { measurement, sent_ns: at, received_ns: at });
+            }
+        }
+        (cfg, e)
+    }
+
+    #[test]
+    fn a_servo_of_300_ms_and_a_gain_of_0_9_are_recovered_inside_their_profile_intervals() {
+        // Twenty seeded captures of 20 s: each 95 % interval must hold the truth in at
+        // least 18 (a fixed-round search in turn stopped at τ ≈ 331 ms, its interval
+        // 327–337 ms, the gain at its own interval's edge).
+        let (mut tau_in, mut gain_in) = (0, 0);
+        for seed in 1..=20 {
+            let (cfg, e) = evidence(0.3, 0.9, 0.01, 20, seed);
+            let f = fit(&cfg, &e, Some(0.01)).unwrap();
+            tau_in += usize::from(f.interval.0 <= 0.3 && 0.3 <= f.interval.1);
+            gain_in += usize::from(f.gain_interval.0 <= 0.9 && 0.9 <= f.gain_interval.1);
+            assert!(f.converged && f.steps < MAX_STEPS, "seed {seed}: {f:?}");
+            // Neither at its interval's edge: the search reached the joint minimum.
+            assert!(f.gain_interval.0 < f.gain && f.gain < f.gain_interval.1, "seed {seed}: {f:?}");
+            assert!(f.interval.0 < f.tau && f.tau < f.interval.1, "seed {seed}: {f:?}");
+            // The model is the truth's: the residual is the noise's alone (±5 %).
+            assert!((f.residual_ratio - 1.0).abs() < 0.05, "seed {seed}: {f:?}");
+        }
+        assert!(tau_in >= 18 && gain_in >= 18, "τ inside in {tau_in} of 20, the gain in {gain_in}");
+    }
+
+    /// Self-triggered measurement instants, irregular as a self-triggered Centre requests
+    /// them: every 0.4 s but every seventh, and every 2.7 s besides.
+    fn sparse(k: u64) -> bool {
+        k.is_multiple_of(40) && (k / 40) % 7 != 3 || k % 270 == 13
+    }
+
+    #[test]
+    fn the_noise_of_a_self_triggered_capture_is_what_the_fitted_paths_leave() {
+        // The scenario's noise is 0.01 m; the world's 0.035 m and 0.07 rad. Too sparse for
+        // local fits, the paths alone must give it, each interval holding the truth.
+        for seed in 1..=4 {
+            let (cfg, e) = evidence_every(0.3, 0.9, 0.035, 40, seed, sparse);
+            let samples: usize = e.measurements.iter().map(Vec::len).sum();
+            assert!(samples < 600, "{samples}");
+            let f = fit(&cfg, &e, None).unwrap();
+            let n = f.noise.unwrap();
+            let (lo, hi) = stats::sigma_interval(n.sigma_xy, n.xy_dof);
+            assert!(lo <= 0.035 && 0.035 <= hi, "seed {seed}: {n:?}");
+            let (lo, hi) = stats::sigma_interval(n.sigma_theta, n.theta_dof);
+            assert!(lo <= 0.07 && 0.07 <= hi, "seed {seed}: {n:?}");
+            assert!(n.white(), "seed {seed}: {n:?}");
+        }
+    }
+
+    #[test]
+    fn residuals_a_model_misses_persist_and_are_not_taken_for_noise() {
+        // Robot 2 pushed 0.2 m at 20 s: its residuals keep their sign from one
+        // measurement to the next, so they are no camera's white noise.
+        let (cfg, mut e) = evidence_every(0.3, 0.9, 0.035, 40, 1, sparse);
+        for s in &mut e.measurements[1] {
+            if s.measurement.acquired_at_ns > 20_000_000_000 {
+                s.measurement.pose.x += 0.2;
+            }
+        }
+        let n = fit(&cfg, &e, None).unwrap().noise.unwrap();
+        assert!(!n.white(), "{n:?}");
+    }
 }
