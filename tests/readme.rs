@@ -17,11 +17,16 @@
 //!   `fixtures/` (linked), which the README names. `CI` is unset: `golden bless` refuses it.
 //! - Continuation lines (`\` at the end) make one command; comment lines are left out; the
 //!   GitHub and GitLab YAML is not sh and is not run.
-//! - `formlog capture` and `formlog emulate` (on field-loopback, the only scenario with a
-//!   `[field]` the README uses) get `--set`s moving the Centre and every device to free
-//!   ports, the same for the whole test: field-loopback's fixed ports (17800–17823) may
-//!   be held by another program, or by another run of this test. bench/bare_machine.sh
-//!   runs this test with every one of them held by another process.
+//! - `formlog capture` and `formlog emulate` on field-loopback get `--set`s moving the
+//!   Centre and every device to free ports, the same for the whole test: field-loopback's
+//!   fixed ports (17800–17823) may be held by another program, or by another run of this
+//!   test. bench/bare_machine.sh runs this test with every one of them held by another
+//!   process. On ros2-loopback they get the router moved to a free port instead.
+//! - The ROS 2 live block (the one naming `ros2-loopback`) needs the binary built with the
+//!   `ros2-live` feature, as its `cargo install` line says. Built with it, the block runs
+//!   like any other; built without, the featureless binary must refuse both of its verbs
+//!   in one line that gives that install command (exit 2), and the block is not run.
+//!   `.ci/run` runs this test both ways.
 
 use crate::common;
 use std::fs::File;
@@ -127,17 +132,57 @@ fn step(written: &str) -> Option<Step> {
 
 /// `run` with the `--set`s of `ports` (tests/common `free_ports`) appended, when it is a
 /// capture or an emulation; otherwise `run` as it is.
-fn on_free_ports(run: &str, ports: &[String]) -> String {
+fn on_free_ports(run: &str, ports: &FreePorts) -> String {
     if !(run.starts_with("formlog capture ") || run.starts_with("formlog emulate ")) {
         return run.to_string();
     }
     let scenario = run.split("--scenario ").nth(1).map(|rest| rest.split_whitespace().next().unwrap());
     assert!(
-        matches!(scenario, None | Some("field-loopback")) && !run.contains(['|', ';', '&']),
-        "README.md: `{run}`: the free-port rule knows one command on field-loopback, nothing else"
+        !run.contains(['|', ';', '&']),
+        "README.md: `{run}`: the free-port rule knows one command, not a list"
     );
-    let sets: Vec<String> = ports.iter().map(|p| format!("--set '{p}'")).collect();
+    let sets = match scenario {
+        None | Some("field-loopback") => &ports.udp,
+        Some("ros2-loopback") => &ports.ros2,
+        Some(other) => panic!(
+            "README.md: `{run}`: the free-port rule knows field-loopback and ros2-loopback, not {other}"
+        ),
+    };
+    let sets: Vec<String> = sets.iter().map(|p| format!("--set '{p}'")).collect();
     format!("{run} {}", sets.join(" "))
+}
+
+/// The `--set`s moving each loopback scenario's addresses to free ports.
+struct FreePorts {
+    udp: Vec<String>,
+    ros2: Vec<String>,
+}
+
+impl FreePorts {
+    fn new() -> FreePorts {
+        let router = format!("field.ros2.router=[\"tcp/127.0.0.1:{}\"]", common::free_port());
+        FreePorts { udp: common::free_ports(), ros2: vec![router] }
+    }
+}
+
+/// Whether `block` is the ROS 2 live block (see the rules above).
+fn is_ros2_live(block: &[String]) -> bool {
+    block.iter().any(|c| c.contains("--scenario ros2-loopback"))
+}
+
+/// The featureless binary's answer to the ROS 2 live block: each verb refused in one line
+/// naming the install command.
+#[cfg(not(feature = "ros2-live"))]
+fn ros2_live_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ros2.mcap");
+    let capture = ["capture", "--strategy", "periodic", "--out", out.to_str().unwrap()];
+    for verb in [&["emulate"][..], &capture[..]] {
+        let args = [verb, &["--scenario", "ros2-loopback", "--set", "run.duration=1"]].concat();
+        let err = common::refused(&args);
+        assert!(err.contains("cargo install --path cli --locked --features ros2-live"), "{args:?}: {err}");
+    }
+    assert!(!out.exists(), "the refused capture wrote {}", out.display());
 }
 
 #[test]
@@ -153,7 +198,7 @@ fn captures_and_emulations_run_on_free_ports_covering_every_field_loopback_addre
             fixed.push((format!("field.{kind}.{i}.addr"), d["addr"].as_str().unwrap().to_string()));
         }
     }
-    let ports = common::free_ports();
+    let ports = FreePorts::new();
     let run = on_free_ports("formlog capture --scenario field-loopback --out c.mcap", &ports);
     for (key, addr) in &fixed {
         let set = run.split("--set '").find(|s| s.starts_with(&format!("{key}=")));
@@ -165,6 +210,10 @@ fn captures_and_emulations_run_on_free_ports_covering_every_field_loopback_addre
     }
     assert_eq!(run.matches("--set").count(), fixed.len(), "{run}");
     assert_eq!(on_free_ports("formlog info capture.mcap", &ports), "formlog info capture.mcap");
+    let ros2 = on_free_ports("formlog emulate --scenario ros2-loopback", &ports);
+    let router = ros2.split("tcp/127.0.0.1:").nth(1).expect("the router moved");
+    let port: u16 = router.trim_end_matches(['"', ']', '\'', ' ']).parse().unwrap();
+    assert_ne!(port, 7447, "{ros2}");
 }
 
 #[test]
@@ -284,8 +333,18 @@ fn every_readme_command_runs_as_written_twice_in_one_directory() {
     let blocks = sh_blocks(&readme);
     let mut skipped = Vec::new();
     let mut steps: Vec<Vec<Step>> = Vec::new();
-    let ports = common::free_ports();
+    let ports = FreePorts::new();
+    let mut ros2_live_blocks = 0;
     for block in &blocks {
+        if is_ros2_live(block) {
+            ros2_live_blocks += 1;
+            #[cfg(not(feature = "ros2-live"))]
+            {
+                skipped.extend(block.iter().filter(|c| c.starts_with("cargo install")).cloned());
+                ros2_live_refused();
+                continue;
+            }
+        }
         let mut kept = Vec::new();
         for c in block {
             match step(c) {
@@ -295,8 +354,9 @@ fn every_readme_command_runs_as_written_twice_in_one_directory() {
         }
         steps.push(kept);
     }
-    // The test command and the install, nothing more (see the rules above).
-    assert_eq!(skipped.len(), 2, "skipped: {skipped:?}");
+    // The test command and the two installs, nothing more (see the rules above).
+    assert_eq!(ros2_live_blocks, 1, "README.md: one ROS 2 live block");
+    assert_eq!(skipped.len(), 3, "skipped: {skipped:?}");
     assert!(
         steps.iter().map(Vec::len).sum::<usize>() >= 30,
         "README.md's commands were not found: {blocks:?}"

@@ -81,15 +81,19 @@ fn emulate_and_capture_on_ros2_loopback_re_execute_for_every_strategy() {
 fn a_capture_with_no_router_says_so_in_one_line_exits_2_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cap.mcap");
+    let started = common::now();
     let o = formlog()
         .args(["capture", "--scenario", "ros2-loopback", "--set", &router_on(free_port())])
-        .args(["--strategy", "centralized", "--out", out.to_str().unwrap()])
+        .args(["--strategy", "centralized", "--out", out.to_str().unwrap(), "--wait", "1"])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let err = stderr(&o);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("no zenoh router") && err.contains("tcp/127.0.0.1:"), "{err}");
+    assert!(err.contains("no zenoh router within --wait 1 s") && err.contains("tcp/127.0.0.1:"), "{err}");
+    // It kept trying for the whole wait (a router coming up late is joined), not longer.
+    let took = started.elapsed();
+    assert!(took >= Duration::from_secs(1) && took < Duration::from_secs(10), "{took:?}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing left behind");
 }
 

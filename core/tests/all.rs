@@ -14,6 +14,7 @@ mod loss;
 mod one_engine;
 mod reexecution;
 mod ros2_world;
+mod support;
 mod system;
 mod tap;
 

@@ -3,38 +3,23 @@
 //! wall clock — so late ticks, silent devices, stops and rejected datagrams are tested
 //! deterministically.
 
-use formlog_core::config::{self, Config};
+use crate::support::{scenario_with, Log, MS, UNIX};
+use formlog_core::config::Config;
 use formlog_core::field::Emulator;
 use formlog_core::field::InMemory;
 use formlog_core::field::Link;
 use formlog_core::field::WireClock;
 use formlog_core::field::{await_devices, capture as run_capture, probe_clocks, Capture};
 use formlog_core::runtime::{Metered, Runtime, StopToken, VirtualClock};
+use formlog_core::Sink;
 use formlog_core::Strategy;
-use formlog_core::{Sink, SinkError};
 use formlog_schemas::{InputKind, Message};
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-const MS: u64 = 1_000_000;
-/// Unix time of the run's t = 0 (every clock synchronized to it).
-const UNIX: u64 = 1_800_000_000_000_000_000;
-
-/// Every message with its log and publish times.
-#[derive(Default)]
-struct Log(Vec<(u64, u64, Message)>);
-
-impl Sink for Log {
-    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
-        self.0.push((log, publish, m.clone()));
-        Ok(())
-    }
-}
-
 fn scenario(sets: &[&str]) -> Config {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    config::load("field-loopback", &sets).unwrap()
+    scenario_with("field-loopback", sets)
 }
 
 /// The emulated devices of `cfg` behind an in-memory link; `script` adds stalls,

@@ -4,7 +4,8 @@
 //! vanishes, a second publisher, a wrong type hash and a lost router are tested
 //! deterministically.
 
-use formlog_core::config::{self, Config};
+use crate::support::{scenario_with, Log, MS, UNIX};
+use formlog_core::config::Config;
 use formlog_core::field::ros2::names::{
     self, data_key, dds_type, Attachment, Entity, EntityKind, Qos, TopicInfo,
 };
@@ -14,27 +15,12 @@ use formlog_core::recording::{reexecute, source, RunEnd, RunInfo, Session, Sessi
 use formlog_core::ros2::live::{encode_pose_stamped, type_hash};
 use formlog_core::runtime::{Clock, Metered, Runtime, StopToken, VirtualClock};
 use formlog_core::schemas::{Message, Pose2D};
-use formlog_core::{NullSink, Sink, SinkError, Strategy};
+use formlog_core::{NullSink, Sink, Strategy};
 use std::sync::Arc;
 use std::time::Duration;
 
-const MS: u64 = 1_000_000;
-/// Unix time of the run's t = 0 (every clock synchronized to it).
-const UNIX: u64 = 1_800_000_000_000_000_000;
-
-#[derive(Default)]
-struct Log(Vec<(u64, u64, Message)>);
-
-impl Sink for Log {
-    fn record(&mut self, log: u64, publish: u64, m: &Message) -> Result<(), SinkError> {
-        self.0.push((log, publish, m.clone()));
-        Ok(())
-    }
-}
-
 fn scenario(sets: &[&str]) -> Config {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    config::load("ros2-loopback", &sets).unwrap()
+    scenario_with("ros2-loopback", sets)
 }
 
 /// The lab of `cfg` in memory behind the Centre's link, with `script` applied.

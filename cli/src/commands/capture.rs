@@ -117,12 +117,23 @@ fn connect_ros2(p: &Plan, stop: &StopToken) -> anyhow::Result<Devices> {
     let rebased = std::sync::Arc::new(Rebased::new(centre));
     let clock: std::sync::Arc<dyn formlog_core::runtime::Clock> = rebased.clone();
     let file = (!ros2.zenoh_config.is_empty()).then_some(ros2.zenoh_config.as_str());
-    let bus = ZenohBus::open(Role::Client, &ros2.router, file, clock.clone()).map_err(|e| {
-        InputError(format!(
-            "field.ros2.router = {:?}: no zenoh router: {e} (start rmw_zenohd, or `formlog emulate --scenario ros2-loopback`)",
-            ros2.router
-        ))
-    })?;
+    // The router may be coming up as the capture starts (the emulator started just
+    // before): joining is retried within the same --wait as the graph.
+    let wait_ns = p.wait.as_nanos() as u64;
+    let bus = loop {
+        match ZenohBus::open(Role::Client, &ros2.router, file, clock.clone()) {
+            Ok(bus) => break bus,
+            Err(e) if clock.now_ns() >= wait_ns || stop.is_requested() => {
+                return Err(InputError(format!(
+                    "field.ros2.router = {:?}: no zenoh router within --wait {} s: {e} (start rmw_zenohd, or `formlog emulate --scenario ros2-loopback`)",
+                    ros2.router,
+                    p.wait.as_secs_f64()
+                ))
+                .into())
+            }
+            Err(_) => std::thread::sleep(std::time::Duration::from_millis(200)),
+        }
+    };
     let mut link = Ros2Link::open(ros2, Box::new(bus), clock, origin)?;
     eprintln!(
         "formlog: waiting up to {} s for the ROS 2 graph of {} robots (domain {}, router {})",

@@ -104,14 +104,16 @@ fn run_ros2(a: &EmulateArgs, cfg: &Config, wait_ns: u64) -> anyhow::Result<Code>
         t.finish(clock.now_ns(), interrupted)?;
     }
     eprintln!(
-        "emulated {} robots on ROS 2 for {:.1} s ({}): {} frames, {} poses published ({} lost on the channel), {} commands applied",
+        "emulated {} robots on ROS 2 for {:.1} s ({}): {} frames, {} poses published ({} lost on the channel), {} commands applied (from the Centre's send: p50 {:.3} ms, p99 {:.3} ms)",
         cfg.robots.len(),
         clock.now_ns() as f64 * 1e-9,
         if interrupted { "interrupted" } else { "the Centre left" },
         stats.frames,
         stats.poses,
         stats.lost,
-        stats.commands
+        stats.commands,
+        stats.command_delay_ns.p50 as f64 * 1e-6,
+        stats.command_delay_ns.p99 as f64 * 1e-6
     );
     if a.json {
         let json = serde_json::json!({ "ending": if interrupted { "interrupted" } else { "centre_left" }, "end_ns": clock.now_ns(), "stats": stats });

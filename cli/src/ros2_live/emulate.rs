@@ -67,7 +67,7 @@ pub(crate) fn run(
     loop {
         let now = clock.now_ns();
         if stop.is_requested() {
-            return Ok(Some((true, lab.stats.clone())));
+            return Ok(Some((true, lab.stats())));
         }
         if !lab.centre_seen() && now >= wait_ns {
             return Ok(None);
@@ -75,7 +75,7 @@ pub(crate) fn run(
         lab.poll(now, &mut bus, truth)?;
         if lab.finished(now) {
             let _ = a;
-            return Ok(Some((false, lab.stats.clone())));
+            return Ok(Some((false, lab.stats())));
         }
         let wait =
             Duration::from_nanos(lab.next_deadline_ns().saturating_sub(now)).min(Duration::from_millis(20));

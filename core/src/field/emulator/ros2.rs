@@ -11,6 +11,7 @@
 use super::truth::Truth;
 use crate::config::field::{CommandType, PoseSource};
 use crate::config::Config;
+use crate::field::live::Lateness;
 use crate::field::ros2::bus::{Bus, BusError, BusEvent};
 use crate::field::ros2::names::{self, data_key, dds_type, Attachment, Entity, EntityKind, Qos, TopicInfo};
 use crate::ros2::live::{decode_request, decode_twist, encode_pose_stamped, encode_tf, type_hash};
@@ -18,6 +19,7 @@ use crate::ros2::FORMLOG_MSGS;
 use crate::sim::devices::Devices;
 use crate::sim::engine::{self, Engine, Kind};
 use crate::sink::{Sink, SinkError};
+use formlog_schemas::end::LatenessSummary;
 use formlog_schemas::{topics, NetworkMessageKind, Pose2D, RobotId};
 
 /// A streaming camera's frame period, ns: 30 frames a second.
@@ -83,6 +85,10 @@ pub struct LabStats {
     pub commands: u64,
     /// Samples that did not decode as their topic's type.
     pub undecodable: u64,
+    /// How long each command took from the Centre's send (its attachment's source time)
+    /// to the lab's take, ns: the outbound leg of the transport, which bench/ros2_live.sh
+    /// sets beside UDP's. `ticks` counts the commands timed.
+    pub command_delay_ns: LatenessSummary,
 }
 
 /// The emulated lab.
@@ -99,8 +105,9 @@ pub struct Ros2Lab {
     end_ns: u64,
     /// A robot (id) that vanishes at `vanish_at_ns`, and a camera stall.
     faults: crate::config::field::FaultsConfig,
-    /// What happened so far.
-    pub stats: LabStats,
+    /// What happened so far (the command delays apart: see [`Ros2Lab::stats`]).
+    stats: LabStats,
+    command_delays: Lateness,
 }
 
 impl Ros2Lab {
@@ -189,6 +196,7 @@ impl Ros2Lab {
             end_ns: cfg.duration_ns() + END_MARGIN_NS,
             faults: field.faults.clone(),
             stats: LabStats::default(),
+            command_delays: Lateness::default(),
         })
     }
 
@@ -293,7 +301,10 @@ impl Ros2Lab {
                 self.request(&payload);
                 Ok(())
             }
-            BusEvent::Sample { subscription, payload, .. } => self.command(subscription, &payload, truth),
+            BusEvent::Sample { subscription, payload, attachment, .. } => {
+                self.time_command(attachment.as_deref());
+                self.command(subscription, &payload, truth)
+            }
             BusEvent::Token { token, alive, .. } => {
                 self.centre_node_event(&token, alive);
                 Ok(())
@@ -349,6 +360,20 @@ impl Ros2Lab {
         let pose = self.engine.devices().robots()[index].pose;
         let stop = v == 0.0 && omega == 0.0;
         self.truth.command(index, (v, omega), pose, (self.now, self.now, self.now), stop, truth)
+    }
+
+    /// Times a command from its attachment's source time (both clocks are this machine's
+    /// Unix time on loopback).
+    fn time_command(&mut self, attachment: Option<&[u8]>) {
+        if let Some(a) = attachment.and_then(Attachment::decode) {
+            let taken_unix = self.origin_unix_ns.saturating_add(self.now);
+            self.command_delays.push(taken_unix.saturating_sub(a.source_unix_ns.max(0) as u64));
+        }
+    }
+
+    /// What the lab did so far.
+    pub fn stats(&self) -> LabStats {
+        LabStats { command_delay_ns: self.command_delays.summary(), ..self.stats.clone() }
     }
 
     /// Whether the Centre's node has been seen on the graph.

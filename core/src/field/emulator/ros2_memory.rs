@@ -239,7 +239,7 @@ impl Ros2InMemory {
 
     /// What the lab did.
     pub fn lab_stats(&self) -> Option<super::LabStats> {
-        self.lab.as_ref().map(|l| l.stats.clone())
+        self.lab.as_ref().map(|l| l.stats())
     }
 
     fn run_script(&mut self, now: u64) {
