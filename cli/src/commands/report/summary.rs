@@ -25,33 +25,36 @@ pub(super) fn summary(runs: &[Named]) -> Option<String> {
     Some(format!("{} (one run each: no interval; `formlog compare --runs N` gives one)", lines.join(" ")))
 }
 
-/// `b` against `a`: the verdict, then each figure with both values and the change.
-fn against(a: &Named, b: &Named) -> String {
-    let (fa, fb) = (&a.metrics.formation, &b.metrics.formation);
-    let updates = change(fb.updates as f64, fa.updates as f64);
-    let d_rms = change(fb.d_rms_m, fa.d_rms_m);
-    let who = |n: &Named| format!("{} ({})", n.name, n.strategy);
-    let verdict = match (updates.signum(), d_rms.signum()) {
-        (u, d) if u <= 0.0 && d <= 0.0 && (u < 0.0 || d < 0.0) => {
-            format!("{} did better than {}:", who(b), who(a))
-        }
-        (u, d) if u >= 0.0 && d >= 0.0 && (u > 0.0 || d > 0.0) => {
-            format!("{} did better than {}:", who(a), who(b))
-        }
-        (0.0, 0.0) => format!("{} and {} did the same:", who(b), who(a)),
-        _ => format!("{} against {}, a trade-off:", who(b), who(a)),
+/// `b` against `a`: the verdict, then each figure of the line's subject (the better run,
+/// or `b` when neither is) with both values and the change from the other's.
+fn against<'a>(a: &'a Named<'a>, b: &'a Named<'a>) -> String {
+    let signs = |x: &Named, y: &Named| {
+        let (fx, fy) = (&x.metrics.formation, &y.metrics.formation);
+        (change(fx.updates as f64, fy.updates as f64).signum(), change(fx.d_rms_m, fy.d_rms_m).signum())
     };
-    let d_rms_phrase = match relative(d_rms, "lower", "higher") {
+    let who = |n: &Named| format!("{} ({})", n.name, n.strategy);
+    let better = |(u, d): (f64, f64)| u <= 0.0 && d <= 0.0 && (u < 0.0 || d < 0.0);
+    let (subject, other) = if better(signs(a, b)) { (a, b) } else { (b, a) };
+    let verdict = if better(signs(subject, other)) {
+        format!("{} did better than {}:", who(subject), who(other))
+    } else if signs(subject, other) == (0.0, 0.0) {
+        format!("{} and {} did the same:", who(subject), who(other))
+    } else {
+        format!("{} against {}, a trade-off:", who(subject), who(other))
+    };
+    let (fs, fo) = (&subject.metrics.formation, &other.metrics.formation);
+    let updates = change(fs.updates as f64, fo.updates as f64);
+    let d_rms_phrase = match relative(change(fs.d_rms_m, fo.d_rms_m), "lower", "higher") {
         None => "the same d_RMS".to_string(),
         Some(by) => format!("a d_RMS {by}"),
     };
     format!(
         "{verdict} {} formation updates ({} against {}) and {d_rms_phrase} ({:.3} m against {:.3} m).",
         relative(updates, "fewer", "more").unwrap_or_else(|| "the same number of".into()),
-        fb.updates,
-        fa.updates,
-        fb.d_rms_m,
-        fa.d_rms_m
+        fs.updates,
+        fo.updates,
+        fs.d_rms_m,
+        fo.d_rms_m
     )
 }
 
@@ -104,7 +107,14 @@ mod tests {
             "{s}"
         );
         let s = summary(&[named("b.mcap", "centralized", &b), named("a.mcap", "periodic", &a)]).unwrap();
-        assert!(s.starts_with("b.mcap (centralized) did better than a.mcap (periodic): 300.0 % more"), "{s}");
+        // The better run listed first: the same line, its figures still the better run's.
+        assert!(
+            s.starts_with(
+                "b.mcap (centralized) did better than a.mcap (periodic): 75.0 % fewer formation updates \
+                 (50 against 200) and a d_RMS 20.0 % lower"
+            ),
+            "{s}"
+        );
         let c = metrics(25, 0.6);
         let s = summary(&[named("a.mcap", "periodic", &a), named("c.mcap", "x", &c)]).unwrap();
         assert!(s.starts_with("c.mcap (x) against a.mcap (periodic), a trade-off: 87.5 % fewer"), "{s}");
