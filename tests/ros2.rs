@@ -422,6 +422,77 @@ fn a_simulated_run_decodes_with_rosbags_to_the_recordings_values() {
     assert_eq!(cmd["msgtype"], "geometry_msgs/msg/TwistStamped");
 }
 
+/// Humble's rosbag2 (its humble branch: `metadata_io.cpp` encodes a bag's metadata, and
+/// `rosbag2_transport/qos.cpp` a QoS profile) writes version 5: these keys and no others,
+/// each topic's profiles one YAML string with rmw's numbered policies.
+const HUMBLE_KEYS: [&str; 10] = [
+    "compression_format",
+    "compression_mode",
+    "duration",
+    "files",
+    "message_count",
+    "relative_file_paths",
+    "starting_time",
+    "storage_identifier",
+    "topics_with_message_count",
+    "version",
+];
+
+#[test]
+fn a_humble_export_is_what_humbles_rosbag2_reads_with_the_same_messages() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = record(dir.path(), "run.mcap", &["--strategy", "centralized", "--set", "run.duration=2"]);
+    let jazzy = rosbags_read(&{
+        export(&rec, &dir.path().join("jazzy"), &[]);
+        dir.path().join("jazzy")
+    });
+    let bag = dir.path().join("humble");
+    export(&rec, &bag, &["--ros-distro", "humble"]);
+    let read = rosbags_read(&bag);
+    let meta = &read["metadata"]["rosbag2_bagfile_information"];
+    let keys: Vec<&String> = meta.as_object().unwrap().keys().collect();
+    assert_eq!(keys, HUMBLE_KEYS.iter().collect::<Vec<_>>(), "Humble's metadata keys");
+    assert_eq!(meta["version"], 5);
+    assert_eq!(read["ros_distro"], Value::Null, "Humble's metadata names no distribution");
+    // history unknown (3), reliable (1), volatile (2), automatic liveliness (1); rmw's
+    // infinite duration for the rest.
+    let infinite = json!({"sec": 9223372036u64, "nsec": 854775807u64});
+    let profile = json!([{
+        "history": 3, "depth": 0, "reliability": 1, "durability": 2,
+        "deadline": infinite, "lifespan": infinite, "liveliness": 1,
+        "liveliness_lease_duration": infinite, "avoid_ros_namespace_conventions": false
+    }]);
+    for t in meta["topics_with_message_count"].as_array().unwrap() {
+        let t = &t["topic_metadata"];
+        let keys: Vec<&String> = t.as_object().unwrap().keys().collect();
+        assert_eq!(keys, ["name", "offered_qos_profiles", "serialization_format", "type"], "{t}");
+        assert!(t["offered_qos_profiles"].is_string(), "{t}");
+        assert_eq!(read["qos_strings"][t["name"].as_str().unwrap()], profile, "{t}");
+    }
+    for c in read["connections"].as_array().unwrap() {
+        assert_eq!(c["qos"], json!([{"reliability": "RELIABLE", "durability": "VOLATILE"}]), "{c}");
+        assert_eq!(c["digest"], "", "Humble has no type hashes: {c}");
+    }
+    // The MCAP file's channels carry the same profile string, and no hash.
+    let view = mcap_view(&bag.join("humble_0.mcap"));
+    let string = meta["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"].clone();
+    for (topic, _, metadata) in &view.channels {
+        assert_eq!(metadata.keys().collect::<Vec<_>>(), ["offered_qos_profiles"], "{topic}");
+        assert_eq!(json!(metadata["offered_qos_profiles"]), string, "{topic}");
+    }
+    // The messages are the Jazzy export's, value for value, and import to the same run.
+    assert_eq!(read["messages"], jazzy["messages"]);
+    let import = |bag: &str| {
+        let map = repo().join("fixtures/import-map.toml");
+        let out = dir.path().join(format!("{bag}.mcap"));
+        let o = run(&["import", s(&dir.path().join(bag)), "--map", s(&map), "--out", s(&out), "--json"]);
+        assert_eq!(o.status.code(), Some(0), "import {bag}: {}", stderr(&o));
+        serde_json::from_slice::<Value>(&o.stdout).unwrap()["metrics"].clone()
+    };
+    assert_eq!(import("humble"), import("jazzy"));
+    assert!(read["message_count"].as_u64().unwrap() > 1000, "{}", read["message_count"]);
+}
+
 /// A copy of `src` with one `/centre/rejected` message added (no run of the built-in
 /// scenarios refuses an input), so every formlog_msgs type a topic carries is checked.
 fn with_rejected_input(src: &Path, dst: &Path) {

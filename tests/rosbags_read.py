@@ -66,12 +66,25 @@ def connection(ts, conn):
     }
 
 
+def qos_strings(metadata):
+    """Per topic, its offered QoS profiles parsed, where metadata.yaml holds them as one
+    YAML string (rosbag2 before version 9, as Humble writes them)."""
+    topics = metadata['rosbag2_bagfile_information']['topics_with_message_count']
+    return {
+        t['topic_metadata']['name']: YAML(typ='safe').load(t['topic_metadata']['offered_qos_profiles'])
+        for t in topics
+        if isinstance(t['topic_metadata']['offered_qos_profiles'], str)
+    }
+
+
 def main():
     bag, msg_dir = sys.argv[1], sys.argv[2]
     ts = store(msg_dir)
+    metadata = YAML(typ='safe').load((Path(bag) / 'metadata.yaml').read_text())
     with Reader(bag) as reader:
         out = {
-            'metadata': YAML(typ='safe').load((Path(bag) / 'metadata.yaml').read_text()),
+            'metadata': metadata,
+            'qos_strings': qos_strings(metadata),
             'ros_distro': reader.ros_distro,
             'message_count': reader.message_count,
             'start_time': reader.start_time,

@@ -140,9 +140,28 @@ pub(crate) struct CalibrateArgs {
 /// Formats `export` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub(crate) enum ExportFormat {
-    /// A rosbag2 bag directory as ROS 2 Jazzy writes it: metadata.yaml and one MCAP file
-    /// (profile ros2, ros2msg schemas, CDR messages).
+    /// A rosbag2 bag directory as ROS 2 writes it (Jazzy's layout, or Humble's with
+    /// --ros-distro humble): metadata.yaml and one MCAP file (profile ros2, ros2msg
+    /// schemas, CDR messages).
     Ros2,
+}
+
+/// The distributions `export --ros-distro` writes for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum RosDistroArg {
+    /// ROS 2 Humble Hawksbill: metadata version 5, QoS profiles as a string, no type hashes.
+    Humble,
+    /// ROS 2 Jazzy Jalisco: metadata version 9, RIHS01 type hashes.
+    Jazzy,
+}
+
+impl From<RosDistroArg> for formlog_core::ros2::RosDistro {
+    fn from(d: RosDistroArg) -> Self {
+        match d {
+            RosDistroArg::Humble => formlog_core::ros2::RosDistro::Humble,
+            RosDistroArg::Jazzy => formlog_core::ros2::RosDistro::Jazzy,
+        }
+    }
 }
 
 /// `formlog export`.
@@ -163,6 +182,11 @@ pub(crate) struct ExportArgs {
     /// geometry_msgs/msg/Twist.
     #[arg(long)]
     pub(crate) stamped: bool,
+    /// The ROS 2 distribution whose `ros2 bag` is to read the bag: jazzy (metadata
+    /// version 9) or humble (version 5, which Humble needs; play it there with the
+    /// rosbag2_storage_mcap plugin, `apt install ros-humble-rosbag2-storage-mcap`).
+    #[arg(long, value_enum, default_value_t = RosDistroArg::Jazzy)]
+    pub(crate) ros_distro: RosDistroArg,
     /// Print the summary as JSON.
     #[arg(long)]
     pub(crate) json: bool,

@@ -14,7 +14,12 @@ pub(crate) fn run(a: ExportArgs) -> anyhow::Result<Code> {
     let name = bag_name(&a.out)?;
     refuse_input_inside(&a.out, &a.file)?;
     let dir = PartialDir::create(&a.out, a.force)?;
-    let report = export(&a.file, dir.path(), &name, ExportOptions { stamped: a.stamped })?;
+    let report = export(
+        &a.file,
+        dir.path(),
+        &name,
+        ExportOptions { stamped: a.stamped, distro: a.ros_distro.into() },
+    )?;
     dir.commit()?;
     if a.json {
         let mut v = serde_json::to_value(&report)?;

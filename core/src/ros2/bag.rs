@@ -6,7 +6,7 @@
 use super::cdr::CDR_LE;
 use super::definition::{full_text, rihs01};
 use super::interfaces::MsgDef;
-use super::metadata::{qos_yaml, BagMetadata, TopicEntry};
+use super::metadata::{qos_yaml, BagMetadata, RosDistro, TopicEntry};
 use super::Ros2Error;
 use formlog_schemas::{MessageKind, RobotId};
 use mcap::records::{MessageHeader, Metadata};
@@ -82,6 +82,7 @@ pub(crate) struct BagWriter<W: Write + Seek> {
     buf: Vec<u8>,
     first_ns: Option<u64>,
     last_ns: u64,
+    distro: RosDistro,
 }
 
 /// The MCAP options: those of rosbag2's storage plugin (profile `ros2`, no compression,
@@ -96,7 +97,7 @@ fn write_options() -> WriteOptions {
 
 impl<W: Write + Seek> BagWriter<W> {
     /// Starts the file (its header); errors name `path`.
-    pub(crate) fn new(path: PathBuf, out: W) -> Result<Self, Ros2Error> {
+    pub(crate) fn new(path: PathBuf, out: W, distro: RosDistro) -> Result<Self, Ros2Error> {
         let writer =
             write_options().create(out).map_err(|source| Ros2Error::Write { path: path.clone(), source })?;
         Ok(BagWriter {
@@ -108,6 +109,7 @@ impl<W: Write + Seek> BagWriter<W> {
             buf: Vec::with_capacity(1024),
             first_ns: None,
             last_ns: 0,
+            distro,
         })
     }
 
@@ -133,10 +135,10 @@ impl<W: Write + Seek> BagWriter<W> {
             }
         };
         let name = route.topic();
-        let metadata = BTreeMap::from([
-            ("offered_qos_profiles".to_string(), qos_yaml()),
-            ("topic_type_hash".to_string(), rihs01(ty)),
-        ]);
+        let mut metadata = BTreeMap::from([("offered_qos_profiles".to_string(), qos_yaml(self.distro))]);
+        if self.distro == RosDistro::Jazzy {
+            metadata.insert("topic_type_hash".to_string(), rihs01(ty));
+        }
         let channel = self.writer.add_channel(schema, &name, "cdr", &metadata).map_err(|e| self.werr(e))?;
         self.topics.push(Topic { name, ty, channel, count: 0 });
         self.routes.insert(route, self.topics.len() - 1);
@@ -197,6 +199,7 @@ impl<W: Write + Seek> BagWriter<W> {
             duration_ns: self.last_ns.saturating_sub(start_ns),
             topics,
             custom_data,
+            distro: self.distro,
         };
         let record = Metadata {
             name: "rosbag2".into(),

@@ -4,6 +4,7 @@
 use super::bag::BagWriter;
 use super::mapping::{Bag, Mapper, Source, LAST_STAMP_S};
 use super::metadata::BagMetadata;
+use super::metadata::RosDistro;
 use super::writeback::WritebackFile;
 use super::Ros2Error;
 use crate::recording::readahead::ReadAhead;
@@ -22,6 +23,9 @@ pub struct ExportOptions {
     /// Velocity commands as `geometry_msgs/msg/TwistStamped` (Jazzy's nav stack) instead
     /// of `geometry_msgs/msg/Twist`.
     pub stamped: bool,
+    /// The distribution whose rosbag2 is to read the bag (its metadata's version and
+    /// QoS form).
+    pub distro: RosDistro,
 }
 
 /// One topic of the bag written.
@@ -80,7 +84,8 @@ pub fn export(
     let file_name = mcap_file_name(bag_name);
     let path = dir.join(&file_name);
     let file = File::create_new(&path).map_err(|e| Ros2Error::io(&path, e))?;
-    let mut bag = BagWriter::new(path.clone(), BufWriter::with_capacity(64 << 10, WritebackFile::new(file)))?;
+    let out = BufWriter::with_capacity(64 << 10, WritebackFile::new(file));
+    let mut bag = BagWriter::new(path.clone(), out, options.distro)?;
     let (read_messages, left_out) = copy_messages(input, &run, options, &mut bag)?;
     let (meta, out) = bag.finish(&file_name, custom_data(&run))?;
     let file = out.into_inner().map_err(|e| Ros2Error::io(&path, e.into_error()))?.into_file();

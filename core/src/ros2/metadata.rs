@@ -1,16 +1,45 @@
-//! A bag's `metadata.yaml`, laid out as ROS 2 Jazzy's rosbag2 writes it (yaml-cpp's block
-//! style, version 9: QoS profiles as a list with named policies). The layout is fixed and
-//! every value is a number or a name formlog made, so it is written directly; a string that
-//! is not a plain identifier is double-quoted and escaped.
+//! A bag's `metadata.yaml`, laid out as the chosen distribution's rosbag2 writes it
+//! (yaml-cpp's block style): Jazzy's version 9, QoS profiles as a list with named
+//! policies, or Humble's version 5, each topic's QoS profiles one YAML string with
+//! numbered policies (rosbag2's humble branch, `metadata_io.cpp` and
+//! `rosbag2_transport/qos.cpp`; Humble's reader takes the profiles as a string, so it
+//! cannot open a version 9 bag). The layout is fixed and every value is a number or a name
+//! formlog made, so it is written directly; a string that is not a plain identifier is
+//! double-quoted and escaped.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
 
-/// The rosbag2 metadata version Jazzy writes.
-pub(crate) const ROSBAG2_VERSION: u32 = 9;
+/// The ROS 2 distribution whose rosbag2 is to read an exported bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RosDistro {
+    /// Humble Hawksbill, the LTS most labs still run: metadata version 5, QoS profiles as
+    /// a string with numbered policies; no type hashes, custom data or distribution name,
+    /// which Humble's metadata does not have.
+    Humble,
+    /// Jazzy Jalisco: metadata version 9 with RIHS01 type hashes, formlog's run in
+    /// `custom_data`.
+    #[default]
+    Jazzy,
+}
 
-/// The distribution whose types, hashes and metadata layout the bag follows.
-pub(crate) const ROS_DISTRO: &str = "jazzy";
+impl RosDistro {
+    /// The metadata version this distribution's rosbag2 writes.
+    pub fn metadata_version(self) -> u32 {
+        match self {
+            RosDistro::Humble => 5,
+            RosDistro::Jazzy => 9,
+        }
+    }
+
+    /// Its name, as `ros_distro` and `--ros-distro` spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RosDistro::Humble => "humble",
+            RosDistro::Jazzy => "jazzy",
+        }
+    }
+}
 
 /// One topic of the bag.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -32,8 +61,10 @@ pub(crate) struct BagMetadata {
     pub(crate) duration_ns: u64,
     /// Sorted by name.
     pub(crate) topics: Vec<TopicEntry>,
-    /// `custom_data`: formlog's run metadata.
+    /// `custom_data`: formlog's run metadata (Jazzy only).
     pub(crate) custom_data: BTreeMap<String, String>,
+    /// The layout's distribution.
+    pub(crate) distro: RosDistro,
 }
 
 impl BagMetadata {
@@ -61,7 +92,8 @@ impl BagMetadata {
             o.push_str(text);
             o.push('\n');
         };
-        line(0, &format!("version: {ROSBAG2_VERSION}"));
+        let jazzy = self.distro == RosDistro::Jazzy;
+        line(0, &format!("version: {}", self.distro.metadata_version()));
         line(0, "storage_identifier: mcap");
         line(0, "duration:");
         line(2, &format!("nanoseconds: {}", self.duration_ns));
@@ -78,11 +110,15 @@ impl BagMetadata {
             line(6, &format!("name: {}", scalar(&t.name)));
             line(6, &format!("type: {}", scalar(&t.type_name)));
             line(6, "serialization_format: cdr");
-            line(6, "offered_qos_profiles:");
-            for q in qos_yaml().lines() {
-                line(8, q);
+            if jazzy {
+                line(6, "offered_qos_profiles:");
+                for q in qos_yaml(self.distro).lines() {
+                    line(8, q);
+                }
+                line(6, &format!("type_description_hash: {}", scalar(&t.type_hash)));
+            } else {
+                line(6, &format!("offered_qos_profiles: {}", quoted(&qos_yaml(self.distro))));
             }
-            line(6, &format!("type_description_hash: {}", scalar(&t.type_hash)));
             line(4, &format!("message_count: {}", t.count));
         }
         line(0, "compression_format: \"\"");
@@ -96,6 +132,10 @@ impl BagMetadata {
         line(4, "duration:");
         line(6, &format!("nanoseconds: {}", self.duration_ns));
         line(4, &format!("message_count: {}", self.message_count()));
+        if !jazzy {
+            o.pop();
+            return o;
+        }
         if self.custom_data.is_empty() {
             line(0, "custom_data: ~");
         } else {
@@ -104,24 +144,30 @@ impl BagMetadata {
         for (k, v) in &self.custom_data {
             line(2, &format!("{}: {}", scalar(k), quoted(v)));
         }
-        line(0, &format!("ros_distro: {ROS_DISTRO}"));
+        line(0, &format!("ros_distro: {}", self.distro.name()));
         o.pop(); // yaml-cpp ends on the last value, without a newline
         o
     }
 }
 
-/// The QoS profile every topic is offered with, as a YAML list (no trailing newline): what a ROS 2 publisher reports through the graph (history and
-/// depth unknown, reliable, volatile, no deadline, lifespan or lease: rmw's infinite
-/// duration), as `ros2 bag record` stores it.
-pub(crate) fn qos_yaml() -> String {
+/// The QoS profile every topic is offered with, as a YAML list (no trailing newline): what
+/// a ROS 2 publisher reports through the graph (history and depth unknown, reliable,
+/// volatile, no deadline, lifespan or lease: rmw's infinite duration), as `ros2 bag
+/// record` stores it. Jazzy names the policies; Humble numbers them as rmw's enums do
+/// (history unknown 3, reliable 1, volatile 2, automatic 1).
+pub(crate) fn qos_yaml(distro: RosDistro) -> String {
     const INFINITE: [&str; 2] = ["sec: 9223372036", "nsec: 854775807"];
-    let mut lines = vec!["- history: unknown".to_string()];
+    let named = distro == RosDistro::Jazzy;
+    let policy = |name: &'static str, number: &'static str| if named { name } else { number };
+    let mut lines = vec![format!("- history: {}", policy("unknown", "3"))];
     let mut push = |depth: usize, text: &str| lines.push(format!("{}{text}", " ".repeat(depth)));
     push(2, "depth: 0");
-    push(2, "reliability: reliable");
-    push(2, "durability: volatile");
-    for (key, policy) in [("deadline", None), ("lifespan", None), ("liveliness", Some("automatic"))] {
-        match policy {
+    push(2, &format!("reliability: {}", policy("reliable", "1")));
+    push(2, &format!("durability: {}", policy("volatile", "2")));
+    for (key, value) in
+        [("deadline", None), ("lifespan", None), ("liveliness", Some(policy("automatic", "1")))]
+    {
+        match value {
             Some(value) => push(2, &format!("{key}: {value}")),
             None => {
                 push(2, &format!("{key}:"));
@@ -156,6 +202,7 @@ fn quoted(s: &str) -> String {
         match c {
             '"' => out.push_str("\\\""),
             '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
             c if (c as u32) < 0x20 || c as u32 == 0x7f => {
                 let _ = write!(out, "\\x{:02x}", c as u32);
             }

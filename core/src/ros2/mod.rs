@@ -27,6 +27,7 @@ pub use cdr::DecodeError;
 pub use export::{export, mcap_file_name, ExportOptions, ExportReport, ExportedTopic};
 pub use import::{import, ImportError, ImportMap, ImportReport, References, RobotTopics};
 pub use mapping::Ros2Payload;
+pub use metadata::RosDistro;
 
 use crate::recording::LogError;
 use formlog_schemas::{Message, MessageKind};
