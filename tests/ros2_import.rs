@@ -32,23 +32,145 @@ cmd_vel = "/robot_3/cmd_vel"
 fn lab_bag(dir: &Path, strategy: &str) -> (PathBuf, PathBuf, PathBuf) {
     let run_file =
         record(dir, &format!("{strategy}.mcap"), &["--strategy", strategy, "--set", "run.duration=20"]);
-    let ndjson = dir.join(format!("{strategy}.ndjson"));
+    let bag = rosbags_bag(dir, &run_file, "plain", &format!("{strategy}_bag"));
+    let map = dir.join(format!("{strategy}_map.toml"));
+    std::fs::write(&map, MAP.replace("STRATEGY", strategy)).unwrap();
+    (run_file, bag, map)
+}
+
+/// The bag `name` that tests/rosbags_write.py writes of `run_file` in `layout`.
+fn rosbags_bag(dir: &Path, run_file: &Path, layout: &str, name: &str) -> PathBuf {
+    let ndjson = dir.join(format!("{name}.ndjson"));
     let o = run(&["cat", run_file.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     std::fs::write(&ndjson, &o.stdout).unwrap();
-    let bag = dir.join(format!("{strategy}_bag"));
+    let bag = dir.join(name);
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/rosbags_write.py");
     let o = Command::new(common::python::rosbags_python())
         .arg(script)
         .arg(&ndjson)
         .arg(&bag)
         .arg(START_S.to_string())
+        .arg(layout)
         .output()
         .unwrap();
     assert!(o.status.success(), "rosbags could not write the bag: {}", String::from_utf8_lossy(&o.stderr));
-    let map = dir.join(format!("{strategy}_map.toml"));
-    std::fs::write(&map, MAP.replace("STRATEGY", strategy)).unwrap();
-    (run_file, bag, map)
+    bag
+}
+
+/// The map of tests/rosbags_write.py's `frames` layouts: a tag a camera sees, map → odom →
+/// base_link, a PoseStamped in its camera's frame; the arena frame `arena`.
+const FRAMES_MAP: &str = r#"start_unix_s = 1797000000
+strategy = "centralized"
+arena_frame = "arena"
+[[robots]]
+pose = "/tf"
+frame = "tag_1"
+cmd_vel = "/robot_1/cmd_vel"
+[[robots]]
+pose = "/tf"
+frame = "base_link_2"
+cmd_vel = "/robot_2/cmd_vel"
+[[robots]]
+pose = "/camera_3/robot_3/pose"
+cmd_vel = "/robot_3/cmd_vel"
+"#;
+
+/// `import BAG --map MAP --json` of `map_text`: the exit code, stdout's JSON (or Null) and
+/// stderr.
+fn import_with(
+    dir: &Path,
+    bag: &Path,
+    map_text: &str,
+    out: &str,
+) -> (Option<i32>, serde_json::Value, String) {
+    let map = dir.join(format!("{out}.toml"));
+    std::fs::write(&map, map_text).unwrap();
+    let out = dir.join(out);
+    let o = run(&[
+        "import",
+        bag.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        "--force",
+    ]);
+    let v = serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
+    (o.status.code(), v, stderr(&o))
+}
+
+#[test]
+fn poses_in_a_labs_tf_tree_are_placed_in_the_arena_and_import_to_the_run_s_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = record(dir.path(), "run.mcap", &["--strategy", "centralized", "--set", "run.duration=20"]);
+    let bag = rosbags_bag(dir.path(), &original, "frames", "frames_bag");
+    let (code, report, err) = import_with(dir.path(), &bag, FRAMES_MAP, "frames.mcap");
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(report["warnings"], serde_json::json!([]), "{report}");
+    let want = json(&run(&["info", original.to_str().unwrap(), "--json"]));
+    let got = json(&run(&["info", dir.path().join("frames.mcap").to_str().unwrap(), "--json"]));
+    for (rw, rg) in want["robots"].as_array().unwrap().iter().zip(got["robots"].as_array().unwrap()) {
+        let (w, g) = (rw["d_rms_m"].as_f64().unwrap(), rg["d_rms_m"].as_f64().unwrap());
+        assert!((g - w).abs() <= 0.02 * w, "robot {}: d_RMS {g} against the run's {w}", rw["id"]);
+    }
+    // Each pose is the true pose again, to rounding: the camera's, the localization's and
+    // the map's transforms undone.
+    for robot in 1..=3 {
+        let poses = logged_messages(&dir.path().join("frames.mcap"), &format!("/camera_{robot}/measurement"));
+        let truths = logged_messages(&original, &format!("/robot_{robot}/truth"));
+        assert_eq!(poses.len(), truths.len(), "robot {robot}: every pose placed");
+        for (p, t) in poses.iter().zip(&truths).step_by(97) {
+            for k in ["x", "y", "theta"] {
+                let (a, b) = (p.1["pose"][k].as_f64().unwrap(), t.1["pose"][k].as_f64().unwrap());
+                let d = if k == "theta" { libm::remainder(a - b, std::f64::consts::TAU) } else { a - b };
+                assert!(d.abs() < 1e-9, "robot {robot} {k}: {a} against {b}");
+            }
+        }
+    }
+}
+
+#[test]
+fn frames_that_cannot_reach_the_arena_are_refused_or_warned_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = record(dir.path(), "run.mcap", &["--strategy", "centralized", "--set", "run.duration=3"]);
+    let bag = rosbags_bag(dir.path(), &original, "frames", "frames_bag");
+    // A child frame the bag does not have: refused, naming the frames it has.
+    let (code, _, err) =
+        import_with(dir.path(), &bag, &FRAMES_MAP.replace("\"tag_1\"", "\"tag_9\""), "a.mcap");
+    assert_eq!(code, Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("robot 1: frame \"tag_9\" is the child of no transform")
+            && err.contains("tag_1 (in camera_1)"),
+        "{err}"
+    );
+    assert!(!dir.path().join("a.mcap").exists());
+    // An arena frame no chain reaches: refused, with the chain.
+    let (code, _, err) =
+        import_with(dir.path(), &bag, &FRAMES_MAP.replace("\"arena\"", "\"world\""), "b.mcap");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains(
+            "robot 1: no pose reaches the arena frame \"world\": its chain tag_1 → camera_1 → arena"
+        ),
+        "{err}"
+    );
+    // The cameras not placed (no /tf_static): with the arena frame named, refused; without
+    // it, imported in the cameras' frames and said to be not planar.
+    let unplaced = rosbags_bag(dir.path(), &original, "frames-unplaced", "unplaced_bag");
+    let (code, _, err) = import_with(dir.path(), &unplaced, FRAMES_MAP, "c.mcap");
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("its chain tag_1 → camera_1 ends there"), "{err}");
+    let (code, report, err) =
+        import_with(dir.path(), &unplaced, &FRAMES_MAP.replace("arena_frame = \"arena\"\n", ""), "d.mcap");
+    assert_eq!(code, Some(0), "{err}");
+    let warnings: Vec<&str> =
+        report["warnings"].as_array().unwrap().iter().map(|w| w.as_str().unwrap()).collect();
+    assert!(warnings.iter().any(|w| w.starts_with("robot 1: ") && w.contains("not planar")), "{warnings:?}");
+    assert!(warnings.iter().any(|w| w.starts_with("robot 3: ") && w.contains("not planar")), "{warnings:?}");
+    assert!(err.contains("warning: robot 1: "), "said on stderr too: {err}");
 }
 
 fn close(a: f64, b: f64, what: &str) {

@@ -1,6 +1,6 @@
 """Writes a lab-like ROS 2 bag with the third-party `rosbags` package, from a formlog run.
 
-Usage: python3 tests/rosbags_write.py RUN.ndjson BAG_DIR START_UNIX_S
+Usage: python3 tests/rosbags_write.py RUN.ndjson BAG_DIR START_UNIX_S [LAYOUT]
 
 RUN.ndjson is `formlog cat RUN.mcap` of a simulated run. Each robot's true poses become
 its pose topic, each of its commands its cmd_vel, stamped and received at START_UNIX_S +
@@ -9,6 +9,13 @@ robot 1 on /mocap/robot_1/pose (PoseStamped) and /robot_1/cmd_vel (TwistStamped)
 on /robot_2/odom (Odometry) and /robot_2/cmd_vel (Twist), every further robot as a frame
 robot_N of /tf (TFMessage) and /robot_N/cmd_vel (Twist). tests/ros2.rs imports the bag
 and compares its metrics with `formlog info` of the run.
+
+LAYOUT `frames` puts the poses in frames a lab's tree would, the arena frame `arena`:
+robot 1 as a tag seen by a camera (/tf camera_1 → tag_1, the camera 2.5 m up looking down,
+placed by /tf_static arena → camera_1), robot 2 as map → odom → base_link_2 (/tf: map →
+odom every second with a drift, odom → base_link_2 at each pose; map → arena static),
+robot 3 as a PoseStamped in its camera's frame camera_3 (placed by /tf_static). LAYOUT
+`frames-unplaced` is the same without /tf_static.
 """
 
 import json
@@ -21,8 +28,49 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 
+def rot_z(a):
+    return np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+ROLL_PI = np.diag([1.0, -1.0, -1.0])
+
+
+def quaternion(r):
+    """The unit quaternion (x, y, z, w) of rotation matrix r (Shepperd's method)."""
+    t = np.trace(r)
+    if t > 0:
+        s = 2.0 * math.sqrt(t + 1.0)
+        return ((r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, s / 4)
+    i = int(np.argmax(np.diag(r)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
+    q = [0.0, 0.0, 0.0]
+    q[i] = s / 4
+    q[j] = (r[j, i] + r[i, j]) / s
+    q[k] = (r[k, i] + r[i, k]) / s
+    return (q[0], q[1], q[2], (r[k, j] - r[j, k]) / s)
+
+
+def inverse(tr):
+    r, t = tr
+    return (r.T, -r.T @ t)
+
+
+def compose(a, b):
+    return (a[0] @ b[0], a[0] @ b[1] + a[1])
+
+
+# Where the frames layout puts its fixed frames in the arena.
+CAMERA_1 = (rot_z(0.3) @ ROLL_PI, np.array([1.0, 1.0, 2.5]))
+CAMERA_3 = (rot_z(-1.2) @ ROLL_PI, np.array([0.5, 2.0, 3.0]))
+MAP = (rot_z(0.1), np.array([-0.2, 0.3, 0.0]))
+
+
 def main():
     run, bag, start = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]) * 1_000_000_000
+    layout = sys.argv[4] if len(sys.argv) > 4 else 'plain'
+    if layout != 'plain':
+        return frames(run, bag, start, placed=layout == 'frames')
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
     lines = [json.loads(l) for l in run.read_text().splitlines()]
@@ -83,6 +131,77 @@ def main():
                     write('/robot_1/cmd_vel', 'geometry_msgs/msg/TwistStamped', msg, ns)
                 else:
                     write(f'/robot_{robot}/cmd_vel', 'geometry_msgs/msg/Twist', twist, ns)
+
+
+def frames(run, bag, start, placed):
+    """The `frames` layouts (see the module's text)."""
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    lines = [json.loads(l) for l in run.read_text().splitlines()]
+
+    def header(ns, frame):
+        t = T['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        return T['std_msgs/msg/Header'](stamp=t, frame_id=frame)
+
+    def vec(v):
+        return T['geometry_msgs/msg/Vector3'](x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    def quat(r):
+        x, y, z, w = quaternion(r)
+        return T['geometry_msgs/msg/Quaternion'](x=x, y=y, z=z, w=w)
+
+    def transform(ns, parent, child, tr):
+        return T['geometry_msgs/msg/TransformStamped'](
+            header=header(ns, parent), child_frame_id=child,
+            transform=T['geometry_msgs/msg/Transform'](translation=vec(tr[1]), rotation=quat(tr[0])))
+
+    def arena_pose(p):
+        return (rot_z(p['theta']), np.array([p['x'], p['y'], 0.0]))
+
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+
+        def write(topic, msgtype, msg, ns):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+            w.write(conns[topic], ns, ts.serialize_cdr(msg, msgtype))
+
+        def tf(topic, ns, transforms):
+            write(topic, 'tf2_msgs/msg/TFMessage', T['tf2_msgs/msg/TFMessage'](transforms=transforms), ns)
+
+        if placed:
+            tf('/tf_static', start, [
+                transform(start, 'arena', 'camera_1', CAMERA_1),
+                transform(start, 'arena', 'camera_3', CAMERA_3),
+                transform(start, 'arena', 'map', MAP),
+            ])
+        odom_in_map, next_odom_ns = None, start
+        for line in lines:
+            topic, m = line['topic'], line['message']
+            if topic.startswith('/robot_') and topic.endswith('/truth'):
+                robot, ns, truth = m['robot_id'], start + m['stamp_ns'], arena_pose(m['pose'])
+                if robot == 1:
+                    tf('/tf', ns, [transform(ns, 'camera_1', 'tag_1', compose(inverse(CAMERA_1), truth))])
+                elif robot == 2:
+                    if ns >= next_odom_ns:
+                        # The localization's correction: odom drifts 2 cm and 0.01 rad a second.
+                        k = (ns - start) / 1e9
+                        odom_in_map = (rot_z(0.01 * k), np.array([0.02 * k, -0.01 * k, 0.0]))
+                        tf('/tf', ns, [transform(ns, 'map', 'odom', odom_in_map)])
+                        next_odom_ns = ns + 1_000_000_000
+                    base = compose(inverse(odom_in_map), compose(inverse(MAP), truth))
+                    tf('/tf', ns, [transform(ns, 'odom', 'base_link_2', base)])
+                else:
+                    p = compose(inverse(CAMERA_3), truth)
+                    pose = T['geometry_msgs/msg/Pose'](
+                        position=T['geometry_msgs/msg/Point'](x=float(p[1][0]), y=float(p[1][1]), z=float(p[1][2])),
+                        orientation=quat(p[0]))
+                    msg = T['geometry_msgs/msg/PoseStamped'](header=header(ns, 'camera_3'), pose=pose)
+                    write('/camera_3/robot_3/pose', 'geometry_msgs/msg/PoseStamped', msg, ns)
+            elif topic.startswith('/robot_') and topic.endswith('/cmd_vel'):
+                robot, ns = m['robot_id'], start + m['effective_at_ns']
+                twist = T['geometry_msgs/msg/Twist'](linear=vec((m['v'], 0, 0)), angular=vec((0, 0, m['omega'])))
+                write(f'/robot_{robot}/cmd_vel', 'geometry_msgs/msg/Twist', twist, ns)
 
 
 if __name__ == '__main__':

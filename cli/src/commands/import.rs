@@ -15,6 +15,9 @@ pub(crate) fn run(a: ImportArgs) -> anyhow::Result<Code> {
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
     let (file, report) = import(&a.bag, &cfg, &map, &a.out, file)?;
     output.commit(file)?;
+    for w in &report.warnings {
+        eprintln!("formlog: warning: {w}");
+    }
     if a.json {
         let mut v = serde_json::to_value(&report)?;
         v["out"] = a.out.display().to_string().into();

@@ -19,7 +19,7 @@ impl Time {
 #[derive(Debug, Deserialize)]
 pub(crate) struct Header {
     pub(crate) stamp: Time,
-    #[allow(dead_code)] // in the layout; formlog keeps no frames
+    /// The frame the message's pose is in (import composes it to the arena frame).
     pub(crate) frame_id: String,
 }
 

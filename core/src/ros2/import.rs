@@ -4,7 +4,8 @@
 //! measurement, every change of command a command, and the scenario's formation gives
 //! the references the metrics are measured against.
 
-use super::decode::{self, Pose, Twist};
+use super::decode::{self, Twist};
+use super::frames::{arena_poses, isometry, PoseSample, RobotFrames, TfEvent};
 use crate::config::limits::{MAX_IMPORT_BYTES, MAX_MAP_BYTES};
 use crate::config::Config;
 use crate::controller::trajectory::Formation;
@@ -31,6 +32,12 @@ pub struct ImportMap {
     /// `compare` (default periodic).
     #[serde(default = "periodic")]
     pub strategy: String,
+    /// The frame the scenario's arena (its road and formation) is in: every pose is
+    /// expressed in it through the bag's TF tree (`/tf` and `/tf_static`), whatever frame
+    /// its message is in (a camera's, `odom`). Absent: each pose's chain of frames is
+    /// composed to its root (a pose in a frame nothing places is taken as it is).
+    #[serde(default)]
+    pub arena_frame: Option<String>,
     /// One entry per robot of the scenario, in its order.
     pub robots: Vec<RobotTopics>,
 }
@@ -190,6 +197,9 @@ pub struct ImportReport {
     pub end_ns: u64,
     /// Its metrics, against the scenario's formation.
     pub metrics: RunMetrics,
+    /// What the frames suggest is wrong though the import went on: poses not planar in
+    /// the arena frame, poses left out, odometry that nothing places.
+    pub warnings: Vec<String>,
 }
 
 /// The bag's MCAP files, sorted by name, refusing a sqlite3 bag and one past the size limit.
@@ -291,35 +301,33 @@ fn decoder(map: &ImportMap, topic: &str, schema: &str) -> Result<Vec<Role>, Impo
     Ok(roles)
 }
 
-/// Every mapped message of `files`, in receive-time order.
-fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<Vec<Taken>, ImportError> {
-    let mut taken = Vec::new();
-    let mut seen_topics: BTreeMap<String, String> = BTreeMap::new();
+/// The topic a lab's static transforms are on (placing its cameras, its map).
+const TF_STATIC: &str = "/tf_static";
+
+/// What the bag's messages give before the frames are composed.
+#[derive(Default)]
+struct Read {
+    /// Commands, and nothing else yet.
+    taken: Vec<Taken>,
+    poses: Vec<PoseSample>,
+    transforms: Vec<TfEvent>,
+    /// Every topic seen, with its type.
+    topics: BTreeMap<String, String>,
+}
+
+/// Every mapped message of `files`, the poses placed in the arena frame, in receive-time
+/// order; and the frames' warnings.
+fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<(Vec<Taken>, Vec<String>), ImportError> {
+    let mut read = Read::default();
     for file in files {
-        let bytes = std::fs::read(file).map_err(|e| ImportError::io(file, e))?;
-        let merr = |source| ImportError::Mcap { path: file.clone(), source };
-        let mut roles: BTreeMap<u16, (Vec<Role>, String)> = BTreeMap::new();
-        for m in mcap::MessageStream::new(&bytes).map_err(merr)? {
-            let m = m.map_err(merr)?;
-            if let std::collections::btree_map::Entry::Vacant(e) = roles.entry(m.channel.id) {
-                let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
-                seen_topics.insert(m.channel.topic.clone(), schema.clone());
-                e.insert((decoder(map, &m.channel.topic, &schema)?, schema));
-            }
-            let (roles, schema) = &roles[&m.channel.id];
-            for &role in roles {
-                if let Some(t) = take(map, role, &m.channel.topic, schema, m.log_time, &m.data)? {
-                    taken.push(t);
-                }
-            }
-        }
+        read_file(file, map, &mut read)?;
     }
     for r in &map.robots {
         let wanted = [r.pose.join(" or "), r.cmd_vel.clone()];
         let found =
-            [r.pose.iter().any(|p| seen_topics.contains_key(p)), seen_topics.contains_key(&r.cmd_vel)];
+            [r.pose.iter().any(|p| read.topics.contains_key(p)), read.topics.contains_key(&r.cmd_vel)];
         if let Some(k) = found.iter().position(|f| !f) {
-            let known: Vec<&str> = seen_topics.keys().map(String::as_str).collect();
+            let known: Vec<&str> = read.topics.keys().map(String::as_str).collect();
             return Err(ImportError::Map(format!(
                 "{}: no such topic in the bag (or it has no messages); its topics are {}",
                 wanted[k],
@@ -327,63 +335,134 @@ fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<Vec<Taken>, ImportErro
             )));
         }
     }
+    let robots: Vec<RobotFrames> =
+        map.robots.iter().map(|r| RobotFrames { frame: r.frame.as_deref(), pose_topics: &r.pose }).collect();
+    let (placed, warnings) = arena_poses(&robots, map.arena_frame.as_deref(), read.poses, &read.transforms)
+        .map_err(|e| ImportError::Map(e.to_string()))?;
+    let mut taken = read.taken;
+    taken.extend(placed.into_iter().map(|p| Taken {
+        receive_ns: p.receive_ns,
+        role: Role::Pose(p.robot),
+        topic: p.topic,
+        stamp_ns: p.stamp_ns,
+        value: p.pose,
+    }));
+    if let Some(t) = taken.iter().find(|t| t.value.iter().any(|v| !v.is_finite())) {
+        return Err(ImportError::Message {
+            topic: t.topic.clone(),
+            receive_ns: t.receive_ns,
+            what: format!("a non-finite value ({:?}): a pose or command must be finite", t.value),
+        });
+    }
     taken.sort_by_key(|t| t.receive_ns);
-    Ok(taken)
+    Ok((taken, warnings))
 }
 
-/// Decodes one message of a mapped topic; `None` for a `/tf` message without its frame.
-fn take(
-    map: &ImportMap,
+/// The mapped messages of one MCAP file of the bag, into `read`.
+fn read_file(file: &Path, map: &ImportMap, read: &mut Read) -> Result<(), ImportError> {
+    let bytes = std::fs::read(file).map_err(|e| ImportError::io(file, e))?;
+    let merr = |source| ImportError::Mcap { path: file.to_path_buf(), source };
+    let mut roles: BTreeMap<u16, (Vec<Role>, String)> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).map_err(merr)? {
+        let m = m.map_err(merr)?;
+        let topic = &m.channel.topic;
+        if let std::collections::btree_map::Entry::Vacant(e) = roles.entry(m.channel.id) {
+            let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+            read.topics.insert(topic.clone(), schema.clone());
+            e.insert((decoder(map, topic, &schema)?, schema));
+        }
+        let (roles, schema) = &roles[&m.channel.id];
+        let is_tf = schema == TF_MESSAGE;
+        if is_tf && (topic == TF_STATIC || roles.iter().any(|r| matches!(r, Role::Pose(_)))) {
+            let m2 = decode::cdr::<decode::TfMessage>(&m.data)
+                .ok_or_else(|| undecodable(topic, m.log_time, schema))?;
+            let is_static = topic == TF_STATIC;
+            read.transforms.push(TfEvent {
+                receive_ns: m.log_time,
+                topic: topic.clone(),
+                is_static,
+                transforms: m2.transforms,
+            });
+        }
+        for &role in roles {
+            match role {
+                Role::Pose(_) if is_tf => {}
+                Role::Pose(i) => read.poses.push(take_pose(i, topic, schema, m.log_time, &m.data)?),
+                Role::Command(_) => read.taken.push(take_command(role, topic, schema, m.log_time, &m.data)?),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The type of `/tf` and `/tf_static`.
+const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
+
+fn undecodable(topic: &str, receive_ns: u64, schema: &str) -> ImportError {
+    ImportError::Message {
+        topic: topic.into(),
+        receive_ns,
+        what: format!("does not decode as {schema} (CDR)"),
+    }
+}
+
+/// Decodes one command of a mapped topic.
+fn take_command(
     role: Role,
     topic: &str,
     schema: &str,
     receive_ns: u64,
     data: &[u8],
-) -> Result<Option<Taken>, ImportError> {
-    let bad = |what: &str| ImportError::Message { topic: topic.into(), receive_ns, what: what.into() };
-    let undecodable = || bad(&format!("does not decode as {schema} (CDR)"));
-    let (stamp, value) = match role {
-        Role::Command(_) => {
-            let (stamp, t): (Option<u64>, Twist) = if schema.ends_with("TwistStamped") {
-                let m = decode::cdr::<decode::TwistStamped>(data).ok_or_else(undecodable)?;
-                (m.header.stamp.unix_ns(), m.twist)
-            } else {
-                (None, decode::cdr::<Twist>(data).ok_or_else(undecodable)?)
-            };
-            (stamp, [t.linear.x, t.angular.z, 0.0])
+) -> Result<Taken, ImportError> {
+    let undecodable = || undecodable(topic, receive_ns, schema);
+    let (stamp, t): (Option<u64>, Twist) = if schema.ends_with("TwistStamped") {
+        let m = decode::cdr::<decode::TwistStamped>(data).ok_or_else(undecodable)?;
+        (m.header.stamp.unix_ns(), m.twist)
+    } else {
+        (None, decode::cdr::<Twist>(data).ok_or_else(undecodable)?)
+    };
+    Ok(Taken {
+        receive_ns,
+        role,
+        topic: topic.into(),
+        stamp_ns: stamp,
+        value: [t.linear.x, t.angular.z, 0.0],
+    })
+}
+
+/// Decodes one pose of a mapped `PoseStamped`, `PoseWithCovarianceStamped` or `Odometry`
+/// topic, in its header's frame.
+fn take_pose(
+    robot: usize,
+    topic: &str,
+    schema: &str,
+    receive_ns: u64,
+    data: &[u8],
+) -> Result<PoseSample, ImportError> {
+    let undecodable = || undecodable(topic, receive_ns, schema);
+    let (header, pose) = match schema {
+        "geometry_msgs/msg/PoseStamped" => {
+            let m = decode::cdr::<decode::PoseStamped>(data).ok_or_else(undecodable)?;
+            (m.header, m.pose)
         }
-        Role::Pose(i) => {
-            let (stamp, pose): (decode::Time, Pose) = match schema {
-                "geometry_msgs/msg/PoseStamped" => {
-                    let m = decode::cdr::<decode::PoseStamped>(data).ok_or_else(undecodable)?;
-                    (m.header.stamp, m.pose)
-                }
-                "geometry_msgs/msg/PoseWithCovarianceStamped" => {
-                    let m = decode::cdr::<decode::PoseWithCovarianceStamped>(data).ok_or_else(undecodable)?;
-                    (m.header.stamp, m.pose.pose)
-                }
-                "nav_msgs/msg/Odometry" => {
-                    let m = decode::cdr::<decode::Odometry>(data).ok_or_else(undecodable)?;
-                    (m.header.stamp, m.pose.pose)
-                }
-                _ => {
-                    let m = decode::cdr::<decode::TfMessage>(data).ok_or_else(undecodable)?;
-                    let frame = map.robots[i].frame.as_deref();
-                    let Some(t) = m.transforms.into_iter().find(|t| Some(t.child_frame_id.as_str()) == frame)
-                    else {
-                        return Ok(None);
-                    };
-                    let pose = Pose { position: t.transform.translation, orientation: t.transform.rotation };
-                    (t.header.stamp, pose)
-                }
-            };
-            (stamp.unix_ns(), pose.planar())
+        "geometry_msgs/msg/PoseWithCovarianceStamped" => {
+            let m = decode::cdr::<decode::PoseWithCovarianceStamped>(data).ok_or_else(undecodable)?;
+            (m.header, m.pose.pose)
+        }
+        _ => {
+            let m = decode::cdr::<decode::Odometry>(data).ok_or_else(undecodable)?;
+            (m.header, m.pose.pose)
         }
     };
-    if value.iter().any(|v| !v.is_finite()) {
-        return Err(bad(&format!("a non-finite value ({value:?}): a pose or command must be finite")));
-    }
-    Ok(Some(Taken { receive_ns, role, topic: topic.into(), stamp_ns: stamp, value }))
+    Ok(PoseSample {
+        receive_ns,
+        robot,
+        topic: topic.into(),
+        stamp_ns: header.stamp.unix_ns(),
+        frame: header.frame_id,
+        local: isometry(&pose),
+        odometry: schema == "nav_msgs/msg/Odometry",
+    })
 }
 
 /// Imports the bag in `dir`, mapped by `map`, onto the scenario `cfg`, into the recording
@@ -396,7 +475,7 @@ pub fn import<W: Write + Seek + Send + 'static>(
     out: W,
 ) -> Result<(W, ImportReport), ImportError> {
     let files = bag_files(dir)?;
-    let taken = read_bag(&files, map)?;
+    let (taken, warnings) = read_bag(&files, map)?;
     let start = match map.start_unix_s {
         Some(s) => (s * 1e9).round() as u64,
         None => taken.first().map_or(0, |t| t.receive_ns),
@@ -438,6 +517,7 @@ pub fn import<W: Write + Seek + Send + 'static>(
         start_unix_ns: start,
         end_ns: span_ns,
         metrics: metrics.clone(),
+        warnings,
     };
     // The distances are to references the recording derives but does not record.
     let recorded = session.with_metrics(metrics).finish(RunEnd::at(span_ns, false))?;

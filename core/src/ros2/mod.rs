@@ -15,6 +15,7 @@ pub(crate) mod cdr;
 pub(crate) mod decode;
 pub(crate) mod definition;
 pub(crate) mod export;
+pub mod frames;
 pub mod import;
 pub(crate) mod interfaces;
 pub mod live;
