@@ -34,6 +34,8 @@ mod field;
 mod files;
 #[path = "first_hour.rs"]
 mod first_hour;
+#[path = "full_disk.rs"]
+mod full_disk;
 #[path = "golden.rs"]
 mod golden;
 #[path = "golden_cli.rs"]

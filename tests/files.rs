@@ -130,18 +130,21 @@ fn limited(args: &[&str]) -> Output {
 }
 
 #[test]
-fn a_file_size_limit_names_the_output_and_the_os_reason_and_leaves_no_partial() {
+fn a_file_size_limit_names_the_output_and_the_os_reason_and_keeps_only_a_recording_s_partial() {
     let dir = tempfile::tempdir().unwrap();
     let src = record(dir.path(), "src.mcap", &["--set", "run.duration=5"]);
     let out = dir.path().join("out.mcap");
+    let partial = dir.path().join("out.mcap.partial");
     let figs = dir.path().join("figs");
-    let cases: [(Vec<&str>, PathBuf); 4] = [
-        (vec!["record", "--out", s(&out), "--set", "run.duration=5"], out.clone()),
-        (vec!["replay", s(&src), "--out", s(&out)], out.clone()),
-        (vec!["recover", s(&src), "--out", s(&out)], out.clone()),
-        (vec!["plot", s(&src), "--out", s(&figs)], figs.join("trajectories.svg")),
+    // A run recorded (record, replay --out) keeps what it wrote for `formlog recover`; a
+    // recovery and the figures are made again from their input, and leave nothing.
+    let cases: [(Vec<&str>, PathBuf, bool); 4] = [
+        (vec!["record", "--out", s(&out), "--set", "run.duration=5"], partial.clone(), true),
+        (vec!["replay", s(&src), "--out", s(&out)], partial.clone(), true),
+        (vec!["recover", s(&src), "--out", s(&out)], out.clone(), false),
+        (vec!["plot", s(&src), "--out", s(&figs)], figs.join("trajectories.svg"), false),
     ];
-    for (args, named) in cases {
+    for (args, named, kept) in cases {
         let o = limited(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
         let err = one_line(&o);
@@ -149,6 +152,18 @@ fn a_file_size_limit_names_the_output_and_the_os_reason_and_leaves_no_partial() 
         assert!(err.contains("File too large"), "{args:?}: {err}");
         assert!(!err.contains("I/O error from writing"), "{args:?}: {err}");
         assert!(!out.exists(), "{args:?}");
+        if kept {
+            assert_eq!(partials(dir.path()), std::slice::from_ref(&partial), "{args:?}");
+            assert!(
+                err.trim_end().ends_with(&format!(
+                    "`formlog recover {} --out {}` salvages it to its last whole chunk",
+                    partial.display(),
+                    out.display()
+                )),
+                "{args:?}: {err}"
+            );
+            std::fs::remove_file(&partial).unwrap();
+        }
         assert!(partials(dir.path()).is_empty(), "{args:?}");
         if figs.exists() {
             assert!(partials(&figs).is_empty(), "{args:?}: {:?}", partials(&figs));
@@ -163,9 +178,15 @@ fn an_io_error_is_one_line_naming_the_file_with_each_cause_once() {
     let out = dir.path().join("out.mcap");
     let o = limited(&["record", "--out", s(&out), "--set", "run.duration=5"]);
     assert_eq!(o.status.code(), Some(2));
+    let partial = dir.path().join("out.mcap.partial");
     assert_eq!(
         stderr(&o),
-        format!("formlog: {}: cannot write: File too large (os error 27)\n", out.display())
+        format!(
+            "formlog: {p}: cannot write: File too large (os error 27); the recording so far is kept in \
+                {p}: `formlog recover {p} --out {o}` salvages it to its last whole chunk\n",
+            p = partial.display(),
+            o = out.display()
+        )
     );
     // Read: the file and the OS reason.
     let missing = dir.path().join("missing.mcap");

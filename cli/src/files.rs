@@ -4,6 +4,7 @@
 //! replacing a file that appeared meanwhile unless `--force`; removed on failure or signal.
 
 use crate::exit::InputError;
+use formlog_core::WriteFailed;
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -166,10 +167,37 @@ impl PartialOutput {
         anyhow::anyhow!("{}: cannot write: {e}", self.target.display())
     }
 
+    /// Ends an output whose writing stopped with `e`, and returns the error to print. When
+    /// the disk refused a write (a [`WriteFailed`] among its causes: no space left, an I/O
+    /// error, a file-size limit), the partial file is kept, since its closed chunks are
+    /// whole and may be all there is of a run (a capture's cannot be made again), and the one
+    /// line names it, the OS reason, `done` (what was done all the same, e.g. "robots
+    /// stopped"; empty for nothing) and the `formlog recover` that salvages it. Any other
+    /// failure removes the partial file and returns `e` as it was.
+    pub(crate) fn failed(mut self, e: anyhow::Error, done: &str) -> anyhow::Error {
+        let Some(refused) = WriteFailed::find(e.as_ref()) else { return e };
+        let line = kept_line(&self.partial, &self.target, &refused.0, done);
+        self.keep();
+        InputError(line).into()
+    }
+
+    /// Leaves the partial file where it is (no longer removed when dropped or on a signal).
+    fn keep(&mut self) {
+        let mut list = unfinished();
+        list.retain(|p| p != &self.partial);
+        self.committed = true;
+    }
+
     /// Syncs the file and renames it to its final name; without `--force` a target that
     /// appeared meanwhile is not replaced (the output is then kept as `NAME.partial`).
     pub(crate) fn commit(mut self, mut file: SyncingFile) -> anyhow::Result<()> {
-        file.sync().map_err(|e| self.named(e))?;
+        if let Err(e) = file.sync() {
+            // The disk refused the last bytes: the partial file keeps the whole chunks.
+            let line = kept_line(&self.partial, &self.target, &e, "");
+            drop(file);
+            self.keep();
+            return Err(InputError(line).into());
+        }
         let mut list = unfinished();
         let renamed = if self.force {
             std::fs::rename(&self.partial, &self.target)
@@ -201,6 +229,18 @@ impl Drop for PartialOutput {
             list.retain(|p| p != &self.partial);
         }
     }
+}
+
+/// The one line of a recording whose disk refused a write: the partial file, the OS
+/// reason, what was `done` all the same, and how to salvage it.
+fn kept_line(partial: &Path, target: &Path, reason: &std::io::Error, done: &str) -> String {
+    let done = if done.is_empty() { String::new() } else { format!("; {done}") };
+    format!(
+        "{p}: cannot write: {reason}{done}; the recording so far is kept in {p}: `formlog recover {p} \
+            --out {t}` salvages it to its last whole chunk",
+        p = partial.display(),
+        t = target.display()
+    )
 }
 
 /// Opens `partial` for writing, without truncating it: it may be another writer's.

@@ -52,4 +52,4 @@ pub use runtime::RunOutcome;
 #[cfg(feature = "tools")]
 pub use sim::run;
 #[cfg(feature = "tools")]
-pub use sink::{NullSink, Sink, SinkError};
+pub use sink::{NullSink, Sink, SinkError, WriteFailed};

@@ -38,6 +38,41 @@ impl std::error::Error for SinkError {
     }
 }
 
+/// The system refused to write a recording's file: no space left on the device, an I/O
+/// error, a file-size limit. Whatever was written before stays in the file: the chunks
+/// closed before the failure are whole, and `formlog recover` salvages them. Its text is the
+/// OS reason alone (the file is named by the [`SinkError`] around it).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct WriteFailed(pub std::io::Error);
+
+impl WriteFailed {
+    /// The first [`WriteFailed`] among `err` and its sources: whether a chain of errors
+    /// ends in the disk refusing a write, and the OS error that refused it.
+    pub fn find<'e>(err: &'e (dyn std::error::Error + 'static)) -> Option<&'e WriteFailed> {
+        std::iter::successors(Some(err), |e| e.source()).find_map(|e| e.downcast_ref::<WriteFailed>())
+    }
+}
+
+impl SinkError {
+    /// This error again, for the calls after the one it was returned to (a recorder's
+    /// thread stops at its first error, so every later message meets the same one): the
+    /// same file and the same text, and still a [`WriteFailed`] when it was one.
+    pub fn repeated(&self) -> SinkError {
+        let source: Box<dyn std::error::Error + Send + Sync> = match WriteFailed::find(&*self.source) {
+            Some(w) => Box::new(WriteFailed(std::io::Error::new(w.0.kind(), w.0.to_string()))),
+            None => std::iter::successors(Some(&*self.source as &(dyn std::error::Error + 'static)), |e| {
+                e.source()
+            })
+            .map(|e| e.to_string())
+            .collect::<Vec<_>>()
+            .join(": ")
+            .into(),
+        };
+        SinkError { path: self.path.clone(), source }
+    }
+}
+
 /// Where a run's messages go. `log_time` is when the Centre received or emitted the
 /// message (run time); `publish_time` the sender's stamp.
 pub trait Sink {

@@ -7,6 +7,7 @@
 
 mod centre;
 mod field_link;
+mod full_disk;
 mod fuzz_reader;
 mod layers;
 mod live_world;

@@ -260,11 +260,22 @@ pub(crate) fn run(a: CaptureArgs) -> anyhow::Result<Code> {
         Err(e) => (captured.now_ns(), true, Some(crate::exit::causes_line(e))),
     };
     let mut live_view = None;
-    let recorded = session.finish_then(|| {
+    let finished = session.finish_then(|| {
         live_view = live.map(LiveView::finish);
         RunEnd { end_ns, interrupted, field: Some(report.clone()), live_view }
-    })?;
-    output.commit(recorded.file)?;
+    });
+    let recorded = match (finished, &captured.outcome) {
+        (Ok(recorded), _) => recorded,
+        // The disk refused a write: the robots are stopped and the partial file is kept
+        // for `formlog recover`. The run's error came first (finishing only repeats it).
+        (Err(_), Err(first)) if formlog_core::WriteFailed::find(first).is_some() => {
+            return Err(output.failed(first.repeated().into(), "robots stopped"));
+        }
+        (Err(e), _) => return Err(output.failed(e.into(), "robots stopped")),
+    };
+    if let Err(e) = output.commit(recorded.file) {
+        return Err(anyhow::anyhow!("{} (robots stopped)", crate::exit::one_line(&e)));
+    }
     summarize(&a, captured.now_ns(), &report);
     if let Some(s) = &live_view {
         eprintln!("{}", crate::live_view::summary(s));

@@ -55,9 +55,18 @@ pub(crate) fn run(a: EmulateArgs) -> anyhow::Result<Code> {
             a.rt_priority
         );
     }
-    let (ending, stats) = match truth.as_mut() {
-        Some(t) => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut t.session.sink())?,
-        None => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut NullSink)?,
+    let played = match truth.as_mut() {
+        Some(t) => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut t.session.sink()),
+        None => emulate(&mut emulator, &sockets, &clock, &cfg, wait_ns, &mut NullSink),
+    };
+    let (ending, stats) = match (played, truth) {
+        (Ok(played), t) => {
+            truth = t;
+            played
+        }
+        // A disk that refuses the truth's writes keeps its partial file for `formlog recover`.
+        (Err(e), Some(t)) => return Err(t.output.failed(e, "")),
+        (Err(e), None) => return Err(e),
     };
     let ending = match ending {
         Ended::Runtime(ending) => ending,
@@ -89,8 +98,17 @@ fn run_ros2(a: &EmulateArgs, cfg: &Config, wait_ns: u64) -> anyhow::Result<Code>
         None => None,
     };
     let played = match truth.as_mut() {
-        Some(t) => crate::ros2_live::emulate::run(a, cfg, wait_ns, &clock, &mut t.session.sink())?,
-        None => crate::ros2_live::emulate::run(a, cfg, wait_ns, &clock, &mut NullSink)?,
+        Some(t) => crate::ros2_live::emulate::run(a, cfg, wait_ns, &clock, &mut t.session.sink()),
+        None => crate::ros2_live::emulate::run(a, cfg, wait_ns, &clock, &mut NullSink),
+    };
+    let played = match (played, truth) {
+        (Ok(played), t) => {
+            truth = t;
+            played
+        }
+        // A disk that refuses the truth's writes keeps its partial file for `formlog recover`.
+        (Err(e), Some(t)) => return Err(t.output.failed(e, "")),
+        (Err(e), None) => return Err(e),
     };
     let Some((interrupted, stats)) = played else {
         drop(truth);
@@ -206,8 +224,13 @@ impl TruthFile {
         Ok(TruthFile { path: path.to_path_buf(), output, session })
     }
 
+    /// Ends the file and renames it; a disk that refused a write keeps the partial file
+    /// (see [`PartialOutput::failed`]).
     fn finish(self, end_ns: u64, interrupted: bool) -> anyhow::Result<()> {
-        self.output.commit(self.session.finish(RunEnd::at(end_ns, interrupted))?.file)?;
+        match self.session.finish(RunEnd::at(end_ns, interrupted)) {
+            Ok(recorded) => self.output.commit(recorded.file)?,
+            Err(e) => return Err(self.output.failed(e.into(), "")),
+        }
         eprintln!("recorded {}: the emulated world's truth", self.path.display());
         Ok(())
     }

@@ -13,7 +13,11 @@ pub(crate) fn run(a: ImportArgs) -> anyhow::Result<Code> {
     let cfg = load_scenario(&a.scenario)?;
     let map = ImportMap::load(&a.map, cfg.robots.len())?;
     let (output, file) = PartialOutput::create(&a.out, a.force)?;
-    let (file, report) = import(&a.bag, &cfg, &map, &a.out, file)?;
+    // A disk that refuses a write keeps the partial file for `formlog recover`.
+    let (file, report) = match import(&a.bag, &cfg, &map, &a.out, file) {
+        Ok(imported) => imported,
+        Err(e) => return Err(output.failed(e.into(), "")),
+    };
     output.commit(file)?;
     if a.json {
         let mut v = serde_json::to_value(&report)?;

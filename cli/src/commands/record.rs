@@ -42,14 +42,23 @@ pub(crate) fn run(a: RecordArgs) -> anyhow::Result<Code> {
     };
     let rt = if a.realtime { Runtime::new(PacedClock::new(0, rate)) } else { Runtime::simulated() };
     let mut rt = rt.stopped_by(crate::interrupt::stop_token()).observed_by(&mut show);
-    let outcome = formlog_core::sim::run_on(&cfg, strategy, &mut rt, session.sink())?;
+    let ran = formlog_core::sim::run_on(&cfg, strategy, &mut rt, session.sink());
     drop(rt);
     bar.finish_and_clear();
+    // A disk that refuses a write keeps the partial file for `formlog recover`.
+    let outcome = match ran {
+        Ok(outcome) => outcome,
+        Err(e) => return Err(output.failed(e.into(), "")),
+    };
     let mut live_stats = None;
-    let recorded = session.finish_then(|| {
+    let finished = session.finish_then(|| {
         live_stats = live.map(LiveView::finish);
         RunEnd { live_view: live_stats, ..RunEnd::of(&outcome) }
-    })?;
+    });
+    let recorded = match finished {
+        Ok(recorded) => recorded,
+        Err(e) => return Err(output.failed(e.into(), "")),
+    };
     let messages = recorded.messages;
     output.commit(recorded.file)?;
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);

@@ -29,9 +29,16 @@ pub(crate) fn run(a: ReplayArgs) -> anyhow::Result<Code> {
             info.provenance = Some(Provenance::of(&a.file, &src.run.strategy, &[])?);
             let mut session =
                 Session::start(out, file, &src.config, &info, SessionOptions::new(Threading::Direct))?;
-            let report = recording::reexecute(&src, session.sink())?;
+            // A disk that refuses a write keeps the partial file for `formlog recover`.
+            let report = match recording::reexecute(&src, session.sink()) {
+                Ok(report) => report,
+                Err(e) => return Err(output.failed(e.into(), "")),
+            };
             // The replayed file covers the span the source does (read once, by the replay).
-            output.commit(session.finish(RunEnd::at(report.covered_until_ns, false))?.file)?;
+            match session.finish(RunEnd::at(report.covered_until_ns, false)) {
+                Ok(recorded) => output.commit(recorded.file)?,
+                Err(e) => return Err(output.failed(e.into(), "")),
+            }
             report
         }
     };
@@ -90,8 +97,10 @@ fn resimulate(a: ReplayArgs) -> anyhow::Result<Code> {
     let provenance =
         Provenance { calibration: summary, ..Provenance::of(&a.file, &src.run.strategy, &a.overrides)? };
     let (output, file) = PartialOutput::create(out, a.force)?;
-    let (file, outcome) = recording::record_simulation(out, file, &cfg, strategy, Some(provenance))
-        .map_err(formlog_core::resimulate::ResimulationError::from)?;
+    let (file, outcome) = match recording::record_simulation(out, file, &cfg, strategy, Some(provenance)) {
+        Ok(recorded) => recorded,
+        Err(e) => return Err(output.failed(formlog_core::resimulate::ResimulationError::from(e).into(), "")),
+    };
     output.commit(file)?;
     let m = &outcome.metrics;
     if a.json {

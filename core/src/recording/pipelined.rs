@@ -42,6 +42,9 @@ pub struct Pipelined<W: Write + Seek + Send + 'static> {
     path: PathBuf,
     /// The recorder, back from its thread after [`Sink::finish`].
     finished: Option<Recorder<W>>,
+    /// The error that stopped the recorder's thread, once taken: what every later call
+    /// returns again.
+    failure: Option<SinkError>,
 }
 
 /// Encodes each batch's JSON and passes it on; stops when the recorder has stopped (its
@@ -93,6 +96,7 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
             encoder: Some(encoder),
             path: path.into(),
             finished: None,
+            failure: None,
         }
     }
 
@@ -103,10 +107,15 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
         if sent {
             return Ok(());
         }
-        match self.join() {
-            (_, Err(e)) => Err(e),
-            (_, Ok(())) => Err(SinkError { path: self.path.clone(), source: "the recorder stopped".into() }),
+        if let Some(f) = &self.failure {
+            return Err(f.repeated());
         }
+        let e = match self.join() {
+            (_, Err(e)) => e,
+            (_, Ok(())) => SinkError { path: self.path.clone(), source: "the recorder stopped".into() },
+        };
+        self.failure = Some(e.repeated());
+        Err(e)
     }
 
     fn join(&mut self) -> (Option<Recorder<W>>, Result<(), SinkError>) {
@@ -115,10 +124,13 @@ impl<W: Write + Seek + Send + 'static> Pipelined<W> {
             e.join().expect("the encoder thread does not panic");
         }
         match self.writer.take() {
-            Some(w) => {
-                let (recorder, result) = w.join().expect("the recorder thread does not panic");
-                (Some(recorder), result)
-            }
+            Some(w) => match w.join() {
+                Ok((recorder, result)) => (Some(recorder), result),
+                Err(_) => {
+                    let source = "the recorder's thread panicked".into();
+                    (None, Err(SinkError { path: self.path.clone(), source }))
+                }
+            },
             None => (None, Ok(())),
         }
     }
@@ -145,7 +157,9 @@ impl<W: Write + Seek + Send + 'static> Sink for Pipelined<W> {
         let last = self.hand_over();
         let (recorder, result) = self.join();
         last.and(result)?;
-        let mut recorder = recorder.expect("a recorder joined without an error");
+        let Some(mut recorder) = recorder else {
+            return Err(SinkError { path: self.path.clone(), source: "the recorder stopped".into() });
+        };
         recorder.finish()?;
         self.finished = Some(recorder);
         Ok(())
@@ -246,14 +260,15 @@ mod tests {
             .unwrap_err();
         // The file, then the OS reason as the typed source: each said once.
         assert_eq!(err.to_string(), "run.mcap: cannot write");
-        let io = err.source.downcast_ref::<std::io::Error>().expect("the writer's io::Error");
-        assert_eq!(io.to_string(), "no space left on device");
+        let io = err.source.downcast_ref::<crate::WriteFailed>().expect("the writer's io::Error");
+        assert_eq!(io.0.to_string(), "no space left on device");
         assert_eq!(chain(&err), "run.mcap: cannot write: no space left on device");
-        // Finishing after the failure reports that the recorder had stopped.
+        // Finishing after the failure says the same reason again, still a refused write.
         let Err(RecordRunError::Run(drained)) = piped.finish(RunEnd::at(0, true)) else {
             panic!("finishing a stopped recorder succeeded")
         };
-        assert_eq!(chain(&drained), "run.mcap: cannot write: the recorder stopped");
+        assert_eq!(chain(&drained), "run.mcap: cannot write: no space left on device");
+        assert!(crate::WriteFailed::find(&drained).is_some(), "{drained:?}");
     }
 
     /// An error and its sources, joined as the binary prints them.

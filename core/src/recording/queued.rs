@@ -23,6 +23,8 @@ pub struct QueuedSink<S: Sink + Send + 'static> {
     path: PathBuf,
     /// The inner sink, back from the writer after [`Sink::finish`].
     finished: Option<S>,
+    /// The writer's error, once taken: what every later call returns again.
+    failure: Option<SinkError>,
 }
 
 /// The queue is full: the disk cannot keep up.
@@ -37,7 +39,15 @@ impl<S: Sink + Send + 'static> QueuedSink<S> {
         let queued = Arc::new(AtomicUsize::new(0));
         let counter = Arc::clone(&queued);
         let writer = std::thread::spawn(move || write_all(inner, rx, &counter));
-        QueuedSink { tx: Some(tx), writer: Some(writer), queued, high_water: 0, path, finished: None }
+        QueuedSink {
+            tx: Some(tx),
+            writer: Some(writer),
+            queued,
+            high_water: 0,
+            path,
+            finished: None,
+            failure: None,
+        }
     }
 
     /// The most messages ever waiting at once.
@@ -51,12 +61,22 @@ impl<S: Sink + Send + 'static> QueuedSink<S> {
         self.finished
     }
 
+    /// The error that stopped the writer: as it was raised the first time it is asked for,
+    /// then [`SinkError::repeated`] for every later call (a write after it, `finish`).
     fn writer_error(&mut self) -> SinkError {
         self.tx = None;
-        match self.writer.take().map(|w| w.join().expect("the writer does not panic")) {
-            Some((_, Err(e))) => e,
-            _ => SinkError { path: self.path.clone(), source: "the recorder stopped".into() },
+        if let Some(f) = &self.failure {
+            return f.repeated();
         }
+        let e = match self.writer.take().map(JoinHandle::join) {
+            Some(Ok((_, Err(e)))) => e,
+            Some(Err(_)) => {
+                SinkError { path: self.path.clone(), source: "the recorder's thread panicked".into() }
+            }
+            _ => SinkError { path: self.path.clone(), source: "the recorder stopped".into() },
+        };
+        self.failure = Some(e.repeated());
+        e
     }
 }
 
@@ -92,9 +112,17 @@ impl<S: Sink + Send + 'static> Sink for QueuedSink<S> {
     fn finish(&mut self) -> Result<(), SinkError> {
         self.tx = None;
         let Some(writer) = self.writer.take() else { return Err(self.writer_error()) };
-        let (mut inner, result) = writer.join().expect("the writer does not panic");
-        result?;
-        inner.finish()?;
+        let failed = |e: SinkError, me: &mut Self| {
+            me.failure = Some(e.repeated());
+            Err(e)
+        };
+        let Ok((mut inner, result)) = writer.join() else {
+            let e = SinkError { path: self.path.clone(), source: "the recorder's thread panicked".into() };
+            return failed(e, self);
+        };
+        if let Err(e) = result.and_then(|()| inner.finish()) {
+            return failed(e, self);
+        }
         self.finished = Some(inner);
         Ok(())
     }

@@ -5,7 +5,7 @@ use super::{
     EndInfo, LogError, RunInfo, END_METADATA, RUN_METADATA, SCENARIO_ATTACHMENT, VIZ_ESTIMATE, VIZ_REFERENCE,
     VIZ_TRUTH,
 };
-use crate::sink::{Sink, SinkError};
+use crate::sink::{Sink, SinkError, WriteFailed};
 use formlog_schemas::foxglove::{Pose, PosesInFrame, Time};
 use formlog_schemas::{Message, Pose2D};
 use mcap::records::{MessageHeader, Metadata};
@@ -79,6 +79,17 @@ struct FieldViz {
     next_ns: u64,
 }
 
+/// A failed MCAP write as a [`SinkError`] naming `path`: an I/O failure keeps the OS reason
+/// (file too large, no space left on device) as a [`WriteFailed`], not mcap's generic
+/// wrapper text, so the binary can tell a refused disk from any other failure.
+fn write_error(path: &std::path::Path, e: mcap::McapError) -> SinkError {
+    let source: Box<dyn std::error::Error + Send + Sync> = match e {
+        mcap::McapError::Io(io) => Box::new(WriteFailed(io)),
+        other => Box::new(other),
+    };
+    SinkError { path: path.to_path_buf(), source }
+}
+
 fn schema_json(name: &str) -> Vec<u8> {
     let (_, schema) =
         formlog_schemas::all_schemas().into_iter().find(|(n, _)| *n == name).expect("known schema");
@@ -150,11 +161,7 @@ impl<W: Write + Seek> Recorder<W> {
     fn err(&self, e: mcap::McapError) -> SinkError {
         // An I/O failure keeps the OS reason (file too large, no space left on device), not
         // mcap's generic wrapper text.
-        let source: Box<dyn std::error::Error + Send + Sync> = match e {
-            mcap::McapError::Io(io) => Box::new(io),
-            other => Box::new(other),
-        };
-        SinkError { path: self.path.clone(), source }
+        write_error(&self.path, e)
     }
 
     /// The channel of a topic, created (with its schema) on first use.
@@ -297,10 +304,15 @@ impl<W: Write + Seek> Recorder<W> {
         self.written
     }
 
-    /// Ends the recording with the given end metadata and the summary section.
-    pub(crate) fn finish_with(mut self, end: EndInfo) -> Result<W, LogError> {
+    /// Ends the recording with the given end metadata and the summary section. A disk that
+    /// refuses the last writes is a [`RecordRunError::Run`] with a [`WriteFailed`] cause, as
+    /// during the run.
+    pub(crate) fn finish_with(mut self, end: EndInfo) -> Result<W, RecordRunError> {
         let path = self.path.clone();
-        let werr = |e: mcap::McapError| LogError::Write { path: path.clone(), source: e };
+        let werr = |e: mcap::McapError| match e {
+            mcap::McapError::Io(_) => RecordRunError::Run(write_error(&path, e)),
+            other => RecordRunError::Log(LogError::Write { path: path.clone(), source: other }),
+        };
         self.writer
             .write_metadata(&Metadata { name: END_METADATA.into(), metadata: end.to_metadata() })
             .map_err(werr)?;

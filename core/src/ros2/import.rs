@@ -524,10 +524,13 @@ impl ImportRun {
     /// of robot i), a changed command as a command.
     fn take(&mut self, t: &Taken, rec: &mut crate::runtime::RunSink<'_>) -> Result<(), ImportError> {
         let at = t.receive_ns - self.start;
-        let werr = |e: crate::sink::SinkError| ImportError::Message {
-            topic: t.topic.clone(),
-            receive_ns: t.receive_ns,
-            what: e.to_string(),
+        // A message the guard refused (no file named) is the bag's fault, said with its topic
+        // and time; a write the file refused keeps its causes (the OS reason).
+        let werr = |e: crate::sink::SinkError| match e.path.as_os_str().is_empty() {
+            true => {
+                ImportError::Message { topic: t.topic.clone(), receive_ns: t.receive_ns, what: e.to_string() }
+            }
+            false => ImportError::Record(RecordRunError::Run(e)),
         };
         match t.role {
             Role::Pose(i) => {
