@@ -24,7 +24,7 @@ if [ -n "${COLD_BUILD:-}" ]; then
   for features in "" "--features ros2-live"; do
     cold=$(mktemp -d)
     TIMEFORMAT='%R %U %S'
-    t=$( { time CARGO_TARGET_DIR="$cold" cargo build --release --locked -q -p formlog $features 2>/dev/null; } 2>&1 )
+    t=$( { time CARGO_TARGET_DIR="$cold" cargo build --release --locked -q -p formlog $features 2>"$cold.log"; } 2>&1 ) || { echo "cold build ${features:-(default features)} failed:"; tail -5 "$cold.log"; exit 2; }
     read -r wall user sys <<<"$t"
     crates=$(find "$cold/release/deps" -name '*.rlib' | sed 's/-[0-9a-f]*\.rlib$//' | sort -u | wc -l)
     echo "cold build ${features:-(default features)}: ${wall%.*} s wall, $(python3 -c "print(round($user + $sys))") CPU-s, $crates library crates"

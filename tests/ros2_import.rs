@@ -40,6 +40,11 @@ fn lab_bag(dir: &Path, strategy: &str) -> (PathBuf, PathBuf, PathBuf) {
 
 /// The bag `name` that tests/rosbags_write.py writes of `run_file` in `layout`.
 fn rosbags_bag(dir: &Path, run_file: &Path, layout: &str, name: &str) -> PathBuf {
+    rosbags_stored(dir, run_file, layout, "mcap", name)
+}
+
+/// [`rosbags_bag`] stored as `storage` says (tests/rosbags_write.py).
+fn rosbags_stored(dir: &Path, run_file: &Path, layout: &str, storage: &str, name: &str) -> PathBuf {
     let ndjson = dir.join(format!("{name}.ndjson"));
     let o = run(&["cat", run_file.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -52,6 +57,7 @@ fn rosbags_bag(dir: &Path, run_file: &Path, layout: &str, name: &str) -> PathBuf
         .arg(&bag)
         .arg(START_S.to_string())
         .arg(layout)
+        .arg(storage)
         .output()
         .unwrap();
     assert!(o.status.success(), "rosbags could not write the bag: {}", String::from_utf8_lossy(&o.stderr));
@@ -99,6 +105,37 @@ fn import_with(
     ]);
     let v = serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null);
     (o.status.code(), v, stderr(&o))
+}
+
+#[test]
+fn bags_stored_as_labs_store_them_import_to_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (original, bag, map) = lab_bag(dir.path(), "centralized");
+    let map_text = std::fs::read_to_string(&map).unwrap();
+    let (code, plain, err) = import_with(dir.path(), &bag, &map_text, "plain.mcap");
+    assert_eq!(code, Some(0), "{err}");
+    for storage in ["mcap-file-zstd", "mcap-message-zstd", "sqlite3"] {
+        let stored = rosbags_stored(dir.path(), &original, "plain", storage, &format!("{storage}_bag"));
+        let files: Vec<String> = std::fs::read_dir(&stored)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        let (code, report, err) = import_with(dir.path(), &stored, &map_text, &format!("{storage}.mcap"));
+        if storage == "sqlite3" && !cfg!(feature = "sqlite") {
+            // Built without sqlite3: refused in one line naming the feature and the converter.
+            assert_eq!(code, Some(2), "{err}");
+            assert_eq!(err.trim().lines().count(), 1, "{err}");
+            assert!(err.contains("--features sqlite") && err.contains("rosbags-convert"), "{err}");
+            assert!(files.iter().any(|f| f.ends_with(".db3")), "{files:?}");
+            continue;
+        }
+        assert_eq!(code, Some(0), "{storage} ({files:?}): {err}");
+        assert_eq!(report["metrics"], plain["metrics"], "{storage}: the same run");
+        assert_eq!(report["poses"], plain["poses"], "{storage}");
+        if storage == "mcap-file-zstd" {
+            assert!(files.iter().any(|f| f.ends_with(".mcap.zstd")), "{files:?}");
+        }
+    }
 }
 
 #[test]
@@ -274,7 +311,9 @@ fn bad_bags_and_mappings_get_one_line_naming_what_is_wrong_and_leave_nothing() {
     std::fs::create_dir(&sqlite).unwrap();
     std::fs::write(sqlite.join("sqlite_bag_0.db3"), b"SQLite format 3\0").unwrap();
     let err = import(&map, &sqlite);
-    assert!(err.contains("a sqlite3 bag") && err.contains("ros2 bag convert"), "{err}");
+    // With sqlite3 built in the file is not a readable one; without, sqlite3 is not built
+    // in: either way the conversion is named.
+    assert!(err.contains("sqlite_bag_0.db3") && err.contains("rosbags-convert"), "{err}");
     // A pose that is not finite is named by its topic and time.
     let nan_bag = dir.path().join("nan_bag");
     corrupt_first_pose(&bag, &nan_bag);

@@ -1,6 +1,6 @@
 """Writes a lab-like ROS 2 bag with the third-party `rosbags` package, from a formlog run.
 
-Usage: python3 tests/rosbags_write.py RUN.ndjson BAG_DIR START_UNIX_S [LAYOUT]
+Usage: python3 tests/rosbags_write.py RUN.ndjson BAG_DIR START_UNIX_S [LAYOUT [STORAGE]]
 
 RUN.ndjson is `formlog cat RUN.mcap` of a simulated run. Each robot's true poses become
 its pose topic, each of its commands its cmd_vel, stamped and received at START_UNIX_S +
@@ -16,6 +16,10 @@ placed by /tf_static arena → camera_1), robot 2 as map → odom → base_link_
 odom every second with a drift, odom → base_link_2 at each pose; map → arena static),
 robot 3 as a PoseStamped in its camera's frame camera_3 (placed by /tf_static). LAYOUT
 `frames-unplaced` is the same without /tf_static.
+
+STORAGE (for the plain layout) is how the bag is stored: `mcap` (the default), `sqlite3`
+(Humble's default), `mcap-file-zstd` (the file compressed whole: NAME_0.mcap.zstd) or
+`mcap-message-zstd` (each message compressed), as rosbags' writer does them.
 """
 
 import json
@@ -24,7 +28,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 
@@ -69,6 +73,7 @@ MAP = (rot_z(0.1), np.array([-0.2, 0.3, 0.0]))
 def main():
     run, bag, start = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]) * 1_000_000_000
     layout = sys.argv[4] if len(sys.argv) > 4 else 'plain'
+    storage = sys.argv[5] if len(sys.argv) > 5 else 'mcap'
     if layout != 'plain':
         return frames(run, bag, start, placed=layout == 'frames')
     ts = get_typestore(Stores.ROS2_JAZZY)
@@ -93,7 +98,12 @@ def main():
     def covariance():
         return np.zeros(36, dtype=np.float64)
 
-    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    plugin = StoragePlugin.SQLITE3 if storage == 'sqlite3' else StoragePlugin.MCAP
+    writer = Writer(bag, version=9, storage_plugin=plugin)
+    if storage.endswith('-zstd'):
+        mode = CompressionMode.FILE if storage == 'mcap-file-zstd' else CompressionMode.MESSAGE
+        writer.set_compression(mode, CompressionFormat.ZSTD)
+    with writer as w:
         conns = {}
 
         def write(topic, msgtype, msg, ns):

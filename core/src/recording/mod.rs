@@ -171,10 +171,22 @@ impl Provenance {
     /// `source_strategy`) with `overrides`: the one place a derived recording's origin is
     /// made, by re-execution with `--out` and by resimulation alike.
     pub fn of(source: &Path, source_strategy: &str, overrides: &[String]) -> Result<Self, LogError> {
+        Provenance::of_files(&[source.to_path_buf()], source_strategy, overrides)
+    }
+
+    /// [`Provenance::of`] a source made of several files (a bag split into files): one
+    /// SHA-256 over all their bytes, in the order given.
+    pub fn of_files(
+        sources: &[PathBuf],
+        source_strategy: &str,
+        overrides: &[String],
+    ) -> Result<Self, LogError> {
         use sha2::{Digest, Sha256};
-        let mut file = std::fs::File::open(source).map_err(|e| LogError::io(source, e))?;
         let mut hash = Sha256::new();
-        std::io::copy(&mut file, &mut hash).map_err(|e| LogError::io(source, e))?;
+        for source in sources {
+            let mut file = std::fs::File::open(source).map_err(|e| LogError::io(source, e))?;
+            std::io::copy(&mut file, &mut hash).map_err(|e| LogError::io(source, e))?;
+        }
         Ok(Provenance {
             source_sha256: hash.finalize().iter().map(|b| format!("{b:02x}")).collect(),
             source_strategy: source_strategy.to_string(),

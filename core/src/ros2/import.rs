@@ -121,14 +121,33 @@ pub enum ImportError {
         /// Why.
         source: std::io::Error,
     },
-    /// A sqlite3 bag.
+    /// A sqlite3 bag, and this formlog was built without sqlite3.
     #[error(
-        "{0}: a sqlite3 bag; formlog reads MCAP bags: convert it with `ros2 bag convert` (output \
-        storage_id: mcap)"
+        "{0}: a sqlite3 bag, and this formlog was built without sqlite3: install it with `cargo install --path cli --locked --features sqlite`, or convert the bag with `rosbags-convert --src BAG --dst OUT` (pip install rosbags) or `ros2 bag convert`"
     )]
-    Sqlite(String),
+    NoSqlite(String),
+    /// A sqlite3 file that cannot be read as rosbag2 writes one.
+    #[cfg(feature = "sqlite")]
+    #[error(
+        "{path}: not a readable rosbag2 sqlite3 file ({source}); `rosbags-convert --src BAG --dst OUT` \
+        (pip install rosbags) or `ros2 bag convert` makes an MCAP bag of it"
+    )]
+    Sqlite {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: rusqlite::Error,
+    },
+    /// A compressed file or message that does not decompress within the limit.
+    #[error("{path}: does not decompress as zstd within {MAX_IMPORT_BYTES} bytes ({why})")]
+    Compressed {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        why: String,
+    },
     /// No bag there.
-    #[error("{0}: no .mcap file: not a ROS 2 bag directory of MCAP storage")]
+    #[error("{0}: no storage file (.mcap, .db3, or either with .zstd): not a ROS 2 bag directory")]
     NoBag(String),
     /// A file where a bag directory belongs (a recording, or a bag's own .mcap file).
     #[error(
@@ -202,35 +221,76 @@ pub struct ImportReport {
     pub warnings: Vec<String>,
 }
 
-/// The bag's MCAP files, sorted by name, refusing a sqlite3 bag and one past the size limit.
-fn bag_files(dir: &Path) -> Result<Vec<PathBuf>, ImportError> {
+/// How a storage file of a bag holds its messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Storage {
+    Mcap,
+    Sqlite,
+}
+
+/// One storage file of a bag.
+#[derive(Debug, Clone)]
+struct BagFile {
+    path: PathBuf,
+    storage: Storage,
+    /// Compressed whole (rosbag2's `compression_mode: file`, `.zstd` after the name).
+    zstd: bool,
+}
+
+/// The bag's storage files (MCAP or sqlite3, each maybe zstd-compressed whole), sorted by
+/// name, refusing one past the size limit.
+fn bag_files(dir: &Path) -> Result<Vec<BagFile>, ImportError> {
     if dir.is_file() {
         return Err(ImportError::NotDirectory(dir.display().to_string()));
     }
     let entries = std::fs::read_dir(dir).map_err(|e| ImportError::io(dir, e))?;
     let mut files = Vec::new();
-    let mut sqlite = false;
     for e in entries {
         let path = e.map_err(|e| ImportError::io(dir, e))?.path();
-        match path.extension().and_then(|x| x.to_str()) {
-            Some("mcap") => files.push(path),
-            Some("db3") => sqlite = true,
-            _ => {}
-        }
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let (stem, zstd) = match name.strip_suffix(".zstd") {
+            Some(stem) => (stem, true),
+            None => (name, false),
+        };
+        let storage = match Path::new(stem).extension().and_then(|x| x.to_str()) {
+            Some("mcap") => Storage::Mcap,
+            Some("db3") => Storage::Sqlite,
+            _ => continue,
+        };
+        files.push(BagFile { path, storage, zstd });
     }
     let name = dir.display().to_string();
     if files.is_empty() {
-        return Err(if sqlite { ImportError::Sqlite(name) } else { ImportError::NoBag(name) });
+        return Err(ImportError::NoBag(name));
     }
-    files.sort();
+    files.sort_by(|a, b| a.path.cmp(&b.path));
     let mut bytes = 0;
     for f in &files {
-        bytes += std::fs::metadata(f).map_err(|e| ImportError::io(f, e))?.len();
+        bytes += std::fs::metadata(&f.path).map_err(|e| ImportError::io(&f.path, e))?.len();
     }
     if bytes > MAX_IMPORT_BYTES {
         return Err(ImportError::TooLarge { path: name, bytes });
     }
     Ok(files)
+}
+
+/// zstd's frame magic, which a CDR message (its encapsulation header `00 01` or `00 00`
+/// first) never starts with: how a message compressed by rosbag2 (`compression_mode:
+/// message`) is told apart.
+const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
+
+/// `bytes` decompressed when they are a zstd frame, else as they are; at most
+/// [`MAX_IMPORT_BYTES`] out (errors name `path`).
+fn inflated<'a>(
+    path: &Path,
+    bytes: std::borrow::Cow<'a, [u8]>,
+) -> Result<std::borrow::Cow<'a, [u8]>, ImportError> {
+    if !bytes.starts_with(&ZSTD_MAGIC) {
+        return Ok(bytes);
+    }
+    zstd::bulk::decompress(&bytes, MAX_IMPORT_BYTES as usize)
+        .map(std::borrow::Cow::Owned)
+        .map_err(|e| ImportError::Compressed { path: path.to_path_buf(), why: e.to_string() })
 }
 
 /// What a mapped message is for.
@@ -313,14 +373,19 @@ struct Read {
     transforms: Vec<TfEvent>,
     /// Every topic seen, with its type.
     topics: BTreeMap<String, String>,
+    /// What each topic seen is for.
+    roles: BTreeMap<String, Vec<Role>>,
 }
 
 /// Every mapped message of `files`, the poses placed in the arena frame, in receive-time
 /// order; and the frames' warnings.
-fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<(Vec<Taken>, Vec<String>), ImportError> {
+fn read_bag(files: &[BagFile], map: &ImportMap) -> Result<(Vec<Taken>, Vec<String>), ImportError> {
     let mut read = Read::default();
     for file in files {
-        read_file(file, map, &mut read)?;
+        match file.storage {
+            Storage::Mcap => read_mcap(file, map, &mut read)?,
+            Storage::Sqlite => read_sqlite(file, map, &mut read)?,
+        }
     }
     for r in &map.robots {
         let wanted = [r.pose.join(" or "), r.cmd_vel.clone()];
@@ -359,40 +424,108 @@ fn read_bag(files: &[PathBuf], map: &ImportMap) -> Result<(Vec<Taken>, Vec<Strin
 }
 
 /// The mapped messages of one MCAP file of the bag, into `read`.
-fn read_file(file: &Path, map: &ImportMap, read: &mut Read) -> Result<(), ImportError> {
-    let bytes = std::fs::read(file).map_err(|e| ImportError::io(file, e))?;
-    let merr = |source| ImportError::Mcap { path: file.to_path_buf(), source };
-    let mut roles: BTreeMap<u16, (Vec<Role>, String)> = BTreeMap::new();
+fn read_mcap(file: &BagFile, map: &ImportMap, read: &mut Read) -> Result<(), ImportError> {
+    let path = &file.path;
+    let bytes = std::fs::read(path).map_err(|e| ImportError::io(path, e))?;
+    let bytes = if file.zstd { inflated(path, bytes.into())? } else { bytes.into() };
+    let merr = |source| ImportError::Mcap { path: path.clone(), source };
     for m in mcap::MessageStream::new(&bytes).map_err(merr)? {
         let m = m.map_err(merr)?;
-        let topic = &m.channel.topic;
-        if let std::collections::btree_map::Entry::Vacant(e) = roles.entry(m.channel.id) {
-            let schema = m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone());
-            read.topics.insert(topic.clone(), schema.clone());
-            e.insert((decoder(map, topic, &schema)?, schema));
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        read.message(map, path, &m.channel.topic, schema, m.log_time, m.data)?;
+    }
+    Ok(())
+}
+
+/// Without the `sqlite` feature a sqlite3 bag is refused, naming the feature.
+#[cfg(not(feature = "sqlite"))]
+fn read_sqlite(file: &BagFile, _: &ImportMap, _: &mut Read) -> Result<(), ImportError> {
+    Err(ImportError::NoSqlite(file.path.display().to_string()))
+}
+
+/// The mapped messages of one sqlite3 file of the bag (rosbag2's tables `topics` and
+/// `messages`), into `read`.
+#[cfg(feature = "sqlite")]
+fn read_sqlite(file: &BagFile, map: &ImportMap, read: &mut Read) -> Result<(), ImportError> {
+    let path = &file.path;
+    let serr = |source| ImportError::Sqlite { path: path.clone(), source };
+    // rusqlite opens a path: a file compressed whole is inflated into a temporary one.
+    let inflated_copy = if file.zstd {
+        let bytes = std::fs::read(path).map_err(|e| ImportError::io(path, e))?;
+        let bytes = inflated(path, bytes.into())?;
+        let mut tmp = tempfile::NamedTempFile::new().map_err(|e| ImportError::io(path, e))?;
+        tmp.write_all(&bytes).map_err(|e| ImportError::io(path, e))?;
+        Some(tmp)
+    } else {
+        None
+    };
+    let at = inflated_copy.as_ref().map_or(path.as_path(), |t| t.path());
+    let flags = rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX;
+    let db = rusqlite::Connection::open_with_flags(at, flags).map_err(serr)?;
+    let mut topics: BTreeMap<i64, (String, String)> = BTreeMap::new();
+    let mut stmt = db.prepare("SELECT id, name, type FROM topics").map_err(serr)?;
+    let rows = stmt.query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get(1)?, r.get(2)?))).map_err(serr)?;
+    for row in rows {
+        let (id, name, ty) = row.map_err(serr)?;
+        topics.insert(id, (name, ty));
+    }
+    let mut stmt =
+        db.prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id").map_err(serr)?;
+    let mut rows = stmt.query([]).map_err(serr)?;
+    while let Some(row) = rows.next().map_err(serr)? {
+        let (topic_id, stamp, data): (i64, i64, Vec<u8>) =
+            (row.get(0).map_err(serr)?, row.get(1).map_err(serr)?, row.get(2).map_err(serr)?);
+        let Some((topic, ty)) = topics.get(&topic_id) else { continue };
+        let receive_ns = u64::try_from(stamp).unwrap_or(0);
+        read.message(map, path, topic, ty, receive_ns, data.into())?;
+    }
+    Ok(())
+}
+
+impl Read {
+    /// One message of the bag, on `topic` of type `schema`, received at `receive_ns`: its
+    /// topic noted, and the message taken if it is mapped (decompressed first when
+    /// rosbag2 compressed it alone).
+    fn message(
+        &mut self,
+        map: &ImportMap,
+        path: &Path,
+        topic: &str,
+        schema: &str,
+        receive_ns: u64,
+        data: std::borrow::Cow<'_, [u8]>,
+    ) -> Result<(), ImportError> {
+        if !self.roles.contains_key(topic) {
+            self.topics.insert(topic.to_string(), schema.to_string());
+            self.roles.insert(topic.to_string(), decoder(map, topic, schema)?);
         }
-        let (roles, schema) = &roles[&m.channel.id];
+        let roles = &self.roles[topic];
         let is_tf = schema == TF_MESSAGE;
-        if is_tf && (topic == TF_STATIC || roles.iter().any(|r| matches!(r, Role::Pose(_)))) {
-            let m2 = decode::cdr::<decode::TfMessage>(&m.data)
-                .ok_or_else(|| undecodable(topic, m.log_time, schema))?;
+        let wanted = (is_tf && topic == TF_STATIC) || !roles.is_empty();
+        if !wanted {
+            return Ok(());
+        }
+        let data = inflated(path, data)?;
+        if is_tf {
+            let m = decode::cdr::<decode::TfMessage>(&data)
+                .ok_or_else(|| undecodable(topic, receive_ns, schema))?;
             let is_static = topic == TF_STATIC;
-            read.transforms.push(TfEvent {
-                receive_ns: m.log_time,
-                topic: topic.clone(),
+            self.transforms.push(TfEvent {
+                receive_ns,
+                topic: topic.into(),
                 is_static,
-                transforms: m2.transforms,
+                transforms: m.transforms,
             });
         }
         for &role in roles {
             match role {
                 Role::Pose(_) if is_tf => {}
-                Role::Pose(i) => read.poses.push(take_pose(i, topic, schema, m.log_time, &m.data)?),
-                Role::Command(_) => read.taken.push(take_command(role, topic, schema, m.log_time, &m.data)?),
+                Role::Pose(i) => self.poses.push(take_pose(i, topic, schema, receive_ns, &data)?),
+                Role::Command(_) => self.taken.push(take_command(role, topic, schema, receive_ns, &data)?),
             }
         }
+        Ok(())
     }
-    Ok(())
 }
 
 /// The type of `/tf` and `/tf_static`.
@@ -504,7 +637,8 @@ pub fn import<W: Write + Seek + Send + 'static>(
     let strategy: crate::Strategy = map.strategy.parse().expect("checked by ImportMap::load");
     let mut info = RunInfo::field(cfg, strategy, start);
     info.world = WorldKind::Imported;
-    info.provenance = Some(Provenance::of(&files[0], &map.strategy, &[])?);
+    let paths: Vec<PathBuf> = files.iter().map(|f| f.path.clone()).collect();
+    info.provenance = Some(Provenance::of_files(&paths, &map.strategy, &[])?);
     let mut session = Session::start(out_path, out, cfg, &info, SessionOptions::new(Threading::Direct))?;
     let mut run = ImportRun::new(cfg, strategy, start);
     for t in window {
