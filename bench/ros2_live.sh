@@ -11,8 +11,8 @@
 #          sent_at_ns; ROS 2: the emulator's command delays, from each Twist's attachment).
 # The emulated world's network delay and loss are set to 0 on both. The decision itself waits for the next 10 ms tick; that wait is the controller's, the
 # same on both transports, and is left out.
-# COLD_BUILD=1 first measures the binary's cold release build without and with the
-# ros2-live feature, each in an empty target directory (about 20 min on 2 cores).
+# COLD_BUILD=1 first measures the binary's cold release build with its default features, with
+# `sqlite` and with `ros2-live`, each in an empty target directory (about 30 min on 2 cores).
 #
 # Usage: bench/ros2_live.sh   (DURATION=10 for a short run, NO_BUILD=1 to skip the build,
 #                              COLD_BUILD=1 for the build times)
@@ -21,7 +21,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -n "${COLD_BUILD:-}" ]; then
   # CPU seconds (user + sys) are what another load on the machine changes least.
-  for features in "" "--features ros2-live"; do
+  for features in "" "--features sqlite" "--features ros2-live"; do
     cold=$(mktemp -d)
     TIMEFORMAT='%R %U %S'
     t=$( { time CARGO_TARGET_DIR="$cold" cargo build --release --locked -q -p formlog $features 2>"$cold.log"; } 2>&1 ) || { echo "cold build ${features:-(default features)} failed:"; tail -5 "$cold.log"; exit 2; }
