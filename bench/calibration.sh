@@ -75,8 +75,8 @@ truth = {  # key: (truth, bound)
     "world.network_delay_min": (0.005 + transport, 0.002), "world.network_delay_max": (0.02 + transport, 0.002),
     "link.uplink_loss": (loss, 0.02), "world.servo_tau": (servo, 0.15 * servo), "world.gain": (gain, 0.15 * gain),
 }
-# The network ends are of the delays the Centre saw: the emulated draw, queued behind the
-# device's previous datagram (a first-in-first-out link), plus the transport. Their truth
+# The network ends are of the delays the Centre saw: the emulated draw (the simulation's
+# channel, each datagram's delay its own) plus the transport, whose spread was measured. Their truth
 # is known only to about ±0.5 ms, so they are held to the bounds, not to their intervals.
 exact = [k for k in truth if not k.startswith("world.network_delay")]
 inside = within = 0

@@ -5,6 +5,7 @@
 //! Select tests by module: `cargo test --release -p formlog-core --test all loss::`.
 //! A new test file joins here (`every_test_file_is_a_module_of_this_binary` checks it).
 
+mod calibrate_emulated;
 mod centre;
 mod field_link;
 mod fuzz_reader;

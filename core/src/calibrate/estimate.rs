@@ -25,8 +25,8 @@ pub struct UniformFit {
     /// distance: (q₀.₉₉ − q₀.₅) / (q₀.₉ − q₀.₅), 49/40 = 1.225 for any uniform. A tail of a
     /// few percent pulls the 99th percentile, and with it the fitted maximum, out into the
     /// tail, so nothing lies beyond the fitted ends and [`UniformFit::outside`] cannot see
-    /// it; this ratio does. A bulk that is merely not flat (a first-in-first-out link
-    /// queues datagrams, which skews their delays) leaves it near 1.2.
+    /// it; this ratio does. A bulk that is merely not flat (a link that queues datagrams
+    /// behind each other skews their delays) leaves it near 1.2.
     pub tail_ratio: f64,
     /// The largest sample.
     pub largest: f64,

@@ -57,12 +57,13 @@ impl Faults {
         Faults { cfg: cfg.clone(), noise: Noise::new(seed), drawn: 0, counts: FaultCounts::default() }
     }
 
-    /// The datagram `bytes`, delivered by the channel at `delivered_ns`, as it leaves:
-    /// delayed, jittered, maybe held back, corrupted or doubled, and maybe followed by the
-    /// device's `previous` datagram again. Delays are drawn apart, but a datagram does not
-    /// leave before `in_order_ns` (its device's previous one: a device's link is first in,
-    /// first out, and the Centre refuses a sequence number below one it has seen); only
-    /// the reorder fault breaks the order. Also returns the new `in_order_ns`.
+    /// The datagram `bytes`, out of the channel at `delivered_ns` (and numbered then), as it
+    /// leaves: delayed, jittered, maybe held back, corrupted or doubled, and maybe followed
+    /// by the device's `previous` datagram again. Delays are drawn apart, but a datagram
+    /// does not leave before `in_order_ns` (its device's previous one out of the faults:
+    /// the Centre refuses a sequence number below one it has seen), so what a fault holds
+    /// up the device's later datagrams queue behind; only the reorder fault breaks the
+    /// order. Also returns the new `in_order_ns`.
     pub fn shape(
         &mut self,
         delivered_ns: u64,

@@ -67,8 +67,10 @@ struct Endpoint {
     halted: bool,
     last_heard_ns: Option<u64>,
     previous: Option<Vec<u8>>,
-    /// When its latest datagram leaves the channel: a device's link is first in, first out.
-    channel_free_ns: u64,
+    /// When its latest datagram leaves the faults (not the channel, whose delays are drawn
+    /// apart as the simulation's are): what a fault holds up, the datagrams after it queue
+    /// behind.
+    faults_free_ns: u64,
 }
 
 /// What happens at an instant.
@@ -86,6 +88,9 @@ enum Event {
     Watchdog(usize),
     /// The true poses are sampled.
     Truth,
+    /// Device `device`'s datagram, sent at `sent_at_ns` (wire clock), leaves the channel:
+    /// numbered, signed and handed to the faults.
+    Leave { device: usize, body: Body, sent_at_ns: u64 },
     /// A datagram leaves.
     Depart(Datagram),
     /// The stranger sends.
@@ -101,7 +106,7 @@ impl engine::Event for Event {
             Event::Apply { .. } => Kind::Apply,
             Event::Watchdog(_) => Kind::Watchdog,
             Event::Truth => Kind::Truth,
-            Event::Depart(_) => Kind::Depart,
+            Event::Leave { .. } | Event::Depart(_) => Kind::Depart,
             Event::Stranger => Kind::Stranger,
         }
     }
@@ -152,7 +157,7 @@ impl Emulator {
                 halted: false,
                 last_heard_ns: None,
                 previous: None,
-                channel_free_ns: 0,
+                faults_free_ns: 0,
             })
             .collect();
         let mut emulator = Emulator {
@@ -199,7 +204,7 @@ impl Emulator {
     }
 
     fn has_departures(&self) -> bool {
-        self.engine.any_queued(|e| matches!(e, Event::Depart(_)))
+        self.engine.any_queued(|e| matches!(e, Event::Leave { .. } | Event::Depart(_)))
     }
 
     fn push(&mut self, at_ns: u64, event: Event) {
@@ -241,6 +246,7 @@ impl Emulator {
                 self.truth.sample(self.now, self.engine.sample(self.now), truth)?;
                 self.push(self.now + self.truth.delta_ns(), Event::Truth);
             }
+            Event::Leave { device, body, sent_at_ns } => self.leave(device, body, sent_at_ns),
             Event::Depart(d) => return Ok(Some(d)),
             Event::Stranger => self.stranger(),
         }
@@ -338,12 +344,31 @@ impl Emulator {
     }
 
     /// Device `i` sends `body` now, through the channel (`about`: the message's draw) and
-    /// the faults.
+    /// then the faults. The channel is the simulation's ([`Devices::transmit`]): each
+    /// datagram is lost or delayed by its own draw, so one sent later may leave first, and
+    /// no datagram queues behind another. A datagram takes its sequence number when it
+    /// leaves the channel ([`Emulator::leave`]), so that the Centre, which refuses a number
+    /// below one it has seen, receives the channel's datagrams in that order and refuses
+    /// none; a lost one takes its number now, so that the gap in the numbers counts it.
     fn send(&mut self, i: usize, body: Body, about: (NetworkMessageKind, RobotId, u64)) {
         if self.mute(i) || self.endpoints[i].goodbye {
             return;
         }
         let sent_at_ns = self.clock.to_wire(self.now);
+        self.stats.sent += 1;
+        match self.engine.transmit(about.0, about.1, self.now, about.2).delivered_at_ns {
+            Some(at) => self.push(at, Event::Leave { device: i, body, sent_at_ns }),
+            None => {
+                self.stats.lost += 1;
+                self.endpoints[i].seq += 1;
+            }
+        }
+    }
+
+    /// Device `i`'s datagram `body`, sent at `sent_at_ns`, leaves the channel now: it takes
+    /// the device's next sequence number and goes through the faults, whose holds (unlike
+    /// the channel's delays) the device's later datagrams queue behind.
+    fn leave(&mut self, i: usize, body: Body, sent_at_ns: u64) {
         let e = &mut self.endpoints[i];
         e.seq += 1;
         let envelope = Envelope {
@@ -357,15 +382,9 @@ impl Emulator {
         let to_session = e.gate.session_of(&self.centre).unwrap_or(UNBOUND);
         let bytes = encode_to(&envelope, self.key.as_ref(), to_session);
         let previous = e.previous.replace(bytes.clone());
-        self.stats.sent += 1;
-        let Some(delivered) = self.engine.transmit(about.0, about.1, self.now, about.2).delivered_at_ns
-        else {
-            self.stats.lost += 1;
-            return;
-        };
-        let floor = self.endpoints[i].channel_free_ns;
-        let (departures, in_order_ns) = self.faults.shape(delivered, floor, bytes, previous.as_deref());
-        self.endpoints[i].channel_free_ns = in_order_ns;
+        let floor = e.faults_free_ns;
+        let (departures, in_order_ns) = self.faults.shape(self.now, floor, bytes, previous.as_deref());
+        self.endpoints[i].faults_free_ns = in_order_ns;
         for Departure { at_ns, bytes } in departures {
             self.push(at_ns, Event::Depart(Datagram { socket: Socket::Device(i), bytes }));
         }

@@ -1,0 +1,94 @@
+//! Calibration against the emulator in memory: a capture of a world we set
+//! (`field::emulator::in_memory`, on one virtual clock, so no machine's timing enters),
+//! recorded as `formlog capture` records it, is calibrated back, and each fitted value is
+//! held to the truth the emulator played. Seeded and deterministic, unlike the socket
+//! captures of the binary's tests.
+
+use formlog_core::calibrate::{self, Calibration, Parameter};
+use formlog_core::config::{self, Config};
+use formlog_core::field::realtime::Scheduling;
+use formlog_core::field::{await_devices, capture as run_capture, probe_clocks};
+use formlog_core::field::{Emulator, InMemory, Link, WireClock};
+use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading};
+use formlog_core::runtime::{Runtime, StopToken, VirtualClock};
+use formlog_core::Strategy;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Unix time of the run's t = 0 (every clock synchronized to it).
+const UNIX: u64 = 1_800_000_000_000_000_000;
+
+fn scenario(sets: &[&str]) -> Config {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    config::load("field-loopback", &sets).unwrap()
+}
+
+/// Captures `cfg` with `strategy` against its emulated devices into `path`, as the binary's
+/// `capture` records one (the field report in `formlog.end`).
+fn capture_to(cfg: &Config, strategy: Strategy, path: &Path) {
+    let clock = Arc::new(VirtualClock::new());
+    let field = cfg.field.as_ref().unwrap();
+    let emulator = Emulator::new(cfg, WireClock::new(UNIX, 0.0, 0.0), 100, None).unwrap();
+    let addrs = field.devices().into_iter().map(|(_, a)| a).collect();
+    let transport = InMemory::new(emulator, clock.clone(), field.centre_addr(), addrs);
+    let mut link = Link::over(Box::new(transport), clock.clone(), UNIX, field, 3, None, 42);
+    let stop = StopToken::new();
+    await_devices(&mut link, Duration::from_secs(2), &stop).unwrap();
+    probe_clocks(&mut link, 5);
+    let info = RunInfo::field(cfg, strategy, link.origin_unix_ns());
+    let file = std::fs::File::create(path).unwrap();
+    let mut session = Session::start(path, file, cfg, &info, SessionOptions::new(Threading::Direct)).unwrap();
+    let mut rt = Runtime::new(clock.clone());
+    let c = run_capture(cfg, strategy, link, &mut rt, session.sink());
+    drop(rt);
+    let outcome = c.outcome.unwrap();
+    let report = c.world.report(0, &c.unstopped, &Scheduling::Normal(None), false);
+    let end = RunEnd {
+        end_ns: outcome.end_ns,
+        interrupted: outcome.interrupted,
+        field: Some(report),
+        live_view: None,
+    };
+    session.finish(end).unwrap();
+}
+
+/// The calibration of a capture of `sets` on field-loopback.
+fn calibrated(sets: &[&str], strategy: Strategy) -> Calibration {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("captured.mcap");
+    capture_to(&scenario(sets), strategy, &path);
+    calibrate::calibrate(&path).unwrap()
+}
+
+fn parameter<'a>(cal: &'a Calibration, key: &str) -> &'a Parameter {
+    cal.parameters.iter().find(|p| p.key == key).unwrap_or_else(|| panic!("no {key}"))
+}
+
+/// True when `key`'s 95 % interval holds `truth`.
+fn covers(cal: &Calibration, key: &str, truth: f64) -> bool {
+    parameter(cal, key).interval.is_some_and(|(lo, hi)| lo <= truth && truth <= hi)
+}
+
+#[test]
+fn the_network_delay_the_emulator_plays_is_the_simulations_and_calibrates_back_inside_its_intervals() {
+    // Periodic control: every camera sends up to three measurements at one instant, which a
+    // first-in-first-out link queued behind each other, so that the delays the Centre saw
+    // piled up above the lower end (its interval 0.7 ms and more above the truth). The
+    // emulator plays the simulation's channel, each datagram's delay its own draw, so the
+    // delays seen are U[5, 20] ms exactly (in memory nothing else adds to them).
+    for (seed, (min, max)) in [(1, (0.005, 0.020)), (2, (0.005, 0.040)), (3, (0.002, 0.012))] {
+        let (min_s, max_s) =
+            (format!("world.network_delay_min={min}"), format!("world.network_delay_max={max}"));
+        let seed_s = format!("run.seed={seed}");
+        let cal = calibrated(
+            &["run.duration=10", &seed_s, &min_s, &max_s, "delays.tau_t=0.04"],
+            Strategy::Periodic,
+        );
+        let lower = parameter(&cal, "world.network_delay_min");
+        assert!(lower.samples > 2000, "{lower:?}");
+        assert!(covers(&cal, "world.network_delay_min", min), "seed {seed}, U[{min}, {max}]: {lower:?}");
+        let upper = parameter(&cal, "world.network_delay_max");
+        assert!(covers(&cal, "world.network_delay_max", max), "seed {seed}, U[{min}, {max}]: {upper:?}");
+    }
+}
