@@ -7,8 +7,9 @@
 #     Centre's read add (a narrow spread); the network delay's truth below is the emulated
 #     U[5, 20] ms shifted by its middle, as the uniform's fitted ends are;
 #  1. recovery: per world of the grid, each fitted value against the truth: inside its 95 %
-#     interval (the 7 values whose truth the emulator knows exactly: all but the network
-#     ends), and within the bounds (noise ±15 %, delay ends ±2 ms, uplink loss ±2 points,
+#     interval (the 8 values whose truth the emulator knows exactly: all but the network
+#     ends), and within the bounds (noise ±15 %, delay ends ±2 ms, each way's loss (world.loss,
+#     both ways) ±2 points,
 #     servo τ and gain ±15 %);
 #  2. prediction: from one captured periodic and one captured centralized run of the first
 #     world, `compare RUN --runs 20` predicts every strategy; each strategy is captured
@@ -73,7 +74,7 @@ truth = {  # key: (truth, bound)
     "world.noise_xy": (noise, 0.15 * noise), "world.noise_theta": (2 * noise, 0.3 * noise),
     "world.sensor_delay_min": (0.05, 0.002), "world.sensor_delay_max": (0.07, 0.002),
     "world.network_delay_min": (0.005 + transport, 0.002), "world.network_delay_max": (0.02 + transport, 0.002),
-    "link.uplink_loss": (loss, 0.02), "world.servo_tau": (servo, 0.15 * servo), "world.gain": (gain, 0.15 * gain),
+    "world.uplink_loss": (loss, 0.02), "world.downlink_loss": (loss, 0.02), "world.servo_tau": (servo, 0.15 * servo), "world.gain": (gain, 0.15 * gain),
 }
 # The network ends are of the delays the Centre saw: the emulated draw (the simulation's
 # channel, each datagram's delay its own) plus the transport, whose spread was measured. Their truth
@@ -92,7 +93,7 @@ v = lambda k, s=1: p[k]["value"] * s
 print(f"| {noise} | {loss} | {servo} | {gain} | {v('world.noise_xy'):.4f} | {v('world.noise_theta'):.4f} "
       f"| {v('world.sensor_delay_min', 1e3):.1f}–{v('world.sensor_delay_max', 1e3):.1f} ms "
       f"| {v('world.network_delay_min', 1e3):.1f}–{v('world.network_delay_max', 1e3):.1f} ms "
-      f"| {v('link.uplink_loss', 100):.2f} % | {v('world.servo_tau', 1e3):.0f} ms | {v('world.gain'):.3f} "
+      f"| {v('world.uplink_loss', 100):.2f} % | {v('world.servo_tau', 1e3):.0f} ms | {v('world.gain'):.3f} "
       f"| {inside}/{len(exact)} {', '.join(misses)} | {within}/{len(truth)} | {cal['fit_check']['residual_ratio']:.2f} |")
 PY
 done

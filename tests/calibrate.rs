@@ -126,8 +126,8 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
         "{}",
         parameter(&cal, "world.network_delay_max")
     );
-    within("link.uplink_loss", 0.05, 0.02);
-    within("link.downlink_loss", 0.0, 0.02);
+    within("world.uplink_loss", 0.05, 0.02);
+    within("world.downlink_loss", 0.0, 0.02);
     within("world.servo_tau", 0.2, 0.03);
     within("world.gain", 0.9, 0.05);
     // The emulator's robots start where the scenario says: every initial pose recovered,
@@ -241,9 +241,11 @@ fn exported_and_imported_back_it_calibrates_to_the_same_world(
     near("world.noise_xy", 0.02, 0.003);
     near("world.gain", 0.9, 0.05);
     near("world.servo_tau", 0.2, 0.03);
-    assert_eq!(parameter(&stamped, "world.loss")["identified"], false, "a bag has no sequence numbers");
+    for key in ["world.uplink_loss", "world.downlink_loss"] {
+        assert_eq!(parameter(&stamped, key)["identified"], false, "a bag has no sequence numbers");
+    }
     // A pose's age at arrival is the sensor's delay plus the network's (U[50, 70] and
-    // U[5, 20] ms emulated; the link's queue skews the second). The sensor's share is
+    // U[5, 20] ms emulated). The sensor's share is
     // what remains of the ages' mean and variance once the scenario's network delay,
     // U[2, 20] ms (mean 11 ms, variance 18²/12 = 27 ms²), is taken out: from the capture's
     // own records, U[m − 11 ∓ √(3 (v − 27))] for ages of mean m and variance v (ms). The

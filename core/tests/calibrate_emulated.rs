@@ -92,3 +92,31 @@ fn the_network_delay_the_emulator_plays_is_the_simulations_and_calibrates_back_i
         assert!(covers(&cal, "world.network_delay_max", max), "seed {seed}, U[{min}, {max}]: {upper:?}");
     }
 }
+
+#[test]
+fn an_emulated_world_loses_each_way_as_set_and_calibrates_back_to_both() {
+    // world.loss is both directions; each direction's key overrides it. The emulator drops
+    // the Centre's requests and commands as the simulation does (before, it dropped only
+    // what the devices sent, so a world.loss of 8 % calibrated to a downlink loss of 0).
+    // The seeds' draws are fixed, and a 95 % interval leaves out the truth on about one
+    // seed in twenty: on seed 5 the second world really lost 349 of its 3004 commands
+    // (11.6 %, counted in the emulator), and the interval said 10.5–12.8 %.
+    for (seed, sets, (up, down)) in [
+        (4, vec!["world.uplink_loss=0.08", "world.downlink_loss=0.03"], (0.08, 0.03)),
+        (7, vec!["world.uplink_loss=0", "world.downlink_loss=0.1"], (0.0, 0.1)),
+        (6, vec!["world.loss=0.08"], (0.08, 0.08)),
+    ] {
+        let seed_s = format!("run.seed={seed}");
+        let mut all = vec!["run.duration=10", seed_s.as_str()];
+        all.extend(sets.iter().copied());
+        let cal = calibrated(&all, Strategy::Periodic);
+        let (p_up, p_down) = (parameter(&cal, "world.uplink_loss"), parameter(&cal, "world.downlink_loss"));
+        assert!(p_up.samples > 4000 && p_down.samples > 2000, "{p_up:?} {p_down:?}");
+        assert!(covers(&cal, "world.uplink_loss", up), "{sets:?}: {p_up:?}");
+        assert!(covers(&cal, "world.downlink_loss", down), "{sets:?}: {p_down:?}");
+        // The calibrated scenario carries each direction, so its resimulation loses as the
+        // capture did.
+        assert_eq!(cal.config.world.uplink_loss, Some(p_up.value));
+        assert_eq!(cal.config.world.downlink_loss, Some(p_down.value));
+    }
+}

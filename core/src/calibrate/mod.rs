@@ -22,8 +22,7 @@ use std::path::Path;
 /// One fitted part of the world.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Parameter {
-    /// The scenario key it sets (`world.noise_xy`, `robots.0.initial.x`, …), or for what
-    /// the world holds only combined, the link's own name (`link.uplink_loss`).
+    /// The scenario key it sets (`world.noise_xy`, `robots.0.initial.x`, …).
     pub key: String,
     /// The value used in the calibrated scenario: the fit, or the scenario's own when
     /// the data cannot identify it.
@@ -239,11 +238,17 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     let Findings { mut parameters, mut misfits, mut advice } = f;
     if imported {
         let why = "a bag has no sequence numbers or acks";
-        parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
+        parameters.push(not_identified("world.uplink_loss", cfg.world.uplink_loss(), "", why));
+        parameters.push(not_identified("world.downlink_loss", cfg.world.downlink_loss(), "", why));
     } else {
-        let loss = losses(e);
-        cfg.world.loss = loss.last().expect("world.loss comes last").value;
-        parameters.extend(loss);
+        let [up, down] = losses(e);
+        if up.identified {
+            cfg.world.uplink_loss = Some(up.value);
+        }
+        if down.identified {
+            cfg.world.downlink_loss = Some(down.value);
+        }
+        parameters.extend([up, down]);
     }
     let (mut noise_xy, mut noise_theta) = noise(&samples.windows, &cfg);
     let mut poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
@@ -460,11 +465,10 @@ fn bound_advice((key, bound): (&str, f64), max_interval: (f64, f64), p99: f64, w
     }
 }
 
-/// The link's losses: the uplink's (devices → Centre) from the gaps in the devices'
-/// sequence numbers; the downlink's from the commands without acks given it, since
-/// 1 − unacked = (1 − down)(1 − up); and the world's one per-message `loss`, whose round
-/// trip survives as the link's did: 1 − loss = √((1 − up)(1 − down)).
-fn losses(e: &Evidence) -> Vec<Parameter> {
+/// The link's losses, each direction the world's own: the uplink's (devices → Centre) from
+/// the gaps in the devices' sequence numbers; the downlink's (Centre → devices) from the
+/// commands without acks given it, since 1 − unacked = (1 − down)(1 − up).
+fn losses(e: &Evidence) -> [Parameter; 2] {
     let counts = e.counts.as_ref().expect("checked by calibrate");
     let missing: u64 = counts.devices.iter().map(|d| d.missing).sum();
     let accepted: u64 = counts.devices.iter().map(|d| d.accepted).sum();
@@ -473,7 +477,6 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
     let unacked = tracked.iter().filter(|a| a.acked_at_ns.is_none()).count() as u64;
     let f = stats::wilson(unacked, tracked.len() as u64).unwrap_or((0.0, 0.0, 1.0));
     let down = |f: f64, up: f64| (1.0 - (1.0 - f) / (1.0 - up)).clamp(0.0, 1.0);
-    let world = |up: f64, down: f64| 1.0 - libm::sqrt((1.0 - up) * (1.0 - down));
     let d = (down(f.0, up.0), down(f.1, up.2), down(f.2, up.1));
     let fraction = |key: &str, (v, lo, hi): (f64, f64, f64), n: usize, method: &str| Parameter {
         key: key.into(),
@@ -485,15 +488,9 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
         unit: "",
     };
     let n_up = (missing + accepted) as usize;
-    vec![
-        fraction("link.uplink_loss", up, n_up, "devices' datagrams missing from their sequence numbers"),
-        fraction("link.downlink_loss", d, tracked.len(), "commands without acks, less the uplink's share"),
-        fraction(
-            "world.loss",
-            (world(up.0, d.0), world(up.1, d.1), world(up.2, d.2)),
-            n_up.min(tracked.len()),
-            "per message, so that a round trip survives as the link's did",
-        ),
+    [
+        fraction("world.uplink_loss", up, n_up, "devices' datagrams missing from their sequence numbers"),
+        fraction("world.downlink_loss", d, tracked.len(), "commands without acks, less the uplink's share"),
     ]
 }
 

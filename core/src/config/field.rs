@@ -75,7 +75,7 @@ pub struct FieldConfig {
 
 /// `[field.faults]`: what `formlog emulate` does wrong on purpose, so the Centre's defences
 /// can be tested (docs/PROTOCOL.md). Draws are seeded by `run.seed`; times are seconds
-/// after the emulator starts. Loss is `world.loss`, the channel's; these come on top.
+/// after the emulator starts. Loss is the channel's (`world.uplink_loss`, `world.downlink_loss`); these come on top.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultsConfig {

@@ -182,8 +182,17 @@ pub struct WorldConfig {
     /// Maximum wireless delay, s; absent: τ_t.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub network_delay_max: Option<f64>,
-    /// Probability that a wireless message is lost, in [0, 1).
+    /// Probability that a wireless message is lost, in [0, 1), each way: what
+    /// `uplink_loss` and `downlink_loss` are when absent.
     pub loss: f64,
+    /// Probability that a message to the Centre (a measurement; in an emulated world also
+    /// a device's hello, pong or ack) is lost, in [0, 1); absent: `loss`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uplink_loss: Option<f64>,
+    /// Probability that a message from the Centre (a request, a command) is lost, in
+    /// [0, 1); absent: `loss`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub downlink_loss: Option<f64>,
     /// Standard deviation of camera position noise, m.
     pub noise_xy: f64,
     /// Standard deviation of camera heading noise, rad.
@@ -193,6 +202,18 @@ pub struct WorldConfig {
     /// sets it from the calibrated recording, whose provenance names it.
     #[serde(skip)]
     pub empirical: Option<std::sync::Arc<empirical::Empirical>>,
+}
+
+impl WorldConfig {
+    /// The probability that a message to the Centre is lost: `uplink_loss`, else `loss`.
+    pub fn uplink_loss(&self) -> f64 {
+        self.uplink_loss.unwrap_or(self.loss)
+    }
+
+    /// The probability that a message from the Centre is lost: `downlink_loss`, else `loss`.
+    pub fn downlink_loss(&self) -> f64 {
+        self.downlink_loss.unwrap_or(self.loss)
+    }
 }
 
 /// `[estimator]`: the UKF's model of the noise.
@@ -511,8 +532,14 @@ impl Config {
             w.network_delay_max,
             ("delays.tau_t", d.tau_t),
         )?;
-        if !(w.loss >= 0.0 && w.loss < 1.0) {
-            return Err(bad("world.loss", format!("must be a probability in [0, 1), got {}", w.loss)));
+        for (key, p) in [
+            ("world.loss", Some(w.loss)),
+            ("world.uplink_loss", w.uplink_loss),
+            ("world.downlink_loss", w.downlink_loss),
+        ] {
+            if let Some(p) = p.filter(|p| !(*p >= 0.0 && *p < 1.0)) {
+                return Err(bad(key, format!("must be a probability in [0, 1), got {p}")));
+            }
         }
         let e = &self.estimator;
         for (k, v) in [

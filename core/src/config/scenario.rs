@@ -194,8 +194,10 @@ pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<(), C
 
 /// Keys a section may lack (its default then applies), so a table made from a config
 /// does not list them: `--set` may still give them.
-const OPTIONAL_KEYS: &[(&str, &[&str])] =
-    &[("world", &["gain", "sensor_delay_max", "network_delay_max"]), ("safety", &["arena"])];
+const OPTIONAL_KEYS: &[(&str, &[&str])] = &[
+    ("world", &["gain", "sensor_delay_max", "network_delay_max", "uplink_loss", "downlink_loss"]),
+    ("safety", &["arena"]),
+];
 
 const SECTIONS: &str = "name, run, controller, delays, path, robots, cameras, world, estimator, field";
 

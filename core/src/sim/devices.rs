@@ -51,6 +51,16 @@ pub struct Transmission {
     pub delivered_at_ns: Option<u64>,
 }
 
+/// A device's datagram that no simulated message is: an emulated device sends it to the
+/// Centre on the same channel (uplink), with a draw of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DeviceMessage {
+    /// A robot's ack of a command.
+    Ack,
+    /// A hello or a pong, the session's own.
+    Session,
+}
+
 /// The simulated robots, cameras and wireless channel of one run (the physics; [`super::world::SimWorld`] schedules it).
 #[derive(Debug, Clone)]
 pub struct Devices {
@@ -67,7 +77,8 @@ pub struct Devices {
     noise_theta: f64,
     sensor_delay: (u64, u64),
     network_delay: (u64, u64),
-    loss: f64,
+    /// The loss of a message to the Centre, and of one from it.
+    loss: (f64, f64),
     /// What a field recording showed, resampled instead of the distributions above.
     empirical: Option<std::sync::Arc<super::Empirical>>,
     next_message_id: u64,
@@ -128,7 +139,7 @@ impl Devices {
                 cfg.ns(cfg.world.network_delay_min),
                 cfg.ns(cfg.world.network_delay_max.unwrap_or(cfg.delays.tau_t)),
             ),
-            loss: cfg.world.loss,
+            loss: (cfg.world.uplink_loss(), cfg.world.downlink_loss()),
             empirical: cfg.world.empirical.clone(),
             next_message_id: 1,
         }
@@ -235,7 +246,9 @@ impl Devices {
     /// Puts a message on the wireless channel at `sent_ns`. Its delay and loss are drawn for
     /// (kind, robot, `about_ns`): the update instant a request or command is for, or the
     /// acquisition instant of a measurement, so every message has its own draw and the
-    /// same message in two strategies' runs has the same one.
+    /// same message in two strategies' runs has the same one. A measurement goes to the
+    /// Centre (lost with `world.uplink_loss`), a request or a command from it
+    /// (`world.downlink_loss`); both ways have the one delay.
     pub fn transmit(
         &mut self,
         kind: NetworkMessageKind,
@@ -243,16 +256,44 @@ impl Devices {
         sent_ns: u64,
         about_ns: u64,
     ) -> Transmission {
+        let (channel, uplink) = match kind {
+            NetworkMessageKind::Request => (1, false),
+            NetworkMessageKind::Measurement => (2, true),
+            NetworkMessageKind::Command => (3, false),
+        };
+        self.draw(channel, uplink, robot_id, sent_ns, about_ns)
+    }
+
+    /// Puts an emulated device's own datagram (`what`) on the channel to the Centre, as
+    /// [`Devices::transmit`] a measurement, with a draw of its own for (`what`, robot,
+    /// `about_ns`).
+    pub fn transmit_device(
+        &mut self,
+        what: DeviceMessage,
+        robot_id: RobotId,
+        sent_ns: u64,
+        about_ns: u64,
+    ) -> Transmission {
+        let channel = match what {
+            DeviceMessage::Ack => 4,
+            DeviceMessage::Session => 5,
+        };
+        self.draw(channel, true, robot_id, sent_ns, about_ns)
+    }
+
+    fn draw(
+        &mut self,
+        channel: u32,
+        uplink: bool,
+        robot_id: RobotId,
+        sent_ns: u64,
+        about_ns: u64,
+    ) -> Transmission {
         let message_id = self.next_message_id;
         self.next_message_id += 1;
-        let channel = match kind {
-            NetworkMessageKind::Request => 1,
-            NetworkMessageKind::Measurement => 2,
-            NetworkMessageKind::Command => 3,
-        };
         let key = DrawKey { stream: Stream::Network, robot: robot_id.get(), channel, instant: about_ns };
         let [u, u_loss] = self.noise.uniforms::<2>(key);
-        let lost = u_loss < self.loss;
+        let lost = u_loss < if uplink { self.loss.0 } else { self.loss.1 };
         let resampled = self.empirical.as_deref().and_then(|e| Empirical::pick(&e.network_delay_ns, u));
         let delay = resampled.unwrap_or_else(|| uniform_ns(self.network_delay, u));
         Transmission { message_id, delivered_at_ns: (!lost).then(|| sent_ns + delay) }
@@ -313,6 +354,43 @@ mod tests {
             }
         }
         assert!((lost as f64 / 5000.0 - 0.2).abs() < 0.02, "{lost}");
+    }
+
+    #[test]
+    fn each_direction_loses_at_its_own_rate_and_world_loss_is_both() {
+        // Measurements go up, requests and commands come down; a rate within 2 points of
+        // what was set, over 5000 draws each (a binomial σ under 0.6 points).
+        let rates = |sets: &[&str]| {
+            let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+            let mut w = Devices::new(&config::load("paper-lab", &sets).unwrap());
+            let mut share = |kind| {
+                let lost = (0..5000u64)
+                    .filter(|k| {
+                        w.transmit(kind, RobotId::from_index(1), k * 7, k * 7).delivered_at_ns.is_none()
+                    })
+                    .count();
+                lost as f64 / 5000.0
+            };
+            let up = share(NetworkMessageKind::Measurement);
+            let (request, command) = (share(NetworkMessageKind::Request), share(NetworkMessageKind::Command));
+            let mut w = Devices::new(&config::load("paper-lab", &sets).unwrap());
+            let ack = (0..5000u64)
+                .filter(|k| {
+                    let tx = w.transmit_device(DeviceMessage::Ack, RobotId::from_index(1), *k, *k);
+                    tx.delivered_at_ns.is_none()
+                })
+                .count() as f64
+                / 5000.0;
+            [up, ack, request, command]
+        };
+        let near = |got: [f64; 4], want: [f64; 4]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 0.02);
+        let got = rates(&["world.uplink_loss=0.3", "world.downlink_loss=0.05"]);
+        assert!(near(got, [0.3, 0.3, 0.05, 0.05]), "{got:?}");
+        let got = rates(&["world.loss=0.2"]);
+        assert!(near(got, [0.2; 4]), "{got:?}");
+        let got = rates(&["world.loss=0.2", "world.downlink_loss=0"]);
+        assert_eq!((got[2], got[3]), (0.0, 0.0), "{got:?}");
+        assert!(near(got, [0.2, 0.2, 0.0, 0.0]), "{got:?}");
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! [`Engine::acquire`] and [`Engine::sample`], so the emulator and a resimulation run the
 //! same physics at the same instants.
 
-use super::devices::{Devices, SimRobot, Transmission};
+use super::devices::{DeviceMessage, Devices, SimRobot, Transmission};
 use formlog_schemas::{NetworkMessageKind, Pose2D, RobotId};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -42,6 +42,8 @@ pub enum Kind {
     Depart = 11,
     /// The stranger sends (emulator fault).
     Stranger = 12,
+    /// A request or a command comes out of the channel to its device (emulator).
+    Arrive = 13,
 }
 
 /// An event a world queues: it names its [`Kind`], which orders it among events of the
@@ -143,6 +145,18 @@ impl<E: Event> Engine<E> {
         about_ns: u64,
     ) -> Transmission {
         self.devices.transmit(kind, robot, sent_ns, about_ns)
+    }
+
+    /// Puts an emulated device's own datagram on the channel to the Centre: see
+    /// [`Devices::transmit_device`].
+    pub fn transmit_device(
+        &mut self,
+        what: DeviceMessage,
+        robot: RobotId,
+        sent_ns: u64,
+        about_ns: u64,
+    ) -> Transmission {
+        self.devices.transmit_device(what, robot, sent_ns, about_ns)
     }
 
     /// Robot `index` starts tracking (v, ω) at `now_ns`.

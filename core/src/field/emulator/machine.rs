@@ -12,7 +12,7 @@ use super::{EmulatorError, Stats};
 use crate::config::Config;
 use crate::field::gate::{Gate, SessionEvent};
 use crate::field::wire::{encode_to, Key, Role, UNBOUND};
-use crate::sim::devices::Devices;
+use crate::sim::devices::{DeviceMessage, Devices};
 use crate::sim::engine::{self, Engine, Kind};
 use crate::sink::{Sink, SinkError};
 use formlog_schemas::wire::{Body, Envelope, CENTRE, WIRE_VERSION};
@@ -47,6 +47,15 @@ pub struct Datagram {
     pub socket: Socket,
     /// The bytes.
     pub bytes: Vec<u8>,
+}
+
+/// Which draw of the channel to the Centre a device's datagram takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Up {
+    /// A measurement: the simulation's own.
+    Measurement,
+    /// A datagram the simulation has no message for.
+    Device(DeviceMessage),
 }
 
 /// One emulated device's end of the protocol.
@@ -91,6 +100,8 @@ enum Event {
     /// Device `device`'s datagram, sent at `sent_at_ns` (wire clock), leaves the channel:
     /// numbered, signed and handed to the faults.
     Leave { device: usize, body: Body, sent_at_ns: u64 },
+    /// A request or a command the Centre sent device `device` comes out of the channel.
+    Arrive { device: usize, seq: u64, body: Body },
     /// A datagram leaves.
     Depart(Datagram),
     /// The stranger sends.
@@ -106,6 +117,7 @@ impl engine::Event for Event {
             Event::Apply { .. } => Kind::Apply,
             Event::Watchdog(_) => Kind::Watchdog,
             Event::Truth => Kind::Truth,
+            Event::Arrive { .. } => Kind::Arrive,
             Event::Leave { .. } | Event::Depart(_) => Kind::Depart,
             Event::Stranger => Kind::Stranger,
         }
@@ -236,7 +248,7 @@ impl Emulator {
                     Body::Measurement { robot_id: robot, request_id, acquired_at_ns: acquired_wire_ns, pose };
                 let about = self.clock.from_wire(acquired_wire_ns);
                 self.stats.measurements += 1;
-                self.send(camera, body, (NetworkMessageKind::Measurement, robot, about));
+                self.send(camera, body, (Up::Measurement, robot, about));
             }
             Event::Apply { robot, v, omega, effective_ns, received_ns, stop } => {
                 self.apply(robot, v, omega, effective_ns, received_ns, stop, truth)?;
@@ -246,6 +258,7 @@ impl Emulator {
                 self.truth.sample(self.now, self.engine.sample(self.now), truth)?;
                 self.push(self.now + self.truth.delta_ns(), Event::Truth);
             }
+            Event::Arrive { device, seq, body } => self.arrive(device, seq, body),
             Event::Leave { device, body, sent_at_ns } => self.leave(device, body, sent_at_ns),
             Event::Depart(d) => return Ok(Some(d)),
             Event::Stranger => self.stranger(),
@@ -260,7 +273,7 @@ impl Emulator {
             return;
         }
         let about = self.now + i as u64; // every hello its own channel draw
-        self.send(i, Body::Hello {}, (NetworkMessageKind::Request, RobotId::from_index(0), about));
+        self.send(i, Body::Hello {}, (Up::Device(DeviceMessage::Session), RobotId::from_index(0), about));
         self.push(self.now + HELLO_PERIOD_NS, Event::Hello(i));
     }
 
@@ -350,13 +363,17 @@ impl Emulator {
     /// leaves the channel ([`Emulator::leave`]), so that the Centre, which refuses a number
     /// below one it has seen, receives the channel's datagrams in that order and refuses
     /// none; a lost one takes its number now, so that the gap in the numbers counts it.
-    fn send(&mut self, i: usize, body: Body, about: (NetworkMessageKind, RobotId, u64)) {
+    fn send(&mut self, i: usize, body: Body, (up, robot, about): (Up, RobotId, u64)) {
         if self.mute(i) || self.endpoints[i].goodbye {
             return;
         }
         let sent_at_ns = self.clock.to_wire(self.now);
         self.stats.sent += 1;
-        match self.engine.transmit(about.0, about.1, self.now, about.2).delivered_at_ns {
+        let tx = match up {
+            Up::Measurement => self.engine.transmit(NetworkMessageKind::Measurement, robot, self.now, about),
+            Up::Device(what) => self.engine.transmit_device(what, robot, self.now, about),
+        };
+        match tx.delivered_at_ns {
             Some(at) => self.push(at, Event::Leave { device: i, body, sent_at_ns }),
             None => {
                 self.stats.lost += 1;
@@ -406,10 +423,18 @@ impl Emulator {
                 return;
             }
         };
-        self.heard(i);
         let welcome = admitted.session != SessionEvent::Unbound;
         let Envelope { seq, body, .. } = admitted.envelope;
         let role = self.endpoints[i].role;
+        // A request to a camera, a command to a robot: the simulation's messages, which
+        // cross its channel (lost, or heard when they come out of it).
+        let carried = matches!(
+            (&body, role),
+            (Body::Request { .. }, Role::Camera(_)) | (Body::Command { .. }, Role::Robot(_))
+        );
+        if !carried {
+            self.heard(i);
+        }
         // Without a key the welcomed hello gave the Centre this session; with one, only a
         // datagram signed for the Centre's session does, which the Centre's next non-hello
         // datagram (a ping, at the latest) confirms.
@@ -419,22 +444,48 @@ impl Emulator {
             Body::Hello {} => self.endpoints[i].welcomed |= welcome,
             Body::Goodbye {} => self.goodbye(i),
             Body::Ping {} => self.pong(i, seq),
-            Body::Request { request_id, robot_ids, acquire_at_ns, for_update_at_ns }
-                if matches!(role, Role::Camera(_)) =>
-            {
-                self.request(i, request_id, &robot_ids, acquire_at_ns, for_update_at_ns)
-            }
-            Body::Command { v, omega, apply_at_ns, effective_at_ns, stop }
-                if matches!(role, Role::Robot(_)) =>
-            {
-                self.command(i, seq, (v, omega), apply_at_ns, effective_at_ns, stop)
-            }
+            body @ (Body::Request { .. } | Body::Command { .. }) if carried => self.downlink(i, seq, body),
             // A request sent to a robot, a command to a camera: well-formed, but not for it.
             Body::Request { .. } | Body::Command { .. } => {
                 *self.stats.rejected.entry(WRONG_DEVICE).or_insert(0) += 1;
             }
             // The gate lets the Centre send nothing else.
             Body::Measurement { .. } | Body::Ack { .. } | Body::Pong { .. } => {}
+        }
+    }
+
+    /// The Centre's request or command `body` (envelope `seq`) to device `i` enters the
+    /// simulation's channel ([`Devices::transmit`], the draw the simulation makes for it):
+    /// lost with `world.downlink_loss`, or it arrives after its drawn delay.
+    fn downlink(&mut self, i: usize, seq: u64, body: Body) {
+        let (kind, robot, about_wire) = match (&body, self.endpoints[i].role) {
+            (Body::Request { robot_ids, for_update_at_ns, .. }, _) => {
+                (NetworkMessageKind::Request, robot_ids.first().copied(), *for_update_at_ns)
+            }
+            (Body::Command { effective_at_ns, .. }, Role::Robot(id)) => {
+                (NetworkMessageKind::Command, RobotId::try_from(id).ok(), *effective_at_ns)
+            }
+            _ => return,
+        };
+        let robot = robot.unwrap_or(RobotId::from_index(0));
+        let about = self.clock.from_wire(about_wire);
+        match self.engine.transmit(kind, robot, self.now, about).delivered_at_ns {
+            Some(at) => self.push(at, Event::Arrive { device: i, seq, body }),
+            None => self.stats.lost_downlink += 1,
+        }
+    }
+
+    /// The request or command `body` reaches device `i` now, out of the channel.
+    fn arrive(&mut self, i: usize, seq: u64, body: Body) {
+        self.heard(i);
+        match body {
+            Body::Request { request_id, robot_ids, acquire_at_ns, for_update_at_ns } => {
+                self.request(i, request_id, &robot_ids, acquire_at_ns, for_update_at_ns)
+            }
+            Body::Command { v, omega, apply_at_ns, effective_at_ns, stop } => {
+                self.command(i, seq, (v, omega), apply_at_ns, effective_at_ns, stop)
+            }
+            _ => {}
         }
     }
 
@@ -459,7 +510,7 @@ impl Emulator {
         let body = Body::Pong { ping_seq, received_at_ns: self.clock.to_wire(self.now) };
         self.stats.pongs += 1;
         let about = self.now + i as u64;
-        self.send(i, body, (NetworkMessageKind::Request, RobotId::from_index(0), about));
+        self.send(i, body, (Up::Device(DeviceMessage::Session), RobotId::from_index(0), about));
     }
 
     fn request(
@@ -503,6 +554,6 @@ impl Emulator {
             applied_at_ns: self.clock.to_wire(apply_ns),
         };
         self.stats.acks += 1;
-        self.send(i, body, (NetworkMessageKind::Command, robot, effective_ns));
+        self.send(i, body, (Up::Device(DeviceMessage::Ack), robot, effective_ns));
     }
 }

@@ -89,8 +89,10 @@ pub struct Stats {
     pub watchdog_stops: u64,
     /// Datagrams the devices sent (before the channel).
     pub sent: u64,
-    /// Of those, lost on the channel (`world.loss`).
+    /// Of those, lost on the channel (`world.uplink_loss`).
     pub lost: u64,
+    /// The Centre's requests and commands lost on the channel (`world.downlink_loss`).
+    pub lost_downlink: u64,
     /// Datagrams that reached a silent robot or a stalled camera, unheard.
     pub unheard: u64,
     /// Datagrams from the Centre's side refused, by reason.

@@ -77,7 +77,7 @@ pub struct LabStats {
     pub frames: u64,
     /// Poses published.
     pub poses: u64,
-    /// Poses lost on the channel (`world.loss`).
+    /// Poses lost on the channel (`world.uplink_loss`).
     pub lost: u64,
     /// Commands applied.
     pub commands: u64,
