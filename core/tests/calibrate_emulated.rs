@@ -4,6 +4,7 @@
 //! held to the truth the emulator played. Seeded and deterministic, unlike the socket
 //! captures of the binary's tests.
 
+use formlog_core::calibrate::evidence::{Evidence, Refusal};
 use formlog_core::calibrate::{self, Calibration, Parameter};
 use formlog_core::config::{self, Config};
 use formlog_core::field::realtime::Scheduling;
@@ -25,13 +26,15 @@ fn scenario(sets: &[&str]) -> Config {
 }
 
 /// Captures `cfg` with `strategy` against its emulated devices into `path`, as the binary's
-/// `capture` records one (the field report in `formlog.end`).
-fn capture_to(cfg: &Config, strategy: Strategy, path: &Path) {
+/// `capture` records one (the field report in `formlog.end`); `script` adds stalls or
+/// injections first.
+fn capture_to(cfg: &Config, strategy: Strategy, path: &Path, script: impl FnOnce(&mut InMemory)) {
     let clock = Arc::new(VirtualClock::new());
     let field = cfg.field.as_ref().unwrap();
     let emulator = Emulator::new(cfg, WireClock::new(UNIX, 0.0, 0.0), 100, None).unwrap();
     let addrs = field.devices().into_iter().map(|(_, a)| a).collect();
-    let transport = InMemory::new(emulator, clock.clone(), field.centre_addr(), addrs);
+    let mut transport = InMemory::new(emulator, clock.clone(), field.centre_addr(), addrs);
+    script(&mut transport);
     let mut link = Link::over(Box::new(transport), clock.clone(), UNIX, field, 3, None, 42);
     let stop = StopToken::new();
     await_devices(&mut link, Duration::from_secs(2), &stop).unwrap();
@@ -57,7 +60,7 @@ fn capture_to(cfg: &Config, strategy: Strategy, path: &Path) {
 fn calibrated(sets: &[&str], strategy: Strategy) -> Calibration {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("captured.mcap");
-    capture_to(&scenario(sets), strategy, &path);
+    capture_to(&scenario(sets), strategy, &path, |_| {});
     calibrate::calibrate(&path).unwrap()
 }
 
@@ -119,4 +122,44 @@ fn an_emulated_world_loses_each_way_as_set_and_calibrates_back_to_both() {
         assert_eq!(cal.config.world.uplink_loss, Some(p_up.value));
         assert_eq!(cal.config.world.downlink_loss, Some(p_down.value));
     }
+}
+
+#[test]
+fn robots_a_watchdog_stopped_ack_later_commands_as_halted_and_the_servo_fit_leaves_them_out() {
+    // The Centre stalls 700 ms at 1.5 s: every robot hears nothing for longer than its
+    // 500 ms watchdog and stops, and stays halted while the Centre commands it on. Before,
+    // each halted robot acked every later command as applied (the emulator counted 153
+    // acks and 100 commands applied in such a run), so the servo fit replayed motion that
+    // never happened.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("stalled.mcap");
+    let cfg = scenario(&["run.duration=4", "run.seed=3", "world.noise_xy=0.005"]);
+    capture_to(&cfg, Strategy::Periodic, &path, |t| t.stall(1_500_000_000, 700_000_000));
+    let e = Evidence::read(&formlog_core::recording::source(&path).unwrap()).unwrap();
+    let after_stall = |c: &&formlog_core::calibrate::evidence::Commanded| {
+        !c.command.stop
+            && c.ack.as_ref().is_some_and(|a| a.sent_at_ns > 2_300_000_000 && a.acked_at_ns.is_some())
+    };
+    for (robot, commands) in e.commands.iter().enumerate() {
+        let later: Vec<_> = commands.iter().filter(after_stall).collect();
+        assert!(later.len() > 100, "robot {}: {} commands acked after the stall", robot + 1, later.len());
+        for c in later {
+            let a = c.ack.as_ref().unwrap();
+            assert!(a.received_at_ns.is_some(), "{a:?}");
+            assert_eq!(a.applied_at_ns, None, "robot {}: a halted robot applies nothing: {a:?}", robot + 1);
+            assert_eq!(c.applied_at_ns(), None);
+        }
+    }
+    assert_eq!((e.refused(Refusal::BeforeSending), e.refused(Refusal::AfterStop)), (0, 0));
+    let cal = calibrate::calibrate(&path).unwrap();
+    // The watchdog fired 0.5 s into the silence: after the last command robot 1 acked as
+    // applied and the last ping it answered (at 1.25 s, every 250 ms), before the first it
+    // acked as halted.
+    for (robot, stopped) in e.stopped_at.iter().enumerate() {
+        let stopped = stopped.unwrap_or_else(|| panic!("robot {} stopped", robot + 1));
+        assert!((1_750_000_000..=1_900_000_000).contains(&stopped), "robot {}: {stopped}", robot + 1);
+    }
+    assert!(cal.refused.is_empty(), "{:?}", cal.refused);
+    let ratio = cal.fit_check.residual_ratio.unwrap();
+    assert!(ratio < 2.0, "the replayed paths stop where the robots did: residual {ratio}");
 }

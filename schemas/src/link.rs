@@ -28,7 +28,9 @@ pub struct CommandAck {
     /// When the robot received it (its stamp converted); null when unacknowledged.
     #[schemars(required, schema_with = "crate::nullable_ns")]
     pub received_at_ns: Option<u64>,
-    /// When the robot applied it, or will (its stamp converted); null when unacknowledged.
+    /// When the robot applied it, or will (its stamp converted); null when unacknowledged,
+    /// or when its ack says the robot, halted by a stop, did not apply it (then
+    /// `acked_at_ns` is set).
     #[schemars(required, schema_with = "crate::nullable_ns")]
     pub applied_at_ns: Option<u64>,
     /// When the ack reached the Centre; null when unacknowledged.

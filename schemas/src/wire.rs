@@ -84,14 +84,19 @@ pub enum Body {
         /// True for the stop the Centre sends on every way out: apply at once, and ack.
         stop: bool,
     },
-    /// Robot → Centre: a command was received and applied.
+    /// Robot → Centre: a command was received, and applied unless the robot is halted.
     Ack {
         /// The `seq` of the command's envelope.
         command_seq: u64,
         /// When it was received, ns (robot clock).
         received_at_ns: u64,
-        /// When it was applied (or will be), ns (robot clock).
+        /// When it was applied (or will be), ns (robot clock); of a halted robot's ack,
+        /// when it was received.
         applied_at_ns: u64,
+        /// True when the robot, halted by a stop (the Centre's, or its watchdog's), does
+        /// not apply this ordinary command: it stays still. Absent: false.
+        #[serde(default)]
+        halted: bool,
     },
     /// Centre → device: a clock probe.
     Ping {},

@@ -51,6 +51,9 @@ fn world_toml(cal: &Calibration) -> String {
     for a in &cal.advice {
         s += &format!("# Advice: {a}\n");
     }
+    for r in &cal.refused {
+        s += &format!("# Refused: {r}\n");
+    }
     s += "\n";
     s += &cal.config.to_toml();
     s
@@ -96,6 +99,9 @@ fn table(cal: &Calibration) -> String {
     }
     for a in &cal.advice {
         s += &format!("advice: {a}\n");
+    }
+    for r in &cal.refused {
+        s += &format!("refused: {r}\n");
     }
     let unidentified: Vec<&str> =
         cal.parameters.iter().filter(|p| !p.identified).map(|p| p.key.as_str()).collect();

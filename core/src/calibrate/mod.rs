@@ -71,6 +71,9 @@ pub struct Calibration {
     pub fit_check: FitCheck,
     /// Where the evidence contradicts the Centre's own settings.
     pub advice: Vec<String>,
+    /// The impossible evidence left out, a sentence with its count each: acks whose
+    /// instant of application cannot be true ([`evidence::Refusal`]).
+    pub refused: Vec<String>,
     /// The recorded scenario with the fitted world and initial poses.
     #[serde(skip)]
     pub config: Config,
@@ -292,9 +295,33 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         parameters,
         fit_check,
         advice,
+        refused: refused(e),
         config: cfg,
         samples: samples.empirical(imported),
     }
+}
+
+/// A sentence with its count for each kind of ack refused as impossible.
+fn refused(e: &Evidence) -> Vec<String> {
+    let before = e.refused(evidence::Refusal::BeforeSending);
+    let after = e.refused(evidence::Refusal::AfterStop);
+    let acks = |n: usize| if n == 1 { "1 ack claims".to_string() } else { format!("{n} acks claim") };
+    let mut out = Vec::new();
+    if before > 0 {
+        out.push(format!(
+            "{} its command applied before the Centre sent it: the servo fit applies those \
+             commands when they were to apply",
+            acks(before)
+        ));
+    }
+    if after > 0 {
+        out.push(format!(
+            "{} an ordinary command applied after its robot's stop, which a stopped robot \
+             ignores: the servo fit leaves those commands out",
+            acks(after)
+        ));
+    }
+    out
 }
 
 /// What the fits rest on, computed once: every measurement's two delays, and per robot
@@ -564,7 +591,7 @@ fn initial_poses(e: &Evidence, cfg: &mut Config, sigma_xy: f64, sigma_theta: f64
         let first_move = e.commands[i]
             .iter()
             .filter(|c| c.command.v != 0.0 || c.command.omega != 0.0)
-            .map(|c| c.ack.as_ref().and_then(|a| a.applied_at_ns).unwrap_or(c.command.apply_at_ns))
+            .filter_map(evidence::Commanded::applied_at_ns)
             .min()
             .unwrap_or(u64::MAX);
         let still: Vec<(f64, f64, f64)> = seen

@@ -365,9 +365,13 @@ fn crossing(
 fn events(e: &Evidence) -> Vec<(u64, Event)> {
     let mut out = Vec::new();
     for (robot, commands) in e.commands.iter().enumerate() {
+        if let Some(at) = e.stopped_at.get(robot).copied().flatten() {
+            out.push((at, Event::Apply { robot, v: 0.0, omega: 0.0 }));
+        }
         for c in commands {
-            let at = c.ack.as_ref().and_then(|a| a.applied_at_ns).unwrap_or(c.command.apply_at_ns);
-            out.push((at, Event::Apply { robot, v: c.command.v, omega: c.command.omega }));
+            if let Some(at) = c.applied_at_ns() {
+                out.push((at, Event::Apply { robot, v: c.command.v, omega: c.command.omega }));
+            }
         }
     }
     for (robot, seen) in e.measurements.iter().enumerate() {
@@ -525,6 +529,7 @@ mod tests {
             measurements: vec![Vec::new(); robots],
             commands: vec![Vec::new(); robots],
             counts: None,
+            stopped_at: vec![None; robots],
         };
         let mut noise = Normal(seed);
         let tick = 10_000_000u64;
@@ -548,7 +553,7 @@ mod tests {
                     hold: false,
                     stop: false,
                 };
-                e.commands[i].push(Commanded { command, ack: None });
+                e.commands[i].push(Commanded { command, ack: None, refused: None });
             }
             let at = t + 3_000_000;
             if !measured(k) {

@@ -314,9 +314,11 @@ impl LiveWorld {
                         sink.record(at_ns, sent, &Message::CameraMeasurement(m.clone()))?;
                         Ok(Some(Step::Arrival { at_ns, measurement: m }))
                     }
-                    Body::Ack { command_seq, received_at_ns, applied_at_ns } => {
+                    Body::Ack { command_seq, received_at_ns, applied_at_ns, halted } => {
                         let clock = self.link.devices[device].clock;
-                        let acked = (clock.to_centre(received_at_ns), clock.to_centre(applied_at_ns), at_ns);
+                        // A halted robot's ack: received, never applied.
+                        let applied = clock.to_centre(applied_at_ns).filter(|_| !halted);
+                        let acked = (clock.to_centre(received_at_ns), applied, at_ns);
                         self.acked(device, command_seq, acked, sink)?;
                         Ok(None)
                     }

@@ -545,13 +545,21 @@ impl Emulator {
     ) {
         let apply_ns = if stop { self.now } else { self.clock.from_wire(apply_at).max(self.now) };
         let effective_ns = self.clock.from_wire(effective_at);
-        self.push(apply_ns, Event::Apply { robot: i, v, omega, effective_ns, received_ns: self.now, stop });
+        // A halted robot ignores an ordinary command ([`Emulator::apply`]) and says so.
+        let halted = self.endpoints[i].halted && !stop;
+        if !halted {
+            self.push(
+                apply_ns,
+                Event::Apply { robot: i, v, omega, effective_ns, received_ns: self.now, stop },
+            );
+        }
         let Role::Robot(id) = self.endpoints[i].role else { return };
         let robot = RobotId::try_from(id).expect("ids from 1");
         let body = Body::Ack {
             command_seq: seq,
             received_at_ns: self.clock.to_wire(self.now),
-            applied_at_ns: self.clock.to_wire(apply_ns),
+            applied_at_ns: self.clock.to_wire(if halted { self.now } else { apply_ns }),
+            halted,
         };
         self.stats.acks += 1;
         self.send(i, body, (Up::Device(DeviceMessage::Ack), robot, effective_ns));
