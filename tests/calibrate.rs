@@ -10,7 +10,7 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::Stdio;
 
-/// The world the emulator plays: noise, servo, gain, delays and uplink loss off the
+/// The world the emulator plays: noise, servo, gain, delays and loss (both ways) off the
 /// scenario's.
 const TRUTH: [(&str, f64); 7] = [
     ("world.gain", 0.9),
@@ -127,7 +127,8 @@ fn a_capture_of_a_known_world_is_calibrated_back_to_it_and_resimulated_on_it() {
         parameter(&cal, "world.network_delay_max")
     );
     within("world.uplink_loss", 0.05, 0.02);
-    within("world.downlink_loss", 0.0, 0.02);
+    // world.loss is both ways: the emulator loses the Centre's commands as the simulation does.
+    within("world.downlink_loss", 0.05, 0.02);
     within("world.servo_tau", 0.2, 0.03);
     within("world.gain", 0.9, 0.05);
     // The emulator's robots start where the scenario says: every initial pose recovered,

@@ -312,7 +312,8 @@ fn a_command_is_acked_and_moves_the_robot_as_the_unicycle_says() {
     };
     let halt_seq = c.send("robot_1", halt);
     let got = c.ping_all_for(Duration::from_millis(2200));
-    let acks: Vec<(u64, u64)> = got
+    // The channel keeps no order (each datagram's delay its own draw): by command.
+    let mut acks: Vec<(u64, u64)> = got
         .iter()
         .filter_map(|(_, e)| match e.body {
             Body::Ack { command_seq, applied_at_ns, .. } if e.sender == "robot_1" => {
@@ -321,6 +322,7 @@ fn a_command_is_acked_and_moves_the_robot_as_the_unicycle_says() {
             _ => None,
         })
         .collect();
+    acks.sort_unstable();
     assert_eq!(
         acks,
         [(go_seq, t0), (halt_seq, t0 + 1_000_000_000)],

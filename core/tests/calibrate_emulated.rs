@@ -128,9 +128,9 @@ fn an_emulated_world_loses_each_way_as_set_and_calibrates_back_to_both() {
 fn robots_a_watchdog_stopped_ack_later_commands_as_halted_and_the_servo_fit_leaves_them_out() {
     // The Centre stalls 700 ms at 1.5 s: every robot hears nothing for longer than its
     // 500 ms watchdog and stops, and stays halted while the Centre commands it on. Before,
-    // each halted robot acked every later command as applied (the emulator counted 153
-    // acks and 100 commands applied in such a run), so the servo fit replayed motion that
-    // never happened.
+    // each halted robot acked every later command as applied (the run counted 153
+    // acks for 100 commands applied), so the servo fit replayed motion that never
+    // happened: this capture's residual ratio was 276.
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("stalled.mcap");
     let cfg = scenario(&["run.duration=4", "run.seed=3", "world.noise_xy=0.005"]);
