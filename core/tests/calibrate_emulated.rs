@@ -119,6 +119,8 @@ fn an_emulated_world_loses_each_way_as_set_and_calibrates_back_to_both() {
         assert!(covers(&cal, "world.downlink_loss", down), "{sets:?}: {p_down:?}");
         // The calibrated scenario carries each direction, so its resimulation loses as the
         // capture did.
+        // Independent loss leaves no run of unanswered requests it cannot explain.
+        assert!(!cal.fit_check.misfits.iter().any(|m| m.contains("in a row")), "{:?}", cal.fit_check.misfits);
         assert_eq!(cal.config.world.uplink_loss, Some(p_up.value));
         assert_eq!(cal.config.world.downlink_loss, Some(p_down.value));
     }
@@ -162,4 +164,25 @@ fn robots_a_watchdog_stopped_ack_later_commands_as_halted_and_the_servo_fit_leav
     assert!(cal.refused.is_empty(), "{:?}", cal.refused);
     let ratio = cal.fit_check.residual_ratio.unwrap();
     assert!(ratio < 2.0, "the replayed paths stop where the robots did: residual {ratio}");
+}
+
+#[test]
+fn a_stalled_camera_is_a_run_of_unanswered_requests_the_model_has_no_room_for() {
+    // Camera 1 hears and sends nothing from 1 s to 3 s (emulator time): a robot in its view
+    // goes unmeasured for as long as it stays there, up to 200 periodic requests in a row
+    // (robot 3: 54, until it drove into camera 2's view), where a loss of 5 % each way (a
+    // round trip 9.75 %) makes a run of 10 fewer than once in 10⁷ captures of this length.
+    let stalled = ["field.faults.stall_camera=1", "field.faults.stall_from=1", "field.faults.stall_until=3"];
+    let mut sets = vec!["run.duration=5", "run.seed=2", "world.loss=0.05"];
+    sets.extend(stalled);
+    let cal = calibrated(&sets, Strategy::Periodic);
+    let run = cal.fit_check.misfits.iter().find(|m| m.contains("requests in a row"));
+    let run = run.unwrap_or_else(|| panic!("{:?}", cal.fit_check.misfits));
+    assert!(run.starts_with("measurements: "), "{run}");
+    let count: usize = run["measurements: ".len()..].split(' ').next().unwrap().parse().unwrap();
+    assert!((20..=200).contains(&count), "{run}");
+    assert!(!cal.fit_check.fits, "a stall makes the world untrusted");
+    // The same world without the stall is trusted as far as runs go.
+    let cal = calibrated(&["run.duration=5", "run.seed=2", "world.loss=0.05"], Strategy::Periodic);
+    assert!(!cal.fit_check.misfits.iter().any(|m| m.contains("in a row")), "{:?}", cal.fit_check.misfits);
 }

@@ -6,7 +6,9 @@ use crate::recording::reader::{parse_message, Item, RecordingReader};
 use crate::recording::replay::Source;
 use crate::recording::LogError;
 use formlog_schemas::ClockSample;
-use formlog_schemas::{CameraMeasurement, CommandAck, LinkCounts, Message, VelocityCommand};
+use formlog_schemas::{
+    CameraMeasurement, CommandAck, LinkCounts, MeasurementRequest, Message, VelocityCommand,
+};
 use std::collections::BTreeMap;
 
 /// A measurement as the Centre saw it, every instant on its clock.
@@ -66,6 +68,9 @@ pub struct Evidence {
     pub commands: Vec<Vec<Commanded>>,
     /// The link's counts at the end (the last `/network/counts`).
     pub counts: Option<LinkCounts>,
+    /// Per robot, the measurements the Centre asked for: (acquisition instant, request id),
+    /// in the order sent.
+    pub requests: Vec<Vec<(u64, u64)>>,
     /// Per robot, when it stopped on its own, as its acks show: the first ack that says
     /// halted with no stop of the Centre's applied before it means its watchdog stopped it,
     /// [`WATCHDOG_NS`] into the last silence longer than that (between the instants it
@@ -83,6 +88,7 @@ impl Evidence {
             commands: vec![Vec::new(); robots],
             counts: None,
             stopped_at: vec![None; robots],
+            requests: vec![Vec::new(); robots],
         };
         // Per robot, each answered ping's (departure, round trip).
         let mut pinged: Vec<Vec<(u64, u64)>> = vec![Vec::new(); robots];
@@ -109,6 +115,16 @@ impl Evidence {
                     acks.insert((a.robot_id.index(), a.apply_at_ns), a);
                 }
                 Message::LinkCounts(c) => e.counts = Some(c),
+                Message::MeasurementRequest(MeasurementRequest {
+                    request_id,
+                    robot_ids,
+                    acquire_at_ns,
+                    ..
+                }) => {
+                    for r in robot_ids.iter().filter(|r| r.index() < robots) {
+                        e.requests[r.index()].push((acquire_at_ns, request_id));
+                    }
+                }
                 Message::ClockSample(ClockSample { device, sent_ns, round_trip_ns, .. }) => {
                     let robot = device.strip_prefix("robot_").and_then(|n| n.parse::<usize>().ok());
                     if let Some(i) = robot.filter(|&n| (1..=robots).contains(&n)).map(|n| n - 1) {
@@ -199,6 +215,7 @@ fn wanted(topic: &str) -> bool {
         || topic.ends_with("/ack")
         || topic == "/network/counts"
         || topic == "/network/clock"
+        || topic == "/centre/measurement_request"
 }
 
 #[cfg(test)]

@@ -148,6 +148,13 @@ impl FitCheck {
     /// 2 % at 50 ms made it 3.3 in a 6 s capture.
     pub const TAIL_RATIO: f64 = 2.0;
 
+    /// A run of consecutive unanswered requests of one robot that independent loss at the
+    /// fitted rates (each interval's upper end) would make somewhere in the capture less
+    /// often than this is a stall the model has no room for ([`unanswered_run`]): an honest
+    /// capture of 1000 requests at 10 % loss a round trip is flagged with probability about
+    /// 10⁻⁴, whatever its seed.
+    pub const RUN_CHANCE: f64 = 1e-3;
+
     /// A residual ratio above this says the motion model (unicycle, first-order servo,
     /// commands applied as acknowledged) misses something the robots did.
     pub const TRUSTED_BELOW: f64 = 2.0;
@@ -245,6 +252,8 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         parameters.push(not_identified("world.downlink_loss", cfg.world.downlink_loss(), "", why));
     } else {
         let [up, down] = losses(e);
+        let q = |p: &Parameter| p.interval.map_or(p.value, |i| i.1);
+        misfits.extend(unanswered_run(e, 1.0 - (1.0 - q(&up)) * (1.0 - q(&down))));
         if up.identified {
             cfg.world.uplink_loss = Some(up.value);
         }
@@ -278,8 +287,8 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     let ([servo_parameter, gain], mut fit_check) = servo_parameters(servo, &cfg);
     if !misfits.is_empty() {
         fit_check.fits = false;
-        fit_check.verdict += "; but the delays do not fit their uniform model (below): predictions of \
-            late measurements should not be trusted";
+        fit_check.verdict += "; but the samples contradict parts of the model (below): predictions \
+            from it should not be trusted";
     }
     fit_check.misfits = misfits;
     cfg.world.servo_tau = servo_parameter.value;
@@ -299,6 +308,51 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         config: cfg,
         samples: samples.empirical(imported),
     }
+}
+
+/// A sentence when some robot's requests went unanswered in a run longer than independent
+/// loss allows: a request of n is answered unless it or its measurement is lost, with
+/// probability at most `q` (the fitted round trip's loss), so a run of L somewhere among n
+/// comes with probability at most about n·q^L; below [`FitCheck::RUN_CHANCE`] the run is a
+/// stall (a camera, or the link, stopped for a while). Requests to acquire after the last
+/// measurement read are left out (their answers may have come after the capture).
+fn unanswered_run(e: &Evidence, q: f64) -> Option<String> {
+    let last_read = e.measurements.iter().flatten().map(|s| s.received_ns).max()?;
+    let mut worst: Option<(f64, usize, usize, u64, u64)> = None; // (log10 chance, robot, run, from, to)
+    for (robot, requests) in e.requests.iter().enumerate() {
+        let answered: std::collections::BTreeSet<u64> =
+            e.measurements[robot].iter().map(|s| s.measurement.request_id).collect();
+        let mut asked: Vec<(u64, u64)> = requests.iter().copied().filter(|r| r.0 <= last_read).collect();
+        asked.sort_unstable();
+        let n = asked.len();
+        let (mut run, mut from) = (0usize, 0u64);
+        for &(at, id) in &asked {
+            if answered.contains(&id) {
+                run = 0;
+                continue;
+            }
+            if run == 0 {
+                from = at;
+            }
+            run += 1;
+            let log_chance = libm::log10(n as f64) + run as f64 * libm::log10(q.max(f64::MIN_POSITIVE));
+            if worst.is_none_or(|w| log_chance < w.0) {
+                worst = Some((log_chance, robot, run, from, at));
+            }
+        }
+    }
+    let (log_chance, robot, run, from, to) = worst.filter(|w| w.0 < libm::log10(FitCheck::RUN_CHANCE))?;
+    Some(format!(
+        "measurements: {run} requests in a row for robot {} (acquiring from {:.2} s to {:.2} s) went \
+         unanswered, which independent loss at the fitted rates ({:.2} % a round trip at most) \
+         makes less often than once in 10^{:.0} captures: a stall (a camera, or the link, stopped \
+         for a while) the model has no room for",
+        robot + 1,
+        from as f64 * 1e-9,
+        to as f64 * 1e-9,
+        q * 100.0,
+        -log_chance
+    ))
 }
 
 /// A sentence with its count for each kind of ack refused as impossible.

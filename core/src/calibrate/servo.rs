@@ -530,6 +530,7 @@ mod tests {
             commands: vec![Vec::new(); robots],
             counts: None,
             stopped_at: vec![None; robots],
+            requests: vec![Vec::new(); robots],
         };
         let mut noise = Normal(seed);
         let tick = 10_000_000u64;
