@@ -22,8 +22,7 @@ use std::path::Path;
 /// One fitted part of the world.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Parameter {
-    /// The scenario key it sets (`world.noise_xy`, `robots.0.initial.x`, …), or for what
-    /// the world holds only combined, the link's own name (`link.uplink_loss`).
+    /// The scenario key it sets (`world.noise_xy`, `robots.0.initial.x`, …).
     pub key: String,
     /// The value used in the calibrated scenario: the fit, or the scenario's own when
     /// the data cannot identify it.
@@ -72,6 +71,9 @@ pub struct Calibration {
     pub fit_check: FitCheck,
     /// Where the evidence contradicts the Centre's own settings.
     pub advice: Vec<String>,
+    /// The impossible evidence left out, a sentence with its count each: acks whose
+    /// instant of application cannot be true ([`evidence::Refusal`]).
+    pub refused: Vec<String>,
     /// The recorded scenario with the fitted world and initial poses.
     #[serde(skip)]
     pub config: Config,
@@ -145,6 +147,13 @@ impl FitCheck {
     /// percent is a tail the model does not have: a uniform's is 1.225, a retry burst of
     /// 2 % at 50 ms made it 3.3 in a 6 s capture.
     pub const TAIL_RATIO: f64 = 2.0;
+
+    /// A run of consecutive unanswered requests of one robot that independent loss at the
+    /// fitted rates (each interval's upper end) would make somewhere in the capture less
+    /// often than this is a stall the model has no room for ([`unanswered_run`]): an honest
+    /// capture of 1000 requests at 10 % loss a round trip is flagged with probability about
+    /// 10⁻⁴, whatever its seed.
+    pub const RUN_CHANCE: f64 = 1e-3;
 
     /// A residual ratio above this says the motion model (unicycle, first-order servo,
     /// commands applied as acknowledged) misses something the robots did.
@@ -239,11 +248,19 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     let Findings { mut parameters, mut misfits, mut advice } = f;
     if imported {
         let why = "a bag has no sequence numbers or acks";
-        parameters.push(not_identified("world.loss", cfg.world.loss, "", why));
+        parameters.push(not_identified("world.uplink_loss", cfg.world.uplink_loss(), "", why));
+        parameters.push(not_identified("world.downlink_loss", cfg.world.downlink_loss(), "", why));
     } else {
-        let loss = losses(e);
-        cfg.world.loss = loss.last().expect("world.loss comes last").value;
-        parameters.extend(loss);
+        let [up, down] = losses(e);
+        let q = |p: &Parameter| p.interval.map_or(p.value, |i| i.1);
+        misfits.extend(unanswered_run(e, 1.0 - (1.0 - q(&up)) * (1.0 - q(&down))));
+        if up.identified {
+            cfg.world.uplink_loss = Some(up.value);
+        }
+        if down.identified {
+            cfg.world.downlink_loss = Some(down.value);
+        }
+        parameters.extend([up, down]);
     }
     let (mut noise_xy, mut noise_theta) = noise(&samples.windows, &cfg);
     let mut poses = initial_poses(e, &mut cfg, noise_xy.value, noise_theta.value);
@@ -270,8 +287,8 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
     let ([servo_parameter, gain], mut fit_check) = servo_parameters(servo, &cfg);
     if !misfits.is_empty() {
         fit_check.fits = false;
-        fit_check.verdict += "; but the delays do not fit their uniform model (below): predictions of \
-            late measurements should not be trusted";
+        fit_check.verdict += "; but the samples contradict parts of the model (below): predictions \
+            from it should not be trusted";
     }
     fit_check.misfits = misfits;
     cfg.world.servo_tau = servo_parameter.value;
@@ -287,9 +304,78 @@ fn fit(src: &Source, e: &Evidence) -> Calibration {
         parameters,
         fit_check,
         advice,
+        refused: refused(e),
         config: cfg,
         samples: samples.empirical(imported),
     }
+}
+
+/// A sentence when some robot's requests went unanswered in a run longer than independent
+/// loss allows: a request of n is answered unless it or its measurement is lost, with
+/// probability at most `q` (the fitted round trip's loss), so a run of L somewhere among n
+/// comes with probability at most about n·q^L; below [`FitCheck::RUN_CHANCE`] the run is a
+/// stall (a camera, or the link, stopped for a while). Requests to acquire after the last
+/// measurement read are left out (their answers may have come after the capture).
+fn unanswered_run(e: &Evidence, q: f64) -> Option<String> {
+    let last_read = e.measurements.iter().flatten().map(|s| s.received_ns).max()?;
+    let mut worst: Option<(f64, usize, usize, u64, u64)> = None; // (log10 chance, robot, run, from, to)
+    for (robot, requests) in e.requests.iter().enumerate() {
+        let answered: std::collections::BTreeSet<u64> =
+            e.measurements[robot].iter().map(|s| s.measurement.request_id).collect();
+        let mut asked: Vec<(u64, u64)> = requests.iter().copied().filter(|r| r.0 <= last_read).collect();
+        asked.sort_unstable();
+        let n = asked.len();
+        let (mut run, mut from) = (0usize, 0u64);
+        for &(at, id) in &asked {
+            if answered.contains(&id) {
+                run = 0;
+                continue;
+            }
+            if run == 0 {
+                from = at;
+            }
+            run += 1;
+            let log_chance = libm::log10(n as f64) + run as f64 * libm::log10(q.max(f64::MIN_POSITIVE));
+            if worst.is_none_or(|w| log_chance < w.0) {
+                worst = Some((log_chance, robot, run, from, at));
+            }
+        }
+    }
+    let (log_chance, robot, run, from, to) = worst.filter(|w| w.0 < libm::log10(FitCheck::RUN_CHANCE))?;
+    Some(format!(
+        "measurements: {run} requests in a row for robot {} (acquiring from {:.2} s to {:.2} s) went \
+         unanswered, which independent loss at the fitted rates ({:.2} % a round trip at most) \
+         makes less often than once in 10^{:.0} captures: a stall (a camera, or the link, stopped \
+         for a while) the model has no room for",
+        robot + 1,
+        from as f64 * 1e-9,
+        to as f64 * 1e-9,
+        q * 100.0,
+        -log_chance
+    ))
+}
+
+/// A sentence with its count for each kind of ack refused as impossible.
+fn refused(e: &Evidence) -> Vec<String> {
+    let before = e.refused(evidence::Refusal::BeforeSending);
+    let after = e.refused(evidence::Refusal::AfterStop);
+    let acks = |n: usize| if n == 1 { "1 ack claims".to_string() } else { format!("{n} acks claim") };
+    let mut out = Vec::new();
+    if before > 0 {
+        out.push(format!(
+            "{} its command applied before the Centre sent it: the servo fit applies those \
+             commands when they were to apply",
+            acks(before)
+        ));
+    }
+    if after > 0 {
+        out.push(format!(
+            "{} an ordinary command applied after its robot's stop, which a stopped robot \
+             ignores: the servo fit leaves those commands out",
+            acks(after)
+        ));
+    }
+    out
 }
 
 /// What the fits rest on, computed once: every measurement's two delays, and per robot
@@ -460,11 +546,10 @@ fn bound_advice((key, bound): (&str, f64), max_interval: (f64, f64), p99: f64, w
     }
 }
 
-/// The link's losses: the uplink's (devices → Centre) from the gaps in the devices'
-/// sequence numbers; the downlink's from the commands without acks given it, since
-/// 1 − unacked = (1 − down)(1 − up); and the world's one per-message `loss`, whose round
-/// trip survives as the link's did: 1 − loss = √((1 − up)(1 − down)).
-fn losses(e: &Evidence) -> Vec<Parameter> {
+/// The link's losses, each direction the world's own: the uplink's (devices → Centre) from
+/// the gaps in the devices' sequence numbers; the downlink's (Centre → devices) from the
+/// commands without acks given it, since 1 − unacked = (1 − down)(1 − up).
+fn losses(e: &Evidence) -> [Parameter; 2] {
     let counts = e.counts.as_ref().expect("checked by calibrate");
     let missing: u64 = counts.devices.iter().map(|d| d.missing).sum();
     let accepted: u64 = counts.devices.iter().map(|d| d.accepted).sum();
@@ -473,7 +558,6 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
     let unacked = tracked.iter().filter(|a| a.acked_at_ns.is_none()).count() as u64;
     let f = stats::wilson(unacked, tracked.len() as u64).unwrap_or((0.0, 0.0, 1.0));
     let down = |f: f64, up: f64| (1.0 - (1.0 - f) / (1.0 - up)).clamp(0.0, 1.0);
-    let world = |up: f64, down: f64| 1.0 - libm::sqrt((1.0 - up) * (1.0 - down));
     let d = (down(f.0, up.0), down(f.1, up.2), down(f.2, up.1));
     let fraction = |key: &str, (v, lo, hi): (f64, f64, f64), n: usize, method: &str| Parameter {
         key: key.into(),
@@ -485,15 +569,9 @@ fn losses(e: &Evidence) -> Vec<Parameter> {
         unit: "",
     };
     let n_up = (missing + accepted) as usize;
-    vec![
-        fraction("link.uplink_loss", up, n_up, "devices' datagrams missing from their sequence numbers"),
-        fraction("link.downlink_loss", d, tracked.len(), "commands without acks, less the uplink's share"),
-        fraction(
-            "world.loss",
-            (world(up.0, d.0), world(up.1, d.1), world(up.2, d.2)),
-            n_up.min(tracked.len()),
-            "per message, so that a round trip survives as the link's did",
-        ),
+    [
+        fraction("world.uplink_loss", up, n_up, "devices' datagrams missing from their sequence numbers"),
+        fraction("world.downlink_loss", d, tracked.len(), "commands without acks, less the uplink's share"),
     ]
 }
 
@@ -567,7 +645,7 @@ fn initial_poses(e: &Evidence, cfg: &mut Config, sigma_xy: f64, sigma_theta: f64
         let first_move = e.commands[i]
             .iter()
             .filter(|c| c.command.v != 0.0 || c.command.omega != 0.0)
-            .map(|c| c.ack.as_ref().and_then(|a| a.applied_at_ns).unwrap_or(c.command.apply_at_ns))
+            .filter_map(evidence::Commanded::applied_at_ns)
             .min()
             .unwrap_or(u64::MAX);
         let still: Vec<(f64, f64, f64)> = seen

@@ -1,0 +1,188 @@
+//! Calibration against the emulator in memory: a capture of a world we set
+//! (`field::emulator::in_memory`, on one virtual clock, so no machine's timing enters),
+//! recorded as `formlog capture` records it, is calibrated back, and each fitted value is
+//! held to the truth the emulator played. Seeded and deterministic, unlike the socket
+//! captures of the binary's tests.
+
+use formlog_core::calibrate::evidence::{Evidence, Refusal};
+use formlog_core::calibrate::{self, Calibration, Parameter};
+use formlog_core::config::{self, Config};
+use formlog_core::field::realtime::Scheduling;
+use formlog_core::field::{await_devices, capture as run_capture, probe_clocks};
+use formlog_core::field::{Emulator, InMemory, Link, WireClock};
+use formlog_core::recording::{RunEnd, RunInfo, Session, SessionOptions, Threading};
+use formlog_core::runtime::{Runtime, StopToken, VirtualClock};
+use formlog_core::Strategy;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Unix time of the run's t = 0 (every clock synchronized to it).
+const UNIX: u64 = 1_800_000_000_000_000_000;
+
+fn scenario(sets: &[&str]) -> Config {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    config::load("field-loopback", &sets).unwrap()
+}
+
+/// Captures `cfg` with `strategy` against its emulated devices into `path`, as the binary's
+/// `capture` records one (the field report in `formlog.end`); `script` adds stalls or
+/// injections first.
+fn capture_to(cfg: &Config, strategy: Strategy, path: &Path, script: impl FnOnce(&mut InMemory)) {
+    let clock = Arc::new(VirtualClock::new());
+    let field = cfg.field.as_ref().unwrap();
+    let emulator = Emulator::new(cfg, WireClock::new(UNIX, 0.0, 0.0), 100, None).unwrap();
+    let addrs = field.devices().into_iter().map(|(_, a)| a).collect();
+    let mut transport = InMemory::new(emulator, clock.clone(), field.centre_addr(), addrs);
+    script(&mut transport);
+    let mut link = Link::over(Box::new(transport), clock.clone(), UNIX, field, 3, None, 42);
+    let stop = StopToken::new();
+    await_devices(&mut link, Duration::from_secs(2), &stop).unwrap();
+    probe_clocks(&mut link, 5);
+    let info = RunInfo::field(cfg, strategy, link.origin_unix_ns());
+    let file = std::fs::File::create(path).unwrap();
+    let mut session = Session::start(path, file, cfg, &info, SessionOptions::new(Threading::Direct)).unwrap();
+    let mut rt = Runtime::new(clock.clone());
+    let c = run_capture(cfg, strategy, link, &mut rt, session.sink());
+    drop(rt);
+    let outcome = c.outcome.unwrap();
+    let report = c.world.report(0, &c.unstopped, &Scheduling::Normal(None), false);
+    let end = RunEnd {
+        end_ns: outcome.end_ns,
+        interrupted: outcome.interrupted,
+        field: Some(report),
+        live_view: None,
+    };
+    session.finish(end).unwrap();
+}
+
+/// The calibration of a capture of `sets` on field-loopback.
+fn calibrated(sets: &[&str], strategy: Strategy) -> Calibration {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("captured.mcap");
+    capture_to(&scenario(sets), strategy, &path, |_| {});
+    calibrate::calibrate(&path).unwrap()
+}
+
+fn parameter<'a>(cal: &'a Calibration, key: &str) -> &'a Parameter {
+    cal.parameters.iter().find(|p| p.key == key).unwrap_or_else(|| panic!("no {key}"))
+}
+
+/// True when `key`'s 95 % interval holds `truth`.
+fn covers(cal: &Calibration, key: &str, truth: f64) -> bool {
+    parameter(cal, key).interval.is_some_and(|(lo, hi)| lo <= truth && truth <= hi)
+}
+
+#[test]
+fn the_network_delay_the_emulator_plays_is_the_simulations_and_calibrates_back_inside_its_intervals() {
+    // Periodic control: every camera sends up to three measurements at one instant, which a
+    // first-in-first-out link queued behind each other, so that the delays the Centre saw
+    // piled up above the lower end (its interval 0.7 ms and more above the truth). The
+    // emulator plays the simulation's channel, each datagram's delay its own draw, so the
+    // delays seen are U[5, 20] ms exactly (in memory nothing else adds to them).
+    for (seed, (min, max)) in [(1, (0.005, 0.020)), (2, (0.005, 0.040)), (3, (0.002, 0.012))] {
+        let (min_s, max_s) =
+            (format!("world.network_delay_min={min}"), format!("world.network_delay_max={max}"));
+        let seed_s = format!("run.seed={seed}");
+        let cal = calibrated(
+            &["run.duration=10", &seed_s, &min_s, &max_s, "delays.tau_t=0.04"],
+            Strategy::Periodic,
+        );
+        let lower = parameter(&cal, "world.network_delay_min");
+        assert!(lower.samples > 2000, "{lower:?}");
+        assert!(covers(&cal, "world.network_delay_min", min), "seed {seed}, U[{min}, {max}]: {lower:?}");
+        let upper = parameter(&cal, "world.network_delay_max");
+        assert!(covers(&cal, "world.network_delay_max", max), "seed {seed}, U[{min}, {max}]: {upper:?}");
+    }
+}
+
+#[test]
+fn an_emulated_world_loses_each_way_as_set_and_calibrates_back_to_both() {
+    // world.loss is both directions; each direction's key overrides it. The emulator drops
+    // the Centre's requests and commands as the simulation does (before, it dropped only
+    // what the devices sent, so a world.loss of 8 % calibrated to a downlink loss of 0).
+    // The seeds' draws are fixed, and a 95 % interval leaves out the truth on about one
+    // seed in twenty: on seed 5 the second world really lost 349 of its 3004 commands
+    // (11.6 %, counted in the emulator), and the interval said 10.5–12.8 %.
+    for (seed, sets, (up, down)) in [
+        (4, vec!["world.uplink_loss=0.08", "world.downlink_loss=0.03"], (0.08, 0.03)),
+        (7, vec!["world.uplink_loss=0", "world.downlink_loss=0.1"], (0.0, 0.1)),
+        (6, vec!["world.loss=0.08"], (0.08, 0.08)),
+    ] {
+        let seed_s = format!("run.seed={seed}");
+        let mut all = vec!["run.duration=10", seed_s.as_str()];
+        all.extend(sets.iter().copied());
+        let cal = calibrated(&all, Strategy::Periodic);
+        let (p_up, p_down) = (parameter(&cal, "world.uplink_loss"), parameter(&cal, "world.downlink_loss"));
+        assert!(p_up.samples > 4000 && p_down.samples > 2000, "{p_up:?} {p_down:?}");
+        assert!(covers(&cal, "world.uplink_loss", up), "{sets:?}: {p_up:?}");
+        assert!(covers(&cal, "world.downlink_loss", down), "{sets:?}: {p_down:?}");
+        // The calibrated scenario carries each direction, so its resimulation loses as the
+        // capture did.
+        // Independent loss leaves no run of unanswered requests it cannot explain.
+        assert!(!cal.fit_check.misfits.iter().any(|m| m.contains("in a row")), "{:?}", cal.fit_check.misfits);
+        assert_eq!(cal.config.world.uplink_loss, Some(p_up.value));
+        assert_eq!(cal.config.world.downlink_loss, Some(p_down.value));
+    }
+}
+
+#[test]
+fn robots_a_watchdog_stopped_ack_later_commands_as_halted_and_the_servo_fit_leaves_them_out() {
+    // The Centre stalls 700 ms at 1.5 s: every robot hears nothing for longer than its
+    // 500 ms watchdog and stops, and stays halted while the Centre commands it on. Before,
+    // each halted robot acked every later command as applied (the run counted 153
+    // acks for 100 commands applied), so the servo fit replayed motion that never
+    // happened: this capture's residual ratio was 276.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("stalled.mcap");
+    let cfg = scenario(&["run.duration=4", "run.seed=3", "world.noise_xy=0.005"]);
+    capture_to(&cfg, Strategy::Periodic, &path, |t| t.stall(1_500_000_000, 700_000_000));
+    let e = Evidence::read(&formlog_core::recording::source(&path).unwrap()).unwrap();
+    let after_stall = |c: &&formlog_core::calibrate::evidence::Commanded| {
+        !c.command.stop
+            && c.ack.as_ref().is_some_and(|a| a.sent_at_ns > 2_300_000_000 && a.acked_at_ns.is_some())
+    };
+    for (robot, commands) in e.commands.iter().enumerate() {
+        let later: Vec<_> = commands.iter().filter(after_stall).collect();
+        assert!(later.len() > 100, "robot {}: {} commands acked after the stall", robot + 1, later.len());
+        for c in later {
+            let a = c.ack.as_ref().unwrap();
+            assert!(a.received_at_ns.is_some(), "{a:?}");
+            assert_eq!(a.applied_at_ns, None, "robot {}: a halted robot applies nothing: {a:?}", robot + 1);
+            assert_eq!(c.applied_at_ns(), None);
+        }
+    }
+    assert_eq!((e.refused(Refusal::BeforeSending), e.refused(Refusal::AfterStop)), (0, 0));
+    let cal = calibrate::calibrate(&path).unwrap();
+    // The watchdog fired 0.5 s into the silence: after the last command robot 1 acked as
+    // applied and the last ping it answered (at 1.25 s, every 250 ms), before the first it
+    // acked as halted.
+    for (robot, stopped) in e.stopped_at.iter().enumerate() {
+        let stopped = stopped.unwrap_or_else(|| panic!("robot {} stopped", robot + 1));
+        assert!((1_750_000_000..=1_900_000_000).contains(&stopped), "robot {}: {stopped}", robot + 1);
+    }
+    assert!(cal.refused.is_empty(), "{:?}", cal.refused);
+    let ratio = cal.fit_check.residual_ratio.unwrap();
+    assert!(ratio < 2.0, "the replayed paths stop where the robots did: residual {ratio}");
+}
+
+#[test]
+fn a_stalled_camera_is_a_run_of_unanswered_requests_the_model_has_no_room_for() {
+    // Camera 1 hears and sends nothing from 1 s to 3 s (emulator time): a robot in its view
+    // goes unmeasured for as long as it stays there, up to 200 periodic requests in a row
+    // (robot 3: 54, until it drove into camera 2's view), where a loss of 5 % each way (a
+    // round trip 9.75 %) makes a run of 10 fewer than once in 10⁷ captures of this length.
+    let stalled = ["field.faults.stall_camera=1", "field.faults.stall_from=1", "field.faults.stall_until=3"];
+    let mut sets = vec!["run.duration=5", "run.seed=2", "world.loss=0.05"];
+    sets.extend(stalled);
+    let cal = calibrated(&sets, Strategy::Periodic);
+    let run = cal.fit_check.misfits.iter().find(|m| m.contains("requests in a row"));
+    let run = run.unwrap_or_else(|| panic!("{:?}", cal.fit_check.misfits));
+    assert!(run.starts_with("measurements: "), "{run}");
+    let count: usize = run["measurements: ".len()..].split(' ').next().unwrap().parse().unwrap();
+    assert!((20..=200).contains(&count), "{run}");
+    assert!(!cal.fit_check.fits, "a stall makes the world untrusted");
+    // The same world without the stall is trusted as far as runs go.
+    let cal = calibrated(&["run.duration=5", "run.seed=2", "world.loss=0.05"], Strategy::Periodic);
+    assert!(!cal.fit_check.misfits.iter().any(|m| m.contains("in a row")), "{:?}", cal.fit_check.misfits);
+}
