@@ -114,6 +114,20 @@ fn bags_stored_as_labs_store_them_import_to_the_same_run() {
     let map_text = std::fs::read_to_string(&map).unwrap();
     let (code, plain, err) = import_with(dir.path(), &bag, &map_text, "plain.mcap");
     assert_eq!(code, Some(0), "{err}");
+    // Its provenance: the bag's storage files hashed whole, in name order (sha256sum's).
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("cat $(ls *.mcap | sort) | sha256sum | cut -d' ' -f1")
+        .current_dir(&bag)
+        .output()
+        .unwrap();
+    let sha = String::from_utf8(o.stdout).unwrap().trim().to_string();
+    let info = run(&["info", dir.path().join("plain.mcap").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&info.stdout).to_string();
+    assert!(
+        text.contains(&format!("derived:   from a ROS 2 bag (sha256 {sha} of its storage files")),
+        "{text}"
+    );
     for storage in ["mcap-file-zstd", "mcap-message-zstd", "sqlite3"] {
         let stored = rosbags_stored(dir.path(), &original, "plain", storage, &format!("{storage}_bag"));
         let files: Vec<String> = std::fs::read_dir(&stored)

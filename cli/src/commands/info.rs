@@ -102,10 +102,7 @@ fn to_text(file: &str, i: &Inspection) -> String {
                 seed_text(r)
             ));
             if let Some(p) = &r.provenance {
-                out.push_str(&format!(
-                    "derived:   from {} (sha256 {}), overrides {:?}\n",
-                    p.source_strategy, p.source_sha256, p.overrides
-                ));
+                out.push_str(&derived_text(r.world, p));
             }
             if let Some(field) = i.end.as_ref().and_then(|e| e.field.as_ref()) {
                 out.push_str(&field_text(r, field));
@@ -278,6 +275,24 @@ fn civil_from_days(days: u64) -> (u64, u64, u64) {
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + u64::from(m <= 2);
     (y, m, d)
+}
+
+/// Where a derived recording came from: an imported one from a ROS 2 bag (the strategy is
+/// the one its map names), any other from a recording run with that strategy.
+fn derived_text(
+    world: formlog_core::recording::WorldKind,
+    p: &formlog_core::recording::Provenance,
+) -> String {
+    if world == formlog_core::recording::WorldKind::Imported {
+        return format!(
+            "derived:   from a ROS 2 bag (sha256 {} of its storage files, in name order); the map's strategy {}\n",
+            p.source_sha256, p.source_strategy
+        );
+    }
+    format!(
+        "derived:   from {} (sha256 {}), overrides {:?}\n",
+        p.source_strategy, p.source_sha256, p.overrides
+    )
 }
 
 #[cfg(test)]
