@@ -48,6 +48,8 @@ mod layout;
 mod limits;
 #[path = "live_view.rs"]
 mod live_view;
+#[path = "mcap_peer.rs"]
+mod mcap_peer;
 #[path = "readers.rs"]
 mod readers;
 #[path = "record.rs"]

@@ -16,6 +16,18 @@ use std::sync::OnceLock;
 /// The peer, as pip installs it. A new version means a new directory (its name holds it).
 pub const ROSBAGS: &str = "rosbags==0.11.9";
 
+/// The peer for files: the MCAP project's own Python reader.
+pub const MCAP: &str = "mcap==1.3.0";
+
+/// A Python interpreter that imports `mcap` ([`MCAP`]), made as [`rosbags_python`]'s is.
+pub fn mcap_python() -> &'static Path {
+    static MADE: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    match MADE.get_or_init(|| ensure(&venv_dir(&[MCAP]), &[MCAP], &[])) {
+        Ok(python) => python,
+        Err(why) => panic!("{why}"),
+    }
+}
+
 /// The live ROS 2 peers: a zenoh session (the router, raw subscribers) and an independent
 /// rmw_zenoh implementation (publishers, subscribers, graph queries), with rosbags' CDR.
 #[cfg(feature = "ros2-live")]
@@ -32,7 +44,7 @@ fn interpreter(dir: &Path) -> PathBuf {
     dir.join("bin").join("python")
 }
 
-/// The marker written once the environment imports rosbags; it holds the pin.
+/// The marker written once the environment imports its peer; it holds the pins.
 fn marker(dir: &Path) -> PathBuf {
     dir.join("formlog-ready")
 }
@@ -89,7 +101,9 @@ fn ensure(dir: &Path, pins: &[&str], pip_env: &[(&str, &str)]) -> Result<PathBuf
         &format!("`pip install {pinned}` into {}", dir.display()),
         "the first test run needs the package registry (PyPI, or PIP_INDEX_URL): is it reachable?",
     )?;
-    let import = Command::new(interpreter(dir)).args(["-c", "import rosbags, numpy"]).output();
+    // The first pin is the environment's own peer: it must import.
+    let module = pins[0].split("==").next().unwrap_or_default().replace('-', "_");
+    let import = Command::new(interpreter(dir)).args(["-c", &format!("import {module}")]).output();
     succeeded(import, &format!("{pinned} in {}", dir.display()), "it installed but does not import")?;
     std::fs::write(marker(dir), &pinned).map_err(|e| format!("{}: {e}", marker(dir).display()))?;
     Ok(interpreter(dir))
