@@ -108,6 +108,42 @@ fn import_with(
 }
 
 #[test]
+fn a_pre_roll_is_said_and_its_idle_zero_commands_are_no_updates() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = record(dir.path(), "run.mcap", &["--strategy", "centralized", "--set", "run.duration=20"]);
+    let bag = rosbags_bag(dir.path(), &original, "preroll", "preroll_bag");
+    let first_motion = (1..=3)
+        .flat_map(|r| logged_messages(&original, &format!("/robot_{r}/cmd_vel")))
+        .filter(|(_, m)| m["v"] != 0.0 || m["omega"] != 0.0)
+        .map(|(_, m)| m["effective_at_ns"].as_u64().unwrap())
+        .min()
+        .unwrap();
+    let want = json(&run(&["info", original.to_str().unwrap(), "--json"]));
+    // Without a start: the pre-roll is counted, and said, with the first motion's time.
+    let without = MAP.replace("STRATEGY", "centralized").replace("start_unix_s = 1797000000\n", "");
+    let (code, report, err) = import_with(dir.path(), &bag, &without, "a.mcap");
+    assert_eq!(code, Some(0), "{err}");
+    let said =
+        format!("at or before {:.3} s Unix time", (START_S * 1_000_000_000 + first_motion) as f64 * 1e-9);
+    let warnings = report["warnings"].to_string();
+    assert!(warnings.contains("for the first 2.") && warnings.contains(&said), "{warnings}");
+    assert!(err.contains("a pre-roll?"), "{err}");
+    // The idle zeros are no updates: each robot's are the run's, with the pre-roll or not.
+    for (rw, rg) in
+        want["robots"].as_array().unwrap().iter().zip(report["metrics"]["robots"].as_array().unwrap())
+    {
+        assert_eq!(rg["updates"], rw["updates"], "{report}");
+    }
+    // With the map's start the pre-roll is left out and nothing is said.
+    let with = MAP.replace("STRATEGY", "centralized");
+    let (code, report, err) = import_with(dir.path(), &bag, &with, "b.mcap");
+    assert_eq!(code, Some(0), "{err}");
+    assert!(!report["warnings"].to_string().contains("pre-roll"), "{report}");
+    let (w, g) = (&want["formation"], &report["metrics"]["formation"]);
+    close(g["d_rms_m"].as_f64().unwrap(), w["d_rms_m"].as_f64().unwrap(), "formation d_RMS");
+}
+
+#[test]
 fn bags_stored_as_labs_store_them_import_to_the_same_run() {
     let dir = tempfile::tempdir().unwrap();
     let (original, bag, map) = lab_bag(dir.path(), "centralized");

@@ -17,6 +17,9 @@ odom every second with a drift, odom → base_link_2 at each pose; map → arena
 robot 3 as a PoseStamped in its camera's frame camera_3 (placed by /tf_static). LAYOUT
 `frames-unplaced` is the same without /tf_static.
 
+LAYOUT `preroll` is the plain layout after 2 s of pre-roll: each robot idle at its first
+true pose, its poses at 30 Hz and zero commands at 10 Hz.
+
 STORAGE (for the plain layout) is how the bag is stored: `mcap` (the default), `sqlite3`
 (Humble's default), `mcap-file-zstd` (the file compressed whole: NAME_0.mcap.zstd) or
 `mcap-message-zstd` (each message compressed), as rosbags' writer does them.
@@ -74,7 +77,7 @@ def main():
     run, bag, start = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]) * 1_000_000_000
     layout = sys.argv[4] if len(sys.argv) > 4 else 'plain'
     storage = sys.argv[5] if len(sys.argv) > 5 else 'mcap'
-    if layout != 'plain':
+    if layout.startswith('frames'):
         return frames(run, bag, start, placed=layout == 'frames')
     ts = get_typestore(Stores.ROS2_JAZZY)
     T = ts.types
@@ -111,6 +114,8 @@ def main():
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
             w.write(conns[topic], ns, ts.serialize_cdr(msg, msgtype))
 
+        if layout == 'preroll':
+            lines = preroll(lines) + lines
         for line in lines:
             topic, m = line['topic'], line['message']
             if topic.startswith('/robot_') and topic.endswith('/truth'):
@@ -141,6 +146,25 @@ def main():
                     write('/robot_1/cmd_vel', 'geometry_msgs/msg/TwistStamped', msg, ns)
                 else:
                     write(f'/robot_{robot}/cmd_vel', 'geometry_msgs/msg/Twist', twist, ns)
+
+
+def preroll(lines):
+    """2 s before the run (negative run times): each robot still at its first true pose,
+    30 poses and 10 zero commands a second."""
+    first = {}
+    for line in lines:
+        t = line['topic']
+        if t.startswith('/robot_') and t.endswith('/truth') and line['message']['robot_id'] not in first:
+            first[line['message']['robot_id']] = line['message']
+    out = []
+    for robot, m in sorted(first.items()):
+        for k in range(60):
+            still = dict(m, stamp_ns=-2_000_000_000 + k * 33_333_333, v=0.0, omega=0.0)
+            out.append({'topic': f'/robot_{robot}/truth', 'message': still})
+        for k in range(20):
+            zero = {'robot_id': robot, 'effective_at_ns': -2_000_000_000 + k * 100_000_000, 'v': 0.0, 'omega': 0.0}
+            out.append({'topic': f'/robot_{robot}/cmd_vel', 'message': zero})
+    return out
 
 
 def frames(run, bag, start, placed):

@@ -598,6 +598,25 @@ fn take_pose(
     })
 }
 
+/// How long the bag may hold no non-zero command after its first mapped message before it
+/// is said to start with a pre-roll, ns.
+const PRE_ROLL_NS: u64 = 1_000_000_000;
+
+/// Without the map's `start_unix_s` the run starts at the first mapped message; a bag
+/// whose robots are first commanded to move more than [`PRE_ROLL_NS`] later likely holds
+/// a pre-roll, which the figures then count: said, with the bound on the true start.
+fn pre_roll_warning(start: u64, window: &[&Taken]) -> Option<String> {
+    let moving = |t: &&&Taken| matches!(t.role, Role::Command(_)) && (t.value[0] != 0.0 || t.value[1] != 0.0);
+    let first_motion = window.iter().find(moving)?.receive_ns;
+    (first_motion - start > PRE_ROLL_NS).then(|| {
+        format!(
+            "no robot is commanded to move for the first {:.2} s (a pre-roll?): its poses count in d_RMS from the bag's first message; the experiment started at or before {:.3} s Unix time (the first non-zero command): set start_unix_s in the map",
+            (first_motion - start) as f64 * 1e-9,
+            first_motion as f64 * 1e-9
+        )
+    })
+}
+
 /// Imports the bag in `dir`, mapped by `map`, onto the scenario `cfg`, into the recording
 /// `out` (errors name `out_path`). Returns the finished writer and what was taken.
 pub fn import<W: Write + Seek + Send + 'static>(
@@ -614,6 +633,10 @@ pub fn import<W: Write + Seek + Send + 'static>(
         None => taken.first().map_or(0, |t| t.receive_ns),
     };
     let window: Vec<&Taken> = taken.iter().filter(|t| t.receive_ns >= start).collect();
+    let mut warnings = warnings;
+    if map.start_unix_s.is_none() {
+        warnings.extend(pre_roll_warning(start, &window));
+    }
     if window.is_empty() {
         return Err(ImportError::Empty(format!(
             "{}: no message of a mapped topic at or after the start ({start} ns Unix time): \
@@ -774,7 +797,9 @@ impl ImportRun {
             }
             Role::Command(i) => {
                 let command = (t.value[0], t.value[1]);
-                if self.last_command[i] == Some(command) {
+                // A robot starts at rest: a lab's idle zeros before its first motion change
+                // nothing, and are no update.
+                if self.last_command[i].unwrap_or((0.0, 0.0)) == command {
                     return Ok(());
                 }
                 self.last_command[i] = Some(command);
