@@ -288,9 +288,16 @@ fn inflated<'a>(
     if !bytes.starts_with(&ZSTD_MAGIC) {
         return Ok(bytes);
     }
-    zstd::bulk::decompress(&bytes, MAX_IMPORT_BYTES as usize)
-        .map(std::borrow::Cow::Owned)
-        .map_err(|e| ImportError::Compressed { path: path.to_path_buf(), why: e.to_string() })
+    let why = |why: String| ImportError::Compressed { path: path.to_path_buf(), why };
+    // Streamed, so that memory grows with what the frame holds, not with the limit.
+    let mut out = Vec::new();
+    let decoder = zstd::stream::read::Decoder::new(&bytes[..]).map_err(|e| why(e.to_string()))?;
+    std::io::Read::read_to_end(&mut std::io::Read::take(decoder, MAX_IMPORT_BYTES + 1), &mut out)
+        .map_err(|e| why(e.to_string()))?;
+    if out.len() as u64 > MAX_IMPORT_BYTES {
+        return Err(why("it inflates past the limit".into()));
+    }
+    Ok(std::borrow::Cow::Owned(out))
 }
 
 /// What a mapped message is for.
