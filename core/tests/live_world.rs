@@ -3,7 +3,7 @@
 //! wall clock — so late ticks, silent devices, stops and rejected datagrams are tested
 //! deterministically.
 
-use crate::support::{scenario_with, Log, MS, UNIX};
+use crate::support::{reexecutes_exactly, scenario_with, Log, MS, UNIX};
 use formlog_core::config::Config;
 use formlog_core::field::Emulator;
 use formlog_core::field::InMemory;
@@ -11,7 +11,7 @@ use formlog_core::field::Link;
 use formlog_core::field::WireClock;
 use formlog_core::field::{await_devices, capture as run_capture, probe_clocks, Capture};
 use formlog_core::runtime::{Metered, Runtime, StopToken, VirtualClock};
-use formlog_core::Sink;
+
 use formlog_core::Strategy;
 use formlog_schemas::{InputKind, Message};
 use std::net::SocketAddr;
@@ -213,8 +213,8 @@ fn assert_monotone_per_topic(log: &[(u64, u64, Message)]) {
 
 #[test]
 fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
-    use formlog_core::recording::{reexecute, source, RunEnd, RunInfo, Session, SessionOptions, Threading};
-    use formlog_core::NullSink;
+    use formlog_core::recording::RunEnd;
+
     for strategy in [Strategy::Periodic, Strategy::Centralized, Strategy::Decentralized] {
         let cfg = scenario(&["run.duration=3"]);
         let (c, log) = capture(&cfg, strategy, |_, _| {});
@@ -232,18 +232,7 @@ fn a_captures_log_times_are_observed_monotone_and_re_execute_exactly() {
             }
         }
         // The same messages as a file re-execute exactly.
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("capture.mcap");
-        let info = RunInfo::field(&cfg, strategy, UNIX);
-        let file = std::fs::File::create(&path).unwrap();
-        let mut session =
-            Session::start(&path, file, &cfg, &info, SessionOptions::new(Threading::Direct)).unwrap();
-        for (t, p, m) in &log {
-            session.sink().record(*t, *p, m).unwrap();
-        }
-        session.finish(RunEnd::of(&c.outcome.unwrap())).unwrap();
-        let report = reexecute(&source(&path).unwrap(), &mut Metered::new(NullSink)).unwrap();
-        assert!(report.identical(), "{strategy}: {:?}", report.first_divergence);
+        let report = reexecutes_exactly(&cfg, strategy, &log, RunEnd::of(&c.outcome.unwrap()));
         // Every output of the Centre was compared (the safety stops are the driver's).
         let outputs = log
             .iter()

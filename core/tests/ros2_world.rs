@@ -4,18 +4,18 @@
 //! vanishes, a second publisher, a wrong type hash and a lost router are tested
 //! deterministically.
 
-use crate::support::{scenario_with, Log, MS, UNIX};
+use crate::support::{reexecutes_exactly, scenario_with, Log, MS, UNIX};
 use formlog_core::config::Config;
 use formlog_core::field::ros2::names::{
     self, data_key, dds_type, Attachment, Entity, EntityKind, Qos, TopicInfo,
 };
 use formlog_core::field::ros2::{await_graph, capture as run_capture, GraphError, Ros2Capture, Ros2Link};
 use formlog_core::field::{Ros2InMemory, Scripted};
-use formlog_core::recording::{reexecute, source, RunEnd, RunInfo, Session, SessionOptions, Threading};
+use formlog_core::recording::RunEnd;
 use formlog_core::ros2::live::{encode_pose_stamped, type_hash};
 use formlog_core::runtime::{Clock, Metered, Runtime, StopToken, VirtualClock};
 use formlog_core::schemas::{Message, Pose2D};
-use formlog_core::{NullSink, Sink, Strategy};
+use formlog_core::Strategy;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -100,18 +100,7 @@ fn every_strategy_captures_on_the_graph_and_re_executes_exactly() {
         let stats_commands = c.world.link().totals().0;
         assert_eq!(stats_commands, published as u64, "{strategy}");
         // The same messages as a file re-execute exactly.
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("capture.mcap");
-        let info = RunInfo::field(&cfg, strategy, UNIX);
-        let file = std::fs::File::create(&path).unwrap();
-        let mut session =
-            Session::start(&path, file, &cfg, &info, SessionOptions::new(Threading::Direct)).unwrap();
-        for (t, p, m) in &log {
-            session.sink().record(*t, *p, m).unwrap();
-        }
-        session.finish(RunEnd::of(outcome)).unwrap();
-        let report = reexecute(&source(&path).unwrap(), &mut Metered::new(NullSink)).unwrap();
-        assert!(report.identical(), "{strategy}: {:?}", report.first_divergence);
+        reexecutes_exactly(&cfg, strategy, &log, RunEnd::of(outcome));
     }
 }
 
