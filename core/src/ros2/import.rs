@@ -378,9 +378,7 @@ struct Read {
     taken: Vec<Taken>,
     poses: Vec<PoseSample>,
     transforms: Vec<TfEvent>,
-    /// Every topic seen, with its type.
-    topics: BTreeMap<String, String>,
-    /// What each topic seen is for.
+    /// Every topic seen, with what it is for (nothing, for a topic no robot maps).
     roles: BTreeMap<String, Vec<Role>>,
 }
 
@@ -396,10 +394,9 @@ fn read_bag(files: &[BagFile], map: &ImportMap) -> Result<(Vec<Taken>, Vec<Strin
     }
     for r in &map.robots {
         let wanted = [r.pose.join(" or "), r.cmd_vel.clone()];
-        let found =
-            [r.pose.iter().any(|p| read.topics.contains_key(p)), read.topics.contains_key(&r.cmd_vel)];
+        let found = [r.pose.iter().any(|p| read.roles.contains_key(p)), read.roles.contains_key(&r.cmd_vel)];
         if let Some(k) = found.iter().position(|f| !f) {
-            let known: Vec<&str> = read.topics.keys().map(String::as_str).collect();
+            let known: Vec<&str> = read.roles.keys().map(String::as_str).collect();
             return Err(ImportError::Map(format!(
                 "{}: no such topic in the bag (or it has no messages); its topics are {}",
                 wanted[k],
@@ -503,7 +500,6 @@ impl Read {
         data: std::borrow::Cow<'_, [u8]>,
     ) -> Result<(), ImportError> {
         if !self.roles.contains_key(topic) {
-            self.topics.insert(topic.to_string(), schema.to_string());
             self.roles.insert(topic.to_string(), decoder(map, topic, schema)?);
         }
         let roles = &self.roles[topic];
